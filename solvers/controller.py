@@ -1,0 +1,73 @@
+"""Per-sample step-size control for embedded Runge-Kutta pairs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+__all__ = ["StepController", "error_norm", "initial_step"]
+
+
+def error_norm(err: torch.Tensor, x0: torch.Tensor, x1: torch.Tensor, rtol: float, atol: float) -> torch.Tensor:
+    """RMS of the local error scaled by ``atol + rtol * max(|x0|, |x1|)``, per sample, shape (batch,)."""
+    scale = torch.maximum(x0.abs(), x1.abs()).mul_(rtol).add_(atol)
+    return (err / scale).square_().mean(dim=1).sqrt_()
+
+
+def initial_step(f, t, x, f0, order: int, rtol: float, atol: float, h_max: torch.Tensor) -> torch.Tensor:
+    """Hairer, Norsett & Wanner's starting step (Solving ODEs I, II.4), per sample [s]."""
+    scale = x.abs().mul(rtol).add_(atol)
+    d0 = (x / scale).square().mean(dim=1).sqrt()
+    d1 = (f0 / scale).square().mean(dim=1).sqrt()
+    h0 = torch.where((d0 < 1e-5) | (d1 < 1e-5), torch.full_like(d0, 1e-6), 0.01 * d0 / d1)
+    h0 = torch.minimum(h0, h_max)
+    x1 = torch.addcmul(x, h0.unsqueeze(1), f0)
+    f1 = f(t + h0, x1)
+    d2 = ((f1 - f0) / scale).square().mean(dim=1).sqrt() / h0
+    dmax = torch.maximum(d1, d2)
+    h1 = torch.where(
+        dmax <= 1e-15,
+        torch.maximum(torch.full_like(h0, 1e-6), h0 * 1e-3),
+        (0.01 / dmax) ** (1.0 / order),
+    )
+    h = torch.minimum(torch.minimum(100 * h0, h1), h_max)
+    return torch.where(torch.isfinite(h) & (h > 0), h, torch.full_like(h, 1e-6))
+
+
+@dataclass(frozen=True)
+class StepController:
+    """Integral controller ``h_new = h * clamp(safety * err**(-1/order), fmin, fmax)``.
+
+    Parameters
+    ----------
+    rtol, atol : float
+        Relative and absolute tolerances on the integration state.
+    order : int
+        Order used in the exponent (the lower order of the pair plus one).
+    safety, factor_min, factor_max : float
+        The usual safety factor and step-change limits.
+    """
+
+    rtol: float
+    atol: float
+    order: int = 5
+    safety: float = 0.9
+    factor_min: float = 0.2
+    factor_max: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ("rtol", "atol"):
+            v = getattr(self, name)
+            if not (v > 0 and v < 1):
+                raise ValueError(f"{name} must lie in (0, 1), got {v!r}")
+
+    def adapt(self, h: torch.Tensor, err: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Return ``(accept, h_next)`` per sample from the error norm ``err`` (NaN rejects)."""
+        finite = torch.isfinite(err)
+        accept = finite & (err <= 1.0)
+        e = torch.where(finite, err, torch.full_like(err, 1e10)).clamp_min(1e-10)
+        factor = (self.safety * e.pow(-1.0 / self.order)).clamp(self.factor_min, self.factor_max)
+        # never grow after a rejection
+        factor = torch.where(accept, factor, factor.clamp_max(1.0))
+        return accept, h * factor

@@ -1,0 +1,390 @@
+"""The batched integrator: forward or reverse time, stages, events, per-sample status.
+
+Reverse time is handled once, here at the entry: the loop integrates ``tau = d * t`` forward
+with the wrapped field ``dx/dtau = d * f(d * tau, x)``, ``d = +-1``.  Every sample has its own
+time, step size, stage and status; samples that stop (final time, event, escape, non-finite
+state, step limit) leave the working batch at once, so the cost follows the samples still
+running.  Steps are clipped to land exactly on every switching instant and on the final time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from .controller import StepController, error_norm, initial_step
+from .runge_kutta import METHODS, Tableau, rk_step
+from .status import Status
+from .system import DTYPE, ODESystem
+
+__all__ = ["Event", "Solution", "integrate"]
+
+
+@dataclass(frozen=True)
+class Event:
+    """A per-sample stopping condition, checked at every accepted step and at the start.
+
+    Parameters
+    ----------
+    name : str
+    condition : callable
+        ``condition(t, z, stage) -> bool tensor (batch,)`` with ``t`` [s] and ``z`` in analysis
+        coordinates; True stops that sample with status ``EVENT``.
+    """
+
+    name: str
+    condition: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+@dataclass
+class Solution:
+    """Result of :func:`integrate`, one row per sample.
+
+    Attributes
+    ----------
+    t : torch.Tensor, shape (batch,)
+        Time at which each sample stopped [s].
+    z : torch.Tensor, shape (batch, dim)
+        State there, in analysis coordinates.
+    status : torch.Tensor, shape (batch,), int8
+        :class:`Status` code per sample.
+    event : torch.Tensor, shape (batch,), int64
+        Index of the event that stopped the sample, -1 if none.
+    stage : torch.Tensor, shape (batch,), int64
+        Stage the sample was in when it stopped.
+    t_eval : torch.Tensor or None, shape (m,)
+        Requested output times [s].
+    z_eval : torch.Tensor or None, shape (batch, m, dim)
+        States at ``t_eval`` (cubic Hermite dense output); NaN where the sample had stopped.
+    n_steps, n_rejected, n_rhs : torch.Tensor, shape (batch,), int64
+        Accepted steps, rejected steps and right-hand-side evaluations per sample.
+    method, rtol, atol, dt : settings that produced it.
+    """
+
+    t: torch.Tensor
+    z: torch.Tensor
+    status: torch.Tensor
+    event: torch.Tensor
+    stage: torch.Tensor
+    t_eval: torch.Tensor | None
+    z_eval: torch.Tensor | None
+    n_steps: torch.Tensor
+    n_rejected: torch.Tensor
+    n_rhs: torch.Tensor
+    method: str
+    rtol: float | None
+    atol: float | None
+    dt: float | None
+    x: torch.Tensor = field(repr=False, default=None)
+
+    def count(self) -> dict[str, int]:
+        """Number of samples per status name."""
+        codes, counts = torch.unique(self.status, return_counts=True)
+        return {Status(int(c)).name: int(n) for c, n in zip(codes, counts)}
+
+
+def _times(t, batch: int, name: str) -> torch.Tensor:
+    tt = torch.as_tensor(t, dtype=DTYPE).reshape(-1)
+    if tt.numel() == 1:
+        tt = tt.expand(batch).clone()
+    if tt.shape != (batch,):
+        raise ValueError(f"{name} must be a scalar or have one entry per sample ({batch}), got {tuple(tt.shape)}")
+    if not torch.isfinite(tt).all():
+        raise ValueError(f"{name} must be finite")
+    return tt
+
+
+def _hermite(x0, f0, x1, f1, h, s):
+    """Cubic Hermite interpolant at fraction ``s`` of a step of size ``h`` (per sample)."""
+    s = s.unsqueeze(1)
+    hh = h.unsqueeze(1)
+    s2, s3 = s * s, s * s * s
+    return (
+        (2 * s3 - 3 * s2 + 1) * x0
+        + (s3 - 2 * s2 + s) * hh * f0
+        + (-2 * s3 + 3 * s2) * x1
+        + (s3 - s2) * hh * f1
+    )
+
+
+def integrate(
+    system: ODESystem,
+    z0,
+    t0,
+    t1,
+    *,
+    method: str = "dopri5",
+    rtol: float | None = None,
+    atol: float | None = None,
+    dt: float | None = None,
+    h_max: float | None = None,
+    max_steps: int = 100_000,
+    t_eval: Sequence[float] | None = None,
+    events: Sequence[Event] = (),
+    escape: bool = True,
+    switch_times=None,
+) -> Solution:
+    """Integrate a batch of initial points from ``t0`` to ``t1`` (``t1 < t0``: reverse time).
+
+    Parameters
+    ----------
+    system : ODESystem
+        The dynamics.
+    z0 : array_like or torch.Tensor, shape (batch, dim) or (dim,)
+        Initial points in analysis coordinates.
+    t0, t1 : float or array_like (batch,)
+        Start and final times [s]; per sample allowed, but all samples run in the same direction.
+    method : {"dopri5", "tsit5", "rk4"}
+        Embedded 5(4) pairs with error control, or classical fixed-step RK4.
+    rtol, atol : float
+        Tolerances on the integration state (required for the adaptive methods).
+    dt : float
+        Step size [s] for ``rk4`` (required there; the last step of each stage is shortened).
+    h_max : float, optional
+        Largest step [s] of an adaptive method.
+    max_steps : int
+        Attempted steps per sample before it stops with ``MAX_STEPS``.
+    t_eval : sequence of float, optional
+        Output times [s], monotone in the direction of integration, inside ``[t0, t1]``.
+    events : sequence of Event
+        Terminal per-sample events.
+    escape : bool
+        Stop samples that leave the system's escape box (status ``ESCAPED``).
+    switch_times : array_like, optional
+        Per-sample switching instants, shape ``(batch, n_stages - 1)`` or ``(n_stages - 1,)``
+        [s]; default ``system.switch_times``.
+
+    Returns
+    -------
+    Solution
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+    tab: Tableau = METHODS[method]
+    if tab.adaptive:
+        if rtol is None or atol is None:
+            raise ValueError(f"{method} needs explicit rtol and atol")
+        ctrl = StepController(rtol=float(rtol), atol=float(atol), order=5)
+    else:
+        if dt is None or not (dt > 0):
+            raise ValueError(f"{method} needs a positive step dt [s], got {dt!r}")
+    if int(max_steps) < 1:
+        raise ValueError(f"max_steps must be positive, got {max_steps!r}")
+
+    z0 = system.check_z(z0, "z0")
+    B, dim = z0.shape
+    t0 = _times(t0, B, "t0")
+    t1 = _times(t1, B, "t1")
+    if bool((t1 >= t0).all()):
+        d = 1.0
+    elif bool((t1 <= t0).all()):
+        d = -1.0
+    else:
+        raise ValueError("all samples must integrate in the same direction (t1 >= t0 for all, or t1 <= t0 for all)")
+
+    K = int(system.n_stages)
+    S = torch.as_tensor(system.switch_times if switch_times is None else switch_times, dtype=DTYPE)
+    if S.ndim == 1:
+        S = S.reshape(1, -1).expand(B, -1)
+    if S.shape != (B, K - 1):
+        raise ValueError(f"switch_times must have shape ({B}, {K - 1}) or ({K - 1},), got {tuple(S.shape)}")
+    if K > 1 and not bool((S[:, 1:] >= S[:, :-1]).all()):
+        raise ValueError("switch_times must be non-decreasing")
+    # switching instants as taus, padded with +inf on both sides for gathers
+    inf = torch.full((B, 1), float("inf"), dtype=DTYPE)
+    S_pad = torch.cat([-inf, S, inf], dim=1)  # S_pad[:, k] = s_{k-1}
+    stage0 = (S <= t0.unsqueeze(1)).sum(1) if d > 0 else (S < t0.unsqueeze(1)).sum(1)
+
+    te = None
+    if t_eval is not None:
+        te_t = torch.as_tensor(np.asarray(t_eval, dtype=np.float64)).reshape(-1)
+        tau_e = d * te_t
+        if te_t.numel() == 0 or not bool((tau_e[1:] >= tau_e[:-1]).all()):
+            raise ValueError("t_eval must be non-empty and monotone in the direction of integration")
+        lo, hi = (d * t0).min(), (d * t1).max()
+        if bool(tau_e[0] < lo - 1e-12) or bool(tau_e[-1] > hi + 1e-12):
+            raise ValueError("t_eval must lie inside [t0, t1]")
+        te = tau_e
+        M = te.numel()
+        z_eval = torch.full((B, M, dim), float("nan"), dtype=DTYPE)
+
+    def F(tau, x, st):
+        dx = system.rhs(tau * d, x, st)
+        return dx if d > 0 else -dx
+
+    def check(tau, x, st):
+        """Status codes from events and escape at accepted points; also returns z."""
+        z = system.to_z(x, tau * d, st)
+        code = torch.full((x.shape[0],), int(Status.RUNNING), dtype=torch.int8)
+        ev = torch.full((x.shape[0],), -1, dtype=torch.long)
+        if escape:
+            lo = torch.as_tensor(system.escape_lower, dtype=DTYPE)
+            hi = torch.as_tensor(system.escape_upper, dtype=DTYPE)
+            out = ((z < lo) | (z > hi)).any(1)
+            code[out] = int(Status.ESCAPED)
+        for k, e in enumerate(events):
+            hit = e.condition(tau * d, z, st).to(torch.bool) & (code == int(Status.RUNNING))
+            code[hit] = int(Status.EVENT)
+            ev[hit] = k
+        bad = ~torch.isfinite(z).all(1)
+        code[bad] = int(Status.NONFINITE)
+        return code, ev, z
+
+    # ---------------------------------------------------------------- outputs (full batch)
+    out_t = torch.empty(B, dtype=DTYPE)
+    out_x = torch.empty((B, system.state_dim), dtype=DTYPE)
+    out_z = torch.empty((B, dim), dtype=DTYPE)
+    out_status = torch.full((B,), int(Status.RUNNING), dtype=torch.int8)
+    out_event = torch.full((B,), -1, dtype=torch.long)
+    out_stage = torch.empty(B, dtype=torch.long)
+    n_steps = torch.zeros(B, dtype=torch.long)
+    n_rej = torch.zeros(B, dtype=torch.long)
+    n_rhs = torch.zeros(B, dtype=torch.long)
+
+    # ---------------------------------------------------------------- working set
+    idx = torch.arange(B)
+    tau = d * t0
+    tau_end = d * t1
+    stage = stage0.clone()
+    x = system.to_state(z0, t0, stage)
+    k1 = F(tau, x, stage)
+    n_rhs += 1
+    steps_here = torch.zeros(B, dtype=torch.long)
+    zcur = z0.clone()
+
+    if te is not None:
+        j = torch.zeros(B, dtype=torch.long)
+        while True:
+            m = (j < M) & (te[j.clamp_max(M - 1)] <= tau + 1e-15 * tau.abs().clamp_min(1.0))
+            if not bool(m.any()):
+                break
+            z_eval[idx[m], j[m]] = z0[m]
+            j[m] += 1
+
+    code, ev, _ = check(tau, x, stage)
+    code[~torch.isfinite(k1).all(1) & (code == int(Status.RUNNING))] = int(Status.NONFINITE)
+    code[(tau >= tau_end) & (code == int(Status.RUNNING))] = int(Status.FINISHED)
+
+    if tab.adaptive:
+        hm = (tau_end - tau).abs().clamp_min(1e-300)
+        if h_max is not None:
+            hm = hm.clamp_max(float(h_max))
+        h = initial_step(lambda tt, xx: F(tt, xx, stage), tau, x, k1, tab.order, ctrl.rtol, ctrl.atol, hm)
+        n_rhs += 1
+    else:
+        h = torch.full((B,), float(dt), dtype=DTYPE)
+    h_cap = float("inf") if h_max is None else float(h_max)
+
+    def finish(done):
+        rows = idx[done]
+        out_t[rows] = tau[done] * d
+        out_x[rows] = x[done]
+        out_z[rows] = zcur[done]
+        out_status[rows] = code[done]
+        out_event[rows] = ev[done]
+        out_stage[rows] = stage[done]
+
+    while True:
+        done = code != int(Status.RUNNING)
+        if bool(done.any()):
+            finish(done)
+            keep = ~done
+            idx, tau, tau_end, x, k1, h, stage = (a[keep] for a in (idx, tau, tau_end, x, k1, h, stage))
+            zcur, code, ev, steps_here = zcur[keep], code[keep], ev[keep], steps_here[keep]
+            if te is not None:
+                j = j[keep]
+        if idx.numel() == 0:
+            break
+
+        rows = idx
+        if K > 1:
+            Sp = S_pad[rows]
+            if d > 0:
+                nxt = Sp.gather(1, (stage + 1).unsqueeze(1)).squeeze(1)
+            else:
+                nxt = -Sp.gather(1, stage.unsqueeze(1)).squeeze(1)
+            bound = torch.minimum(tau_end, nxt)
+        else:
+            nxt = None
+            bound = tau_end
+        remaining = bound - tau
+        lands = h >= remaining
+        h_try = torch.where(lands, remaining, h)
+
+        x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage), tau, x, h_try, k1)
+        n_rhs[rows] += tab.stages - (1 if tab.fsal else 0)
+        if tab.adaptive:
+            en = error_norm(err, x, x_new, ctrl.rtol, ctrl.atol)
+            accept, h_next = ctrl.adapt(h_try, en)
+            # a step shortened to land on a switch or the end does not shrink the next proposal
+            h_next = torch.where(accept & lands, torch.maximum(h_next, h), h_next)
+            h_next = h_next.clamp_max(h_cap)
+            nonfinite = ~torch.isfinite(en)
+        else:
+            finite = torch.isfinite(x_new).all(1)
+            accept = finite
+            h_next = h
+            nonfinite = ~finite
+
+        tau_new = torch.where(lands, bound, tau + h_try)
+        if f_new is None:
+            f_new = F(tau_new, x_new, stage)
+            n_rhs[rows] += 1
+
+        if te is not None:
+            while True:
+                jc = j.clamp_max(M - 1)
+                m = accept & (j < M) & (te[jc] <= tau_new)
+                if not bool(m.any()):
+                    break
+                s = ((te[jc] - tau) / h_try)[m].clamp(0.0, 1.0)
+                xi = _hermite(x[m], k1[m], x_new[m], f_new[m], h_try[m], s)
+                z_eval[rows[m], j[m]] = system.to_z(xi, te[jc][m] * d, stage[m])
+                j[m] += 1
+
+        a2 = accept.unsqueeze(1)
+        x = torch.where(a2, x_new, x)
+        k1 = torch.where(a2, f_new, k1)
+        tau = torch.where(accept, tau_new, tau)
+        steps_here += 1
+        n_steps[rows] += accept.long()
+        n_rej[rows] += (~accept).long()
+
+        reached_end = accept & lands & (bound >= tau_end)
+        if nxt is not None:
+            switched = accept & lands & (nxt <= bound) & ~reached_end
+            if bool(switched.any()):
+                new_stage = stage + switched.long() * int(d)
+                x[switched] = system.jump(x[switched], tau[switched] * d, stage[switched], new_stage[switched])
+                stage = new_stage
+                k1[switched] = F(tau[switched], x[switched], stage[switched])
+                n_rhs[rows[switched]] += 1
+
+        # status of accepted samples: events / escape first, then the final time
+        if bool(accept.any()):
+            c_acc, e_acc, z_acc = check(tau[accept], x[accept], stage[accept])
+            code[accept] = c_acc
+            ev[accept] = e_acc
+            zcur[accept] = z_acc
+            fin = reached_end & (code == int(Status.RUNNING))
+            code[fin] = int(Status.FINISHED)
+        running = code == int(Status.RUNNING)
+        floor = 1e-13 * tau.abs().clamp_min(1.0)
+        tiny = running & (h_next < floor)
+        code[tiny & nonfinite] = int(Status.NONFINITE)
+        code[tiny & ~nonfinite] = int(Status.STEP_TOO_SMALL)
+        if not tab.adaptive:
+            code[running & nonfinite] = int(Status.NONFINITE)
+        code[(code == int(Status.RUNNING)) & (steps_here >= max_steps)] = int(Status.MAX_STEPS)
+        h = h_next
+
+    return Solution(
+        t=out_t, z=out_z, status=out_status, event=out_event, stage=out_stage,
+        t_eval=None if te is None else te * d,
+        z_eval=None if te is None else z_eval,
+        n_steps=n_steps, n_rejected=n_rej, n_rhs=n_rhs,
+        method=method, rtol=rtol, atol=atol, dt=dt, x=out_x,
+    )
