@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from .cases import Network, PlantCase
+from .integrate import Event
 from .system import DTYPE, ODESystem, as_batch
 
 __all__ = ["Stage", "PlantSystem", "plant_system", "post_fault_system", "EquilibriumError"]
@@ -178,10 +179,9 @@ class PlantSystem(ODESystem):
         lower[0::2], upper[0::2] = theta0 - hw, theta0 + hw
         lower[1::2] = [-wf * w for w in self.wmax]
         upper[1::2] = [wf * w for w in self.wmax]
-        esc_lo, esc_hi = lower.copy(), upper.copy()
-        esc_lo[0::2], esc_hi[0::2] = theta0 - 2 * hw, theta0 + 2 * hw
-        esc_lo[1::2] = [-w for w in self.wmax]
-        esc_hi[1::2] = list(self.wmax)
+        # Angles have no escape bound: a wound-up PLL (w near wmax, large u) can travel many
+        # poles and still come back within the horizon; label_events gives the exact early exits.
+        esc_lo, esc_hi = np.full(2 * n, -np.inf), np.full(2 * n, np.inf)
         if n == 2:
             names = ("x1", "x2", "y1", "y2")
         else:
@@ -347,6 +347,10 @@ class PlantSystem(ODESystem):
             )
         return zz
 
+    def is_state(self, z: torch.Tensor) -> torch.Tensor:
+        """Finite rows with every ``|w_k| < wmax_k`` (a ``w`` that rounds to ``wmax`` is not a state)."""
+        return torch.isfinite(z).all(dim=1) & (z[:, 1::2].abs() < self._wmax_t).all(dim=1)
+
     @property
     def state_dim(self) -> int:
         return 2 * self.n
@@ -457,6 +461,44 @@ class PlantSystem(ODESystem):
                 f"the equilibrium is not asymptotically stable: Jacobian eigenvalues {np.round(ev, 4).tolist()}"
             )
         self.eigenvalues = ev
+
+    def label_events(self, ellipsoid, horizon: float) -> tuple:
+        """Two exact early exits for labels (both prove the region is not entered in time).
+
+        * *unreachable*: ``|theta_k - theta_k0| > r_k + wmax_k (T - t)`` for some k, where ``r_k`` is
+          the ellipsoid's half-extent in ``theta_k``; since ``|d theta_k/dt| < wmax_k`` the region
+          cannot be reached by ``T``.
+        * *pole slip*: the point lies in a copy of the ellipsoid shifted by ``2 pi m`` (``m != 0``)
+          in the angles.  The dynamics are ``2 pi``-periodic in each angle and the ellipsoid is
+          positively invariant, so the trajectory stays in that copy: it settles at
+          ``theta0 + 2 pi m`` and never enters the region of ``theta0`` (MODEL.md).
+        """
+        T = float(horizon)
+        n = self.n
+        th0 = torch.as_tensor(self.z0[0::2], dtype=DTYPE)
+        Pinv = np.linalg.inv(ellipsoid.P)
+        r = torch.as_tensor(np.sqrt(ellipsoid.level * np.diag(Pinv))[0::2], dtype=DTYPE)
+        wmax = self._wmax_t
+        last = self.n_stages - 1
+        two_pi = 2 * math.pi
+
+        def unreachable(t, z, stage):
+            gap = (z[:, 0::2] - th0).abs() - r
+            return (gap > wmax * (T - t).unsqueeze(1)).any(1)
+
+        def slipped(t, z, stage):
+            m = torch.round((z[:, 0::2] - th0) / two_pi)
+            moved = (m != 0).any(1)
+            if not bool(moved.any()):
+                return moved
+            zs = z.clone()
+            zs[:, 0::2] -= two_pi * m
+            return moved & ellipsoid.contains(zs) & (stage == last)
+
+        return (
+            Event("cannot reach the initial region within the horizon", unreachable),
+            Event("settled at another pole (pole slip)", slipped),
+        )
 
     def describe(self) -> dict:
         return {

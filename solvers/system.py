@@ -138,8 +138,10 @@ class ODESystem:
             width = self.upper - self.lower
             self.escape_lower, self.escape_upper = self.lower - width, self.upper + width
         else:
-            self.escape_lower = _vector(escape[0], dim, "escape lower")
-            self.escape_upper = _vector(escape[1], dim, "escape upper")
+            self.escape_lower = np.asarray(escape[0], dtype=np.float64).reshape(dim)
+            self.escape_upper = np.asarray(escape[1], dtype=np.float64).reshape(dim)
+            if np.isnan(self.escape_lower).any() or np.isnan(self.escape_upper).any():
+                raise ValueError("the escape box must not contain NaN (use +-inf for no bound)")
             if np.any(self.escape_lower > self.lower) or np.any(self.escape_upper < self.upper):
                 raise ValueError("the escape box must contain the domain box")
 
@@ -186,6 +188,10 @@ class ODESystem:
         """Validate analysis-coordinate points; return a ``(batch, dim)`` float64 tensor."""
         return as_batch(z, self.dim, name)
 
+    def is_state(self, z: torch.Tensor) -> torch.Tensor:
+        """Boolean ``(batch,)``: which rows are valid states (finite here)."""
+        return torch.isfinite(z).all(dim=1)
+
     def check_domain(self, z: torch.Tensor, name: str = "z") -> None:
         """Raise ``ValueError`` naming the first point outside the domain box."""
         inside = self.in_domain(z)
@@ -217,6 +223,14 @@ class ODESystem:
     def rhs(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
         """Right-hand side on the integration state; ``stage`` is each sample's stage index."""
         return self._f(t, x)
+
+    def label_events(self, ellipsoid, horizon: float) -> tuple:
+        """Terminal events that prove a trajectory will *not* enter ``ellipsoid`` by ``horizon``.
+
+        None for a general system (divergence is caught by the escape box); a system that knows
+        more about its dynamics (periodic angles, bounded speeds) returns early exits here.
+        """
+        return ()
 
     def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
         """Map the integration state across a switch from stage ``old`` to ``new`` (identity here)."""

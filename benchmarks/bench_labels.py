@@ -1,0 +1,142 @@
+"""Labelling throughput on the seed case, side by side with the tools a user would otherwise pick.
+
+    python benchmarks/bench_labels.py [--n 100000] [--subset 200] [--rtol 1e-5]
+
+* this project: ``solvers.label`` on ``n`` uniform points of the MODEL.md domain (``tlroa``,
+  T = 2.25 s, dopri5 with early exit);
+* scipy: ``solve_ivp(method="RK45")`` at the same tolerances, one trajectory at a time, over the
+  plain single-trajectory right-hand side of :mod:`solvers.reference` (the MODEL.md
+  ``(theta, zeta)`` form with a Newton solve inside), with a terminal event on entering the
+  initial region;
+* torchode (if installed): its batched Dopri5 on the same points, same tolerances, over this
+  project's batched right-hand side, no events (it has none), labelled by the end point (the
+  initial region is positively invariant, so "inside at T" equals "entered by T").
+
+The comparisons run on a subset and are reported as ratios of labels per second, measured in
+the same run.  Agreement of the labels with this project's is printed too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import numpy as np
+import torch
+
+from solvers import label_details, lyapunov_ellipsoid, seed_case
+from solvers.labels import LABEL_ATOL, LABEL_RTOL
+from solvers.plant import PlantSystem
+from solvers.reference import ReferencePlant
+
+
+def scipy_labels(case, system, ell, z, T, rtol, atol):
+    from scipy.integrate import solve_ivp
+
+    ref = ReferencePlant(case)
+    c = ell.level
+    P = ell.P
+    z0 = ell.center
+
+    def event(t, y):
+        zz = ref.to_z(y, t, 0)
+        d = zz - z0
+        return d @ P @ d - c
+
+    event.terminal = True
+    out = np.zeros(len(z), dtype=bool)
+    for i, zi in enumerate(z):
+        y0 = ref.from_z(zi, 0.0, 0)
+        if event(0.0, y0) <= 0:
+            out[i] = True
+            continue
+        sol = solve_ivp(lambda t, y: ref.rhs(t, y, 0), (0.0, T), y0, method="RK45", rtol=rtol, atol=atol,
+                        events=event)
+        out[i] = sol.status == 1
+    return out
+
+
+def torchode_labels(system, ell, z, T, rtol, atol):
+    import torchode as to
+
+    zz = torch.as_tensor(z, dtype=torch.float64)
+    x0 = system.to_state(zz, None, None)
+    stage = torch.zeros(len(z), dtype=torch.long)
+
+    def f(t, y):
+        return system.rhs(t, y, stage[: y.shape[0]])
+
+    term = to.ODETerm(f)
+    method = to.Dopri5(term=term)
+    ctrl = to.IntegralController(atol=atol, rtol=rtol, term=term)
+    solver = to.AutoDiffAdjoint(method, ctrl)
+    t_eval = torch.tensor([0.0, T], dtype=torch.float64).expand(len(z), 2)
+    sol = solver.solve(to.InitialValueProblem(y0=x0, t_eval=t_eval))
+    zT = system.to_z(sol.ys[:, -1], None, None)
+    return ell.contains(zT).numpy()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=100_000, help="points labelled by this project")
+    ap.add_argument("--subset", type=int, default=200, help="points for the scipy loop and torchode")
+    ap.add_argument("--rtol", type=float, default=LABEL_RTOL)
+    ap.add_argument("--atol", type=float, default=LABEL_ATOL)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    case = seed_case()
+    system = PlantSystem(case)
+    ell = lyapunov_ellipsoid(system)
+    T = case.horizon
+    rng = np.random.default_rng(args.seed)
+    z = rng.uniform(system.lower, system.upper, size=(args.n, system.dim))
+    sub = z[: args.subset]
+
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t = time.perf_counter()
+    res = label_details(system, z, T, "tlroa", ellipsoid=ell, rtol=args.rtol, atol=args.atol)
+    dt_ours = time.perf_counter() - t
+    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    ours_rate = args.n / dt_ours
+    ours_sub = res.labels[: args.subset]
+
+    rows = [("this project (batched dopri5, early exit)", args.n, dt_ours, ours_rate, 1.0, 1.0)]
+
+    t = time.perf_counter()
+    sp = scipy_labels(case, system, ell, sub, T, args.rtol, args.atol)
+    dt_sp = time.perf_counter() - t
+    sp_rate = len(sub) / dt_sp
+    rows.append(("scipy solve_ivp RK45, one at a time", len(sub), dt_sp, sp_rate, ours_rate / sp_rate,
+                 float((sp == ours_sub).mean())))
+
+    try:
+        import torchode  # noqa: F401
+    except ImportError:
+        rows.append(("torchode (not installed)", 0, float("nan"), float("nan"), float("nan"), float("nan")))
+    else:
+        n_to = min(len(z), max(len(sub), 20_000))
+        t = time.perf_counter()
+        tl = torchode_labels(system, ell, z[:n_to], T, args.rtol, args.atol)
+        dt_to = time.perf_counter() - t
+        to_rate = n_to / dt_to
+        rows.append(("torchode Dopri5, batched, no early exit", n_to, dt_to, to_rate, ours_rate / to_rate,
+                     float((tl == res.labels[:n_to]).mean())))
+
+    print(f"seed case, tlroa, T = {T} s, rtol = {args.rtol:g}, atol = {args.atol:g}, "
+          f"{torch.get_num_threads()} torch threads")
+    print(f"stable fraction {res.labels.mean():.4f}; statuses {np.bincount(res.status, minlength=2).tolist()}")
+    print(f"peak memory (max RSS growth during the batched run): {(rss1 - rss0) / 1024:.0f} MiB "
+          f"(max RSS {rss1 / 1024:.0f} MiB)")
+    print()
+    print(f"{'engine':44s} {'points':>8s} {'time [s]':>9s} {'labels/s':>10s} {'ours/that':>10s} {'agree':>7s}")
+    for name, n, d, r, ratio, agree in rows:
+        print(f"{name:44s} {n:8d} {d:9.2f} {r:10.0f} {ratio:10.1f} {agree:7.3f}")
+    print()
+    print(f"goal: >= 10000 labels/s -> {ours_rate / 1e4:.2f} of goal; >= 100x scipy -> {ours_rate / sp_rate:.0f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""The active-learning loop that joins solvers and surrogate: designs, pools, acquisition, rounds."""

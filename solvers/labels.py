@@ -1,0 +1,149 @@
+"""Labels by forward simulation: does the flow from ``z`` enter the initial region in time?
+
+``tlroa``: enters ``A_ini`` within the horizon T (the time-limited region of attraction).
+``roa``: enters it within a long horizon (default 10 s), i.e. settles at ``z0``.  Both are strict
+about pole slips: ``A_ini`` surrounds ``theta0`` itself, so a trajectory that settles at
+``theta0 + 2 pi m`` never enters it.  Where inputs vary in time, entering counts only in the
+last stage (``A_ini`` belongs to the final system).  A trajectory that diverges, leaves the
+escape box or fails numerically is labelled False and counted in the status.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
+from .integrate import Event, integrate
+from .status import Status
+from .system import ODESystem
+
+__all__ = ["LabelResult", "label", "label_details", "region_event", "KINDS", "LABEL_RTOL", "LABEL_ATOL"]
+
+KINDS = ("tlroa", "roa")
+LABEL_RTOL = 1e-5
+LABEL_ATOL = 1e-5
+
+
+def region_event(system: ODESystem, ellipsoid: Ellipsoid) -> Event:
+    """Terminal event: inside ``ellipsoid`` while in the system's last stage."""
+    last = system.n_stages - 1
+    return Event("entered initial region", lambda t, z, stage: ellipsoid.contains(z) & (stage == last))
+
+
+@dataclass(frozen=True)
+class LabelResult:
+    """Labels with what produced them.
+
+    Attributes
+    ----------
+    labels : ndarray of bool, shape (batch,)
+    time_to_region : ndarray, shape (batch,)
+        Time at which the trajectory entered the initial region [s] (``inf`` if it did not).
+    status : ndarray of int8, shape (batch,)
+        :class:`~solvers.status.Status` codes.
+    kind : str
+    horizon : float
+        Horizon of the forward runs [s].
+    fingerprint : str
+        The system's fingerprint.
+    level : float
+        Level of the initial region used.
+    """
+
+    labels: np.ndarray
+    time_to_region: np.ndarray
+    status: np.ndarray
+    kind: str
+    horizon: float
+    fingerprint: str
+    level: float
+
+
+def _resolve(system, kind, horizon, roa_horizon):
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    T = float(horizon if kind == "tlroa" else roa_horizon)
+    if not (np.isfinite(T) and T > 0):
+        raise ValueError(f"horizon must be positive and finite, got {T!r}")
+    return T
+
+
+def label_details(
+    system: ODESystem,
+    z,
+    horizon: float = 2.25,
+    kind: str = "tlroa",
+    *,
+    ellipsoid: Ellipsoid | None = None,
+    roa_horizon: float = 10.0,
+    method: str = "dopri5",
+    rtol: float = LABEL_RTOL,
+    atol: float = LABEL_ATOL,
+    dt: float | None = None,
+    chunk: int = 200_000,
+) -> LabelResult:
+    """Label points and return times-to-region and statuses too (see :func:`label`)."""
+    T = _resolve(system, kind, horizon, roa_horizon)
+    zz = system.check_z(z)
+    ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(system)
+    events = (region_event(system, ell), *system.label_events(ell, T))
+    n = zz.shape[0]
+    labels = np.zeros(n, dtype=bool)
+    ttr = np.full(n, np.inf)
+    status = np.zeros(n, dtype=np.int8)
+    for s in range(0, n, chunk):
+        part = zz[s : s + chunk]
+        sol = integrate(system, part, 0.0, T, method=method, rtol=rtol, atol=atol, dt=dt, events=events)
+        hit = ((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy()
+        labels[s : s + chunk] = hit
+        ttr[s : s + chunk] = np.where(hit, sol.t.numpy(), np.inf)
+        status[s : s + chunk] = sol.status.numpy()
+    return LabelResult(labels, ttr, status, kind, T, system.fingerprint, ell.level)
+
+
+def label(
+    system: ODESystem,
+    z,
+    horizon: float = 2.25,
+    kind: str = "tlroa",
+    *,
+    ellipsoid: Ellipsoid | None = None,
+    roa_horizon: float = 10.0,
+    method: str = "dopri5",
+    rtol: float = LABEL_RTOL,
+    atol: float = LABEL_ATOL,
+    dt: float | None = None,
+    chunk: int = 200_000,
+) -> np.ndarray:
+    """Stability labels from forward runs with early exit.
+
+    Parameters
+    ----------
+    system : ODESystem
+    z : array_like or torch.Tensor, shape (batch, dim) or (dim,)
+        Points in analysis coordinates.
+    horizon : float
+        TLRoA horizon T [s] (``kind="tlroa"``).
+    kind : {"tlroa", "roa"}
+        ``tlroa``: enters the initial region within ``horizon``; ``roa``: within ``roa_horizon``.
+    ellipsoid : Ellipsoid, optional
+        The initial region (default :func:`~solvers.ellipsoid.lyapunov_ellipsoid` at level 1e-3).
+    roa_horizon : float
+        Horizon of the ``roa`` label [s].
+    method, rtol, atol, dt
+        Integrator settings (:func:`~solvers.integrate.integrate`); the defaults resolve the
+        label to well under a millisecond of time-to-region on the seed case.
+    chunk : int
+        Points integrated at once (bounds memory).
+
+    Returns
+    -------
+    ndarray of bool, shape (batch,)
+    """
+    return label_details(
+        system, z, horizon, kind, ellipsoid=ellipsoid, roa_horizon=roa_horizon,
+        method=method, rtol=rtol, atol=atol, dt=dt, chunk=chunk,
+    ).labels

@@ -1,0 +1,156 @@
+"""Reverse-time TLRoA (paper Section III-B): backward trajectories from the initial region.
+
+Points on the surface of ``A_ini`` are integrated backwards over the horizon T.  A point reached
+at reverse time ``s <= T`` needs forward time ``s`` to enter ``A_ini``, so it lies in
+``TLRoA(T)``; the end points at ``s = T`` lie on its boundary.  For a staged (time-varying)
+system the backward runs go from ``t = T`` down to ``t = 0``, so the region is that of ``t = 0``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
+from .integrate import integrate
+from .status import Status
+from .system import ODESystem
+
+__all__ = ["TLRoAResult", "reverse_time_tlroa"]
+
+
+@dataclass(frozen=True)
+class TLRoAResult:
+    """Reverse-time trajectories and what produced them.
+
+    Attributes
+    ----------
+    initial : ndarray, shape (n, dim)
+        Surface points of the initial region the runs started from.
+    boundary : ndarray, shape (n_ok, dim)
+        End points at reverse time T of the runs that finished (the TLRoA boundary).
+    boundary_index : ndarray of int, shape (n_ok,)
+        Row of ``initial`` each boundary point came from.
+    interior : ndarray, shape (m, dim)
+        Trajectory samples at reverse times ``0 < s < T``.
+    interior_time : ndarray, shape (m,)
+        Their time-to-region ``s`` [s].
+    interior_index : ndarray of int, shape (m,)
+        Row of ``initial`` each sample came from.
+    status : ndarray of int8, shape (n,)
+        Per-run :class:`~solvers.status.Status` (``FINISHED`` = reached s = T).
+    horizon : float
+        T [s].
+    level : float
+        Level of the initial region.
+    fingerprint : str
+        The system's fingerprint.
+    seed : int
+    """
+
+    initial: np.ndarray
+    boundary: np.ndarray
+    boundary_index: np.ndarray
+    interior: np.ndarray
+    interior_time: np.ndarray
+    interior_index: np.ndarray
+    status: np.ndarray
+    horizon: float
+    level: float
+    fingerprint: str
+    seed: int
+
+    def summary(self) -> dict:
+        """Counts per status and sizes, for reports."""
+        codes, counts = np.unique(self.status, return_counts=True)
+        return {
+            "runs": int(self.initial.shape[0]),
+            "boundary_points": int(self.boundary.shape[0]),
+            "interior_points": int(self.interior.shape[0]),
+            "status": {Status(int(c)).name: int(k) for c, k in zip(codes, counts)},
+            "horizon_s": self.horizon,
+            "level": self.level,
+        }
+
+
+def reverse_time_tlroa(
+    system: ODESystem,
+    horizon: float = 2.25,
+    n_initial: int = 1000,
+    *,
+    initial=None,
+    ellipsoid: Ellipsoid | None = None,
+    n_samples: int = 20,
+    seed: int = 0,
+    method: str = "dopri5",
+    rtol: float = 1e-8,
+    atol: float = 1e-8,
+) -> TLRoAResult:
+    """Backward integration of initial-region surface points over the horizon.
+
+    Parameters
+    ----------
+    system : ODESystem
+    horizon : float
+        T [s].
+    n_initial : int
+        Number of quasi-uniform surface points (ignored when ``initial`` is given).
+    initial : array_like, shape (n, dim), optional
+        Explicit start points on the surface (adaptive seeding passes these).
+    ellipsoid : Ellipsoid, optional
+        The initial region (default level 1e-3).
+    n_samples : int
+        Interior samples per trajectory, equally spaced in reverse time over ``(0, T)``.
+    seed : int
+        Seed of the surface points.
+    method, rtol, atol
+        Integrator settings.
+    """
+    T = float(horizon)
+    if not (np.isfinite(T) and T > 0):
+        raise ValueError(f"horizon must be positive and finite, got {horizon!r}")
+    if n_samples < 0:
+        raise ValueError(f"n_samples must be >= 0, got {n_samples}")
+    ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(system)
+    if initial is None:
+        if n_initial < 1:
+            raise ValueError(f"n_initial must be positive, got {n_initial}")
+        z_ini = ell.sample_surface(int(n_initial), seed=seed)
+    else:
+        z_ini = system.check_z(initial, "initial").numpy()
+    s_grid = np.linspace(0.0, T, n_samples + 2)[1:-1]
+    sol = integrate(
+        system, z_ini, T, 0.0, method=method, rtol=rtol, atol=atol,
+        t_eval=(T - s_grid) if n_samples else None,
+    )
+    status = sol.status.numpy()
+    # a run whose end point is no longer a representable state (|w| rounded to wmax) has no
+    # usable boundary point; it keeps its interior samples
+    ok = (status == int(Status.FINISHED)) & system.is_state(sol.z).numpy()
+    if n_samples:
+        ze_t = sol.z_eval  # (n, m, dim), NaN after a run stopped
+        valid = system.is_state(ze_t.reshape(-1, system.dim)).reshape(ze_t.shape[:2]).numpy()
+        ze = ze_t.numpy()
+        rows, cols = np.nonzero(valid)
+        interior = ze[rows, cols]
+        interior_time = s_grid[cols]
+        interior_index = rows
+    else:
+        interior = np.zeros((0, system.dim))
+        interior_time = np.zeros(0)
+        interior_index = np.zeros(0, dtype=int)
+    return TLRoAResult(
+        initial=z_ini,
+        boundary=sol.z.numpy()[ok],
+        boundary_index=np.nonzero(ok)[0],
+        interior=interior,
+        interior_time=interior_time,
+        interior_index=interior_index,
+        status=status,
+        horizon=T,
+        level=ell.level,
+        fingerprint=system.fingerprint,
+        seed=int(seed),
+    )
