@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +50,19 @@ def _positive(name: str, v) -> float:
     if x <= 0:
         raise CaseError(f"{name} must be positive, got {x}")
     return x
+
+
+def _array(name: str, v) -> np.ndarray:
+    try:
+        return np.asarray(v, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise CaseError(f"{name} must be a list of numbers, got {v!r}") from None
+
+
+def _unknown(d: dict, allowed, where: str) -> None:
+    extra = set(d) - set(allowed)
+    if extra:
+        raise CaseError(f"{where} has unknown field(s) {sorted(extra)}")
 
 
 def _matrix(name: str, m, n: int) -> np.ndarray:
@@ -104,8 +117,8 @@ class Network:
         Lm = _matrix(f"{where}.L", L, n)
         _passive(f"{where}.R", Rm, strict_diag=False)
         _passive(f"{where}.L", Lm, strict_diag=True)
-        ed = np.asarray(E_d, dtype=np.float64).reshape(-1)
-        eq = np.asarray(E_q, dtype=np.float64).reshape(-1)
+        ed = _array(f"{where}.E_d", E_d)
+        eq = _array(f"{where}.E_q", E_q)
         for nm, v in ((f"{where}.E_d", ed), (f"{where}.E_q", eq)):
             if v.shape != (n,):
                 raise CaseError(f"{nm} must have {n} entries (one per port), got {v.size}")
@@ -305,6 +318,7 @@ class PlantCase:
         n = len(convs)
         net = d["network"]
         _require(net, ("R", "L", "E_d"), f"{source}: network")
+        _unknown(net, ("R", "L", "E_d", "E_q"), f"{source}: network")
         network = Network.build(net["R"], net["L"], net["E_d"], net.get("E_q", [0.0] * n), n)
         converters = []
         for k, c in enumerate(convs):
@@ -317,9 +331,9 @@ class PlantCase:
                 raise CaseError(f"{source}: converter {nm!r} has unknown field(s) {sorted(extra)}")
             converters.append(Converter(nm, c["kp"], c["ki"], c["wmax"], c["imax"], c["id"], c["iq"]))
         an = d.get("analysis", {})
-        extra = set(an) - {"level", "horizon", "theta_halfwidth", "w_fraction"}
-        if extra:
-            raise CaseError(f"{source}: analysis has unknown field(s) {sorted(extra)}")
+        if not isinstance(an, dict):
+            raise CaseError(f"{source}: analysis must be a table")
+        _unknown(an, ("level", "horizon", "theta_halfwidth", "w_fraction"), f"{source}: analysis")
         extra = set(d) - {"name", "frequency", "network", "converter", "analysis", "fault"}
         if extra:
             raise CaseError(f"{source}: unknown top-level field(s) {sorted(extra)}")
@@ -327,12 +341,14 @@ class PlantCase:
         if "fault" in d:
             fd = d["fault"]
             _require(fd, ("network", "id", "iq"), f"{source}: fault")
+            _unknown(fd, ("network", "id", "iq", "iq_post", "ramp_rate"), f"{source}: fault")
             fn = fd["network"]
             _require(fn, ("R", "L", "E_d"), f"{source}: fault.network")
+            _unknown(fn, ("R", "L", "E_d", "E_q"), f"{source}: fault.network")
             fnet = Network.build(fn["R"], fn["L"], fn["E_d"], fn.get("E_q", [0.0] * n), n, "fault.network")
 
             def vec(key, default):
-                v = np.asarray(fd.get(key, default), dtype=np.float64).reshape(-1)
+                v = _array(f"fault.{key}", fd.get(key, default))
                 if v.shape != (n,):
                     raise CaseError(f"fault.{key} must have {n} entries (one per converter), got {v.size}")
                 return v

@@ -257,8 +257,11 @@ def integrate(
 
     if te is not None:
         j = torch.zeros(B, dtype=torch.long)
+        eps_t = 1e-15 * tau.abs().clamp_min(1.0)
+        # output times before a sample's own start stay NaN
+        j = (te.unsqueeze(0) < (tau - eps_t).unsqueeze(1)).sum(1)
         while True:
-            m = (j < M) & (te[j.clamp_max(M - 1)] <= tau + 1e-15 * tau.abs().clamp_min(1.0))
+            m = (j < M) & (te[j.clamp_max(M - 1)] <= tau + eps_t)
             if not bool(m.any()):
                 break
             z_eval[idx[m], j[m]] = z0[m]
@@ -311,7 +314,8 @@ def integrate(
             nxt = None
             bound = tau_end
         remaining = bound - tau
-        lands = h >= remaining
+        # within a few ulps counts as landing, so accumulated round-off never leaves a sliver step
+        lands = h >= remaining - 64 * torch.finfo(DTYPE).eps * bound.abs().clamp_min(1.0)
         h_try = torch.where(lands, remaining, h)
 
         x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage), tau, x, h_try, k1)
@@ -355,7 +359,9 @@ def integrate(
 
         reached_end = accept & lands & (bound >= tau_end)
         if nxt is not None:
-            switched = accept & lands & (nxt <= bound) & ~reached_end
+            # a run that ends exactly on a switch reports the state after it, in the new stage, so
+            # that a run started there continues it
+            switched = accept & lands & (nxt <= bound)
             if bool(switched.any()):
                 new_stage = stage + switched.long() * int(d)
                 x[switched] = system.jump(x[switched], tau[switched] * d, stage[switched], new_stage[switched])

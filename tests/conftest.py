@@ -1,0 +1,27 @@
+"""Shared fixtures: small thread count, the seed plant built once per session."""
+
+import pytest
+import torch
+
+torch.set_num_threads(2)
+
+
+@pytest.fixture(scope="session")
+def seed_case():
+    from solvers.cases import seed_case as make
+
+    return make()
+
+
+@pytest.fixture(scope="session")
+def seed_system(seed_case):
+    from solvers.plant import PlantSystem
+
+    return PlantSystem(seed_case)
+
+
+@pytest.fixture(scope="session")
+def post_fault(seed_case):
+    from solvers.plant import post_fault_system
+
+    return post_fault_system(seed_case)
