@@ -1,0 +1,741 @@
+"""`StabilitySurrogate`: P(stable) over a system's domain box from a deep ensemble of MLPs.
+
+The estimator follows scikit-learn's shape: ``__init__`` only stores parameters, :meth:`fit`
+validates, sets the fitted attributes (trailing underscore) and returns ``self``, and every query
+checks that the model is fitted.  Inputs are analysis coordinates ``z`` [system units], scaled
+affinely from the domain box ``[lower, upper]`` to ``[-1, 1]`` before they reach the networks
+(:mod:`surrogate.ensemble`).  Queries accept numpy arrays and torch tensors, one point ``(dim,)``
+or a batch ``(batch, dim)``, and return numpy arrays ``(batch,)``.
+
+Note that :meth:`StabilitySurrogate.predict_proba` returns P(stable) as a ``(batch,)`` vector,
+not scikit-learn's ``(batch, 2)`` matrix of both classes: the project only ever needs the
+probability of stability, and a vector is what thresholds, slices and acquisition functions use.
+
+Saved models (:meth:`StabilitySurrogate.save`) are one file: a dict of tensors and JSON strings
+written with ``torch.save`` and read with ``torch.load(..., weights_only=True)``; nothing is
+pickled.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import json
+import math
+import os
+import tempfile
+import time
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import sklearn.exceptions
+import torch
+from sklearn.base import BaseEstimator
+
+from .ensemble import ACTIVATIONS, DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
+from .threshold import ThresholdResult, as_labels, conservative_threshold
+
+__all__ = ["StabilitySurrogate", "NotFittedError", "OutOfDomainWarning", "FILE_FORMAT"]
+
+#: Value of the ``"format"`` entry that marks a saved surrogate.
+FILE_FORMAT = "wpp-roa-surrogate"
+FILE_FORMAT_VERSION = 1
+
+_FITTED = ("members_", "history_", "metadata_", "threshold_", "calibration_", "n_fits_")
+UNCERTAINTY_KINDS = ("mutual_information", "std", "entropy")
+_OUT_OF_DOMAIN = ("warn", "raise", "ignore")
+
+
+class NotFittedError(sklearn.exceptions.NotFittedError):
+    """A query on a surrogate that has not been fitted (a ``ValueError``, as in scikit-learn)."""
+
+
+class OutOfDomainWarning(UserWarning):
+    """Query points outside the domain box: the surrogate extrapolates there."""
+
+
+def package_version() -> str:
+    """Installed version of ``wpp-roa``, or ``"unknown"`` when it is not installed."""
+    try:
+        return importlib.metadata.version("wpp-roa")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _box_vector(v, name: str, dim: int | None = None) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    if dim is not None and a.shape != (dim,):
+        raise ValueError(f"{name} must have {dim} entries, got {a.size}")
+    if a.size == 0 or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be a non-empty finite vector, got {a.tolist()}")
+    return a
+
+
+class StabilitySurrogate(BaseEstimator):
+    """Deep-ensemble classifier of stability over a domain box, with a conservative threshold.
+
+    Parameters
+    ----------
+    system : ODESystem-like, optional
+        Supplies the domain box (``lower``, ``upper``), ``names``, ``units`` and the
+        ``fingerprint`` / ``describe()`` recorded with the model.  Optional when ``lower`` and
+        ``upper`` are given.
+    lower, upper : array_like, shape (dim,), optional
+        Domain box [coordinate units]; default ``system.lower`` / ``system.upper``.  Inputs are
+        scaled from this box to ``[-1, 1]``.
+    names, units : sequence of str, optional
+        Coordinate names and units; default from ``system``, else ``x1..xn`` and ``"-"``.
+    horizon : float, optional
+        Simulation horizon of the labels [s]; recorded only.
+    kind : str, optional
+        How the labels were made (e.g. ``"forward"``, ``"tlroa"``); recorded only.
+    n_members : int
+        Number of ensemble members.
+    hidden : tuple of int
+        Hidden-layer widths of each member.
+    activation : {"relu", "tanh", "silu"}
+        Hidden-layer activation.
+    epochs : int
+        Maximum training epochs per :meth:`fit` (warm starts included).
+    lr : float
+        Initial Adam step size (cosine decay to ``lr / 50``).
+    weight_decay : float
+        Adam L2 penalty.
+    batch_size : int
+        Points per member per optimisation step.
+    bootstrap : bool
+        Train each member on its own bootstrap resample of the training points.
+    patience : int
+        Early-stopping patience [epochs], used when validation data are given to :meth:`fit`.
+    seed : int
+        The only source of randomness: initial weights, bootstrap draws and batch order.
+    out_of_domain : {"warn", "raise", "ignore"}
+        What to do with points outside the domain box, in :meth:`fit` and in queries (overridable
+        per call): warn with the count (:class:`OutOfDomainWarning`), raise ``ValueError``, or
+        nothing.
+    chunk_size : int
+        Points per chunk of the inference path (bounds memory to about
+        ``n_members * chunk_size * max(hidden) * 4`` bytes).
+    train_threads : int or None
+        torch threads during :meth:`fit`, restored afterwards (``None``: torch's setting).  One
+        is fastest for these small mini-batches, and robust when other processes share the
+        cores.  Queries use torch's setting.
+
+    Attributes
+    ----------
+    members_ : MLPEnsemble
+        The trained members (``len(members_) == n_members``; ``members_.member(i)`` is member
+        ``i`` as a plain ``torch.nn.Sequential`` on scaled inputs).
+    lower_, upper_ : numpy.ndarray, shape (dim,)
+        The domain box used [coordinate units].
+    names_, units_ : tuple of str
+    n_features_in_ : int
+        The dimension ``dim``.
+    fingerprint_ : str or None
+        Fingerprint of the system the model was trained for.
+    threshold_ : float or None
+        Decision threshold set by :meth:`calibrate` (``None``: :meth:`predict` uses 0.5).
+    calibration_ : ThresholdResult or None
+        The result of the last :meth:`calibrate`.
+    history_ : dict
+        Per-epoch losses of the last :meth:`fit` (see :func:`surrogate.ensemble.train_ensemble`).
+    metadata_ : dict
+        JSON-able record saved with the model: system, domain, horizon, label kind,
+        hyperparameters, training metrics, calibration, package version.  Callers may add keys.
+    n_fits_ : int
+        Number of :meth:`fit` calls that trained this ensemble (warm starts counted).
+    """
+
+    def __init__(
+        self,
+        system=None,
+        *,
+        lower=None,
+        upper=None,
+        names: Sequence[str] | None = None,
+        units: Sequence[str] | None = None,
+        horizon: float | None = None,
+        kind: str | None = None,
+        n_members: int = 5,
+        hidden: tuple[int, ...] = (32, 32, 32),
+        activation: str = "silu",
+        epochs: int = 60,
+        lr: float = 1e-2,
+        weight_decay: float = 0.0,
+        batch_size: int = 128,
+        bootstrap: bool = True,
+        patience: int = 20,
+        seed: int = 0,
+        out_of_domain: str = "warn",
+        chunk_size: int = DEFAULT_CHUNK,
+        train_threads: int | None = 1,
+    ) -> None:
+        self.system = system
+        self.lower = lower
+        self.upper = upper
+        self.names = names
+        self.units = units
+        self.horizon = horizon
+        self.kind = kind
+        self.n_members = n_members
+        self.hidden = hidden
+        self.activation = activation
+        self.epochs = epochs
+        self.lr = lr
+        self.weight_decay = weight_decay
+        self.batch_size = batch_size
+        self.bootstrap = bootstrap
+        self.patience = patience
+        self.seed = seed
+        self.out_of_domain = out_of_domain
+        self.chunk_size = chunk_size
+        self.train_threads = train_threads
+
+    # ------------------------------------------------------------------ set-up
+    def _resolve_domain(self) -> None:
+        sys_ = self.system
+        lower = self.lower if self.lower is not None else getattr(sys_, "lower", None)
+        upper = self.upper if self.upper is not None else getattr(sys_, "upper", None)
+        if lower is None or upper is None:
+            raise ValueError(
+                "StabilitySurrogate needs a domain box: pass system=... (with .lower/.upper) "
+                "or lower=... and upper=..."
+            )
+        lower = _box_vector(lower, "lower")
+        upper = _box_vector(upper, "upper", lower.size)
+        if np.any(upper <= lower):
+            k = int(np.argmax(upper <= lower))
+            raise ValueError(f"upper[{k}] = {upper[k]} must exceed lower[{k}] = {lower[k]}")
+        dim = lower.size
+        if sys_ is not None and getattr(sys_, "dim", dim) != dim:
+            raise ValueError(f"the domain box has {dim} entries but system.dim = {sys_.dim}")
+        names = self.names if self.names is not None else getattr(sys_, "names", None)
+        units = self.units if self.units is not None else getattr(sys_, "units", None)
+        names = tuple(names) if names is not None else tuple(f"x{i + 1}" for i in range(dim))
+        units = tuple(units) if units is not None else ("-",) * dim
+        if len(names) != dim or len(units) != dim:
+            raise ValueError(f"names and units must have {dim} entries each, got {len(names)} and {len(units)}")
+        self.lower_, self.upper_ = lower, upper
+        self.names_, self.units_ = tuple(map(str, names)), tuple(map(str, units))
+        self.n_features_in_ = dim
+        self.fingerprint_ = getattr(sys_, "fingerprint", None) if sys_ is not None else None
+        self._set_scaling()
+
+    def _set_scaling(self) -> None:
+        self._lo_t = torch.as_tensor(self.lower_, dtype=torch.float64)
+        self._hi_t = torch.as_tensor(self.upper_, dtype=torch.float64)
+        self._center_t = (self._hi_t + self._lo_t) / 2
+        self._inv_half_t = 2.0 / (self._hi_t - self._lo_t)
+
+    def _check_params(self) -> None:
+        if self.out_of_domain not in _OUT_OF_DOMAIN:
+            raise ValueError(f"out_of_domain must be one of {_OUT_OF_DOMAIN}, got {self.out_of_domain!r}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
+        for name in ("n_members", "epochs", "batch_size", "chunk_size"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if self.train_threads is not None and (int(self.train_threads) != self.train_threads or self.train_threads < 1):
+            raise ValueError(f"train_threads must be a positive integer or None, got {self.train_threads!r}")
+        if int(self.patience) != self.patience or self.patience < 1:
+            raise ValueError(f"patience must be a positive integer, got {self.patience!r}")
+        hidden = tuple(self.hidden)
+        if not hidden or any(int(h) != h or h < 1 for h in hidden):
+            raise ValueError(f"hidden must be a non-empty tuple of positive widths, got {self.hidden!r}")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ValueError(f"lr must be positive, got {self.lr!r}")
+        if not (self.weight_decay >= 0 and math.isfinite(self.weight_decay)):
+            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay!r}")
+
+    def __sklearn_is_fitted__(self) -> bool:
+        return hasattr(self, "members_")
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "members_"):
+            raise NotFittedError(
+                "This StabilitySurrogate is not fitted yet: call fit(z, y) or StabilitySurrogate.load(path)"
+            )
+
+    # ------------------------------------------------------------------ points
+    def _points(self, z, name: str, out_of_domain: str | None) -> torch.Tensor:
+        """Validate ``z``; return it as a ``(batch, dim)`` float64 tensor (no copy if possible)."""
+        if out_of_domain is not None and out_of_domain not in _OUT_OF_DOMAIN:
+            raise ValueError(f"out_of_domain must be one of {_OUT_OF_DOMAIN}, got {out_of_domain!r}")
+        if isinstance(z, torch.Tensor):
+            t = z.detach()
+            if t.dtype != torch.float64:
+                if t.is_complex() or t.dtype == torch.bool:
+                    raise ValueError(f"{name} must be real numbers, got dtype {t.dtype}")
+                t = t.to(torch.float64)
+            if t.device.type != "cpu":
+                t = t.cpu()
+        elif type(z) is np.ndarray and z.dtype == np.float64:
+            t = torch.from_numpy(z if z.flags.writeable else z.copy())
+        else:
+            try:
+                a = np.asarray(z, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{name} must be numeric, got {type(z).__name__}: {exc}") from None
+            t = torch.from_numpy(a)
+        dim = self.n_features_in_
+        if t.ndim == 1:
+            t = t.unsqueeze(0)
+        if t.ndim != 2 or t.shape[1] != dim:
+            raise ValueError(f"{name} must have shape (batch, {dim}) or ({dim},), got {tuple(t.shape)}")
+        if t.shape[0] == 0:
+            raise ValueError(f"{name} holds no points")
+        inside = ((t >= self._lo_t) & (t <= self._hi_t)).all(1)
+        if not bool(inside.all()):  # NaN compares False, so finiteness is checked only here
+            bad = ~torch.isfinite(t)
+            if bool(bad.any()):
+                row, col = (int(i) for i in torch.nonzero(bad)[0])
+                raise ValueError(f"{name}[{row}, {col}] is {t[row, col].item()}: points must be finite")
+            mode = self.out_of_domain if out_of_domain is None else out_of_domain
+            if mode not in _OUT_OF_DOMAIN:  # the constructor's value, changed by set_params
+                raise ValueError(f"out_of_domain must be one of {_OUT_OF_DOMAIN}, got {mode!r}")
+            if mode != "ignore":
+                n_out = int((~inside).sum())
+                i = int(torch.nonzero(~inside)[0])
+                msg = (
+                    f"{n_out} of {t.shape[0]} points in {name} lie outside the domain box "
+                    f"[{self.lower_.tolist()}, {self.upper_.tolist()}] (first: {name}[{i}] = "
+                    f"{t[i].tolist()}); the surrogate extrapolates there"
+                )
+                if mode == "raise":
+                    raise ValueError(msg)
+                warnings.warn(msg, OutOfDomainWarning, stacklevel=3)
+        return t
+
+    def _scale(self, t: torch.Tensor) -> torch.Tensor:
+        """Affine map of the domain box onto ``[-1, 1]``, returned as float32."""
+        return ((t - self._center_t) * self._inv_half_t).to(torch.float32)
+
+    # ------------------------------------------------------------------ training
+    def fit(
+        self,
+        z,
+        y,
+        *,
+        warm_start: bool = False,
+        sample_weight=None,
+        z_val=None,
+        y_val=None,
+    ) -> "StabilitySurrogate":
+        """Train the ensemble on labelled points.
+
+        Parameters
+        ----------
+        z : array_like or torch.Tensor, shape (n, dim)
+            Training points [coordinate units].
+        y : array_like, shape (n,)
+            Labels: True / 1 = stable, False / 0 = unstable.  Both classes must occur.
+        warm_start : bool
+            Continue from the current weights (a new Adam state and schedule, up to ``epochs``
+            epochs, a fresh bootstrap draw) instead of re-initialising; used by an active-learning
+            loop that retrains each round.  Ignored on a model that is not fitted yet.
+        sample_weight : array_like, shape (n,), optional
+            Non-negative weights of the training points.
+        z_val, y_val : array_like, optional
+            Validation data for early stopping: each member keeps its weights of lowest
+            validation loss.  Give both or neither.
+
+        Returns
+        -------
+        StabilitySurrogate
+            ``self``.  Any earlier calibration is dropped (``threshold_ = None``): the model
+            changed, so recalibrate.
+        """
+        self._check_params()
+        warm = bool(warm_start) and hasattr(self, "members_")
+        if warm:
+            self._check_warm_compatible()
+        else:  # a cold fit that fails leaves the estimator unfitted, never half-updated
+            for attr in _FITTED:
+                self.__dict__.pop(attr, None)
+            self._resolve_domain()
+        zt = self._points(z, "z", None)
+        n = zt.shape[0]
+        stable = as_labels(y, n, "y")
+        n_stable = int(stable.sum())
+        if n_stable in (0, n):
+            which = "stable" if n_stable == n else "unstable"
+            raise ValueError(f"y holds only {which} points: a stability classifier needs both classes")
+        w = None
+        if sample_weight is not None:
+            w_np = np.asarray(sample_weight, dtype=np.float64).reshape(-1) if not isinstance(
+                sample_weight, torch.Tensor) else sample_weight.detach().double().cpu().numpy().reshape(-1)
+            if w_np.shape != (n,):
+                raise ValueError(f"sample_weight has {w_np.size} entries but there are {n} points")
+            if not np.all(np.isfinite(w_np)) or np.any(w_np < 0) or w_np.sum() <= 0:
+                raise ValueError("sample_weight must be finite, non-negative and not all zero")
+            w = torch.from_numpy(w_np)
+        if (z_val is None) != (y_val is None):
+            raise ValueError("give both z_val and y_val, or neither")
+        x_val = yv = None
+        if z_val is not None:
+            zv = self._points(z_val, "z_val", None)
+            yv_np = as_labels(y_val, zv.shape[0], "y_val")
+            x_val, yv = self._scale(zv), torch.from_numpy(yv_np.astype(np.float32))
+
+        n_fits = getattr(self, "n_fits_", 0) if warm else 0
+        if not warm:
+            self.members_ = MLPEnsemble(
+                self.n_features_in_, tuple(self.hidden), int(self.n_members), self.activation, seed=int(self.seed)
+            )
+        history = train_ensemble(
+            self.members_,
+            self._scale(zt),
+            torch.from_numpy(stable.astype(np.float32)),
+            sample_weight=w,
+            x_val=x_val,
+            y_val=yv,
+            epochs=int(self.epochs),
+            lr=float(self.lr),
+            weight_decay=float(self.weight_decay),
+            batch_size=int(self.batch_size),
+            bootstrap=bool(self.bootstrap),
+            patience=int(self.patience),
+            seed=int(self.seed) + 1_000_003 * n_fits,
+            threads=self.train_threads,
+        )
+        self.n_fits_ = n_fits + 1
+        self.history_ = history
+        self.threshold_ = None
+        self.calibration_ = None
+
+        training = {
+            "n_train": n,
+            "n_stable": n_stable,
+            "warm_start": warm,
+            "n_fits": self.n_fits_,
+            "epochs_run": history["epochs"],
+            "seconds": round(history["seconds"], 4),
+            "final_train_loss": history["train_loss"][-1],
+            "train_accuracy": self.score(zt, stable, out_of_domain="ignore"),
+        }
+        if x_val is not None:
+            training["n_val"] = int(yv.numel())
+            training["best_val_loss"] = history["best_val_loss"]
+            training["best_epoch"] = history["best_epoch"]
+            training["val_accuracy"] = self.score(zv, yv_np, out_of_domain="ignore")
+        meta = dict(getattr(self, "metadata_", {})) if warm else {}
+        meta.update(self._describe())
+        meta["training"] = training
+        meta["threshold"] = None
+        meta["calibration"] = None
+        self.metadata_ = meta
+        return self
+
+    def _check_warm_compatible(self) -> None:
+        ens = self.members_
+        arch = (tuple(int(h) for h in self.hidden), int(self.n_members), self.activation)
+        if arch != (ens.hidden, ens.n_members, ens.activation):
+            raise ValueError(
+                f"warm_start needs the fitted architecture (hidden, n_members, activation) = "
+                f"{(ens.hidden, ens.n_members, ens.activation)}, but the parameters now say {arch}"
+            )
+
+    def _describe(self) -> dict:
+        """The metadata entries that describe the model (everything but training results)."""
+        sys_ = self.system
+        system = None
+        if sys_ is not None:
+            describe = sys_.describe() if hasattr(sys_, "describe") else None
+            system = {"fingerprint": getattr(sys_, "fingerprint", None), "describe": describe}
+        elif getattr(self, "metadata_", {}).get("system") is not None:
+            system = self.metadata_["system"]
+        params = {k: v for k, v in self.get_params(deep=False).items() if k != "system"}
+        for k in ("lower", "upper"):
+            if params[k] is not None:
+                params[k] = np.asarray(params[k], dtype=np.float64).tolist()
+        for k in ("names", "units", "hidden"):
+            if params[k] is not None:
+                params[k] = list(params[k])
+        ens = self.members_
+        return {
+            "package_version": package_version(),
+            "system": system,
+            "domain": {
+                "names": list(self.names_),
+                "units": list(self.units_),
+                "lower": self.lower_.tolist(),
+                "upper": self.upper_.tolist(),
+            },
+            "horizon": self.horizon,
+            "kind": self.kind,
+            "params": params,
+            "architecture": {
+                "n_in": ens.n_in,
+                "hidden": list(ens.hidden),
+                "n_members": ens.n_members,
+                "activation": ens.activation,
+                "n_parameters": sum(p.numel() for p in ens.parameters()),
+                "input_scaling": "affine, domain box -> [-1, 1]",
+            },
+        }
+
+    # ------------------------------------------------------------------ queries
+    def predict_proba(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
+        """P(stable), the ensemble mean of the members' probabilities.
+
+        Parameters
+        ----------
+        z : array_like or torch.Tensor, shape (dim,) or (batch, dim)
+            Query points [coordinate units].
+        out_of_domain : {"warn", "raise", "ignore"}, optional
+            Overrides the constructor's policy for this call.
+
+        Returns
+        -------
+        numpy.ndarray, shape (batch,), float64
+            P(stable) in ``[0, 1]`` (shape ``(1,)`` for one point).  Unlike scikit-learn's ``(batch, 2)``, one column: the
+            probability of the positive class "stable".
+        """
+        self._check_fitted()
+        t = self._points(z, "z", out_of_domain)
+        return self.members_.mean_proba(self._scale(t), int(self.chunk_size)).numpy().astype(np.float64)
+
+    def member_proba(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
+        """Each member's P(stable), shape ``(n_members, batch)`` float64."""
+        self._check_fitted()
+        t = self._points(z, "z", out_of_domain)
+        return self.members_.member_proba(self._scale(t), int(self.chunk_size)).numpy().astype(np.float64)
+
+    def predict(self, z, threshold: float | None = None, *, out_of_domain: str | None = None) -> np.ndarray:
+        """Stable (True) where ``predict_proba(z) >= threshold``.
+
+        Parameters
+        ----------
+        z : array_like or torch.Tensor, shape (dim,) or (batch, dim)
+            Query points [coordinate units].
+        threshold : float, optional
+            Probability cut (above 1: nothing is called stable); default ``threshold_`` if :meth:`calibrate` set one,
+            else 0.5.
+        out_of_domain : {"warn", "raise", "ignore"}, optional
+            Overrides the constructor's policy for this call.
+
+        Returns
+        -------
+        numpy.ndarray, shape (batch,), bool
+        """
+        if threshold is None:
+            threshold = getattr(self, "threshold_", None)
+            if threshold is None:
+                threshold = 0.5
+        elif not math.isfinite(float(threshold)):
+            raise ValueError(f"threshold must be a finite number, got {threshold}")
+        return self.predict_proba(z, out_of_domain=out_of_domain) >= float(threshold)
+
+    def uncertainty(self, z, kind: str = "mutual_information", *, out_of_domain: str | None = None) -> np.ndarray:
+        """Disagreement or uncertainty of the ensemble at ``z``.
+
+        Parameters
+        ----------
+        z : array_like or torch.Tensor, shape (dim,) or (batch, dim)
+            Query points [coordinate units].
+        kind : {"mutual_information", "std", "entropy"}
+            ``"mutual_information"``: ``H(mean p) - mean H(p_m)`` [nat], the members'
+            disagreement (epistemic; BALD).  ``"std"``: standard deviation of the members'
+            probabilities (population, ``ddof=0``).  ``"entropy"``: predictive entropy
+            ``H(mean p)`` [nat] (total uncertainty, largest at p = 0.5).
+        out_of_domain : {"warn", "raise", "ignore"}, optional
+            Overrides the constructor's policy for this call.
+
+        Returns
+        -------
+        numpy.ndarray, shape (batch,), float64
+        """
+        if kind not in UNCERTAINTY_KINDS:
+            raise ValueError(f"kind must be one of {UNCERTAINTY_KINDS}, got {kind!r}")
+        self._check_fitted()
+        t = self._points(z, "z", out_of_domain)
+        p = self.members_.member_proba(self._scale(t), int(self.chunk_size))
+        if kind == "std":
+            return p.double().std(0, correction=0).numpy()
+        if kind == "entropy":
+            return entropy(p).numpy()
+        return mutual_information(p).numpy()
+
+    def score(self, z, y, *, out_of_domain: str | None = None) -> float:
+        """Accuracy of :meth:`predict` against labels ``y`` (1 / True = stable)."""
+        stable = as_labels(y, None, "y")
+        pred = self.predict(z, out_of_domain=out_of_domain)
+        if pred.shape[0] != stable.shape[0]:
+            raise ValueError(f"y has {stable.shape[0]} entries but there are {pred.shape[0]} points")
+        return float(np.mean(pred == stable))
+
+    # ------------------------------------------------------------------ calibration
+    def calibrate(self, z_val, y_val, max_false_stable: float = 0.01) -> ThresholdResult:
+        """Set ``threshold_`` to the conservative threshold on held-out labelled points.
+
+        Parameters
+        ----------
+        z_val : array_like or torch.Tensor, shape (n, dim)
+            Validation points [coordinate units], not used in training.
+        y_val : array_like, shape (n,)
+            Their labels, 1 / True = stable.
+        max_false_stable : float
+            Target rate of unstable points called stable (see
+            :func:`surrogate.threshold.conservative_threshold`).
+
+        Returns
+        -------
+        ThresholdResult
+            Also stored as ``calibration_`` and in ``metadata_["calibration"]``.
+        """
+        p = self.predict_proba(z_val)
+        result = conservative_threshold(p, y_val, max_false_stable)
+        self.threshold_ = result.threshold
+        self.calibration_ = result
+        self.metadata_["threshold"] = result.threshold
+        self.metadata_["calibration"] = result.to_dict()
+        return result
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the model to one file, atomically (temporary file, fsync, ``os.replace``).
+
+        Parameters
+        ----------
+        path : str or path-like
+            Destination; its directory must exist.
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+        """
+        self._check_fitted()
+        path = Path(path)
+        meta = dict(self.metadata_)
+        meta["threshold"] = getattr(self, "threshold_", None)
+        meta["package_version"] = package_version()
+        meta["saved_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        try:
+            meta_json = json.dumps(meta, sort_keys=True)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"metadata_ must be JSON-able to save: {exc}") from None
+        tensors = self.members_.tensors()
+        blob = {
+            "format": FILE_FORMAT,
+            "format_version": FILE_FORMAT_VERSION,
+            "metadata": meta_json,
+            "history": json.dumps(getattr(self, "history_", {})),
+            "checksum": _checksum(tensors, meta_json),
+            "tensors": tensors,
+        }
+        directory = path.parent if str(path.parent) else Path(".")
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                torch.save(blob, fh)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        try:  # make the rename itself durable
+            dfd = os.open(directory, os.O_RDONLY)
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
+        except OSError:
+            pass
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, system=None) -> "StabilitySurrogate":
+        """Read a model written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or path-like
+            The file.
+        system : ODESystem-like, optional
+            The system the model will be used with; its ``fingerprint`` must equal the saved one.
+
+        Raises
+        ------
+        FileNotFoundError
+            If ``path`` does not exist.
+        ValueError
+            If the file is truncated, corrupt or not a surrogate file, or if ``system``'s
+            fingerprint differs from the one the model was trained for.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no surrogate file at {path}")
+        bad = f"{path} is truncated or not a surrogate file"
+        try:
+            with warnings.catch_warnings():  # foreign pickles are refused below; no extra noise
+                warnings.filterwarnings("ignore", message="Detected pickle protocol")
+                blob = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # torch raises RuntimeError, pickle.UnpicklingError, EOFError, ...
+            raise ValueError(f"{bad} ({type(exc).__name__}: {exc})") from None
+        if not isinstance(blob, dict) or blob.get("format") != FILE_FORMAT:
+            raise ValueError(f"{bad} (no {FILE_FORMAT!r} header)")
+        if blob.get("format_version", 0) > FILE_FORMAT_VERSION:
+            raise ValueError(
+                f"{path} has surrogate format version {blob['format_version']}, newer than this "
+                f"package reads ({FILE_FORMAT_VERSION}); upgrade wpp-roa"
+            )
+        try:
+            meta_json, tensors = blob["metadata"], blob["tensors"]
+            meta = json.loads(meta_json)
+            history = json.loads(blob.get("history", "{}"))
+            ok = blob.get("checksum") == _checksum(tensors, meta_json)
+        except Exception as exc:
+            raise ValueError(f"{bad} ({type(exc).__name__}: {exc})") from None
+        if not ok:
+            raise ValueError(f"{bad} (checksum mismatch: the content is corrupt)")
+
+        saved_fp = (meta.get("system") or {}).get("fingerprint")
+        if system is not None:
+            fp = getattr(system, "fingerprint", None)
+            if saved_fp is None:
+                warnings.warn(
+                    f"{path} records no system fingerprint; cannot check that it belongs to {system!r}",
+                    stacklevel=2,
+                )
+            elif fp != saved_fp:
+                raise ValueError(
+                    f"{path} was trained for system fingerprint {saved_fp}, but the given system "
+                    f"has fingerprint {fp}"
+                )
+        known = cls._get_param_names()
+        params = {k: v for k, v in meta["params"].items() if k in known and k != "system"}
+        if system is None:  # keep the box, names and units that came from the system
+            dom = meta["domain"]
+            params.update(lower=dom["lower"], upper=dom["upper"], names=dom["names"], units=dom["units"])
+        for k in ("hidden", "names", "units"):
+            if params.get(k) is not None:
+                params[k] = tuple(params[k])
+        est = cls(system=system, **params)
+        est._resolve_domain()
+        if saved_fp is not None and system is None:
+            est.fingerprint_ = saved_fp
+        if est.lower_.tolist() != meta["domain"]["lower"] or est.upper_.tolist() != meta["domain"]["upper"]:
+            raise ValueError(f"{path}: the domain box of the given system differs from the saved one")
+        est.members_ = MLPEnsemble.from_tensors(tensors, meta["architecture"]["activation"])
+        est.history_ = history
+        est.metadata_ = meta
+        est.n_fits_ = int(meta.get("training", {}).get("n_fits", 1))
+        est.threshold_ = meta.get("threshold")
+        cal = meta.get("calibration")
+        est.calibration_ = ThresholdResult(**cal) if cal else None
+        return est
+
+
+def _checksum(tensors: dict[str, torch.Tensor], meta_json: str) -> str:
+    h = hashlib.sha256(meta_json.encode())
+    for k in sorted(tensors):
+        h.update(k.encode())
+        h.update(tensors[k].detach().contiguous().numpy().tobytes())
+    return h.hexdigest()

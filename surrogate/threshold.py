@@ -1,0 +1,173 @@
+"""Conservative decision threshold: call a point stable only where the surrogate is sure enough.
+
+Calling an unstable operating point stable (a *false stable*) is the costly error in a
+region-of-attraction study; calling a stable point unstable (a *false unstable*) only shrinks the
+certified region.  :func:`conservative_threshold` picks, on held-out labelled points, the smallest
+probability cut that keeps the false-stable rate at or below a target, which keeps as much of the
+stable region as that target allows.
+
+A point is called stable when ``p >= threshold``.
+
+The rate is controlled on the validation points only: on fresh points it fluctuates around the
+validation value (binomially, with ``n_unstable`` trials), so use a few hundred unstable
+validation points or more, and a target with some room.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+__all__ = ["ThresholdResult", "conservative_threshold", "as_labels"]
+
+
+@dataclass(frozen=True)
+class ThresholdResult:
+    """A chosen threshold and both error kinds it makes on the validation points.
+
+    Attributes
+    ----------
+    threshold : float
+        Probability cut; a point is called stable when ``p >= threshold``.
+    max_false_stable : float
+        The target the threshold was chosen for.
+    false_stable_rate : float
+        Unstable points called stable / unstable points.
+    false_unstable_rate : float
+        Stable points called unstable / stable points (NaN when there are no stable points).
+    n_stable, n_unstable : int
+        Validation points of each label.
+    n_false_stable, n_false_unstable : int
+        Counts of each error kind.
+    """
+
+    threshold: float
+    max_false_stable: float
+    false_stable_rate: float
+    false_unstable_rate: float
+    n_stable: int
+    n_unstable: int
+    n_false_stable: int
+    n_false_unstable: int
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """The four counts by name."""
+        return {
+            "n_stable": self.n_stable,
+            "n_unstable": self.n_unstable,
+            "n_false_stable": self.n_false_stable,
+            "n_false_unstable": self.n_false_unstable,
+        }
+
+    def to_dict(self) -> dict:
+        """JSON-able dict of all fields (NaN kept as ``float('nan')``)."""
+        return asdict(self)
+
+
+def as_labels(y, n: int | None = None, name: str = "y") -> np.ndarray:
+    """Validate binary labels (bool, or numbers equal to 0 or 1); return a bool array ``(n,)``.
+
+    Parameters
+    ----------
+    y : array_like or torch.Tensor, shape (n,)
+        Labels, True / 1 = stable, False / 0 = unstable.
+    n : int, optional
+        Required length.
+    name : str
+        Name used in error messages.
+    """
+    if isinstance(y, torch.Tensor):
+        y = y.detach().cpu().numpy()
+    a = np.asarray(y)
+    if a.ndim == 2 and a.shape[1] == 1:
+        a = a[:, 0]
+    if a.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional (n,), got shape {a.shape}")
+    if n is not None and a.shape[0] != n:
+        raise ValueError(f"{name} has {a.shape[0]} entries but there are {n} points")
+    if a.dtype == bool:
+        return a
+    if not (np.issubdtype(a.dtype, np.number)):
+        raise ValueError(f"{name} must be bool or 0/1 numbers, got dtype {a.dtype}")
+    bad = ~((a == 0) | (a == 1))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"{name}[{i}] = {a[i].item()!r}: labels must be 0/1 or bool (1 = stable)")
+    return a == 1
+
+
+def conservative_threshold(p, y, max_false_stable: float = 0.01) -> ThresholdResult:
+    """Smallest threshold whose false-stable rate on ``(p, y)`` is at most ``max_false_stable``.
+
+    With ``k = floor(max_false_stable * n_unstable)`` false stables allowed, the threshold is the
+    smallest float above the ``(k + 1)``-th largest probability of an unstable point, so at most
+    ``k`` unstable points (those strictly above it) are called stable.  When ``k >= n_unstable``
+    every point may be called stable and the threshold is 0.
+
+    Parameters
+    ----------
+    p : array_like, shape (n,)
+        Validation probabilities of stability, in ``[0, 1]``.
+    y : array_like, shape (n,)
+        Validation labels, 1 / True = stable.
+    max_false_stable : float
+        Target false-stable rate in ``[0, 1]`` (unstable called stable / unstable points).
+
+    Returns
+    -------
+    ThresholdResult
+
+    Raises
+    ------
+    ValueError
+        If ``p`` is empty, not finite or outside ``[0, 1]``, if ``y`` is not binary or of another
+        length, if the target is outside ``[0, 1]``, or if ``y`` has no unstable point: the
+        false-stable rate is then 0 / 0, undefined, and no threshold can be certified by these
+        data (add unstable validation points).  Validation data without *stable* points are
+        accepted; ``false_unstable_rate`` is then NaN.
+    """
+    if isinstance(p, torch.Tensor):
+        p = p.detach().cpu().numpy()
+    p = np.asarray(p, dtype=np.float64)
+    if p.ndim != 1:
+        raise ValueError(f"p must be one-dimensional (n,), got shape {p.shape}")
+    if p.size == 0:
+        raise ValueError("p and y are empty: a threshold needs validation points")
+    if not np.all(np.isfinite(p)) or p.min() < 0 or p.max() > 1:
+        raise ValueError("p must hold finite probabilities in [0, 1]")
+    stable = as_labels(y, p.shape[0])
+    target = float(max_false_stable)
+    if not 0.0 <= target <= 1.0:
+        raise ValueError(f"max_false_stable must lie in [0, 1], got {max_false_stable}")
+    p_unstable = np.sort(p[~stable])[::-1]
+    n_u, n_s = int(p_unstable.size), int(stable.sum())
+    if n_u == 0:
+        raise ValueError(
+            "y has no unstable point: the false-stable rate (unstable called stable / unstable) "
+            "is undefined, so no threshold can be certified; add unstable validation points"
+        )
+    k = int(np.floor(target * n_u))  # the largest k with k / n_u <= target, despite rounding
+    if (k + 1) / n_u <= target:
+        k += 1
+    elif k / n_u > target:
+        k -= 1
+    if k >= n_u:
+        threshold = 0.0
+    else:
+        threshold = float(np.nextafter(p_unstable[k], np.inf))
+    called = p >= threshold
+    n_fs = int((called & ~stable).sum())
+    n_fu = int((~called & stable).sum())
+    return ThresholdResult(
+        threshold=threshold,
+        max_false_stable=target,
+        false_stable_rate=n_fs / n_u,
+        false_unstable_rate=n_fu / n_s if n_s else float("nan"),
+        n_stable=n_s,
+        n_unstable=n_u,
+        n_false_stable=n_fs,
+        n_false_unstable=n_fu,
+    )

@@ -1,0 +1,115 @@
+"""Conservative threshold: the false-stable rate on the validation data stays within target."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from surrogate.threshold import ThresholdResult, as_labels, conservative_threshold
+
+
+def _data(n=2000, seed=0):
+    rng = np.random.default_rng(seed)
+    y = rng.random(n) < 0.4
+    # noisy scores: stable points tend to high p, unstable to low p, with overlap
+    p = np.clip(np.where(y, 0.7, 0.3) + 0.25 * rng.standard_normal(n), 0, 1)
+    return p, y
+
+
+@pytest.mark.parametrize("target", [0.0, 0.001, 0.01, 0.05, 0.2])
+def test_false_stable_rate_within_target_and_threshold_smallest(target):
+    p, y = _data()
+    r = conservative_threshold(p, y, max_false_stable=target)
+    assert isinstance(r, ThresholdResult)
+    called = p >= r.threshold
+    fs = np.sum(called & ~y) / np.sum(~y)
+    assert fs <= target
+    assert r.false_stable_rate == pytest.approx(fs)
+    assert r.false_unstable_rate == pytest.approx(np.sum(~called & y) / np.sum(y))
+    # smallest: lowering the cut to the largest unstable score below it breaks the target
+    below = p[~y][p[~y] < r.threshold]
+    if below.size:
+        t2 = below.max()
+        assert np.sum((p >= t2) & ~y) / np.sum(~y) > target
+
+
+def test_counts_and_dict():
+    p, y = _data(500, seed=3)
+    r = conservative_threshold(p, y, 0.02)
+    assert r.n_stable + r.n_unstable == 500
+    assert r.n_stable == int(y.sum())
+    assert r.counts == {
+        "n_stable": r.n_stable,
+        "n_unstable": r.n_unstable,
+        "n_false_stable": r.n_false_stable,
+        "n_false_unstable": r.n_false_unstable,
+    }
+    d = r.to_dict()
+    assert d["threshold"] == r.threshold and d["max_false_stable"] == 0.02
+    assert ThresholdResult(**d) == r
+
+
+def test_target_one_calls_everything_stable_and_zero_is_strict():
+    p, y = _data(300, seed=1)
+    assert conservative_threshold(p, y, 1.0).threshold == 0.0
+    r0 = conservative_threshold(p, y, 0.0)
+    assert r0.n_false_stable == 0
+    assert r0.threshold > p[~y].max()
+
+
+def test_ties_and_probability_one():
+    p = np.array([1.0, 1.0, 0.5, 0.5, 0.2])
+    y = np.array([1, 0, 1, 0, 0])
+    r = conservative_threshold(p, y, 0.0)
+    assert r.threshold > 1.0 and r.n_false_stable == 0 and r.false_unstable_rate == 1.0
+    r = conservative_threshold(p, y, 1 / 3)  # one false stable allowed among 3 unstable
+    assert r.n_false_stable == 1 and r.threshold > 0.5
+
+
+def test_accepts_torch_and_bool_and_int_labels():
+    p, y = _data(200)
+    a = conservative_threshold(p, y, 0.05)
+    b = conservative_threshold(torch.as_tensor(p), torch.as_tensor(y.astype(np.int64)), 0.05)
+    c = conservative_threshold(list(p), y.astype(float), 0.05)
+    assert a == b == c
+
+
+def test_empty_input_refused():
+    with pytest.raises(ValueError, match="empty"):
+        conservative_threshold([], [], 0.01)
+
+
+def test_no_unstable_point_refused_with_reason():
+    with pytest.raises(ValueError, match="no unstable point.*undefined"):
+        conservative_threshold([0.9, 0.8], [1, 1], 0.01)
+
+
+def test_no_stable_point_gives_nan_false_unstable_rate():
+    r = conservative_threshold([0.1, 0.7, 0.4], [0, 0, 0], 0.0)
+    assert r.n_false_stable == 0 and math.isnan(r.false_unstable_rate)
+
+
+@pytest.mark.parametrize(
+    "p, y, target, match",
+    [
+        ([0.2, 1.5], [0, 1], 0.01, r"\[0, 1\]"),
+        ([0.2, float("nan")], [0, 1], 0.01, "finite"),
+        ([0.2, 0.3], [0, 2], 0.01, "0/1 or bool"),
+        ([0.2, 0.3], [0, 1, 1], 0.01, "3 entries"),
+        ([0.2, 0.3], [0, 1], 1.5, "max_false_stable"),
+        ([[0.2, 0.3]], [0, 1], 0.01, "one-dimensional"),
+    ],
+)
+def test_bad_input(p, y, target, match):
+    with pytest.raises(ValueError, match=match):
+        conservative_threshold(p, y, target)
+
+
+def test_as_labels():
+    assert as_labels([True, False]).tolist() == [True, False]
+    assert as_labels(np.array([[1], [0]])).tolist() == [True, False]
+    with pytest.raises(ValueError, match="y\\[1\\] = 0.5"):
+        as_labels([1, 0.5])
+    with pytest.raises(ValueError, match="bool or 0/1"):
+        as_labels(["a", "b"])
