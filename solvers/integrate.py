@@ -215,22 +215,24 @@ def integrate(
         dx = system.rhs(tau * d, x, st)
         return dx if d > 0 else -dx
 
+    esc_lo = torch.as_tensor(system.escape_lower, dtype=DTYPE)
+    esc_hi = torch.as_tensor(system.escape_upper, dtype=DTYPE)
+    check_escape = escape and bool(torch.isfinite(torch.cat([esc_lo, esc_hi])).any())
+    RUN, EVT = int(Status.RUNNING), int(Status.EVENT)
+
     def check(tau, x, st):
-        """Status codes from events and escape at accepted points; also returns z."""
+        """Status codes from escape, events and non-finite states at the current points; and z."""
         z = system.to_z(x, tau * d, st)
-        code = torch.full((x.shape[0],), int(Status.RUNNING), dtype=torch.int8)
+        code = torch.full((x.shape[0],), RUN, dtype=torch.int8)
         ev = torch.full((x.shape[0],), -1, dtype=torch.long)
-        if escape:
-            lo = torch.as_tensor(system.escape_lower, dtype=DTYPE)
-            hi = torch.as_tensor(system.escape_upper, dtype=DTYPE)
-            out = ((z < lo) | (z > hi)).any(1)
-            code[out] = int(Status.ESCAPED)
+        if check_escape:
+            out = ((z < esc_lo) | (z > esc_hi)).any(1)
+            code = torch.where(out, int(Status.ESCAPED), code)
         for k, e in enumerate(events):
-            hit = e.condition(tau * d, z, st).to(torch.bool) & (code == int(Status.RUNNING))
-            code[hit] = int(Status.EVENT)
-            ev[hit] = k
-        bad = ~torch.isfinite(z).all(1)
-        code[bad] = int(Status.NONFINITE)
+            hit = e.condition(tau * d, z, st).to(torch.bool) & (code == RUN)
+            code = torch.where(hit, EVT, code)
+            ev = torch.where(hit, k, ev)
+        code = torch.where(torch.isfinite(z).all(1), code, int(Status.NONFINITE))
         return code, ev, z
 
     # ---------------------------------------------------------------- outputs (full batch)
@@ -369,14 +371,11 @@ def integrate(
                 k1[switched] = F(tau[switched], x[switched], stage[switched])
                 n_rhs[rows[switched]] += 1
 
-        # status of accepted samples: events / escape first, then the final time
-        if bool(accept.any()):
-            c_acc, e_acc, z_acc = check(tau[accept], x[accept], stage[accept])
-            code[accept] = c_acc
-            ev[accept] = e_acc
-            zcur[accept] = z_acc
-            fin = reached_end & (code == int(Status.RUNNING))
-            code[fin] = int(Status.FINISHED)
+        # status: events / escape first, then the final time.  Every row here was running; a
+        # rejected row still holds its last accepted point, which was checked already and gives
+        # the same answer again, so all rows are checked at once.
+        code, ev, zcur = check(tau, x, stage)
+        code = torch.where(reached_end & (code == RUN), int(Status.FINISHED), code)
         running = code == int(Status.RUNNING)
         floor = 1e-13 * tau.abs().clamp_min(1.0)
         tiny = running & (h_next < floor)

@@ -343,9 +343,9 @@ def test_terminal_event_stops_at_first_accepted_step_inside(method, kw):
     sol = integrate(system, [[2.0, 0.0]], 0.0, 50.0, method=method, events=[Event("ball", inside)], **kw)
     assert Status(int(sol.status[0])) == Status.EVENT and int(sol.event[0]) == 0
     times, norms = np.array(log).T
-    # called at t0 and at every accepted step, in order
-    assert times[0] == 0.0 and np.all(np.diff(times) > 0)
-    assert len(log) == int(sol.n_steps[0]) + 1
+    # called at t0 and at every accepted step, in order (a rejected step re-checks the same point)
+    assert times[0] == 0.0 and np.all(np.diff(times) >= 0)
+    assert len(np.unique(times)) == int(sol.n_steps[0]) + 1
     assert float(sol.t[0]) == times[-1] and norms[-1] < r and np.all(norms[:-1] >= r)
     assert float(sol.z[0].norm()) == pytest.approx(norms[-1], rel=1e-15)
     assert 1.0 < float(sol.t[0]) < 50.0

@@ -191,7 +191,7 @@ def test_post_fault_forward_lands_on_switch_and_matches_reference(post_fault, se
     sol, times = pf_forward
     assert (sol.status == Status.FINISHED).all() and sol.stage.tolist() == [1, 1]
     # the switch is an accepted point of every sample, entered in stage 1
-    assert times.count((0.5, 1)) == 2
+    assert times.count((0.5, 1)) >= 2  # a rejected step re-checks the same point
     assert all(st == (0 if t < 0.5 else 1) for t, st in times)
     ref = ReferencePlant(seed_case, post_fault.stages)
     want = np.array([reference_trajectory(ref, p, 0.0, 1.0) for p in pf_points.numpy()])
