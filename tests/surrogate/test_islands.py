@@ -1,0 +1,247 @@
+"""Islands and holes on slices of a region of attraction known in closed form.
+
+The test system is the unit ball of ``du/dt = -u (1 - |u|^2)`` (its region of attraction is the
+open unit ball) bent by the triangular diffeomorphism ``x = Phi(u) = (u1, u2, u3 + A q(u1, u2))``
+with ``q = u1^2 + u2^2`` (a cup) or ``q = u1^2 - u2^2`` (a saddle); ``Phi^{-1}(x) = (x1, x2,
+x3 - A q(x1, x2))``, so the region of attraction in x is ``x1^2 + x2^2 + (x3 - A q)^2 < 1``.
+
+On the plane ``x3 = C`` with ``s = x1^2 + x2^2``:
+- cup, C = 1.5: ``4 s^2 - 5 s + 1.25 < 0``, a ring ``s in ((5 - sqrt 5)/8, (5 + sqrt 5)/8)``;
+- saddle, C = 1.5: two lobes around ``x1 = +-0.8`` (``x1 = 0`` is unstable for every x2);
+- cup, C = 0: the disc ``s + 4 s^2 < 1``, holding the equilibrium.
+"""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from solvers import ODESystem, label
+from surrogate import SliceReport, StabilitySurrogate, find_islands, find_islands_2d
+
+A = 2.0
+LO, HI = [-1.5, -1.5, -3.5], [1.5, 1.5, 3.5]
+RING = ((5 - np.sqrt(5)) / 8, (5 + np.sqrt(5)) / 8)  # s range of the cup's ring at x3 = 1.5
+
+
+def bent_system(sign: float) -> ODESystem:
+    def f(t, x):
+        u = torch.stack([x[:, 0], x[:, 1], x[:, 2] - A * (x[:, 0] ** 2 + sign * x[:, 1] ** 2)], 1)
+        du = -u * (1 - (u**2).sum(1, keepdim=True))
+        dx3 = du[:, 2] + 2 * A * (x[:, 0] * du[:, 0] + sign * x[:, 1] * du[:, 1])  # DPhi(u) du/dt
+        return torch.stack([du[:, 0], du[:, 1], dx3], 1)
+
+    return ODESystem(f, 3, [0, 0, 0], LO, HI, names=["x1", "x2", "x3"], units=["rad", "rad", "rad/s"],
+                     name="cup" if sign > 0 else "saddle")
+
+
+def exact(z, sign: float) -> np.ndarray:
+    z = np.atleast_2d(np.asarray(z, dtype=np.float64))
+    u3 = z[:, 2] - A * (z[:, 0] ** 2 + sign * z[:, 1] ** 2)
+    return z[:, 0] ** 2 + z[:, 1] ** 2 + u3**2 < 1
+
+
+class ExactModel:
+    """A stand-in surrogate that knows the closed form (and may carry planted artefacts)."""
+
+    def __init__(self, sign, system=None, fake_stable=None, fake_unstable=None):
+        self.sign, self.system = sign, system
+        self.lower_, self.upper_ = np.array(LO, float), np.array(HI, float)
+        self.names_, self.units_ = ("x1", "x2", "x3"), ("rad", "rad", "rad/s")
+        self.metadata_ = {"kind": "roa", "horizon": 10.0}
+        self.fake_stable, self.fake_unstable = fake_stable, fake_unstable
+
+    def predict_proba(self, z):
+        z = np.atleast_2d(z)
+        y = exact(z, self.sign)
+        for (c, r), value in ((self.fake_stable or (None, 0), True), (self.fake_unstable or (None, 0), False)):
+            if c is not None:
+                y = np.where(np.linalg.norm(z - c, axis=1) < r, value, y)
+        return y.astype(float)
+
+    def predict(self, z):
+        return self.predict_proba(z) >= 0.5
+
+    def uncertainty(self, z):
+        return np.full(len(np.atleast_2d(z)), 0.01)
+
+
+@pytest.fixture(scope="module")
+def cup():
+    return bent_system(1.0)
+
+
+@pytest.fixture(scope="module")
+def saddle():
+    return bent_system(-1.0)
+
+
+def test_solver_labels_agree_with_the_closed_form(cup, saddle):
+    rng = np.random.default_rng(0)
+    for system, sign in ((cup, 1.0), (saddle, -1.0)):
+        d = rng.normal(size=(16, 3))
+        r = np.r_[rng.uniform(0.1, 0.9, 8), rng.uniform(1.1, 1.4, 8)]  # |u|, away from |u| = 1
+        u = d / np.linalg.norm(d, axis=1, keepdims=True) * r[:, None]
+        z = u.copy()
+        z[:, 2] += A * (u[:, 0] ** 2 + sign * u[:, 1] ** 2)  # x = Phi(u)
+        y = exact(z, sign)
+        np.testing.assert_array_equal(y, r < 1)
+        np.testing.assert_array_equal(label(system, z, kind="roa"), y)
+
+
+# ---------------------------------------------------------------------- exact stand-in: the geometry
+def test_ring_is_one_component_with_one_hole(cup):
+    r = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5)
+    assert isinstance(r, SliceReport)
+    assert (r.n_stable_components, r.n_holes) == (1, 1)
+    ring, hole = r.stable_components[0], r.holes[0]
+    assert ring.role == "island"  # the equilibrium projects into the hole, not onto the ring
+    assert r.main is None and r.equilibrium_distance == pytest.approx(1.5)
+    assert ring.volume == pytest.approx(np.pi * (RING[1] - RING[0]), rel=0.02)
+    assert hole.volume == pytest.approx(np.pi * RING[0], rel=0.02)
+    np.testing.assert_allclose(hole.centroid, [0, 0, 1.5], atol=1e-9)
+    np.testing.assert_allclose(ring.bbox_upper[:2], np.sqrt(RING[1]), atol=0.02)
+    assert ring.mean_uncertainty == pytest.approx(0.01)
+    assert r.verified and r.all_confirmed and r.kind == "roa" and r.horizon == 10.0
+    assert (ring.n_agree, ring.n_checked, hole.n_agree, hole.n_checked) == (5, 5, 5, 5)
+    s = (ring.checked_z[:, :2] ** 2).sum(1)
+    assert np.all((s > RING[0]) & (s < RING[1]))  # verification nodes lie inside the ring
+
+
+def test_saddle_gives_two_islands(saddle):
+    r = find_islands(ExactModel(-1.0, saddle), [0, 0, 1], 1.5)
+    assert (r.n_stable_components, r.n_islands, r.n_holes) == (2, 2, 0)
+    assert r.all_confirmed
+    xs = sorted(c.centroid[0] for c in r.islands)
+    assert xs[0] < -0.6 and xs[1] > 0.6
+    assert r.islands[0].n_cells == r.islands[1].n_cells  # mirror images
+
+
+def test_slice_through_the_middle_is_one_component_without_holes(cup):
+    r = find_islands(ExactModel(1.0, cup), [0, 0, 1], 0.0)
+    assert (r.n_stable_components, r.n_islands, r.n_holes) == (1, 0, 0)
+    assert r.main is r.components[0] and r.main.confirmed and not r.main.touches_edge
+    s_max = (-1 + np.sqrt(17)) / 8
+    assert r.main.volume == pytest.approx(np.pi * s_max, rel=0.02)
+
+
+@pytest.mark.parametrize("connectivity", ["face", "full"])
+def test_counts_do_not_depend_on_connectivity_or_a_tilt(connectivity):
+    ring = find_islands(ExactModel(1.0), [0.15, 0.0, 1.0], 1.5, verify=False, connectivity=connectivity)
+    assert (ring.n_stable_components, ring.n_holes) == (1, 1)
+    lobes = find_islands(ExactModel(-1.0), [0.0, 0.1, 1.0], 1.5, verify=False, connectivity=connectivity)
+    assert (lobes.n_islands, lobes.n_holes) == (2, 0)
+    assert ring.all_confirmed is None and ring.components[0].confirmed is None
+
+
+def test_planted_artefacts_are_reported_but_not_confirmed(cup):
+    # a stable blob far outside the region and an unstable blob inside the disc
+    model = ExactModel(1.0, cup, fake_stable=(np.array([1.2, 1.2, 0.0]), 0.2),
+                       fake_unstable=(np.array([0.2, 0.2, 0.0]), 0.15))
+    r = find_islands(model, [0, 0, 1], 0.0)
+    assert (r.n_stable_components, r.n_islands, r.n_holes) == (2, 1, 1)
+    assert r.main.confirmed
+    assert r.islands[0].confirmed is False and r.islands[0].n_agree == 0
+    assert r.holes[0].confirmed is False
+    assert r.all_confirmed is False
+    assert "NOT confirmed" in r.table()
+
+
+def test_holes_in_three_dimensional_cross_sections():
+    """A 4-D spherical shell cut by z4 = 0: a 3-D shell whose cavity is a hole."""
+
+    class Shell:
+        lower_, upper_ = -np.ones(4), np.ones(4)
+        names_, units_ = ("a", "b", "c", "d"), ("-",) * 4
+
+        def predict(self, z):
+            r = np.linalg.norm(np.atleast_2d(z), axis=1)
+            return (r > 0.45) & (r < 0.85)
+
+    r = find_islands(Shell(), [0, 0, 0, 1], 0.0, resolution=31, verify=False, equilibrium=np.zeros(4))
+    assert r.grid.shape == (31, 31, 31)
+    assert (r.n_stable_components, r.n_holes) == (1, 1)
+    assert r.holes[0].volume == pytest.approx(4 / 3 * np.pi * 0.45**3, rel=0.15)
+    assert np.isnan(r.components[0].mean_uncertainty)
+
+
+def test_plane_through_the_equilibrium(cup):
+    model = ExactModel(1.0, cup)
+    r = find_islands_2d(model, None, 0, 2, n_verify=3)
+    assert (r.n_stable_components, r.n_islands, r.n_holes) == (1, 0, 0)
+    assert r.main.n_checked == 3 and r.main.confirmed
+    np.testing.assert_allclose(r.grid.z[:, 1], 0.0)
+    ring = find_islands_2d(model, [0, 0, 1.5], 0, [0, 1, 0], verify=False)
+    assert (ring.n_stable_components, ring.n_holes) == (1, 1)
+
+
+def test_report_table_and_dict(cup):
+    r = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5, resolution=101)
+    text = r.table()
+    assert "island" in text and "hole" in text and "x1 in [" in text and "1 hole(s)" in text
+    d = json.loads(json.dumps(r.to_dict()))
+    assert d["n_holes"] == 1 and d["n_stable_components"] == 1 and d["slice"]["shape"] == [101, 101]
+    assert d["components"][1]["role"] == "hole" and d["components"][1]["confirmed"] is True
+    assert d["all_confirmed"] is True
+
+
+def test_bad_input(cup, saddle):
+    model = ExactModel(1.0)
+    with pytest.raises(ValueError, match="verify=True needs the system"):
+        find_islands(model, [0, 0, 1], 1.5)
+    with pytest.raises(ValueError, match="connectivity"):
+        find_islands(model, [0, 0, 1], 1.5, verify=False, connectivity="diagonal")
+    with pytest.raises(ValueError, match="n_verify"):
+        find_islands(model, [0, 0, 1], 1.5, verify=False, n_verify=0)
+    with pytest.raises(ValueError, match="misses the domain box"):
+        find_islands(model, [0, 0, 1], 9.0, verify=False)
+    with pytest.raises(ValueError, match="3 entries"):
+        find_islands(model, [1, 1, 1, 1], 0.0, verify=False)
+    with pytest.raises(ValueError, match="fitted surrogate"):
+        find_islands(object(), [0, 0, 1], 0.0, verify=False)
+    with pytest.raises(ValueError, match="point is required"):
+        find_islands_2d(model, None, 0, 1, verify=False)
+    surrogate = StabilitySurrogate(cup, hidden=(4,), n_members=1, epochs=1)
+    z = np.random.default_rng(0).uniform(LO, HI, (64, 3))
+    surrogate.fit(z, exact(z, 1.0))
+    with pytest.raises(ValueError, match="fingerprint"):
+        find_islands(surrogate, [0, 0, 1], 0.0, system=saddle)
+
+
+# ---------------------------------------------------------------------- a trained surrogate
+def _training_data(sign, n, seed):
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(LO, HI, (2 * n, 3))
+    z[n : n + n // 2, 2] = rng.uniform(1.2, 1.8, n // 2)  # more points near the slices under test
+    z[n + n // 2 :, 2] = rng.uniform(-0.3, 0.3, n - n // 2)
+    return z, exact(z, sign)
+
+
+@pytest.fixture(scope="module")
+def trained():
+    models = {}
+    for sign in (1.0, -1.0):
+        system = bent_system(sign)
+        z, y = _training_data(sign, 1500, 0)
+        models[sign] = StabilitySurrogate(
+            system, kind="roa", horizon=10.0, n_members=3, hidden=(32, 32), epochs=60, seed=0
+        ).fit(z, y)
+    return models
+
+
+def test_trained_surrogate_is_accurate(trained):
+    for sign, model in trained.items():
+        z, y = _training_data(sign, 2000, 1)
+        assert model.score(z, y) > 0.98
+
+
+def test_trained_surrogate_finds_the_ring_the_islands_and_the_disc(trained):
+    ring = find_islands(trained[1.0], [0, 0, 1], 1.5)  # the system comes from model.system
+    assert (ring.n_stable_components, ring.n_holes) == (1, 1) and ring.all_confirmed
+    assert ring.components[0].volume == pytest.approx(np.pi * (RING[1] - RING[0]), rel=0.1)
+    lobes = find_islands(trained[-1.0], [0, 0, 1], 1.5)
+    assert (lobes.n_stable_components, lobes.n_islands, lobes.n_holes) == (2, 2, 0) and lobes.all_confirmed
+    disc = find_islands(trained[1.0], [0, 0, 1], 0.0)
+    assert (disc.n_stable_components, disc.n_islands, disc.n_holes) == (1, 0, 0) and disc.all_confirmed
+    assert disc.threshold == 0.5 and disc.fingerprint == trained[1.0].system.fingerprint
