@@ -85,8 +85,8 @@ def reverse_time_tlroa(
     n_samples: int = 20,
     seed: int = 0,
     method: str = "dopri5",
-    rtol: float = 1e-8,
-    atol: float = 1e-8,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
 ) -> TLRoAResult:
     """Backward integration of initial-region surface points over the horizon.
 
@@ -106,7 +106,9 @@ def reverse_time_tlroa(
     seed : int
         Seed of the surface points.
     method, rtol, atol
-        Integrator settings.
+        Integrator settings.  Backward runs converge onto the region's boundary, where forward
+        labels are most sensitive, so the default is tight (1e-10): at 1e-8 about 0.4 % of the
+        seed case's samples land on the wrong side of it.
     """
     T = float(horizon)
     if not (np.isfinite(T) and T > 0):
