@@ -1,0 +1,87 @@
+"""Labels by forward simulation: kinds, early exits, pole slips, bad input, stages."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from solvers import ODESystem, Status, integrate, label, label_details, lyapunov_ellipsoid
+from solvers.labels import region_event
+
+TIGHT = dict(rtol=1e-9, atol=1e-9)
+
+
+def test_equilibrium_and_far_point(seed_system):
+    z = np.vstack([seed_system.z0, seed_system.z0 + [3.0, 0, 3.0, 0]])
+    r = label_details(seed_system, z, 2.25)
+    assert r.labels.tolist() == [True, False]
+    assert r.time_to_region[0] == 0.0 and math.isinf(r.time_to_region[1])
+    assert r.kind == "tlroa" and r.horizon == 2.25 and r.fingerprint == seed_system.fingerprint
+
+
+def test_pole_slip_is_not_stable(seed_system):
+    # the equilibrium shifted by 2 pi in one angle is an equilibrium of the same dynamics, but
+    # not the one whose region is asked for
+    z = seed_system.z0 + np.array([2 * np.pi, 0, 0, 0])
+    r = label_details(seed_system, z, 2.25)
+    assert not r.labels[0]
+    assert r.status[0] == Status.EVENT
+    ell = lyapunov_ellipsoid(seed_system)
+    assert not label(seed_system, z, kind="roa", roa_horizon=10.0, ellipsoid=ell)[0]
+
+
+def test_early_exits_agree_with_plain_runs(seed_system):
+    """Labels with the exact early exits equal the end-point test of full-length runs."""
+    ell = lyapunov_ellipsoid(seed_system)
+    rng = np.random.default_rng(0)
+    z = rng.uniform(seed_system.lower, seed_system.upper, size=(300, 4))
+    fast = label(seed_system, z, 2.25, ellipsoid=ell)
+    full = integrate(seed_system, z, 0.0, 2.25, rtol=1e-5, atol=1e-5, escape=False)
+    assert (full.status == Status.FINISHED).all()
+    # the initial region is positively invariant: entered by T <=> inside at T
+    np.testing.assert_array_equal(fast, ell.contains(full.z).numpy())
+    assert 0.05 < fast.mean() < 0.5
+
+
+def test_tlroa_is_a_subset_of_roa_and_tolerance_stable(seed_system):
+    ell = lyapunov_ellipsoid(seed_system)
+    rng = np.random.default_rng(1)
+    z = rng.uniform(seed_system.lower, seed_system.upper, size=(300, 4))
+    t = label(seed_system, z, 0.6, ellipsoid=ell)
+    r = label(seed_system, z, kind="roa", ellipsoid=ell)
+    assert np.all(r[t]) and r.sum() > t.sum()
+    np.testing.assert_array_equal(r, label(seed_system, z, kind="roa", ellipsoid=ell, **TIGHT))
+
+
+def test_user_system_divergence_is_false():
+    # x' = x^2 - x: stable at 0, RoA x < 1, blows up in finite time beyond
+    sysm = ODESystem(lambda t, x: x * x - x, 1, [0.0], [-2.0], [2.0])
+    r = label_details(sysm, [[0.5], [0.99], [1.2], [1.9]], kind="roa", roa_horizon=20.0)
+    assert r.labels.tolist() == [True, True, False, False]
+    assert r.status[2] in (Status.ESCAPED, Status.NONFINITE)
+
+
+def test_bad_input(seed_system):
+    with pytest.raises(ValueError, match=r"shape \(batch, 4\)"):
+        label(seed_system, np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="finite"):
+        label(seed_system, [[np.nan, 0, 0, 0]])
+    with pytest.raises(ValueError, match="not below wmax"):
+        label(seed_system, seed_system.z0 + [0, 40.0, 0, 0])
+    with pytest.raises(ValueError, match="kind"):
+        label(seed_system, seed_system.z0, kind="lyapunov")
+    with pytest.raises(ValueError, match="horizon"):
+        label(seed_system, seed_system.z0, horizon=0.0)
+
+
+def test_staged_system_counts_region_only_in_last_stage(post_fault):
+    """At t = 0 the post-fault plant is still ramping: being inside A_ini then does not count."""
+    ell = lyapunov_ellipsoid(post_fault)
+    ev = region_event(post_fault, ell)
+    z0 = torch.as_tensor(post_fault.z0).unsqueeze(0)
+    assert not bool(ev.condition(torch.zeros(1), z0, torch.zeros(1, dtype=torch.long))[0])
+    assert bool(ev.condition(torch.zeros(1), z0, torch.ones(1, dtype=torch.long))[0])
+    r = label_details(post_fault, post_fault.z0, 2.25, ellipsoid=ell)
+    # the ramp disturbs the equilibrium, which then returns after the ramp ends at t = 0.5 s
+    assert r.labels[0] and r.time_to_region[0] >= 0.5
