@@ -99,13 +99,15 @@ def as_labels(y, n: int | None = None, name: str = "y") -> np.ndarray:
     return a == 1
 
 
-def conservative_threshold(p, y, max_false_stable: float = 0.01) -> ThresholdResult:
-    """Smallest threshold whose false-stable rate on ``(p, y)`` is at most ``max_false_stable``.
+def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 0.5) -> ThresholdResult:
+    """Smallest threshold, but never below ``floor``, whose false-stable rate is at most the target.
 
     With ``k = floor(max_false_stable * n_unstable)`` false stables allowed, the threshold is the
     smallest float above the ``(k + 1)``-th largest probability of an unstable point, so at most
     ``k`` unstable points (those strictly above it) are called stable.  When ``k >= n_unstable``
-    every point may be called stable and the threshold is 0.
+    every point may be called stable.  The result is then raised to ``floor`` (default 0.5): a
+    conservative cut only ever makes "stable" harder to earn than the plain majority vote, so a
+    model that already meets the target at 0.5 keeps 0.5.
 
     Parameters
     ----------
@@ -115,6 +117,8 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01) -> ThresholdRes
         Validation labels, 1 / True = stable.
     max_false_stable : float
         Target false-stable rate in ``[0, 1]`` (unstable called stable / unstable points).
+    floor : float
+        Lowest threshold returned, in ``[0, 1]`` (0 gives the plain Neyman-Pearson cut).
 
     Returns
     -------
@@ -154,10 +158,13 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01) -> ThresholdRes
         k += 1
     elif k / n_u > target:
         k -= 1
+    if not 0.0 <= floor <= 1.0:
+        raise ValueError(f"floor must lie in [0, 1], got {floor}")
     if k >= n_u:
         threshold = 0.0
     else:
         threshold = float(np.nextafter(p_unstable[k], np.inf))
+    threshold = max(threshold, float(floor))
     called = p >= threshold
     n_fs = int((called & ~stable).sum())
     n_fu = int((~called & stable).sum())

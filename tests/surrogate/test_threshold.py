@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-from surrogate.threshold import ThresholdResult, as_labels, conservative_threshold
+from functools import partial
+
+from surrogate.threshold import ThresholdResult, as_labels
+from surrogate.threshold import conservative_threshold as _ct
+
+# the Neyman-Pearson cut itself; the 0.5 floor is tested on its own below
+conservative_threshold = partial(_ct, floor=0.0)
 
 
 def _data(n=2000, seed=0):
@@ -113,3 +119,16 @@ def test_as_labels():
         as_labels([1, 0.5])
     with pytest.raises(ValueError, match="bool or 0/1"):
         as_labels(["a", "b"])
+
+
+def test_floor_keeps_the_majority_cut_when_it_already_meets_the_target():
+    p, y = _data(seed=4)
+    raw = _ct(p, y, 0.4, floor=0.0)
+    assert raw.threshold < 0.5
+    r = _ct(p, y, 0.4)
+    assert r.threshold == 0.5
+    assert r.false_stable_rate <= raw.false_stable_rate and r.false_stable_rate <= 0.4
+    strict = _ct(p, y, 0.001)
+    assert strict.threshold > 0.5 and strict.threshold == _ct(p, y, 0.001, floor=0.0).threshold
+    with pytest.raises(ValueError, match="floor"):
+        _ct(p, y, 0.01, floor=1.5)
