@@ -1,0 +1,98 @@
+"""Test sets labelled by the solver, and the accuracy figures the product is judged by.
+
+* uniform: fresh uniform points of the domain;
+* band: points within a thin band around the boundary, found by bisecting between nearby stable
+  and unstable points and spreading points along each bracketing segment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .pools import bisect_boundary, uniform_points
+
+__all__ = ["TestSet", "uniform_test_set", "band_test_set", "error_rates", "BAND_WIDTH"]
+
+#: Half-width of the boundary band as a fraction of each domain width [-].
+BAND_WIDTH = 0.02
+
+
+@dataclass(frozen=True)
+class TestSet:
+    """Labelled points for evaluation.
+
+    Attributes
+    ----------
+    z : ndarray, shape (n, dim)
+    y : ndarray of bool, shape (n,)
+    kind : str
+        ``"uniform"`` or ``"band"``.
+    labels_used : int
+        Solver labels spent to build it.
+    width : float
+        Band half-width as a fraction of the scaled domain (0 for uniform) [-].
+    """
+
+    z: np.ndarray
+    y: np.ndarray
+    kind: str
+    labels_used: int
+    width: float = 0.0
+
+
+def uniform_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator) -> TestSet:
+    z = uniform_points(lower, upper, n, rng)
+    return TestSet(z, np.asarray(label_fn(z), dtype=bool), "uniform", n)
+
+
+def band_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator, *, width: float = BAND_WIDTH,
+                  steps: int = 12, n_seed: int | None = None) -> TestSet:
+    """Points within ``width`` (fraction of each domain width) of the boundary.
+
+    Uniform points are labelled; each stable point is paired with its nearest unstable one (in
+    scaled coordinates) and the segment bisected ``steps`` times; ``n`` points are then spread
+    uniformly along the segments within ``+- width`` (scaled) of the bracketed crossing and
+    labelled.
+    """
+    lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+    scale = hi - lo
+    n_seed = n_seed or max(4 * n, 2000)
+    zs = uniform_points(lo, hi, n_seed, rng)
+    ys = np.asarray(label_fn(zs), dtype=bool)
+    used = n_seed
+    if ys.all() or not ys.any():
+        raise ValueError("the seed points are all of one class: no boundary to build a band on")
+    st, un = zs[ys], zs[~ys]
+    sn, un_n = (st - lo) / scale, (un - lo) / scale
+    import torch
+
+    d = torch.cdist(torch.as_tensor(sn), torch.as_tensor(un_n))
+    j = d.argmin(1).numpy()
+    pairs = min(len(st), max(n // 4, 50))
+    pick = rng.choice(len(st), size=pairs, replace=len(st) < pairs)
+    a, b = bisect_boundary(label_fn, st[pick], un[j[pick]], steps=steps)
+    used += steps * pairs
+    mid = 0.5 * (a + b)
+    direc = (b - a) / scale
+    direc /= np.linalg.norm(direc, axis=1, keepdims=True)
+    which = rng.integers(0, pairs, size=n)
+    t = rng.uniform(-width, width, size=n)
+    z = np.clip(mid[which] + t[:, None] * direc[which] * scale, lo, hi)
+    y = np.asarray(label_fn(z), dtype=bool)
+    used += n
+    return TestSet(z, y, "band", used, width)
+
+
+def error_rates(pred: np.ndarray, y: np.ndarray) -> dict:
+    """Accuracy and both error kinds: false-stable (unstable called stable) and false-unstable."""
+    pred = np.asarray(pred, bool)
+    y = np.asarray(y, bool)
+    n_uns, n_st = int((~y).sum()), int(y.sum())
+    return {
+        "accuracy": float((pred == y).mean()) if len(y) else float("nan"),
+        "false_stable_rate": float((pred & ~y).sum() / n_uns) if n_uns else 0.0,
+        "false_unstable_rate": float((~pred & y).sum() / n_st) if n_st else 0.0,
+        "n": int(len(y)),
+    }

@@ -1,0 +1,69 @@
+"""What a training run leaves behind: test metrics against fresh solver labels, and figures."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from surrogate.plots import pair_grid, plt
+
+from .evaluation import BAND_WIDTH, band_test_set, error_rates, uniform_test_set
+
+__all__ = ["test_metrics", "plot_learning_curve", "plot_labelled_points"]
+
+
+def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_uniform: int = 20000,
+                 n_band: int = 2000, band_width: float = BAND_WIDTH) -> dict:
+    """Accuracy and both error kinds on fresh uniform and band points labelled by the solver.
+
+    Reported at threshold 0.5 and, when the model is calibrated, at its conservative threshold.
+    """
+    sets = {
+        "uniform": uniform_test_set(label_fn, lower, upper, n_uniform, rng),
+        "band": band_test_set(label_fn, lower, upper, n_band, rng, width=band_width),
+    }
+    out = {"band_width": band_width}
+    for name, ts in sets.items():
+        p = model.predict_proba(ts.z, out_of_domain="ignore")
+        out[name] = {"at_0.5": error_rates(p >= 0.5, ts.y), "labels_used": ts.labels_used}
+        if getattr(model, "threshold_", None) is not None:
+            out[name]["at_threshold"] = error_rates(p >= model.threshold_, ts.y)
+            out[name]["threshold"] = float(model.threshold_)
+    return out
+
+
+def plot_learning_curve(history, path=None):
+    """Validation accuracy against labels used, active learning and uniform baseline."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+    for ax, key, title in ((axes[0], "val_uniform", "uniform points"), (axes[1], "val_band", "boundary band")):
+        for rows, name, style in ((history.rounds, "active learning", "o-"), (history.baseline, "uniform baseline", "s--")):
+            if rows:
+                ax.plot([r["labels_used"] for r in rows], [100 * r[key]["accuracy"] for r in rows], style, label=name)
+        ax.set_xlabel("labels used [-]")
+        ax.set_ylabel("accuracy [%]")
+        ax.set_title(f"validation accuracy, {title}")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+def plot_labelled_points(system, z, y, path=None, max_points: int = 20000, seed: int = 0):
+    """2-D projections of the labelled points on every coordinate pair (stable green, unstable grey)."""
+    rng = np.random.default_rng(seed)
+    if len(z) > max_points:
+        keep = rng.choice(len(z), max_points, replace=False)
+        z, y = z[keep], y[keep]
+    fig, pairs = pair_grid(system.dim)
+    for (i, j), ax in pairs:
+        ax.scatter(z[~y, i], z[~y, j], s=1, c="0.6", label="unstable", rasterized=True)
+        ax.scatter(z[y, i], z[y, j], s=1, c="tab:green", label="stable", rasterized=True)
+        ax.set_xlim(system.lower[i], system.upper[i])
+        ax.set_ylim(system.lower[j], system.upper[j])
+        ax.set_xlabel(system.labels[i])
+        ax.set_ylabel(system.labels[j])
+    pairs[0][1].legend(markerscale=8, loc="upper right")
+    fig.suptitle(f"labelled points ({len(z)} shown)")
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
