@@ -24,11 +24,13 @@ def acquisition_scores(model, z: np.ndarray, kind: str = "entropy") -> np.ndarra
 
 def select_diverse(z_scaled: np.ndarray, scores: np.ndarray, k: int, radius: float,
                    avoid: np.ndarray | None = None) -> np.ndarray:
-    """Greedy batch: high score, but no two picks (or a pick and ``avoid``) closer than ``radius``.
+    """Greedy batch: high score, spread out (a soft exclusion of ``radius`` around each pick).
 
     Each step takes the candidate maximising ``score * (1 - exp(-(d / radius)^2))``, with ``d`` the
     distance to the nearest point already picked or in ``avoid``: near-duplicates of a pick lose
-    their score, so the batch spreads along the uncertain region instead of clumping.
+    most of their score (a point at ``radius / 3`` keeps 10 %), so the batch spreads along the
+    uncertain region instead of clumping.  The exclusion is soft: a much higher score can still
+    win close to a pick.
 
     Parameters
     ----------

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -91,11 +92,13 @@ class RoundStore:
             state = json.loads(self.state_path.read_text())
             data_path = self.dir / state["data"]
             model_path = self.dir / state["model"]
-        except (OSError, json.JSONDecodeError, KeyError) as exc:
-            raise ValueError(f"checkpoint {self.state_path} is unreadable: {exc}") from None
+        except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise ValueError(f"checkpoint {self.state_path} is unreadable: {exc!r}") from None
         try:
-            with np.load(data_path) as f:
+            with open(data_path, "rb") as fh, np.load(fh) as f:
                 data = {k: f[k] for k in f.files}
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise ValueError(f"checkpoint data {data_path} is unreadable: {exc}") from None
+        if not model_path.exists():
+            raise ValueError(f"checkpoint {self.state_path} names {model_path.name}, which is missing")
         return state, data, model_path

@@ -252,6 +252,7 @@ class ActiveLearner:
                    for k in ("uniform", "band")}
             model = StabilitySurrogate.load(model_path, system=self.system)
             model.set_params(**{k: v for k, v in self.template.get_params(deep=False).items() if k != "system"})
+            model.set_params(horizon=self.horizon, kind=self.kind)
             history = History.from_dict(state["history"])
             used = int(state["labels_used"])
             rnd = int(state["round"])
@@ -294,7 +295,8 @@ class ActiveLearner:
 
         while True:
             if used >= label_budget:
-                history.stopped = f"label budget of {label_budget} spent"
+                history.stopped = (f"label budget of {label_budget} spent" if used == label_budget else
+                                   f"the checkpoint had already used {used} labels, more than the budget of {label_budget}")
                 break
             if stale >= self.patience:
                 history.stopped = f"band validation accuracy did not improve for {self.patience} rounds"

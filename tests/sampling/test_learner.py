@@ -1,0 +1,203 @@
+"""ActiveLearner on a system whose region of attraction is known in closed form.
+
+In polar coordinates ``r' = -r (1 - r^2)`` (no rotation), i.e. ``z' = -z (1 - |z|^2)``: the
+origin is stable, the unit circle is a repelling set of equilibria and everything outside it
+diverges, so RoA = the open unit disc.  The domain box is [-1.5, 1.5]^2 (the disc covers 35 % of
+it).  With ``A = -I`` the Lyapunov matrix is ``P = I / 2`` and the initial region at level c is
+``|z|^2 <= 2 c``; ``u = r^2`` obeys the logistic ``u' = -2 u (1 - u)``, so the TLRoA(T) is the
+disc ``u0 <= 2c / (2c + e^{-2T} (1 - 2c))``.
+"""
+
+import numpy as np
+import pytest
+import torch
+
+from solvers import ODESystem
+from surrogate import StabilitySurrogate
+from sampling import ActiveLearner
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    """One torch thread while this module runs (restored after): on the shared 2-core machine
+    the session's two OpenMP threads spin against other processes and small-batch labelling
+    runs ~50x slower."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+LEVEL = 1e-3
+HORIZON = 3.0
+BUDGET, BATCH = 400, 100
+KW = dict(horizon=HORIZON, n_val=300, n_val_band=100, pool_size=1024)
+
+
+def radial(t, x):
+    r2 = (x * x).sum(1, keepdim=True)
+    return -x * (1 - r2)
+
+
+def tlroa_r2(T, level=LEVEL):
+    c = 2 * level
+    return c / (c + np.exp(-2 * T) * (1 - c))
+
+
+def fresh_points(n=4000, seed=12345):
+    return np.random.default_rng(seed).uniform(-1.5, 1.5, (n, 2))
+
+
+def accuracy(model, r2):
+    z = fresh_points()
+    return float(np.mean(model.predict(z, threshold=0.5) == ((z**2).sum(1) < r2)))
+
+
+@pytest.fixture(scope="module")
+def system():
+    return ODESystem(radial, 2, [0, 0], [-1.5, -1.5], [1.5, 1.5], name="unit-disc")
+
+
+@pytest.fixture(scope="module")
+def template(system):
+    return StabilitySurrogate(system, hidden=(16, 16), n_members=3, epochs=30, seed=0)
+
+
+@pytest.fixture(scope="module")
+def roa_run(system, template, tmp_path_factory):
+    learner = ActiveLearner(system, template, kind="roa", seed=0, workdir=tmp_path_factory.mktemp("roa"), **KW)
+    model, history = learner.run(label_budget=BUDGET, batch_size=BATCH)
+    return learner, model, history
+
+
+def test_closed_form_premises(system):
+    """The test system is what the docstring says (guards the tests below)."""
+    from solvers import label, lyapunov_ellipsoid
+
+    ell = lyapunov_ellipsoid(system)
+    assert ell.level == LEVEL and np.allclose(ell.P, np.eye(2) / 2)
+    z = fresh_points(400, 1)
+    r2 = (z**2).sum(1)
+    far = np.abs(r2 - 1) > 1e-3
+    assert np.array_equal(label(system, z, HORIZON, "roa", ellipsoid=ell)[far], (r2 < 1)[far])
+    far = np.abs(r2 - tlroa_r2(HORIZON)) > 1e-3
+    assert np.array_equal(label(system, z, HORIZON, "tlroa", ellipsoid=ell)[far], (r2 < tlroa_r2(HORIZON))[far])
+
+
+def test_roa_model_matches_unit_disc(roa_run):
+    _, model, _ = roa_run
+    assert accuracy(model, 1.0) >= 0.97
+    # boundary ring: still mostly right on both sides
+    rng = np.random.default_rng(7)
+    phi, r = rng.uniform(0, 2 * np.pi, 500), rng.uniform(0.8, 1.2, 500)
+    z = np.stack([r * np.cos(phi), r * np.sin(phi)], 1)
+    far = np.abs(r - 1) > 0.05
+    assert np.mean(model.predict(z[far], threshold=0.5) == (r[far] < 1)) >= 0.9
+
+
+def test_tlroa_model_matches_tlroa_disc(system, template):
+    learner = ActiveLearner(system, template, kind="tlroa", seed=0, **KW)
+    model, history = learner.run(label_budget=BUDGET, batch_size=BATCH)
+    r2 = tlroa_r2(HORIZON)  # radius ~0.67, a proper subset of the RoA
+    assert accuracy(model, r2) >= 0.97
+    # it learned the time-limited set, not the RoA: the ring 0.8 < r < 0.95 is called unstable
+    phi = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    ring = np.stack([0.88 * np.cos(phi), 0.88 * np.sin(phi)], 1)
+    assert np.mean(model.predict(ring, threshold=0.5)) < 0.1
+    assert model.kind == "tlroa" and model.horizon == HORIZON
+    assert history.stopped.startswith("label budget")
+
+
+def test_history_accounting(roa_run):
+    learner, model, history = roa_run
+    rounds = history.rounds
+    assert [r["round"] for r in rounds] == list(range(len(rounds))) and len(rounds) >= 3
+    used = [r["labels_used"] for r in rounds]
+    assert all(b > a for a, b in zip(used, used[1:]))
+    assert max(used) <= BUDGET and used[-1] == BUDGET
+    assert history.stopped == f"label budget of {BUDGET} spent"
+    n_pts = [r["n_points"] for r in rounds]
+    assert all(b > a for a, b in zip(n_pts, n_pts[1:]))
+    data = learner.data_
+    assert n_pts[-1] == len(data["z"]) == len(data["y"]) == len(data["source"])
+    assert rounds[-1]["n_stable"] == int(data["y"].sum())
+    # labels used = forward labels + reverse-time runs
+    n_forward = int(np.sum(data["source"] != 1))
+    assert used[-1] == n_forward + sum(r["reverse_runs"] for r in rounds)
+    for r in rounds:
+        for key in ("val_uniform", "val_band"):
+            assert 0.0 <= r[key]["accuracy"] <= 1.0
+        assert r["val_uniform"]["n"] == KW["n_val"] and r["val_band"]["n"] == KW["n_val_band"]
+    meta = model.metadata_["active_learning"]
+    assert meta["labels_used"] == used[-1] and meta["rounds"] == len(rounds) - 1
+    assert model.kind == "roa" and model.horizon == HORIZON
+
+
+def test_labelled_data_agree_with_closed_form(roa_run):
+    learner, _, _ = roa_run
+    z, y, src = learner.data_["z"], learner.data_["y"], learner.data_["source"]
+    assert set(np.unique(src)) == {0, 1, 2}
+    r = np.hypot(z[:, 0], z[:, 1])
+    assert np.all(np.abs(z) <= 1.5)
+    # reverse-time samples are stable and lie inside the disc
+    assert y[src == 1].all() and np.all(r[src == 1] < 1)
+    # forward labels are the RoA labels (away from the repelling circle itself)
+    fwd, far = src != 1, np.abs(r - 1) > 1e-3
+    assert np.array_equal(y[fwd & far], (r < 1)[fwd & far])
+    # acquisition concentrates on the boundary, unlike the uniform design
+    assert np.median(np.abs(r[src == 2] - 1)) < 0.5 * np.median(np.abs(r[src == 0] - 1))
+    # validation sets: labelled once, right labels
+    val = learner.validation_
+    assert len(val["uniform"].z) == KW["n_val"] and len(val["band"].z) == KW["n_val_band"]
+    rv = np.hypot(*val["uniform"].z.T)
+    far = np.abs(rv - 1) > 1e-3
+    assert np.array_equal(val["uniform"].y[far], (rv < 1)[far])
+    assert np.median(np.abs(np.hypot(*val["band"].z.T) - 1)) < 0.05
+
+
+def test_same_seed_same_data_other_seed_other_data(system, template, roa_run):
+    learner0, _, hist0 = roa_run
+    again = ActiveLearner(system, template, kind="roa", seed=0, **KW)  # no workdir this time
+    again.run(label_budget=BUDGET, batch_size=BATCH)
+    for k in ("z", "y", "source"):
+        assert np.array_equal(again.data_[k], learner0.data_[k])
+    other = ActiveLearner(system, template, kind="roa", seed=1, **KW)
+    other.run(label_budget=BUDGET, batch_size=BATCH)
+    n = min(len(other.data_["z"]), len(learner0.data_["z"]))
+    assert not np.array_equal(other.data_["z"][:n], learner0.data_["z"][:n])
+
+
+def test_max_rounds_stops(system, template):
+    learner = ActiveLearner(system, template, kind="roa", seed=0, horizon=HORIZON, n_val=100, n_val_band=40,
+                            pool_size=256)
+    _, history = learner.run(label_budget=1000, batch_size=30, max_rounds=1)
+    assert len(history.rounds) == 2 and history.stopped == "max_rounds = 1 reached"
+    assert history.rounds[-1]["labels_used"] < 1000
+
+
+def test_patience_stops(system, template):
+    learner = ActiveLearner(system, template, kind="roa", seed=0, horizon=HORIZON, n_val=100, n_val_band=40,
+                            pool_size=256, patience=0)
+    _, history = learner.run(label_budget=1000, batch_size=30)
+    assert len(history.rounds) == 1 and "did not improve" in history.stopped
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(kind="forward"), "kind"),
+    (dict(horizon=0.0), "horizon"),
+    (dict(horizon=float("nan")), "horizon"),
+    (dict(initial_fraction=1.0), "initial_fraction"),
+    (dict(reverse_fraction=-0.1), "reverse_fraction"),
+    (dict(acquisition="random"), "acquisition"),
+])
+def test_bad_constructor_arguments(system, template, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ActiveLearner(system, template, **kwargs)
+
+
+@pytest.mark.parametrize("budget, batch, match", [(49, 10, "label_budget"), (100, 0, "batch_size")])
+def test_bad_run_arguments(system, template, tmp_path, budget, batch, match):
+    learner = ActiveLearner(system, template, kind="roa", workdir=tmp_path / "w", **KW)
+    with pytest.raises(ValueError, match=match):
+        learner.run(label_budget=budget, batch_size=batch)
+    assert not (tmp_path / "w" / "state.json").exists()
