@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
 from .integrate import Event, integrate

@@ -474,7 +474,6 @@ class PlantSystem(ODESystem):
           ``theta0 + 2 pi m`` and never enters the region of ``theta0`` (MODEL.md).
         """
         T = float(horizon)
-        n = self.n
         th0 = torch.as_tensor(self.z0[0::2], dtype=DTYPE)
         Pinv = np.linalg.inv(ellipsoid.P)
         r = torch.as_tensor(np.sqrt(ellipsoid.level * np.diag(Pinv))[0::2], dtype=DTYPE)

@@ -1,9 +1,11 @@
-"""Shared fixtures: small thread count, the seed plant built once per session."""
+"""Shared fixtures: one torch thread, the seed plant built once per session."""
 
 import pytest
 import torch
 
-torch.set_num_threads(2)
+# The tests integrate small batches, where a second OpenMP thread gains nothing; on a shared
+# machine two spinning threads against other processes made small-batch labelling ~50x slower.
+torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="session")

@@ -7,23 +7,11 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from solvers import ODESystem
 from surrogate import StabilitySurrogate
 from sampling import ActiveLearner, RoundStore
 from sampling.checkpoint import atomic_savez, atomic_write_bytes, atomic_write_json
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """One torch thread while this module runs (restored after): on the shared 2-core machine
-    the session's two OpenMP threads spin against other processes and small-batch labelling
-    runs ~50x slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 KW = dict(kind="roa", horizon=3.0, n_val=200, n_val_band=60, pool_size=512)

@@ -12,21 +12,9 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from sampling.cli import main
 from surrogate import StabilitySurrogate
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """One torch thread while this module runs (restored after): on the shared 2-core machine
-    the session's two OpenMP threads spin against other processes and small-batch labelling
-    runs ~50x slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 TRAIN_BUDGET, TRAIN_BATCH, HORIZON = 150, 60, 1.5

@@ -10,22 +10,10 @@ disc ``u0 <= 2c / (2c + e^{-2T} (1 - 2c))``.
 
 import numpy as np
 import pytest
-import torch
 
 from solvers import ODESystem
 from surrogate import StabilitySurrogate
 from sampling import ActiveLearner
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """One torch thread while this module runs (restored after): on the shared 2-core machine
-    the session's two OpenMP threads spin against other processes and small-batch labelling
-    runs ~50x slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 LEVEL = 1e-3

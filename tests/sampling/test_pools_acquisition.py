@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-import torch
 from scipy.spatial.distance import cdist, pdist
 
 from solvers import ODESystem
@@ -10,17 +9,6 @@ from surrogate import StabilitySurrogate
 from sampling import evaluation
 from sampling import (SurfaceSeeds, acquisition_scores, band_test_set, bisect_boundary, error_rates,
                       near_boundary, select_diverse, sobol_points, uniform_points, uniform_test_set)
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """One torch thread while this module runs (restored after): on the shared 2-core machine
-    the session's two OpenMP threads spin against other processes and small-batch labelling
-    runs ~50x slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 LO, HI = np.array([-1.0, 0.0, 2.0]), np.array([1.0, 0.5, 5.0])

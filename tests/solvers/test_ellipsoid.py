@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from solvers import ODESystem, lyapunov_ellipsoid
-from solvers.ellipsoid import Ellipsoid, sphere_points
+from solvers.ellipsoid import sphere_points
 
 
 def _linear(A):

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-import torch
 
 from solvers import ODESystem, Status, integrate, label, label_details, lyapunov_ellipsoid, reverse_time_tlroa
 
