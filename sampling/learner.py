@@ -28,7 +28,7 @@ from solvers.labels import KINDS
 from surrogate import StabilitySurrogate
 
 from .acquisition import acquisition_scores, select_diverse
-from .checkpoint import RoundStore, atomic_write_json
+from .checkpoint import RoundStore
 from .evaluation import TestSet, band_test_set, error_rates, uniform_test_set
 from .pools import near_boundary, sobol_points, uniform_points
 from .seeding import SurfaceSeeds
@@ -36,10 +36,10 @@ from .seeding import SurfaceSeeds
 __all__ = ["ActiveLearner", "History", "uniform_baseline"]
 
 
-def _progress(enabled: bool, total: int, desc: str):
+def _progress(enabled: bool, total: int, desc: str, unit: str = "pt"):
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc=desc, disable=not enabled, leave=False, unit="pt", dynamic_ncols=True)
+    return tqdm(total=total, desc=desc, disable=not enabled, leave=False, unit=unit, dynamic_ncols=True)
 
 
 @dataclass
@@ -57,18 +57,23 @@ class History:
         counts.
     stopped : str
         Why the loop ended.
+    final_fit : bool
+        Whether the longer final fit (``final_epochs``) has run; its record is the last round's.
     """
 
     rounds: list = field(default_factory=list)
     baseline: list = field(default_factory=list)
     stopped: str = ""
+    final_fit: bool = False
 
     def to_dict(self) -> dict:
-        return {"rounds": self.rounds, "baseline": self.baseline, "stopped": self.stopped}
+        return {"rounds": self.rounds, "baseline": self.baseline, "stopped": self.stopped,
+                "final_fit": self.final_fit}
 
     @classmethod
     def from_dict(cls, d: dict) -> "History":
-        return cls(list(d.get("rounds", [])), list(d.get("baseline", [])), d.get("stopped", ""))
+        return cls(list(d.get("rounds", [])), list(d.get("baseline", [])), d.get("stopped", ""),
+                   bool(d.get("final_fit", False)))
 
 
 class ActiveLearner:
@@ -107,6 +112,9 @@ class ActiveLearner:
         Also train a surrogate on uniform random points at the same label counts.
     baseline_every : int
         Evaluate the baseline every this many rounds (and at the last round).
+    final_epochs : int, optional
+        After the last round, continue training the model (warm start) for this many epochs on
+        all the data; rounds use the template's ``epochs``.
     progress : bool
         Show progress bars (labelling, training).
     label_options : dict, optional
@@ -133,6 +141,7 @@ class ActiveLearner:
         min_improvement: float = 1e-3,
         baseline: bool = False,
         baseline_every: int = 2,
+        final_epochs: int | None = None,
         progress: bool = False,
         label_options: dict | None = None,
     ) -> None:
@@ -163,19 +172,22 @@ class ActiveLearner:
         if int(baseline_every) < 1:
             raise ValueError(f"baseline_every must be positive, got {baseline_every}")
         self.baseline_every = int(baseline_every)
+        if final_epochs is not None and int(final_epochs) < 1:
+            raise ValueError(f"final_epochs must be positive, got {final_epochs}")
+        self.final_epochs = None if final_epochs is None else int(final_epochs)
         self.progress = bool(progress)
         self.label_options = dict(label_options or {})
         self.lower, self.upper = system.lower, system.upper
         self.scale = self.upper - self.lower
 
     # ------------------------------------------------------------------ oracle
-    def _label(self, z: np.ndarray, desc: str = "labelling") -> tuple[np.ndarray, np.ndarray]:
+    def _label(self, z: np.ndarray, desc: str = "labelling", show: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Solver labels and times-to-region, in chunks under a progress bar."""
         n = len(z)
         y = np.zeros(n, dtype=bool)
         s = np.full(n, np.inf)
         chunk = 5000
-        with _progress(self.progress, n, desc) as bar:
+        with _progress(self.progress if show is None else show, n, desc) as bar:
             for a in range(0, n, chunk):
                 r = label_details(self.system, z[a:a + chunk], self.horizon, self.kind,
                                   ellipsoid=self.ellipsoid, **self.label_options)
@@ -184,8 +196,8 @@ class ActiveLearner:
         return y, s
 
     def label_fn(self, z):
-        """``z -> bool labels`` with this learner's settings (for test sets and bisection)."""
-        return self._label(np.asarray(z, dtype=np.float64))[0]
+        """``z -> bool labels`` with this learner's settings (for test sets and bisection; no bar)."""
+        return self._label(np.asarray(z, dtype=np.float64), show=False)[0]
 
     def _reverse(self, s_dirs: np.ndarray, n_samples: int = 10):
         """Reverse-time runs from sphere directions: in-domain samples (stable) and end points."""
@@ -206,7 +218,7 @@ class ActiveLearner:
 
     def _fit(self, model: StabilitySurrogate, z, y, warm: bool) -> float:
         t = time.perf_counter()
-        with _progress(self.progress, 1, "training") as bar:
+        with _progress(self.progress, 1, f"training ({len(z)} points)", unit="fit") as bar:
             model.fit(z, y, warm_start=warm)
             bar.update(1)
         return time.perf_counter() - t
@@ -305,6 +317,7 @@ class ActiveLearner:
                 history.stopped = f"max_rounds = {max_rounds} reached"
                 break
             rnd += 1
+            history.final_fit = False
             rng = np.random.default_rng([self.seed, rnd])
             left = label_budget - used
             n_seed_runs = min(left // 2, max(0, int(self.reverse_fraction * batch_size)))
@@ -349,6 +362,17 @@ class ActiveLearner:
             last = used >= label_budget or stale >= self.patience or rnd >= max_rounds
             if self.baseline and (rnd % self.baseline_every == 0 or last):
                 base_z, base_y = self._baseline_step(history, base_z, base_y, used, val, rnd)
+            self._checkpoint(store, rnd, used, z, y, src, seeds, val, model, history, best, stale,
+                             label_budget, base_z, base_y)
+        if self.final_epochs is not None and not history.final_fit:
+            epochs = model.epochs
+            model.set_params(epochs=self.final_epochs)
+            secs = self._fit(model, z, y, warm=True)
+            model.set_params(epochs=epochs)
+            history.final_fit = True
+            rec = self._record(rnd, used, z, y, model, val, 0.0, secs, 0)
+            rec["final_fit_epochs"] = self.final_epochs
+            history.rounds.append(rec)
             self._checkpoint(store, rnd, used, z, y, src, seeds, val, model, history, best, stale,
                              label_budget, base_z, base_y)
         model.metadata_["active_learning"] = {"labels_used": used, "rounds": rnd, "stopped": history.stopped,
