@@ -25,6 +25,7 @@ import time
 import numpy as np
 
 from sampling import ActiveLearner
+from sampling.cli import FINAL_EPOCHS, TRAIN_HIDDEN
 from sampling.report import test_metrics
 from solvers import lyapunov_ellipsoid, seed_system
 from surrogate import StabilitySurrogate
@@ -41,17 +42,20 @@ def main() -> None:
 
     system = seed_system()
     ell = lyapunov_ellipsoid(system)
-    template = StabilitySurrogate(system, seed=args.seed, out_of_domain="ignore")
+    # the settings of `roa train`
+    template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, seed=args.seed, out_of_domain="ignore")
     learner = ActiveLearner(system, template, seed=args.seed, ellipsoid=ell, baseline=True,
-                            baseline_every=10**6)  # the baseline at the final label count only
+                            baseline_every=10**6, final_epochs=FINAL_EPOCHS)  # baseline: final count only
     t = time.perf_counter()
     model, history = learner.run(label_budget=args.budget, batch_size=args.batch_size)
     t_al = time.perf_counter() - t
 
     # the baseline model at the full budget, for the test sets
     base = learner._new_model()
+    base.set_params(epochs=FINAL_EPOCHS)  # as long a fit as the learner's final one
+    n_base = history.baseline[-1]["labels_used"]
     rng = np.random.default_rng([args.seed, 99])
-    bz = rng.uniform(system.lower, system.upper, size=(args.budget, system.dim))
+    bz = rng.uniform(system.lower, system.upper, size=(n_base, system.dim))
     by = learner.label_fn(bz)
     t = time.perf_counter()
     base.fit(bz, by)
