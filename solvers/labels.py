@@ -133,8 +133,11 @@ def label(
     roa_horizon : float
         Horizon of the ``roa`` label [s].
     method, rtol, atol, dt
-        Integrator settings (:func:`~solvers.integrate.integrate`); the defaults resolve the
-        label to well under a millisecond of time-to-region on the seed case.
+        Integrator settings (:func:`~solvers.integrate.integrate`).  On the seed case the
+        defaults (1e-5) give the same labels as 1e-9 on 20,000 uniform points and on 4,000
+        points of a band around the boundary; points that hug the boundary itself (samples
+        of backward runs near the horizon) need tighter tolerances: there 1e-5 flips a few
+        per cent of them, 1e-7 none.
     chunk : int
         Points integrated at once (bounds memory).
 
