@@ -18,11 +18,6 @@ KW = dict(kind="roa", horizon=3.0, n_val=200, n_val_band=60, pool_size=512)
 BUDGET, BATCH = 300, 80  # rounds: 0 (68 labels), 1 (152), 2 (236), 3 (300)
 
 
-def radial(t, x):
-    r2 = (x * x).sum(1, keepdim=True)
-    return -x * (1 - r2)
-
-
 def faster_radial(t, x):
     r2 = (x * x).sum(1, keepdim=True)
     return -2 * x * (1 - r2)
@@ -35,16 +30,6 @@ def leftovers(d):
 
 def round_files(d):
     return sorted(p.name for p in d.iterdir() if p.name.startswith(("data-", "model-")))
-
-
-@pytest.fixture(scope="module")
-def system():
-    return ODESystem(radial, 2, [0, 0], [-1.5, -1.5], [1.5, 1.5], name="unit-disc")
-
-
-@pytest.fixture(scope="module")
-def template(system):
-    return StabilitySurrogate(system, hidden=(16, 16), n_members=3, epochs=30, seed=0)
 
 
 @pytest.fixture(scope="module")

@@ -11,8 +11,6 @@ disc ``u0 <= 2c / (2c + e^{-2T} (1 - 2c))``.
 import numpy as np
 import pytest
 
-from solvers import ODESystem
-from surrogate import StabilitySurrogate
 from sampling import ActiveLearner
 
 
@@ -20,11 +18,6 @@ LEVEL = 1e-3
 HORIZON = 3.0
 BUDGET, BATCH = 400, 100
 KW = dict(horizon=HORIZON, n_val=300, n_val_band=100, pool_size=1024)
-
-
-def radial(t, x):
-    r2 = (x * x).sum(1, keepdim=True)
-    return -x * (1 - r2)
 
 
 def tlroa_r2(T, level=LEVEL):
@@ -39,16 +32,6 @@ def fresh_points(n=4000, seed=12345):
 def accuracy(model, r2):
     z = fresh_points()
     return float(np.mean(model.predict(z, threshold=0.5) == ((z**2).sum(1) < r2)))
-
-
-@pytest.fixture(scope="module")
-def system():
-    return ODESystem(radial, 2, [0, 0], [-1.5, -1.5], [1.5, 1.5], name="unit-disc")
-
-
-@pytest.fixture(scope="module")
-def template(system):
-    return StabilitySurrogate(system, hidden=(16, 16), n_members=3, epochs=30, seed=0)
 
 
 @pytest.fixture(scope="module")
