@@ -17,7 +17,14 @@ connected components (``scipy.ndimage.label``, any slice dimension).
 With ``verify=True`` a few interior nodes of every reported component (those farthest from the
 component's edge) are labelled by forward simulation (:func:`solvers.label`, with the model's
 label kind and horizon); a component is ``confirmed`` when the solver agrees with its class on a
-majority of them, so a surrogate artefact is not reported as a finding.
+majority of them, so a surrogate artefact is not reported as a finding.  An island or a hole is
+a finding about *separation* too: where several stable components are reported, the solver also
+labels points on the segment from each island to the nearest node of another stable component
+(from each hole to the nearest node of the outer unstable set); the main component, or without
+one the largest stable component, is the reference and is not checked.  If every one of them is in the
+component's class, the two are joined through the gap (a thin tongue below the grid resolution,
+or a surrogate that cut a region in two): ``separated`` is False and the component is not
+confirmed.
 
 Connectivity: ``"face"`` joins nodes that share a face (``ndimage.generate_binary_structure(k,
 1)``), ``"full"`` also diagonal neighbours (``(k, k)``).  The stable set uses the chosen one and
@@ -71,7 +78,13 @@ class Component:
         Nodes labelled by the solver, and how many of those the solver put in the component's
         class (0 when not verified).
     confirmed : bool or None
-        ``n_agree > n_checked / 2``; None when not verified.
+        ``n_agree > n_checked / 2`` and not found joined to another component (``separated`` not
+        False); None when not verified.
+    separated : bool or None
+        For an island or a hole: False when the solver put every point of the segment to the
+        nearest other component of its class in that class (joined through the gap), True when
+        at least one lies in the other class; None when not checked (the reference component:
+        the main one, else the largest stable one; no verification).
     checked_z : numpy.ndarray, shape (n_checked, d)
         The nodes that were labelled [coordinate units].
     """
@@ -90,6 +103,7 @@ class Component:
     n_agree: int = 0
     confirmed: bool | None = None
     checked_z: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    separated: bool | None = None
 
     def to_dict(self) -> dict:
         """JSON-able dict (arrays as lists, NaN as None)."""
@@ -107,6 +121,7 @@ class Component:
             "n_checked": int(self.n_checked),
             "n_agree": int(self.n_agree),
             "confirmed": self.confirmed,
+            "separated": self.separated,
             "checked_z": np.asarray(self.checked_z).tolist(),
         }
 
@@ -253,7 +268,7 @@ class SliceReport:
         lines += [head, "-" * len(head)]
         for n, c in enumerate(self.components[:max_rows]):
             solver = f"{c.n_agree}/{c.n_checked}" if c.confirmed is not None else "-"
-            conf = "-" if c.confirmed is None else ("yes" if c.confirmed else "NO")
+            conf = "-" if c.confirmed is None else ("yes" if c.confirmed else ("NO joined" if c.separated is False else "NO"))
             unc = "n/a" if not np.isfinite(c.mean_uncertainty) else f"{c.mean_uncertainty:.3g}"
             cen = ", ".join(f"{nm}={num(v, i)}" for i, (nm, v) in enumerate(zip(self.names, c.centroid)))
             lines.append(
@@ -529,8 +544,6 @@ def _analyse(model, grid: SliceGrid, *, verify, system, connectivity, n_verify, 
 
 
 def _verify(comps, lab_s, lab_u, grid, system, n_verify, kind, horizon, label_options) -> None:
-    from solvers import label  # the oracle, imported only to check a finding
-
     picks = {}
     for cls, labels in (("stable", lab_s), ("unstable", lab_u)):
         wanted = [c.label for c in comps if c.cls == cls]
@@ -541,13 +554,7 @@ def _verify(comps, lab_s, lab_u, grid, system, n_verify, kind, horizon, label_op
                     picks[id(c)] = cells[c.label]
     order = [idx for c in comps for idx in picks[id(c)]]
     z = grid.z[np.asarray(order, dtype=np.int64)]
-    if kind == "roa":
-        opts = dict(label_options)
-        if horizon is not None:
-            opts.setdefault("roa_horizon", horizon)
-        y = np.asarray(label(system, z, kind="roa", **opts), dtype=bool)
-    else:
-        y = np.asarray(label(system, z, horizon=horizon, kind="tlroa", **label_options), dtype=bool)
+    y = _solver_labels(system, z, kind, horizon, label_options)
     at = 0
     for c in comps:
         n = len(picks[id(c)])
@@ -557,6 +564,57 @@ def _verify(comps, lab_s, lab_u, grid, system, n_verify, kind, horizon, label_op
         c.n_checked = n
         c.n_agree = int(got.sum()) if c.cls == "stable" else int((~got).sum())
         c.confirmed = bool(2 * c.n_agree > n)
+    _check_separation(comps, lab_s, lab_u, grid, lambda zz: _solver_labels(system, zz, kind, horizon, label_options))
+
+
+def _solver_labels(system, z, kind, horizon, label_options) -> np.ndarray:
+    from solvers import label  # the oracle, imported only to check a finding
+
+    if kind == "roa":
+        opts = dict(label_options)
+        if horizon is not None:
+            opts.setdefault("roa_horizon", horizon)
+        return np.asarray(label(system, z, kind="roa", **opts), dtype=bool)
+    return np.asarray(label(system, z, horizon=horizon, kind="tlroa", **label_options), dtype=bool)
+
+
+def _check_separation(comps, lab_s, lab_u, grid, label_fn, n_points: int = 9) -> None:
+    """Label points between each confirmed island/hole and its nearest rival; set ``separated``."""
+    from scipy.spatial import cKDTree
+
+    flat_s, flat_u = lab_s.reshape(-1), lab_u.reshape(-1)
+    width = np.where(grid.upper > grid.lower, grid.upper - grid.lower, 1.0)
+    zs = grid.z / width
+    hole_ids = {c.label for c in comps if c.role == "hole"}
+    outer_u = np.nonzero((flat_u > 0) & ~np.isin(flat_u, list(hole_ids)))[0]
+    stable = [c for c in comps if c.cls == "stable"]
+    # the reference needs no check: the main component, else the largest stable one
+    ref = next((c for c in stable if c.role == "main"), max(stable, key=lambda c: c.n_cells, default=None))
+    tasks = []
+    for c in comps:
+        if not c.confirmed or c is ref:
+            continue
+        if c.cls == "stable":
+            if sum(1 for o in comps if o.cls == "stable") < 2:
+                continue
+            mine, rivals = np.nonzero(flat_s == c.label)[0], np.nonzero((flat_s > 0) & (flat_s != c.label))[0]
+        else:
+            mine, rivals = np.nonzero(flat_u == c.label)[0], outer_u
+        if len(mine) == 0 or len(rivals) == 0:
+            continue
+        d, j = cKDTree(zs[rivals]).query(zs[mine])
+        i = int(np.argmin(d))
+        tasks.append((c, grid.z[mine[i]], grid.z[rivals[j[i]]]))
+    if not tasks:
+        return
+    t = np.linspace(0.0, 1.0, n_points + 2)[1:-1, None]
+    z = np.vstack([a + t * (b - a) for _, a, b in tasks])
+    y = label_fn(z).reshape(len(tasks), n_points)
+    for (c, _, _), got in zip(tasks, y):
+        same = got if c.cls == "stable" else ~got
+        c.separated = not bool(same.all())
+        if not c.separated:
+            c.confirmed = False
 
 
 # ---------------------------------------------------------------------- entry points

@@ -45,8 +45,9 @@ def exact(z, sign: float) -> np.ndarray:
 class ExactModel:
     """A stand-in surrogate that knows the closed form (and may carry planted artefacts)."""
 
-    def __init__(self, sign, system=None, fake_stable=None, fake_unstable=None):
+    def __init__(self, sign, system=None, fake_stable=None, fake_unstable=None, fake_cut=None):
         self.sign, self.system = sign, system
+        self.fake_cut = fake_cut  # half-width of a slab |x1| < w called unstable
         self.lower_, self.upper_ = np.array(LO, float), np.array(HI, float)
         self.names_, self.units_ = ("x1", "x2", "x3"), ("rad", "rad", "rad/s")
         self.metadata_ = {"kind": "roa", "horizon": 10.0}
@@ -58,6 +59,8 @@ class ExactModel:
         for (c, r), value in ((self.fake_stable or (None, 0), True), (self.fake_unstable or (None, 0), False)):
             if c is not None:
                 y = np.where(np.linalg.norm(z - c, axis=1) < r, value, y)
+        if self.fake_cut is not None:
+            y = np.where(np.abs(z[:, 0]) < self.fake_cut, False, y)
         return y.astype(float)
 
     def predict(self, z):
@@ -146,6 +149,28 @@ def test_planted_artefacts_are_reported_but_not_confirmed(cup):
     assert r.holes[0].confirmed is False
     assert r.all_confirmed is False
     assert "NOT confirmed" in r.table()
+
+
+def test_a_region_cut_in_two_by_the_model_is_not_reported_as_two_islands(cup):
+    # the model calls a thin slab |x1| < 0.06 unstable, splitting the true disc in two halves;
+    # both halves are truly stable, but the solver finds the gap between them stable too
+    r = find_islands(ExactModel(1.0, cup, fake_cut=0.06), [0, 0, 1], 0.0)
+    assert (r.n_stable_components, r.n_islands) == (2, 2)
+    assert all(c.n_agree == c.n_checked for c in r.islands)  # each half is stable ...
+    ref, other = r.islands  # the equilibrium lies in the cut: the larger half is the reference
+    assert ref.separated is None and ref.confirmed
+    assert other.separated is False and other.confirmed is False  # ... but joined to the other
+    assert "NO joined" in r.table() and not r.all_confirmed
+    assert [c["separated"] for c in r.to_dict()["components"][:2]] == [None, False]
+
+
+def test_truly_separate_islands_and_holes_are_separated(cup, saddle):
+    lobes = find_islands(ExactModel(-1.0, saddle), [0, 0, 1], 1.5)
+    assert [c.separated for c in lobes.islands] == [None, True]  # the first is the reference
+    assert lobes.all_confirmed
+    ring = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5)
+    assert ring.holes[0].separated is True and ring.holes[0].confirmed
+    assert ring.stable_components[0].separated is None  # a single stable component: nothing to join
 
 
 def test_holes_in_three_dimensional_cross_sections():
