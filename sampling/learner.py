@@ -200,15 +200,34 @@ class ActiveLearner:
         return self._label(np.asarray(z, dtype=np.float64), show=False)[0]
 
     def _reverse(self, s_dirs: np.ndarray, n_samples: int = 10):
-        """Reverse-time runs from sphere directions: in-domain samples (stable) and end points."""
+        """Reverse-time runs from sphere directions.
+
+        Returns the in-domain samples (stable by construction), the end points (NaN where a run
+        has none) and, per run, its in-domain sample of largest reverse time (NaN if none): the
+        point where the run last crosses the domain, where the classifier's uncertainty is read.
+        """
         z_ini = self.ellipsoid.from_sphere(s_dirs)
         res = reverse_time_tlroa(self.system, self.horizon, initial=z_ini, ellipsoid=self.ellipsoid,
                                  n_samples=n_samples, seed=self.seed)
         pts = res.interior
         inside = self.system.in_domain(torch.as_tensor(pts)).numpy() if len(pts) else np.zeros(0, bool)
-        end = np.full((len(s_dirs), self.system.dim), np.nan)
+        dim = self.system.dim
+        end = np.full((len(s_dirs), dim), np.nan)
         end[res.boundary_index] = res.boundary
-        return pts[inside], res.interior_time[inside], res.interior_index[inside], end
+        rep = np.full((len(s_dirs), dim), np.nan)
+        run, s_rev = res.interior_index[inside], res.interior_time[inside]
+        o = np.lexsort((s_rev, run))  # by run, then by reverse time
+        last = np.r_[run[o][1:] != run[o][:-1], True] if len(o) else np.zeros(0, bool)
+        rep[run[o][last]] = pts[inside][o][last]
+        return pts[inside], end, rep
+
+    def _seed_uncertainty(self, model, rep: np.ndarray) -> np.ndarray:
+        """The model's uncertainty at each run's representative point (0 where it has none)."""
+        unc = np.zeros(len(rep))
+        ok = np.isfinite(rep).all(axis=1)
+        if ok.any():
+            unc[ok] = model.uncertainty(rep[ok], kind=self.acquisition, out_of_domain="ignore")
+        return unc
 
     # ------------------------------------------------------------------ model
     def _new_model(self) -> StabilitySurrogate:
@@ -259,7 +278,7 @@ class ActiveLearner:
             state, data, model_path = store.load()
             self._check_state(state, label_budget)
             z, y, src = data["z"], data["y"].astype(bool), data["source"]
-            seeds.add(data["seed_s"], data["seed_end"])
+            seeds.add(data["seed_s"], data["seed_end"], rep=data["seed_rep"])
             val = {k: TestSet(data[f"val_{k}_z"], data[f"val_{k}_y"].astype(bool), k, int(state["val_labels"][k]))
                    for k in ("uniform", "band")}
             model = StabilitySurrogate.load(model_path, system=self.system)
@@ -282,8 +301,8 @@ class ActiveLearner:
             n_rev = max(8, int(self.reverse_fraction * label_budget / 2))
             n_uni = max(20, int(self.initial_fraction * label_budget))
             s_dirs = self.ellipsoid.to_sphere(self.ellipsoid.sample_surface(n_rev, seed=self.seed))
-            rz, rs, _, rend = self._reverse(s_dirs)
-            seeds.add(s_dirs, rend)
+            rz, rend, rep = self._reverse(s_dirs)
+            seeds.add(s_dirs, rend, rep=rep)
             uz = uniform_points(self.lower, self.upper, n_uni, rng)
             t = time.perf_counter()
             uy, _ = self._label(uz, "labelling (initial)")
@@ -326,10 +345,11 @@ class ActiveLearner:
             # adaptive reverse-time seeding
             rz = np.zeros((0, dim))
             if n_seed_runs > 0 and len(seeds) >= 2:
+                seeds.set_uncertainty(self._seed_uncertainty(model, seeds.rep))
                 new_s = seeds.propose(n_seed_runs)
                 if len(new_s):
-                    rz, _, _, rend = self._reverse(new_s)
-                    seeds.add(new_s, rend)
+                    rz, rend, rep = self._reverse(new_s)
+                    seeds.add(new_s, rend, rep=rep)
                     n_seed_runs = len(new_s)
                 else:
                     n_seed_runs = 0
@@ -417,7 +437,7 @@ class ActiveLearner:
         if store is None:
             return
         data = {
-            "z": z, "y": y, "source": src, "seed_s": seeds.s, "seed_end": seeds.end,
+            "z": z, "y": y, "source": src, "seed_s": seeds.s, "seed_end": seeds.end, "seed_rep": seeds.rep,
             "val_uniform_z": val["uniform"].z, "val_uniform_y": val["uniform"].y,
             "val_band_z": val["band"].z, "val_band_y": val["band"].y,
             "base_z": base_z, "base_y": base_y,

@@ -32,15 +32,22 @@ class SurfaceSeeds:
         self.s = np.zeros((0, dim))
         self.end = np.zeros((0, dim))
         self.unc = np.zeros(0)
+        self.rep = np.zeros((0, dim))
 
     def __len__(self) -> int:
         return len(self.s)
 
-    def add(self, s: np.ndarray, end: np.ndarray, unc: np.ndarray | None = None) -> None:
-        """Record runs: start directions ``s`` (n, dim), end points (n, dim; NaN if none)."""
+    def add(self, s: np.ndarray, end: np.ndarray, unc: np.ndarray | None = None,
+            rep: np.ndarray | None = None) -> None:
+        """Record runs: start directions ``s`` (n, dim), end points (n, dim; NaN if none).
+
+        ``rep`` (n, dim) is a point of each run where the classifier's uncertainty is read (NaN
+        if none); ``unc`` an initial uncertainty per run (default 0).
+        """
         self.s = np.vstack([self.s, s])
         self.end = np.vstack([self.end, end])
         self.unc = np.concatenate([self.unc, np.zeros(len(s)) if unc is None else unc])
+        self.rep = np.vstack([self.rep, np.full((len(s), self.dim), np.nan) if rep is None else rep])
 
     def set_uncertainty(self, unc: np.ndarray) -> None:
         """Per-run classifier uncertainty along the trajectory (e.g. the mean over its samples)."""

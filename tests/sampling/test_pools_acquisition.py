@@ -298,3 +298,17 @@ def test_error_rates_hand_made():
     assert r["accuracy"] == 0.0 and r["false_stable_rate"] == 1.0 and r["false_unstable_rate"] == 1.0
     r = error_rates(np.zeros(0, bool), np.zeros(0, bool))
     assert np.isnan(r["accuracy"]) and r["n"] == 0
+
+
+def test_learner_reads_seed_uncertainty_at_each_runs_last_in_domain_sample(system, template):
+    from sampling import ActiveLearner
+
+    learner = ActiveLearner(system, template, kind="roa", horizon=3.0, seed=0)
+    dirs = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+    pts, end, rep = learner._reverse(dirs, n_samples=8)
+    assert rep.shape == (3, 2) and np.isfinite(rep).all()
+    # the representative is the run's in-domain sample farthest from the origin (largest s)
+    for i in range(3):
+        perp = np.abs(pts @ np.array([[0, -1], [1, 0]]) @ dirs[i])
+        on_run = pts[(perp < 1e-9) & (pts @ dirs[i] > 0)]
+        assert np.allclose(np.linalg.norm(rep[i]), np.linalg.norm(on_run, axis=1).max())
