@@ -69,7 +69,13 @@ def main() -> None:
                         n_band=args.test_points // 10)
 
     target = history.baseline[-1]["val_band"]["accuracy"]
-    reach = next((r["labels_used"] for r in history.rounds if r["val_band"]["accuracy"] >= target), None)
+    rounds = history.rounds
+    k = next((i for i, r in enumerate(rounds) if r["val_band"]["accuracy"] >= target), None)
+    reach = None if k is None else rounds[k]["labels_used"]
+    reach_interp = reach
+    if k:  # linear interpolation between the last round below the target and the first above it
+        (n0, a0), (n1, a1) = ((rounds[i]["labels_used"], rounds[i]["val_band"]["accuracy"]) for i in (k - 1, k))
+        reach_interp = n0 + (target - a0) / (a1 - a0) * (n1 - n0) if a1 > a0 else n1
     base_labels = history.baseline[-1]["labels_used"]
 
     z = np.random.default_rng(1).uniform(system.lower, system.upper, size=(1_000_000, system.dim))
@@ -96,7 +102,8 @@ def main() -> None:
     else:
         ratio = reach / base_labels
         print(f"labels to reach the baseline's final band accuracy: {reach} vs {base_labels} "
-              f"= {ratio:.3f} of the baseline's (goal <= 0.2)")
+              f"= {ratio:.3f} of the baseline's (goal <= 0.2); crossing between rounds at "
+              f"~{reach_interp:.0f} = {reach_interp / base_labels:.3f} (linear interpolation)")
     print(f"query: {qps:,.0f} points/s (goal >= 1,000,000); one point: median {1e3 * np.median(lat):.3f} ms (goal < 1 ms)")
     print(f"training wall time: active learning {t_al:.0f} s (incl. validation labels), baseline fit {t_base_fit:.0f} s")
     if args.json:
