@@ -257,7 +257,8 @@ class ActiveLearner:
         label_budget : int
             Trajectories to simulate for training data (forward labels + reverse runs).
         batch_size : int
-            Forward labels per round after round 0.
+            Forward labels per round after round 0 (at most half the labels used so far, so
+            the first rounds are smaller).
         max_rounds : int
             Upper bound on rounds.
 
@@ -340,7 +341,9 @@ class ActiveLearner:
             rng = np.random.default_rng([self.seed, rnd])
             left = label_budget - used
             n_seed_runs = min(left // 2, max(0, int(self.reverse_fraction * batch_size)))
-            n_fwd = min(left - n_seed_runs, batch_size)
+            # early rounds are small: a batch never exceeds half the labels so far, so the model
+            # is retrained often while it still learns a lot from each label
+            n_fwd = min(left - n_seed_runs, batch_size, max(1, used // 2))
             t = time.perf_counter()
             # adaptive reverse-time seeding
             rz = np.zeros((0, dim))

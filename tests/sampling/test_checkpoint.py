@@ -14,8 +14,8 @@ from sampling import ActiveLearner, RoundStore
 from sampling.checkpoint import atomic_savez, atomic_write_bytes, atomic_write_json
 
 
-KW = dict(kind="roa", horizon=3.0, n_val=200, n_val_band=60, pool_size=512)
-BUDGET, BATCH = 300, 80  # rounds: 0 (68 labels), 1 (152), 2 (236), 3 (300)
+KW = dict(kind="roa", horizon=3.0, n_val=200, n_val_band=60, pool_size=512, patience=10)
+BUDGET, BATCH = 300, 80  # round 0 uses 68 labels; a batch is at most half the labels so far
 
 
 def faster_radial(t, x):
