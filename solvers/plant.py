@@ -299,6 +299,12 @@ class PlantSystem(ODESystem):
     def _vq(self, a, B, w):
         return [_s(a[k], *[_m(B[k][j], w[j]) for j in range(self.n)]) for k in range(self.n)]
 
+    def _loop_matrix(self, B, w):
+        """``I - kp B S`` with ``S = diag(1 - (w / wmax)^2)``: the Jacobian of the algebraic loop in u."""
+        n = self.n
+        S = [1.0 - (w[j] / self.wmax[j]) ** 2 for j in range(n)]
+        return [[_s(1.0 if k == j else 0.0, -_m(self.kp[k], B[k][j], S[j])) for j in range(n)] for k in range(n)]
+
     def _w(self, u):
         return [self.wmax[k] * torch.tanh(u[k] / self.wmax[k]) for k in range(self.n)]
 
@@ -330,9 +336,7 @@ class PlantSystem(ODESystem):
                     terms.append(_m(hi, cy[k][j]))
             D = _s(*terms)
             rhs_u.append(_s(_m(self.kp[k], D), _m(self.ki[k], vq[k])))
-        S = [1.0 - (w[j] / self.wmax[j]) ** 2 for j in range(n)]
-        M = [[_s(1.0 if k == j else 0.0, -_m(self.kp[k], B[k][j], S[j])) for j in range(n)] for k in range(n)]
-        du = _solve(M, rhs_u)
+        du = _solve(self._loop_matrix(B, w), rhs_u)
         return torch.stack(w + du, dim=1)
 
     # ------------------------------------------------------------------ coordinates
@@ -405,9 +409,7 @@ class PlantSystem(ODESystem):
             w = self._w(u)
             vq = self._vq(a, B, w)
             g = [u[k] - self.kp[k] * vq[k] - zeta[k] for k in range(n)]
-            S = [1.0 - (w[j] / self.wmax[j]) ** 2 for j in range(n)]
-            M = [[_s(1.0 if k == j else 0.0, -_m(self.kp[k], B[k][j], S[j])) for j in range(n)] for k in range(n)]
-            du = _solve(M, g)
+            du = _solve(self._loop_matrix(B, w), g)
             u = [u[k] - du[k] for k in range(n)]
             step = max(float(d.abs().max()) for d in du) if du[0].numel() else 0.0
             if not step > 1e-12 * max(1.0, max(float(v.abs().max()) for v in u)):
