@@ -52,7 +52,7 @@ DEFAULT_CHUNK = 16384
 def member_seeds(seed: int, n_members: int) -> list[int]:
     """Per-member initialisation seeds derived from one seed (``SeedSequence.spawn``)."""
     children = np.random.SeedSequence(int(seed)).spawn(n_members)
-    return [int(c.generate_state(1, dtype=np.uint64)[0] >> 1) for c in children]
+    return [int(c.generate_state(1, dtype=np.uint64)[0]) >> 1 for c in children]
 
 
 class MLPEnsemble(torch.nn.Module):
