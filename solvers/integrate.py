@@ -10,7 +10,7 @@ running.  Steps are clipped to land exactly on every switching instant and on th
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -78,7 +78,6 @@ class Solution:
     rtol: float | None
     atol: float | None
     dt: float | None
-    x: torch.Tensor = field(repr=False, default=None)
 
     def count(self) -> dict[str, int]:
         """Number of samples per status name."""
@@ -108,6 +107,126 @@ def _hermite(x0, f0, x1, f1, h, s):
         + (-2 * s3 + 3 * s2) * x1
         + (s3 - s2) * hh * f1
     )
+
+
+class _WorkingBatch:
+    """The per-sample arrays of the samples still running, compacted together.
+
+    Rows are samples; ``idx`` holds each row's index in the full batch.  :meth:`keep` drops the
+    rows of samples that stopped from every array at once, so the cost of a step follows the
+    samples still running and no array can be forgotten.
+    """
+
+    FIELDS = ("idx", "tau", "tau_end", "x", "k1", "h", "stage", "z", "code", "ev", "steps", "j")
+
+    def __init__(self, **arrays) -> None:
+        for name in self.FIELDS:
+            setattr(self, name, arrays.get(name))
+
+    def keep(self, rows: torch.Tensor) -> None:
+        """Keep only the rows where the boolean ``rows`` is True."""
+        for name in self.FIELDS:
+            a = getattr(self, name)
+            if a is not None:
+                setattr(self, name, a[rows])
+
+    def __len__(self) -> int:
+        return self.idx.numel()
+
+
+class _Stages:
+    """Switch bookkeeping: each sample's stage, its next switching instant, crossing it.
+
+    Times are taus (``d * t``); ``S_pad[:, k] = s_{k-1}`` with ``-inf`` and ``+inf`` padding, so
+    the next switch of a sample in stage ``k`` is a gather in either direction.
+    """
+
+    def __init__(self, system: ODESystem, switch_times, t0: torch.Tensor, d: float) -> None:
+        B = t0.shape[0]
+        K = int(system.n_stages)
+        S = torch.as_tensor(system.switch_times if switch_times is None else switch_times, dtype=DTYPE)
+        if S.ndim == 1:
+            S = S.reshape(1, -1).expand(B, -1)
+        if S.shape != (B, K - 1):
+            raise ValueError(f"switch_times must have shape ({B}, {K - 1}) or ({K - 1},), got {tuple(S.shape)}")
+        if K > 1 and not bool((S[:, 1:] >= S[:, :-1]).all()):
+            raise ValueError("switch_times must be non-decreasing")
+        inf = torch.full((B, 1), float("inf"), dtype=DTYPE)
+        self.system, self.d, self.K = system, d, K
+        self.S_pad = torch.cat([-inf, S, inf], dim=1)
+        self.initial = (S <= t0.unsqueeze(1)).sum(1) if d > 0 else (S < t0.unsqueeze(1)).sum(1)
+
+    def bound(self, batch: _WorkingBatch) -> tuple[torch.Tensor | None, torch.Tensor]:
+        """``(next switch, where the step must stop)`` per row, as taus (None: no switches)."""
+        if self.K == 1:
+            return None, batch.tau_end
+        Sp = self.S_pad[batch.idx]
+        if self.d > 0:
+            nxt = Sp.gather(1, (batch.stage + 1).unsqueeze(1)).squeeze(1)
+        else:
+            nxt = -Sp.gather(1, batch.stage.unsqueeze(1)).squeeze(1)
+        return nxt, torch.minimum(batch.tau_end, nxt)
+
+    def cross(self, batch: _WorkingBatch, switched: torch.Tensor, F, n_rhs: torch.Tensor) -> None:
+        """Move the ``switched`` rows into their next stage through the system's jump map.
+
+        A run that ends exactly on a switch reports the state after it, in the new stage, so
+        that a run started there continues it.
+        """
+        if not bool(switched.any()):
+            return
+        x, tau, stage = batch.x, batch.tau, batch.stage
+        new_stage = stage + switched.long() * int(self.d)
+        x[switched] = self.system.jump(x[switched], tau[switched] * self.d, stage[switched], new_stage[switched])
+        batch.stage = new_stage
+        batch.k1[switched] = F(tau[switched], x[switched], new_stage[switched])
+        n_rhs[batch.idx[switched]] += 1
+
+
+class _DenseOutput:
+    """States at the requested output times ``t_eval``, by cubic Hermite interpolation of each step.
+
+    ``batch.j`` is each row's next output index; outputs before a sample's own start, or after
+    it stopped, stay NaN.
+    """
+
+    def __init__(self, t_eval, d: float, t0: torch.Tensor, t1: torch.Tensor, dim: int) -> None:
+        te_t = torch.as_tensor(np.asarray(t_eval, dtype=np.float64)).reshape(-1)
+        tau_e = d * te_t
+        if te_t.numel() == 0 or not bool((tau_e[1:] >= tau_e[:-1]).all()):
+            raise ValueError("t_eval must be non-empty and monotone in the direction of integration")
+        lo, hi = (d * t0).min(), (d * t1).max()
+        if bool(tau_e[0] < lo - 1e-12) or bool(tau_e[-1] > hi + 1e-12):
+            raise ValueError("t_eval must lie inside [t0, t1]")
+        self.te, self.d = tau_e, d
+        self.M = tau_e.numel()
+        self.z = torch.full((t0.shape[0], self.M, dim), float("nan"), dtype=DTYPE)
+
+    def start(self, batch: _WorkingBatch, z0: torch.Tensor) -> None:
+        """Output times at a sample's start get its initial point; set ``batch.j``."""
+        te, M, tau, idx = self.te, self.M, batch.tau, batch.idx
+        eps_t = 1e-15 * tau.abs().clamp_min(1.0)
+        j = (te.unsqueeze(0) < (tau - eps_t).unsqueeze(1)).sum(1)
+        while True:
+            m = (j < M) & (te[j.clamp_max(M - 1)] <= tau + eps_t)
+            if not bool(m.any()):
+                break
+            self.z[idx[m], j[m]] = z0[m]
+            j[m] += 1
+        batch.j = j
+
+    def record(self, batch: _WorkingBatch, accept, tau_new, h_try, x_new, f_new, to_z) -> None:
+        """Fill the output times inside the accepted steps from ``batch.tau`` to ``tau_new``."""
+        te, M, j = self.te, self.M, batch.j
+        while True:
+            jc = j.clamp_max(M - 1)
+            m = accept & (j < M) & (te[jc] <= tau_new)
+            if not bool(m.any()):
+                break
+            s = ((te[jc] - batch.tau) / h_try)[m].clamp(0.0, 1.0)
+            xi = _hermite(batch.x[m], batch.k1[m], x_new[m], f_new[m], h_try[m], s)
+            self.z[batch.idx[m], j[m]] = to_z(xi, te[jc][m] * self.d, batch.stage[m])
+            j[m] += 1
 
 
 def integrate(
@@ -167,7 +286,7 @@ def integrate(
     if tab.adaptive:
         if rtol is None or atol is None:
             raise ValueError(f"{method} needs explicit rtol and atol")
-        ctrl = StepController(rtol=float(rtol), atol=float(atol), order=5)
+        ctrl = StepController(rtol=float(rtol), atol=float(atol), order=tab.order)
     else:
         if dt is None or not (dt > 0):
             raise ValueError(f"{method} needs a positive step dt [s], got {dt!r}")
@@ -184,32 +303,8 @@ def integrate(
         d = -1.0
     else:
         raise ValueError("all samples must integrate in the same direction (t1 >= t0 for all, or t1 <= t0 for all)")
-
-    K = int(system.n_stages)
-    S = torch.as_tensor(system.switch_times if switch_times is None else switch_times, dtype=DTYPE)
-    if S.ndim == 1:
-        S = S.reshape(1, -1).expand(B, -1)
-    if S.shape != (B, K - 1):
-        raise ValueError(f"switch_times must have shape ({B}, {K - 1}) or ({K - 1},), got {tuple(S.shape)}")
-    if K > 1 and not bool((S[:, 1:] >= S[:, :-1]).all()):
-        raise ValueError("switch_times must be non-decreasing")
-    # switching instants as taus, padded with +inf on both sides for gathers
-    inf = torch.full((B, 1), float("inf"), dtype=DTYPE)
-    S_pad = torch.cat([-inf, S, inf], dim=1)  # S_pad[:, k] = s_{k-1}
-    stage0 = (S <= t0.unsqueeze(1)).sum(1) if d > 0 else (S < t0.unsqueeze(1)).sum(1)
-
-    te = None
-    if t_eval is not None:
-        te_t = torch.as_tensor(np.asarray(t_eval, dtype=np.float64)).reshape(-1)
-        tau_e = d * te_t
-        if te_t.numel() == 0 or not bool((tau_e[1:] >= tau_e[:-1]).all()):
-            raise ValueError("t_eval must be non-empty and monotone in the direction of integration")
-        lo, hi = (d * t0).min(), (d * t1).max()
-        if bool(tau_e[0] < lo - 1e-12) or bool(tau_e[-1] > hi + 1e-12):
-            raise ValueError("t_eval must lie inside [t0, t1]")
-        te = tau_e
-        M = te.numel()
-        z_eval = torch.full((B, M, dim), float("nan"), dtype=DTYPE)
+    stages = _Stages(system, switch_times, t0, d)
+    dense = None if t_eval is None else _DenseOutput(t_eval, d, t0, t1, dim)
 
     def F(tau, x, st):
         dx = system.rhs(tau * d, x, st)
@@ -237,7 +332,6 @@ def integrate(
 
     # ---------------------------------------------------------------- outputs (full batch)
     out_t = torch.empty(B, dtype=DTYPE)
-    out_x = torch.empty((B, system.state_dim), dtype=DTYPE)
     out_z = torch.empty((B, dim), dtype=DTYPE)
     out_status = torch.full((B,), int(Status.RUNNING), dtype=torch.int8)
     out_event = torch.full((B,), -1, dtype=torch.long)
@@ -247,149 +341,105 @@ def integrate(
     n_rhs = torch.zeros(B, dtype=torch.long)
 
     # ---------------------------------------------------------------- working set
-    idx = torch.arange(B)
     tau = d * t0
-    tau_end = d * t1
-    stage = stage0.clone()
+    stage = stages.initial.clone()
     x = system.to_state(z0, t0, stage)
     k1 = F(tau, x, stage)
     n_rhs += 1
-    steps_here = torch.zeros(B, dtype=torch.long)
-    zcur = z0.clone()
-
-    if te is not None:
-        j = torch.zeros(B, dtype=torch.long)
-        eps_t = 1e-15 * tau.abs().clamp_min(1.0)
-        # output times before a sample's own start stay NaN
-        j = (te.unsqueeze(0) < (tau - eps_t).unsqueeze(1)).sum(1)
-        while True:
-            m = (j < M) & (te[j.clamp_max(M - 1)] <= tau + eps_t)
-            if not bool(m.any()):
-                break
-            z_eval[idx[m], j[m]] = z0[m]
-            j[m] += 1
+    w = _WorkingBatch(idx=torch.arange(B), tau=tau, tau_end=d * t1, x=x, k1=k1, stage=stage, z=z0.clone(),
+                      steps=torch.zeros(B, dtype=torch.long))
+    if dense is not None:
+        dense.start(w, z0)
 
     code, ev, _ = check(tau, x, stage)
     code[~torch.isfinite(k1).all(1) & (code == int(Status.RUNNING))] = int(Status.NONFINITE)
-    code[(tau >= tau_end) & (code == int(Status.RUNNING))] = int(Status.FINISHED)
+    code[(tau >= w.tau_end) & (code == int(Status.RUNNING))] = int(Status.FINISHED)
+    w.code, w.ev = code, ev
 
     if tab.adaptive:
-        hm = (tau_end - tau).abs().clamp_min(1e-300)
+        hm = (w.tau_end - tau).abs().clamp_min(1e-300)
         if h_max is not None:
             hm = hm.clamp_max(float(h_max))
-        h = initial_step(lambda tt, xx: F(tt, xx, stage), tau, x, k1, tab.order, ctrl.rtol, ctrl.atol, hm)
+        w.h = initial_step(lambda tt, xx: F(tt, xx, stage), tau, x, k1, tab.order, ctrl.rtol, ctrl.atol, hm)
         n_rhs += 1
     else:
-        h = torch.full((B,), float(dt), dtype=DTYPE)
+        w.h = torch.full((B,), float(dt), dtype=DTYPE)
     h_cap = float("inf") if h_max is None else float(h_max)
 
-    def finish(done):
-        rows = idx[done]
-        out_t[rows] = tau[done] * d
-        out_x[rows] = x[done]
-        out_z[rows] = zcur[done]
-        out_status[rows] = code[done]
-        out_event[rows] = ev[done]
-        out_stage[rows] = stage[done]
-
     while True:
-        done = code != int(Status.RUNNING)
+        done = w.code != int(Status.RUNNING)
         if bool(done.any()):
-            finish(done)
-            keep = ~done
-            idx, tau, tau_end, x, k1, h, stage = (a[keep] for a in (idx, tau, tau_end, x, k1, h, stage))
-            zcur, code, ev, steps_here = zcur[keep], code[keep], ev[keep], steps_here[keep]
-            if te is not None:
-                j = j[keep]
-        if idx.numel() == 0:
+            rows = w.idx[done]
+            out_t[rows] = w.tau[done] * d
+            out_z[rows] = w.z[done]
+            out_status[rows] = w.code[done]
+            out_event[rows] = w.ev[done]
+            out_stage[rows] = w.stage[done]
+            w.keep(~done)
+        if len(w) == 0:
             break
 
-        rows = idx
-        if K > 1:
-            Sp = S_pad[rows]
-            if d > 0:
-                nxt = Sp.gather(1, (stage + 1).unsqueeze(1)).squeeze(1)
-            else:
-                nxt = -Sp.gather(1, stage.unsqueeze(1)).squeeze(1)
-            bound = torch.minimum(tau_end, nxt)
-        else:
-            nxt = None
-            bound = tau_end
-        remaining = bound - tau
+        rows = w.idx
+        nxt, bound = stages.bound(w)
+        remaining = bound - w.tau
         # within a few ulps counts as landing, so accumulated round-off never leaves a sliver step
-        lands = h >= remaining - 64 * torch.finfo(DTYPE).eps * bound.abs().clamp_min(1.0)
-        h_try = torch.where(lands, remaining, h)
+        lands = w.h >= remaining - 64 * torch.finfo(DTYPE).eps * bound.abs().clamp_min(1.0)
+        h_try = torch.where(lands, remaining, w.h)
 
-        x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage), tau, x, h_try, k1)
+        stage = w.stage
+        x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage), w.tau, w.x, h_try, w.k1)
         n_rhs[rows] += tab.stages - (1 if tab.fsal else 0)
         if tab.adaptive:
-            en = error_norm(err, x, x_new, ctrl.rtol, ctrl.atol)
+            en = error_norm(err, w.x, x_new, ctrl.rtol, ctrl.atol)
             accept, h_next = ctrl.adapt(h_try, en)
             # a step shortened to land on a switch or the end does not shrink the next proposal
-            h_next = torch.where(accept & lands, torch.maximum(h_next, h), h_next)
+            h_next = torch.where(accept & lands, torch.maximum(h_next, w.h), h_next)
             h_next = h_next.clamp_max(h_cap)
             nonfinite = ~torch.isfinite(en)
         else:
             finite = torch.isfinite(x_new).all(1)
             accept = finite
-            h_next = h
+            h_next = w.h
             nonfinite = ~finite
 
-        tau_new = torch.where(lands, bound, tau + h_try)
+        tau_new = torch.where(lands, bound, w.tau + h_try)
         if f_new is None:
             f_new = F(tau_new, x_new, stage)
             n_rhs[rows] += 1
-
-        if te is not None:
-            while True:
-                jc = j.clamp_max(M - 1)
-                m = accept & (j < M) & (te[jc] <= tau_new)
-                if not bool(m.any()):
-                    break
-                s = ((te[jc] - tau) / h_try)[m].clamp(0.0, 1.0)
-                xi = _hermite(x[m], k1[m], x_new[m], f_new[m], h_try[m], s)
-                z_eval[rows[m], j[m]] = system.to_z(xi, te[jc][m] * d, stage[m])
-                j[m] += 1
+        if dense is not None:
+            dense.record(w, accept, tau_new, h_try, x_new, f_new, system.to_z)
 
         a2 = accept.unsqueeze(1)
-        x = torch.where(a2, x_new, x)
-        k1 = torch.where(a2, f_new, k1)
-        tau = torch.where(accept, tau_new, tau)
-        steps_here += 1
+        w.x = torch.where(a2, x_new, w.x)
+        w.k1 = torch.where(a2, f_new, w.k1)
+        w.tau = torch.where(accept, tau_new, w.tau)
+        w.steps += 1
         n_steps[rows] += accept.long()
         n_rej[rows] += (~accept).long()
 
-        reached_end = accept & lands & (bound >= tau_end)
+        reached_end = accept & lands & (bound >= w.tau_end)
         if nxt is not None:
-            # a run that ends exactly on a switch reports the state after it, in the new stage, so
-            # that a run started there continues it
-            switched = accept & lands & (nxt <= bound)
-            if bool(switched.any()):
-                new_stage = stage + switched.long() * int(d)
-                x[switched] = system.jump(x[switched], tau[switched] * d, stage[switched], new_stage[switched])
-                stage = new_stage
-                k1[switched] = F(tau[switched], x[switched], stage[switched])
-                n_rhs[rows[switched]] += 1
+            stages.cross(w, accept & lands & (nxt <= bound), F, n_rhs)
 
         # status: events / escape first, then the final time.  Every row here was running; a
         # rejected row still holds its last accepted point, which was checked already and gives
         # the same answer again, so all rows are checked at once.
-        code, ev, zcur = check(tau, x, stage)
+        code, ev, w.z = check(w.tau, w.x, w.stage)
         code = torch.where(reached_end & (code == RUN), int(Status.FINISHED), code)
         running = code == int(Status.RUNNING)
-        floor = 1e-13 * tau.abs().clamp_min(1.0)
+        floor = 1e-13 * w.tau.abs().clamp_min(1.0)
         tiny = running & (h_next < floor)
         code[tiny & nonfinite] = int(Status.NONFINITE)
         code[tiny & ~nonfinite] = int(Status.STEP_TOO_SMALL)
         if not tab.adaptive:
             code[running & nonfinite] = int(Status.NONFINITE)
-        code[(code == int(Status.RUNNING)) & (steps_here >= max_steps)] = int(Status.MAX_STEPS)
-        h = h_next
+        code[(code == int(Status.RUNNING)) & (w.steps >= max_steps)] = int(Status.MAX_STEPS)
+        w.code, w.ev, w.h = code, ev, h_next
 
     return Solution(
         t=out_t, z=out_z, status=out_status, event=out_event, stage=out_stage,
-        t_eval=None if te is None else te * d,
-        z_eval=None if te is None else z_eval,
+        t_eval=None if dense is None else dense.te * d,
+        z_eval=None if dense is None else dense.z,
         n_steps=n_steps, n_rejected=n_rej, n_rhs=n_rhs,
-        method=method, rtol=rtol, atol=atol, dt=dt, x=out_x,
+        method=method, rtol=rtol, atol=atol, dt=dt,
     )
