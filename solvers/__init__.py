@@ -1,20 +1,20 @@
 """Physics and numerics: systems, the batched integrator, equilibria, initial regions, TLRoA, labels."""
 
-from .cases import CaseError, PlantCase, load_case, save_case, seed_case
+from .cases import CaseError, PlantCase, load_case, resolve_case, save_case, seed_case
 from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
 from .integrate import Event, Solution, integrate
-from .labels import LabelResult, label, label_details
-from .plant import EquilibriumError, PlantSystem, Stage, plant_system, post_fault_system
+from .labels import LabelResult, Labeller, label, label_details, labeller
+from .plant import EquilibriumError, PlantSystem, Stage, post_fault_system
 from .reverse_time import TLRoAResult, reverse_time_tlroa
 from .status import Status
-from .system import ODESystem
+from .system import Box, ODESystem
 
 __all__ = [
-    "ODESystem", "PlantSystem", "PlantCase", "Stage", "CaseError", "EquilibriumError",
-    "seed_case", "load_case", "save_case", "plant_system", "post_fault_system",
+    "ODESystem", "Box", "PlantSystem", "PlantCase", "Stage", "CaseError", "EquilibriumError",
+    "seed_case", "load_case", "resolve_case", "save_case", "post_fault_system",
     "Event", "Solution", "Status", "integrate",
     "Ellipsoid", "lyapunov_ellipsoid", "TLRoAResult", "reverse_time_tlroa",
-    "LabelResult", "label", "label_details", "seed_system",
+    "LabelResult", "Labeller", "label", "label_details", "labeller", "seed_system",
 ]
 
 

@@ -1,7 +1,7 @@
 """Plant cases as data: the built-in seed case, TOML files, and their validation.
 
 A :class:`PlantCase` holds everything that defines a converter plant on a multi-port network
-(MODEL.md): the port matrices ``R``, ``L`` and open-circuit voltages ``E``, each converter's
+(docs/model.md): the port matrices ``R``, ``L`` and open-circuit voltages ``E``, each converter's
 PLL gains, frequency limit, current rating and operating currents, the analysis settings
 (initial-region level, horizon, domain) and, optionally, a fault scenario.  Every field is
 checked where the case is built, and an error names the field.
@@ -26,6 +26,7 @@ __all__ = [
     "PlantCase",
     "seed_case",
     "load_case",
+    "resolve_case",
     "save_case",
     "SEED",
 ]
@@ -211,7 +212,7 @@ class Fault:
 
 @dataclass(frozen=True)
 class PlantCase:
-    """Everything that defines a plant study (MODEL.md).
+    """Everything that defines a plant study (docs/model.md).
 
     Attributes
     ----------
@@ -409,7 +410,7 @@ SEED = _SeedNumbers()
 
 
 def seed_case() -> PlantCase:
-    """The paper's plant with the MODEL.md numbers: 20 aggregated 12 MVA type-4 WTs and a STATCOM.
+    """The paper's plant with the docs/model.md numbers: 20 aggregated 12 MVA type-4 WTs and a STATCOM.
 
     Port 1 is the aggregated WT bus, port 2 the STATCOM bus, both referred to 690 V.  Includes
     the seed fault (bolted three-phase fault at the POC, reactive-priority currents, 2 pu/s id
@@ -457,6 +458,23 @@ def load_case(path) -> PlantCase:
         raise CaseError(f"{p} is not valid TOML: {exc}") from None
     return PlantCase.from_dict(d, source=p.name)
 
+
+
+def resolve_case(spec) -> PlantCase:
+    """A case from its name or file: ``"seed"`` gives :func:`seed_case`, anything else is read
+    as a TOML path with :func:`load_case`.
+
+    Raises
+    ------
+    CaseError
+        If ``spec`` is neither ``"seed"`` nor an existing file, or the file is not a valid case.
+    """
+    if spec == "seed":
+        return seed_case()
+    p = Path(spec)
+    if not p.exists():
+        raise CaseError(f"case {str(spec)!r} is neither 'seed' nor an existing file")
+    return load_case(p)
 
 def _toml_value(v) -> str:
     if isinstance(v, bool):

@@ -17,7 +17,7 @@ import scipy.stats
 import torch
 from scipy.stats import qmc
 
-from .system import DTYPE, ODESystem
+from .system import DTYPE, ODESystem, hurwitz_eigenvalues
 
 __all__ = ["Ellipsoid", "lyapunov_ellipsoid", "sphere_points"]
 
@@ -120,7 +120,7 @@ def lyapunov_ellipsoid(
     ----------
     system : ODESystem
     level : float
-        Level c [-] (MODEL.md: 1e-3).
+        Level c [-] (docs/model.md: 1e-3).
     Q : array_like, shape (dim, dim), optional
         Symmetric positive definite right-hand side of the Lyapunov equation (default identity).
     check : bool
@@ -143,10 +143,8 @@ def lyapunov_ellipsoid(
     if not np.allclose(Qm, Qm.T) or np.linalg.eigvalsh((Qm + Qm.T) / 2).min() <= 0:
         raise ValueError("Q must be symmetric positive definite")
     z0 = torch.as_tensor(system.z0, dtype=DTYPE)
-    A = torch.func.jacrev(lambda v: system.vector_field(v.unsqueeze(0))[0])(z0).numpy()
-    ev = np.linalg.eigvals(A)
-    if not np.all(np.isfinite(ev)) or ev.real.max() >= 0:
-        raise ValueError(f"the Jacobian at the equilibrium is not Hurwitz (eigenvalues {np.round(ev, 4).tolist()})")
+    A = system.jacobian()
+    hurwitz_eigenvalues(A)
     # scipy solves A X + X A^H = Q; with A -> A^T and Q -> -Q this is P A + A^T P + Q = 0
     P = scipy.linalg.solve_continuous_lyapunov(A.T, -Qm)
     P = (P + P.T) / 2

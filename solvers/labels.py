@@ -19,7 +19,7 @@ from .integrate import Event, integrate
 from .status import Status
 from .system import ODESystem
 
-__all__ = ["LabelResult", "label", "label_details", "region_event", "KINDS", "LABEL_RTOL", "LABEL_ATOL"]
+__all__ = ["LabelResult", "Labeller", "label", "label_details", "labeller", "region_event", "KINDS", "LABEL_RTOL", "LABEL_ATOL"]
 
 KINDS = ("tlroa", "roa")
 LABEL_RTOL = 1e-5
@@ -84,40 +84,7 @@ def label_details(
     dt: float | None = None,
     chunk: int = 200_000,
 ) -> LabelResult:
-    """Label points and return times-to-region and statuses too (see :func:`label`)."""
-    T = _resolve(system, kind, horizon, roa_horizon)
-    zz = system.check_z(z)
-    ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(system)
-    events = (region_event(system, ell), *system.label_events(ell, T))
-    n = zz.shape[0]
-    labels = np.zeros(n, dtype=bool)
-    ttr = np.full(n, np.inf)
-    status = np.zeros(n, dtype=np.int8)
-    for s in range(0, n, chunk):
-        part = zz[s : s + chunk]
-        sol = integrate(system, part, 0.0, T, method=method, rtol=rtol, atol=atol, dt=dt, events=events)
-        hit = ((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy()
-        labels[s : s + chunk] = hit
-        ttr[s : s + chunk] = np.where(hit, sol.t.numpy(), np.inf)
-        status[s : s + chunk] = sol.status.numpy()
-    return LabelResult(labels, ttr, status, kind, T, system.fingerprint, ell.level)
-
-
-def label(
-    system: ODESystem,
-    z,
-    horizon: float = 2.25,
-    kind: str = "tlroa",
-    *,
-    ellipsoid: Ellipsoid | None = None,
-    roa_horizon: float = 10.0,
-    method: str = "dopri5",
-    rtol: float = LABEL_RTOL,
-    atol: float = LABEL_ATOL,
-    dt: float | None = None,
-    chunk: int = 200_000,
-) -> np.ndarray:
-    """Stability labels from forward runs with early exit.
+    """Stability labels from forward runs with early exit, with times-to-region and statuses.
 
     Parameters
     ----------
@@ -143,9 +110,83 @@ def label(
 
     Returns
     -------
-    ndarray of bool, shape (batch,)
+    LabelResult
     """
-    return label_details(
-        system, z, horizon, kind, ellipsoid=ellipsoid, roa_horizon=roa_horizon,
-        method=method, rtol=rtol, atol=atol, dt=dt, chunk=chunk,
-    ).labels
+    T = _resolve(system, kind, horizon, roa_horizon)
+    zz = system.check_z(z)
+    ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(system)
+    events = (region_event(system, ell), *system.label_events(ell, T))
+    n = zz.shape[0]
+    labels = np.zeros(n, dtype=bool)
+    ttr = np.full(n, np.inf)
+    status = np.zeros(n, dtype=np.int8)
+    for s in range(0, n, chunk):
+        part = zz[s : s + chunk]
+        sol = integrate(system, part, 0.0, T, method=method, rtol=rtol, atol=atol, dt=dt, events=events)
+        hit = ((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy()
+        labels[s : s + chunk] = hit
+        ttr[s : s + chunk] = np.where(hit, sol.t.numpy(), np.inf)
+        status[s : s + chunk] = sol.status.numpy()
+    return LabelResult(labels, ttr, status, kind, T, system.fingerprint, ell.level)
+
+
+def label(system: ODESystem, z, *args, **options) -> np.ndarray:
+    """Stability labels, ``label_details(system, z, ...).labels``: a bool array ``(batch,)``.
+
+    Takes exactly the arguments of :func:`label_details` (positional ``horizon``, ``kind``, and
+    the keyword options ``ellipsoid``, ``roa_horizon``, ``method``, ``rtol``, ``atol``, ``dt``,
+    ``chunk``), documented there.
+    """
+    return label_details(system, z, *args, **options).labels
+
+
+@dataclass(frozen=True)
+class Labeller:
+    """A labelling callable ``labeller(z) -> bool array`` of one system, kind and horizon.
+
+    What :func:`surrogate.find_islands` and :func:`sampling.bisect_boundary` take as
+    ``label_fn``; its attributes say what a check used (``kind``, ``horizon`` [s],
+    ``fingerprint``, ``dim``).  Make one with :func:`labeller`.
+    """
+
+    system: ODESystem
+    kind: str
+    horizon: float | None
+    options: dict
+
+    @property
+    def fingerprint(self) -> str:
+        return self.system.fingerprint
+
+    @property
+    def dim(self) -> int:
+        return self.system.dim
+
+    def __call__(self, z) -> np.ndarray:
+        opts = dict(self.options)
+        if self.kind == "roa":
+            if self.horizon is not None:
+                opts.setdefault("roa_horizon", self.horizon)
+            return np.asarray(label(self.system, z, kind="roa", **opts), dtype=bool)
+        if self.horizon is not None:
+            opts["horizon"] = self.horizon
+        return np.asarray(label(self.system, z, kind="tlroa", **opts), dtype=bool)
+
+
+def labeller(system: ODESystem, kind: str = "tlroa", horizon: float | None = None, **label_options) -> Labeller:
+    """The labels of ``system`` as a callable ``z -> bool array`` (a :class:`Labeller`).
+
+    Parameters
+    ----------
+    system : ODESystem
+    kind : {"tlroa", "roa"}
+        The label (:func:`label_details`).
+    horizon : float, optional
+        For ``"tlroa"`` the horizon T [s], for ``"roa"`` the ``roa_horizon`` [s]; default
+        :func:`label_details`'s.
+    **label_options
+        Further keyword options of :func:`label_details` (``ellipsoid``, ``rtol``, ...).
+    """
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    return Labeller(system, kind, None if horizon is None else float(horizon), dict(label_options))

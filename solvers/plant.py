@@ -1,9 +1,9 @@
-"""n grid-following converters with saturated PLLs on a multi-port network (MODEL.md).
+"""n grid-following converters with saturated PLLs on a multi-port network (docs/model.md).
 
 Analysis coordinates (public): ``z = [theta_1, w_1, theta_2, w_2, ...]`` [rad, rad/s].
 
 Integration state (private): ``x = [theta_1..theta_n, u_1..u_n]`` with ``u_k`` the unsaturated PI
-output, ``w_k = wmax_k tanh(u_k / wmax_k)``.  MODEL.md writes the PLL with the integrator state
+output, ``w_k = wmax_k tanh(u_k / wmax_k)``.  docs/model.md writes the PLL with the integrator state
 ``zeta_k = u_k - kp_k vq_k``; inside a stage ``(theta, u)`` and ``(theta, zeta)`` are the same
 state in other coordinates, and differentiating ``u = kp vq + zeta`` exactly (the ``tanh'``
 factor kept, unlike the paper's mass term) turns the algebraic loop ``u = kp (a + B w(u)) + zeta``
@@ -12,7 +12,7 @@ into one small *linear* solve per right-hand side::
     (I - kp B S) du/dt = kp D + ki vq,      S = diag(1 - (w / wmax)^2)
 
 where ``vq = a + B w`` and ``D`` is the time derivative of ``vq`` at frozen ``w``.  At a switching
-instant ``zeta`` is continuous (MODEL.md), so :meth:`PlantSystem.jump` maps ``u`` across the
+instant ``zeta`` is continuous (docs/model.md), so :meth:`PlantSystem.jump` maps ``u`` across the
 switch by solving the algebraic loop once with the new inputs.  ``to_z`` and ``to_state`` are
 closed-form.
 
@@ -31,9 +31,9 @@ import torch
 
 from .cases import Network, PlantCase
 from .integrate import Event
-from .system import DTYPE, ODESystem, as_batch
+from .system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues
 
-__all__ = ["Stage", "PlantSystem", "plant_system", "post_fault_system", "EquilibriumError"]
+__all__ = ["Stage", "PlantSystem", "post_fault_system", "EquilibriumError"]
 
 
 class EquilibriumError(ValueError):
@@ -131,7 +131,7 @@ _KEYS = ("Er", "Ei", "R", "L", "Ir", "Ii", "dIr", "dIi")
 
 
 class PlantSystem(ODESystem):
-    """The converter plant as an :class:`ODESystem` (MODEL.md), possibly staged.
+    """The converter plant as an :class:`ODESystem` (docs/model.md), possibly staged.
 
     Parameters
     ----------
@@ -274,7 +274,7 @@ class PlantSystem(ODESystem):
         return c, s, cy, sy
 
     def _aB(self, c, s, cy, sy, p, Ir, Ii):
-        """a_k(theta, t) and B_kj(theta, t) of ``vq = a + B w`` (MODEL.md)."""
+        """a_k(theta, t) and B_kj(theta, t) of ``vq = a + B w`` (docs/model.md)."""
         n, w0 = self.n, self.w0
         R, L = p["R"], p["L"]
         a, B, Cr, Ci = [], [], [], []
@@ -450,19 +450,8 @@ class PlantSystem(ODESystem):
             "(too much current for the grid strength)"
         )
 
-    def jacobian(self, z=None) -> np.ndarray:
-        """Jacobian d(dz/dt)/dz at ``z`` (default: the equilibrium), by automatic differentiation."""
-        zz = torch.as_tensor(self.z0 if z is None else np.asarray(z, dtype=np.float64), dtype=DTYPE)
-        return torch.func.jacrev(lambda v: self.vector_field(v.unsqueeze(0))[0])(zz).numpy()
-
     def _check_hurwitz(self) -> None:
-        A = self.jacobian()
-        ev = np.linalg.eigvals(A)
-        if not np.all(np.isfinite(ev)) or ev.real.max() >= 0:
-            raise EquilibriumError(
-                f"the equilibrium is not asymptotically stable: Jacobian eigenvalues {np.round(ev, 4).tolist()}"
-            )
-        self.eigenvalues = ev
+        self.eigenvalues = hurwitz_eigenvalues(self.jacobian(), EquilibriumError)
 
     def label_events(self, ellipsoid, horizon: float) -> tuple:
         """Two exact early exits for labels (both prove the region is not entered in time).
@@ -473,7 +462,7 @@ class PlantSystem(ODESystem):
         * *pole slip*: the point lies in a copy of the ellipsoid shifted by ``2 pi m`` (``m != 0``)
           in the angles.  The dynamics are ``2 pi``-periodic in each angle and the ellipsoid is
           positively invariant, so the trajectory stays in that copy: it settles at
-          ``theta0 + 2 pi m`` and never enters the region of ``theta0`` (MODEL.md).
+          ``theta0 + 2 pi m`` and never enters the region of ``theta0`` (docs/model.md).
         """
         T = float(horizon)
         th0 = torch.as_tensor(self.z0[0::2], dtype=DTYPE)
@@ -509,13 +498,8 @@ class PlantSystem(ODESystem):
         }
 
 
-def plant_system(case: PlantCase) -> PlantSystem:
-    """The pre-fault (steady) plant of a case."""
-    return PlantSystem(case)
-
-
 def post_fault_system(case: PlantCase) -> PlantSystem:
-    """The post-fault plant, t = 0 at the clearing instant (MODEL.md, the seed fault).
+    """The post-fault plant, t = 0 at the clearing instant (docs/model.md, the seed fault).
 
     The network is the pre-fault one; iq steps to ``fault.iq_post`` at once and each id moves from
     its fault value to its operating value at ``fault.ramp_rate``.  One stage per ramp segment,

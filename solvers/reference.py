@@ -1,8 +1,8 @@
-"""A plain single-trajectory model of the plant, written straight from MODEL.md.
+"""A plain single-trajectory model of the plant, written straight from docs/model.md.
 
 This is the independent reference that the batched engine is checked against, and the
 right-hand side a user would otherwise hand to ``scipy.integrate.solve_ivp``: numpy complex
-arithmetic, the integration state ``(theta, zeta)`` of MODEL.md, and a Newton solve of the
+arithmetic, the integration state ``(theta, zeta)`` of docs/model.md, and a Newton solve of the
 algebraic loop ``u = kp vq(w(u)) + zeta`` inside every evaluation.  It shares no code with
 :mod:`solvers.plant` beyond the case data.
 """

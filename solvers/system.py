@@ -23,7 +23,7 @@ import torch
 
 DTYPE = torch.float64
 
-__all__ = ["ODESystem", "as_batch", "DTYPE"]
+__all__ = ["ODESystem", "Box", "as_batch", "hurwitz_eigenvalues", "DTYPE"]
 
 
 def as_batch(z, dim: int, name: str = "z") -> torch.Tensor:
@@ -63,13 +63,111 @@ def as_batch(z, dim: int, name: str = "z") -> torch.Tensor:
     return t
 
 
-def _vector(v, dim: int, name: str) -> np.ndarray:
+def _vector(v, dim: int | None, name: str) -> np.ndarray:
     a = np.asarray(v, dtype=np.float64).reshape(-1)
-    if a.shape != (dim,):
+    if dim is not None and a.shape != (dim,):
         raise ValueError(f"{name} must have {dim} entries, got {a.size}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    if a.size == 0 or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be a non-empty finite vector, got {a.tolist()}")
     return a
+
+
+def hurwitz_eigenvalues(A, error: type[Exception] = ValueError) -> np.ndarray:
+    """The eigenvalues of the Jacobian ``A`` when all lie in the open left half-plane.
+
+    The one stability check of an equilibrium (the plant refuses an unstable operating point,
+    the Lyapunov initial region needs a Hurwitz ``A``).
+
+    Raises
+    ------
+    error
+        "the Jacobian at the equilibrium is not Hurwitz", with the eigenvalues, when one is
+        not finite or has a real part >= 0.
+    """
+    ev = np.linalg.eigvals(np.asarray(A, dtype=np.float64))
+    if not np.all(np.isfinite(ev)) or ev.real.max() >= 0:
+        raise error(
+            f"the Jacobian at the equilibrium is not Hurwitz, so the equilibrium is not asymptotically "
+            f"stable (eigenvalues {np.round(ev, 4).tolist()})"
+        )
+    return ev
+
+
+class Box:
+    """A domain box ``[lower, upper]`` of analysis coordinates, with names and units.
+
+    The one value type for a domain: the system's (:attr:`ODESystem.box`), the candidate pools'
+    of the learning loop, and what the surrogate scales its inputs from (it reads ``.lower`` and
+    ``.upper``, duck-typed, since the surrogate imports no solver).
+
+    Parameters
+    ----------
+    lower, upper : array_like, shape (dim,)
+        Bounds [coordinate units]; finite, ``upper > lower`` in every coordinate.
+    names : sequence of str, optional
+        Coordinate names (default ``x1 .. xn``).
+    units : sequence of str, optional
+        Coordinate units (default ``"-"``).
+    dim : int, optional
+        Expected dimension (checked).
+
+    Raises
+    ------
+    ValueError
+        Naming the bad field: a wrong length, a non-finite bound, ``upper <= lower``.
+    """
+
+    __slots__ = ("lower", "upper", "names", "units")
+
+    def __init__(self, lower, upper, names: Sequence[str] | None = None, units: Sequence[str] | None = None,
+                 *, dim: int | None = None) -> None:
+        lo = _vector(lower, dim, "lower")
+        hi = _vector(upper, lo.size, "upper")
+        if np.any(hi <= lo):
+            k = int(np.argmax(hi <= lo))
+            raise ValueError(f"upper[{k}] = {hi[k]} must exceed lower[{k}] = {lo[k]} (a box needs upper > lower)")
+        n = lo.size
+        names = tuple(map(str, names)) if names is not None else tuple(f"x{i + 1}" for i in range(n))
+        units = tuple(map(str, units)) if units is not None else ("-",) * n
+        if len(names) != n or len(units) != n:
+            raise ValueError(f"names and units must have {n} entries each")
+        self.lower, self.upper, self.names, self.units = lo, hi, names, units
+
+    @property
+    def dim(self) -> int:
+        return self.lower.size
+
+    @property
+    def width(self) -> np.ndarray:
+        """``upper - lower`` [coordinate units]."""
+        return self.upper - self.lower
+
+    def contains(self, z: torch.Tensor) -> torch.Tensor:
+        """Boolean ``(batch,)``: which rows of ``z`` (a ``(batch, dim)`` tensor) lie in the box."""
+        lo = torch.as_tensor(self.lower, dtype=z.dtype)
+        hi = torch.as_tensor(self.upper, dtype=z.dtype)
+        return ((z >= lo) & (z <= hi)).all(dim=1)
+
+    def check(self, z: torch.Tensor, name: str = "z") -> None:
+        """Raise ``ValueError`` naming the first row of ``z`` outside the box."""
+        inside = self.contains(z)
+        if not bool(inside.all()):
+            i = int(torch.nonzero(~inside)[0])
+            raise ValueError(
+                f"{name}[{i}] = {z[i].tolist()} lies outside the domain box "
+                f"[{self.lower.tolist()}, {self.upper.tolist()}]"
+            )
+
+    def to_unit(self, z):
+        """The affine map of the box onto ``[-1, 1]`` (numpy arrays or tensors)."""
+        return (z - (self.upper + self.lower) / 2) * (2.0 / self.width)
+
+    def from_unit(self, u):
+        """The inverse of :meth:`to_unit`: ``[-1, 1]`` back to coordinates."""
+        return u * (self.width / 2) + (self.upper + self.lower) / 2
+
+    def __repr__(self) -> str:
+        return f"Box(lower={self.lower.tolist()}, upper={self.upper.tolist()}, names={list(self.names)})"
 
 
 class ODESystem:
@@ -123,17 +221,11 @@ class ODESystem:
     def _set_geometry(self, dim, equilibrium, lower, upper, names, units, escape) -> None:
         self.dim = dim
         self.z0 = _vector(equilibrium, dim, "equilibrium")
-        self.lower = _vector(lower, dim, "lower")
-        self.upper = _vector(upper, dim, "upper")
-        if np.any(self.upper <= self.lower):
-            k = int(np.argmax(self.upper <= self.lower))
-            raise ValueError(f"upper[{k}] = {self.upper[k]} must exceed lower[{k}] = {self.lower[k]}")
+        self.box = Box(lower, upper, names, units, dim=dim)
+        self.lower, self.upper = self.box.lower, self.box.upper
+        self.names, self.units = self.box.names, self.box.units
         if np.any(self.z0 < self.lower) or np.any(self.z0 > self.upper):
             raise ValueError(f"equilibrium {self.z0.tolist()} lies outside the domain box")
-        self.names = tuple(names) if names is not None else tuple(f"x{i + 1}" for i in range(dim))
-        self.units = tuple(units) if units is not None else ("-",) * dim
-        if len(self.names) != dim or len(self.units) != dim:
-            raise ValueError(f"names and units must have {dim} entries each")
         if escape is None:
             width = self.upper - self.lower
             self.escape_lower, self.escape_upper = self.lower - width, self.upper + width
@@ -179,9 +271,7 @@ class ODESystem:
 
     def in_domain(self, z: torch.Tensor) -> torch.Tensor:
         """Boolean ``(batch,)``: which points lie inside the domain box."""
-        lo = torch.as_tensor(self.lower, dtype=z.dtype)
-        hi = torch.as_tensor(self.upper, dtype=z.dtype)
-        return ((z >= lo) & (z <= hi)).all(dim=1)
+        return self.box.contains(z)
 
     # ------------------------------------------------------------------ points
     def check_z(self, z, name: str = "z") -> torch.Tensor:
@@ -194,13 +284,7 @@ class ODESystem:
 
     def check_domain(self, z: torch.Tensor, name: str = "z") -> None:
         """Raise ``ValueError`` naming the first point outside the domain box."""
-        inside = self.in_domain(z)
-        if not bool(inside.all()):
-            i = int(torch.nonzero(~inside)[0])
-            raise ValueError(
-                f"{name}[{i}] = {z[i].tolist()} lies outside the domain box "
-                f"[{self.lower.tolist()}, {self.upper.tolist()}]"
-            )
+        self.box.check(z, name)
 
     # ------------------------------------------------------------------ integration interface
     # These four are the integrator's view; users work with z.
@@ -251,6 +335,11 @@ class ODESystem:
         x = self.to_state(z, tt, st)
         dx = self.rhs(tt, x, st)
         return torch.func.jvp(lambda xx: self.to_z(xx, tt, st), (x,), (dx,))[1]
+
+    def jacobian(self, z=None) -> np.ndarray:
+        """Jacobian d(dz/dt)/dz at ``z`` (default: the equilibrium), by automatic differentiation."""
+        zz = torch.as_tensor(self.z0 if z is None else np.asarray(z, dtype=np.float64), dtype=DTYPE)
+        return torch.func.jacrev(lambda v: self.vector_field(v.unsqueeze(0))[0])(zz).numpy()
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, dim={self.dim}, fingerprint={self.fingerprint})"

@@ -1,4 +1,4 @@
-"""The seed plant (MODEL.md): equilibrium, Jacobian, coordinates, and the batched engine against the
+"""The seed plant (docs/model.md): equilibrium, Jacobian, coordinates, and the batched engine against the
 independent scipy reference (solvers.reference), steady and post-fault (staged), in both directions."""
 
 import dataclasses
