@@ -1,57 +1,18 @@
-"""Atomic files and round checkpoints: a killed run resumes with no labels lost, no corrupt file."""
+"""Round checkpoints: a killed run resumes with no labels lost, no corrupt file (writes: :mod:`surrogate.files`)."""
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "atomic_write_json", "atomic_savez", "RoundStore"]
+from surrogate.files import atomic_savez, atomic_write_json
 
+from .state import LearnerState
 
-def _fsync_dir(d: Path) -> None:
-    try:
-        fd = os.open(d, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same directory, fsync, rename."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(p.parent)
-
-
-def atomic_write_json(path, obj) -> None:
-    atomic_write_bytes(path, json.dumps(obj, indent=2, sort_keys=True).encode())
-
-
-def atomic_savez(path, **arrays) -> None:
-    """``numpy.savez`` (uncompressed), atomically."""
-    import io
-
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+__all__ = ["RoundStore"]
 
 
 class RoundStore:
@@ -59,6 +20,9 @@ class RoundStore:
 
     Layout: ``data-NNNN.npz`` (all labelled points after round NNNN), ``model-NNNN.pt`` (its
     model) and ``state.json`` (round, history, settings, and which two files belong to it).
+    :meth:`save_state` and :meth:`load_state` write and read a whole
+    :class:`~sampling.state.LearnerState`; :meth:`save` and :meth:`load` are the file layer
+    beneath them.
     A round writes its data and model first and ``state.json`` last, each atomically; only then
     are older rounds' files removed.  ``state.json`` therefore always names complete files, and a
     kill at any point leaves the last finished round intact.
@@ -102,3 +66,20 @@ class RoundStore:
         if not model_path.exists():
             raise ValueError(f"checkpoint {self.state_path} names {model_path.name}, which is missing")
         return state, data, model_path
+
+    def save_state(self, state: LearnerState, settings: dict) -> None:
+        """Write ``state`` after a finished round, with the run's ``settings`` (JSON-able)."""
+        meta, arrays = state.to_files()
+        self.save({**meta, **settings}, arrays, state.model)
+
+    def load_state(self, load_model, scale, check=None) -> LearnerState:
+        """The :class:`LearnerState` of the last finished round.
+
+        ``check(meta)``, when given, sees the whole ``state.json`` (the run's settings among it)
+        first and raises to refuse it; ``load_model(path)`` then reads the round's model;
+        ``scale`` is the domain box's width (see :meth:`LearnerState.from_files`).
+        """
+        meta, data, model_path = self.load()
+        if check is not None:
+            check(meta)
+        return LearnerState.from_files(meta, data, load_model(model_path), scale)

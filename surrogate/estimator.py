@@ -18,14 +18,8 @@ pickled.
 
 from __future__ import annotations
 
-import hashlib
-import importlib.metadata
-import json
 import math
 import os
-import tempfile
-import time
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -34,18 +28,16 @@ import sklearn.exceptions
 import torch
 from sklearn.base import BaseEstimator
 
+from .domain import OUT_OF_DOMAIN, as_box, points_in_box
 from .ensemble import ACTIVATIONS, DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
+from .model_file import FILE_FORMAT, load_model, package_version, save_model
 from .threshold import ThresholdResult, as_labels, conservative_threshold
 
 __all__ = ["StabilitySurrogate", "NotFittedError", "OutOfDomainWarning", "FILE_FORMAT"]
 
-#: Value of the ``"format"`` entry that marks a saved surrogate.
-FILE_FORMAT = "wpp-roa-surrogate"
-FILE_FORMAT_VERSION = 1
-
 _FITTED = ("members_", "history_", "metadata_", "threshold_", "calibration_", "n_fits_")
 UNCERTAINTY_KINDS = ("mutual_information", "std", "entropy")
-_OUT_OF_DOMAIN = ("warn", "raise", "ignore")
+_OUT_OF_DOMAIN = OUT_OF_DOMAIN
 
 
 class NotFittedError(sklearn.exceptions.NotFittedError):
@@ -54,23 +46,6 @@ class NotFittedError(sklearn.exceptions.NotFittedError):
 
 class OutOfDomainWarning(UserWarning):
     """Query points outside the domain box: the surrogate extrapolates there."""
-
-
-def package_version() -> str:
-    """Installed version of ``wpp-roa``, or ``"unknown"`` when it is not installed."""
-    try:
-        return importlib.metadata.version("wpp-roa")
-    except importlib.metadata.PackageNotFoundError:
-        return "unknown"
-
-
-def _box_vector(v, name: str, dim: int | None = None) -> np.ndarray:
-    a = np.asarray(v, dtype=np.float64).reshape(-1)
-    if dim is not None and a.shape != (dim,):
-        raise ValueError(f"{name} must have {dim} entries, got {a.size}")
-    if a.size == 0 or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be a non-empty finite vector, got {a.tolist()}")
-    return a
 
 
 class StabilitySurrogate(BaseEstimator):
@@ -161,12 +136,9 @@ class StabilitySurrogate(BaseEstimator):
         n_members: int = 5,
         hidden: tuple[int, ...] = (32, 32, 32),
         activation: str = "silu",
-        epochs: int = 60,
-        lr: float = 1e-2,
-        weight_decay: float = 0.0,
-        batch_size: int = 128,
-        bootstrap: bool = True,
-        patience: int = 20,
+        # the training schedule, as in surrogate.ensemble.train_ensemble
+        epochs: int = 60, lr: float = 1e-2, weight_decay: float = 0.0,
+        batch_size: int = 128, bootstrap: bool = True, patience: int = 20,
         seed: int = 0,
         out_of_domain: str = "warn",
         chunk_size: int = DEFAULT_CHUNK,
@@ -196,18 +168,13 @@ class StabilitySurrogate(BaseEstimator):
     # ------------------------------------------------------------------ set-up
     def _resolve_domain(self) -> None:
         sys_ = self.system
-        lower = self.lower if self.lower is not None else getattr(sys_, "lower", None)
-        upper = self.upper if self.upper is not None else getattr(sys_, "upper", None)
-        if lower is None or upper is None:
+        if getattr(sys_, "lower", None) is None and self.lower is None or (
+                getattr(sys_, "upper", None) is None and self.upper is None):
             raise ValueError(
                 "StabilitySurrogate needs a domain box: pass system=... (with .lower/.upper) "
                 "or lower=... and upper=..."
             )
-        lower = _box_vector(lower, "lower")
-        upper = _box_vector(upper, "upper", lower.size)
-        if np.any(upper <= lower):
-            k = int(np.argmax(upper <= lower))
-            raise ValueError(f"upper[{k}] = {upper[k]} must exceed lower[{k}] = {lower[k]}")
+        lower, upper = as_box(sys_, lower=self.lower, upper=self.upper)
         dim = lower.size
         if sys_ is not None and getattr(sys_, "dim", dim) != dim:
             raise ValueError(f"the domain box has {dim} entries but system.dim = {sys_.dim}")
@@ -264,50 +231,8 @@ class StabilitySurrogate(BaseEstimator):
         """Validate ``z``; return it as a ``(batch, dim)`` float64 tensor (no copy if possible)."""
         if out_of_domain is not None and out_of_domain not in _OUT_OF_DOMAIN:
             raise ValueError(f"out_of_domain must be one of {_OUT_OF_DOMAIN}, got {out_of_domain!r}")
-        if isinstance(z, torch.Tensor):
-            t = z.detach()
-            if t.dtype != torch.float64:
-                if t.is_complex() or t.dtype == torch.bool:
-                    raise ValueError(f"{name} must be real numbers, got dtype {t.dtype}")
-                t = t.to(torch.float64)
-            if t.device.type != "cpu":
-                t = t.cpu()
-        elif type(z) is np.ndarray and z.dtype == np.float64:
-            t = torch.from_numpy(z if z.flags.writeable else z.copy())
-        else:
-            try:
-                a = np.asarray(z, dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"{name} must be numeric, got {type(z).__name__}: {exc}") from None
-            t = torch.from_numpy(a)
-        dim = self.n_features_in_
-        if t.ndim == 1:
-            t = t.unsqueeze(0)
-        if t.ndim != 2 or t.shape[1] != dim:
-            raise ValueError(f"{name} must have shape (batch, {dim}) or ({dim},), got {tuple(t.shape)}")
-        if t.shape[0] == 0:
-            raise ValueError(f"{name} holds no points")
-        inside = ((t >= self._lo_t) & (t <= self._hi_t)).all(1)
-        if not bool(inside.all()):  # NaN compares False, so finiteness is checked only here
-            bad = ~torch.isfinite(t)
-            if bool(bad.any()):
-                row, col = (int(i) for i in torch.nonzero(bad)[0])
-                raise ValueError(f"{name}[{row}, {col}] is {t[row, col].item()}: points must be finite")
-            mode = self.out_of_domain if out_of_domain is None else out_of_domain
-            if mode not in _OUT_OF_DOMAIN:  # the constructor's value, changed by set_params
-                raise ValueError(f"out_of_domain must be one of {_OUT_OF_DOMAIN}, got {mode!r}")
-            if mode != "ignore":
-                n_out = int((~inside).sum())
-                i = int(torch.nonzero(~inside)[0])
-                msg = (
-                    f"{n_out} of {t.shape[0]} points in {name} lie outside the domain box "
-                    f"[{self.lower_.tolist()}, {self.upper_.tolist()}] (first: {name}[{i}] = "
-                    f"{t[i].tolist()}); the surrogate extrapolates there"
-                )
-                if mode == "raise":
-                    raise ValueError(msg)
-                warnings.warn(msg, OutOfDomainWarning, stacklevel=3)
-        return t
+        mode = self.out_of_domain if out_of_domain is None else out_of_domain
+        return points_in_box(z, name, self._lo_t, self._hi_t, mode, OutOfDomainWarning, stacklevel=4)
 
     def _scale(self, t: torch.Tensor) -> torch.Tensor:
         """Affine map of the domain box onto ``[-1, 1]``, returned as float32."""
@@ -596,7 +521,7 @@ class StabilitySurrogate(BaseEstimator):
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the model to one file, atomically (temporary file, fsync, ``os.replace``).
+        """Write the model to one file, atomically (:func:`surrogate.model_file.save_model`).
 
         Parameters
         ----------
@@ -609,50 +534,11 @@ class StabilitySurrogate(BaseEstimator):
             ``path``.
         """
         self._check_fitted()
-        path = Path(path)
-        meta = dict(self.metadata_)
-        meta["threshold"] = getattr(self, "threshold_", None)
-        meta["package_version"] = package_version()
-        meta["saved_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-        try:
-            meta_json = json.dumps(meta, sort_keys=True)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"metadata_ must be JSON-able to save: {exc}") from None
-        tensors = self.members_.tensors()
-        blob = {
-            "format": FILE_FORMAT,
-            "format_version": FILE_FORMAT_VERSION,
-            "metadata": meta_json,
-            "history": json.dumps(getattr(self, "history_", {})),
-            "checksum": _checksum(tensors, meta_json),
-            "tensors": tensors,
-        }
-        directory = path.parent if str(path.parent) else Path(".")
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                torch.save(blob, fh)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        try:  # make the rename itself durable
-            dfd = os.open(directory, os.O_RDONLY)
-            try:
-                os.fsync(dfd)
-            finally:
-                os.close(dfd)
-        except OSError:
-            pass
-        return path
+        return save_model(self, path)
 
     @classmethod
     def load(cls, path: str | os.PathLike, system=None) -> "StabilitySurrogate":
-        """Read a model written by :meth:`save`.
+        """Read a model written by :meth:`save` (:func:`surrogate.model_file.load_model`).
 
         Parameters
         ----------
@@ -669,73 +555,4 @@ class StabilitySurrogate(BaseEstimator):
             If the file is truncated, corrupt or not a surrogate file, or if ``system``'s
             fingerprint differs from the one the model was trained for.
         """
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"no surrogate file at {path}")
-        bad = f"{path} is truncated or not a surrogate file"
-        try:
-            with warnings.catch_warnings():  # foreign pickles are refused below; no extra noise
-                warnings.filterwarnings("ignore", message="Detected pickle protocol")
-                blob = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # torch raises RuntimeError, pickle.UnpicklingError, EOFError, ...
-            raise ValueError(f"{bad} ({type(exc).__name__}: {exc})") from None
-        if not isinstance(blob, dict) or blob.get("format") != FILE_FORMAT:
-            raise ValueError(f"{bad} (no {FILE_FORMAT!r} header)")
-        if blob.get("format_version", 0) > FILE_FORMAT_VERSION:
-            raise ValueError(
-                f"{path} has surrogate format version {blob['format_version']}, newer than this "
-                f"package reads ({FILE_FORMAT_VERSION}); upgrade wpp-roa"
-            )
-        try:
-            meta_json, tensors = blob["metadata"], blob["tensors"]
-            meta = json.loads(meta_json)
-            history = json.loads(blob.get("history", "{}"))
-            ok = blob.get("checksum") == _checksum(tensors, meta_json)
-        except Exception as exc:
-            raise ValueError(f"{bad} ({type(exc).__name__}: {exc})") from None
-        if not ok:
-            raise ValueError(f"{bad} (checksum mismatch: the content is corrupt)")
-
-        saved_fp = (meta.get("system") or {}).get("fingerprint")
-        if system is not None:
-            fp = getattr(system, "fingerprint", None)
-            if saved_fp is None:
-                warnings.warn(
-                    f"{path} records no system fingerprint; cannot check that it belongs to {system!r}",
-                    stacklevel=2,
-                )
-            elif fp != saved_fp:
-                raise ValueError(
-                    f"{path} was trained for system fingerprint {saved_fp}, but the given system "
-                    f"has fingerprint {fp}"
-                )
-        known = cls._get_param_names()
-        params = {k: v for k, v in meta["params"].items() if k in known and k != "system"}
-        if system is None:  # keep the box, names and units that came from the system
-            dom = meta["domain"]
-            params.update(lower=dom["lower"], upper=dom["upper"], names=dom["names"], units=dom["units"])
-        for k in ("hidden", "names", "units"):
-            if params.get(k) is not None:
-                params[k] = tuple(params[k])
-        est = cls(system=system, **params)
-        est._resolve_domain()
-        if saved_fp is not None and system is None:
-            est.fingerprint_ = saved_fp
-        if est.lower_.tolist() != meta["domain"]["lower"] or est.upper_.tolist() != meta["domain"]["upper"]:
-            raise ValueError(f"{path}: the domain box of the given system differs from the saved one")
-        est.members_ = MLPEnsemble.from_tensors(tensors, meta["architecture"]["activation"])
-        est.history_ = history
-        est.metadata_ = meta
-        est.n_fits_ = int(meta.get("training", {}).get("n_fits", 1))
-        est.threshold_ = meta.get("threshold")
-        cal = meta.get("calibration")
-        est.calibration_ = ThresholdResult(**cal) if cal else None
-        return est
-
-
-def _checksum(tensors: dict[str, torch.Tensor], meta_json: str) -> str:
-    h = hashlib.sha256(meta_json.encode())
-    for k in sorted(tensors):
-        h.update(k.encode())
-        h.update(tensors[k].detach().contiguous().numpy().tobytes())
-    return h.hexdigest()
+        return load_model(cls, path, system)

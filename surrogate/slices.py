@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linprog
 
+from .domain import as_box, as_vector
+
 __all__ = ["SliceGrid", "hyperplane_basis", "slice_grid", "plane_grid_2d", "default_resolution", "plane_axis_labels"]
 
 #: Default nodes per plane axis, by slice dimension (about 40k nodes in 2-D, 230k in 3-D).
@@ -37,31 +39,8 @@ def default_resolution(k: int) -> int:
     return _DEFAULT_RESOLUTION.get(int(k), 11)
 
 
-def _vec(v, name: str, dim: int | None = None) -> np.ndarray:
-    try:
-        a = np.asarray(v, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a vector of numbers, got {v!r}") from None
-    if dim is not None and a.size != dim:
-        raise ValueError(f"{name} must have {dim} entries (one per coordinate), got {a.size}")
-    if a.size == 0:
-        raise ValueError(f"{name} must not be empty")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {a.tolist()}")
-    return a
-
-
-def _box(lower, upper) -> tuple[np.ndarray, np.ndarray]:
-    lo = _vec(lower, "lower")
-    hi = _vec(upper, "upper", lo.size)
-    if np.any(hi <= lo):
-        k = int(np.argmax(hi <= lo))
-        raise ValueError(f"upper[{k}] = {hi[k]} must exceed lower[{k}] = {lo[k]}")
-    return lo, hi
-
-
 def _unit_normal(normal, dim: int | None = None) -> tuple[np.ndarray, float]:
-    n = _vec(normal, "normal", dim)
+    n = as_vector(normal, "normal", dim)
     norm = float(np.linalg.norm(n))
     if not norm > 0:
         raise ValueError("normal must not be the zero vector: a hyperplane needs a direction")
@@ -113,7 +92,7 @@ def hyperplane_basis(normal, intercept: float = 0.0, anchor=None) -> tuple[np.nd
     if anchor is None:
         point = c * n
     else:
-        a = _vec(anchor, "anchor", d)
+        a = as_vector(anchor, "anchor", d)
         point = a + (c - n @ a) * n
     return basis, point
 
@@ -355,7 +334,7 @@ def slice_grid(lower, upper, normal, intercept: float, resolution=None, bounds=N
         For a zero normal, a normal of the wrong length, a plane that misses the domain box or
         only touches it, ``resolution < 2`` or bad ``bounds``.
     """
-    lo, hi = _box(lower, upper)
+    lo, hi = as_box(lower=lower, upper=upper)
     d = lo.size
     n, norm = _unit_normal(normal, d)
     c = float(intercept)
@@ -381,7 +360,7 @@ def _direction(v, d: int, name: str) -> np.ndarray:
         e = np.zeros(d)
         e[int(v)] = 1.0
         return e
-    return _vec(v, name, d)
+    return as_vector(v, name, d)
 
 
 def plane_grid_2d(point, dir1, dir2, lower, upper, resolution=None, bounds=None) -> SliceGrid:
@@ -416,11 +395,11 @@ def plane_grid_2d(point, dir1, dir2, lower, upper, resolution=None, bounds=None)
         For parallel or zero directions, wrong lengths, a plane that misses the box,
         ``resolution < 2`` or bad ``bounds``.
     """
-    lo, hi = _box(lower, upper)
+    lo, hi = as_box(lower=lower, upper=upper)
     d = lo.size
     if d < 2:
         raise ValueError("a 2-D plane needs a space of at least 2 dimensions")
-    p = _vec(point, "point", d)
+    p = as_vector(point, "point", d)
     a = _direction(dir1, d, "dir1")
     b = _direction(dir2, d, "dir2")
     na = float(np.linalg.norm(a))

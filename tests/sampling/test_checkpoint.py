@@ -11,7 +11,7 @@ import pytest
 from solvers import ODESystem
 from surrogate import StabilitySurrogate
 from sampling import ActiveLearner, RoundStore
-from sampling.checkpoint import atomic_savez, atomic_write_bytes, atomic_write_json
+from surrogate.files import atomic_savez, atomic_write_bytes, atomic_write_json
 
 
 KW = dict(kind="roa", horizon=3.0, n_val=200, n_val_band=60, pool_size=512, patience=10)

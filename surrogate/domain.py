@@ -1,0 +1,125 @@
+"""The domain box as the surrogate side reads it: validated bounds from a box or from arrays.
+
+The box type itself is :class:`solvers.Box`; the surrogate imports no solver, so it reads any
+object with ``.lower`` and ``.upper`` (a ``Box``, an ``ODESystem``, a fitted model) or plain
+arrays, here, once, for the estimator and the slices alike.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import torch
+
+__all__ = ["as_vector", "as_box", "points_in_box", "OUT_OF_DOMAIN"]
+
+#: What to do with points outside the box: warn with the count, raise ``ValueError``, nothing.
+OUT_OF_DOMAIN = ("warn", "raise", "ignore")
+
+
+def as_vector(v, name: str, dim: int | None = None) -> np.ndarray:
+    """``v`` as a finite, non-empty float64 vector (of ``dim`` entries when given).
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``: not numbers, the wrong length, empty, or not finite.
+    """
+    try:
+        a = np.asarray(v, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a vector of numbers, got {v!r}") from None
+    if dim is not None and a.size != dim:
+        raise ValueError(f"{name} must have {dim} entries (one per coordinate), got {a.size}")
+    if a.size == 0:
+        raise ValueError(f"{name} must not be empty")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    return a
+
+
+def as_box(box=None, *, lower=None, upper=None) -> tuple[np.ndarray, np.ndarray]:
+    """Validated ``(lower, upper)`` [coordinate units] of a domain box.
+
+    Parameters
+    ----------
+    box : object with ``.lower`` and ``.upper``, optional
+        A :class:`solvers.Box`, a system or anything alike.
+    lower, upper : array_like, shape (dim,), optional
+        Explicit bounds; each overrides the one of ``box``.
+
+    Raises
+    ------
+    ValueError
+        If a bound is missing or bad, or ``upper <= lower`` somewhere.
+    """
+    lo = lower if lower is not None else getattr(box, "lower", None)
+    hi = upper if upper is not None else getattr(box, "upper", None)
+    if lo is None or hi is None:
+        raise ValueError("a domain box needs lower and upper bounds (a Box, a system, or lower=..., upper=...)")
+    lo = as_vector(lo, "lower")
+    hi = as_vector(hi, "upper", lo.size)
+    if np.any(hi <= lo):
+        k = int(np.argmax(hi <= lo))
+        raise ValueError(f"upper[{k}] = {hi[k]} must exceed lower[{k}] = {lo[k]}")
+    return lo, hi
+
+
+def points_in_box(z, name: str, lower: torch.Tensor, upper: torch.Tensor, mode: str,
+                  warning=UserWarning, stacklevel: int = 2) -> torch.Tensor:
+    """Validate query points ``z``; return them as a ``(batch, dim)`` float64 tensor.
+
+    No copy where the input already is one (a float64 numpy array or CPU tensor).  Points
+    outside ``[lower, upper]`` (float64 tensors, shape ``(dim,)``) are met by ``mode``, one of
+    :data:`OUT_OF_DOMAIN` (a ``warning`` with the count, ``ValueError``, or nothing).
+
+    Raises
+    ------
+    ValueError
+        For non-numeric input, a wrong shape, no points, a non-finite entry (named), points
+        outside the box with ``mode="raise"``, or an unknown ``mode`` when points are outside.
+    """
+    if isinstance(z, torch.Tensor):
+        t = z.detach()
+        if t.dtype != torch.float64:
+            if t.is_complex() or t.dtype == torch.bool:
+                raise ValueError(f"{name} must be real numbers, got dtype {t.dtype}")
+            t = t.to(torch.float64)
+        if t.device.type != "cpu":
+            t = t.cpu()
+    elif type(z) is np.ndarray and z.dtype == np.float64:
+        t = torch.from_numpy(z if z.flags.writeable else z.copy())
+    else:
+        try:
+            a = np.asarray(z, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name} must be numeric, got {type(z).__name__}: {exc}") from None
+        t = torch.from_numpy(a)
+    dim = lower.shape[0]
+    if t.ndim == 1:
+        t = t.unsqueeze(0)
+    if t.ndim != 2 or t.shape[1] != dim:
+        raise ValueError(f"{name} must have shape (batch, {dim}) or ({dim},), got {tuple(t.shape)}")
+    if t.shape[0] == 0:
+        raise ValueError(f"{name} holds no points")
+    inside = ((t >= lower) & (t <= upper)).all(1)
+    if not bool(inside.all()):  # NaN compares False, so finiteness is checked only here
+        bad = ~torch.isfinite(t)
+        if bool(bad.any()):
+            row, col = (int(i) for i in torch.nonzero(bad)[0])
+            raise ValueError(f"{name}[{row}, {col}] is {t[row, col].item()}: points must be finite")
+        if mode not in OUT_OF_DOMAIN:
+            raise ValueError(f"out_of_domain must be one of {OUT_OF_DOMAIN}, got {mode!r}")
+        if mode != "ignore":
+            n_out = int((~inside).sum())
+            i = int(torch.nonzero(~inside)[0])
+            msg = (
+                f"{n_out} of {t.shape[0]} points in {name} lie outside the domain box "
+                f"[{lower.tolist()}, {upper.tolist()}] (first: {name}[{i}] = "
+                f"{t[i].tolist()}); the surrogate extrapolates there"
+            )
+            if mode == "raise":
+                raise ValueError(msg)
+            warnings.warn(msg, warning, stacklevel=stacklevel)
+    return t
