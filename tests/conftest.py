@@ -1,7 +1,12 @@
 """Shared fixtures: one torch thread, the seed plant built once per session."""
 
+import os
+
 import pytest
 import torch
+
+# Figures are written to files only; the library leaves the backend to its caller.
+os.environ.setdefault("MPLBACKEND", "Agg")
 
 # The tests integrate small batches, where a second OpenMP thread gains nothing; on a shared
 # machine two spinning threads against other processes made small-batch labelling ~50x slower.

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import torch
 
-from solvers import ODESystem, label
+from solvers import ODESystem, label, labeller
 from surrogate import SliceReport, StabilitySurrogate, find_islands, find_islands_2d
 
 A = 2.0
@@ -51,6 +51,8 @@ class ExactModel:
         self.lower_, self.upper_ = np.array(LO, float), np.array(HI, float)
         self.names_, self.units_ = ("x1", "x2", "x3"), ("rad", "rad", "rad/s")
         self.metadata_ = {"kind": "roa", "horizon": 10.0}
+        if system is not None:  # what a saved model records about its system
+            self.metadata_["system"] = {"fingerprint": system.fingerprint, "describe": system.describe()}
         self.fake_stable, self.fake_unstable = fake_stable, fake_unstable
 
     def predict_proba(self, z):
@@ -68,6 +70,11 @@ class ExactModel:
 
     def uncertainty(self, z):
         return np.full(len(np.atleast_2d(z)), 0.01)
+
+
+def check(system):
+    """The solver labels the models here were trained on (the region of attraction, 10 s)."""
+    return labeller(system, kind="roa", horizon=10.0)
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +102,7 @@ def test_solver_labels_agree_with_the_closed_form(cup, saddle):
 
 # ---------------------------------------------------------------------- exact stand-in: the geometry
 def test_ring_is_one_component_with_one_hole(cup):
-    r = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5)
+    r = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5, label_fn=check(cup))
     assert isinstance(r, SliceReport)
     assert (r.n_stable_components, r.n_holes) == (1, 1)
     ring, hole = r.stable_components[0], r.holes[0]
@@ -113,7 +120,7 @@ def test_ring_is_one_component_with_one_hole(cup):
 
 
 def test_saddle_gives_two_islands(saddle):
-    r = find_islands(ExactModel(-1.0, saddle), [0, 0, 1], 1.5)
+    r = find_islands(ExactModel(-1.0, saddle), [0, 0, 1], 1.5, label_fn=check(saddle))
     assert (r.n_stable_components, r.n_islands, r.n_holes) == (2, 2, 0)
     assert r.all_confirmed
     xs = sorted(c.centroid[0] for c in r.islands)
@@ -122,7 +129,7 @@ def test_saddle_gives_two_islands(saddle):
 
 
 def test_slice_through_the_middle_is_one_component_without_holes(cup):
-    r = find_islands(ExactModel(1.0, cup), [0, 0, 1], 0.0)
+    r = find_islands(ExactModel(1.0, cup), [0, 0, 1], 0.0, label_fn=check(cup))
     assert (r.n_stable_components, r.n_islands, r.n_holes) == (1, 0, 0)
     assert r.main is r.components[0] and r.main.confirmed and not r.main.touches_edge
     s_max = (-1 + np.sqrt(17)) / 8
@@ -142,7 +149,7 @@ def test_planted_artefacts_are_reported_but_not_confirmed(cup):
     # a stable blob far outside the region and an unstable blob inside the disc
     model = ExactModel(1.0, cup, fake_stable=(np.array([1.2, 1.2, 0.0]), 0.2),
                        fake_unstable=(np.array([0.2, 0.2, 0.0]), 0.15))
-    r = find_islands(model, [0, 0, 1], 0.0)
+    r = find_islands(model, [0, 0, 1], 0.0, label_fn=check(cup))
     assert (r.n_stable_components, r.n_islands, r.n_holes) == (2, 1, 1)
     assert r.main.confirmed
     assert r.islands[0].confirmed is False and r.islands[0].n_agree == 0
@@ -154,7 +161,7 @@ def test_planted_artefacts_are_reported_but_not_confirmed(cup):
 def test_a_region_cut_in_two_by_the_model_is_not_reported_as_two_islands(cup):
     # the model calls a thin slab |x1| < 0.06 unstable, splitting the true disc in two halves;
     # both halves are truly stable, but the solver finds the gap between them stable too
-    r = find_islands(ExactModel(1.0, cup, fake_cut=0.06), [0, 0, 1], 0.0)
+    r = find_islands(ExactModel(1.0, cup, fake_cut=0.06), [0, 0, 1], 0.0, label_fn=check(cup))
     assert (r.n_stable_components, r.n_islands) == (2, 2)
     assert all(c.n_agree == c.n_checked for c in r.islands)  # each half is stable ...
     ref, other = r.islands  # the equilibrium lies in the cut: the larger half is the reference
@@ -165,10 +172,10 @@ def test_a_region_cut_in_two_by_the_model_is_not_reported_as_two_islands(cup):
 
 
 def test_truly_separate_islands_and_holes_are_separated(cup, saddle):
-    lobes = find_islands(ExactModel(-1.0, saddle), [0, 0, 1], 1.5)
+    lobes = find_islands(ExactModel(-1.0, saddle), [0, 0, 1], 1.5, label_fn=check(saddle))
     assert [c.separated for c in lobes.islands] == [None, True]  # the first is the reference
     assert lobes.all_confirmed
-    ring = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5)
+    ring = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5, label_fn=check(cup))
     assert ring.holes[0].separated is True and ring.holes[0].confirmed
     assert ring.stable_components[0].separated is None  # a single stable component: nothing to join
 
@@ -193,7 +200,7 @@ def test_holes_in_three_dimensional_cross_sections():
 
 def test_plane_through_the_equilibrium(cup):
     model = ExactModel(1.0, cup)
-    r = find_islands_2d(model, None, 0, 2, n_verify=3)
+    r = find_islands_2d(model, None, 0, 2, n_verify=3, label_fn=check(cup))
     assert (r.n_stable_components, r.n_islands, r.n_holes) == (1, 0, 0)
     assert r.main.n_checked == 3 and r.main.confirmed
     np.testing.assert_allclose(r.grid.z[:, 1], 0.0)
@@ -202,7 +209,7 @@ def test_plane_through_the_equilibrium(cup):
 
 
 def test_report_table_and_dict(cup):
-    r = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5, resolution=101)
+    r = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5, resolution=101, label_fn=check(cup))
     text = r.table()
     assert "island" in text and "hole" in text and "x1 in [" in text and "1 hole(s)" in text
     d = json.loads(json.dumps(r.to_dict()))
@@ -231,7 +238,7 @@ def test_bad_input(cup, saddle):
     z = np.random.default_rng(0).uniform(LO, HI, (64, 3))
     surrogate.fit(z, exact(z, 1.0))
     with pytest.raises(ValueError, match="fingerprint"):
-        find_islands(surrogate, [0, 0, 1], 0.0, system=saddle)
+        find_islands(surrogate, [0, 0, 1], 0.0, label_fn=check(saddle))
 
 
 # ---------------------------------------------------------------------- a trained surrogate
@@ -262,11 +269,11 @@ def test_trained_surrogate_is_accurate(trained):
 
 
 def test_trained_surrogate_finds_the_ring_the_islands_and_the_disc(trained):
-    ring = find_islands(trained[1.0], [0, 0, 1], 1.5)  # the system comes from model.system
+    ring = find_islands(trained[1.0], [0, 0, 1], 1.5, label_fn=check(trained[1.0].system))
     assert (ring.n_stable_components, ring.n_holes) == (1, 1) and ring.all_confirmed
     assert ring.components[0].volume == pytest.approx(np.pi * (RING[1] - RING[0]), rel=0.1)
-    lobes = find_islands(trained[-1.0], [0, 0, 1], 1.5)
+    lobes = find_islands(trained[-1.0], [0, 0, 1], 1.5, label_fn=check(trained[-1.0].system))
     assert (lobes.n_stable_components, lobes.n_islands, lobes.n_holes) == (2, 2, 0) and lobes.all_confirmed
-    disc = find_islands(trained[1.0], [0, 0, 1], 0.0)
+    disc = find_islands(trained[1.0], [0, 0, 1], 0.0, label_fn=check(trained[1.0].system))
     assert (disc.n_stable_components, disc.n_islands, disc.n_holes) == (1, 0, 0) and disc.all_confirmed
     assert disc.threshold == 0.5 and disc.fingerprint == trained[1.0].system.fingerprint

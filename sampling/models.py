@@ -1,0 +1,121 @@
+"""Saved surrogates and the solver: the system a model belongs to, and a labeller to check it.
+
+A model saved by :meth:`surrogate.StabilitySurrogate.save` records the system it was trained for
+(``metadata["system"] = {"fingerprint", "describe"}``; a plant's ``describe()`` holds its whole
+case) and how its labels were made (``metadata["kind"]``, ``metadata["horizon"]``).  These
+helpers rebuild the system from that record and make the matching solver labelling, so a caller
+(the ``roa slice`` command, a notebook) can check a learned set with
+:func:`surrogate.find_islands` without the surrogate knowing any solver.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solvers import CaseError, PlantCase, PlantSystem, labeller, post_fault_system, resolve_case, seed_case
+
+__all__ = ["system_for_model", "label_setting", "labeller_for_model", "LABEL_KINDS"]
+
+LABEL_KINDS = ("tlroa", "roa")
+
+
+def _candidates(case) -> list:
+    """The systems a model of ``case`` can have been trained for: steady, then post-fault."""
+    systems = [PlantSystem(case)]
+    if getattr(case, "fault", None) is not None:
+        systems.append(post_fault_system(case))
+    return systems
+
+
+def _match(case, saved_fp: str | None, source: str):
+    systems = _candidates(case)
+    if saved_fp is None:
+        return systems[0]
+    for s in systems:
+        if s.fingerprint == saved_fp:
+            return s
+    got = ", ".join(s.fingerprint for s in systems)
+    raise CaseError(
+        f"the model was trained for system fingerprint {saved_fp}, but case {source} gives {got} "
+        f"(steady{', post-fault' if len(systems) > 1 else ''}); pass the right --case"
+    )
+
+
+def system_for_model(metadata: dict, case: str | None = None):
+    """The plant system a saved model belongs to, or None when it records no plant case.
+
+    Parameters
+    ----------
+    metadata : dict
+        The model's ``metadata_`` (``metadata["system"] = {"fingerprint", "describe"}``).
+    case : str, optional
+        ``"seed"`` or a case TOML path (:func:`solvers.resolve_case`); default the case recorded
+        in ``metadata`` (a ``PlantSystem``'s ``describe()["case"]``).
+
+    Raises
+    ------
+    CaseError
+        If the case cannot be read or gives a system of another fingerprint.
+    """
+    recorded = (metadata or {}).get("system") or {}
+    saved_fp = recorded.get("fingerprint")
+    if case is not None:
+        return _match(resolve_case(case), saved_fp, repr(case))
+    desc = recorded.get("describe") or {}
+    if desc.get("kind") != "PlantSystem" or "case" not in desc:
+        return None
+    try:
+        rebuilt = PlantCase.from_dict(desc["case"], source="the model's recorded case")
+    except CaseError as exc:
+        raise CaseError(f"the model's recorded case is invalid ({exc}); pass --case") from None
+    try:
+        return _match(rebuilt, saved_fp, "recorded in the model")
+    except CaseError:
+        if desc["case"].get("name") == "seed":
+            return _match(seed_case(), saved_fp, "'seed'")
+        raise
+
+
+def label_setting(metadata: dict, kind: str | None = None, horizon: float | None = None) -> tuple[str, float | None]:
+    """Label kind and horizon [s] to check a model with: the given ones, else its recorded ones.
+
+    A model labelled some other way (``"forward"``, None) is checked with ``"tlroa"`` at its
+    horizon when it records one, else with ``"roa"``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``kind``, a ``"tlroa"`` check without a horizon, or a bad horizon.
+    """
+    meta = metadata or {}
+    k = kind if kind is not None else meta.get("kind")
+    h = horizon if horizon is not None else meta.get("horizon")
+    if k not in LABEL_KINDS:
+        if kind is not None:
+            raise ValueError(f"kind must be one of {LABEL_KINDS}, got {kind!r}")
+        k = "tlroa" if h is not None else "roa"
+    if k == "tlroa" and h is None:
+        raise ValueError("the model records no horizon for its 'tlroa' labels; pass horizon=... [s] to verify")
+    if h is not None and not (np.isfinite(float(h)) and float(h) > 0):
+        raise ValueError(f"horizon must be positive and finite, got {h!r}")
+    return k, None if h is None else float(h)
+
+
+def labeller_for_model(model, system, kind: str | None = None, horizon: float | None = None, **label_options):
+    """:func:`solvers.labeller` of ``system`` with the label kind and horizon ``model`` records.
+
+    Parameters
+    ----------
+    model : StabilitySurrogate or alike
+        Its ``metadata_`` gives the defaults of ``kind`` and ``horizon`` (:func:`label_setting`).
+    system : ODESystem
+        The system to label with.
+    kind, horizon : optional
+        Override the recorded label kind and horizon [s] (for ``"roa"`` the ``roa_horizon``).
+    **label_options
+        Passed on to :func:`solvers.label` (``ellipsoid``, ``rtol``, ...).
+    """
+    recorded = {"kind": getattr(model, "kind", None), "horizon": getattr(model, "horizon", None)}
+    recorded.update(getattr(model, "metadata_", None) or {})
+    k, h = label_setting(recorded, kind, horizon)
+    return labeller(system, kind=k, horizon=h, **label_options)
