@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from sampling import ActiveLearner
-from sampling.cli import FINAL_EPOCHS, TRAIN_HIDDEN
+from sampling.defaults import FINAL_EPOCHS, TRAIN_HIDDEN
 from sampling.report import test_metrics
 from solvers import lyapunov_ellipsoid, seed_system
 from surrogate import StabilitySurrogate

@@ -5,15 +5,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import qmc
 
+from solvers import Box
+
 __all__ = ["sobol_points", "uniform_points", "near_boundary", "bisect_boundary"]
 
 
 def _box(lower, upper):
-    lo = np.asarray(lower, dtype=np.float64)
-    hi = np.asarray(upper, dtype=np.float64)
-    if lo.shape != hi.shape or lo.ndim != 1 or np.any(hi <= lo):
-        raise ValueError("lower and upper must be 1-D arrays of equal length with upper > lower")
-    return lo, hi
+    box = Box(lower, upper)
+    return box.lower, box.upper
 
 
 def sobol_points(lower, upper, n: int, seed: int | np.random.Generator = 0) -> np.ndarray:

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from sampling import cli
-from sampling.cli_slice import add_parser, cmd_slice, system_for_model
+from sampling.cli.slice import run as cmd_slice
+from sampling.models import system_for_model
 from solvers import ODESystem
 from surrogate import StabilitySurrogate
 
@@ -54,18 +55,8 @@ def _args(model, out, **kw):
 
 
 @pytest.fixture
-def roa(monkeypatch):
-    """``sampling.cli.main`` with the slice command registered (until cli.py registers it)."""
-    build = cli.build_parser
-
-    def with_slice():
-        parser = build()
-        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-        if "slice" not in sub.choices:
-            add_parser(sub)
-        return parser
-
-    monkeypatch.setattr(cli, "build_parser", with_slice)
+def roa():
+    """``sampling.cli.main``, the ``roa`` entry point."""
     return cli.main
 
 

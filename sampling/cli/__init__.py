@@ -1,0 +1,55 @@
+"""The ``roa`` command: one module per sub-command, registered in :data:`COMMANDS`.
+
+    roa tlroa --case seed|CASE.toml [--n-initial N] [--horizon T] --out DIR
+    roa train --case seed|CASE.toml [--budget N] [--batch-size B] --out DIR
+    roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy]
+    roa slice MODEL --normal 1,1,1,1 --intercept 30 [--resolution N] --out FIG.png
+
+Bad paths, files and options end with a one-line ``roa: error: ...`` and exit status 2, never a
+traceback.  A new command is a module here with ``add_parser(subparsers)`` (which registers the
+sub-parser and sets ``func``, the function that runs it and returns the exit status) plus its
+entry in :data:`COMMANDS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import query, slice, tlroa, train
+from .common import CLIError, OneLineParser
+
+__all__ = ["main", "build_parser", "CLIError", "COMMANDS"]
+
+#: The sub-command modules, in the order ``roa --help`` lists them.
+COMMANDS = (tlroa, train, query, slice)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``roa`` argument parser with every command of :data:`COMMANDS`."""
+    p = OneLineParser(prog="roa", description="Region of attraction of converter plants: TLRoA, surrogate, slices.")
+    sub = p.add_subparsers(dest="command", parser_class=OneLineParser)
+    for command in COMMANDS:
+        command.add_parser(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    """Run ``roa`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if not getattr(args, "command", None):
+            names = ", ".join(sub.__name__.rsplit(".", 1)[-1] for sub in COMMANDS)
+            raise CLIError(f"a command is required ({names}); see roa --help")
+        return args.func(args)
+    except CLIError as exc:
+        print(f"roa: error: {exc}", file=sys.stderr)
+        return 2
+    except (ValueError, OSError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"roa: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("roa: interrupted", file=sys.stderr)
+        return 130

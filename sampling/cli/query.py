@@ -1,0 +1,84 @@
+"""``roa query``: P(stable) and uncertainty of points from a trained model.
+
+    roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy]
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .common import CLIError
+
+__all__ = ["add_parser", "run", "read_points"]
+
+
+def read_points(path: Path) -> np.ndarray:
+    """Points, one per row, from a ``.npy`` file or a ``.csv`` file with an optional header line."""
+    if not path.exists():
+        raise CLIError(f"points file {str(path)!r} does not exist")
+    try:
+        if path.suffix == ".npy":
+            z = np.load(path, allow_pickle=False)
+        elif path.suffix == ".csv":
+            with path.open() as fh:
+                first = fh.readline()
+            skip = 0
+            try:
+                [float(v) for v in first.strip().split(",") if v.strip()]
+            except ValueError:
+                skip = 1
+            z = np.loadtxt(path, delimiter=",", skiprows=skip, ndmin=2)
+        else:
+            raise CLIError(f"points file must be .csv or .npy, got {path.suffix or 'no suffix'!r}")
+    except (ValueError, OSError) as exc:
+        raise CLIError(f"cannot read points from {str(path)!r}: {str(exc).splitlines()[0]}") from None
+    return np.atleast_2d(np.asarray(z, dtype=np.float64))
+
+
+def run(args) -> int:
+    """Run ``roa query``; returns the exit status 0."""
+    from surrogate import StabilitySurrogate
+
+    mp = Path(args.model)
+    if not mp.exists():
+        raise CLIError(f"model file {args.model!r} does not exist")
+    model = StabilitySurrogate.load(mp)
+    z = read_points(Path(args.points))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        p = model.predict_proba(z, out_of_domain=args.out_of_domain)
+        u = model.uncertainty(z, out_of_domain="ignore")
+    for w in caught:
+        print(f"roa: warning: {w.message}", file=sys.stderr)
+    stable = p >= (model.threshold_ if model.threshold_ is not None else 0.5)
+    table = np.column_stack([z, p, u, stable.astype(float)])
+    header = list(model.names_) + ["p_stable", "uncertainty", "stable"]
+    if args.out:
+        op = Path(args.out)
+        if op.suffix == ".npy":
+            np.save(op, table)
+        elif op.suffix == ".csv":
+            np.savetxt(op, table, delimiter=",", header=",".join(header), comments="", fmt="%.10g")
+        else:
+            raise CLIError(f"--out must end in .csv or .npy, got {args.out!r}")
+        print(f"wrote {len(z)} rows to {op}")
+    else:
+        print(",".join(header))
+        for row in table:
+            print(",".join(f"{v:.6g}" for v in row))
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``query`` on the ``roa`` sub-command set."""
+    q = subparsers.add_parser("query", help="P(stable) and uncertainty of points from a trained model")
+    q.add_argument("model", help="model file written by roa train")
+    q.add_argument("points", help="points, one per row in analysis coordinates (.csv or .npy)")
+    q.add_argument("--out", default=None, help="write the results (.csv or .npy) instead of printing")
+    q.add_argument("--out-of-domain", choices=("warn", "raise", "ignore"), default="warn")
+    q.set_defaults(func=run)
+    return q

@@ -1,0 +1,72 @@
+"""``roa tlroa``: reverse-time TLRoA of a case: summary, figures, points.
+
+    roa tlroa --case seed|CASE.toml [--n-initial N] [--horizon T] --out DIR
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import torch
+
+from .common import CLIError, output_dir
+
+__all__ = ["add_parser", "run"]
+
+
+def run(args) -> int:
+    """Run ``roa tlroa``; returns the exit status 0."""
+    from solvers import PlantSystem, lyapunov_ellipsoid, resolve_case, reverse_time_tlroa
+
+    from ..solver_plots import plot_ellipsoid_projections, plot_tlroa
+
+    case = resolve_case(args.case)
+    horizon = case.horizon if args.horizon is None else args.horizon
+    if args.n_initial < 1:
+        raise CLIError("--n-initial must be positive")
+    out = output_dir(args.out)
+    t0 = time.perf_counter()
+    system = PlantSystem(case)
+    ell = lyapunov_ellipsoid(system, level=case.level)
+    res = reverse_time_tlroa(system, horizon, args.n_initial, ellipsoid=ell, n_samples=args.samples, seed=args.seed)
+    elapsed = time.perf_counter() - t0
+    in_dom = system.in_domain(torch.as_tensor(res.interior)).numpy()
+    summary = {
+        "case": case.name,
+        "fingerprint": system.fingerprint,
+        "equilibrium": dict(zip(system.names, np.round(system.z0, 6).tolist())),
+        "jacobian_eigenvalues": [f"{e.real:.4f}{e.imag:+.4f}j" for e in system.eigenvalues],
+        "pll_modes_hz": sorted({round(float(abs(e.imag)) / (2 * np.pi), 3) for e in system.eigenvalues}),
+        "initial_region_level": ell.level,
+        **res.summary(),
+        "interior_points_in_domain": int(in_dom.sum()),
+        "seconds": round(elapsed, 2),
+    }
+    np.savez_compressed(
+        out / "tlroa.npz", initial=res.initial, boundary=res.boundary, interior=res.interior,
+        interior_time=res.interior_time, status=res.status, horizon=res.horizon,
+    )
+    (out / "tlroa.json").write_text(json.dumps(summary, indent=2))
+    fig = plot_tlroa(res, system)
+    fig.savefig(out / "tlroa.png", dpi=110)
+    fig = plot_ellipsoid_projections(ell, system)
+    fig.savefig(out / "initial_region.png", dpi=110)
+    for k, v in summary.items():
+        print(f"{k:28s} {v}")
+    print(f"wrote {out / 'tlroa.png'}, {out / 'initial_region.png'}, {out / 'tlroa.npz'}, {out / 'tlroa.json'}")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``tlroa`` on the ``roa`` sub-command set."""
+    t = subparsers.add_parser("tlroa", help="reverse-time TLRoA of a case: summary, figures, points")
+    t.add_argument("--case", default="seed", help="'seed' or a case TOML file")
+    t.add_argument("--n-initial", type=int, default=2000, help="surface points of the initial region")
+    t.add_argument("--samples", type=int, default=20, help="interior samples per trajectory")
+    t.add_argument("--horizon", type=float, default=None, help="T [s] (default: the case's)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", required=True, help="output directory")
+    t.set_defaults(func=run)
+    return t

@@ -1,0 +1,99 @@
+"""``roa train``: the stability surrogate of a case by active learning.
+
+    roa train --case seed|CASE.toml [--budget N] [--batch-size B] --out DIR
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..defaults import DEFAULT_BATCH, DEFAULT_BUDGET, FINAL_EPOCHS, TRAIN_HIDDEN
+from .common import CLIError, output_dir, positive_int
+
+__all__ = ["add_parser", "run"]
+
+
+def run(args) -> int:
+    """Run ``roa train``; returns the exit status 0."""
+    from solvers import PlantSystem, lyapunov_ellipsoid, resolve_case
+    from surrogate import StabilitySurrogate
+    from surrogate.files import atomic_write_json
+
+    from ..learner import ActiveLearner
+    from ..report import plot_labelled_points, plot_learning_curve, test_metrics
+
+    case = resolve_case(args.case)
+    budget = positive_int("--budget", args.budget)
+    batch = positive_int("--batch-size", args.batch_size)
+    positive_int("--final-epochs", args.final_epochs)
+    if not 0 < args.max_false_stable < 1:
+        raise CLIError("--max-false-stable must lie in (0, 1)")
+    horizon = case.horizon if args.horizon is None else args.horizon
+    out = output_dir(args.out)
+    t0 = time.perf_counter()
+    system = PlantSystem(case)
+    ell = lyapunov_ellipsoid(system, level=case.level)
+    template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, seed=args.seed, out_of_domain="ignore")
+    learner = ActiveLearner(
+        system, template, horizon=horizon, kind=args.kind, seed=args.seed, workdir=out / "checkpoints",
+        ellipsoid=ell, baseline=not args.no_baseline, progress=not args.quiet, final_epochs=args.final_epochs,
+    )
+    model, history = learner.run(label_budget=budget, batch_size=batch)
+    val = learner.validation_
+    zv = np.vstack([val["uniform"].z, val["band"].z])
+    yv = np.concatenate([val["uniform"].y, val["band"].y])
+    cal = model.calibrate(zv, yv, max_false_stable=args.max_false_stable)
+    rng = np.random.default_rng([args.seed, 10_000])
+    tm = test_metrics(model, learner.label_fn, system.lower, system.upper, rng, n_uniform=args.test_points,
+                      n_band=max(200, args.test_points // 10))
+    elapsed = time.perf_counter() - t0
+    metrics = {
+        "case": case.name, "fingerprint": system.fingerprint, "kind": args.kind, "horizon_s": horizon,
+        "seed": args.seed, "label_budget": budget, "batch_size": batch,
+        "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
+        "stopped": history.stopped, "threshold": cal.to_dict(), "test": tm,
+        "history": history.to_dict(), "seconds": round(elapsed, 1),
+    }
+    model.metadata_["test_metrics"] = tm
+    model.save(out / "model.pt")
+    atomic_write_json(out / "metrics.json", metrics)
+    plot_learning_curve(history, out / "learning_curve.png")
+    plot_labelled_points(system, learner.data_["z"], learner.data_["y"], out / "labelled_points.png")
+    u, b = tm["uniform"]["at_0.5"], tm["band"]["at_0.5"]
+    print(f"case {case.name}: {metrics['labels_used']} labels in {metrics['rounds']} rounds ({history.stopped})")
+    print(f"test accuracy  uniform {100 * u['accuracy']:.2f} %  (n = {u['n']}),  "
+          f"band {100 * b['accuracy']:.2f} %  (n = {b['n']}, half-width {tm['band_width']:g} of the domain)")
+    print(f"false-stable / false-unstable at 0.5: uniform {u['false_stable_rate']:.4f} / {u['false_unstable_rate']:.4f}, "
+          f"band {b['false_stable_rate']:.4f} / {b['false_unstable_rate']:.4f}")
+    if "at_threshold" in tm["uniform"]:
+        uc = tm["uniform"]["at_threshold"]
+        print(f"conservative threshold {cal.threshold:.3f} (validation false-stable <= {args.max_false_stable:g}): "
+              f"uniform accuracy {100 * uc['accuracy']:.2f} %, false-stable {uc['false_stable_rate']:.4f}")
+    if history.baseline:
+        bl = history.baseline[-1]
+        print(f"uniform baseline at {bl['labels_used']} labels: validation band accuracy "
+              f"{100 * bl['val_band']['accuracy']:.2f} %  (active learning {100 * history.rounds[-1]['val_band']['accuracy']:.2f} %)")
+    print(f"{elapsed:.0f} s; wrote {out / 'model.pt'}, metrics.json, learning_curve.png, labelled_points.png")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``train`` on the ``roa`` sub-command set."""
+    tr = subparsers.add_parser("train", help="train the stability surrogate by active learning")
+    tr.add_argument("--case", default="seed", help="'seed' or a case TOML file")
+    tr.add_argument("--budget", type=int, default=DEFAULT_BUDGET, help="training labels (forward runs + reverse runs)")
+    tr.add_argument("--batch-size", type=int, default=DEFAULT_BATCH, help="labels per round")
+    tr.add_argument("--kind", choices=("tlroa", "roa"), default="tlroa")
+    tr.add_argument("--horizon", type=float, default=None, help="T [s] (default: the case's)")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--max-false-stable", type=float, default=0.01,
+                    help="target false-stable rate of the conservative threshold")
+    tr.add_argument("--test-points", type=int, default=20000, help="fresh uniform points for the test metrics")
+    tr.add_argument("--final-epochs", type=int, default=FINAL_EPOCHS, help="epochs of the last, longer fit")
+    tr.add_argument("--no-baseline", action="store_true", help="skip the uniform-sampling baseline")
+    tr.add_argument("--quiet", action="store_true", help="no progress bars")
+    tr.add_argument("--out", required=True, help="output directory (resumes a run found there)")
+    tr.set_defaults(func=run)
+    return tr
