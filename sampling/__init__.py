@@ -3,12 +3,13 @@
 from .acquisition import acquisition_scores, select_diverse
 from .checkpoint import RoundStore
 from .evaluation import TestSet, band_test_set, error_rates, uniform_test_set
-from .learner import ActiveLearner, History, uniform_baseline
+from .learner import ActiveLearner
+from .state import History, LearnerState
 from .pools import bisect_boundary, near_boundary, sobol_points, uniform_points
 from .seeding import SurfaceSeeds
 
 __all__ = [
-    "ActiveLearner", "History", "uniform_baseline", "RoundStore", "SurfaceSeeds",
+    "ActiveLearner", "History", "LearnerState", "RoundStore", "SurfaceSeeds",
     "acquisition_scores", "select_diverse", "sobol_points", "uniform_points", "near_boundary",
     "bisect_boundary", "TestSet", "uniform_test_set", "band_test_set", "error_rates",
 ]

@@ -17,7 +17,6 @@ per reverse-time run.  Validation labels are counted separately.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -32,48 +31,15 @@ from .checkpoint import RoundStore
 from .evaluation import TestSet, band_test_set, error_rates, uniform_test_set
 from .pools import near_boundary, sobol_points, uniform_points
 from .seeding import SurfaceSeeds
+from .state import History, LearnerState
 
-__all__ = ["ActiveLearner", "History", "uniform_baseline"]
+__all__ = ["ActiveLearner", "History", "LearnerState"]
 
 
 def _progress(enabled: bool, total: int, desc: str, unit: str = "pt"):
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc=desc, disable=not enabled, leave=False, unit=unit, dynamic_ncols=True)
-
-
-@dataclass
-class History:
-    """Per-round record of an active-learning run (and of its uniform baseline, if any).
-
-    Attributes
-    ----------
-    rounds : list of dict
-        ``round``, ``labels_used``, ``n_points``, ``n_stable``, ``val_uniform`` and ``val_band``
-        (accuracy and both error kinds), ``label_seconds``, ``train_seconds``,
-        ``reverse_runs``.
-    baseline : list of dict
-        The same figures for a surrogate trained on uniform random points at the same label
-        counts.
-    stopped : str
-        Why the loop ended.
-    final_fit : bool
-        Whether the longer final fit (``final_epochs``) has run; its record is the last round's.
-    """
-
-    rounds: list = field(default_factory=list)
-    baseline: list = field(default_factory=list)
-    stopped: str = ""
-    final_fit: bool = False
-
-    def to_dict(self) -> dict:
-        return {"rounds": self.rounds, "baseline": self.baseline, "stopped": self.stopped,
-                "final_fit": self.final_fit}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "History":
-        return cls(list(d.get("rounds", [])), list(d.get("baseline", [])), d.get("stopped", ""),
-                   bool(d.get("final_fit", False)))
 
 
 class ActiveLearner:
@@ -272,147 +238,156 @@ class ActiveLearner:
         if batch_size < 1:
             raise ValueError(f"batch_size must be positive, got {batch_size}")
         store = RoundStore(self.workdir) if self.workdir is not None else None
-        dim = self.system.dim
-        seeds = SurfaceSeeds(dim, self.scale)
-
         if store is not None and store.exists():
-            state, data, model_path = store.load()
-            self._check_state(state, label_budget)
-            z, y, src = data["z"], data["y"].astype(bool), data["source"]
-            seeds.add(data["seed_s"], data["seed_end"], rep=data["seed_rep"])
-            val = {k: TestSet(data[f"val_{k}_z"], data[f"val_{k}_y"].astype(bool), k, int(state["val_labels"][k]))
-                   for k in ("uniform", "band")}
-            model = StabilitySurrogate.load(model_path, system=self.system)
-            model.set_params(**{k: v for k, v in self.template.get_params(deep=False).items() if k != "system"})
-            model.set_params(horizon=self.horizon, kind=self.kind)
-            history = History.from_dict(state["history"])
-            used = int(state["labels_used"])
-            rnd = int(state["round"])
-            best, stale = float(state["best"]), int(state["stale"])
-            base_z = data.get("base_z", np.zeros((0, dim)))
-            base_y = data.get("base_y", np.zeros(0, bool)).astype(bool)
+            state = store.load_state(self._load_model, self.scale, check=self._check_state)
+            state.label_budget = label_budget
         else:
-            rng = np.random.default_rng([self.seed, 0])
-            # validation, labelled once
-            val = {
-                "uniform": uniform_test_set(self.label_fn, self.lower, self.upper, self.n_val, rng),
-                "band": band_test_set(self.label_fn, self.lower, self.upper, self.n_val_band, rng),
-            }
-            # round 0: reverse-time runs + uniform design
-            n_rev = max(8, int(self.reverse_fraction * label_budget / 2))
-            n_uni = max(20, int(self.initial_fraction * label_budget))
-            s_dirs = self.ellipsoid.to_sphere(self.ellipsoid.sample_surface(n_rev, seed=self.seed))
-            rz, rend, rep = self._reverse(s_dirs)
-            seeds.add(s_dirs, rend, rep=rep)
-            uz = uniform_points(self.lower, self.upper, n_uni, rng)
-            t = time.perf_counter()
-            uy, _ = self._label(uz, "labelling (initial)")
-            label_s = time.perf_counter() - t
-            z = np.vstack([rz, uz])
-            y = np.concatenate([np.ones(len(rz), bool), uy])
-            src = np.concatenate([np.full(len(rz), 1, np.int8), np.zeros(len(uz), np.int8)])
-            used = n_rev + n_uni
-            model = self._new_model()
-            train_s = self._fit(model, z, y, warm=False)
-            history = History()
-            base_z, base_y = np.zeros((0, dim)), np.zeros(0, bool)
-            rec = self._record(0, used, z, y, model, val, label_s, train_s, n_rev)
-            history.rounds.append(rec)
-            rnd = 0
-            best, stale = rec["val_band"]["accuracy"], 0
-            if self.baseline:
-                base_z, base_y = self._baseline_step(history, base_z, base_y, used, val, rnd)
-            self._checkpoint(store, rnd, used, z, y, src, seeds, val, model, history, best, stale,
-                             label_budget, base_z, base_y)
-
-        while True:
-            if used >= label_budget:
-                history.stopped = (f"label budget of {label_budget} spent" if used == label_budget else
-                                   f"the checkpoint had already used {used} labels, more than the budget of {label_budget}")
-                break
-            if stale >= self.patience:
-                history.stopped = f"band validation accuracy did not improve for {self.patience} rounds"
-                break
-            if rnd >= max_rounds:
-                history.stopped = f"max_rounds = {max_rounds} reached"
-                break
-            rnd += 1
-            history.final_fit = False
-            rng = np.random.default_rng([self.seed, rnd])
-            left = label_budget - used
-            n_seed_runs = min(left // 2, max(0, int(self.reverse_fraction * batch_size)))
-            # early rounds are small: a batch never exceeds half the labels so far, so the model
-            # is retrained often while it still learns a lot from each label
-            n_fwd = min(left - n_seed_runs, batch_size, max(1, used // 2))
-            t = time.perf_counter()
-            # adaptive reverse-time seeding
-            rz = np.zeros((0, dim))
-            if n_seed_runs > 0 and len(seeds) >= 2:
-                seeds.set_uncertainty(self._seed_uncertainty(model, seeds.rep))
-                new_s = seeds.propose(n_seed_runs)
-                if len(new_s):
-                    rz, rend, rep = self._reverse(new_s)
-                    seeds.add(new_s, rend, rep=rep)
-                    n_seed_runs = len(new_s)
-                else:
-                    n_seed_runs = 0
-            else:
-                n_seed_runs = 0
-            # acquisition over a fresh pool
-            pool = sobol_points(self.lower, self.upper, self.pool_size, seed=int(rng.integers(2**31)))
-            pool = np.vstack([pool, near_boundary(model, pool, self.pool_size // 2, rng)])
-            score = acquisition_scores(model, pool, self.acquisition)
-            top = np.argsort(-score)[: max(10 * n_fwd, 1)]
-            zs = (pool[top] - self.lower) / self.scale * 2 - 1
-            avoid = (z - self.lower) / self.scale * 2 - 1
-            radius = 0.5 / max(n_fwd, 1) ** (1.0 / max(dim - 1, 1))
-            pick = top[select_diverse(zs, score[top], n_fwd, radius, avoid=avoid)]
-            nz = pool[pick]
-            ny, _ = self._label(nz, f"labelling (round {rnd})")
-            label_s = time.perf_counter() - t
-            z = np.vstack([z, rz, nz])
-            y = np.concatenate([y, np.ones(len(rz), bool), ny])
-            src = np.concatenate([src, np.full(len(rz), 1, np.int8), np.full(len(nz), 2, np.int8)])
-            used += n_seed_runs + len(nz)
-            train_s = self._fit(model, z, y, warm=True)
-            rec = self._record(rnd, used, z, y, model, val, label_s, train_s, n_seed_runs)
-            history.rounds.append(rec)
-            acc = rec["val_band"]["accuracy"]
-            if acc > best + self.min_improvement:
-                best, stale = acc, 0
-            else:
-                stale += 1
-            last = used >= label_budget or stale >= self.patience or rnd >= max_rounds
-            if self.baseline and (rnd % self.baseline_every == 0 or last):
-                base_z, base_y = self._baseline_step(history, base_z, base_y, used, val, rnd)
-            self._checkpoint(store, rnd, used, z, y, src, seeds, val, model, history, best, stale,
-                             label_budget, base_z, base_y)
-        if self.final_epochs is not None and not history.final_fit:
-            epochs = model.epochs
-            model.set_params(epochs=self.final_epochs)
-            secs = self._fit(model, z, y, warm=True)
-            model.set_params(epochs=epochs)
-            history.final_fit = True
-            rec = self._record(rnd, used, z, y, model, val, 0.0, secs, 0)
-            rec["final_fit_epochs"] = self.final_epochs
-            history.rounds.append(rec)
-            self._checkpoint(store, rnd, used, z, y, src, seeds, val, model, history, best, stale,
-                             label_budget, base_z, base_y)
-        model.metadata_["active_learning"] = {"labels_used": used, "rounds": rnd, "stopped": history.stopped,
+            state = self._start(label_budget)
+            self._save(store, state)
+        while not self._stop(state, max_rounds):
+            self._round(state, batch_size, max_rounds)
+            self._save(store, state)
+        if self.final_epochs is not None and not state.history.final_fit:
+            self._final_fit(state)
+            self._save(store, state)
+        model, history = state.model, state.history
+        model.metadata_["active_learning"] = {"labels_used": state.labels_used, "rounds": state.round,
+                                              "stopped": history.stopped,
                                               "validation": history.rounds[-1]["val_uniform"],
                                               "validation_band": history.rounds[-1]["val_band"]}
-        self.data_ = {"z": z, "y": y, "source": src}
-        self.validation_ = val
+        self.data_ = {"z": state.z, "y": state.y, "source": state.source}
+        self.validation_ = state.validation
         return model, history
 
+    # ------------------------------------------------------------------ rounds
+    def _load_model(self, path) -> StabilitySurrogate:
+        """A checkpoint's model with this learner's hyperparameters."""
+        model = StabilitySurrogate.load(path, system=self.system)
+        model.set_params(**{k: v for k, v in self.template.get_params(deep=False).items() if k != "system"})
+        model.set_params(horizon=self.horizon, kind=self.kind)
+        return model
+
+    def _start(self, label_budget: int) -> LearnerState:
+        """Round 0: the validation sets, reverse-time runs and a uniform design, the first model."""
+        dim = self.system.dim
+        rng = np.random.default_rng([self.seed, 0])
+        val = {  # labelled once
+            "uniform": uniform_test_set(self.label_fn, self.lower, self.upper, self.n_val, rng),
+            "band": band_test_set(self.label_fn, self.lower, self.upper, self.n_val_band, rng),
+        }
+        n_rev = max(8, int(self.reverse_fraction * label_budget / 2))
+        n_uni = max(20, int(self.initial_fraction * label_budget))
+        seeds = SurfaceSeeds(dim, self.scale)
+        s_dirs = self.ellipsoid.to_sphere(self.ellipsoid.sample_surface(n_rev, seed=self.seed))
+        rz, rend, rep = self._reverse(s_dirs)
+        seeds.add(s_dirs, rend, rep=rep)
+        uz = uniform_points(self.lower, self.upper, n_uni, rng)
+        t = time.perf_counter()
+        uy, _ = self._label(uz, "labelling (initial)")
+        label_s = time.perf_counter() - t
+        state = LearnerState(
+            round=0, labels_used=n_rev + n_uni, label_budget=label_budget, z=np.zeros((0, dim)),
+            y=np.zeros(0, bool), source=np.zeros(0, np.int8), seeds=seeds, validation=val,
+            model=self._new_model(), history=History(), best=0.0, stale=0,
+            base_z=np.zeros((0, dim)), base_y=np.zeros(0, bool),
+        )
+        state.add(rz, np.ones(len(rz), bool), "reverse")
+        state.add(uz, uy, "uniform")
+        train_s = self._fit(state.model, state.z, state.y, warm=False)
+        rec = self._record(state, label_s, train_s, n_rev)
+        state.history.rounds.append(rec)
+        state.best = rec["val_band"]["accuracy"]
+        if self.baseline:
+            self._baseline_step(state)
+        return state
+
+    def _stop(self, state: LearnerState, max_rounds: int) -> bool:
+        """Whether the run is done; if so, say why in ``state.history.stopped``."""
+        used, label_budget, why = state.labels_used, state.label_budget, ""
+        if used >= label_budget:
+            why = (f"label budget of {label_budget} spent" if used == label_budget else
+                   f"the checkpoint had already used {used} labels, more than the budget of {label_budget}")
+        elif state.stale >= self.patience:
+            why = f"band validation accuracy did not improve for {self.patience} rounds"
+        elif state.round >= max_rounds:
+            why = f"max_rounds = {max_rounds} reached"
+        if why:
+            state.history.stopped = why
+        return bool(why)
+
+    def _round(self, state: LearnerState, batch_size: int, max_rounds: int) -> None:
+        """One round: adaptive reverse-time seeds, an acquired batch, a warm-started fit."""
+        dim = self.system.dim
+        state.round += 1
+        rnd, used, model, seeds = state.round, state.labels_used, state.model, state.seeds
+        state.history.final_fit = False
+        rng = np.random.default_rng([self.seed, rnd])
+        left = state.label_budget - used
+        n_seed_runs = min(left // 2, max(0, int(self.reverse_fraction * batch_size)))
+        # early rounds are small: a batch never exceeds half the labels so far, so the model
+        # is retrained often while it still learns a lot from each label
+        n_fwd = min(left - n_seed_runs, batch_size, max(1, used // 2))
+        t = time.perf_counter()
+        # adaptive reverse-time seeding
+        rz = np.zeros((0, dim))
+        if n_seed_runs > 0 and len(seeds) >= 2:
+            seeds.set_uncertainty(self._seed_uncertainty(model, seeds.rep))
+            new_s = seeds.propose(n_seed_runs)
+            if len(new_s):
+                rz, rend, rep = self._reverse(new_s)
+                seeds.add(new_s, rend, rep=rep)
+                n_seed_runs = len(new_s)
+            else:
+                n_seed_runs = 0
+        else:
+            n_seed_runs = 0
+        # acquisition over a fresh pool
+        pool = sobol_points(self.lower, self.upper, self.pool_size, seed=int(rng.integers(2**31)))
+        pool = np.vstack([pool, near_boundary(model, pool, self.pool_size // 2, rng)])
+        score = acquisition_scores(model, pool, self.acquisition)
+        top = np.argsort(-score)[: max(10 * n_fwd, 1)]
+        zs = (pool[top] - self.lower) / self.scale * 2 - 1
+        avoid = (state.z - self.lower) / self.scale * 2 - 1
+        radius = 0.5 / max(n_fwd, 1) ** (1.0 / max(dim - 1, 1))
+        pick = top[select_diverse(zs, score[top], n_fwd, radius, avoid=avoid)]
+        nz = pool[pick]
+        ny, _ = self._label(nz, f"labelling (round {rnd})")
+        label_s = time.perf_counter() - t
+        state.add(rz, np.ones(len(rz), bool), "reverse")
+        state.add(nz, ny, "acquired")
+        state.labels_used = used + n_seed_runs + len(nz)
+        train_s = self._fit(model, state.z, state.y, warm=True)
+        rec = self._record(state, label_s, train_s, n_seed_runs)
+        state.history.rounds.append(rec)
+        acc = rec["val_band"]["accuracy"]
+        if acc > state.best + self.min_improvement:
+            state.best, state.stale = acc, 0
+        else:
+            state.stale += 1
+        last = state.labels_used >= state.label_budget or state.stale >= self.patience or rnd >= max_rounds
+        if self.baseline and (rnd % self.baseline_every == 0 or last):
+            self._baseline_step(state)
+
+    def _final_fit(self, state: LearnerState) -> None:
+        """The longer last fit (``final_epochs``) on all the data, recorded as a last entry."""
+        model = state.model
+        epochs = model.epochs
+        model.set_params(epochs=self.final_epochs)
+        secs = self._fit(model, state.z, state.y, warm=True)
+        model.set_params(epochs=epochs)
+        state.history.final_fit = True
+        rec = self._record(state, 0.0, secs, 0)
+        rec["final_fit_epochs"] = self.final_epochs
+        state.history.rounds.append(rec)
+
     # ------------------------------------------------------------------ pieces
-    def _record(self, rnd, used, z, y, model, val, label_s, train_s, n_rev) -> dict:
-        ev = self._evaluate(model, val)
+    def _record(self, state: LearnerState, label_s, train_s, n_rev) -> dict:
+        ev = self._evaluate(state.model, state.validation)
         return {
-            "round": rnd,
-            "labels_used": int(used),
-            "n_points": int(len(z)),
-            "n_stable": int(y.sum()),
+            "round": state.round,
+            "labels_used": int(state.labels_used),
+            "n_points": int(len(state.z)),
+            "n_stable": int(state.y.sum()),
             "val_uniform": ev["uniform"],
             "val_band": ev["band"],
             "label_seconds": round(label_s, 3),
@@ -420,52 +395,31 @@ class ActiveLearner:
             "reverse_runs": int(n_rev),
         }
 
-    def _baseline_step(self, history, base_z, base_y, used, val, rnd):
-        """Uniform random labels up to ``used``, a fresh model on them, evaluated like the learner's."""
-        need = used - len(base_z)
+    def _baseline_step(self, state: LearnerState) -> None:
+        """Uniform random labels up to ``labels_used``, a fresh model on them, evaluated like the learner's."""
+        need = state.labels_used - len(state.base_z)
         if need > 0:
-            rng = np.random.default_rng([self.seed, rnd, 7])
+            rng = np.random.default_rng([self.seed, state.round, 7])
             nz = uniform_points(self.lower, self.upper, need, rng)
             ny, _ = self._label(nz, "labelling (baseline)")
-            base_z, base_y = np.vstack([base_z, nz]), np.concatenate([base_y, ny])
+            state.base_z, state.base_y = np.vstack([state.base_z, nz]), np.concatenate([state.base_y, ny])
         m = self._new_model()
-        self._fit(m, base_z, base_y, warm=False)
-        ev = self._evaluate(m, val)
-        history.baseline.append({"round": rnd, "labels_used": int(len(base_z)),
-                                 "val_uniform": ev["uniform"], "val_band": ev["band"]})
-        return base_z, base_y
+        self._fit(m, state.base_z, state.base_y, warm=False)
+        ev = self._evaluate(m, state.validation)
+        state.history.baseline.append({"round": state.round, "labels_used": int(len(state.base_z)),
+                                       "val_uniform": ev["uniform"], "val_band": ev["band"]})
 
-    def _checkpoint(self, store, rnd, used, z, y, src, seeds, val, model, history, best, stale, budget,
-                    base_z, base_y) -> None:
-        if store is None:
-            return
-        data = {
-            "z": z, "y": y, "source": src, "seed_s": seeds.s, "seed_end": seeds.end, "seed_rep": seeds.rep,
-            "val_uniform_z": val["uniform"].z, "val_uniform_y": val["uniform"].y,
-            "val_band_z": val["band"].z, "val_band_y": val["band"].y,
-            "base_z": base_z, "base_y": base_y,
-        }
-        state = {
-            "round": rnd, "labels_used": int(used), "n_points": int(len(z)), "best": best, "stale": stale,
-            "label_budget": budget, "fingerprint": self.system.fingerprint, "kind": self.kind,
-            "horizon": self.horizon, "seed": self.seed, "history": history.to_dict(),
-            "val_labels": {k: v.labels_used for k, v in val.items()},
-        }
-        store.save(state, data, model)
+    def _settings(self) -> dict:
+        """What a checkpoint must share with the run that resumes it."""
+        return {"fingerprint": self.system.fingerprint, "kind": self.kind, "horizon": self.horizon, "seed": self.seed}
 
-    def _check_state(self, state: dict, budget: int) -> None:
-        for key, mine in (("fingerprint", self.system.fingerprint), ("kind", self.kind),
-                          ("horizon", self.horizon), ("seed", self.seed)):
-            if state.get(key) != mine:
+    def _save(self, store, state: LearnerState) -> None:
+        if store is not None:
+            store.save_state(state, self._settings())
+
+    def _check_state(self, meta: dict) -> None:
+        for key, mine in self._settings().items():
+            if meta.get(key) != mine:
                 raise ValueError(
-                    f"checkpoint in {self.workdir} was made with {key} = {state.get(key)!r}, this run has {mine!r}"
+                    f"checkpoint in {self.workdir} was made with {key} = {meta.get(key)!r}, this run has {mine!r}"
                 )
-
-
-def uniform_baseline(learner: ActiveLearner, label_counts, val: dict[str, TestSet]) -> list[dict]:
-    """Accuracy of surrogates trained on uniform random labels at the given label counts."""
-    hist = History()
-    bz, by = np.zeros((0, learner.system.dim)), np.zeros(0, bool)
-    for r, n in enumerate(sorted(int(c) for c in label_counts)):
-        bz, by = learner._baseline_step(hist, bz, by, n, val, r)
-    return hist.baseline
