@@ -2,10 +2,10 @@
 
     python benchmarks/bench_labels.py [--n 100000] [--subset 200] [--rtol 1e-5]
 
-* this project: ``solvers.label`` on ``n`` uniform points of the MODEL.md domain (``tlroa``,
+* this project: ``solvers.label`` on ``n`` uniform points of the docs/model.md domain (``tlroa``,
   T = 2.25 s, dopri5 with early exit);
 * scipy: ``solve_ivp(method="RK45")`` at the same tolerances, one trajectory at a time, over the
-  plain single-trajectory right-hand side of :mod:`solvers.reference` (the MODEL.md
+  plain single-trajectory right-hand side of :mod:`solvers.reference` (the docs/model.md
   ``(theta, zeta)`` form with a Newton solve inside), with a terminal event on entering the
   initial region;
 * torchode (if installed): its batched Dopri5 on the same points, same tolerances, over this
