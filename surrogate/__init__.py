@@ -1,4 +1,8 @@
-"""Learning and the geometry of a learned set: the ensemble classifier, thresholds, save/load."""
+"""Learning and the geometry of a learned set: the ensemble classifier, thresholds, save/load.
+
+Imports nothing from ``solvers`` or ``sampling`` (docs/architecture.md): findings that need a
+simulation take a labelling callable ``label_fn(z) -> bool array``.
+"""
 
 from .ensemble import MLPEnsemble, entropy, mutual_information, train_ensemble
 from .estimator import NotFittedError, OutOfDomainWarning, StabilitySurrogate
@@ -7,6 +11,13 @@ from .islands import Component, SliceReport, find_islands, find_islands_2d
 from .slices import SliceGrid, hyperplane_basis, plane_grid_2d, slice_grid
 
 _PLOTS = ("plot_slice", "plot_plane_cut_3d", "plot_slice_proba")
+
+__all__ = [
+    "MLPEnsemble", "entropy", "mutual_information", "train_ensemble",
+    "NotFittedError", "OutOfDomainWarning", "StabilitySurrogate", "ThresholdResult", "conservative_threshold",
+    "Component", "SliceReport", "find_islands", "find_islands_2d",
+    "SliceGrid", "hyperplane_basis", "plane_grid_2d", "slice_grid", *_PLOTS,
+]
 
 
 def __getattr__(name):  # the plot functions load matplotlib only when first used
