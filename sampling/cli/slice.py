@@ -4,7 +4,7 @@
               [--case seed|CASE.toml] [--n-verify K] [--connectivity face|full]
               [--json REPORT.json] --out FIG.png
 
-Prints the component table (:meth:`surrogate.islands.SliceReport.table`) and writes the
+Prints the component table (:meth:`surrogate.SliceReport.table`) and writes the
 cross-section figure (:func:`surrogate.plots.plot_slice`, paper Fig. 7).  Components are checked
 with the solver unless ``--no-verify``; the system for that is rebuilt from ``--case`` or, by
 default, from the plant case recorded in the model's metadata, and must have the fingerprint the
