@@ -8,29 +8,29 @@
 Bad paths, files and options end with a one-line ``roa: error: ...`` and exit status 2, never a
 traceback.  A new command is a module here with ``add_parser(subparsers)`` (which registers the
 sub-parser and sets ``func``, the function that runs it and returns the exit status) plus its
-entry in :data:`COMMANDS`.
+name in :data:`COMMANDS`.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
-from . import query, slice, tlroa, train
 from .common import CLIError, OneLineParser
 
 __all__ = ["main", "build_parser", "CLIError", "COMMANDS"]
 
-#: The sub-command modules, in the order ``roa --help`` lists them.
-COMMANDS = (tlroa, train, query, slice)
+#: The sub-commands, each a module of this package, in the order ``roa --help`` lists them.
+COMMANDS = ("tlroa", "train", "query", "slice")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``roa`` argument parser with every command of :data:`COMMANDS`."""
     p = OneLineParser(prog="roa", description="Region of attraction of converter plants: TLRoA, surrogate, slices.")
     sub = p.add_subparsers(dest="command", parser_class=OneLineParser)
-    for command in COMMANDS:
-        command.add_parser(sub)
+    for name in COMMANDS:
+        importlib.import_module(f"{__name__}.{name}").add_parser(sub)
     return p
 
 
@@ -40,8 +40,7 @@ def main(argv=None) -> int:
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
-            names = ", ".join(sub.__name__.rsplit(".", 1)[-1] for sub in COMMANDS)
-            raise CLIError(f"a command is required ({names}); see roa --help")
+            raise CLIError(f"a command is required ({', '.join(COMMANDS)}); see roa --help")
         return args.func(args)
     except CLIError as exc:
         print(f"roa: error: {exc}", file=sys.stderr)
