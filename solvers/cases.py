@@ -24,6 +24,8 @@ __all__ = [
     "Converter",
     "Fault",
     "PlantCase",
+    "partial_fault",
+    "CONVERTER_KINDS",
     "seed_case",
     "load_case",
     "save_case",
@@ -33,6 +35,12 @@ __all__ = [
 
 class CaseError(ValueError):
     """A case field is missing or invalid; the message names the field."""
+
+
+#: Converter kinds: wind-turbine converters and STATCOMs get different fault-on currents.
+CONVERTER_KINDS = ("wt", "statcom")
+#: FRT gain K of ``iq = min(1 pu, K (1 - v))`` when a partial fault gives none [-].
+DEFAULT_FRT_GAIN = 2.0
 
 
 def _finite(name: str, v) -> float:
@@ -148,9 +156,14 @@ class Converter:
     wmax : float
         PLL frequency-deviation limit [rad/s].
     imax : float
-        Current rating [A peak]; references must not exceed it.
+        Current rating [A peak]; references must not exceed it.  For an aggregated converter
+        (N units) it is N times one unit's rating, and it is the converter's 1 pu current.
     id, iq : float
         Operating current in the converter's PLL frame [A peak].
+    kind : {"wt", "statcom"}
+        What the converter is, which decides its fault-on currents in a partial fault
+        (:func:`partial_fault`).  Default: ``"statcom"`` when the operating ``id`` is 0 (no
+        active power), else ``"wt"``.
     """
 
     name: str
@@ -160,9 +173,14 @@ class Converter:
     imax: float
     id: float
     iq: float
+    kind: str | None = None
 
     def __post_init__(self) -> None:
         where = f"converter {self.name!r}"
+        if self.kind is None:
+            object.__setattr__(self, "kind", "statcom" if float(self.id) == 0.0 else "wt")
+        if self.kind not in CONVERTER_KINDS:
+            raise CaseError(f"{where}.kind must be one of {list(CONVERTER_KINDS)}, got {self.kind!r}")
         for f_ in ("kp", "ki", "wmax", "imax"):
             object.__setattr__(self, f_, _positive(f"{where}.{f_}", getattr(self, f_)))
         for f_ in ("id", "iq"):
@@ -191,6 +209,15 @@ class Fault:
     ramp_rate : ndarray, shape (n,)
         Rate at which id returns from its fault value to the operating value [A/s] (>= 0; 0 means
         a step back at clearing).
+    retained_voltage : float or None
+        POC voltage during the fault as a fraction of its pre-fault value [-], in [0, 1); None
+        for a fault given only by its explicit network and currents.
+    frt_gain : float or None
+        FRT gain K of ``iq = min(1 pu, K (1 - v))`` [-] (>= 0); None where no partial fault.
+    derived : tuple of str
+        Which of ``network``, ``id``, ``iq`` were derived from ``retained_voltage`` and
+        ``frt_gain`` (:func:`partial_fault`) rather than given; :meth:`to_dict` leaves them out
+        so that a saved case derives them again.
     """
 
     network: Network
@@ -198,15 +225,112 @@ class Fault:
     iq: np.ndarray
     iq_post: np.ndarray
     ramp_rate: np.ndarray
+    retained_voltage: float | None = None
+    frt_gain: float | None = None
+    derived: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
-        return {
-            "network": self.network.to_dict(),
-            "id": self.id.tolist(),
-            "iq": self.iq.tolist(),
-            "iq_post": self.iq_post.tolist(),
-            "ramp_rate": self.ramp_rate.tolist(),
-        }
+        d = {}
+        if self.retained_voltage is not None:
+            d["retained_voltage"] = float(self.retained_voltage)
+            d["frt_gain"] = float(self.frt_gain)
+        for key in ("id", "iq"):
+            if key not in self.derived:
+                d[key] = getattr(self, key).tolist()
+        d["iq_post"] = self.iq_post.tolist()
+        d["ramp_rate"] = self.ramp_rate.tolist()
+        if "network" not in self.derived:
+            d["network"] = self.network.to_dict()
+        return d
+
+
+def _check_partial(retained_voltage, frt_gain) -> tuple[float, float]:
+    v = _finite("fault.retained_voltage", retained_voltage)
+    if not 0 <= v < 1:
+        raise CaseError(f"fault.retained_voltage must lie in [0, 1) (a fraction of the pre-fault voltage), got {v}")
+    k = _finite("fault.frt_gain", DEFAULT_FRT_GAIN if frt_gain is None else frt_gain)
+    if k < 0:
+        raise CaseError(f"fault.frt_gain must not be negative, got {k}")
+    return v, k
+
+
+def fault_on_network(network: Network, retained_voltage: float) -> Network:
+    """The seed fault's network with a retained voltage: each port through its own branch to the POC.
+
+    The common POC-to-grid branch is the off-diagonal part of the port matrices (a star
+    network: every off-diagonal entry is that branch), so the fault-on matrices are
+    ``diag(Z_kk - Z_c)`` with ``Z12 = 0``, and the open-circuit voltages are ``v`` times the
+    pre-fault ones.
+
+    Parameters
+    ----------
+    network : Network
+        The pre-fault port model.
+    retained_voltage : float
+        v [-], in [0, 1).
+
+    Raises
+    ------
+    CaseError
+        For a single port (the POC-to-grid part is not known: give ``fault.network``) or a
+        network whose off-diagonal entries differ (not a star at the POC).
+    """
+    n = network.n
+    if n < 2:
+        raise CaseError("fault.network must be given for a single-port case: the POC-to-grid branch is not known")
+    off = ~np.eye(n, dtype=bool)
+    zc = []
+    for nm in ("R", "L"):
+        m = getattr(network, nm)
+        c = m[off]
+        if not np.allclose(c, c[0], rtol=1e-9, atol=0.0):
+            raise CaseError(
+                f"fault.network must be given: network.{nm} has unequal off-diagonal entries, so the "
+                "POC-to-grid branch shared by all ports is not defined"
+            )
+        zc.append(float(c[0]))
+    R = np.diag(np.diag(network.R) - zc[0])
+    L = np.diag(np.diag(network.L) - zc[1])
+    E = float(retained_voltage) * network.E
+    return Network.build(R, L, E.real, E.imag, n, "fault.network")
+
+
+def partial_fault(network: Network, converters, retained_voltage: float = 0.0,
+                  frt_gain: float | None = None) -> tuple[Network, np.ndarray, np.ndarray]:
+    """Fault-on network and currents of a partial fault (paper eq. 3 with a voltage dip).
+
+    Each wind-turbine converter injects ``iq = min(1 pu, K (1 - v))`` and, with reactive
+    priority, ``id = sqrt(Imax^2 - iq^2)``; each STATCOM ``iq = 1 pu``, ``id = 0``.  1 pu and
+    Imax are the converter's own rating ``imax`` (for an aggregated converter, N units' worth).
+    The network is :func:`fault_on_network`.
+
+    Parameters
+    ----------
+    network : Network
+        Pre-fault port model.
+    converters : sequence of Converter
+    retained_voltage : float
+        v [-], in [0, 1); 0 is the bolted fault.
+    frt_gain : float, optional
+        K [-], >= 0 (default :data:`DEFAULT_FRT_GAIN`).
+
+    Returns
+    -------
+    network : Network
+    id, iq : ndarray, shape (n,)
+        Fault-on currents [A peak].
+    """
+    v, k = _check_partial(retained_voltage, frt_gain)
+    i_d, i_q = [], []
+    for c in converters:
+        if c.kind == "statcom":
+            i_d.append(0.0)
+            i_q.append(c.imax)
+        else:
+            iq = min(1.0, k * (1.0 - v)) * c.imax
+            i_q.append(iq)
+            i_d.append(math.sqrt(max(c.imax**2 - iq**2, 0.0)))
+    return fault_on_network(network, v), np.array(i_d), np.array(i_q)
 
 
 @dataclass(frozen=True)
@@ -274,6 +398,10 @@ class PlantCase:
                     raise CaseError(f"fault.{nm} must be finite")
             if np.any(f.ramp_rate < 0):
                 raise CaseError("fault.ramp_rate must not be negative")
+            if f.retained_voltage is not None or f.frt_gain is not None:
+                v, k = _check_partial(0.0 if f.retained_voltage is None else f.retained_voltage, f.frt_gain)
+                object.__setattr__(f, "retained_voltage", v)
+                object.__setattr__(f, "frt_gain", k)
             for k, c in enumerate(self.converters):
                 _check_current(f"fault currents of converter {c.name!r}", f.id[k], f.iq[k], c.imax)
                 _check_current(f"post-fault currents of converter {c.name!r}", c.id, f.iq_post[k], c.imax)
@@ -326,10 +454,10 @@ class PlantCase:
                 raise CaseError(f"{source}: converter {k + 1} must be a table")
             nm = str(c.get("name", f"converter{k + 1}"))
             _require(c, ("kp", "ki", "wmax", "imax", "id", "iq"), f"{source}: converter {nm!r}")
-            extra = set(c) - {"name", "kp", "ki", "wmax", "imax", "id", "iq"}
+            extra = set(c) - {"name", "kp", "ki", "wmax", "imax", "id", "iq", "kind"}
             if extra:
                 raise CaseError(f"{source}: converter {nm!r} has unknown field(s) {sorted(extra)}")
-            converters.append(Converter(nm, c["kp"], c["ki"], c["wmax"], c["imax"], c["id"], c["iq"]))
+            converters.append(Converter(nm, c["kp"], c["ki"], c["wmax"], c["imax"], c["id"], c["iq"], c.get("kind")))
         an = d.get("analysis", {})
         if not isinstance(an, dict):
             raise CaseError(f"{source}: analysis must be a table")
@@ -340,12 +468,24 @@ class PlantCase:
         fault = None
         if "fault" in d:
             fd = d["fault"]
-            _require(fd, ("network", "id", "iq"), f"{source}: fault")
-            _unknown(fd, ("network", "id", "iq", "iq_post", "ramp_rate"), f"{source}: fault")
-            fn = fd["network"]
-            _require(fn, ("R", "L", "E_d"), f"{source}: fault.network")
-            _unknown(fn, ("R", "L", "E_d", "E_q"), f"{source}: fault.network")
-            fnet = Network.build(fn["R"], fn["L"], fn["E_d"], fn.get("E_q", [0.0] * n), n, "fault.network")
+            partial = isinstance(fd, dict) and ("retained_voltage" in fd or "frt_gain" in fd)
+            _require(fd, () if partial else ("network", "id", "iq"), f"{source}: fault")
+            _unknown(fd, ("network", "id", "iq", "iq_post", "ramp_rate", "retained_voltage", "frt_gain"),
+                     f"{source}: fault")
+            derived = ()
+            v_ret = k_frt = None
+            if partial:
+                v_ret, k_frt = _check_partial(fd.get("retained_voltage", 0.0), fd.get("frt_gain"))
+                pnet, pid, piq = partial_fault(network, converters, v_ret, k_frt) if (
+                    "network" not in fd or "id" not in fd or "iq" not in fd) else (None, None, None)
+                derived = tuple(k for k in ("network", "id", "iq") if k not in fd)
+            if "network" in fd:
+                fn = fd["network"]
+                _require(fn, ("R", "L", "E_d"), f"{source}: fault.network")
+                _unknown(fn, ("R", "L", "E_d", "E_q"), f"{source}: fault.network")
+                fnet = Network.build(fn["R"], fn["L"], fn["E_d"], fn.get("E_q", [0.0] * n), n, "fault.network")
+            else:
+                fnet = pnet
 
             def vec(key, default):
                 v = _array(f"fault.{key}", fd.get(key, default))
@@ -355,10 +495,13 @@ class PlantCase:
 
             fault = Fault(
                 network=fnet,
-                id=vec("id", None),
-                iq=vec("iq", None),
+                id=vec("id", None) if "id" in fd else pid,
+                iq=vec("iq", None) if "iq" in fd else piq,
                 iq_post=vec("iq_post", [c.iq for c in converters]),
                 ramp_rate=vec("ramp_rate", [0.0] * n),
+                retained_voltage=v_ret,
+                frt_gain=k_frt,
+                derived=derived,
             )
         return cls(
             name=str(d.get("name", source)),

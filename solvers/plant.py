@@ -33,7 +33,7 @@ from .cases import Network, PlantCase
 from .integrate import Event
 from .system import DTYPE, ODESystem, as_batch
 
-__all__ = ["Stage", "PlantSystem", "plant_system", "post_fault_system", "EquilibriumError"]
+__all__ = ["Stage", "PlantSystem", "plant_system", "EquilibriumError"]
 
 
 class EquilibriumError(ValueError):
@@ -514,33 +514,10 @@ def plant_system(case: PlantCase) -> PlantSystem:
     return PlantSystem(case)
 
 
-def post_fault_system(case: PlantCase) -> PlantSystem:
-    """The post-fault plant, t = 0 at the clearing instant (MODEL.md, the seed fault).
+def __getattr__(name: str):
+    # post_fault_system lives in solvers.faults (which imports this module); kept importable here
+    if name == "post_fault_system":
+        from .faults import post_fault_system
 
-    The network is the pre-fault one; iq steps to ``fault.iq_post`` at once and each id moves from
-    its fault value to its operating value at ``fault.ramp_rate``.  One stage per ramp segment,
-    ending with the constant operating point.
-    """
-    f = case.fault
-    if f is None:
-        raise ValueError(f"case {case.name!r} has no fault scenario")
-    n = case.n
-    target = np.array([c.id for c in case.converters])
-    start = f.id.astype(np.float64)
-    ends = np.full(n, 0.0)
-    rate = np.zeros(n)
-    for k in range(n):
-        gap = target[k] - start[k]
-        if gap != 0 and f.ramp_rate[k] > 0:
-            ends[k] = abs(gap) / f.ramp_rate[k]
-            rate[k] = math.copysign(f.ramp_rate[k], gap)
-    cuts = sorted({float(e) for e in ends if e > 0})
-    stages = []
-    t_prev = 0.0
-    for cut in cuts:
-        did = np.where(ends > t_prev, rate, 0.0)
-        id_now = np.where(ends > t_prev, start + rate * t_prev, target)
-        stages.append(Stage(case.network, id_now, f.iq_post.copy(), did, np.zeros(n), cut - t_prev))
-        t_prev = cut
-    stages.append(Stage(case.network, target.copy(), f.iq_post.copy(), np.zeros(n), np.zeros(n)))
-    return PlantSystem(case, stages)
+        return post_fault_system
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

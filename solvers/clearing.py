@@ -1,0 +1,365 @@
+"""Ground-truth clearing times: for which fault durations does the plant resynchronise?
+
+For a clearing time tc the fault-on system runs from the fault's start point to tc, the state
+crosses the switch (:meth:`~solvers.faults.FaultScenario.to_post_fault`) and the post-fault
+system runs from its own t = 0.  The fault counts as cleared in time (stable) when the
+post-fault trajectory enters A_ini once the post-fault inputs have become constant, within
+``horizon`` (10 s) of clearing; a trajectory that settles a pole away is not stable (the
+``roa`` label of :mod:`solvers.labels`).
+
+Everything is batched: one fault-on run with dense output at all clearing times, then all the
+post-fault runs as one batch.  Each change of outcome between neighbouring clearing times is
+then refined by batched bracketing: every pass puts ``points_per_pass`` clearing times inside
+every bracket still wider than ``tol`` and simulates them together (one fault-on run, one
+post-fault batch), so a 10 ms grid reaches 0.1 ms in two passes.  A stable set of clearing
+times can have several windows (a fault-on trajectory can leave the region and come back).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from .cases import PlantCase
+from .faults import FaultScenario, fault_scenario
+from .integrate import integrate
+from .labels import label_details
+from .status import Status
+from .system import DTYPE
+
+__all__ = ["ClearingResult", "clearing_windows", "clearing_outcomes", "fault_on_trajectory", "CLEARING_RTOL",
+           "CLEARING_ATOL"]
+
+#: Tolerances of the ground-truth runs: an edge resolved to 0.1 ms needs post-fault labels that
+#: are right for states 1e-4 s of fault-on motion from the region's boundary.
+CLEARING_RTOL = 1e-8
+CLEARING_ATOL = 1e-8
+
+
+def _as_scenario(case_or_scenario) -> FaultScenario:
+    if isinstance(case_or_scenario, FaultScenario):
+        return case_or_scenario
+    if isinstance(case_or_scenario, PlantCase):
+        return fault_scenario(case_or_scenario)
+    if isinstance(case_or_scenario, tuple) and len(case_or_scenario) == 2:
+        return FaultScenario(*case_or_scenario)
+    raise TypeError(
+        "clearing_windows needs a PlantCase with a fault, a FaultScenario or a (fault_on, post_fault) pair, "
+        f"got {type(case_or_scenario).__name__}"
+    )
+
+
+def fault_on_trajectory(scenario: FaultScenario, t, *, rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL):
+    """Fault-on states at times ``t`` (one run, dense output) [s] -> ``(batch, dim)`` tensor, and the run.
+
+    Parameters
+    ----------
+    scenario : FaultScenario
+    t : array_like, shape (m,)
+        Non-negative times since fault inception [s], any order.
+    rtol, atol : float
+        Integrator tolerances.
+
+    Returns
+    -------
+    z : torch.Tensor, shape (m, dim)
+        States in the order of ``t`` (NaN after the run stopped early).
+    solution : Solution
+    """
+    tt = np.asarray(t, dtype=np.float64).reshape(-1)
+    order = np.argsort(tt, kind="stable")
+    ts = tt[order]
+    sol = integrate(scenario.fault_on, scenario.start, 0.0, float(ts[-1]) if len(ts) else 0.0,
+                    rtol=rtol, atol=atol, t_eval=ts, escape=False)
+    z = torch.empty((len(tt), scenario.fault_on.dim), dtype=DTYPE)
+    z[torch.as_tensor(order)] = sol.z_eval[0]
+    return z, sol
+
+
+@dataclass(frozen=True)
+class Outcomes:
+    """Outcome of clearing at each of a set of clearing times.
+
+    Attributes
+    ----------
+    t_clear : ndarray, shape (m,)
+        Clearing times [s].
+    stable : ndarray of bool, shape (m,)
+    status : ndarray of int8, shape (m,)
+        :class:`~solvers.status.Status` of each post-fault run (``NONFINITE`` where the fault-on
+        state at tc is no state of the post-fault system).
+    time_to_region : ndarray, shape (m,)
+        Time after clearing at which A_ini was entered [s] (inf if not).
+    z_post : ndarray, shape (m, dim)
+        Post-fault initial states (analysis coordinates).
+    """
+
+    t_clear: np.ndarray
+    stable: np.ndarray
+    status: np.ndarray
+    time_to_region: np.ndarray
+    z_post: np.ndarray
+
+
+def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float = CLEARING_RTOL,
+                      atol: float = CLEARING_ATOL) -> Outcomes:
+    """Simulate clearing at each of ``t_clear``: one fault-on run, then one post-fault batch.
+
+    Parameters
+    ----------
+    scenario : FaultScenario or PlantCase
+    t_clear : array_like, shape (m,)
+        Clearing times [s], >= 0.
+    horizon : float
+        Post-fault time within which A_ini must be entered [s].
+    rtol, atol : float
+        Integrator tolerances (fault-on and post-fault runs).
+    """
+    sc = _as_scenario(scenario)
+    tc = np.asarray(t_clear, dtype=np.float64).reshape(-1)
+    m, dim = len(tc), sc.post_fault.dim
+    stable = np.zeros(m, bool)
+    status = np.full(m, int(Status.NONFINITE), np.int8)
+    ttr = np.full(m, np.inf)
+    zp = np.full((m, dim), np.nan)
+    if m == 0:
+        return Outcomes(tc, stable, status, ttr, zp)
+    if np.any(tc < 0) or not np.all(np.isfinite(tc)):
+        raise ValueError("t_clear must be finite and >= 0")
+    z_fo, _ = fault_on_trajectory(sc, tc, rtol=rtol, atol=atol)
+    z_post = sc.to_post_fault(z_fo, torch.as_tensor(tc, dtype=DTYPE))
+    ok = sc.post_fault.is_state(z_post).numpy()
+    zp[:] = z_post.numpy()
+    if ok.any():
+        r = label_details(sc.post_fault, z_post[torch.as_tensor(ok)], kind="roa", roa_horizon=horizon,
+                          ellipsoid=sc.ellipsoid, rtol=rtol, atol=atol)
+        stable[ok], status[ok], ttr[ok] = r.labels, r.status, r.time_to_region
+    return Outcomes(tc, stable, status, ttr, zp)
+
+
+@dataclass
+class ClearingResult:
+    """Stable clearing times of a fault, on a grid and with refined window edges.
+
+    Attributes
+    ----------
+    t_clear : ndarray, shape (m,)
+        The grid ``0, resolution, ..., t_max`` [s].
+    stable : ndarray of bool, shape (m,)
+        Outcome at each grid clearing time.
+    status : ndarray of int8, shape (m,)
+        Post-fault run :class:`~solvers.status.Status` per grid clearing time.
+    time_to_region : ndarray, shape (m,)
+        Post-fault time to enter A_ini [s] (inf if not).
+    windows : list of (float, float)
+        Stable clearing-time windows ``(start, end)`` [s]: the first and last clearing times
+        simulated stable, each within ``tol`` of an unstable one (or at 0 / t_max).
+    brackets : list of (float, float, str)
+        Each refined edge: ``(stable side, unstable side, "exit" | "entry")`` [s].
+    cct : float or None
+        End of the first window [s]; None when every clearing time up to t_max is stable (the
+        CCT lies beyond t_max); 0.0 when no clearing time is stable.
+    t_max, resolution, tol, horizon : float
+        What produced it [s].
+    n_simulations : int
+        Post-fault runs (one per clearing time simulated, grid and refinement).
+    n_fault_on_runs : int
+        Fault-on runs (one for the grid, one per refinement pass).
+    evaluated_t, evaluated_stable : ndarray
+        Every clearing time simulated and its outcome, sorted by time.
+    """
+
+    t_clear: np.ndarray
+    stable: np.ndarray
+    status: np.ndarray
+    time_to_region: np.ndarray
+    windows: list
+    brackets: list
+    cct: float | None
+    t_max: float
+    resolution: float
+    tol: float
+    horizon: float
+    n_simulations: int
+    n_fault_on_runs: int
+    evaluated_t: np.ndarray = field(repr=False)
+    evaluated_stable: np.ndarray = field(repr=False)
+    name: str = "fault"
+
+    @property
+    def stable_up_to_t_max(self) -> bool:
+        """True when every clearing time simulated up to t_max is stable (no CCT within t_max)."""
+        return bool(self.evaluated_stable.all())
+
+    def status_counts(self) -> dict[str, int]:
+        """Grid clearing times per post-fault status name."""
+        codes, counts = np.unique(self.status, return_counts=True)
+        return {Status(int(c)).name: int(k) for c, k in zip(codes, counts)}
+
+    def summary(self) -> str:
+        """Plain-text summary: CCT, windows, simulations."""
+        ms = 1e3
+        lines = [f"fault {self.name}: clearing times 0 .. {self.t_max * ms:.1f} ms, grid {self.resolution * ms:g} ms, "
+                 f"edges to {self.tol * ms:g} ms"]
+        if self.cct is None:
+            lines.append(f"CCT: stable for every clearing time up to t_max = {self.t_max * ms:.1f} ms "
+                         "(no critical clearing time within t_max)")
+        elif not self.windows:
+            lines.append("CCT: none: no clearing time on the grid is stable")
+        else:
+            lines.append(f"CCT: {self.cct * ms:.1f} ms")
+        for k, (a, b) in enumerate(self.windows):
+            end = " (t_max)" if b >= self.t_max else ""
+            lines.append(f"stable window {k + 1}: {a * ms:.1f} .. {b * ms:.1f} ms{end}")
+        lines.append(f"{self.n_simulations} post-fault simulations, {self.n_fault_on_runs} fault-on runs; "
+                     f"grid statuses {self.status_counts()}")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.summary()
+
+
+def _check_times(t_max, resolution, tol) -> tuple[float, float, float]:
+    vals = []
+    for nm, v in (("t_max", t_max), ("resolution", resolution), ("tol", tol)):
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            raise ValueError(f"{nm} must be a number [s], got {v!r}") from None
+        if not (math.isfinite(x) and x > 0):
+            raise ValueError(f"{nm} must be positive and finite [s], got {v!r}")
+        vals.append(x)
+    if vals[1] > vals[0]:
+        raise ValueError(f"resolution ({vals[1]:g} s) must not exceed t_max ({vals[0]:g} s)")
+    return vals[0], vals[1], vals[2]
+
+
+def windows_from(t: np.ndarray, y: np.ndarray) -> list[tuple[float, float]]:
+    """Runs of True in a sorted sequence of clearing times -> ``[(first, last), ...]`` [s]."""
+    out = []
+    start = None
+    for k in range(len(t)):
+        if y[k] and start is None:
+            start = t[k]
+        if start is not None and (k == len(t) - 1 or not y[k + 1]):
+            out.append((float(start), float(t[k])))
+            start = None
+    return out
+
+
+def refine_edges(evaluate, t: np.ndarray, y: np.ndarray, tol: float, points_per_pass: int = 9,
+                 max_passes: int = 30) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Batched bracketing of every change of outcome in a sorted sequence of clearing times.
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(tc array) -> bool array``, called once per pass with all new clearing times.
+    t, y : ndarray
+        Sorted clearing times [s] and their outcomes.
+    tol : float
+        Width below which a bracket is done [s].
+    points_per_pass : int
+        New points per bracket and pass.
+
+    Returns
+    -------
+    t, y : ndarray
+        All evaluated points, sorted.
+    n_points, n_passes : int
+        Points evaluated here, passes made.
+    """
+    if points_per_pass < 1:
+        raise ValueError(f"points_per_pass must be positive, got {points_per_pass}")
+    t, y = np.asarray(t, float), np.asarray(y, bool)
+    n_points = n_passes = 0
+    for _ in range(max_passes):
+        change = np.nonzero((y[1:] != y[:-1]) & (np.diff(t) > tol * (1 + 1e-9)))[0]
+        if len(change) == 0:
+            break
+        frac = np.arange(1, points_per_pass + 1) / (points_per_pass + 1)
+        new = (t[change, None] + (t[change + 1] - t[change])[:, None] * frac[None, :]).reshape(-1)
+        yn = np.asarray(evaluate(new), bool)
+        n_points += len(new)
+        n_passes += 1
+        t = np.concatenate([t, new])
+        y = np.concatenate([y, yn])
+        o = np.argsort(t, kind="stable")
+        t, y = t[o], y[o]
+    return t, y, n_points, n_passes
+
+
+def clearing_windows(
+    case_or_scenario,
+    t_max: float,
+    resolution: float,
+    *,
+    tol: float = 1e-4,
+    points_per_pass: int = 9,
+    horizon: float = 10.0,
+    rtol: float = CLEARING_RTOL,
+    atol: float = CLEARING_ATOL,
+) -> ClearingResult:
+    """Ground-truth stable clearing times and CCT by batched simulation.
+
+    Parameters
+    ----------
+    case_or_scenario : PlantCase, FaultScenario or (ODESystem, ODESystem)
+        A plant case with a ``[fault]`` table (:func:`~solvers.faults.fault_scenario`), or any
+        fault-on / post-fault pair.
+    t_max : float
+        Largest clearing time [s].
+    resolution : float
+        Grid step of the clearing times [s], at most ``t_max``.
+    tol : float
+        Width to which each window edge is bracketed [s] (0.1 ms).
+    points_per_pass : int
+        Clearing times added inside each open bracket per refinement pass.
+    horizon : float
+        Post-fault time within which A_ini must be entered [s].
+    rtol, atol : float
+        Integrator tolerances.
+
+    Returns
+    -------
+    ClearingResult
+
+    Raises
+    ------
+    ValueError
+        For a non-positive ``t_max``, ``resolution`` or ``tol``, or ``resolution > t_max``.
+    CaseError
+        For a plant case without a fault.
+    """
+    t_max, resolution, tol = _check_times(t_max, resolution, tol)
+    sc = _as_scenario(case_or_scenario)
+    n = int(math.floor(t_max / resolution + 1e-9)) + 1
+    grid = np.arange(n) * resolution
+    if t_max - grid[-1] > 1e-12 * t_max:
+        grid = np.append(grid, t_max)
+    kw = dict(horizon=horizon, rtol=rtol, atol=atol)
+    out = clearing_outcomes(sc, grid, **kw)
+    t, y, n_ref, passes = refine_edges(lambda tc: clearing_outcomes(sc, tc, **kw).stable, grid, out.stable, tol,
+                                       points_per_pass)
+    windows = windows_from(t, y)
+    brackets = []
+    for k in np.nonzero(y[1:] != y[:-1])[0]:
+        if y[k]:
+            brackets.append((float(t[k]), float(t[k + 1]), "exit"))
+        else:
+            brackets.append((float(t[k + 1]), float(t[k]), "entry"))
+    if y.all():
+        cct = None
+    elif not windows:
+        cct = 0.0
+    else:
+        cct = windows[0][1]
+    return ClearingResult(
+        t_clear=grid, stable=out.stable, status=out.status, time_to_region=out.time_to_region,
+        windows=windows, brackets=brackets, cct=cct, t_max=t_max, resolution=resolution, tol=tol,
+        horizon=float(horizon), n_simulations=len(grid) + n_ref, n_fault_on_runs=1 + passes,
+        evaluated_t=t, evaluated_stable=y, name=sc.name,
+    )

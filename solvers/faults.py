@@ -1,0 +1,283 @@
+"""Fault scenarios: the fault-on plant, the post-fault plant, and the switch between them.
+
+A fault runs from t = 0 (the pre-fault equilibrium) to the clearing time tc with the fault-on
+network and currents of ``case.fault``; then the post-fault plant (the pre-fault network, iq
+stepped back, id ramping back) takes over, with its own clock: t = 0 at the clearing instant
+(docs/model.md, the seed fault).  theta and zeta are continuous at both switches.  The plant
+integrates ``(theta, u)`` with ``u = kp vq + zeta``, and vq jumps with the inputs, so the PLL
+frequency ``w`` jumps at clearing; :class:`FaultScenario.transfer` is the one place that maps
+a fault-on state at tc to the post-fault state at t = 0 (through :meth:`PlantSystem.jump`).
+
+:class:`FaultScenario` is the pair the clearing-time computations work on; it is not tied to
+plants: any fault-on :class:`~solvers.system.ODESystem`, post-fault system and start point
+make one (by default the state is continuous at the switch).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from .cases import DEFAULT_FRT_GAIN, CaseError, Fault, PlantCase, partial_fault, seed_case
+from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
+from .plant import PlantSystem, Stage
+from .system import DTYPE, ODESystem
+
+__all__ = [
+    "FaultOnSystem",
+    "FaultScenario",
+    "fault_on_system",
+    "post_fault_system",
+    "fault_scenario",
+    "seed_fault_case",
+    "with_partial_fault",
+    "POST_FAULT_THETA_HALFWIDTH",
+]
+
+#: Domain half-width of the post-fault angles [rad]: wider than the pre-fault 2 pi, since a
+#: fault-on trajectory of the seed case winds its WT angle by more than a pole before clearing
+#: still pays off (checked in tests/solvers/test_faults.py).
+POST_FAULT_THETA_HALFWIDTH = 3 * math.pi
+
+
+def _require_fault(case: PlantCase) -> Fault:
+    if not isinstance(case, PlantCase):
+        raise TypeError(f"case must be a PlantCase, got {type(case).__name__}")
+    if case.fault is None:
+        raise CaseError(f"fault: case {case.name!r} has no [fault] table (no fault scenario to clear)")
+    return case.fault
+
+
+class FaultOnSystem(PlantSystem):
+    """The fault-on plant: a trajectory generator with no equilibrium of its own.
+
+    With ``E = 0`` (a bolted fault) the fault-on plant has no synchronous equilibrium, and it
+    needs none: its trajectories start at the *pre-fault* equilibrium, which is what
+    :attr:`z0` holds here (the start point, also the centre of the domain box).  No Jacobian is
+    checked and :attr:`eigenvalues` is None; build no initial region from it.
+
+    Parameters
+    ----------
+    case : PlantCase
+        A case with a fault; the fault-on inputs are constant (one stage).
+    """
+
+    def __init__(self, case: PlantCase) -> None:
+        f = _require_fault(case)
+        self._start_theta = PlantSystem(case).z0[0::2].copy()
+        n = case.n
+        stage = Stage(f.network, f.id.astype(np.float64), f.iq.astype(np.float64), np.zeros(n), np.zeros(n))
+        super().__init__(case, [stage])
+        self.name = f"{case.name} (fault-on)"
+
+    def _solve_equilibrium(self, tol: float = 1e-10, max_iter: int = 50) -> np.ndarray:
+        return self._start_theta
+
+    def _check_hurwitz(self) -> None:
+        self.eigenvalues = None
+
+    def describe(self) -> dict:
+        return {**super().describe(), "kind": "FaultOnSystem"}
+
+
+def fault_on_system(case: PlantCase) -> FaultOnSystem:
+    """The fault-on plant of ``case.fault`` (constant fault-on network and currents).
+
+    Parameters
+    ----------
+    case : PlantCase
+        A case with a ``[fault]`` table.
+
+    Returns
+    -------
+    FaultOnSystem
+        Its :attr:`~FaultOnSystem.z0` is the pre-fault equilibrium, the start of every fault.
+    """
+    return FaultOnSystem(case)
+
+
+def post_fault_system(case: PlantCase, *, theta_halfwidth: float | None = None) -> PlantSystem:
+    """The post-fault plant, t = 0 at the clearing instant (docs/model.md, the seed fault).
+
+    The network is the pre-fault one; iq steps to ``fault.iq_post`` at once and each id moves from
+    its fault value to its operating value at ``fault.ramp_rate``.  One stage per ramp segment,
+    ending with the constant operating point.
+
+    Parameters
+    ----------
+    case : PlantCase
+        A case with a fault.
+    theta_halfwidth : float, optional
+        Domain half-width of the angles [rad] (default: the case's ``theta_halfwidth``).  Use
+        :data:`POST_FAULT_THETA_HALFWIDTH` (or :func:`fault_scenario`'s post-fault system) where
+        the domain must hold the states fault-on trajectories reach.
+    """
+    f = _require_fault(case)
+    if theta_halfwidth is not None:
+        case = case.with_(theta_halfwidth=float(theta_halfwidth))
+    n = case.n
+    target = np.array([c.id for c in case.converters])
+    start = f.id.astype(np.float64)
+    ends = np.full(n, 0.0)
+    rate = np.zeros(n)
+    for k in range(n):
+        gap = target[k] - start[k]
+        if gap != 0 and f.ramp_rate[k] > 0:
+            ends[k] = abs(gap) / f.ramp_rate[k]
+            rate[k] = math.copysign(f.ramp_rate[k], gap)
+    cuts = sorted({float(e) for e in ends if e > 0})
+    stages = []
+    t_prev = 0.0
+    for cut in cuts:
+        did = np.where(ends > t_prev, rate, 0.0)
+        id_now = np.where(ends > t_prev, start + rate * t_prev, target)
+        stages.append(Stage(case.network, id_now, f.iq_post.copy(), did, np.zeros(n), cut - t_prev))
+        t_prev = cut
+    stages.append(Stage(case.network, target.copy(), f.iq_post.copy(), np.zeros(n), np.zeros(n)))
+    return PlantSystem(case, stages)
+
+
+def settle_time(system: ODESystem) -> float:
+    """When the inputs of a (staged) system become constant [s]: the last switching instant, or 0."""
+    st = tuple(getattr(system, "switch_times", ()))
+    return float(st[-1]) if st else 0.0
+
+
+@dataclass
+class FaultScenario:
+    """A fault as a pair of systems: fault-on from ``start`` to tc, then post-fault from t = 0.
+
+    Attributes
+    ----------
+    fault_on : ODESystem
+        Dynamics while the fault is on (its clock starts at the fault).
+    post_fault : ODESystem
+        Dynamics after clearing (its clock starts at the clearing instant; may be staged).
+    start : ndarray, shape (dim,)
+        State at fault inception, analysis coordinates (default ``fault_on.z0``).
+    ellipsoid : Ellipsoid
+        The post-fault initial region A_ini (default ``lyapunov_ellipsoid(post_fault)``).
+    transfer : callable, optional
+        ``transfer(z, tc) -> z_post``: fault-on states at the clearing times tc (torch
+        ``(batch, dim)`` and ``(batch,)`` [s]) to post-fault states at t = 0.  None: the state
+        is continuous in analysis coordinates.
+    name : str
+    """
+
+    fault_on: ODESystem
+    post_fault: ODESystem
+    start: np.ndarray | None = None
+    ellipsoid: Ellipsoid | None = None
+    transfer: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None
+    name: str = "fault"
+    case: PlantCase | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        for nm in ("fault_on", "post_fault"):
+            if not isinstance(getattr(self, nm), ODESystem):
+                raise TypeError(f"{nm} must be an ODESystem, got {type(getattr(self, nm)).__name__}")
+        if self.fault_on.dim != self.post_fault.dim:
+            raise ValueError(f"fault_on has dim {self.fault_on.dim}, post_fault has dim {self.post_fault.dim}")
+        start = self.fault_on.z0 if self.start is None else self.start
+        self.start = self.fault_on.check_z(start, "start").numpy()[0]
+        if self.ellipsoid is None:
+            self.ellipsoid = lyapunov_ellipsoid(self.post_fault)
+
+    @property
+    def settle_time(self) -> float:
+        """Time after clearing at which the post-fault inputs become constant [s]."""
+        return settle_time(self.post_fault)
+
+    def to_post_fault(self, z: torch.Tensor, tc) -> torch.Tensor:
+        """Post-fault states at t = 0 from fault-on states at clearing times ``tc`` [s]."""
+        zz = torch.as_tensor(z, dtype=DTYPE)
+        tt = torch.as_tensor(tc, dtype=DTYPE).reshape(-1).expand(zz.shape[0])
+        if self.transfer is None:
+            return zz.clone()
+        return self.transfer(zz, tt)
+
+
+def _plant_transfer(case: PlantCase, fault_on: FaultOnSystem, post: PlantSystem):
+    """theta and zeta continuous at clearing, through :meth:`PlantSystem.jump` of a bridge system.
+
+    The bridge is the fault-on stage (any duration; 1 s here) followed by the post-fault stages,
+    so its switch from stage 0 to 1 is exactly the clearing switch (post-fault clock at 0).
+    """
+    first = fault_on.stages[0]
+    bridge = PlantSystem(case, [Stage(first.network, first.id, first.iq, first.did, first.diq, 1.0), *post.stages])
+
+    def transfer(z: torch.Tensor, tc: torch.Tensor) -> torch.Tensor:
+        b = z.shape[0]
+        ok = fault_on.is_state(z)
+        out = torch.full_like(z, float("nan"))
+        if bool(ok.any()):
+            x = fault_on.to_state(z[ok])
+            t = torch.full((int(ok.sum()),), 1.0, dtype=DTYPE)
+            zeros = torch.zeros(t.shape[0], dtype=torch.long)
+            xj = bridge.jump(x, t, zeros, zeros + 1)
+            out[ok] = post.to_z(xj)
+        return out if b else z.clone()
+
+    return transfer
+
+
+def fault_scenario(case: PlantCase, *, theta_halfwidth: float | None = POST_FAULT_THETA_HALFWIDTH,
+                   ellipsoid: Ellipsoid | None = None) -> FaultScenario:
+    """The fault scenario of a plant case: fault-on plant, post-fault plant, A_ini, the switch.
+
+    Parameters
+    ----------
+    case : PlantCase
+        A case with a ``[fault]`` table.
+    theta_halfwidth : float, optional
+        Post-fault domain half-width of the angles [rad] (default
+        :data:`POST_FAULT_THETA_HALFWIDTH`; None: the case's own).
+    ellipsoid : Ellipsoid, optional
+        A_ini of the post-fault plant (default ``lyapunov_ellipsoid(post, level=case.level)``).
+    """
+    fo = fault_on_system(case)
+    post = post_fault_system(case, theta_halfwidth=theta_halfwidth)
+    ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(post, level=case.level)
+    return FaultScenario(fo, post, fo.z0.copy(), ell, _plant_transfer(case, fo, post), name=case.name, case=case)
+
+
+def with_partial_fault(case: PlantCase, retained_voltage: float = 0.0, frt_gain: float | None = None) -> PlantCase:
+    """A copy of ``case`` whose fault is the partial fault (v, K), keeping iq_post and ramp rates.
+
+    Parameters
+    ----------
+    case : PlantCase
+        A case with a fault.
+    retained_voltage : float
+        v [-], in [0, 1).
+    frt_gain : float, optional
+        K [-], >= 0 (default :data:`solvers.cases.DEFAULT_FRT_GAIN`).
+    """
+    f = _require_fault(case)
+    net, i_d, i_q = partial_fault(case.network, case.converters, retained_voltage, frt_gain)
+    nf = Fault(net, i_d, i_q, f.iq_post.copy(), f.ramp_rate.copy(), retained_voltage=float(retained_voltage),
+               frt_gain=DEFAULT_FRT_GAIN if frt_gain is None else float(frt_gain), derived=("network", "id", "iq"))
+    return case.with_(fault=nf)
+
+
+def seed_fault_case(retained_voltage: float | None = None, frt_gain: float | None = None) -> PlantCase:
+    """The seed case with its fault (docs/model.md), or with a partial fault of the same plant.
+
+    :func:`solvers.seed_case` already carries the seed fault (bolted, reactive priority, 2 pu/s
+    id ramp); this returns it unchanged when neither argument is given.
+
+    Parameters
+    ----------
+    retained_voltage : float, optional
+        v [-], in [0, 1): the fault-on port voltages are v times the pre-fault ones.
+    frt_gain : float, optional
+        K [-] of ``iq = min(1 pu, K (1 - v))`` for the WT converter.
+    """
+    case = seed_case()
+    if retained_voltage is None and frt_gain is None:
+        return case
+    return with_partial_fault(case, 0.0 if retained_voltage is None else retained_voltage, frt_gain)
