@@ -52,7 +52,13 @@ def _as_scenario(case_or_scenario) -> FaultScenario:
     )
 
 
-def fault_on_trajectory(scenario: FaultScenario, t, *, rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL):
+#: Largest step of the fault-on run [s]: its states at tc come from the cubic Hermite dense output,
+#: whose error grows as h^4 (a seed fault-on run takes 0.24 s steps at 1e-8 and is then off by 1e-4).
+FAULT_ON_H_MAX = 0.01
+
+
+def fault_on_trajectory(scenario: FaultScenario, t, *, rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL,
+                        h_max: float = FAULT_ON_H_MAX):
     """Fault-on states at times ``t`` (one run, dense output) [s] -> ``(batch, dim)`` tensor, and the run.
 
     Parameters
@@ -62,6 +68,8 @@ def fault_on_trajectory(scenario: FaultScenario, t, *, rtol: float = CLEARING_RT
         Non-negative times since fault inception [s], any order.
     rtol, atol : float
         Integrator tolerances.
+    h_max : float
+        Largest step [s] (bounds the dense-output error).
 
     Returns
     -------
@@ -73,7 +81,7 @@ def fault_on_trajectory(scenario: FaultScenario, t, *, rtol: float = CLEARING_RT
     order = np.argsort(tt, kind="stable")
     ts = tt[order]
     sol = integrate(scenario.fault_on, scenario.start, 0.0, float(ts[-1]) if len(ts) else 0.0,
-                    rtol=rtol, atol=atol, t_eval=ts, escape=False)
+                    rtol=rtol, atol=atol, h_max=h_max, t_eval=ts, escape=False)
     z = torch.empty((len(tt), scenario.fault_on.dim), dtype=DTYPE)
     z[torch.as_tensor(order)] = sol.z_eval[0]
     return z, sol

@@ -384,7 +384,9 @@ class PlantSystem(ODESystem):
         zz = self.check_z(z)
         st = torch.full((zz.shape[0],), self.n_stages - 1 if stage is None else int(stage), dtype=torch.long)
         tt = torch.full((zz.shape[0],), float(t), dtype=DTYPE)
-        return torch.stack(self._vq_cols(zz[:, 0::2].T.contiguous(), list(zz[:, 1::2].T.contiguous()), tt, st), 1)
+        cols = self._vq_cols(zz[:, 0::2].T.contiguous(), list(zz[:, 1::2].T.contiguous()), tt, st)
+        # a port whose q-voltage does not depend on the state (decoupled, no id) comes back as a float
+        return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(tt, c) for c in cols], 1)
 
     def _vq_cols(self, th, w, t, stage):
         p = self._params(stage)

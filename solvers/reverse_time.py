@@ -3,7 +3,11 @@
 Points on the surface of ``A_ini`` are integrated backwards over the horizon T.  A point reached
 at reverse time ``s <= T`` needs forward time ``s`` to enter ``A_ini``, so it lies in
 ``TLRoA(T)``; the end points at ``s = T`` lie on its boundary.  For a staged (time-varying)
-system the backward runs go from ``t = T`` down to ``t = 0``, so the region is that of ``t = 0``.
+system the backward runs go from ``t = T`` down to ``t = 0``, so the region is that of ``t = 0``;
+there a sample taken on the way (at ``t = T - s > 0``) belongs to the region of time ``T - s``, not
+of ``t = 0``, so the interior samples come from runs of their own instead: from the surface at
+``t = s`` down to ``t = 0``, for each reverse time ``s`` of the grid no earlier than the last
+switch (entering ``A_ini`` counts only once the inputs are constant).
 """
 
 from __future__ import annotations
@@ -101,7 +105,8 @@ def reverse_time_tlroa(
     ellipsoid : Ellipsoid, optional
         The initial region (default level 1e-3).
     n_samples : int
-        Interior samples per trajectory, equally spaced in reverse time over ``(0, T)``.
+        Interior samples per trajectory, equally spaced in reverse time over ``(0, T)`` (for a
+        staged system: those no earlier than the last switch, each from a run of its own).
     seed : int
         Seed of the surface points.
     method, rtol, atol
@@ -122,6 +127,8 @@ def reverse_time_tlroa(
     else:
         z_ini = system.check_z(initial, "initial").numpy()
     s_grid = np.linspace(0.0, T, n_samples + 2)[1:-1]
+    if system.n_stages > 1:
+        return _staged(system, z_ini, ell, T, s_grid, seed, method, rtol, atol)
     sol = integrate(
         system, z_ini, T, 0.0, method=method, rtol=rtol, atol=atol,
         t_eval=(T - s_grid) if n_samples else None,
@@ -149,6 +156,41 @@ def reverse_time_tlroa(
         interior=interior,
         interior_time=interior_time,
         interior_index=interior_index,
+        status=status,
+        horizon=T,
+        level=ell.level,
+        fingerprint=system.fingerprint,
+        seed=int(seed),
+    )
+
+
+def _staged(system, z_ini, ell, T, s_grid, seed, method, rtol, atol) -> TLRoAResult:
+    """Reverse-time TLRoA of a time-varying system: the region at ``t = 0``.
+
+    Boundary: runs from ``t = T`` to 0.  Interior: for every surface point and every grid time
+    ``s >= t_settle`` (the last switch), a run from ``t = s`` to 0 in one batch; its end point
+    enters ``A_ini`` at time ``s`` in the last stage, so it lies in ``TLRoA(T)`` of ``t = 0``.
+    """
+    n = z_ini.shape[0]
+    t_settle = float(system.switch_times[-1])
+    s_use = s_grid[s_grid >= t_settle]
+    m = len(s_use)
+    starts = np.concatenate([np.full(n, T), np.repeat(s_use[None, :], n, 0).reshape(-1)])
+    z_all = np.concatenate([z_ini, np.repeat(z_ini, m, 0)]) if m else z_ini
+    sol = integrate(system, z_all, starts, 0.0, method=method, rtol=rtol, atol=atol)
+    status_all = sol.status.numpy()
+    fin = (status_all == int(Status.FINISHED)) & system.is_state(sol.z).numpy()
+    status = status_all[:n]
+    ok = fin[:n]
+    rows = np.repeat(np.arange(n), m)
+    keep = fin[n:]
+    return TLRoAResult(
+        initial=z_ini,
+        boundary=sol.z.numpy()[:n][ok],
+        boundary_index=np.nonzero(ok)[0],
+        interior=sol.z.numpy()[n:][keep],
+        interior_time=np.tile(s_use, n)[keep],
+        interior_index=rows[keep],
         status=status,
         horizon=T,
         level=ell.level,
