@@ -1,0 +1,456 @@
+"""Critical clearing time from a surrogate of the post-fault system, checked by the solver.
+
+The fault-on trajectory is one solver run (:func:`fault_on_samples`, every 1 ms, with its
+time derivative, so that states between samples come from cubic Hermite interpolation).  Each
+sample is mapped across the clearing switch and classified by a stability surrogate of the
+post-fault system (anything with ``predict_proba(z)``, e.g. a trained
+:class:`surrogate.StabilitySurrogate`); each change of class along the trajectory is refined
+on the trajectory to ``tol`` with the surrogate alone (:func:`estimate_cct`).  The solver then
+confirms each edge with a handful of simulations placed by the estimate
+(:func:`guided_clearing`), and :func:`verify_cct` puts the full ground-truth scan
+(:func:`solvers.clearing.clearing_windows`) beside it.  :func:`run_cct` is everything
+``roa cct`` does: estimate, optional verification, the figures (paper Figs. 8-9) and a text
+summary.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from solvers.clearing import (
+    CLEARING_ATOL, CLEARING_RTOL, ClearingResult, clearing_outcomes, clearing_windows, fault_on_trajectory,
+    refine_edges, windows_from,
+)
+from solvers.faults import FaultScenario, fault_scenario
+from solvers.system import DTYPE
+
+__all__ = [
+    "FaultOnSamples", "CCTEstimate", "GuidedResult", "CCTVerification", "fault_on_samples", "estimate_cct",
+    "guided_clearing", "verify_cct", "run_cct", "train_post_fault",
+]
+
+
+def _scenario(s) -> FaultScenario:
+    return s if isinstance(s, FaultScenario) else fault_scenario(s)
+
+
+@dataclass
+class FaultOnSamples:
+    """The fault-on trajectory sampled every ``step``, with dz/dt for interpolation.
+
+    Attributes
+    ----------
+    t : ndarray, shape (m,)
+        Times since fault inception [s].
+    z, dz : torch.Tensor, shape (m, dim)
+        Fault-on states (analysis coordinates) and their time derivatives.
+    seconds : float
+        Time the solver run took [s].
+    """
+
+    t: np.ndarray
+    z: torch.Tensor
+    dz: torch.Tensor
+    seconds: float = 0.0
+
+    def at(self, tc) -> torch.Tensor:
+        """Fault-on states at times ``tc`` [s] (cubic Hermite between samples)."""
+        tc = np.clip(np.asarray(tc, dtype=np.float64).reshape(-1), self.t[0], self.t[-1])
+        h = self.t[1] - self.t[0] if len(self.t) > 1 else 1.0
+        k = np.clip(np.floor((tc - self.t[0]) / h + 1e-12).astype(int), 0, max(len(self.t) - 2, 0))
+        s = torch.as_tensor((tc - self.t[k]) / h, dtype=DTYPE).unsqueeze(1)
+        kk = torch.as_tensor(k)
+        x0, x1, f0, f1 = self.z[kk], self.z[(kk + 1).clamp_max(len(self.t) - 1)], self.dz[kk], \
+            self.dz[(kk + 1).clamp_max(len(self.t) - 1)]
+        s2, s3 = s * s, s * s * s
+        return (2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * h * f0 + (-2 * s3 + 3 * s2) * x1 + (s3 - s2) * h * f1
+
+
+def fault_on_samples(scenario, t_max: float, step: float = 1e-3, *, rtol: float = CLEARING_RTOL,
+                     atol: float = CLEARING_ATOL) -> FaultOnSamples:
+    """One fault-on run sampled every ``step`` up to ``t_max`` [s] (:class:`FaultOnSamples`)."""
+    sc = _scenario(scenario)
+    if not (math.isfinite(step) and step > 0):
+        raise ValueError(f"step must be positive and finite [s], got {step!r}")
+    if not (math.isfinite(t_max) and t_max >= step):
+        raise ValueError(f"t_max must be finite and at least step ({step:g} s), got {t_max!r}")
+    t0 = time.perf_counter()
+    n = int(math.ceil(t_max / step - 1e-9)) + 1
+    t = np.arange(n) * step
+    z, _ = fault_on_trajectory(sc, t, rtol=rtol, atol=atol)
+    ok = sc.fault_on.is_state(z)
+    dz = torch.full_like(z, float("nan"))
+    if bool(ok.any()):
+        dz[ok] = sc.fault_on.vector_field(z[ok])
+    return FaultOnSamples(t, z, dz, time.perf_counter() - t0)
+
+
+@dataclass
+class CCTEstimate:
+    """Clearing windows and CCT from a surrogate along the fault-on trajectory.
+
+    Attributes
+    ----------
+    t : ndarray, shape (m,)
+        Clearing times classified on the trajectory grid [s].
+    proba : ndarray, shape (m,)
+        P(stable) after clearing at each [-] (0 where the state leaves the surrogate's domain).
+    stable : ndarray of bool, shape (m,)
+    windows : list of (float, float)
+        Stable windows [s], edges refined to ``tol``.
+    edges : list of (float, str)
+        Each refined change of class, midway in its bracket [s], ``"exit"`` or ``"entry"``.
+    cct : float or None
+        End of the first window [s]; None when stable up to t_max.
+    t_max, step, tol, threshold : float
+    seconds : float
+        Time of the estimate itself (classification and refinement), without the fault-on run [s].
+    n_queries : int
+        Surrogate queries.
+    """
+
+    t: np.ndarray
+    proba: np.ndarray
+    stable: np.ndarray
+    windows: list
+    edges: list
+    cct: float | None
+    t_max: float
+    step: float
+    tol: float
+    threshold: float
+    seconds: float
+    n_queries: int
+    name: str = "fault"
+
+    def summary(self) -> str:
+        ms = 1e3
+        lines = [f"surrogate estimate ({self.name}): trajectory every {self.step * ms:g} ms up to "
+                 f"{self.t_max * ms:.1f} ms, edges to {self.tol * ms:g} ms"]
+        if self.cct is None:
+            lines.append(f"CCT: stable for every clearing time up to t_max = {self.t_max * ms:.1f} ms")
+        elif not self.windows:
+            lines.append("CCT: none: no clearing time is classified stable")
+        else:
+            lines.append(f"CCT: {self.cct * ms:.1f} ms")
+        for k, (a, b) in enumerate(self.windows):
+            lines.append(f"stable window {k + 1}: {a * ms:.1f} .. {b * ms:.1f} ms")
+        lines.append(f"{self.n_queries} surrogate queries in {self.seconds * ms:.1f} ms")
+        return "\n".join(lines)
+
+    __str__ = summary
+
+
+def _classify(model, sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray, threshold: float):
+    zp = sc.to_post_fault(samples.at(tc), torch.as_tensor(tc, dtype=DTYPE))
+    p = np.zeros(len(tc))
+    ok = (sc.post_fault.is_state(zp) & sc.post_fault.in_domain(zp)).numpy()
+    if ok.any():
+        p[ok] = model.predict_proba(zp[torch.as_tensor(ok)].numpy())
+    return p, p >= threshold
+
+
+def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5,
+                 samples: FaultOnSamples | None = None) -> CCTEstimate:
+    """Surrogate estimate of the stable clearing windows and the CCT.
+
+    Parameters
+    ----------
+    model : StabilitySurrogate or object with ``predict_proba(z) -> (batch,)``
+        Classifier of the post-fault system (t = 0 at clearing), in its analysis coordinates.
+    scenario : FaultScenario or PlantCase
+    t_max : float
+        Largest clearing time [s].
+    step : float
+        Spacing of the classified clearing times [s] (1 ms).
+    tol : float
+        Width to which each change of class is refined on the trajectory [s].
+    threshold : float
+        P(stable) at or above which a clearing time counts as stable [-].
+    samples : FaultOnSamples, optional
+        The fault-on trajectory, if already computed (:func:`fault_on_samples`).
+    """
+    sc = _scenario(scenario)
+    if samples is None:
+        samples = fault_on_samples(sc, t_max, step)
+    t0 = time.perf_counter()
+    t = samples.t[samples.t <= t_max + 1e-12]
+    proba, y = _classify(model, sc, samples, t, threshold)
+    n_q = len(t)
+
+    def ev(tc):
+        nonlocal n_q
+        n_q += len(tc)
+        return _classify(model, sc, samples, tc, threshold)[1]
+
+    tt, yy, _, _ = refine_edges(ev, t, y, tol, points_per_pass=15)
+    windows = windows_from(tt, yy)
+    edges = [(float(0.5 * (tt[k] + tt[k + 1])), "exit" if yy[k] else "entry") for k in np.nonzero(yy[1:] != yy[:-1])[0]]
+    cct = None if yy.all() else (windows[0][1] if windows else 0.0)
+    return CCTEstimate(t, proba, y, windows, edges, cct, float(t_max), float(step), float(tol), float(threshold),
+                       time.perf_counter() - t0, n_q, sc.name)
+
+
+@dataclass
+class GuidedResult:
+    """Ground-truth edges confirmed by simulations placed at the surrogate's edges.
+
+    Attributes
+    ----------
+    brackets : list of (float, float, str)
+        ``(stable side, unstable side, kind)`` per confirmed edge [s], at most ``tol`` apart.
+    windows : list of (float, float)
+    cct : float or None
+    n_simulations : int
+        Post-fault runs used.
+    n_fault_on_runs : int
+    """
+
+    brackets: list
+    windows: list
+    cct: float | None
+    n_simulations: int
+    n_fault_on_runs: int
+
+
+def guided_clearing(scenario, estimate: CCTEstimate, *, tol: float = 1e-4, horizon: float = 10.0,
+                    rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL, max_passes: int = 40) -> GuidedResult:
+    """Confirm each estimated edge by simulation: a bracket of width ``tol`` around it, walked if needed.
+
+    Every edge starts with two clearing times ``tol / 2`` either side of the estimate (one batch for
+    all edges).  Where both come out on the same side, the bracket steps outward by ``tol``,
+    doubling the step each pass until the outcome changes, then halves back (bisection);
+    all edges share each pass's batch.  With an estimate within ``tol / 2`` an edge costs two
+    simulations.
+    """
+    sc = _scenario(scenario)
+    n_sim = n_fo = 0
+    kw = dict(horizon=horizon, rtol=rtol, atol=atol)
+    edges = estimate.edges
+    if not edges:
+        return GuidedResult([], list(estimate.windows), estimate.cct, 0, 0)
+
+    def run(tc):
+        nonlocal n_sim, n_fo
+        tc = np.clip(np.asarray(tc, float), 0.0, None)
+        n_sim += len(tc)
+        n_fo += 1
+        return clearing_outcomes(sc, tc, **kw).stable
+
+    # state per edge: known stable-side time s, unstable-side time u (None until found)
+    lo = np.array([e - tol / 2 for e, _ in edges])
+    hi = np.array([e + tol / 2 for e, _ in edges])
+    kinds = [k for _, k in edges]
+    y = run(np.concatenate([lo, hi]))
+    ylo, yhi = y[: len(edges)], y[len(edges):]
+    step = np.full(len(edges), tol)
+    for _ in range(max_passes):
+        todo = [i for i in range(len(edges)) if not (ylo[i] != yhi[i] and hi[i] - lo[i] <= tol * (1 + 1e-9))]
+        if not todo:
+            break
+        pts, where = [], []
+        for i in todo:
+            if ylo[i] == yhi[i]:
+                # same outcome on both sides: the edge is further out, on the side the outcome says
+                exit_ = kinds[i] == "exit"
+                right = ylo[i] == exit_          # exit: stable on both -> edge to the right
+                pts.append(hi[i] + step[i] if right else lo[i] - step[i])
+                where.append((i, "hi" if right else "lo"))
+                step[i] *= 2
+            else:
+                pts.append(0.5 * (lo[i] + hi[i]))
+                where.append((i, "mid"))
+        yn = run(np.array(pts))
+        for (i, w), p, v in zip(where, pts, yn):
+            if w == "hi":
+                lo[i], ylo[i] = hi[i], yhi[i]
+                hi[i], yhi[i] = p, v
+            elif w == "lo":
+                hi[i], yhi[i] = lo[i], ylo[i]
+                lo[i], ylo[i] = p, v
+            elif v == ylo[i]:
+                lo[i] = p
+            else:
+                hi[i] = p
+    brackets = []
+    for i in range(len(edges)):
+        s, u = (lo[i], hi[i]) if ylo[i] else (hi[i], lo[i])
+        brackets.append((float(s), float(u), "exit" if ylo[i] and not yhi[i] else "entry"))
+    t_all = np.concatenate([[0.0], lo, hi, [estimate.t_max]])
+    stable0 = bool(estimate.stable[0])
+    y_all = np.concatenate([[stable0], ylo, yhi, [bool(estimate.stable[-1])]])
+    o = np.argsort(t_all, kind="stable")
+    windows = windows_from(t_all[o], y_all[o])
+    cct = None if y_all.all() else (windows[0][1] if windows else 0.0)
+    return GuidedResult(brackets, windows, cct, n_sim, n_fo)
+
+
+@dataclass
+class CCTVerification:
+    """The surrogate estimate beside the ground truth.
+
+    Attributes
+    ----------
+    estimate : CCTEstimate
+    truth : ClearingResult
+    guided : GuidedResult
+    cct_error : float or None
+        Estimate minus ground truth CCT [s] (None where either has no CCT).
+    edge_errors : list of float
+        Per ground-truth edge, the distance to the nearest estimated edge [s] (inf if none).
+    all_windows_found : bool
+    seconds_estimate, seconds_truth : float
+    """
+
+    estimate: CCTEstimate
+    truth: ClearingResult
+    guided: GuidedResult
+    cct_error: float | None
+    edge_errors: list
+    all_windows_found: bool
+    seconds_estimate: float
+    seconds_truth: float
+
+    def summary(self) -> str:
+        ms = 1e3
+        err = "n/a" if self.cct_error is None else f"{self.cct_error * ms:+.2f} ms"
+        e = ", ".join(f"{v * ms:.2f}" for v in self.edge_errors) or "none"
+        return "\n".join([
+            self.estimate.summary(), "", "ground truth:", self.truth.summary(), "",
+            f"CCT difference (estimate - truth): {err}; edge errors [ms]: {e}; "
+            f"windows found: {len(self.estimate.windows)} of {len(self.truth.windows)}",
+            f"ground truth: {self.truth.n_simulations} simulations in {self.seconds_truth:.1f} s; "
+            f"surrogate-guided confirmation: {self.guided.n_simulations} simulations "
+            f"(CCT {('n/a' if self.guided.cct is None else f'{self.guided.cct * ms:.1f} ms')})",
+        ])
+
+    __str__ = summary
+
+
+def verify_cct(model, scenario, t_max: float, resolution: float = 0.01, *, step: float = 1e-3, tol: float = 1e-4,
+               threshold: float = 0.5, samples: FaultOnSamples | None = None) -> CCTVerification:
+    """Surrogate estimate, surrogate-guided confirmation and the ground-truth scan, side by side.
+
+    Parameters
+    ----------
+    model, scenario, t_max, step, tol, threshold
+        As :func:`estimate_cct`.
+    resolution : float
+        Grid step of the ground-truth scan [s].
+    """
+    sc = _scenario(scenario)
+    est = estimate_cct(model, sc, t_max, step=step, tol=tol, threshold=threshold, samples=samples)
+    guided = guided_clearing(sc, est, tol=tol)
+    t0 = time.perf_counter()
+    truth = clearing_windows(sc, t_max, resolution, tol=tol)
+    secs = time.perf_counter() - t0
+    t_edges = [b[0] for b in truth.brackets]
+    e_edges = [e for e, _ in est.edges]
+    errs = [min((abs(a - b) for b in e_edges), default=math.inf) for a in t_edges]
+    cct_err = None if (est.cct is None or truth.cct is None) else est.cct - truth.cct
+    return CCTVerification(est, truth, guided, cct_err, errs, len(est.windows) == len(truth.windows),
+                           est.seconds, secs)
+
+
+def train_post_fault(case, out=None, *, budget: int = 20000, batch_size: int = 1000, seed: int = 0,
+                     hidden: tuple[int, ...] = (48, 48, 48), progress: bool = False, final_epochs: int | None = 150,
+                     **learner_options):
+    """Train the post-fault stability surrogate with the existing active-learning loop.
+
+    What ``roa train --case CASE --system post-fault`` does: the learner gets the post-fault
+    plant of :func:`solvers.faults.fault_scenario` (t = 0 at clearing; its domain holds the
+    fault-on states) and its A_ini, and learns the ``roa`` label (settles after clearing
+    within 10 s); nothing else changes.
+
+    Parameters
+    ----------
+    case : PlantCase or FaultScenario
+    out : path, optional
+        Directory for checkpoints and ``model.pt``.
+    budget, batch_size : int
+        Label budget and forward labels per round.
+    seed : int
+    hidden : tuple of int
+        Hidden layers of each ensemble member.
+    progress : bool
+    final_epochs : int, optional
+    **learner_options
+        Passed to :class:`sampling.learner.ActiveLearner`.
+
+    Returns
+    -------
+    model : StabilitySurrogate
+    history : History
+    scenario : FaultScenario
+    """
+    from surrogate import StabilitySurrogate
+
+    from .learner import ActiveLearner
+
+    sc = _scenario(case)
+    system = sc.post_fault
+    template = StabilitySurrogate(system, hidden=hidden, seed=seed, out_of_domain="ignore")
+    workdir = None if out is None else Path(out) / "checkpoints"
+    learner = ActiveLearner(system, template, horizon=getattr(sc.case, "horizon", 2.25), kind="roa", seed=seed,
+                            workdir=workdir, ellipsoid=sc.ellipsoid, progress=progress, final_epochs=final_epochs,
+                            **learner_options)
+    model, history = learner.run(label_budget=budget, batch_size=batch_size)
+    if out is not None:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        model.save(Path(out) / "model.pt")
+    return model, history, sc
+
+
+def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = False, resolution: float = 0.01,
+            step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5) -> dict:
+    """Everything ``roa cct`` does: estimate, optional verification, Figs. 8-9 and a summary.
+
+    Parameters
+    ----------
+    model : StabilitySurrogate
+        Surrogate of the post-fault system.
+    scenario : FaultScenario or PlantCase
+    t_max : float
+        Largest clearing time [s].
+    out : path, optional
+        Directory for ``fault_trajectory.png`` (Fig. 8), ``clearing_traces.png`` (Fig. 9) and
+        ``cct.txt``.
+    verify : bool
+        Also run the surrogate-guided confirmation and the ground-truth scan.
+    resolution, step, tol, threshold
+        As :func:`verify_cct`.
+
+    Returns
+    -------
+    dict
+        ``"estimate"``, ``"verification"`` (or None), ``"text"`` (the summary printed by the CLI)
+        and ``"files"``.
+    """
+    from .cct_plots import plot_clearing_traces, plot_fault_trajectory
+
+    sc = _scenario(scenario)
+    samples = fault_on_samples(sc, t_max, step)
+    if verify:
+        ver = verify_cct(model, sc, t_max, resolution, step=step, tol=tol, threshold=threshold, samples=samples)
+        est, text = ver.estimate, ver.summary()
+    else:
+        ver, est = None, estimate_cct(model, sc, t_max, step=step, tol=tol, threshold=threshold, samples=samples)
+        text = est.summary()
+    files = []
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        fig = plot_fault_trajectory(sc, samples, est, model=model)
+        fig.savefig(out / "fault_trajectory.png", dpi=110)
+        edges = [e for e, _ in est.edges]
+        fig = plot_clearing_traces(sc, edges, delta=max(2 * tol, 1e-3))
+        fig.savefig(out / "clearing_traces.png", dpi=110)
+        (out / "cct.txt").write_text(text + "\n")
+        files = [out / "fault_trajectory.png", out / "clearing_traces.png", out / "cct.txt"]
+    return {"estimate": est, "verification": ver, "text": text, "files": files}

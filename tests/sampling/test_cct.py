@@ -1,0 +1,64 @@
+"""Surrogate estimate of clearing windows, guided confirmation, figures (exact stand-in classifier)."""
+
+import math
+
+import numpy as np
+import torch
+
+from sampling.cct import estimate_cct, fault_on_samples, guided_clearing, run_cct
+from solvers import ODESystem
+from solvers.faults import FaultScenario
+
+
+def disc_scenario() -> FaultScenario:
+    """As in tests/solvers/test_clearing.py: windows [0, 1/6] and [5/6, 7/6] s."""
+    w = 2 * math.pi
+    fo = ODESystem(lambda t, z: torch.stack([-w * z[:, 1], w * (z[:, 0] - 1.0)], 1), 2, [0.0, 0.0], [-3, -3], [3, 3])
+    pf = ODESystem(lambda t, z: -z * (1.0 - (z * z).sum(1, keepdim=True)), 2, [0.0, 0.0], [-2, -2], [2, 2])
+    return FaultScenario(fo, pf, name="disc")
+
+
+class DiscModel:
+    """Stand-in with the StabilitySurrogate interface: P(stable) = 1 inside a disc of radius ``r``."""
+
+    def __init__(self, r=1.0):
+        self.r = r
+
+    def predict_proba(self, z):
+        return (np.linalg.norm(np.asarray(z), axis=1) < self.r).astype(float)
+
+
+def test_estimate_windows_on_the_trajectory():
+    sc = disc_scenario()
+    est = estimate_cct(DiscModel(), sc, t_max=1.25)
+    assert len(est.windows) == 2
+    assert abs(est.cct - 1 / 6) < 1e-4 and abs(est.windows[1][0] - 5 / 6) < 1e-4 and abs(est.windows[1][1] - 7 / 6) < 1e-4
+    assert [k for _, k in est.edges] == ["exit", "entry", "exit"]
+    assert "CCT: 166." in est.summary()
+
+
+def test_guided_confirmation_takes_few_simulations_and_matches():
+    sc = disc_scenario()
+    # a slightly wrong surrogate (radius 0.999): the guide walks to the true edges
+    est = estimate_cct(DiscModel(0.9995), sc, t_max=1.25)
+    g = guided_clearing(sc, est, rtol=1e-9, atol=1e-9)
+    assert len(g.brackets) == 3 and g.n_simulations <= 3 * 5
+    for (s, u, _), want in zip(g.brackets, (1 / 6, 5 / 6, 7 / 6)):
+        assert abs(s - u) <= 1e-4 + 1e-12 and abs(s - want) <= 1.2e-4
+    assert abs(g.cct - 1 / 6) <= 1.2e-4
+
+
+def test_run_cct_writes_figures_and_summary(tmp_path):
+    sc = disc_scenario()
+    res = run_cct(DiscModel(), sc, t_max=0.4, out=tmp_path)
+    for f in res["files"]:
+        assert f.exists() and f.stat().st_size > 0
+    assert "CCT: 166." in (tmp_path / "cct.txt").read_text()
+
+
+def test_samples_interpolate_between_grid_points():
+    sc = disc_scenario()
+    s = fault_on_samples(sc, 0.5, 1e-3)
+    t = np.array([0.12345, 0.4321])
+    want = np.stack([1 - np.cos(2 * np.pi * t), -np.sin(2 * np.pi * t)], 1)
+    np.testing.assert_allclose(s.at(t).numpy(), want, atol=1e-8)
