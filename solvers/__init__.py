@@ -4,7 +4,11 @@ from .cases import CaseError, PlantCase, load_case, resolve_case, save_case, see
 from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
 from .integrate import Event, Solution, integrate
 from .labels import LabelResult, Labeller, label, label_details, labeller
-from .plant import EquilibriumError, PlantSystem, Stage, post_fault_system
+from .plant import EquilibriumError, PlantSystem, Stage
+from .faults import (
+    FaultOnSystem, FaultScenario, fault_on_system, fault_scenario, post_fault_system, seed_fault_case,
+    with_partial_fault,
+)
 from .reverse_time import TLRoAResult, reverse_time_tlroa
 from .status import Status
 from .system import Box, ODESystem
@@ -15,6 +19,7 @@ __all__ = [
     "Event", "Solution", "Status", "integrate",
     "Ellipsoid", "lyapunov_ellipsoid", "TLRoAResult", "reverse_time_tlroa",
     "LabelResult", "Labeller", "label", "label_details", "labeller", "seed_system",
+    "FaultOnSystem", "FaultScenario", "fault_on_system", "fault_scenario", "seed_fault_case", "with_partial_fault",
 ]
 
 

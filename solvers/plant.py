@@ -33,7 +33,7 @@ from .cases import Network, PlantCase
 from .integrate import Event
 from .system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues
 
-__all__ = ["Stage", "PlantSystem", "post_fault_system", "EquilibriumError"]
+__all__ = ["Stage", "PlantSystem", "EquilibriumError"]
 
 
 class EquilibriumError(ValueError):
@@ -384,7 +384,9 @@ class PlantSystem(ODESystem):
         zz = self.check_z(z)
         st = torch.full((zz.shape[0],), self.n_stages - 1 if stage is None else int(stage), dtype=torch.long)
         tt = torch.full((zz.shape[0],), float(t), dtype=DTYPE)
-        return torch.stack(self._vq_cols(zz[:, 0::2].T.contiguous(), list(zz[:, 1::2].T.contiguous()), tt, st), 1)
+        cols = self._vq_cols(zz[:, 0::2].T.contiguous(), list(zz[:, 1::2].T.contiguous()), tt, st)
+        # a port whose q-voltage does not depend on the state (decoupled, no id) comes back as a float
+        return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(tt, c) for c in cols], 1)
 
     def _vq_cols(self, th, w, t, stage):
         p = self._params(stage)
@@ -496,35 +498,3 @@ class PlantSystem(ODESystem):
             "case": self.case.to_dict(),
             "stages": [s.to_dict() for s in self.stages],
         }
-
-
-def post_fault_system(case: PlantCase) -> PlantSystem:
-    """The post-fault plant, t = 0 at the clearing instant (docs/model.md, the seed fault).
-
-    The network is the pre-fault one; iq steps to ``fault.iq_post`` at once and each id moves from
-    its fault value to its operating value at ``fault.ramp_rate``.  One stage per ramp segment,
-    ending with the constant operating point.
-    """
-    f = case.fault
-    if f is None:
-        raise ValueError(f"case {case.name!r} has no fault scenario")
-    n = case.n
-    target = np.array([c.id for c in case.converters])
-    start = f.id.astype(np.float64)
-    ends = np.full(n, 0.0)
-    rate = np.zeros(n)
-    for k in range(n):
-        gap = target[k] - start[k]
-        if gap != 0 and f.ramp_rate[k] > 0:
-            ends[k] = abs(gap) / f.ramp_rate[k]
-            rate[k] = math.copysign(f.ramp_rate[k], gap)
-    cuts = sorted({float(e) for e in ends if e > 0})
-    stages = []
-    t_prev = 0.0
-    for cut in cuts:
-        did = np.where(ends > t_prev, rate, 0.0)
-        id_now = np.where(ends > t_prev, start + rate * t_prev, target)
-        stages.append(Stage(case.network, id_now, f.iq_post.copy(), did, np.zeros(n), cut - t_prev))
-        t_prev = cut
-    stages.append(Stage(case.network, target.copy(), f.iq_post.copy(), np.zeros(n), np.zeros(n)))
-    return PlantSystem(case, stages)

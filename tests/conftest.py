@@ -29,6 +29,6 @@ def seed_system(seed_case):
 
 @pytest.fixture(scope="session")
 def post_fault(seed_case):
-    from solvers.plant import post_fault_system
+    from solvers.faults import post_fault_system
 
     return post_fault_system(seed_case)
