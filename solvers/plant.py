@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from .cases import Network, PlantCase
+from .fused import select_rhs
 from .integrate import Event
 from .system import DTYPE, ODESystem, as_batch
 
@@ -189,6 +190,7 @@ class PlantSystem(ODESystem):
         units = ("rad", "rad/s") * n
         self.name = case.name
         self._f = None
+        self._rhs_fn = None
         self._set_geometry(2 * n, z0, lower, upper, names, units, (esc_lo, esc_hi))
         self._check_hurwitz()
 
@@ -309,6 +311,20 @@ class PlantSystem(ODESystem):
         return [self.wmax[k] * torch.tanh(u[k] / self.wmax[k]) for k in range(self.n)]
 
     def rhs(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        """du/dt and d theta/dt on the integration state, by the engine chosen in :mod:`solvers.fused`.
+
+        The default is :class:`~solvers.fused.FusedPlantRHS` (a few large tensor operations, no
+        compilation); ``WPP_ROA_RHS=elementwise`` selects :meth:`rhs_elementwise`, the term-by-term
+        form, and ``WPP_ROA_RHS=compiled`` the fused form under ``torch.compile`` (falls back to
+        the fused form, with one warning, where compilation fails).
+        """
+        f = self._rhs_fn
+        if f is None:
+            f = self._rhs_fn = select_rhs(self)
+        return f(t, x, stage)
+
+    def rhs_elementwise(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        """The right-hand side term by term on per-sample columns (MODEL.md, the reference form)."""
         n, w0 = self.n, self.w0
         cols = x.T.contiguous()
         th, u = cols[:n], cols[n:]
