@@ -1,6 +1,13 @@
 """Labelling throughput on the seed case, side by side with the tools a user would otherwise pick.
 
     python benchmarks/bench_labels.py [--n 100000] [--subset 200] [--rtol 1e-5]
+                                      [--sizes 1000,10000,100000,1000000] [--threads 1] [--no-1m] [--compiled]
+
+* batch-size scaling: labels/s and peak memory for each of ``--sizes`` points in one call, with
+  today's term-by-term right-hand side (``WPP_ROA_RHS=elementwise``) and the fused one
+  (default) side by side, each in a fresh worker process (``--threads`` torch threads) so that
+  the peak RSS of each is its own; ``--compiled`` adds the fused form under torch.compile
+  (first call, compilation included, and the warm second call);
 
 * this project: ``solvers.label`` on ``n`` uniform points of the MODEL.md domain (``tlroa``,
   T = 2.25 s, dopri5 with early exit);
@@ -77,6 +84,68 @@ def torchode_labels(system, ell, z, T, rtol, atol):
     return ell.contains(zT).numpy()
 
 
+def _worker(engine, n, threads, seed, rtol, atol, repeat, q):
+    import os
+    os.environ["WPP_ROA_RHS"] = engine
+    torch.set_num_threads(threads)
+    case = seed_case()
+    system = PlantSystem(case)
+    ell = lyapunov_ellipsoid(system)
+    z = np.random.default_rng(seed).uniform(system.lower, system.upper, size=(n, system.dim))
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        res = label_details(system, z, case.horizon, "tlroa", ellipsoid=ell, rtol=rtol, atol=atol)
+        times.append(time.perf_counter() - t)
+    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    q.put((times, (rss1 - rss0) / 1024, rss1 / 1024, res.labels))
+
+
+def run_worker(engine, n, threads, seed, rtol, atol, repeat=1):
+    """(times [s], peak RSS growth [MiB], peak RSS [MiB], labels) of one fresh process."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    p = ctx.Process(target=_worker, args=(engine, n, threads, seed, rtol, atol, repeat, q))
+    p.start()
+    out = q.get()
+    p.join()
+    return out
+
+
+def scaling(args) -> None:
+    sizes = [int(v) for v in args.sizes.split(",") if v]
+    if args.no_1m:
+        sizes = [n for n in sizes if n < 1_000_000]
+    engines = ["elementwise", "fused"]
+    print(f"batch-size scaling, {args.threads} torch thread(s) per worker, fresh process per cell")
+    print(f"{'points':>9s} {'engine':>12s} {'time [s]':>9s} {'labels/s':>10s} {'peak RSS +MiB':>14s} "
+          f"{'fused/elem':>10s} {'same labels':>11s}")
+    rates = {}
+    for n in sizes:
+        got = {}
+        for eng in engines:
+            times, grow, peak, labels = run_worker(eng, n, args.threads, args.seed, args.rtol, args.atol)
+            got[eng] = labels
+            rates[eng, n] = n / times[0]
+            ratio = rates[eng, n] / rates["elementwise", n]
+            same = "" if eng == "elementwise" else f"{int((labels == got['elementwise']).sum())}/{n}"
+            print(f"{n:9d} {eng:>12s} {times[0]:9.2f} {rates[eng, n]:10.0f} {grow:14.0f} {ratio:10.2f} {same:>11s}",
+                  flush=True)
+    if args.compiled:
+        n = min(100_000, max(sizes))
+        times, grow, peak, _ = run_worker("compiled", n, args.threads, args.seed, args.rtol, args.atol, repeat=2)
+        print(f"{n:9d} {'compiled':>12s} first call {times[0]:.2f} s ({n / times[0]:.0f} labels/s, compilation "
+              f"included), warm {times[1]:.2f} s ({n / times[1]:.0f} labels/s), peak RSS +{grow:.0f} MiB")
+    big = [n for n in sizes if n >= 100_000]
+    if len(big) > 1:
+        for eng in engines:
+            print(f"{eng}: rate at {big[-1]} / rate at {big[0]} = {rates[eng, big[-1]] / rates[eng, big[0]]:.2f}")
+    print()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=100_000, help="points labelled by this project")
@@ -84,7 +153,14 @@ def main() -> None:
     ap.add_argument("--rtol", type=float, default=LABEL_RTOL)
     ap.add_argument("--atol", type=float, default=LABEL_ATOL)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--sizes", default="1000,10000,100000,1000000", help="batch sizes for the scaling table")
+    ap.add_argument("--no-1m", action="store_true", help="skip the 1,000,000-point case")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads per scaling worker")
+    ap.add_argument("--compiled", action="store_true", help="also time the torch.compile engine")
+    ap.add_argument("--no-scaling", action="store_true")
     args = ap.parse_args()
+    if not args.no_scaling:
+        scaling(args)
 
     torch.set_num_threads(max(1, torch.get_num_threads()))
     case = seed_case()
