@@ -1,4 +1,4 @@
-"""The plant's right-hand side as a few large tensor operations (MODEL.md, :mod:`solvers.plant`).
+"""The plant's right-hand side as a few large tensor operations (docs/model.md, :mod:`solvers.plant`).
 
 Everything in ``du/dt`` except the saturation and the loop solve is *linear* in the features
 
@@ -8,7 +8,7 @@ with coefficients that depend only on the stage inputs (and, while currents ramp
 time since the stage started).  So one ``addmm`` of the ``(batch, m)`` features with a
 precomputed coefficient matrix gives, per sample, every combination the right-hand side needs:
 
-* ``A0_k = ki_k a_k + kp_k H0_k``      (``H``: the ramp terms of ``D``, MODEL.md)
+* ``A0_k = ki_k a_k + kp_k H0_k``      (``H``: the ramp terms of ``D``, docs/model.md)
 * ``Bt_kj = ki_k B_kj + kp_k H1_kj``   (so ``ki vq + kp H = A0 + Bt w``)
 * ``E'_k = kp_k (cos theta_k Er_k + sin theta_k Ei_k)``
 * ``P'_kj, Q'_kj``: ``kp_k`` times the frozen-``w`` derivative terms of ``D``
@@ -124,7 +124,7 @@ class FusedPlantRHS:
     # ------------------------------------------------------------------ set-up
     @staticmethod
     def _forms(fe: _Features, tb: dict, kp, ki, w0: float, ramp_part: bool) -> dict:
-        """The combinations as linear forms in the features (MODEL.md's a, B, D, with kp and ki folded in).
+        """The combinations as linear forms in the features (the a, B, D of docs/model.md, with kp and ki folded in).
 
         ``ramp_part=False``: the values at the stage's start (the time since the start is 0);
         ``ramp_part=True``: their rate of change with that time (currents replaced by their

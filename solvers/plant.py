@@ -324,7 +324,7 @@ class PlantSystem(ODESystem):
         return f(t, x, stage)
 
     def rhs_elementwise(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
-        """The right-hand side term by term on per-sample columns (MODEL.md, the reference form)."""
+        """The right-hand side term by term on per-sample columns (docs/model.md, the reference form)."""
         n, w0 = self.n, self.w0
         cols = x.T.contiguous()
         th, u = cols[:n], cols[n:]

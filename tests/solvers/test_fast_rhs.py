@@ -12,7 +12,8 @@ import torch
 from solvers import label_details, lyapunov_ellipsoid, seed_case
 from solvers.cases import Converter, Network, PlantCase
 from solvers.fused import FusedPlantRHS, select_rhs
-from solvers.plant import PlantSystem, Stage, post_fault_system
+from solvers.faults import post_fault_system
+from solvers.plant import PlantSystem, Stage
 
 F64 = torch.float64
 
