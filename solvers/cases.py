@@ -311,6 +311,10 @@ class PlantCase:
         """Build and validate a case from the nested-dict (TOML) layout."""
         if not isinstance(d, dict):
             raise CaseError(f"{source}: a case must be a table")
+        from .network_case import case_dict_from_description, is_description  # imports this module
+
+        if is_description(d.get("network")):  # a network description: reduce it to port matrices
+            d = case_dict_from_description(d, source)
         _require(d, ("network", "converter"), source)
         convs = d["converter"]
         if not isinstance(convs, list) or not convs:
@@ -439,7 +443,8 @@ def seed_case() -> PlantCase:
 
 # --------------------------------------------------------------------------- TOML
 def load_case(path) -> PlantCase:
-    """Read and validate a case from a TOML file (layout: :meth:`PlantCase.to_dict`).
+    """Read and validate a case from a TOML file (layout: :meth:`PlantCase.to_dict`, or a network
+    description, :mod:`solvers.network`).
 
     Raises
     ------
