@@ -281,3 +281,38 @@ def test_bad_scan_files_give_one_line_errors(tmp_path):
         fit_scan(read_scan_csv(p), 50.0, half_band=15.0)
     with pytest.raises(CaseError, match="cannot read scan file"):
         read_scan_csv(tmp_path / "missing.csv")
+
+
+# ----------------------------------------------------------------------------- roa network, dimension 8
+def test_network_report_writes_scan_fit_figure_and_case(tmp_path):
+    from solvers.network_report import network_report
+    from solvers.cases import save_case
+
+    rep = network_report(CASES / "seed_network.toml", tmp_path / "net")
+    text = rep.summary()
+    assert "state dimension 4" in text and "Z12" in text and "warning" not in text
+    for k in ("scan_csv", "fit_json", "figure", "case_toml"):
+        assert rep.files[k].exists()
+    back = load_case(rep.files["case_toml"])
+    np.testing.assert_array_equal(back.network.L, rep.case.network.L)
+    # port matrices checked against the scan just written
+    save_case(load_case(CASES / "seed_network.toml"), tmp_path / "m.toml")
+    rep2 = network_report(tmp_path / "m.toml", tmp_path / "net2", scan=rep.files["scan_csv"])
+    assert rep2.source == "matrices+scan" and rep2.typed["max_relative_difference"] < 1e-12
+    with pytest.raises(CaseError, match="nothing to scan"):
+        network_report(tmp_path / "m.toml", tmp_path / "net3")
+
+
+def test_three_strings_at_dimension_8_and_as_one_aggregate():
+    from solvers import PlantSystem, lyapunov_ellipsoid, reverse_time_tlroa
+
+    for eq, dim in (("one", 4), (None, 8)):
+        case = load_network_case(CASES / "three_strings.toml", equivalents=eq)
+        s = PlantSystem(case)
+        assert s.dim == dim and np.all(s.eigenvalues.real < 0)
+    ell = lyapunov_ellipsoid(s, level=case.level)
+    res = reverse_time_tlroa(s, 2.25, 4, ellipsoid=ell, n_samples=5, rtol=1e-6, atol=1e-8)
+    assert res.boundary.shape[1] == 8 and len(res.interior)
+    z = np.vstack([res.interior[:10], np.random.default_rng(0).uniform(s.lower, s.upper, (30, 8))])
+    y = label(s, z, horizon=2.25, kind="tlroa", ellipsoid=ell)
+    assert y[:10].sum() >= 9 and y.shape == (40,)
