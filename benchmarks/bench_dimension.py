@@ -1,0 +1,190 @@
+"""The loop at higher dimension: one plant as 1, 2, 3, 5 machine equivalents (dimension 4, 6, 8, 12).
+
+    python benchmarks/bench_dimension.py [--case cases/five_strings.toml] [--dims 4,6,8,12]
+        [--budget 3000] [--batch-size 300] [--label-points 1000] [--islands] [--json out.json]
+
+The plant of ``--case`` (a network description with strings) is reduced to ``k`` equivalents
+(``d = 2 (k + 1)`` with the STATCOM); for each dimension, side by side:
+
+* labels/s: forward TLRoA labels of uniform points (``solvers.label``);
+* active learning as ``roa train`` runs it (``sampling.ActiveLearner`` with the CLI's network
+  and final fit, no baseline inside the run), and a uniform sample of the same sizes
+  (``sampling.uniform_baseline`` at ``budget x 1/16 .. 1``), both judged on the learner's
+  validation sets (fresh solver labels: uniform points and a band around the boundary);
+* the labels each needs to reach 99 % uniform and 95 % band accuracy and their ratio (active
+  / uniform; "> budget" where uniform does not get there);
+* the labels active learning needs to reach the band accuracy uniform sampling reaches with
+  the whole budget, as a fraction of the budget (the goal at dimension 8: <= 1/10);
+* the wall time of the run (the ``roa train`` equivalent), split into labelling and training.
+
+``--islands`` also trains at dimension 8 and looks for islands on 2-D and 3-D slices through the
+equilibrium (a 7-D hyperplane grid is impossible), each component checked by the solver.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sampling import ActiveLearner, uniform_baseline
+from sampling.cli import FINAL_EPOCHS, TRAIN_HIDDEN
+from solvers import PlantSystem, label, lyapunov_ellipsoid
+from solvers.network import parse_description
+from solvers.network_case import load_network_case, read_case_dict
+from surrogate import StabilitySurrogate, find_islands_2d
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _first(rows, key, target):
+    for r in rows:
+        if r[key]["accuracy"] >= target:
+            return int(r["labels_used"])
+    return None
+
+
+def _fmt(v):
+    return "-" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v))
+
+
+def slices_through_equilibrium(model, system, resolution_2d: int = 101, resolution_3d: int = 21) -> list[dict]:
+    """Islands on 2-D and 3-D slices through the equilibrium (other states at their equilibrium values)."""
+    from surrogate.islands import _analyse  # a k-D slice through a point has no public entry point yet
+    from surrogate.slices import _grid
+
+    d = system.dim
+    out = []
+    planes = [(0, 1), (0, 2), (0, d - 2), (2, 4)]
+    for i, j in planes:
+        rep = find_islands_2d(model, dir1=i, dir2=j, resolution=resolution_2d, system=system)
+        out.append({"slice": f"{system.names[i]}-{system.names[j]}", "stable": rep.n_stable_components,
+                    "islands": rep.n_islands, "holes": rep.n_holes, "confirmed": rep.all_confirmed})
+    for axes in ((0, 2, 4), (0, 2, d - 2), (0, 1, 2)):
+        basis = np.eye(d)[list(axes)]
+        grid = _grid(basis, system.z0.copy(), system.lower, system.upper, resolution_3d, None)
+        rep = _analyse(model, grid, verify=True, system=system, connectivity="face", n_verify=5, threshold=None,
+                       equilibrium=system.z0, kind=None, horizon=None, label_options=None)
+        out.append({"slice": "-".join(system.names[a] for a in axes), "stable": rep.n_stable_components,
+                    "islands": rep.n_islands, "holes": rep.n_holes, "confirmed": rep.all_confirmed})
+    return out
+
+
+def run_dimension(case_path, k: int, n_strings: int, args) -> dict:
+    eq = "one" if k == 1 else ("each" if k == n_strings else k)
+    case = load_network_case(case_path, equivalents=eq)
+    system = PlantSystem(case)
+    ell = lyapunov_ellipsoid(system, level=case.level)
+    rng = np.random.default_rng([args.seed, 1])
+    z = rng.uniform(system.lower, system.upper, size=(args.label_points, system.dim))
+    t = time.perf_counter()
+    y = label(system, z, horizon=case.horizon, kind="tlroa", ellipsoid=ell)
+    lps = len(z) / (time.perf_counter() - t)
+
+    template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, seed=args.seed, out_of_domain="ignore")
+    learner = ActiveLearner(system, template, horizon=case.horizon, seed=args.seed, ellipsoid=ell,
+                            n_val=args.n_val, n_val_band=args.n_val_band, final_epochs=FINAL_EPOCHS)
+    t = time.perf_counter()
+    model, history = learner.run(label_budget=args.budget, batch_size=args.batch_size)
+    t_run = time.perf_counter() - t
+    rounds = history.rounds
+    counts = sorted({max(100, int(args.budget * f)) for f in (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1)})
+    t = time.perf_counter()
+    base = uniform_baseline(learner, counts, learner.validation_)
+    t_base = time.perf_counter() - t
+    out = {
+        "dimension": system.dim, "equivalents": k, "ports": [c.name for c in case.converters],
+        "labels_per_s": lps, "stable_fraction": float(y.mean()),
+        "al_rounds": len(rounds), "stopped": history.stopped, "labels_used": rounds[-1]["labels_used"],
+        "al_final": {"uniform": rounds[-1]["val_uniform"]["accuracy"], "band": rounds[-1]["val_band"]["accuracy"]},
+        "uniform_final": {"uniform": base[-1]["val_uniform"]["accuracy"], "band": base[-1]["val_band"]["accuracy"],
+                          "labels": base[-1]["labels_used"]},
+        "seconds": {"run": t_run, "labelling": sum(r["label_seconds"] for r in rounds),
+                    "training": sum(r["train_seconds"] for r in rounds), "uniform_curve": t_base},
+        "history": history.to_dict(), "uniform_curve": base,
+    }
+    for key, target, name in (("val_uniform", 0.99, "uniform99"), ("val_band", 0.95, "band95")):
+        a, u = _first(rounds, key, target), _first(base, key, target)
+        out[name] = {"active": a, "uniform": u, "ratio": (a / u) if (a is not None and u is not None) else None}
+    target = base[-1]["val_band"]["accuracy"]
+    reach = _first(rounds, "val_band", target)
+    out["reach_uniform_final_band"] = {"target": target, "labels": reach,
+                                       "fraction_of_budget": None if reach is None else reach / base[-1]["labels_used"]}
+    if args.islands and system.dim == 8:
+        t = time.perf_counter()
+        out["slices"] = slices_through_equilibrium(model, system)
+        out["seconds"]["slices"] = time.perf_counter() - t
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--case", default=str(ROOT / "cases" / "five_strings.toml"))
+    ap.add_argument("--dims", default="4,6,8,12", help="state dimensions 2 (k + 1), k = WT equivalents")
+    ap.add_argument("--budget", type=int, default=3000, help="training labels per dimension")
+    ap.add_argument("--batch-size", type=int, default=300)
+    ap.add_argument("--n-val", type=int, default=2000, help="uniform validation points")
+    ap.add_argument("--n-val-band", type=int, default=500, help="band validation points")
+    ap.add_argument("--label-points", type=int, default=1000, help="points timed for labels/s")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--islands", action="store_true", help="islands on 2-D/3-D slices at dimension 8")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+
+    d = read_case_dict(args.case)
+    desc = parse_description(d, Path(args.case).name)
+    n_strings = sum(p.string for p in desc.ports)
+    others = desc.n_ports - n_strings
+    results = []
+    for dim in (int(v) for v in args.dims.split(",")):
+        k = dim // 2 - others
+        if dim % 2 or not 1 <= k <= n_strings:
+            raise SystemExit(f"dimension {dim} needs {k} WT equivalents; the case has {n_strings} strings")
+        t = time.perf_counter()
+        r = run_dimension(args.case, k, n_strings, args)
+        r["seconds"]["total"] = time.perf_counter() - t
+        results.append(r)
+        print(f"  dimension {dim} done in {r['seconds']['total']:.0f} s", flush=True)
+
+    print(f"\n{Path(args.case).name}, tlroa, budget {args.budget}, batch {args.batch_size}, seed {args.seed}, "
+          f"validation {args.n_val} uniform + {args.n_val_band} band points")
+    rows = [
+        ("state dimension", lambda r: r["dimension"]),
+        ("WT equivalents", lambda r: r["equivalents"]),
+        ("labels/s", lambda r: f"{r['labels_per_s']:.0f}"),
+        ("stable share of the domain", lambda r: f"{100 * r['stable_fraction']:.2f} %"),
+        ("AL labels used / rounds", lambda r: f"{r['labels_used']}/{r['al_rounds']}"),
+        ("AL val. acc. uniform [%]", lambda r: f"{100 * r['al_final']['uniform']:.2f}"),
+        ("uniform val. acc. uniform [%]", lambda r: f"{100 * r['uniform_final']['uniform']:.2f}"),
+        ("AL val. acc. band [%]", lambda r: f"{100 * r['al_final']['band']:.2f}"),
+        ("uniform val. acc. band [%]", lambda r: f"{100 * r['uniform_final']['band']:.2f}"),
+        ("labels to 99 % uniform: AL", lambda r: _fmt(r["uniform99"]["active"])),
+        ("  uniform sample", lambda r: _fmt(r["uniform99"]["uniform"]) if r["uniform99"]["uniform"] else "> budget"),
+        ("  ratio", lambda r: _fmt(r["uniform99"]["ratio"])),
+        ("labels to 95 % band: AL", lambda r: _fmt(r["band95"]["active"])),
+        ("  uniform sample", lambda r: _fmt(r["band95"]["uniform"]) if r["band95"]["uniform"] else "> budget"),
+        ("  ratio", lambda r: _fmt(r["band95"]["ratio"])),
+        ("AL labels to uniform's final band acc.", lambda r: _fmt(r["reach_uniform_final_band"]["labels"])),
+        ("  fraction of budget (goal d=8: <= 0.1)", lambda r: _fmt(r["reach_uniform_final_band"]["fraction_of_budget"])),
+        ("roa train wall time [s]", lambda r: f"{r['seconds']['run']:.0f}"),
+        ("  labelling / training [s]", lambda r: f"{r['seconds']['labelling']:.0f} / {r['seconds']['training']:.0f}"),
+    ]
+    w = 42
+    print(f"{'':{w}s}" + "".join(f"{'d = ' + str(r['dimension']):>12s}" for r in results))
+    for name, fn in rows:
+        print(f"{name:{w}s}" + "".join(f"{str(fn(r)):>12s}" for r in results))
+    for r in results:
+        for s in r.get("slices", []):
+            print(f"slice {s['slice']:24s} stable components {s['stable']}, islands {s['islands']}, "
+                  f"holes {s['holes']}, confirmed by the solver: {s['confirmed']}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2, default=float))
+
+
+if __name__ == "__main__":
+    main()
