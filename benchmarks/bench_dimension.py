@@ -9,7 +9,7 @@ The plant of ``--case`` (a network description with strings) is reduced to ``k``
 * labels/s: forward TLRoA labels of uniform points (``solvers.label``);
 * active learning as ``roa train`` runs it (``sampling.ActiveLearner`` with the CLI's network
   and final fit, no baseline inside the run), and a uniform sample of the same sizes
-  (``sampling.uniform_baseline`` at ``budget x 1/16 .. 1``), both judged on the learner's
+  (as ``sampling.uniform_baseline``, at ``budget x 1/16 .. 1``), both judged on the learner's
   validation sets (fresh solver labels: uniform points and a band around the boundary);
 * the labels each needs to reach 99 % uniform and 95 % band accuracy and their ratio (active
   / uniform; "> budget" where uniform does not get there);
@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sampling import ActiveLearner, uniform_baseline
+from sampling import ActiveLearner, error_rates
 from sampling.cli import FINAL_EPOCHS, TRAIN_HIDDEN
 from solvers import PlantSystem, label, lyapunov_ellipsoid
 from solvers.network import parse_description
@@ -74,6 +74,30 @@ def slices_through_equilibrium(model, system, resolution_2d: int = 101, resoluti
     return out
 
 
+def _uniform_curve(learner, counts, seed: int) -> list[dict]:
+    """As ``sampling.uniform_baseline`` (a fresh model per count, judged on the learner's validation
+    sets), except that a sample holding one class only (no stable point:
+    common at dimension 12) is scored as the constant classifier it forces instead of failing."""
+    val = learner.validation_
+    system = learner.system
+    bz, by = np.zeros((0, system.dim)), np.zeros(0, bool)
+    out = []
+    for r, n in enumerate(counts):
+        rng = np.random.default_rng([seed, r, 7])
+        nz = rng.uniform(system.lower, system.upper, size=(n - len(bz), system.dim))
+        bz, by = np.vstack([bz, nz]), np.concatenate([by, learner.label_fn(nz)])
+        if by.all() or not by.any():
+            ev = {k: error_rates(np.full(len(ts.y), bool(by[0])), ts.y) for k, ts in val.items()}
+            ev["one_class"] = True
+        else:
+            m = learner._new_model()
+            learner._fit(m, bz, by, warm=False)
+            ev = learner._evaluate(m, val)
+        out.append({"round": r, "labels_used": int(len(bz)), "val_uniform": ev["uniform"], "val_band": ev["band"],
+                    "stable_labels": int(by.sum())})
+    return out
+
+
 def run_dimension(case_path, k: int, n_strings: int, args) -> dict:
     eq = "one" if k == 1 else ("each" if k == n_strings else k)
     case = load_network_case(case_path, equivalents=eq)
@@ -94,7 +118,7 @@ def run_dimension(case_path, k: int, n_strings: int, args) -> dict:
     rounds = history.rounds
     counts = sorted({max(100, int(args.budget * f)) for f in (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1)})
     t = time.perf_counter()
-    base = uniform_baseline(learner, counts, learner.validation_)
+    base = _uniform_curve(learner, counts, args.seed)
     t_base = time.perf_counter() - t
     out = {
         "dimension": system.dim, "equivalents": k, "ports": [c.name for c in case.converters],
@@ -149,7 +173,10 @@ def main() -> None:
         r = run_dimension(args.case, k, n_strings, args)
         r["seconds"]["total"] = time.perf_counter() - t
         results.append(r)
-        print(f"  dimension {dim} done in {r['seconds']['total']:.0f} s", flush=True)
+        print(f"  dimension {dim} done in {r['seconds']['total']:.0f} s: {r['labels_per_s']:.0f} labels/s, "
+              f"validation accuracy uniform / band: active {100 * r['al_final']['uniform']:.2f} / "
+              f"{100 * r['al_final']['band']:.2f} %, uniform sample {100 * r['uniform_final']['uniform']:.2f} / "
+              f"{100 * r['uniform_final']['band']:.2f} %", flush=True)
 
     print(f"\n{Path(args.case).name}, tlroa, budget {args.budget}, batch {args.batch_size}, seed {args.seed}, "
           f"validation {args.n_val} uniform + {args.n_val_band} band points")
