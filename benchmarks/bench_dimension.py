@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from sampling import ActiveLearner, error_rates
-from sampling.cli import FINAL_EPOCHS, TRAIN_HIDDEN
+from sampling.defaults import FINAL_EPOCHS, TRAIN_HIDDEN
 from solvers import PlantSystem, label, lyapunov_ellipsoid
 from solvers.network import parse_description
 from solvers.network_case import load_network_case, read_case_dict

@@ -4,6 +4,7 @@
     roa train --case seed|CASE.toml [--budget N] [--batch-size B] --out DIR
     roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy]
     roa slice MODEL --normal 1,1,1,1 --intercept 30 [--resolution N] --out FIG.png
+    roa network CASE.toml [--scan SCAN.csv] [--equivalents each|one|K] --out DIR
 
 Bad paths, files and options end with a one-line ``roa: error: ...`` and exit status 2, never a
 traceback.  A new command is a module here with ``add_parser(subparsers)`` (which registers the
@@ -22,7 +23,7 @@ from .common import CLIError, OneLineParser
 __all__ = ["main", "build_parser", "CLIError", "COMMANDS"]
 
 #: The sub-commands, each a module of this package, in the order ``roa --help`` lists them.
-COMMANDS = ("tlroa", "train", "query", "slice")
+COMMANDS = ("tlroa", "train", "query", "slice", "network")
 
 
 def build_parser() -> argparse.ArgumentParser:
