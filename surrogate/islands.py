@@ -18,9 +18,11 @@ With ``verify=True`` a few interior nodes of every reported component (those far
 component's edge) are labelled by an oracle the caller hands in, ``label_fn(z) -> bool array``
 (this project's solver through :func:`solvers.labeller`, another simulator, a measurement); a
 component is ``confirmed`` when the oracle agrees with its class on a majority of them, so a
-surrogate artefact is not reported as a finding.  Where several stable components are reported,
-the oracle also labels points on the segment between each island (or hole) and its nearest rival
-and a component joined to it through the gap is not confirmed (:mod:`surrogate.island_checks`).
+surrogate artefact is not reported as a finding.  An island (or hole) is confirmed only when it is
+also found apart from its nearest rival: the oracle labels a locally refined grid around both
+(2 and 4 times finer by default) and a path through its set at full connectivity joins them
+(``separation`` "joined", "separated" at a resolution, or "undecided";
+:mod:`surrogate.island_checks`).
 The main component, or without one the largest stable component, is the reference and is not
 checked for separation.  Nothing here imports a solver.
 
@@ -64,6 +66,18 @@ def _equilibrium(model, equilibrium, dim: int) -> np.ndarray | None:
     if z0.size != dim or not np.all(np.isfinite(z0)):
         raise ValueError(f"equilibrium must be {dim} finite numbers, got {z0.tolist()}")
     return z0
+
+
+def _check_refine(refine, max_refine_points) -> tuple:
+    try:
+        r = tuple(refine)
+    except TypeError:
+        raise ValueError(f"refine must be a sequence of integer factors >= 2, got {refine!r}") from None
+    if not r or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 2 for v in r):
+        raise ValueError(f"refine must be a non-empty sequence of integer factors >= 2, got {refine!r}")
+    if isinstance(max_refine_points, bool) or not isinstance(max_refine_points, (int, np.integer)) or max_refine_points < 1:
+        raise ValueError(f"max_refine_points must be a positive integer, got {max_refine_points!r}")
+    return tuple(int(v) for v in r)
 
 
 def _check_inputs(model, connectivity, n_verify, verify, label_fn) -> None:
@@ -121,7 +135,8 @@ def _touching(labels: np.ndarray, outside: np.ndarray, structure: np.ndarray) ->
     return set(np.unique(labels[near & (labels > 0)]).tolist())
 
 
-def _analyse(model, grid: SliceGrid, *, verify, label_fn, connectivity, n_verify, threshold, equilibrium) -> SliceReport:
+def _analyse(model, grid: SliceGrid, *, verify, label_fn, connectivity, n_verify, threshold, equilibrium,
+             refine=(2, 4), max_refine_points=100_000) -> SliceReport:
     k = grid.ndim
     dim = grid.dim
     if len(model.lower_) != dim:
@@ -184,7 +199,7 @@ def _analyse(model, grid: SliceGrid, *, verify, label_fn, connectivity, n_verify
         comps += sorted(holes, key=lambda c: (-c.n_cells, c.label))
 
     if verify and comps:
-        verify_components(comps, lab_s, lab_u, grid, label_fn, n_verify)
+        verify_components(comps, lab_s, lab_u, grid, label_fn, n_verify, refine, max_refine_points)
 
     fp = getattr(label_fn, "fingerprint", None) if verify else None
     names = tuple(getattr(model, "names_", None) or (f"x{i + 1}" for i in range(dim)))
@@ -217,6 +232,8 @@ def find_islands(
     *,
     threshold: float | None = None,
     equilibrium=None,
+    refine=(2, 4),
+    max_refine_points: int = 100_000,
 ) -> SliceReport:
     """Components of the surrogate's stable set on the hyperplane ``normal . z = intercept``.
 
@@ -251,6 +268,11 @@ def find_islands(
         The equilibrium [coordinate units] (default the one recorded in the model's metadata,
         ``metadata_["system"]["describe"]["equilibrium"]``); its projection onto the slice
         marks the main component.
+    refine : sequence of int
+        Refinement factors of the separation check (each >= 2); an island or hole is
+        "separated" only when every level finds no path to its rival.
+    max_refine_points : int
+        Oracle labels per refinement level at most; components beyond it stay "undecided".
 
     Returns
     -------
@@ -264,15 +286,16 @@ def find_islands(
         fingerprint differs from the model's.
     """
     _check_inputs(model, connectivity, n_verify, verify, label_fn)
+    refine = _check_refine(refine, max_refine_points)
     grid = slice_grid(model.lower_, model.upper_, normal, intercept, resolution, bounds)
     return _analyse(
         model, grid, verify=verify, label_fn=label_fn, connectivity=connectivity, n_verify=int(n_verify),
-        threshold=threshold, equilibrium=equilibrium,
+        threshold=threshold, equilibrium=equilibrium, refine=refine, max_refine_points=int(max_refine_points),
     )
 
 
 _OPTIONS = {"verify": True, "label_fn": None, "connectivity": "face", "n_verify": 5, "threshold": None,
-            "equilibrium": None}
+            "equilibrium": None, "refine": (2, 4), "max_refine_points": 100_000}
 
 
 def find_islands_2d(model, point=None, dir1=0, dir2=1, resolution=None, bounds=None, **options) -> SliceReport:
@@ -291,8 +314,8 @@ def find_islands_2d(model, point=None, dir1=0, dir2=1, resolution=None, bounds=N
         As in :func:`find_islands`; ``bounds`` are offsets from ``point`` along the
         (orthonormalised) directions [coordinate units].
     **options
-        ``verify``, ``label_fn``, ``connectivity``, ``n_verify``, ``threshold``, ``equilibrium``:
-        keywords with the meaning and defaults of :func:`find_islands`.
+        ``verify``, ``label_fn``, ``connectivity``, ``n_verify``, ``threshold``, ``equilibrium``,
+        ``refine``, ``max_refine_points``: keywords with the meaning and defaults of :func:`find_islands`.
 
     Returns
     -------
@@ -303,6 +326,7 @@ def find_islands_2d(model, point=None, dir1=0, dir2=1, resolution=None, bounds=N
         raise TypeError(f"find_islands_2d() got unexpected keyword arguments {unknown}; options are {sorted(_OPTIONS)}")
     o = {**_OPTIONS, **options}
     _check_inputs(model, o["connectivity"], o["n_verify"], o["verify"], o["label_fn"])
+    refine = _check_refine(o["refine"], o["max_refine_points"])
     dim = len(model.lower_)
     z0 = _equilibrium(model, o["equilibrium"], dim)
     if point is None:
@@ -312,5 +336,6 @@ def find_islands_2d(model, point=None, dir1=0, dir2=1, resolution=None, bounds=N
     grid = plane_grid_2d(point, dir1, dir2, model.lower_, model.upper_, resolution, bounds)
     return _analyse(
         model, grid, verify=o["verify"], label_fn=o["label_fn"], connectivity=o["connectivity"],
-        n_verify=int(o["n_verify"]), threshold=o["threshold"], equilibrium=z0,
+        n_verify=int(o["n_verify"]), threshold=o["threshold"], equilibrium=z0, refine=refine,
+        max_refine_points=int(o["max_refine_points"]),
     )

@@ -46,13 +46,16 @@ class Component:
         Nodes labelled by the solver, and how many of those the solver put in the component's
         class (0 when not verified).
     confirmed : bool or None
-        ``n_agree > n_checked / 2`` and not found joined to another component (``separated`` not
-        False); None when not verified.
-    separated : bool or None
-        For an island or a hole: False when the solver put every point of the segment to the
-        nearest other component of its class in that class (joined through the gap), True when
-        at least one lies in the other class; None when not checked (the reference component:
-        the main one, else the largest stable one; no verification).
+        ``n_agree > n_checked / 2`` and, for an island or a hole, ``separation == "separated"``;
+        None when not verified.
+    separation : {"joined", "separated", "undecided"} or None
+        For an island or a hole, whether the oracle's set joins it to its rival (the nearest
+        other stable component; for a hole the outer unstable set) on a locally refined grid at
+        full connectivity (:mod:`surrogate.island_checks`); None when not checked (the
+        reference component: the main one, else the largest stable one; a component the
+        oracle did not confirm; no verification).
+    separation_h : float or None
+        For ``"separated"``: the finest node spacing at which no path was found [slice units].
     checked_z : numpy.ndarray, shape (n_checked, d)
         The nodes that were labelled [coordinate units].
     """
@@ -71,7 +74,8 @@ class Component:
     n_agree: int = 0
     confirmed: bool | None = None
     checked_z: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
-    separated: bool | None = None
+    separation: str | None = None
+    separation_h: float | None = None
 
     def to_dict(self) -> dict:
         """JSON-able dict (arrays as lists, NaN as None)."""
@@ -89,9 +93,23 @@ class Component:
             "n_checked": int(self.n_checked),
             "n_agree": int(self.n_agree),
             "confirmed": self.confirmed,
-            "separated": self.separated,
+            "separation": self.separation,
+            "separation_h": self.separation_h,
             "checked_z": np.asarray(self.checked_z).tolist(),
         }
+
+
+def _confirmation(c: Component) -> str:
+    """The table's "confirmed" cell: yes (with the resolution of the separation), NO, undecided."""
+    if c.confirmed is None:
+        return "-"
+    if c.separation == "joined":
+        return "NO joined"
+    if c.separation == "undecided":
+        return "undecided"
+    if not c.confirmed:
+        return "NO"
+    return "yes" if c.separation_h is None else f"yes, h={c.separation_h:.3g}"
 
 
 @dataclass
@@ -232,15 +250,16 @@ class SliceReport:
         def num(v, i):  # rounding noise of a symmetric slice prints as 0
             return f"{0.0 if abs(v) < 1e-12 * max(scale[i], 1.0) else v:.4g}"
 
-        head = f"{'#':>3}  {'role':6}  {'class':8}  {'cells':>8}  {'volume':>10}  {'mean unc.':>9}  {'solver':>7}  {'confirmed':9}  centroid"
+        head = (f"{'#':>3}  {'role':6}  {'class':8}  {'cells':>8}  {'volume':>10}  {'mean unc.':>9}  {'solver':>7}  "
+                f"{'confirmed':16}  centroid")
         lines += [head, "-" * len(head)]
         for n, c in enumerate(self.components[:max_rows]):
             solver = f"{c.n_agree}/{c.n_checked}" if c.confirmed is not None else "-"
-            conf = "-" if c.confirmed is None else ("yes" if c.confirmed else ("NO joined" if c.separated is False else "NO"))
+            conf = _confirmation(c)
             unc = "n/a" if not np.isfinite(c.mean_uncertainty) else f"{c.mean_uncertainty:.3g}"
             cen = ", ".join(f"{nm}={num(v, i)}" for i, (nm, v) in enumerate(zip(self.names, c.centroid)))
             lines.append(
-                f"{n + 1:>3}  {c.role:6}  {c.cls:8}  {c.n_cells:>8d}  {c.volume:>10.4g}  {unc:>9}  {solver:>7}  {conf:9}  {cen}"
+                f"{n + 1:>3}  {c.role:6}  {c.cls:8}  {c.n_cells:>8d}  {c.volume:>10.4g}  {unc:>9}  {solver:>7}  {conf:16}  {cen}"
             )
             box = ", ".join(
                 f"{nm} in [{num(lo, i)}, {num(hi, i)}]"
@@ -254,12 +273,12 @@ class SliceReport:
             f"{self.n_holes} hole(s)"
         )
         if self.verified:
-            bad = [str(i + 1) for i, c in enumerate(self.components) if not c.confirmed]
+            bad = [str(i + 1) for i, c in enumerate(self.components) if not c.confirmed and c.separation != "undecided"]
+            open_ = [str(i + 1) for i, c in enumerate(self.components) if c.separation == "undecided"]
             h = "default horizon" if self.horizon is None else f"horizon {self.horizon:g} s"
-            summary += (
-                f"; solver ({self.kind}, {h}): "
-                + ("all confirmed" if not bad else f"NOT confirmed: #{', #'.join(bad)}")
-            )
+            parts = ([f"NOT confirmed: #{', #'.join(bad)}"] if bad else []) + (
+                [f"separation undecided: #{', #'.join(open_)}"] if open_ else [])
+            summary += f"; solver ({self.kind}, {h}): " + ("; ".join(parts) if parts else "all confirmed")
         else:
             summary += "; not checked with the solver"
         lines.append(summary)

@@ -165,19 +165,20 @@ def test_a_region_cut_in_two_by_the_model_is_not_reported_as_two_islands(cup):
     assert (r.n_stable_components, r.n_islands) == (2, 2)
     assert all(c.n_agree == c.n_checked for c in r.islands)  # each half is stable ...
     ref, other = r.islands  # the equilibrium lies in the cut: the larger half is the reference
-    assert ref.separated is None and ref.confirmed
-    assert other.separated is False and other.confirmed is False  # ... but joined to the other
+    assert ref.separation is None and ref.confirmed
+    assert other.separation == "joined" and other.confirmed is False  # ... but joined to the other
     assert "NO joined" in r.table() and not r.all_confirmed
-    assert [c["separated"] for c in r.to_dict()["components"][:2]] == [None, False]
+    assert [c["separation"] for c in r.to_dict()["components"][:2]] == [None, "joined"]
 
 
 def test_truly_separate_islands_and_holes_are_separated(cup, saddle):
     lobes = find_islands(ExactModel(-1.0, saddle), [0, 0, 1], 1.5, label_fn=check(saddle))
-    assert [c.separated for c in lobes.islands] == [None, True]  # the first is the reference
+    assert [c.separation for c in lobes.islands] == [None, "separated"]  # the first is the reference
+    assert lobes.islands[1].separation_h == pytest.approx(lobes.grid.spacing.max() / 4)
     assert lobes.all_confirmed
     ring = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5, label_fn=check(cup))
-    assert ring.holes[0].separated is True and ring.holes[0].confirmed
-    assert ring.stable_components[0].separated is None  # a single stable component: nothing to join
+    assert ring.holes[0].separation == "separated" and ring.holes[0].confirmed
+    assert ring.stable_components[0].separation is None  # a single stable component: nothing to join
 
 
 def test_holes_in_three_dimensional_cross_sections():
