@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from surrogate.files import atomic_savez, atomic_write_json
+from surrogate.files import atomic_savez, atomic_write_json, remove_orphans
 
 from .state import LearnerState
 
@@ -31,6 +31,7 @@ class RoundStore:
     def __init__(self, workdir) -> None:
         self.dir = Path(workdir)
         self.dir.mkdir(parents=True, exist_ok=True)
+        remove_orphans(self.dir)  # temporary files of a killed run
 
     @property
     def state_path(self) -> Path:
@@ -82,4 +83,10 @@ class RoundStore:
         meta, data, model_path = self.load()
         if check is not None:
             check(meta)
-        return LearnerState.from_files(meta, data, load_model(model_path), scale)
+        model = load_model(model_path)
+        try:
+            return LearnerState.from_files(meta, data, model, scale)
+        except KeyError as exc:
+            raise ValueError(
+                f"checkpoint {self.state_path} is incomplete: {meta.get('data')} or state.json has no {exc.args[0]!r}"
+            ) from None

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .checks import number, positive_number
+
 __all__ = [
     "CaseError",
     "Network",
@@ -45,23 +47,22 @@ DEFAULT_FRT_GAIN = 2.0
 
 
 def _finite(name: str, v) -> float:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise CaseError(f"{name} must be a number, got {v!r}") from None
-    if not math.isfinite(x):
-        raise CaseError(f"{name} must be finite, got {v!r}")
-    return x
+    return number(name, v, CaseError)
 
 
 def _positive(name: str, v) -> float:
-    x = _finite(name, v)
-    if x <= 0:
-        raise CaseError(f"{name} must be positive, got {x}")
-    return x
+    return positive_number(name, v, CaseError)
 
 
 def _array(name: str, v) -> np.ndarray:
+    items = v.tolist() if isinstance(v, np.ndarray) else v
+    if not isinstance(items, (list, tuple)):
+        items = [items]
+    flat = []
+    for x in items:
+        flat.extend(x if isinstance(x, (list, tuple)) else [x])
+    for x in flat:
+        number(f"{name} entries", x, CaseError)
     try:
         return np.asarray(v, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
@@ -75,6 +76,10 @@ def _unknown(d: dict, allowed, where: str) -> None:
 
 
 def _matrix(name: str, m, n: int) -> np.ndarray:
+    if isinstance(m, (list, tuple)):
+        for row in m:
+            for x in (row if isinstance(row, (list, tuple)) else [row]):
+                number(f"{name} entries", x, CaseError)
     try:
         a = np.asarray(m, dtype=np.float64)
     except (TypeError, ValueError):
@@ -447,6 +452,12 @@ class PlantCase:
         n = len(convs)
         net = d["network"]
         _require(net, ("R", "L", "E_d"), f"{source}: network")
+        ports = len(net["R"]) if isinstance(net["R"], list) else None
+        if ports is not None and ports != n and all(isinstance(r, list) and len(r) == ports for r in net["R"]):
+            raise CaseError(
+                f"{source}: network.R is {ports} x {ports} ({ports} ports) but {n} [[converter]] table(s) "
+                f"are given: each port needs one converter"
+            )
         _unknown(net, ("R", "L", "E_d", "E_q"), f"{source}: network")
         network = Network.build(net["R"], net["L"], net["E_d"], net.get("E_q", [0.0] * n), n)
         converters = []
@@ -582,6 +593,10 @@ def seed_case() -> PlantCase:
 
 
 # --------------------------------------------------------------------------- TOML
+#: Largest case file read [bytes]; a real case is a few KiB.
+MAX_CASE_BYTES = 1 << 20
+
+
 def load_case(path) -> PlantCase:
     """Read and validate a case from a TOML file (layout: :meth:`PlantCase.to_dict`).
 
@@ -592,9 +607,16 @@ def load_case(path) -> PlantCase:
     """
     p = Path(path)
     try:
-        text = p.read_text()
+        with p.open("rb") as fh:
+            raw = fh.read(MAX_CASE_BYTES + 1)  # never more: /dev/zero is a "file" too
     except OSError as exc:
         raise CaseError(f"cannot read case file {p}: {exc.strerror}") from None
+    if len(raw) > MAX_CASE_BYTES:
+        raise CaseError(f"case file {p} is larger than {MAX_CASE_BYTES // 1024} KiB: not a case")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise CaseError(f"case file {p} is not UTF-8 text (a binary file?)") from None
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .checks import positive_int, positive_number
 from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
 from .integrate import Event, integrate
 from .status import Status
@@ -64,10 +65,9 @@ class LabelResult:
 def _resolve(system, kind, horizon, roa_horizon):
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
-    T = float(horizon if kind == "tlroa" else roa_horizon)
-    if not (np.isfinite(T) and T > 0):
-        raise ValueError(f"horizon must be positive and finite, got {T!r}")
-    return T
+    if kind == "tlroa":
+        return positive_number("horizon [s]", horizon)
+    return positive_number("roa_horizon [s]", roa_horizon)
 
 
 def label_details(
@@ -106,13 +106,20 @@ def label_details(
         of backward runs near the horizon) need tighter tolerances: there 1e-5 flips a few
         per cent of them, 1e-7 none.
     chunk : int
-        Points integrated at once (bounds memory).
+        Points integrated at once (bounds memory), at least 1.
+
+    Raises
+    ------
+    ValueError
+        Naming the argument: an unknown ``kind``, a horizon that is not a positive finite
+        number (None included), a ``chunk`` that is not a positive integer, bad points.
 
     Returns
     -------
     LabelResult
     """
     T = _resolve(system, kind, horizon, roa_horizon)
+    chunk = positive_int("chunk", chunk)
     zz = system.check_z(z)
     ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(system)
     events = (region_event(system, ell), *system.label_events(ell, T))

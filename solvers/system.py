@@ -214,6 +214,7 @@ class ODESystem:
         if int(dim) != dim or dim < 1:
             raise ValueError(f"dim must be a positive integer, got {dim!r}")
         self._f = f
+        self._f_checked = False
         self.name = str(name)
         self._set_geometry(int(dim), equilibrium, lower, upper, names, units, escape)
 
@@ -289,6 +290,7 @@ class ODESystem:
     # ------------------------------------------------------------------ integration interface
     # These four are the integrator's view; users work with z.
     n_stages: int = 1
+    _f_checked: bool = False  # set by the first call of rhs
     switch_times: tuple[float, ...] = ()
 
     @property
@@ -305,8 +307,22 @@ class ODESystem:
         return x
 
     def rhs(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
-        """Right-hand side on the integration state; ``stage`` is each sample's stage index."""
-        return self._f(t, x)
+        """Right-hand side on the integration state; ``stage`` is each sample's stage index.
+
+        The first call checks that ``f`` returns a float64 tensor of the shape of ``x`` (a wrong
+        shape would otherwise be broadcast into wrong labels).
+        """
+        dx = self._f(t, x)
+        if not self._f_checked:
+            if not isinstance(dx, torch.Tensor) or tuple(dx.shape) != tuple(x.shape) or dx.dtype != x.dtype:
+                got = (f"shape {tuple(dx.shape)} and dtype {dx.dtype}" if isinstance(dx, torch.Tensor)
+                       else type(dx).__name__)
+                raise ValueError(
+                    f"f(t, x) of system {self.name!r} must return a tensor of x's shape {tuple(x.shape)} and "
+                    f"dtype {x.dtype}, got {got}"
+                )
+            self._f_checked = True
+        return dx
 
     def label_events(self, ellipsoid, horizon: float) -> tuple:
         """Terminal events that prove a trajectory will *not* enter ``ellipsoid`` by ``horizon``.

@@ -537,7 +537,7 @@ class StabilitySurrogate(BaseEstimator):
         return save_model(self, path)
 
     @classmethod
-    def load(cls, path: str | os.PathLike, system=None) -> "StabilitySurrogate":
+    def load(cls, path: str | os.PathLike, system=None, *, out_of_domain: str = "warn") -> "StabilitySurrogate":
         """Read a model written by :meth:`save` (:func:`surrogate.model_file.load_model`).
 
         Parameters
@@ -546,6 +546,9 @@ class StabilitySurrogate(BaseEstimator):
             The file.
         system : ODESystem-like, optional
             The system the model will be used with; its ``fingerprint`` must equal the saved one.
+        out_of_domain : {"warn", "raise", "ignore"}
+            Handling of points outside the domain box by the loaded model (the class default;
+            the setting the model was saved with is not restored).
 
         Raises
         ------
@@ -555,4 +558,4 @@ class StabilitySurrogate(BaseEstimator):
             If the file is truncated, corrupt or not a surrogate file, or if ``system``'s
             fingerprint differs from the one the model was trained for.
         """
-        return load_model(cls, path, system)
+        return load_model(cls, path, system, out_of_domain)

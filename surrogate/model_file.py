@@ -12,8 +12,11 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata
+import io
 import json
+import math
 import os
+import re
 import time
 import warnings
 from pathlib import Path
@@ -28,7 +31,9 @@ __all__ = ["save_model", "load_model", "package_version", "FILE_FORMAT", "FILE_F
 
 #: Value of the ``"format"`` entry that marks a saved surrogate.
 FILE_FORMAT = "wpp-roa-surrogate"
-FILE_FORMAT_VERSION = 1
+#: Version 2 puts the training history inside the checksum; version 1 files are still read.
+FILE_FORMAT_VERSION = 2
+_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
 def package_version() -> str:
@@ -52,21 +57,31 @@ def save_model(est, path: str | os.PathLike) -> Path:
     except (TypeError, ValueError) as exc:
         raise ValueError(f"metadata_ must be JSON-able to save: {exc}") from None
     tensors = est.members_.tensors()
+    history_json = json.dumps(getattr(est, "history_", {}))
     blob = {
         "format": FILE_FORMAT,
         "format_version": FILE_FORMAT_VERSION,
         "metadata": meta_json,
-        "history": json.dumps(getattr(est, "history_", {})),
-        "checksum": _checksum(tensors, meta_json),
+        "history": history_json,
+        "checksum": _checksum(tensors, meta_json, history_json),
         "tensors": tensors,
     }
-    atomic_write(path, lambda fh: torch.save(blob, fh), make_parents=False)
+    buf = io.BytesIO()  # serialise first: a full disk then fails in a plain write, an OSError naming the file
+    torch.save(blob, buf)
+    data = buf.getvalue()
+    atomic_write(path, lambda fh: fh.write(data), make_parents=False)
     return path
 
 
-def load_model(cls, path: str | os.PathLike, system=None):
-    """Read a model written by :func:`save_model` as an instance of ``cls`` (see :meth:`StabilitySurrogate.load`)."""
+def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "warn"):
+    """Read a model written by :func:`save_model` as an instance of ``cls`` (see :meth:`StabilitySurrogate.load`).
+
+    The saved ``out_of_domain`` setting is not restored: a loaded model uses ``out_of_domain``
+    (default the class default, "warn") unless the caller says otherwise.
+    """
     path = Path(path)
+    if out_of_domain not in ("warn", "raise", "ignore"):
+        raise ValueError(f"out_of_domain must be one of ('warn', 'raise', 'ignore'), got {out_of_domain!r}")
     if not path.is_file():
         raise FileNotFoundError(f"no surrogate file at {path}")
     bad = f"{path} is truncated or not a surrogate file"
@@ -75,23 +90,33 @@ def load_model(cls, path: str | os.PathLike, system=None):
             warnings.filterwarnings("ignore", message="Detected pickle protocol")
             blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises RuntimeError, pickle.UnpicklingError, EOFError, ...
-        raise ValueError(f"{bad} ({type(exc).__name__}: {exc})") from None
+        if "weights_only" in str(exc) or "Unsupported global" in str(exc):
+            raise ValueError(f"{bad} (it holds pickled Python objects, which are refused: only tensors are read)") from None
+        first = _ANSI.sub("", str(exc)).strip().splitlines()
+        raise ValueError(f"{bad} ({type(exc).__name__}: {first[0] if first else ''})") from None
     if not isinstance(blob, dict) or blob.get("format") != FILE_FORMAT:
         raise ValueError(f"{bad} (no {FILE_FORMAT!r} header)")
-    if blob.get("format_version", 0) > FILE_FORMAT_VERSION:
+    version = blob.get("format_version")
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise ValueError(f"{bad} (format_version must be a positive integer, got {version!r})")
+    if version > FILE_FORMAT_VERSION:
         raise ValueError(
-            f"{path} has surrogate format version {blob['format_version']}, newer than this "
+            f"{path} has surrogate format version {version}, newer than this "
             f"package reads ({FILE_FORMAT_VERSION}); upgrade wpp-roa"
         )
     try:
-        meta_json, tensors = blob["metadata"], blob["tensors"]
+        meta_json, tensors, history_json = blob["metadata"], blob["tensors"], blob.get("history", "{}")
+        if not isinstance(tensors, dict) or not all(isinstance(t, torch.Tensor) for t in tensors.values()):
+            raise TypeError("tensors must be a dict of tensors")
         meta = json.loads(meta_json)
-        history = json.loads(blob.get("history", "{}"))
-        ok = blob.get("checksum") == _checksum(tensors, meta_json)
+        history = json.loads(history_json)
+        ok = blob.get("checksum") == (_checksum(tensors, meta_json, history_json) if version >= 2
+                                      else _checksum(tensors, meta_json))
     except Exception as exc:
         raise ValueError(f"{bad} ({type(exc).__name__}: {exc})") from None
     if not ok:
         raise ValueError(f"{bad} (checksum mismatch: the content is corrupt)")
+    _check_fields(path, meta, tensors)
 
     saved_fp = (meta.get("system") or {}).get("fingerprint")
     if system is not None:
@@ -107,7 +132,8 @@ def load_model(cls, path: str | os.PathLike, system=None):
                 f"has fingerprint {fp}"
             )
     known = cls._get_param_names()
-    params = {k: v for k, v in meta["params"].items() if k in known and k != "system"}
+    params = {k: v for k, v in meta["params"].items() if k in known and k not in ("system", "out_of_domain")}
+    params["out_of_domain"] = out_of_domain
     if system is None:  # keep the box, names and units that came from the system
         dom = meta["domain"]
         params.update(lower=dom["lower"], upper=dom["upper"], names=dom["names"], units=dom["units"])
@@ -130,8 +156,35 @@ def load_model(cls, path: str | os.PathLike, system=None):
     return est
 
 
-def _checksum(tensors: dict[str, torch.Tensor], meta_json: str) -> str:
+def _check_fields(path, meta, tensors) -> None:
+    """Every field a model needs, checked after the checksum: a consistent file may still be wrong."""
+    where = f"{path}:"
+    if not isinstance(meta, dict):
+        raise ValueError(f"{where} metadata must be a JSON object")
+    for key in ("params", "domain", "architecture"):
+        if not isinstance(meta.get(key), dict):
+            raise ValueError(f"{where} metadata has no {key!r} table")
+    dom = meta["domain"]
+    for key in ("lower", "upper"):
+        v = dom.get(key)
+        if not isinstance(v, list) or not v or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v):
+            raise ValueError(f"{where} domain.{key} must be a list of finite numbers, got {v!r}")
+    if len(dom["lower"]) != len(dom["upper"]) or any(a >= b for a, b in zip(dom["lower"], dom["upper"])):
+        raise ValueError(f"{where} domain.lower must lie below domain.upper, entry by entry")
+    thr = meta.get("threshold")
+    if thr is not None and (isinstance(thr, bool) or not isinstance(thr, (int, float))
+                            or not math.isfinite(thr) or not 0.0 <= thr <= 1.0):
+        raise ValueError(f"{where} threshold must be a number in [0, 1] or null, got {thr!r}")
+    for name, t in tensors.items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise ValueError(f"{where} weights {name!r} hold NaN or infinite values")
+
+
+def _checksum(tensors: dict[str, torch.Tensor], meta_json: str, history_json: str | None = None) -> str:
     h = hashlib.sha256(meta_json.encode())
+    if history_json is not None:
+        h.update(b"\0history\0" + history_json.encode())
     for k in sorted(tensors):
         h.update(k.encode())
         h.update(tensors[k].detach().contiguous().numpy().tobytes())

@@ -5,7 +5,7 @@
     roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy]
     roa slice MODEL --normal 1,1,1,1 --intercept 30 [--resolution N] --out FIG.png
 
-Bad paths, files and options end with a one-line ``roa: error: ...`` and exit status 2, never a
+``roa --version`` prints the installed package version (``pyproject.toml``'s).  Bad paths, files and options end with a one-line ``roa: error: ...`` and exit status 2, never a
 traceback.  A new command is a module here with ``add_parser(subparsers)`` (which registers the
 sub-parser and sets ``func``, the function that runs it and returns the exit status) plus its
 name in :data:`COMMANDS`.
@@ -27,7 +27,10 @@ COMMANDS = ("tlroa", "train", "query", "slice")
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``roa`` argument parser with every command of :data:`COMMANDS`."""
+    from surrogate.model_file import package_version
+
     p = OneLineParser(prog="roa", description="Region of attraction of converter plants: TLRoA, surrogate, slices.")
+    p.add_argument("--version", action="store_true", help=f"print the version ({package_version()}) and exit")
     sub = p.add_subparsers(dest="command", parser_class=OneLineParser)
     for name in COMMANDS:
         importlib.import_module(f"{__name__}.{name}").add_parser(sub)
@@ -39,6 +42,11 @@ def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        if args.version:
+            from surrogate.model_file import package_version
+
+            print(f"roa (wpp-roa) {package_version()}")
+            return 0
         if not getattr(args, "command", None):
             raise CLIError(f"a command is required ({', '.join(COMMANDS)}); see roa --help")
         return args.func(args)

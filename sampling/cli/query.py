@@ -16,26 +16,60 @@ from .common import CLIError
 __all__ = ["add_parser", "run", "read_points"]
 
 
+def _csv_rows(path: Path) -> np.ndarray:
+    """Rows of a comma-separated file; a first line of names (no number in it) is the header."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")  # a BOM, as spreadsheet programs write it, is accepted
+    except UnicodeDecodeError:
+        raise CLIError(f"points file {str(path)!r} is not UTF-8 text") from None
+    lines = [(n + 1, ln) for n, ln in enumerate(text.splitlines()) if ln.strip()]
+    if lines and not any(_is_number(v) for v in lines[0][1].split(",")):
+        lines = lines[1:]  # a header: names only
+    if not lines:
+        raise CLIError(f"points file {str(path)!r} holds no points (empty or a header only)")
+    rows = []
+    for n, ln in lines:
+        cells = [v.strip() for v in ln.split(",")]
+        if len(cells) == 1 and (";" in ln or "\t" in ln):
+            raise CLIError(f"points file {str(path)!r} line {n}: values must be separated by commas, got {ln.strip()!r}")
+        bad = [v for v in cells if not _is_number(v)]
+        if bad:
+            raise CLIError(f"points file {str(path)!r} line {n}: {bad[0]!r} is not a number")
+        if rows and len(cells) != len(rows[0]):
+            raise CLIError(f"points file {str(path)!r} line {n} has {len(cells)} values, the first row {len(rows[0])}")
+        rows.append([float(v) for v in cells])
+    return np.array(rows, dtype=np.float64)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def read_points(path: Path) -> np.ndarray:
-    """Points, one per row, from a ``.npy`` file or a ``.csv`` file with an optional header line."""
+    """Points, one per row, from a ``.npy`` file or a ``.csv`` file with an optional header line.
+
+    A header is a first line of names (no number among them); any other line that does not
+    parse is an error naming its line, never dropped.  A UTF-8 byte-order mark is accepted.
+    """
     if not path.exists():
         raise CLIError(f"points file {str(path)!r} does not exist")
-    try:
-        if path.suffix == ".npy":
+    if path.suffix == ".csv":
+        z = _csv_rows(path)
+    elif path.suffix == ".npy":
+        try:
             z = np.load(path, allow_pickle=False)
-        elif path.suffix == ".csv":
-            with path.open() as fh:
-                first = fh.readline()
-            skip = 0
-            try:
-                [float(v) for v in first.strip().split(",") if v.strip()]
-            except ValueError:
-                skip = 1
-            z = np.loadtxt(path, delimiter=",", skiprows=skip, ndmin=2)
-        else:
-            raise CLIError(f"points file must be .csv or .npy, got {path.suffix or 'no suffix'!r}")
-    except (ValueError, OSError) as exc:
-        raise CLIError(f"cannot read points from {str(path)!r}: {str(exc).splitlines()[0]}") from None
+        except (ValueError, OSError, EOFError) as exc:
+            raise CLIError(f"cannot read points from {str(path)!r}: {str(exc).splitlines()[0]}") from None
+        if z.dtype.names is not None or not (np.issubdtype(z.dtype, np.number) or z.dtype == bool):
+            raise CLIError(f"points file {str(path)!r} must hold a plain numeric array, got dtype {z.dtype}")
+        if z.ndim not in (1, 2) or z.size == 0:
+            raise CLIError(f"points file {str(path)!r} must hold a non-empty (n, dim) array, got shape {z.shape}")
+    else:
+        raise CLIError(f"points file must be .csv or .npy, got {path.suffix or 'no suffix'!r}")
     return np.atleast_2d(np.asarray(z, dtype=np.float64))
 
 

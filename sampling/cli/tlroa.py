@@ -11,7 +11,7 @@ import time
 import numpy as np
 import torch
 
-from .common import CLIError, output_dir
+from .common import CLIError, output_dir, positive_int, seed
 
 __all__ = ["add_parser", "run"]
 
@@ -24,8 +24,11 @@ def run(args) -> int:
 
     case = resolve_case(args.case)
     horizon = case.horizon if args.horizon is None else args.horizon
-    if args.n_initial < 1:
-        raise CLIError("--n-initial must be positive")
+    positive_int("--n-initial", args.n_initial)
+    positive_int("--samples", args.samples)
+    seed(args.seed)
+    if args.horizon is not None and not (np.isfinite(args.horizon) and args.horizon > 0):
+        raise CLIError(f"--horizon must be a positive number of seconds, got {args.horizon}")
     out = output_dir(args.out)
     t0 = time.perf_counter()
     system = PlantSystem(case)

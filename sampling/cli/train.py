@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from ..defaults import DEFAULT_BATCH, DEFAULT_BUDGET, FINAL_EPOCHS, TRAIN_HIDDEN
-from .common import CLIError, output_dir, positive_int
+from .common import CLIError, output_dir, positive_int, seed
 
 __all__ = ["add_parser", "run"]
 
@@ -28,10 +28,19 @@ def run(args) -> int:
     budget = positive_int("--budget", args.budget)
     batch = positive_int("--batch-size", args.batch_size)
     positive_int("--final-epochs", args.final_epochs)
+    positive_int("--test-points", args.test_points)
+    seed(args.seed)
     if not 0 < args.max_false_stable < 1:
         raise CLIError("--max-false-stable must lie in (0, 1)")
+    if args.horizon is not None and not (np.isfinite(args.horizon) and args.horizon > 0):
+        raise CLIError(f"--horizon must be a positive number of seconds, got {args.horizon}")
     horizon = case.horizon if args.horizon is None else args.horizon
     out = output_dir(args.out)
+    from surrogate.files import remove_orphans
+
+    for d in (out, out / "checkpoints"):
+        remove_orphans(d)  # temporary files of a killed run
+    before = _seconds_before(out / "checkpoints")
     t0 = time.perf_counter()
     system = PlantSystem(case)
     ell = lyapunov_ellipsoid(system, level=case.level)
@@ -48,7 +57,7 @@ def run(args) -> int:
     rng = np.random.default_rng([args.seed, 10_000])
     tm = test_metrics(model, learner.label_fn, system.lower, system.upper, rng, n_uniform=args.test_points,
                       n_band=max(200, args.test_points // 10))
-    elapsed = time.perf_counter() - t0
+    elapsed = time.perf_counter() - t0 + before
     metrics = {
         "case": case.name, "fingerprint": system.fingerprint, "kind": args.kind, "horizon_s": horizon,
         "seed": args.seed, "label_budget": budget, "batch_size": batch,
@@ -77,6 +86,18 @@ def run(args) -> int:
               f"{100 * bl['val_band']['accuracy']:.2f} %  (active learning {100 * history.rounds[-1]['val_band']['accuracy']:.2f} %)")
     print(f"{elapsed:.0f} s; wrote {out / 'model.pt'}, metrics.json, learning_curve.png, labelled_points.png")
     return 0
+
+
+def _seconds_before(workdir) -> float:
+    """Solver and training seconds of the rounds that earlier processes finished in ``workdir`` (0 if none)."""
+    import json
+
+    try:
+        state = json.loads((workdir / "state.json").read_text())
+        rounds = state["history"]["rounds"]
+        return float(sum(r.get("label_seconds", 0.0) + r.get("train_seconds", 0.0) for r in rounds))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return 0.0
 
 
 def add_parser(subparsers):
