@@ -1,0 +1,240 @@
+"""Every bad input gets a one-line error that names it; nothing is lost; no traceback from the CLI.
+
+One table per entry point: API rows ``(id, call, exception, message fragment)``, CLI rows
+``(id, argv builder, message fragment)``.  A new entry point joins by adding rows here.
+"""
+
+import contextlib
+import errno
+import io
+import json
+import pickle
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import solvers
+import solvers.clearing
+from sampling.cli import main
+from solvers.cases import CaseError, save_case, seed_case
+from surrogate import StabilitySurrogate
+from surrogate.threshold import conservative_threshold
+
+
+def _toy():
+    return solvers.ODESystem(lambda t, x: -x, 2, [0, 0], [-1, -1], [1, 1], name="toy")
+
+
+def _write_case(tmp, mutate, name="case.toml"):
+    p = tmp / name
+    save_case(seed_case(), p)
+    d = tomllib.loads(p.read_text())
+    mutate(d)
+    lines = []
+
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(v)
+
+    def table(header, t):
+        lines.append(f"[{header}]")
+        lines.extend(f"{k} = {value(v)}" for k, v in t.items() if not isinstance(v, dict))
+        for k, v in t.items():
+            if isinstance(v, dict):
+                table(f"{header}.{k}", v)
+
+    def rows(v):
+        return isinstance(v, list) and v and isinstance(v[0], dict)
+
+    lines.extend(f"{k} = {value(v)}" for k, v in d.items() if not isinstance(v, dict) and not rows(v))
+    for k, v in d.items():
+        if isinstance(v, dict):
+            table(k, v)
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            for item in v:
+                lines.append(f"[[{k}]]")
+                lines.extend(f"{kk} = {value(vv)}" for kk, vv in item.items())
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def _set(path, value):
+    def mutate(d):
+        t = d
+        for k in path[:-1]:
+            t = t[k]
+        t[path[-1]] = value
+    return mutate
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory):
+    sysm = _toy()
+    rng = np.random.default_rng(0)
+    z = rng.uniform(-1, 1, (64, 2))
+    m = StabilitySurrogate(sysm, hidden=(4,), n_members=2, epochs=1, out_of_domain="ignore").fit(z, z[:, 0] > 0)
+    return m.save(tmp_path_factory.mktemp("model") / "model.pt")
+
+
+def _tampered(tmp, model_file, edit):
+    """A copy of the model file with ``edit(blob, meta)`` applied and the checksum recomputed."""
+    from surrogate import model_file as mf
+
+    blob = torch.load(model_file, weights_only=True)
+    meta = json.loads(blob["metadata"])
+    edit(blob, meta)
+    blob["metadata"] = json.dumps(meta, sort_keys=True)
+    if isinstance(blob.get("format_version"), int) and blob["format_version"] >= 2:
+        blob["checksum"] = mf._checksum(blob["tensors"], blob["metadata"], blob["history"])
+    else:
+        blob["checksum"] = mf._checksum(blob["tensors"], blob["metadata"])
+    p = tmp / "tampered.pt"
+    torch.save(blob, p)
+    return p
+
+
+class _Evil:
+    def __reduce__(self):
+        return (print, ("pwned",))
+
+
+# ---------------------------------------------------------------------- API rows
+API = [
+    ("ODESystem f wrong shape", lambda tmp, mf: solvers.label(
+        solvers.ODESystem(lambda t, x: -x[:, :1], 2, [0, 0], [-1, -1], [1, 1]), np.zeros((3, 2)), kind="roa"),
+     ValueError, "must return a tensor of x's shape"),
+    ("ODESystem f wrong dtype", lambda tmp, mf: solvers.label(
+        solvers.ODESystem(lambda t, x: (-x).float(), 2, [0, 0], [-1, -1], [1, 1]), np.zeros((3, 2)), kind="roa"),
+     ValueError, "dtype torch.float64"),
+    ("ODESystem dim", lambda tmp, mf: solvers.ODESystem(lambda t, x: x, 0, [], [], []), ValueError, "dim must be"),
+    ("label chunk -1", lambda tmp, mf: solvers.label(_toy(), np.zeros((3, 2)), chunk=-1), ValueError, "chunk must be a positive integer"),
+    ("label chunk 0", lambda tmp, mf: solvers.label_details(_toy(), np.zeros((3, 2)), chunk=0), ValueError, "chunk"),
+    ("label horizon None", lambda tmp, mf: solvers.label(_toy(), np.zeros((3, 2)), horizon=None), ValueError, "horizon [s] must be a number"),
+    ("label roa_horizon -1", lambda tmp, mf: solvers.label(_toy(), np.zeros((3, 2)), kind="roa", roa_horizon=-1.0), ValueError, "roa_horizon [s] must be positive"),
+    ("label kind", lambda tmp, mf: solvers.label(_toy(), np.zeros((3, 2)), kind="x"), ValueError, "kind must be one of"),
+    ("case kp = true", lambda tmp, mf: solvers.load_case(_write_case(tmp, lambda d: d["converter"][0].update(kp=True))),
+     CaseError, "kp must be a number, got True"),
+    ("case kp numeric string", lambda tmp, mf: solvers.load_case(_write_case(tmp, lambda d: d["converter"][0].update(kp="0.025"))),
+     CaseError, "kp must be a number, got '0.025'"),
+    ("case R entry string", lambda tmp, mf: solvers.load_case(_write_case(tmp, lambda d: d["network"]["R"][0].__setitem__(0, "1"))),
+     CaseError, "network.R entries must be a number"),
+    ("case binary file", lambda tmp, mf: (tmp / "b.toml").write_bytes(b"\xff\xfe\x00\x01" * 10) and solvers.load_case(tmp / "b.toml"),
+     CaseError, "is not UTF-8 text"),
+    ("case /dev/zero", lambda tmp, mf: solvers.resolve_case("/dev/zero"), CaseError, "larger than"),
+    ("case one converter", lambda tmp, mf: solvers.load_case(_write_case(tmp, lambda d: d["converter"].pop())),
+     CaseError, "network.R is 2 x 2 (2 ports) but 1 [[converter]]"),
+    ("case missing", lambda tmp, mf: solvers.resolve_case(str(tmp / "nope.toml")), CaseError, "neither 'seed' nor an existing file"),
+    ("fault retained_voltage string", lambda tmp, mf: solvers.load_case(_write_case(tmp, _set(("fault", "retained_voltage"), "0.5"))),
+     CaseError, "fault.retained_voltage must be a number"),
+    ("fault retained_voltage 1", lambda tmp, mf: solvers.load_case(_write_case(tmp, _set(("fault", "retained_voltage"), 1.0))),
+     CaseError, "fault.retained_voltage must lie in [0, 1)"),
+    ("fault frt_gain bool", lambda tmp, mf: solvers.load_case(_write_case(tmp, _set(("fault", "frt_gain"), True))),
+     CaseError, "fault.frt_gain must be a number"),
+    ("fault frt_gain negative", lambda tmp, mf: solvers.load_case(_write_case(tmp, _set(("fault", "frt_gain"), -1.0))),
+     CaseError, "fault.frt_gain must not be negative"),
+    ("fault_scenario no fault", lambda tmp, mf: solvers.fault_scenario(seed_case().with_(fault=None)), CaseError, "has no [fault] table"),
+    ("fault_scenario not a case", lambda tmp, mf: solvers.fault_scenario("seed"), TypeError, "case must be a PlantCase"),
+    ("clearing_windows t_max", lambda tmp, mf: solvers.clearing.clearing_windows(seed_case(), 0.0, 0.01), ValueError, "t_max must be positive"),
+    ("clearing_windows resolution", lambda tmp, mf: solvers.clearing.clearing_windows(seed_case(), 0.1, 0.5), ValueError, "must not exceed t_max"),
+    ("clearing_windows not a case", lambda tmp, mf: solvers.clearing.clearing_windows(3, 0.1, 0.01), TypeError, "clearing_windows needs a PlantCase"),
+    ("load truncated", lambda tmp, mf: (tmp / "t.pt").write_bytes(Path(mf).read_bytes()[:200]) and StabilitySurrogate.load(tmp / "t.pt"),
+     ValueError, "is truncated or not a surrogate file"),
+    ("load pickle", lambda tmp, mf: (tmp / "p.pt").write_bytes(pickle.dumps(_Evil())) and StabilitySurrogate.load(tmp / "p.pt"),
+     ValueError, "pickled Python objects, which are refused"),
+    ("load threshold string", lambda tmp, mf: StabilitySurrogate.load(_tampered(tmp, mf, lambda b, m: m.update(threshold="high"))),
+     ValueError, "threshold must be a number in [0, 1]"),
+    ("load threshold NaN", lambda tmp, mf: StabilitySurrogate.load(_tampered(tmp, mf, lambda b, m: m.update(threshold=float("nan")))),
+     ValueError, "threshold must be a number in [0, 1]"),
+    ("load threshold 1.5", lambda tmp, mf: StabilitySurrogate.load(_tampered(tmp, mf, lambda b, m: m.update(threshold=1.5))),
+     ValueError, "threshold must be a number in [0, 1]"),
+    ("load format_version string", lambda tmp, mf: StabilitySurrogate.load(_tampered(tmp, mf, lambda b, m: b.update(format_version="2"))),
+     ValueError, "format_version must be a positive integer"),
+    ("load format_version 99", lambda tmp, mf: StabilitySurrogate.load(_tampered(tmp, mf, lambda b, m: b.update(format_version=99))),
+     ValueError, "newer than this package reads"),
+    ("load NaN weights", lambda tmp, mf: StabilitySurrogate.load(_tampered(
+        tmp, mf, lambda b, m: next(iter(b["tensors"].values())).fill_(float("nan")))), ValueError, "hold NaN"),
+    ("load history edited", lambda tmp, mf: (lambda b: (b.update(history=json.dumps({"x": 1})), torch.save(b, tmp / "h.pt"),
+                                                        StabilitySurrogate.load(tmp / "h.pt")))(torch.load(mf, weights_only=True)),
+     ValueError, "checksum mismatch"),
+    ("load out_of_domain", lambda tmp, mf: StabilitySurrogate.load(mf, out_of_domain="loud"), ValueError, "out_of_domain must be one of"),
+    ("conservative_threshold p > 1", lambda tmp, mf: conservative_threshold([0.2, 1.5], [0, 1]), ValueError, "p must hold finite probabilities"),
+    ("conservative_threshold no unstable", lambda tmp, mf: conservative_threshold([0.2, 0.9], [1, 1]), ValueError, "y has no unstable point"),
+    ("conservative_threshold target", lambda tmp, mf: conservative_threshold([0.2, 0.9], [0, 1], 2.0), ValueError, "max_false_stable must lie in [0, 1]"),
+]
+
+
+@pytest.mark.parametrize("name, call, exc, fragment", API, ids=[r[0] for r in API])
+def test_api_bad_input(name, call, exc, fragment, tmp_path, model_file):
+    with pytest.raises(exc) as info:
+        call(tmp_path, model_file)
+    msg = str(info.value)
+    assert fragment in msg, msg
+    assert "\n" not in msg and "\x1b" not in msg, repr(msg)
+
+
+# ---------------------------------------------------------------------- CLI rows
+def run_main(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in argv])
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _csv(tmp, text, name="p.csv", encoding="utf-8"):
+    p = tmp / name
+    p.write_bytes(text.encode(encoding))
+    return p
+
+
+def _npy(tmp, arr):
+    p = tmp / "p.npy"
+    np.save(p, arr)
+    return p
+
+
+CLI = [
+    ("tlroa /dev/zero", lambda tmp, mf: ["tlroa", "--case", "/dev/zero", "--out", tmp / "o"], "larger than"),
+    ("tlroa binary case", lambda tmp, mf: (tmp / "b.toml").write_bytes(b"\x00\xff" * 8) and ["tlroa", "--case", tmp / "b.toml", "--out", tmp / "o"],
+     "is not UTF-8 text"),
+    ("tlroa --seed -1", lambda tmp, mf: ["tlroa", "--seed", "-1", "--out", tmp / "o"], "--seed must be a non-negative integer"),
+    ("tlroa --n-initial 0", lambda tmp, mf: ["tlroa", "--n-initial", "0", "--out", tmp / "o"], "--n-initial must be a positive integer"),
+    ("tlroa --horizon 0", lambda tmp, mf: ["tlroa", "--horizon", "0", "--out", tmp / "o"], "--horizon must be a positive number"),
+    ("train --test-points 0", lambda tmp, mf: ["train", "--test-points", "0", "--out", tmp / "o"], "--test-points must be a positive integer"),
+    ("train --seed -1", lambda tmp, mf: ["train", "--seed", "-1", "--out", tmp / "o"], "--seed must be a non-negative integer"),
+    ("train --out ''", lambda tmp, mf: ["train", "--out", ""], "--out must name a directory"),
+    ("train --budget 0", lambda tmp, mf: ["train", "--budget", "0", "--out", tmp / "o"], "--budget must be a positive integer"),
+    ("train kp = true", lambda tmp, mf: ["train", "--case", _write_case(tmp, lambda d: d["converter"][0].update(kp=True)), "--out", tmp / "o"],
+     "kp must be a number, got True"),
+    ("query BOM and a typo in row 1", lambda tmp, mf: ["query", mf, _csv(tmp, "\ufeff0.1,0.2\n0.3,O.4\n", encoding="utf-8")], "'O.4' is not a number"),
+    ("query typo in the first row", lambda tmp, mf: ["query", mf, _csv(tmp, "0.1,0.2x\n0.3,0.4\n")], "line 1: '0.2x' is not a number"),
+    ("query empty csv", lambda tmp, mf: ["query", mf, _csv(tmp, "")], "holds no points (empty or a header only)"),
+    ("query header-only csv", lambda tmp, mf: ["query", mf, _csv(tmp, "x1,x2\n")], "holds no points"),
+    ("query ; separated", lambda tmp, mf: ["query", mf, _csv(tmp, "0.1;0.2\n0.3;0.4\n")], "must be separated by commas"),
+    ("query ragged csv", lambda tmp, mf: ["query", mf, _csv(tmp, "0.1,0.2\n0.3\n")], "line 2 has 1 values"),
+    ("query structured npy", lambda tmp, mf: ["query", mf, _npy(tmp, np.zeros(3, dtype=[("a", "f8"), ("b", "f8")]))], "plain numeric array"),
+    ("query npy wrong dim", lambda tmp, mf: ["query", mf, _npy(tmp, np.zeros((3, 5)))], "5"),
+    ("query tampered model", lambda tmp, mf: ["query", _tampered(tmp, mf, lambda b, m: m.update(threshold="x")), _csv(tmp, "0,0\n")],
+     "threshold must be a number"),
+    ("query pickle model", lambda tmp, mf: (tmp / "e.pt").write_bytes(pickle.dumps(_Evil())) and ["query", tmp / "e.pt", _csv(tmp, "0,0\n")],
+     "pickled Python objects"),
+    ("slice --normal", lambda tmp, mf: ["slice", mf, "--normal", "a,b", "--intercept", "0", "--out", tmp / "s.png"], "--normal must be comma-separated"),
+    ("slice --n-verify 0", lambda tmp, mf: ["slice", mf, "--normal", "1,1", "--intercept", "0", "--n-verify", "0", "--out", tmp / "s.png"],
+     "--n-verify must be positive"),
+]
+
+
+@pytest.mark.parametrize("name, argv, fragment", CLI, ids=[r[0] for r in CLI])
+def test_cli_bad_input(name, argv, fragment, tmp_path, model_file):
+    rc, _, err = run_main(argv(tmp_path, model_file))
+    assert rc == 2, err
+    assert err.startswith("roa: error:") and err.strip().count("\n") == 0 and "Traceback" not in err, err
+    assert fragment in err, err
+    assert "\x1b" not in err
