@@ -62,7 +62,8 @@ def _array(name: str, v) -> np.ndarray:
     for x in items:
         flat.extend(x if isinstance(x, (list, tuple)) else [x])
     for x in flat:
-        number(f"{name} entries", x, CaseError)
+        if isinstance(x, (bool, str)) or x is None:
+            raise CaseError(f"{name} must be a list of numbers, got entry {x!r}")
     try:
         return np.asarray(v, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
@@ -79,7 +80,8 @@ def _matrix(name: str, m, n: int) -> np.ndarray:
     if isinstance(m, (list, tuple)):
         for row in m:
             for x in (row if isinstance(row, (list, tuple)) else [row]):
-                number(f"{name} entries", x, CaseError)
+                if isinstance(x, (bool, str)) or x is None:
+                    raise CaseError(f"{name} must be a numeric {n} x {n} matrix, got entry {x!r}")
     try:
         a = np.asarray(m, dtype=np.float64)
     except (TypeError, ValueError):

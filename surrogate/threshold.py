@@ -106,8 +106,8 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
     With ``k = floor(max_false_stable * n_unstable)`` false stables allowed, the threshold is the
     smallest float above the ``(k + 1)``-th largest probability of an unstable point, so at most
     ``k`` unstable points (those strictly above it) are called stable; where that cut would lie
-    above 1 (more than ``k`` unstable points have p = 1) it is clamped to 1 with a warning, and
-    the returned rates are those of the cut 1.  When ``k >= n_unstable``
+    above 1 (more than ``k`` unstable points have p = 1) it is kept, with a warning that nothing
+    will be called stable.  When ``k >= n_unstable``
     every point may be called stable.  The result is then raised to ``floor`` (default 0.5): a
     conservative cut only ever makes "stable" harder to earn than the plain majority vote, so a
     model that already meets the target at 0.5 keeps 0.5.
@@ -171,11 +171,10 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
         n_one = int((p_unstable >= 1.0).sum())
         warnings.warn(
             f"no threshold in [0, 1] keeps the false-stable rate at or below {target:g}: {n_one} unstable "
-            f"validation point(s) have p = 1; the threshold is clamped to 1 and its false-stable rate "
-            f"exceeds the target (more training or a larger target)",
+            f"validation point(s) have p = 1; the threshold {threshold!r} lies above 1, so no point "
+            f"will be called stable (more training or a larger target)",
             UserWarning, stacklevel=2,
         )
-        threshold = 1.0
     threshold = max(threshold, float(floor))
     called = p >= threshold
     n_fs = int((called & ~stable).sum())

@@ -125,7 +125,7 @@ API = [
     ("case kp numeric string", lambda tmp, mf: solvers.load_case(_write_case(tmp, lambda d: d["converter"][0].update(kp="0.025"))),
      CaseError, "kp must be a number, got '0.025'"),
     ("case R entry string", lambda tmp, mf: solvers.load_case(_write_case(tmp, lambda d: d["network"]["R"][0].__setitem__(0, "1"))),
-     CaseError, "network.R entries must be a number"),
+     CaseError, "network.R must be a numeric 2 x 2 matrix"),
     ("case binary file", lambda tmp, mf: (tmp / "b.toml").write_bytes(b"\xff\xfe\x00\x01" * 10) and solvers.load_case(tmp / "b.toml"),
      CaseError, "is not UTF-8 text"),
     ("case /dev/zero", lambda tmp, mf: solvers.resolve_case("/dev/zero"), CaseError, "larger than"),

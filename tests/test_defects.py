@@ -37,10 +37,10 @@ def test_csv_first_row_is_kept_and_a_bom_accepted(tmp_path):  # item 1
     np.testing.assert_array_equal(read_points(p), [[0.3, 0.4]])
 
 
-def test_threshold_above_one_is_clamped_with_a_warning():  # item 2
-    with pytest.warns(UserWarning, match="no threshold in \\[0, 1\\]"):
+def test_threshold_above_one_says_so():  # item 2
+    with pytest.warns(UserWarning, match="lies above 1, so no point will be called stable"):
         r = conservative_threshold([1.0, 1.0, 0.9, 0.1], [0, 1, 1, 0], 0.0)
-    assert r.threshold == 1.0 and r.false_stable_rate == 0.5
+    assert r.threshold > 1.0 and r.false_stable_rate == 0.0
 
 
 def test_disk_full_during_train_is_one_line(tmp_path, monkeypatch, capsys):  # item 3

@@ -134,7 +134,7 @@ def test_non_psd_L(d0):
 
 def test_wrong_matrix_size(d0):
     d0["network"]["R"] = np.eye(3).tolist()
-    _err(d0, r"network.R must be 2 x 2 \(one row and column per port\), got shape \(3, 3\)")
+    _err(d0, r"network.R is 3 x 3 \(3 ports\) but 2 \[\[converter\]\] table\(s\) are given")
 
 
 def test_ragged_matrix(d0):
@@ -280,7 +280,7 @@ def test_converter_count_differs_from_ports(d0):
         c.with_(converters=c.converters[:1])
     # from a file the size of the matrices is checked against the number of [[converter]] tables
     d0["converter"].append(dict(d0["converter"][1], name="third"))
-    _err(d0, r"network.R must be 3 x 3 \(one row and column per port\), got shape \(2, 2\)")
+    _err(d0, r"network.R is 2 x 2 \(2 ports\) but 3 \[\[converter\]\] table\(s\) are given")
 
 
 def test_duplicate_converter_names(d0):
