@@ -131,28 +131,31 @@ def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "
                 f"{path} was trained for system fingerprint {saved_fp}, but the given system "
                 f"has fingerprint {fp}"
             )
-    known = cls._get_param_names()
-    params = {k: v for k, v in meta["params"].items() if k in known and k not in ("system", "out_of_domain")}
-    params["out_of_domain"] = out_of_domain
-    if system is None:  # keep the box, names and units that came from the system
-        dom = meta["domain"]
-        params.update(lower=dom["lower"], upper=dom["upper"], names=dom["names"], units=dom["units"])
-    for k in ("hidden", "names", "units"):
-        if params.get(k) is not None:
-            params[k] = tuple(params[k])
-    est = cls(system=system, **params)
-    est._resolve_domain()
-    if saved_fp is not None and system is None:
-        est.fingerprint_ = saved_fp
-    if est.lower_.tolist() != meta["domain"]["lower"] or est.upper_.tolist() != meta["domain"]["upper"]:
-        raise ValueError(f"{path}: the domain box of the given system differs from the saved one")
-    est.members_ = MLPEnsemble.from_tensors(tensors, meta["architecture"]["activation"])
-    est.history_ = history
-    est.metadata_ = meta
-    est.n_fits_ = int(meta.get("training", {}).get("n_fits", 1))
-    est.threshold_ = meta.get("threshold")
-    cal = meta.get("calibration")
-    est.calibration_ = ThresholdResult(**cal) if cal else None
+    try:
+        known = cls._get_param_names()
+        params = {k: v for k, v in meta["params"].items() if k in known and k not in ("system", "out_of_domain")}
+        params["out_of_domain"] = out_of_domain
+        if system is None:  # keep the box, names and units that came from the system
+            dom = meta["domain"]
+            params.update(lower=dom["lower"], upper=dom["upper"], names=dom["names"], units=dom["units"])
+        for k in ("hidden", "names", "units"):
+            if params.get(k) is not None:
+                params[k] = tuple(params[k])
+        est = cls(system=system, **params)
+        est._resolve_domain()
+        if saved_fp is not None and system is None:
+            est.fingerprint_ = saved_fp
+        if est.lower_.tolist() != meta["domain"]["lower"] or est.upper_.tolist() != meta["domain"]["upper"]:
+            raise ValueError(f"{path}: the domain box of the given system differs from the saved one")
+        est.members_ = MLPEnsemble.from_tensors(tensors, meta["architecture"]["activation"])
+        est.history_ = history
+        est.metadata_ = meta
+        est.n_fits_ = int(meta.get("training", {}).get("n_fits", 1))
+        est.threshold_ = meta.get("threshold")
+        cal = meta.get("calibration")
+        est.calibration_ = ThresholdResult(**cal) if cal else None
+    except (KeyError, TypeError) as exc:  # a field of the right checksum but the wrong shape
+        raise ValueError(f"{path}: a model field is missing or malformed ({type(exc).__name__}: {exc})") from None
     return est
 
 

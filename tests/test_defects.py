@@ -33,8 +33,8 @@ def test_csv_first_row_is_kept_and_a_bom_accepted(tmp_path):  # item 1
     p = tmp_path / "p.csv"
     p.write_bytes("\ufeff0.1,0.2\n0.3,0.4\n".encode())
     np.testing.assert_array_equal(read_points(p), [[0.1, 0.2], [0.3, 0.4]])
-    p.write_bytes("\ufeffx1,x2\n0.3,0.4\n".encode())
-    np.testing.assert_array_equal(read_points(p), [[0.3, 0.4]])
+    p.write_bytes("\ufeffX1,x2\n0.3,0.4\n".encode())
+    np.testing.assert_array_equal(read_points(p, ("x1", "x2")), [[0.3, 0.4]])
 
 
 def test_threshold_above_one_says_so():  # item 2

@@ -16,15 +16,27 @@ from .common import CLIError
 __all__ = ["add_parser", "run", "read_points"]
 
 
-def _csv_rows(path: Path) -> np.ndarray:
-    """Rows of a comma-separated file; a first line of names (no number in it) is the header."""
+def _csv_rows(path: Path, names=None) -> np.ndarray:
+    """Rows of a comma-separated file; a first line of the coordinate names is the header."""
     try:
         text = path.read_text(encoding="utf-8-sig")  # a BOM, as spreadsheet programs write it, is accepted
     except UnicodeDecodeError:
         raise CLIError(f"points file {str(path)!r} is not UTF-8 text") from None
     lines = [(n + 1, ln) for n, ln in enumerate(text.splitlines()) if ln.strip()]
-    if lines and not any(_is_number(v) for v in lines[0][1].split(",")):
-        lines = lines[1:]  # a header: names only
+    for n, ln in lines[:2]:
+        if "," not in ln and (";" in ln or "\t" in ln):
+            raise CLIError(f"points file {str(path)!r} line {n}: values must be separated by commas, got {ln.strip()!r}")
+    if lines:
+        first = [v.strip() for v in lines[0][1].split(",")]
+        if names is not None and [v.lower() for v in first] == [str(n).lower() for n in names]:
+            lines = lines[1:]  # the header: the model's coordinate names
+        elif names is None and not any(_is_number(v) for v in first):
+            lines = lines[1:]  # no names to compare with: a line without a number is the header
+        elif names is not None and not any(_is_number(v) for v in first):
+            raise CLIError(
+                f"points file {str(path)!r} line {lines[0][0]}: {lines[0][1].strip()!r} is neither numbers nor the "
+                f"header {','.join(map(str, names))}"
+            )
     if not lines:
         raise CLIError(f"points file {str(path)!r} holds no points (empty or a header only)")
     rows = []
@@ -49,16 +61,17 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def read_points(path: Path) -> np.ndarray:
+def read_points(path: Path, names=None) -> np.ndarray:
     """Points, one per row, from a ``.npy`` file or a ``.csv`` file with an optional header line.
 
-    A header is a first line of names (no number among them); any other line that does not
-    parse is an error naming its line, never dropped.  A UTF-8 byte-order mark is accepted.
+    A header is a first line of the coordinate ``names`` (any case; without ``names``, a first
+    line with no number in it); any other line that does not parse is an error naming its
+    line, never dropped.  A UTF-8 byte-order mark is accepted.
     """
     if not path.exists():
         raise CLIError(f"points file {str(path)!r} does not exist")
     if path.suffix == ".csv":
-        z = _csv_rows(path)
+        z = _csv_rows(path, names)
     elif path.suffix == ".npy":
         try:
             z = np.load(path, allow_pickle=False)
@@ -81,7 +94,7 @@ def run(args) -> int:
     if not mp.exists():
         raise CLIError(f"model file {args.model!r} does not exist")
     model = StabilitySurrogate.load(mp)
-    z = read_points(Path(args.points))
+    z = read_points(Path(args.points), model.names_)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         p = model.predict_proba(z, out_of_domain=args.out_of_domain)
