@@ -33,10 +33,11 @@ import torch
 
 from sampling import ActiveLearner, error_rates
 from sampling.defaults import FINAL_EPOCHS, TRAIN_HIDDEN
+from sampling.models import labeller_for_model
 from solvers import PlantSystem, label, lyapunov_ellipsoid
 from solvers.network import parse_description
 from solvers.network_case import load_network_case, read_case_dict
-from surrogate import StabilitySurrogate, find_islands_2d
+from surrogate import StabilitySurrogate, find_islands_through
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,21 +55,13 @@ def _fmt(v):
 
 def slices_through_equilibrium(model, system, resolution_2d: int = 101, resolution_3d: int = 21) -> list[dict]:
     """Islands on 2-D and 3-D slices through the equilibrium (other states at their equilibrium values)."""
-    from surrogate.islands import _analyse  # a k-D slice through a point has no public entry point yet
-    from surrogate.slices import _grid
-
+    label_fn = labeller_for_model(model, system)
     d = system.dim
     out = []
-    planes = [(0, 1), (0, 2), (0, d - 2), (2, 4)]
-    for i, j in planes:
-        rep = find_islands_2d(model, dir1=i, dir2=j, resolution=resolution_2d, system=system)
-        out.append({"slice": f"{system.names[i]}-{system.names[j]}", "stable": rep.n_stable_components,
-                    "islands": rep.n_islands, "holes": rep.n_holes, "confirmed": rep.all_confirmed})
-    for axes in ((0, 2, 4), (0, 2, d - 2), (0, 1, 2)):
-        basis = np.eye(d)[list(axes)]
-        grid = _grid(basis, system.z0.copy(), system.lower, system.upper, resolution_3d, None)
-        rep = _analyse(model, grid, verify=True, system=system, connectivity="face", n_verify=5, threshold=None,
-                       equilibrium=system.z0, kind=None, horizon=None, label_options=None)
+    slices = [((0, 1), resolution_2d), ((0, 2), resolution_2d), ((0, d - 2), resolution_2d), ((2, 4), resolution_2d),
+              ((0, 2, 4), resolution_3d), ((0, 2, d - 2), resolution_3d), ((0, 1, 2), resolution_3d)]
+    for axes, res in slices:
+        rep = find_islands_through(model, system.z0, axes, resolution=res, label_fn=label_fn, equilibrium=system.z0)
         out.append({"slice": "-".join(system.names[a] for a in axes), "stable": rep.n_stable_components,
                     "islands": rep.n_islands, "holes": rep.n_holes, "confirmed": rep.all_confirmed})
     return out

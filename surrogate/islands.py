@@ -40,9 +40,9 @@ from scipy import ndimage
 
 from .island_checks import verify_components
 from .slice_report import Component, SliceReport
-from .slices import SliceGrid, plane_grid_2d, slice_grid
+from .slices import SliceGrid, plane_grid, slice_grid
 
-__all__ = ["Component", "SliceReport", "find_islands", "find_islands_2d", "CONNECTIVITIES"]
+__all__ = ["Component", "SliceReport", "find_islands", "find_islands_2d", "find_islands_through", "CONNECTIVITIES"]
 
 CONNECTIVITIES = ("face", "full")
 
@@ -298,18 +298,22 @@ _OPTIONS = {"verify": True, "label_fn": None, "connectivity": "face", "n_verify"
             "equilibrium": None, "refine": (2, 4), "max_refine_points": 100_000}
 
 
-def find_islands_2d(model, point=None, dir1=0, dir2=1, resolution=None, bounds=None, **options) -> SliceReport:
-    """Components of the surrogate's stable set on the 2-D plane through ``point`` along two directions.
+def find_islands_through(model, point=None, dirs=(0, 1), resolution=None, bounds=None, **options) -> SliceReport:
+    """Components of the surrogate's stable set on the k-D slice through ``point`` along ``dirs``.
+
+    The slice for high-dimensional plants: a (d-1)-D grid is out of reach at d = 8, a 2-D or
+    3-D slice through the equilibrium is not.
 
     Parameters
     ----------
     model : StabilitySurrogate or alike
         As in :func:`find_islands`.
     point : array_like, shape (d,), optional
-        A point of the plane [coordinate units]; default the equilibrium (the usual slice with
+        A point of the slice [coordinate units]; default the equilibrium (the usual slice with
         the other states at their equilibrium values).
-    dir1, dir2 : int or array_like, shape (d,)
-        Spanning directions, coordinate indices or vectors (default the first two coordinates).
+    dirs : sequence of (int or array_like, shape (d,))
+        Spanning directions, coordinate indices or vectors (default the first two coordinates);
+        see :func:`surrogate.slices.plane_grid`.
     resolution, bounds
         As in :func:`find_islands`; ``bounds`` are offsets from ``point`` along the
         (orthonormalised) directions [coordinate units].
@@ -323,7 +327,7 @@ def find_islands_2d(model, point=None, dir1=0, dir2=1, resolution=None, bounds=N
     """
     unknown = sorted(set(options) - set(_OPTIONS))
     if unknown:
-        raise TypeError(f"find_islands_2d() got unexpected keyword arguments {unknown}; options are {sorted(_OPTIONS)}")
+        raise TypeError(f"unexpected keyword arguments {unknown}; options are {sorted(_OPTIONS)}")
     o = {**_OPTIONS, **options}
     _check_inputs(model, o["connectivity"], o["n_verify"], o["verify"], o["label_fn"])
     refine = _check_refine(o["refine"], o["max_refine_points"])
@@ -333,9 +337,17 @@ def find_islands_2d(model, point=None, dir1=0, dir2=1, resolution=None, bounds=N
         if z0 is None:
             raise ValueError("point is required when the model's equilibrium is unknown (pass point=... or equilibrium=...)")
         point = z0
-    grid = plane_grid_2d(point, dir1, dir2, model.lower_, model.upper_, resolution, bounds)
+    grid = plane_grid(point, dirs, model.lower_, model.upper_, resolution, bounds)
     return _analyse(
         model, grid, verify=o["verify"], label_fn=o["label_fn"], connectivity=o["connectivity"],
         n_verify=int(o["n_verify"]), threshold=o["threshold"], equilibrium=z0, refine=refine,
         max_refine_points=int(o["max_refine_points"]),
     )
+
+
+def find_islands_2d(model, point=None, dir1=0, dir2=1, resolution=None, bounds=None, **options) -> SliceReport:
+    """Components of the surrogate's stable set on the 2-D plane through ``point`` along two directions.
+
+    :func:`find_islands_through` with ``dirs=(dir1, dir2)``; see there for the parameters.
+    """
+    return find_islands_through(model, point, (dir1, dir2), resolution, bounds, **options)

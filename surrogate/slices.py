@@ -27,7 +27,7 @@ from scipy.optimize import linprog
 
 from .domain import as_box, as_vector
 
-__all__ = ["SliceGrid", "hyperplane_basis", "slice_grid", "plane_grid_2d", "default_resolution", "plane_axis_labels"]
+__all__ = ["SliceGrid", "hyperplane_basis", "slice_grid", "plane_grid", "plane_grid_2d", "default_resolution", "plane_axis_labels"]
 
 #: Default nodes per plane axis, by slice dimension (about 40k nodes in 2-D, 230k in 3-D).
 _DEFAULT_RESOLUTION = {1: 2001, 2: 201, 3: 61, 4: 21}
@@ -363,27 +363,28 @@ def _direction(v, d: int, name: str) -> np.ndarray:
     return as_vector(v, name, d)
 
 
-def plane_grid_2d(point, dir1, dir2, lower, upper, resolution=None, bounds=None) -> SliceGrid:
-    """A 2-D grid on the plane through ``point`` spanned by ``dir1`` and ``dir2``.
+def plane_grid(point, dirs, lower, upper, resolution=None, bounds=None) -> SliceGrid:
+    """A k-D grid on the affine subspace through ``point`` spanned by ``dirs``.
 
-    With coordinate axes as directions (``dir1=0, dir2=1``) and ``point`` the equilibrium this
-    is the usual slice "other states at their equilibrium values"; plane coordinates are then
-    offsets of those two coordinates from ``point``.
+    With coordinate axes as directions (``dirs=(0, 1, 2)``) and ``point`` the equilibrium this
+    is the usual slice "other states at their equilibrium values", the only kind of slice that
+    stays affordable at dimension 8 and more (a (d-1)-D grid does not); plane coordinates are
+    then offsets of those coordinates from ``point``.
 
     Parameters
     ----------
     point : array_like, shape (d,)
-        A point of the plane, the origin of plane coordinates [coordinate units].
-    dir1, dir2 : int or array_like, shape (d,)
-        Spanning directions: a coordinate index or a vector.  ``dir2`` is orthogonalised
-        against ``dir1`` (Gram-Schmidt), so the plane axes are orthonormal.
+        A point of the subspace, the origin of its coordinates [coordinate units].
+    dirs : sequence of (int or array_like, shape (d,))
+        k >= 1 spanning directions, each a coordinate index or a vector; orthonormalised in
+        order (Gram-Schmidt), so the grid axes are orthonormal.
     lower, upper : array_like, shape (d,)
         The domain box [coordinate units].
-    resolution : int or (int, int), optional
-        Nodes per plane axis (at least 2); default :func:`default_resolution` of 2.
+    resolution : int or sequence of k int, optional
+        Nodes per axis (at least 2); default :func:`default_resolution` of k.
     bounds : (array_like, array_like), optional
-        ``(lower, upper)`` of the grid in plane coordinates [coordinate units], 2 entries each;
-        default the bounding box of the plane's intersection with the domain box.
+        ``(lower, upper)`` of the grid in subspace coordinates [coordinate units], k entries
+        each; default the bounding box of the subspace's intersection with the domain box.
 
     Returns
     -------
@@ -392,23 +393,35 @@ def plane_grid_2d(point, dir1, dir2, lower, upper, resolution=None, bounds=None)
     Raises
     ------
     ValueError
-        For parallel or zero directions, wrong lengths, a plane that misses the box,
-        ``resolution < 2`` or bad ``bounds``.
+        For zero or linearly dependent directions, more directions than dimensions, wrong
+        lengths, a subspace that misses the box, ``resolution < 2`` or bad ``bounds``.
     """
     lo, hi = as_box(lower=lower, upper=upper)
     d = lo.size
-    if d < 2:
-        raise ValueError("a 2-D plane needs a space of at least 2 dimensions")
+    dirs = list(dirs)
+    if not 1 <= len(dirs) <= d:
+        raise ValueError(f"dirs must hold 1 to {d} directions, got {len(dirs)}")
     p = as_vector(point, "point", d)
-    a = _direction(dir1, d, "dir1")
-    b = _direction(dir2, d, "dir2")
-    na = float(np.linalg.norm(a))
-    if not na > 0:
-        raise ValueError("dir1 must not be the zero vector")
-    e1 = a / na
-    b_perp = b - (b @ e1) * e1
-    nb = float(np.linalg.norm(b_perp))
-    if not nb > 1e-9 * max(float(np.linalg.norm(b)), 1e-300):
-        raise ValueError("dir2 must not be zero or parallel to dir1: they must span a plane")
-    basis = np.stack([e1, b_perp / nb])
-    return _grid(basis, p, lo, hi, resolution, bounds)
+    basis: list[np.ndarray] = []
+    for j, v in enumerate(dirs):
+        a = _direction(v, d, f"dir{j + 1}")
+        r = a - sum((a @ e) * e for e in basis) if basis else a
+        n = float(np.linalg.norm(r))
+        if j == 0 and not n > 0:
+            raise ValueError("dir1 must not be the zero vector")
+        if not n > 1e-9 * max(float(np.linalg.norm(a)), 1e-300):
+            others = "dir1" if j == 1 else f"the span of dir1..dir{j}"
+            raise ValueError(f"dir{j + 1} must not be zero or parallel to {others}: the directions must be independent")
+        basis.append(r / n)
+    return _grid(np.stack(basis), p, lo, hi, resolution, bounds)
+
+
+def plane_grid_2d(point, dir1, dir2, lower, upper, resolution=None, bounds=None) -> SliceGrid:
+    """A 2-D grid on the plane through ``point`` spanned by ``dir1`` and ``dir2``.
+
+    :func:`plane_grid` with two directions; see there for the parameters.
+    """
+    lo, hi = as_box(lower=lower, upper=upper)
+    if lo.size < 2:
+        raise ValueError("a 2-D plane needs a space of at least 2 dimensions")
+    return plane_grid(point, (dir1, dir2), lo, hi, resolution, bounds)

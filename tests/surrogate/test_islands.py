@@ -18,7 +18,7 @@ import pytest
 import torch
 
 from solvers import ODESystem, label, labeller
-from surrogate import SliceReport, StabilitySurrogate, find_islands, find_islands_2d
+from surrogate import SliceReport, StabilitySurrogate, find_islands, find_islands_2d, find_islands_through
 
 A = 2.0
 LO, HI = [-1.5, -1.5, -3.5], [1.5, 1.5, 3.5]
@@ -207,6 +207,19 @@ def test_plane_through_the_equilibrium(cup):
     np.testing.assert_allclose(r.grid.z[:, 1], 0.0)
     ring = find_islands_2d(model, [0, 0, 1.5], 0, [0, 1, 0], verify=False)
     assert (ring.n_stable_components, ring.n_holes) == (1, 1)
+
+
+def test_slice_through_a_point_in_every_direction_is_the_whole_space(cup):
+    """A 3-D slice through the equilibrium of a 3-D system spans the space: one component, no hole."""
+    model = ExactModel(1.0, cup)
+    r = find_islands_through(model, None, (0, 1, 2), resolution=25, n_verify=3, label_fn=check(cup))
+    assert r.grid.shape == (25, 25, 25)
+    assert (r.n_stable_components, r.n_islands, r.n_holes) == (1, 0, 0) and r.main.confirmed
+    # the same slice by the hyperplane-free route agrees with the 2-D one on its sub-plane
+    flat = find_islands_through(model, [0, 0, 1.5], (0, 1), verify=False)
+    ring = find_islands_2d(model, [0, 0, 1.5], 0, 1, verify=False)
+    assert flat.grid.z.shape == ring.grid.z.shape and np.array_equal(flat.grid.z, ring.grid.z)
+    assert (flat.n_stable_components, flat.n_holes) == (1, 1)
 
 
 def test_report_table_and_dict(cup):

@@ -154,3 +154,20 @@ def test_bad_box():
         slice_grid([0, 0], [1, 0], [1, 1], 0.5)
     with pytest.raises(ValueError, match="at least 2 entries"):
         hyperplane_basis([1.0])
+
+
+def test_plane_grid_through_a_point_in_three_directions():
+    from surrogate.slices import plane_grid
+
+    lower, upper = -np.ones(5), np.ones(5)
+    point = np.array([0.1, 0.2, 0.3, 0.4, 0.5])
+    g = plane_grid(point, (0, 2, np.array([0, 0, 0, 1.0, 1.0])), lower, upper, resolution=5)
+    assert g.ndim == 3 and g.shape == (5, 5, 5)
+    # the other states stay at the point's values, the axes are orthonormal
+    np.testing.assert_allclose(g.z[:, 1], 0.2)
+    np.testing.assert_allclose(g.basis @ g.basis.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(g.z[g.mask.ravel()][:, 3] - g.z[g.mask.ravel()][:, 4], -0.1, atol=1e-12)
+    with pytest.raises(ValueError, match="dir3 must not be zero or parallel to the span"):
+        plane_grid(point, (0, 2, np.array([1.0, 0, 1.0, 0, 0])), lower, upper)
+    with pytest.raises(ValueError, match="1 to 5 directions"):
+        plane_grid(point, [], lower, upper)
