@@ -32,7 +32,7 @@ from solvers.system import DTYPE
 
 __all__ = [
     "FaultOnSamples", "CCTEstimate", "GuidedResult", "CCTVerification", "fault_on_samples", "estimate_cct",
-    "guided_clearing", "verify_cct", "run_cct", "train_post_fault",
+    "guided_clearing", "verify_cct", "run_cct", "train_post_fault", "load_post_fault_model",
 ]
 
 
@@ -407,6 +407,40 @@ def train_post_fault(case, out=None, *, budget: int = 20000, batch_size: int = 1
     return model, history, sc
 
 
+def load_post_fault_model(path, scenario):
+    """A saved surrogate of the scenario's post-fault system (``roa train --system post-fault``).
+
+    Parameters
+    ----------
+    path : path
+        ``model.pt`` written by :meth:`surrogate.StabilitySurrogate.save`.
+    scenario : FaultScenario or PlantCase
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no file at ``path``.
+    ValueError
+        If it is no surrogate file, or was trained for another system (the pre-fault plant,
+        another case): the message names both fingerprints.
+    """
+    from surrogate import StabilitySurrogate
+
+    sc = _scenario(scenario)
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model {str(path)!r}: no such file")
+    model = StabilitySurrogate.load(path)
+    saved = ((model.metadata_ or {}).get("system") or {}).get("fingerprint")
+    want = sc.post_fault.fingerprint
+    if saved != want:
+        raise ValueError(
+            f"model {str(path)!r} was trained for system fingerprint {saved}, not for the post-fault plant of "
+            f"{sc.name!r} ({want}); train one with roa train --system post-fault"
+        )
+    return StabilitySurrogate.load(path, system=sc.post_fault)
+
+
 def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = False, resolution: float = 0.01,
             step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5) -> dict:
     """Everything ``roa cct`` does: estimate, optional verification, Figs. 8-9 and a summary.
@@ -434,6 +468,13 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
     """
     from .cct_plots import plot_clearing_traces, plot_fault_trajectory
 
+    for nm, v in (("t_max", t_max), ("resolution", resolution), ("step", step), ("tol", tol)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{nm} must be positive and finite [s], got {v!r}")
+    if verify and resolution > t_max:
+        raise ValueError(f"resolution ({resolution:g} s) must not exceed t_max ({t_max:g} s)")
+    if not 0 < threshold < 1:
+        raise ValueError(f"threshold must lie in (0, 1), got {threshold!r}")
     sc = _scenario(scenario)
     samples = fault_on_samples(sc, t_max, step)
     if verify:

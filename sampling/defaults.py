@@ -1,6 +1,6 @@
 """Training defaults shared by the ``roa train`` command and the benchmarks."""
 
-__all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "FINAL_EPOCHS"]
+__all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "FINAL_EPOCHS", "SYSTEMS", "DEFAULT_KIND"]
 
 #: Training labels of ``roa train`` (forward runs + reverse runs).
 DEFAULT_BUDGET = 20000
@@ -11,3 +11,9 @@ DEFAULT_BATCH = 1000
 TRAIN_HIDDEN = (48, 48, 48)
 #: Epochs of the last, longer fit after the rounds.
 FINAL_EPOCHS = 150
+#: The systems of a case a command works on (``--system``), the first the default; see
+#: :func:`sampling.models.system_for_case`.
+SYSTEMS = ("pre-fault", "post-fault")
+#: The training label of each system: reaching A_ini within the horizon for the steady plant,
+#: settling after clearing (``roa``, 10 s) for the post-fault plant.
+DEFAULT_KIND = {"pre-fault": "tlroa", "post-fault": "roa"}

@@ -12,18 +12,62 @@ from __future__ import annotations
 
 import numpy as np
 
-from solvers import CaseError, PlantCase, PlantSystem, labeller, post_fault_system, resolve_case, seed_case
+from solvers import (
+    CaseError, PlantCase, PlantSystem, fault_scenario, labeller, lyapunov_ellipsoid, post_fault_system, resolve_case,
+    seed_case,
+)
+from solvers.faults import POST_FAULT_THETA_HALFWIDTH
 
-__all__ = ["system_for_model", "label_setting", "labeller_for_model", "LABEL_KINDS"]
+from .defaults import SYSTEMS
+
+__all__ = ["system_for_model", "system_for_case", "label_setting", "labeller_for_model", "LABEL_KINDS", "SYSTEMS"]
 
 LABEL_KINDS = ("tlroa", "roa")
 
 
+def system_for_case(case: PlantCase, system: str = "pre-fault"):
+    """The plant system ``system`` of ``case`` and its initial region A_ini.
+
+    Parameters
+    ----------
+    case : PlantCase
+    system : {"pre-fault", "post-fault"}
+        ``"pre-fault"``: :class:`solvers.PlantSystem` of the case; ``"post-fault"``: the
+        post-fault plant of :func:`solvers.fault_scenario` (what ``roa train --system post-fault``
+        trains and ``roa cct`` classifies with).
+
+    Returns
+    -------
+    system : PlantSystem
+    ellipsoid : Ellipsoid
+        ``lyapunov_ellipsoid(system, level=case.level)``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``system``; a :class:`~solvers.CaseError` naming ``fault`` for
+        ``"post-fault"`` on a case without a ``[fault]`` table.
+    """
+    if system not in SYSTEMS:
+        raise ValueError(f"system must be one of {SYSTEMS}, got {system!r}")
+    if system == "post-fault":
+        sc = fault_scenario(case)
+        return sc.post_fault, sc.ellipsoid
+    plant = PlantSystem(case)
+    return plant, lyapunov_ellipsoid(plant, level=case.level)
+
+
 def _candidates(case) -> list:
-    """The systems a model of ``case`` can have been trained for: steady, then post-fault."""
+    """The systems a model of ``case`` can have been trained for: steady, then post-fault.
+
+    The post-fault plant comes in the case's own domain and in the wider one of
+    :func:`solvers.fault_scenario` (``roa train --system post-fault``).
+    """
     systems = [PlantSystem(case)]
     if getattr(case, "fault", None) is not None:
         systems.append(post_fault_system(case))
+        if case.theta_halfwidth != POST_FAULT_THETA_HALFWIDTH:
+            systems.append(post_fault_system(case, theta_halfwidth=POST_FAULT_THETA_HALFWIDTH))
     return systems
 
 

@@ -1,9 +1,10 @@
 """The ``roa`` command: one module per sub-command, registered in :data:`COMMANDS`.
 
-    roa tlroa --case seed|CASE.toml [--n-initial N] [--horizon T] --out DIR
-    roa train --case seed|CASE.toml [--budget N] [--batch-size B] --out DIR
+    roa tlroa --case seed|CASE.toml [--system pre-fault|post-fault] [--n-initial N] [--horizon T] --out DIR
+    roa train --case seed|CASE.toml [--system pre-fault|post-fault] [--budget N] [--batch-size B] --out DIR
     roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy]
     roa slice MODEL --normal 1,1,1,1 --intercept 30 [--resolution N] --out FIG.png
+    roa cct --case seed|CASE.toml --model MODEL [--verify] [--t-max S] [--out DIR]
 
 Bad paths, files and options end with a one-line ``roa: error: ...`` and exit status 2, never a
 traceback.  A new command is a module here with ``add_parser(subparsers)`` (which registers the
@@ -22,7 +23,7 @@ from .common import CLIError, OneLineParser
 __all__ = ["main", "build_parser", "CLIError", "COMMANDS"]
 
 #: The sub-commands, each a module of this package, in the order ``roa --help`` lists them.
-COMMANDS = ("tlroa", "train", "query", "slice")
+COMMANDS = ("tlroa", "train", "query", "slice", "cct")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,6 +1,10 @@
 """``roa tlroa``: reverse-time TLRoA of a case: summary, figures, points.
 
-    roa tlroa --case seed|CASE.toml [--n-initial N] [--horizon T] --out DIR
+    roa tlroa --case seed|CASE.toml [--system pre-fault|post-fault] [--n-initial N] [--horizon T] --out DIR
+
+``--system post-fault``: the TLRoA at the clearing instant of the time-varying post-fault plant
+(:func:`sampling.models.system_for_case`), its inputs integrated backwards from t = T to t = 0
+(:func:`solvers.reverse_time_tlroa`).
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ import time
 import numpy as np
 import torch
 
+from ..defaults import SYSTEMS
 from .common import CLIError, output_dir
 
 __all__ = ["add_parser", "run"]
@@ -18,8 +23,9 @@ __all__ = ["add_parser", "run"]
 
 def run(args) -> int:
     """Run ``roa tlroa``; returns the exit status 0."""
-    from solvers import PlantSystem, lyapunov_ellipsoid, resolve_case, reverse_time_tlroa
+    from solvers import resolve_case, reverse_time_tlroa
 
+    from ..models import system_for_case
     from ..solver_plots import plot_ellipsoid_projections, plot_tlroa
 
     case = resolve_case(args.case)
@@ -28,13 +34,13 @@ def run(args) -> int:
         raise CLIError("--n-initial must be positive")
     out = output_dir(args.out)
     t0 = time.perf_counter()
-    system = PlantSystem(case)
-    ell = lyapunov_ellipsoid(system, level=case.level)
+    system, ell = system_for_case(case, args.system)
     res = reverse_time_tlroa(system, horizon, args.n_initial, ellipsoid=ell, n_samples=args.samples, seed=args.seed)
     elapsed = time.perf_counter() - t0
     in_dom = system.in_domain(torch.as_tensor(res.interior)).numpy()
     summary = {
         "case": case.name,
+        "system": args.system,
         "fingerprint": system.fingerprint,
         "equilibrium": dict(zip(system.names, np.round(system.z0, 6).tolist())),
         "jacobian_eigenvalues": [f"{e.real:.4f}{e.imag:+.4f}j" for e in system.eigenvalues],
@@ -63,6 +69,8 @@ def add_parser(subparsers):
     """Register ``tlroa`` on the ``roa`` sub-command set."""
     t = subparsers.add_parser("tlroa", help="reverse-time TLRoA of a case: summary, figures, points")
     t.add_argument("--case", default="seed", help="'seed' or a case TOML file")
+    t.add_argument("--system", choices=SYSTEMS, default="pre-fault",
+                   help="the steady plant or the (time-varying) post-fault plant of the case's [fault]")
     t.add_argument("--n-initial", type=int, default=2000, help="surface points of the initial region")
     t.add_argument("--samples", type=int, default=20, help="interior samples per trajectory")
     t.add_argument("--horizon", type=float, default=None, help="T [s] (default: the case's)")

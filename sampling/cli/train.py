@@ -1,6 +1,11 @@
 """``roa train``: the stability surrogate of a case by active learning.
 
-    roa train --case seed|CASE.toml [--budget N] [--batch-size B] --out DIR
+    roa train --case seed|CASE.toml [--system pre-fault|post-fault] [--budget N] [--batch-size B] --out DIR
+
+``--system post-fault`` trains the surrogate of the case's post-fault plant
+(:func:`sampling.models.system_for_case`: t = 0 at clearing, the domain of
+:func:`solvers.fault_scenario`), by default with the ``roa`` label (settles after clearing); its
+``model.pt`` is what ``roa cct`` classifies the fault-on trajectory with.
 """
 
 from __future__ import annotations
@@ -9,7 +14,7 @@ import time
 
 import numpy as np
 
-from ..defaults import DEFAULT_BATCH, DEFAULT_BUDGET, FINAL_EPOCHS, TRAIN_HIDDEN
+from ..defaults import DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, SYSTEMS, TRAIN_HIDDEN
 from .common import CLIError, output_dir, positive_int
 
 __all__ = ["add_parser", "run"]
@@ -17,11 +22,12 @@ __all__ = ["add_parser", "run"]
 
 def run(args) -> int:
     """Run ``roa train``; returns the exit status 0."""
-    from solvers import PlantSystem, lyapunov_ellipsoid, resolve_case
+    from solvers import resolve_case
     from surrogate import StabilitySurrogate
     from surrogate.files import atomic_write_json
 
     from ..learner import ActiveLearner
+    from ..models import system_for_case
     from ..report import plot_labelled_points, plot_learning_curve, test_metrics
 
     case = resolve_case(args.case)
@@ -33,11 +39,11 @@ def run(args) -> int:
     horizon = case.horizon if args.horizon is None else args.horizon
     out = output_dir(args.out)
     t0 = time.perf_counter()
-    system = PlantSystem(case)
-    ell = lyapunov_ellipsoid(system, level=case.level)
+    system, ell = system_for_case(case, args.system)
+    kind = args.kind if args.kind is not None else DEFAULT_KIND[args.system]
     template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, seed=args.seed, out_of_domain="ignore")
     learner = ActiveLearner(
-        system, template, horizon=horizon, kind=args.kind, seed=args.seed, workdir=out / "checkpoints",
+        system, template, horizon=horizon, kind=kind, seed=args.seed, workdir=out / "checkpoints",
         ellipsoid=ell, baseline=not args.no_baseline, progress=not args.quiet, final_epochs=args.final_epochs,
     )
     model, history = learner.run(label_budget=budget, batch_size=batch)
@@ -50,7 +56,7 @@ def run(args) -> int:
                       n_band=max(200, args.test_points // 10))
     elapsed = time.perf_counter() - t0
     metrics = {
-        "case": case.name, "fingerprint": system.fingerprint, "kind": args.kind, "horizon_s": horizon,
+        "case": case.name, "fingerprint": system.fingerprint, "system": args.system, "kind": kind, "horizon_s": horizon,
         "seed": args.seed, "label_budget": budget, "batch_size": batch,
         "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
         "stopped": history.stopped, "threshold": cal.to_dict(), "test": tm,
@@ -85,7 +91,10 @@ def add_parser(subparsers):
     tr.add_argument("--case", default="seed", help="'seed' or a case TOML file")
     tr.add_argument("--budget", type=int, default=DEFAULT_BUDGET, help="training labels (forward runs + reverse runs)")
     tr.add_argument("--batch-size", type=int, default=DEFAULT_BATCH, help="labels per round")
-    tr.add_argument("--kind", choices=("tlroa", "roa"), default="tlroa")
+    tr.add_argument("--system", choices=SYSTEMS, default="pre-fault",
+                    help="the steady plant or the post-fault plant of the case's [fault]")
+    tr.add_argument("--kind", choices=("tlroa", "roa"), default=None,
+                    help="label (default: tlroa; roa for --system post-fault)")
     tr.add_argument("--horizon", type=float, default=None, help="T [s] (default: the case's)")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--max-false-stable", type=float, default=0.01,
