@@ -62,3 +62,25 @@ def test_samples_interpolate_between_grid_points():
     t = np.array([0.12345, 0.4321])
     want = np.stack([1 - np.cos(2 * np.pi * t), -np.sin(2 * np.pi * t)], 1)
     np.testing.assert_allclose(s.at(t).numpy(), want, atol=1e-8)
+
+
+#: The seed fault's CCT [s]: ``clearing_windows(fault_scenario(seed_fault_case()), 1.2, 0.01)``
+#: brackets it as (0.7547 stable, 0.7548 unstable) (benchmarks/bench_cct.py prints it).
+SEED_CCT = 0.7547
+
+
+def test_guided_confirmation_of_the_seed_cct_from_an_estimate_1ms_off():
+    from sampling.cct import CCTEstimate
+    from solvers.faults import fault_scenario, seed_fault_case
+
+    sc = fault_scenario(seed_fault_case())
+    guess = SEED_CCT + 0.9e-3          # a synthetic estimate, 0.9 ms late
+    t = np.array([0.0, 1.2])
+    est = CCTEstimate(t=t, proba=np.array([1.0, 0.0]), stable=np.array([True, False]), windows=[(0.0, guess)],
+                      edges=[(guess, "exit")], cct=guess, t_max=1.2, step=1e-3, tol=1e-4, threshold=0.5,
+                      seconds=0.0, n_queries=0, name="synthetic")
+    g = guided_clearing(sc, est)
+    (s, u, kind), = g.brackets
+    assert kind == "exit" and 0 < u - s <= 1e-4 + 1e-12
+    assert abs(g.cct - SEED_CCT) <= 1e-4 + 1e-12 and g.cct == s
+    assert g.n_simulations <= 10 and g.n_fault_on_runs <= 9
