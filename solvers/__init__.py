@@ -10,6 +10,7 @@ from .faults import (
     with_partial_fault,
 )
 from .reverse_time import TLRoAResult, reverse_time_tlroa
+from .clearing import ClearingResult, clearing_windows
 from .status import Status
 from .system import Box, ODESystem
 
@@ -20,6 +21,7 @@ __all__ = [
     "Ellipsoid", "lyapunov_ellipsoid", "TLRoAResult", "reverse_time_tlroa",
     "LabelResult", "Labeller", "label", "label_details", "labeller", "seed_system",
     "FaultOnSystem", "FaultScenario", "fault_on_system", "fault_scenario", "seed_fault_case", "with_partial_fault",
+    "ClearingResult", "clearing_windows",
 ]
 
 
