@@ -51,13 +51,17 @@ class FaultOnSamples:
     z, dz : torch.Tensor, shape (m, dim)
         Fault-on states (analysis coordinates) and their time derivatives.
     seconds : float
-        Time the solver run took [s].
+        Time the solver run and the mapping across the switch took [s].
+    z_post : torch.Tensor, shape (m, dim), optional
+        The states mapped across the clearing switch (post-fault states at t = 0 for clearing
+        at each ``t``), computed once with the run.
     """
 
     t: np.ndarray
     z: torch.Tensor
     dz: torch.Tensor
     seconds: float = 0.0
+    z_post: torch.Tensor | None = None
 
     def at(self, tc) -> torch.Tensor:
         """Fault-on states at times ``tc`` [s] (cubic Hermite between samples)."""
@@ -88,7 +92,8 @@ def fault_on_samples(scenario, t_max: float, step: float = 1e-3, *, rtol: float 
     dz = torch.full_like(z, float("nan"))
     if bool(ok.any()):
         dz[ok] = sc.fault_on.vector_field(z[ok])
-    return FaultOnSamples(t, z, dz, time.perf_counter() - t0)
+    z_post = sc.to_post_fault(z, torch.as_tensor(t, dtype=DTYPE))
+    return FaultOnSamples(t, z, dz, time.perf_counter() - t0, z_post)
 
 
 @dataclass
@@ -110,7 +115,8 @@ class CCTEstimate:
         End of the first window [s]; None when stable up to t_max.
     t_max, step, tol, threshold : float
     seconds : float
-        Time of the estimate itself (classification and refinement), without the fault-on run [s].
+        Time of the estimate itself (classification and refinement) [s], without the fault-on run
+        and its mapping across the switch (:attr:`FaultOnSamples.seconds`).
     n_queries : int
         Surrogate queries.
     """
@@ -147,8 +153,9 @@ class CCTEstimate:
     __str__ = summary
 
 
-def _classify(model, sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray, threshold: float):
-    zp = sc.to_post_fault(samples.at(tc), torch.as_tensor(tc, dtype=DTYPE))
+def _classify(model, sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray, threshold: float,
+              z_post: torch.Tensor | None = None):
+    zp = sc.to_post_fault(samples.at(tc), torch.as_tensor(tc, dtype=DTYPE)) if z_post is None else z_post
     p = np.zeros(len(tc))
     ok = (sc.post_fault.is_state(zp) & sc.post_fault.in_domain(zp)).numpy()
     if ok.any():
@@ -180,8 +187,10 @@ def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: floa
     if samples is None:
         samples = fault_on_samples(sc, t_max, step)
     t0 = time.perf_counter()
-    t = samples.t[samples.t <= t_max + 1e-12]
-    proba, y = _classify(model, sc, samples, t, threshold)
+    on_grid = samples.t <= t_max + 1e-12
+    t = samples.t[on_grid]
+    proba, y = _classify(model, sc, samples, t, threshold,
+                         None if samples.z_post is None else samples.z_post[torch.as_tensor(on_grid)])
     n_q = len(t)
 
     def ev(tc):
