@@ -32,7 +32,7 @@ from solvers.system import DTYPE
 
 __all__ = [
     "FaultOnSamples", "CCTEstimate", "GuidedResult", "CCTVerification", "fault_on_samples", "estimate_cct",
-    "guided_clearing", "verify_cct", "run_cct", "train_post_fault",
+    "guided_clearing", "verify_cct", "run_cct", "train_post_fault", "load_post_fault_model",
 ]
 
 
@@ -51,13 +51,17 @@ class FaultOnSamples:
     z, dz : torch.Tensor, shape (m, dim)
         Fault-on states (analysis coordinates) and their time derivatives.
     seconds : float
-        Time the solver run took [s].
+        Time the solver run and the mapping across the switch took [s].
+    z_post : torch.Tensor, shape (m, dim), optional
+        The states mapped across the clearing switch (post-fault states at t = 0 for clearing
+        at each ``t``), computed once with the run.
     """
 
     t: np.ndarray
     z: torch.Tensor
     dz: torch.Tensor
     seconds: float = 0.0
+    z_post: torch.Tensor | None = None
 
     def at(self, tc) -> torch.Tensor:
         """Fault-on states at times ``tc`` [s] (cubic Hermite between samples)."""
@@ -88,7 +92,8 @@ def fault_on_samples(scenario, t_max: float, step: float = 1e-3, *, rtol: float 
     dz = torch.full_like(z, float("nan"))
     if bool(ok.any()):
         dz[ok] = sc.fault_on.vector_field(z[ok])
-    return FaultOnSamples(t, z, dz, time.perf_counter() - t0)
+    z_post = sc.to_post_fault(z, torch.as_tensor(t, dtype=DTYPE))
+    return FaultOnSamples(t, z, dz, time.perf_counter() - t0, z_post)
 
 
 @dataclass
@@ -110,7 +115,8 @@ class CCTEstimate:
         End of the first window [s]; None when stable up to t_max.
     t_max, step, tol, threshold : float
     seconds : float
-        Time of the estimate itself (classification and refinement), without the fault-on run [s].
+        Time of the estimate itself (classification and refinement) [s], without the fault-on run
+        and its mapping across the switch (:attr:`FaultOnSamples.seconds`).
     n_queries : int
         Surrogate queries.
     """
@@ -147,8 +153,9 @@ class CCTEstimate:
     __str__ = summary
 
 
-def _classify(model, sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray, threshold: float):
-    zp = sc.to_post_fault(samples.at(tc), torch.as_tensor(tc, dtype=DTYPE))
+def _classify(model, sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray, threshold: float,
+              z_post: torch.Tensor | None = None):
+    zp = sc.to_post_fault(samples.at(tc), torch.as_tensor(tc, dtype=DTYPE)) if z_post is None else z_post
     p = np.zeros(len(tc))
     ok = (sc.post_fault.is_state(zp) & sc.post_fault.in_domain(zp)).numpy()
     if ok.any():
@@ -180,8 +187,10 @@ def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: floa
     if samples is None:
         samples = fault_on_samples(sc, t_max, step)
     t0 = time.perf_counter()
-    t = samples.t[samples.t <= t_max + 1e-12]
-    proba, y = _classify(model, sc, samples, t, threshold)
+    on_grid = samples.t <= t_max + 1e-12
+    t = samples.t[on_grid]
+    proba, y = _classify(model, sc, samples, t, threshold,
+                         None if samples.z_post is None else samples.z_post[torch.as_tensor(on_grid)])
     n_q = len(t)
 
     def ev(tc):
@@ -407,6 +416,40 @@ def train_post_fault(case, out=None, *, budget: int = 20000, batch_size: int = 1
     return model, history, sc
 
 
+def load_post_fault_model(path, scenario):
+    """A saved surrogate of the scenario's post-fault system (``roa train --system post-fault``).
+
+    Parameters
+    ----------
+    path : path
+        ``model.pt`` written by :meth:`surrogate.StabilitySurrogate.save`.
+    scenario : FaultScenario or PlantCase
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no file at ``path``.
+    ValueError
+        If it is no surrogate file, or was trained for another system (the pre-fault plant,
+        another case): the message names both fingerprints.
+    """
+    from surrogate import StabilitySurrogate
+
+    sc = _scenario(scenario)
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model {str(path)!r}: no such file")
+    model = StabilitySurrogate.load(path)
+    saved = ((model.metadata_ or {}).get("system") or {}).get("fingerprint")
+    want = sc.post_fault.fingerprint
+    if saved != want:
+        raise ValueError(
+            f"model {str(path)!r} was trained for system fingerprint {saved}, not for the post-fault plant of "
+            f"{sc.name!r} ({want}); train one with roa train --system post-fault"
+        )
+    return StabilitySurrogate.load(path, system=sc.post_fault)
+
+
 def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = False, resolution: float = 0.01,
             step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5) -> dict:
     """Everything ``roa cct`` does: estimate, optional verification, Figs. 8-9 and a summary.
@@ -434,6 +477,13 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
     """
     from .cct_plots import plot_clearing_traces, plot_fault_trajectory
 
+    for nm, v in (("t_max", t_max), ("resolution", resolution), ("step", step), ("tol", tol)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{nm} must be positive and finite [s], got {v!r}")
+    if verify and resolution > t_max:
+        raise ValueError(f"resolution ({resolution:g} s) must not exceed t_max ({t_max:g} s)")
+    if not 0 < threshold < 1:
+        raise ValueError(f"threshold must lie in (0, 1), got {threshold!r}")
     sc = _scenario(scenario)
     samples = fault_on_samples(sc, t_max, step)
     if verify:
