@@ -113,7 +113,7 @@ class Outcomes:
 
 
 def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float = CLEARING_RTOL,
-                      atol: float = CLEARING_ATOL) -> Outcomes:
+                      atol: float = CLEARING_ATOL, executor=None) -> Outcomes:
     """Simulate clearing at each of ``t_clear``: one fault-on run, then one post-fault batch.
 
     Parameters
@@ -125,6 +125,8 @@ def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float =
         Post-fault time within which A_ini must be entered [s].
     rtol, atol : float
         Integrator tolerances (fault-on and post-fault runs).
+    executor : object, optional
+        Where the post-fault batch runs (:func:`~solvers.label_details`; ``None``: here).
     """
     sc = _as_scenario(scenario)
     tc = np.asarray(t_clear, dtype=np.float64).reshape(-1)
@@ -143,7 +145,7 @@ def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float =
     zp[:] = z_post.numpy()
     if ok.any():
         r = label_details(sc.post_fault, z_post[torch.as_tensor(ok)], kind="roa", roa_horizon=horizon,
-                          ellipsoid=sc.ellipsoid, rtol=rtol, atol=atol)
+                          ellipsoid=sc.ellipsoid, rtol=rtol, atol=atol, executor=executor)
         stable[ok], status[ok], ttr[ok] = r.labels, r.status, r.time_to_region
     return Outcomes(tc, stable, status, ttr, zp)
 
@@ -310,6 +312,7 @@ def clearing_windows(
     horizon: float = 10.0,
     rtol: float = CLEARING_RTOL,
     atol: float = CLEARING_ATOL,
+    executor=None,
 ) -> ClearingResult:
     """Ground-truth stable clearing times and CCT by batched simulation.
 
@@ -330,6 +333,8 @@ def clearing_windows(
         Post-fault time within which A_ini must be entered [s].
     rtol, atol : float
         Integrator tolerances.
+    executor : object, optional
+        Where the post-fault labelling batches run (:func:`~solvers.label_details`).
 
     Returns
     -------
@@ -348,7 +353,7 @@ def clearing_windows(
     grid = np.arange(n) * resolution
     if t_max - grid[-1] > 1e-12 * t_max:
         grid = np.append(grid, t_max)
-    kw = dict(horizon=horizon, rtol=rtol, atol=atol)
+    kw = dict(horizon=horizon, rtol=rtol, atol=atol, executor=executor)
     out = clearing_outcomes(sc, grid, **kw)
     t, y, n_ref, passes = refine_edges(lambda tc: clearing_outcomes(sc, tc, **kw).stable, grid, out.stable, tol,
                                        points_per_pass)

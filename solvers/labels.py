@@ -11,11 +11,14 @@ escape box or fails numerically is labelled False and counted in the status.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
+import torch
 
 from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
 from .integrate import Event, integrate
+from .parallel import DEFAULT_RETRIES, run_batches
 from .status import Status
 from .system import ODESystem
 
@@ -70,6 +73,37 @@ def _resolve(system, kind, horizon, roa_horizon):
     return T
 
 
+@dataclass(frozen=True)
+class _LabelWork:
+    """One batch's forward runs: picklable, so a worker process can run it."""
+
+    system: ODESystem
+    ellipsoid: Ellipsoid
+    T: float
+    method: str
+    rtol: float
+    atol: float
+    dt: float | None
+    chunk: int
+
+    def __call__(self, zz) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        zz = torch.as_tensor(zz, dtype=torch.float64)
+        events = (region_event(self.system, self.ellipsoid), *self.system.label_events(self.ellipsoid, self.T))
+        n = zz.shape[0]
+        labels = np.zeros(n, dtype=bool)
+        ttr = np.full(n, np.inf)
+        status = np.zeros(n, dtype=np.int8)
+        for s in range(0, n, self.chunk):
+            part = zz[s : s + self.chunk]
+            sol = integrate(self.system, part, 0.0, self.T, method=self.method, rtol=self.rtol, atol=self.atol,
+                            dt=self.dt, events=events)
+            hit = ((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy()
+            labels[s : s + self.chunk] = hit
+            ttr[s : s + self.chunk] = np.where(hit, sol.t.numpy(), np.inf)
+            status[s : s + self.chunk] = sol.status.numpy()
+        return labels, ttr, status
+
+
 def label_details(
     system: ODESystem,
     z,
@@ -83,6 +117,12 @@ def label_details(
     atol: float = LABEL_ATOL,
     dt: float | None = None,
     chunk: int = 200_000,
+    executor=None,
+    batch_size: int | None = None,
+    progress: Callable[[int], object] | None = None,
+    on_batch: Callable[[int, int, "LabelResult"], object] | None = None,
+    retries: int = DEFAULT_RETRIES,
+    worker_threads: int | None = 1,
 ) -> LabelResult:
     """Stability labels from forward runs with early exit, with times-to-region and statuses.
 
@@ -107,6 +147,24 @@ def label_details(
         per cent of them, 1e-7 none.
     chunk : int
         Points integrated at once (bounds memory).
+    executor : object, optional
+        Where the batches run: ``None`` (here, default), a :class:`concurrent.futures.Executor`,
+        a Dask ``distributed.Client`` or anything with ``submit(fn, *args)`` returning a future
+        (:func:`solvers.parallel.run_batches`; :func:`sampling.executors.make_executor` builds
+        them).  Every point is integrated on its own (per-sample steps), so the labels do not
+        depend on the executor or the batching.
+    batch_size : int, optional
+        Points per task (default: ``chunk`` in-process, else about four tasks per 1,000 points,
+        at most 5,000 and at least 250 points per task).
+    progress : callable, optional
+        ``progress(n)`` after each finished batch of ``n`` labels (a progress bar's ``update``).
+    on_batch : callable, optional
+        ``on_batch(lo, hi, result)`` with the :class:`LabelResult` of rows ``lo:hi`` as each
+        batch finishes (in finishing order): where a store appends them.
+    retries : int
+        Resubmissions of a failed or lost task before its error is raised.
+    worker_threads : int or None
+        torch threads in each worker of an ``executor`` (default 1; ``None``: leave them).
 
     Returns
     -------
@@ -115,18 +173,24 @@ def label_details(
     T = _resolve(system, kind, horizon, roa_horizon)
     zz = system.check_z(z)
     ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(system)
-    events = (region_event(system, ell), *system.label_events(ell, T))
+    work = _LabelWork(system, ell, T, method, float(rtol), float(atol), dt, int(chunk))
     n = zz.shape[0]
     labels = np.zeros(n, dtype=bool)
     ttr = np.full(n, np.inf)
     status = np.zeros(n, dtype=np.int8)
-    for s in range(0, n, chunk):
-        part = zz[s : s + chunk]
-        sol = integrate(system, part, 0.0, T, method=method, rtol=rtol, atol=atol, dt=dt, events=events)
-        hit = ((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy()
-        labels[s : s + chunk] = hit
-        ttr[s : s + chunk] = np.where(hit, sol.t.numpy(), np.inf)
-        status[s : s + chunk] = sol.status.numpy()
+    if batch_size is None:
+        batch_size = int(chunk) if executor is None else int(min(5000, max(250, -(-n // 4))))
+    batch_size = max(1, min(int(batch_size), max(n, 1)))
+
+    def take(lo, hi, got):
+        labels[lo:hi], ttr[lo:hi], status[lo:hi] = got
+        if on_batch is not None:
+            on_batch(lo, hi, LabelResult(*got, kind, T, system.fingerprint, ell.level))
+        if progress is not None:
+            progress(hi - lo)
+
+    run_batches(work, zz.numpy(), executor, batch_size=batch_size, on_result=take, retries=retries,
+                threads=worker_threads)
     return LabelResult(labels, ttr, status, kind, T, system.fingerprint, ell.level)
 
 
@@ -135,7 +199,8 @@ def label(system: ODESystem, z, *args, **options) -> np.ndarray:
 
     Takes exactly the arguments of :func:`label_details` (positional ``horizon``, ``kind``, and
     the keyword options ``ellipsoid``, ``roa_horizon``, ``method``, ``rtol``, ``atol``, ``dt``,
-    ``chunk``), documented there.
+    ``chunk``, ``executor``, ``batch_size``, ``progress``, ``on_batch``, ``retries``,
+    ``worker_threads``), documented there.
     """
     return label_details(system, z, *args, **options).labels
 

@@ -194,6 +194,11 @@ class PlantSystem(ODESystem):
         self._set_geometry(2 * n, z0, lower, upper, names, units, (esc_lo, esc_hi))
         self._check_hurwitz()
 
+    def __getstate__(self) -> dict:
+        # the right-hand side is a cache built on first use (possibly inside a torch.func
+        # transform, whose wrapped tensors cannot be pickled): a copy sent to a worker rebuilds it
+        return {**self.__dict__, "_rhs_fn": None}
+
     # ------------------------------------------------------------------ set-up
     def _check_stages(self, stages) -> None:
         n = self.n

@@ -13,11 +13,13 @@ switch (entering ``A_ini`` counts only once the inputs are constant).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
 from .integrate import integrate
+from .parallel import DEFAULT_RETRIES, run_batches
 from .status import Status
 from .system import ODESystem
 
@@ -90,6 +92,11 @@ def reverse_time_tlroa(
     method: str = "dopri5",
     rtol: float = 1e-10,
     atol: float = 1e-10,
+    executor=None,
+    batch_size: int | None = None,
+    progress: Callable[[int], object] | None = None,
+    retries: int = DEFAULT_RETRIES,
+    worker_threads: int | None = 1,
 ) -> TLRoAResult:
     """Backward integration of initial-region surface points over the horizon.
 
@@ -113,6 +120,17 @@ def reverse_time_tlroa(
         Integrator settings.  Backward runs converge onto the region's boundary, where forward
         labels are most sensitive, so the default is tight (1e-10): at 1e-8 about 0.4 % of the
         seed case's samples land on the wrong side of it.
+    executor : object, optional
+        Where batches of runs go (``None``: here; see :func:`solvers.label_details`).  Runs are
+        independent, so the result is the same as in-process, in the same order.
+    batch_size : int, optional
+        Runs per task (default: about four tasks, at most 2,000 runs each).
+    progress : callable, optional
+        ``progress(n)`` after each finished batch of ``n`` runs.
+    retries : int
+        Resubmissions of a failed or lost task.
+    worker_threads : int or None
+        torch threads in each worker (default 1; ``None``: leave them).
     """
     T = float(horizon)
     if not (np.isfinite(T) and T > 0):
@@ -126,6 +144,66 @@ def reverse_time_tlroa(
         z_ini = ell.sample_surface(int(n_initial), seed=seed)
     else:
         z_ini = system.check_z(initial, "initial").numpy()
+    if executor is not None:
+        n = len(z_ini)
+        work = _ReverseWork(system, ell, T, n_samples, int(seed), method, rtol, atol)
+        parts: dict[int, TLRoAResult] = {}
+
+        def take(lo, hi, got):
+            parts[lo] = got
+            if progress is not None:
+                progress(hi - lo)
+
+        size = int(batch_size) if batch_size is not None else int(min(2000, max(1, -(-n // 4))))
+        run_batches(work, z_ini, executor, batch_size=max(1, size), on_result=take, retries=retries,
+                    threads=worker_threads)
+        return _merge(z_ini, [parts[lo] for lo in sorted(parts)], sorted(parts), T, ell, system, seed)
+    result = _reverse_here(system, z_ini, ell, T, n_samples, seed, method, rtol, atol)
+    if progress is not None:
+        progress(len(z_ini))
+    return result
+
+
+@dataclass(frozen=True)
+class _ReverseWork:
+    """One batch of reverse-time runs from given surface points: picklable, for a worker."""
+
+    system: ODESystem
+    ellipsoid: Ellipsoid
+    T: float
+    n_samples: int
+    seed: int
+    method: str
+    rtol: float
+    atol: float
+
+    def __call__(self, z_ini: np.ndarray) -> TLRoAResult:
+        return _reverse_here(self.system, z_ini, self.ellipsoid, self.T, self.n_samples, self.seed,
+                             self.method, self.rtol, self.atol)
+
+
+def _merge(z_ini, parts, offsets, T, ell, system, seed) -> TLRoAResult:
+    """One result from batches' results (indices shifted by each batch's first row)."""
+    dim = system.dim
+
+    def cat(name, empty):
+        arrs = [getattr(p, name) for p in parts]
+        return np.concatenate(arrs) if arrs else empty
+
+    def idx(name):
+        arrs = [getattr(p, name) + lo for p, lo in zip(parts, offsets)]
+        return np.concatenate(arrs) if arrs else np.zeros(0, dtype=int)
+
+    return TLRoAResult(
+        initial=z_ini, boundary=cat("boundary", np.zeros((0, dim))), boundary_index=idx("boundary_index"),
+        interior=cat("interior", np.zeros((0, dim))), interior_time=cat("interior_time", np.zeros(0)),
+        interior_index=idx("interior_index"), status=cat("status", np.zeros(0, np.int8)),
+        horizon=T, level=ell.level, fingerprint=system.fingerprint, seed=int(seed),
+    )
+
+
+def _reverse_here(system, z_ini, ell, T, n_samples, seed, method, rtol, atol) -> TLRoAResult:
+    """The reverse-time runs from ``z_ini`` in this process."""
     s_grid = np.linspace(0.0, T, n_samples + 2)[1:-1]
     if system.n_stages > 1:
         return _staged(system, z_ini, ell, T, s_grid, seed, method, rtol, atol)
