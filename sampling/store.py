@@ -1,0 +1,290 @@
+"""The labelled data on disk: an appendable zarr store, one group per run, that survives a kill.
+
+Layout (zarr format 3, readable with plain ``zarr.open_group(path, mode="r")``)::
+
+    STORE/                      the root group; attrs: {"format": "wpp-roa labels", "version": 1}
+      RUN/                      one group per run; attrs: fingerprint, dim, names, rows, ...
+        z              (n, dim) float64   coordinates [analysis units, docs/model.md]
+        label          (n,)     bool      True = stable
+        kind           (n,)     int8      label kind (KINDS: 0 tlroa, 1 roa)
+        horizon        (n,)     float64   horizon of the label [s]
+        time_to_region (n,)     float64   [s], inf where not known or not entered
+        status         (n,)     int8      solver status (solvers.Status; -1: none, a reverse run's sample)
+        round          (n,)     int32     active-learning round (-1: outside the loop)
+        source         (n,)     int8      SOURCES: uniform, acquired, reverse, validation, test, baseline
+
+An append writes the rows of every array first and the group's ``rows`` attribute last; every
+zarr file write is atomic (write then rename), so ``rows`` always counts complete rows.  A kill
+between the two leaves rows past ``rows``, which the next writer cuts off and a reader ignores:
+read ``arr[: group.attrs["rows"]]`` with plain zarr.  One writer at a time: :class:`LabelStore`
+holds an exclusive ``flock`` on ``STORE/.lock`` (released by the kernel when the process dies,
+even by SIGKILL); a second writer gets a one-line refusal.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["LabelStore", "StoreError", "StoredLabels", "STORE_SOURCES", "KIND_CODES"]
+
+#: Codes of the ``source`` array.
+STORE_SOURCES = {"uniform": 0, "reverse": 1, "acquired": 2, "validation": 3, "test": 4, "baseline": 5}
+#: Codes of the ``kind`` array.
+KIND_CODES = {"tlroa": 0, "roa": 1}
+_FIELDS = {"label": "bool", "kind": "int8", "horizon": "float64", "time_to_region": "float64",
+           "status": "int8", "round": "int32", "source": "int8"}
+_CHUNK = 8192
+FORMAT = "wpp-roa labels"
+
+
+class StoreError(ValueError):
+    """A store that cannot be used: locked, foreign, damaged (one-line message)."""
+
+
+@dataclass(frozen=True)
+class StoredLabels:
+    """Rows of a run's group, as numpy arrays (see the module docstring for the fields)."""
+
+    z: np.ndarray
+    label: np.ndarray
+    kind: np.ndarray
+    horizon: np.ndarray
+    time_to_region: np.ndarray
+    status: np.ndarray
+    round: np.ndarray
+    source: np.ndarray
+
+    def select(self, *sources: str) -> "StoredLabels":
+        """The rows made by any of ``sources`` (keys of :data:`STORE_SOURCES`)."""
+        codes = [STORE_SOURCES[s] for s in sources]
+        keep = np.isin(self.source, codes)
+        return StoredLabels(**{k: getattr(self, k)[keep] for k in self.__dataclass_fields__})
+
+    def __len__(self) -> int:
+        return len(self.label)
+
+
+def _zarr():
+    try:
+        import zarr
+    except ImportError:  # pragma: no cover - zarr is a dependency
+        raise StoreError("the labelled-data store needs zarr (pip install 'zarr>=3')") from None
+    return zarr
+
+
+class LabelStore:
+    """One run's group of a labelled-data store, open for appending (or reading).
+
+    Parameters
+    ----------
+    path : path
+        The store directory (created if missing).
+    run : str
+        The run's group name.
+    fingerprint : str, optional
+        The system's fingerprint; a group made for another system is refused.  Required to
+        create a group.
+    dim : int, optional
+        Coordinates per point (required to create a group).
+    attrs : dict, optional
+        JSON-able attributes recorded when the group is created (case, seed, names).
+    mode : {"a", "r"}
+        ``"a"``: append (takes the lock, cuts rows past the last complete append); ``"r"``: read.
+    """
+
+    def __init__(self, path, run: str, *, fingerprint: str | None = None, dim: int | None = None,
+                 attrs: dict | None = None, mode: str = "a") -> None:
+        if mode not in ("a", "r"):
+            raise ValueError(f"mode must be 'a' or 'r', got {mode!r}")
+        if not isinstance(run, str) or not run or "/" in run or run.startswith("."):
+            raise StoreError(f"run name must be a plain non-empty name, got {run!r}")
+        zarr = _zarr()
+        self.path, self.run, self.mode = Path(path), run, mode
+        self._lock_fd = None
+        if mode == "a":
+            self.path.mkdir(parents=True, exist_ok=True)
+            self._lock()
+        elif not (self.path / "zarr.json").exists():
+            raise StoreError(f"{self.path} is not a labelled-data store (no zarr.json)")
+        try:
+            root = zarr.open_group(str(self.path), mode="a" if mode == "a" else "r", zarr_format=3)
+            if mode == "a" and "format" not in root.attrs:
+                root.attrs.update({"format": FORMAT, "version": 1})
+            if root.attrs.get("format") != FORMAT:
+                raise StoreError(f"{self.path} is a zarr store but not a wpp-roa labels store")
+            if run in root:
+                self.group = root[run]
+            elif mode == "r":
+                have = sorted(root.group_keys())
+                raise StoreError(f"{self.path} has no run {run!r} (runs: {', '.join(have) or 'none'})")
+            else:
+                self.group = self._create(root, fingerprint, dim, attrs)
+            self._check(fingerprint, dim)
+            if mode == "a":
+                self._cut()
+            self._index = None
+        except StoreError:
+            self.close()
+            raise
+        except Exception as exc:  # zarr/numcodecs errors on damaged metadata or chunks
+            self.close()
+            raise StoreError(f"store {self.path} (run {run!r}) is unreadable: {type(exc).__name__}: {exc}"
+                             .splitlines()[0]) from None
+
+    # ------------------------------------------------------------------ set-up
+    def _lock(self) -> None:
+        fd = os.open(self.path / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise StoreError(f"store {self.path} is being written by another run ({holder}); "
+                             "wait for it to finish or use another --store") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
+        self._lock_fd = fd
+
+    def _create(self, root, fingerprint, dim, attrs):
+        if fingerprint is None or dim is None:
+            raise StoreError(f"store {self.path} has no run {self.run!r}; creating one needs its fingerprint and dim")
+        g = root.create_group(self.run)
+        dim = int(dim)
+        g.create_array("z", shape=(0, dim), chunks=(_CHUNK, dim), dtype="float64", fill_value=np.nan)
+        for name, dt in _FIELDS.items():
+            g.create_array(name, shape=(0,), chunks=(_CHUNK,), dtype=dt, fill_value=0)
+        g.attrs.update({**(attrs or {}), "fingerprint": fingerprint, "dim": dim, "rows": 0})
+        return g
+
+    def _check(self, fingerprint, dim) -> None:
+        a = self.group.attrs
+        rows = a.get("rows")
+        if not isinstance(rows, int) or rows < 0:
+            raise StoreError(f"store {self.path} run {self.run!r}: attribute rows is {rows!r}, not a count")
+        if fingerprint is not None and a.get("fingerprint") != fingerprint:
+            raise StoreError(f"store {self.path} run {self.run!r} holds labels of system {a.get('fingerprint')!r}, "
+                             f"not of this one ({fingerprint!r})")
+        if dim is not None and a.get("dim") != int(dim):
+            raise StoreError(f"store {self.path} run {self.run!r} has dim {a.get('dim')!r}, this system {dim}")
+        for name in ("z", *_FIELDS):
+            if name not in self.group:
+                raise StoreError(f"store {self.path} run {self.run!r} lacks the array {name!r}")
+            if self.group[name].shape[0] < rows:
+                raise StoreError(f"store {self.path} run {self.run!r}: array {name!r} has "
+                                 f"{self.group[name].shape[0]} rows, fewer than the {rows} recorded")
+        if self.group["z"].ndim != 2 or self.group["z"].shape[1] != a.get("dim"):
+            raise StoreError(f"store {self.path} run {self.run!r}: z has shape {self.group['z'].shape}")
+
+    def _cut(self) -> None:
+        """Drop rows past ``rows`` (an append killed before its commit)."""
+        n = self.rows
+        for name in ("z", *_FIELDS):
+            arr = self.group[name]
+            if arr.shape[0] != n:
+                arr.resize((n, *arr.shape[1:]))
+
+    # ------------------------------------------------------------------ use
+    @property
+    def rows(self) -> int:
+        """Complete rows in the run."""
+        return int(self.group.attrs["rows"])
+
+    @property
+    def attrs(self) -> dict:
+        return dict(self.group.attrs)
+
+    def read(self) -> StoredLabels:
+        """All complete rows."""
+        n = self.rows
+        try:
+            return StoredLabels(z=self.group["z"][:n], **{k: self.group[k][:n] for k in _FIELDS})
+        except Exception as exc:  # a truncated or corrupt chunk
+            raise StoreError(f"store {self.path} run {self.run!r} has a damaged chunk: {type(exc).__name__}: {exc}"
+                             .splitlines()[0]) from None
+
+    def append(self, z, label, *, kind: str, horizon: float, source: str, round: int = -1,
+               time_to_region=None, status=None) -> int:
+        """Append labelled points as one atomic step; returns the new row count.
+
+        Parameters
+        ----------
+        z : array_like, shape (k, dim)
+            Coordinates [analysis units].
+        label : array_like of bool, shape (k,)
+        kind : {"tlroa", "roa"}
+        horizon : float
+            Horizon of the labels [s].
+        source : str
+            A key of :data:`STORE_SOURCES`.
+        round : int
+            Active-learning round (-1: none).
+        time_to_region : array_like, shape (k,), optional
+            [s] (default inf).
+        status : array_like of int, shape (k,), optional
+            Solver statuses (default -1).
+        """
+        if self.mode != "a":
+            raise StoreError(f"store {self.path} is open for reading")
+        z = np.asarray(z, dtype=np.float64)
+        k = len(z)
+        if z.ndim != 2 or z.shape[1] != self.group.attrs["dim"]:
+            raise StoreError(f"append: z must have shape (k, {self.group.attrs['dim']}), got {z.shape}")
+        if kind not in KIND_CODES or source not in STORE_SOURCES:
+            raise StoreError(f"append: unknown kind {kind!r} or source {source!r}")
+        cols = {
+            "label": np.asarray(label, dtype=bool).reshape(-1),
+            "kind": np.full(k, KIND_CODES[kind], np.int8),
+            "horizon": np.full(k, float(horizon)),
+            "time_to_region": np.full(k, np.inf) if time_to_region is None else np.asarray(time_to_region, np.float64),
+            "status": np.full(k, -1, np.int8) if status is None else np.asarray(status, np.int8),
+            "round": np.full(k, int(round), np.int32),
+            "source": np.full(k, STORE_SOURCES[source], np.int8),
+        }
+        for name, v in cols.items():
+            if v.shape != (k,):
+                raise StoreError(f"append: {name} must have shape ({k},), got {v.shape}")
+        if k == 0:
+            return self.rows
+        n = self.rows
+        for name, v in (("z", z), *cols.items()):
+            arr = self.group[name]
+            arr.resize((n + k, *arr.shape[1:]))
+            arr[n:n + k] = v
+        self.group.attrs["rows"] = n + k  # the commit: written last, atomically
+        if self._index is not None:
+            self._add_to_index(z, n)
+        return n + k
+
+    # ------------------------------------------------------------------ lookup
+    def _add_to_index(self, z: np.ndarray, first: int) -> None:
+        for i, row in enumerate(np.ascontiguousarray(z, dtype=np.float64)):
+            self._index.setdefault(row.tobytes(), first + i)
+
+    def lookup(self, z) -> tuple[np.ndarray, np.ndarray]:
+        """``(found, row)``: which points of ``z`` the run already holds (same coordinates, bit
+        for bit) and their row (-1 where not found)."""
+        if self._index is None:
+            self._index = {}
+            if self.rows:
+                self._add_to_index(self.read().z, 0)
+        z = np.ascontiguousarray(np.asarray(z, dtype=np.float64))
+        rows = np.array([self._index.get(r.tobytes(), -1) for r in z], dtype=np.int64)
+        return rows >= 0, rows
+
+    def close(self) -> None:
+        """Release the writer's lock."""
+        if self._lock_fd is not None:
+            fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+    def __enter__(self) -> "LabelStore":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
