@@ -85,6 +85,13 @@ class ActiveLearner:
         Show progress bars (labelling, training).
     label_options : dict, optional
         Extra keyword arguments for :func:`solvers.label` (tolerances, method).
+    executor : object, optional
+        Where labelling batches run (``solvers.label_details``'s ``executor``;
+        :func:`sampling.executors.open_executor` builds one).  The labels do not depend on it.
+    store : sampling.store.LabelStore, optional
+        The labelled-data store: every labelled batch is appended as it finishes, and a point
+        the store already holds (a run killed mid-round and started again) is read back, not
+        simulated again.
     """
 
     def __init__(
@@ -110,6 +117,8 @@ class ActiveLearner:
         final_epochs: int | None = None,
         progress: bool = False,
         label_options: dict | None = None,
+        executor=None,
+        store=None,
     ) -> None:
         if kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
@@ -143,27 +152,52 @@ class ActiveLearner:
         self.final_epochs = None if final_epochs is None else int(final_epochs)
         self.progress = bool(progress)
         self.label_options = dict(label_options or {})
+        self.executor, self.store = executor, store
+        self._round_now = 0
         self.lower, self.upper = system.lower, system.upper
         self.scale = self.upper - self.lower
 
     # ------------------------------------------------------------------ oracle
-    def _label(self, z: np.ndarray, desc: str = "labelling", show: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Solver labels and times-to-region, in chunks under a progress bar."""
+    def _label(self, z: np.ndarray, desc: str = "labelling", show: bool | None = None,
+               source: str = "acquired") -> tuple[np.ndarray, np.ndarray]:
+        """Solver labels and times-to-region under a progress bar (counting labels).
+
+        With a store, points it already holds are read back and each new batch is appended
+        as it finishes (tagged with ``source`` and the current round).
+        """
         n = len(z)
         y = np.zeros(n, dtype=bool)
         s = np.full(n, np.inf)
-        chunk = 5000
+        todo = np.arange(n)
+        st = self.store
+        if st is not None and n:
+            found, rows = st.lookup(z)
+            if found.any():
+                old = st.read()
+                y[found], s[found] = old.label[rows[found]], old.time_to_region[rows[found]]
+                todo = np.nonzero(~found)[0]
+
+        def keep(lo, hi, r):
+            if st is not None:
+                st.append(z[todo[lo:hi]], r.labels, kind=self.kind, horizon=r.horizon, source=source,
+                          round=self._round_now, time_to_region=r.time_to_region, status=r.status)
+
         with _progress(self.progress if show is None else show, n, desc) as bar:
-            for a in range(0, n, chunk):
-                r = label_details(self.system, z[a:a + chunk], self.horizon, self.kind,
-                                  ellipsoid=self.ellipsoid, **self.label_options)
-                y[a:a + chunk], s[a:a + chunk] = r.labels, r.time_to_region
-                bar.update(len(r.labels))
+            bar.update(n - len(todo))
+            if len(todo):
+                r = label_details(self.system, z[todo], self.horizon, self.kind, ellipsoid=self.ellipsoid,
+                                  executor=self.executor, batch_size=None if self.executor is not None else 5000,
+                                  progress=bar.update, on_batch=keep, **self.label_options)
+                y[todo], s[todo] = r.labels, r.time_to_region
         return y, s
 
     def label_fn(self, z):
         """``z -> bool labels`` with this learner's settings (for test sets and bisection; no bar)."""
-        return self._label(np.asarray(z, dtype=np.float64), show=False)[0]
+        return self._label(np.asarray(z, dtype=np.float64), show=False, source="validation")[0]
+
+    def labeller_for(self, source: str):
+        """Like :meth:`label_fn`, the points stored (with a store) as made by ``source``."""
+        return lambda z: self._label(np.asarray(z, dtype=np.float64), show=False, source=source)[0]
 
     def _reverse(self, s_dirs: np.ndarray, n_samples: int = 10):
         """Reverse-time runs from sphere directions.
@@ -174,9 +208,13 @@ class ActiveLearner:
         """
         z_ini = self.ellipsoid.from_sphere(s_dirs)
         res = reverse_time_tlroa(self.system, self.horizon, initial=z_ini, ellipsoid=self.ellipsoid,
-                                 n_samples=n_samples, seed=self.seed)
+                                 n_samples=n_samples, seed=self.seed, executor=self.executor)
         pts = res.interior
         inside = self.system.in_domain(torch.as_tensor(pts)).numpy() if len(pts) else np.zeros(0, bool)
+        if self.store is not None and inside.any():
+            new = ~self.store.lookup(pts[inside])[0]
+            self.store.append(pts[inside][new], np.ones(int(new.sum()), bool), kind=self.kind, horizon=self.horizon,
+                              source="reverse", round=self._round_now, time_to_region=res.interior_time[inside][new])
         dim = self.system.dim
         end = np.full((len(s_dirs), dim), np.nan)
         end[res.boundary_index] = res.boundary
@@ -270,6 +308,7 @@ class ActiveLearner:
     def _start(self, label_budget: int) -> LearnerState:
         """Round 0: the validation sets, reverse-time runs and a uniform design, the first model."""
         dim = self.system.dim
+        self._round_now = 0
         rng = np.random.default_rng([self.seed, 0])
         val = {  # labelled once
             "uniform": uniform_test_set(self.label_fn, self.lower, self.upper, self.n_val, rng),
@@ -283,7 +322,7 @@ class ActiveLearner:
         seeds.add(s_dirs, rend, rep=rep)
         uz = uniform_points(self.lower, self.upper, n_uni, rng)
         t = time.perf_counter()
-        uy, _ = self._label(uz, "labelling (initial)")
+        uy, _ = self._label(uz, "labelling (initial)", source="uniform")
         label_s = time.perf_counter() - t
         state = LearnerState(
             round=0, labels_used=n_rev + n_uni, label_budget=label_budget, z=np.zeros((0, dim)),
@@ -319,6 +358,7 @@ class ActiveLearner:
         """One round: adaptive reverse-time seeds, an acquired batch, a warm-started fit."""
         dim = self.system.dim
         state.round += 1
+        self._round_now = state.round
         rnd, used, model, seeds = state.round, state.labels_used, state.model, state.seeds
         state.history.final_fit = False
         rng = np.random.default_rng([self.seed, rnd])
@@ -401,7 +441,7 @@ class ActiveLearner:
         if need > 0:
             rng = np.random.default_rng([self.seed, state.round, 7])
             nz = uniform_points(self.lower, self.upper, need, rng)
-            ny, _ = self._label(nz, "labelling (baseline)")
+            ny, _ = self._label(nz, "labelling (baseline)", source="baseline")
             state.base_z, state.base_y = np.vstack([state.base_z, nz]), np.concatenate([state.base_y, ny])
         m = self._new_model()
         self._fit(m, state.base_z, state.base_y, warm=False)

@@ -188,6 +188,22 @@ class LabelStore:
             if arr.shape[0] != n:
                 arr.resize((n, *arr.shape[1:]))
 
+    @staticmethod
+    def runs(path) -> list[str]:
+        """The run names of the store at ``path`` (one-line :class:`StoreError` if it is none)."""
+        zarr = _zarr()
+        if not (Path(path) / "zarr.json").exists():
+            raise StoreError(f"{path} is not a labelled-data store (no zarr.json)")
+        try:
+            root = zarr.open_group(str(path), mode="r", zarr_format=3)
+            if root.attrs.get("format") != FORMAT:
+                raise StoreError(f"{path} is a zarr store but not a wpp-roa labels store")
+            return sorted(root.group_keys())
+        except StoreError:
+            raise
+        except Exception as exc:
+            raise StoreError(f"store {path} is unreadable: {type(exc).__name__}: {exc}".splitlines()[0]) from None
+
     # ------------------------------------------------------------------ use
     @property
     def rows(self) -> int:

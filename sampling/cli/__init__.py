@@ -2,6 +2,7 @@
 
     roa tlroa --case seed|CASE.toml [--n-initial N] [--horizon T] --out DIR
     roa train --case seed|CASE.toml [--budget N] [--batch-size B] --out DIR
+    roa fit STORE [--run NAME] --out DIR
     roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy]
     roa slice MODEL --normal 1,1,1,1 --intercept 30 [--resolution N] --out FIG.png
 
@@ -22,7 +23,7 @@ from .common import CLIError, OneLineParser
 __all__ = ["main", "build_parser", "CLIError", "COMMANDS"]
 
 #: The sub-commands, each a module of this package, in the order ``roa --help`` lists them.
-COMMANDS = ("tlroa", "train", "query", "slice")
+COMMANDS = ("tlroa", "train", "fit", "query", "slice")
 
 
 def build_parser() -> argparse.ArgumentParser:

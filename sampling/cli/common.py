@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-__all__ = ["CLIError", "OneLineParser", "output_dir", "positive_int"]
+__all__ = ["CLIError", "OneLineParser", "output_dir", "positive_int", "add_executor_option", "executor_spec"]
 
 
 class CLIError(Exception):
@@ -33,3 +33,26 @@ def positive_int(name: str, v: int) -> int:
     if v < 1:
         raise CLIError(f"{name} must be a positive integer, got {v}")
     return v
+
+
+def _executor_type(text: str):
+    from ..executors import parse_executor
+
+    try:
+        return parse_executor(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_executor_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--executor local|processes[=N]|dask[=N|ADDRESS]`` (parsed to an ``ExecutorSpec``)."""
+    from ..executors import EXECUTOR_HELP, ExecutorSpec
+
+    parser.add_argument("--executor", type=_executor_type, default=ExecutorSpec("local"), help=EXECUTOR_HELP)
+
+
+def executor_spec(args):
+    """The parsed ``--executor`` of ``args`` (``local`` where the command has none)."""
+    from ..executors import ExecutorSpec
+
+    return getattr(args, "executor", None) or ExecutorSpec("local")

@@ -1,6 +1,6 @@
 """``roa tlroa``: reverse-time TLRoA of a case: summary, figures, points.
 
-    roa tlroa --case seed|CASE.toml [--n-initial N] [--horizon T] --out DIR
+    roa tlroa --case seed|CASE.toml [--n-initial N] [--horizon T] [--executor SPEC] --out DIR
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import time
 import numpy as np
 import torch
 
-from .common import CLIError, output_dir
+from .common import CLIError, add_executor_option, executor_spec, output_dir
 
 __all__ = ["add_parser", "run"]
 
@@ -20,6 +20,7 @@ def run(args) -> int:
     """Run ``roa tlroa``; returns the exit status 0."""
     from solvers import PlantSystem, lyapunov_ellipsoid, resolve_case, reverse_time_tlroa
 
+    from ..executors import open_executor
     from ..solver_plots import plot_ellipsoid_projections, plot_tlroa
 
     case = resolve_case(args.case)
@@ -30,7 +31,9 @@ def run(args) -> int:
     t0 = time.perf_counter()
     system = PlantSystem(case)
     ell = lyapunov_ellipsoid(system, level=case.level)
-    res = reverse_time_tlroa(system, horizon, args.n_initial, ellipsoid=ell, n_samples=args.samples, seed=args.seed)
+    with open_executor(executor_spec(args)) as ex:
+        res = reverse_time_tlroa(system, horizon, args.n_initial, ellipsoid=ell, n_samples=args.samples,
+                                 seed=args.seed, executor=ex)
     elapsed = time.perf_counter() - t0
     in_dom = system.in_domain(torch.as_tensor(res.interior)).numpy()
     summary = {
@@ -67,6 +70,7 @@ def add_parser(subparsers):
     t.add_argument("--samples", type=int, default=20, help="interior samples per trajectory")
     t.add_argument("--horizon", type=float, default=None, help="T [s] (default: the case's)")
     t.add_argument("--seed", type=int, default=0)
+    add_executor_option(t)
     t.add_argument("--out", required=True, help="output directory")
     t.set_defaults(func=run)
     return t

@@ -1,6 +1,10 @@
 """``roa train``: the stability surrogate of a case by active learning.
 
-    roa train --case seed|CASE.toml [--budget N] [--batch-size B] --out DIR
+    roa train --case seed|CASE.toml [--budget N] [--batch-size B] [--executor local|processes[=N]|dask[=ADDRESS]]
+              [--store STORE] [--run NAME] --out DIR
+
+Every labelled point goes to the store as its batch finishes; a killed run started again resumes
+from the round checkpoint and reads back the labels the store holds instead of simulating them.
 """
 
 from __future__ import annotations
@@ -10,7 +14,7 @@ import time
 import numpy as np
 
 from ..defaults import DEFAULT_BATCH, DEFAULT_BUDGET, FINAL_EPOCHS, TRAIN_HIDDEN
-from .common import CLIError, output_dir, positive_int
+from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int
 
 __all__ = ["add_parser", "run"]
 
@@ -21,7 +25,9 @@ def run(args) -> int:
     from surrogate import StabilitySurrogate
     from surrogate.files import atomic_write_json
 
+    from ..executors import open_executor
     from ..learner import ActiveLearner
+    from ..store import LabelStore
     from ..report import plot_labelled_points, plot_learning_curve, test_metrics
 
     case = resolve_case(args.case)
@@ -36,18 +42,26 @@ def run(args) -> int:
     system = PlantSystem(case)
     ell = lyapunov_ellipsoid(system, level=case.level)
     template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, seed=args.seed, out_of_domain="ignore")
-    learner = ActiveLearner(
-        system, template, horizon=horizon, kind=args.kind, seed=args.seed, workdir=out / "checkpoints",
-        ellipsoid=ell, baseline=not args.no_baseline, progress=not args.quiet, final_epochs=args.final_epochs,
-    )
-    model, history = learner.run(label_budget=budget, batch_size=batch)
+    store_path = out / "labels.zarr" if args.store is None else args.store
+    run_name = args.run or f"{args.kind}-T{horizon:g}-seed{args.seed}"
+    with open_executor(executor_spec(args)) as ex, LabelStore(
+        store_path, run_name, fingerprint=system.fingerprint, dim=system.dim,
+        attrs={"case": str(args.case), "case_name": case.name, "kind": args.kind, "horizon": horizon,
+               "seed": args.seed, "names": list(system.names)},
+    ) as store:
+        learner = ActiveLearner(
+            system, template, horizon=horizon, kind=args.kind, seed=args.seed, workdir=out / "checkpoints",
+            ellipsoid=ell, baseline=not args.no_baseline, progress=not args.quiet, final_epochs=args.final_epochs,
+            executor=ex, store=store,
+        )
+        model, history = learner.run(label_budget=budget, batch_size=batch)
+        rng = np.random.default_rng([args.seed, 10_000])
+        tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
+                          n_uniform=args.test_points, n_band=max(200, args.test_points // 10))
     val = learner.validation_
     zv = np.vstack([val["uniform"].z, val["band"].z])
     yv = np.concatenate([val["uniform"].y, val["band"].y])
     cal = model.calibrate(zv, yv, max_false_stable=args.max_false_stable)
-    rng = np.random.default_rng([args.seed, 10_000])
-    tm = test_metrics(model, learner.label_fn, system.lower, system.upper, rng, n_uniform=args.test_points,
-                      n_band=max(200, args.test_points // 10))
     elapsed = time.perf_counter() - t0
     metrics = {
         "case": case.name, "fingerprint": system.fingerprint, "kind": args.kind, "horizon_s": horizon,
@@ -94,6 +108,9 @@ def add_parser(subparsers):
     tr.add_argument("--final-epochs", type=int, default=FINAL_EPOCHS, help="epochs of the last, longer fit")
     tr.add_argument("--no-baseline", action="store_true", help="skip the uniform-sampling baseline")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_executor_option(tr)
+    tr.add_argument("--store", default=None, help="labelled-data store (zarr; default OUT/labels.zarr)")
+    tr.add_argument("--run", default=None, help="the run's group in the store (default KIND-THORIZON-seedSEED)")
     tr.add_argument("--out", required=True, help="output directory (resumes a run found there)")
     tr.set_defaults(func=run)
     return tr

@@ -1,0 +1,62 @@
+"""``roa fit``: a new model from a labelled-data store, without simulating.
+
+    roa fit STORE [--run NAME] [--case seed|CASE.toml] [--seed S] [--epochs E] --out DIR
+"""
+
+from __future__ import annotations
+
+from ..defaults import FINAL_EPOCHS
+from .common import CLIError, output_dir, positive_int
+
+__all__ = ["add_parser", "run"]
+
+
+def run(args) -> int:
+    """Run ``roa fit``; returns the exit status 0."""
+    from solvers import PlantSystem, resolve_case
+    from surrogate.files import atomic_write_json
+
+    from ..refit import fit_from_store
+    from ..store import LabelStore
+
+    epochs = positive_int("--epochs", args.epochs)
+    root = LabelStore.runs(args.store)
+    if args.run is None:
+        if len(root) != 1:
+            raise CLIError(f"store {args.store} holds {len(root)} runs ({', '.join(root) or 'none'}); name one with --run")
+        run_name = root[0]
+    else:
+        run_name = args.run
+    st = LabelStore(args.store, run_name, mode="r")
+    attrs = st.attrs
+    case = resolve_case(args.case if args.case is not None else attrs.get("case", "seed"))
+    system = PlantSystem(case)
+    if system.fingerprint != attrs.get("fingerprint"):
+        raise CLIError(f"case {case.name!r} has fingerprint {system.fingerprint}, the store's run {run_name!r} "
+                       f"{attrs.get('fingerprint')}: pass the case it was labelled with (--case)")
+    kind = attrs.get("kind", "tlroa")
+    horizon = float(attrs.get("horizon", case.horizon))
+    out = output_dir(args.out)
+    model, summary = fit_from_store(st.read(), system, kind=kind, horizon=horizon, seed=args.seed, epochs=epochs)
+    model.save(out / "model.pt")
+    atomic_write_json(out / "metrics.json", {"store": str(args.store), "run": run_name, "case": case.name,
+                                              "fingerprint": system.fingerprint, "kind": kind,
+                                              "horizon_s": horizon, **summary})
+    msg = f"fitted on {summary['training_rows']} stored labels ({summary['stable']} stable)"
+    if "validation" in summary:
+        msg += f"; validation accuracy {100 * summary['validation']['accuracy']:.2f} % (n = {summary['validation_rows']})"
+    print(f"{msg}; wrote {out / 'model.pt'}, metrics.json")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``fit`` on the ``roa`` sub-command set."""
+    f = subparsers.add_parser("fit", help="train a model from a labelled-data store without simulating")
+    f.add_argument("store", help="the labelled-data store (a zarr directory written by roa train)")
+    f.add_argument("--run", default=None, help="the run's group (default: the store's only run)")
+    f.add_argument("--case", default=None, help="'seed' or a case TOML (default: the one the run recorded)")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--epochs", type=int, default=FINAL_EPOCHS)
+    f.add_argument("--out", required=True, help="output directory")
+    f.set_defaults(func=run)
+    return f

@@ -1,0 +1,64 @@
+"""A new model from a labelled-data store, without simulating (``roa fit``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from surrogate import StabilitySurrogate
+
+from .evaluation import error_rates
+from .store import KIND_CODES, StoredLabels, StoreError
+
+__all__ = ["TRAINING_SOURCES", "fit_from_store"]
+
+#: Sources whose rows are training data (validation, test and baseline rows are held out).
+TRAINING_SOURCES = ("uniform", "reverse", "acquired")
+
+
+def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, seed: int = 0,
+                   hidden: tuple[int, ...] = (48, 48, 48), epochs: int = 150,
+                   max_false_stable: float = 0.01) -> tuple[StabilitySurrogate, dict]:
+    """Train a surrogate on a run's training rows; calibrate and score it on its validation rows.
+
+    Parameters
+    ----------
+    data : StoredLabels
+        A run's rows (:meth:`sampling.store.LabelStore.read`).
+    system : ODESystem
+        The system the rows were labelled with (its fingerprint checked by the caller).
+    kind : {"tlroa", "roa"}
+        The label kind to train on; rows of the other kind are left out.
+    horizon : float
+        Horizon of the labels [s]; rows with another horizon are left out.
+    seed : int
+        The model's seed (members' initialisation and bootstrap).
+    hidden : tuple of int
+        Hidden layer widths.
+    epochs : int
+        Training epochs.
+    max_false_stable : float
+        Target false-stable rate of the conservative threshold [-].
+
+    Returns
+    -------
+    (StabilitySurrogate, dict)
+        The fitted model and a summary (rows used, validation rates).
+    """
+    same = (data.kind == KIND_CODES[kind]) & np.isclose(data.horizon, horizon, rtol=0, atol=1e-12)
+    mine = StoredLabels(**{k: getattr(data, k)[same] for k in StoredLabels.__dataclass_fields__})
+    train = mine.select(*TRAINING_SOURCES)
+    if len(train) < 10 or train.label.all() or not train.label.any():
+        raise StoreError(f"the store holds {len(train)} training labels of kind {kind} at horizon {horizon:g} s "
+                         f"({int(train.label.sum())} stable): too few, or of one class only, to fit a model")
+    model = StabilitySurrogate(system, hidden=tuple(hidden), seed=seed, epochs=int(epochs), horizon=horizon,
+                               kind=kind, out_of_domain="ignore")
+    model.fit(train.z, train.label)
+    summary = {"training_rows": len(train), "stable": int(train.label.sum()), "seed": seed, "epochs": int(epochs)}
+    val = mine.select("validation")
+    if len(val) and val.label.any() and not val.label.all():
+        cal = model.calibrate(val.z, val.label, max_false_stable=max_false_stable)
+        summary["threshold"] = cal.to_dict()
+        summary["validation"] = error_rates(model.predict(val.z, threshold=0.5, out_of_domain="ignore"), val.label)
+        summary["validation_rows"] = len(val)
+    model.metadata_["fit_from_store"] = summary
+    return model, summary
