@@ -17,7 +17,7 @@ An append writes the rows of every array first and the group's ``rows`` attribut
 zarr file write is atomic (write then rename), so ``rows`` always counts complete rows.  A kill
 between the two leaves rows past ``rows``, which the next writer cuts off and a reader ignores:
 read ``arr[: group.attrs["rows"]]`` with plain zarr.  One writer at a time: :class:`LabelStore`
-holds an exclusive ``flock`` on ``STORE/.lock`` (released by the kernel when the process dies,
+holds an exclusive ``flock`` on ``STORE.lock`` beside it (released by the kernel when the process dies,
 even by SIGKILL); a second writer gets a one-line refusal.
 """
 
@@ -137,8 +137,13 @@ class LabelStore:
                              .splitlines()[0]) from None
 
     # ------------------------------------------------------------------ set-up
+    @property
+    def lock_path(self) -> Path:
+        """The writers' lock file, beside the store (inside it zarr would take it for a node)."""
+        return self.path.with_name(self.path.name + ".lock")
+
     def _lock(self) -> None:
-        fd = os.open(self.path / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

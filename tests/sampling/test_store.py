@@ -1,0 +1,124 @@
+"""The labelled-data store: atomic appends that survive SIGKILL, a writer lock, plain-zarr reading,
+resume of an active-learning run from it, and damaged or foreign stores refused in one line."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+zarr = pytest.importorskip("zarr")
+
+from sampling.store import LabelStore, StoreError  # noqa: E402
+
+FP = "0123456789abcdef"
+
+
+def _rows(i: int, k: int = 64) -> np.ndarray:
+    """The deterministic points of append number ``i``."""
+    return np.random.default_rng(i).normal(size=(k, 4))
+
+
+def test_append_read_and_plain_zarr(tmp_path):
+    path = tmp_path / "s.zarr"
+    with LabelStore(path, "run", fingerprint=FP, dim=4, attrs={"seed": 1}) as st:
+        for i in range(3):
+            st.append(_rows(i), np.arange(64) % 2 == 0, kind="tlroa", horizon=2.25, source="acquired", round=i,
+                      time_to_region=np.full(64, 0.5), status=np.zeros(64, np.int8))
+        assert st.rows == 192
+        found, row = st.lookup(np.vstack([_rows(1)[:2], np.ones((1, 4))]))
+        assert found.tolist() == [True, True, False] and row[:2].tolist() == [64, 65]
+    g = zarr.open_group(str(path), mode="r")["run"]
+    n = g.attrs["rows"]
+    np.testing.assert_array_equal(g["z"][:n], np.vstack([_rows(i) for i in range(3)]))
+    assert g["round"][:n].tolist() == [0] * 64 + [1] * 64 + [2] * 64
+    assert g.attrs["fingerprint"] == FP and g.attrs["seed"] == 1
+
+
+def test_second_writer_refused(tmp_path):
+    path = tmp_path / "s.zarr"
+    first = LabelStore(path, "run", fingerprint=FP, dim=4)
+    first.append(_rows(0), np.ones(64, bool), kind="roa", horizon=10.0, source="uniform")
+    with pytest.raises(StoreError, match="being written by another run") as e:
+        LabelStore(path, "run", fingerprint=FP, dim=4)
+    assert "\n" not in str(e.value)
+    # a reader is not refused, and the first writer goes on unharmed
+    assert len(LabelStore(path, "run", mode="r").read()) == 64
+    first.append(_rows(1), np.ones(64, bool), kind="roa", horizon=10.0, source="uniform")
+    first.close()
+    with LabelStore(path, "run", fingerprint=FP, dim=4) as again:
+        assert again.rows == 128
+
+
+def test_second_writer_process_refused(tmp_path):
+    path = tmp_path / "s.zarr"
+    with LabelStore(path, "run", fingerprint=FP, dim=4):
+        code = f"from sampling.store import LabelStore; LabelStore({str(path)!r}, 'run', fingerprint={FP!r}, dim=4)"
+        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+        assert p.returncode != 0 and "being written by another run" in p.stderr
+
+
+_WRITER = textwrap.dedent("""
+    import sys, numpy as np
+    from sampling.store import LabelStore
+    st = LabelStore(sys.argv[1], "run", fingerprint="{fp}", dim=4)
+    i = st.rows // 64
+    while True:
+        z = np.random.default_rng(i).normal(size=(64, 4))
+        st.append(z, z[:, 0] > 0, kind="tlroa", horizon=2.25, source="acquired", round=i)
+        print(st.rows, flush=True)
+        i += 1
+""").format(fp=FP)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.017])
+def test_sigkill_during_appends_keeps_every_committed_row(tmp_path, delay):
+    path = tmp_path / "s.zarr"
+    script = tmp_path / "writer.py"
+    script.write_text(_WRITER)
+    committed = 0
+    for attempt in range(2):  # killed, then killed again after resuming from the store
+        p = subprocess.Popen([sys.executable, str(script), str(path)], stdout=subprocess.PIPE, text=True,
+                             env={**os.environ, "OMP_NUM_THREADS": "1"})
+        seen = 0
+        while seen < committed + 3 * 64:
+            line = p.stdout.readline()
+            assert line, "the writer ended early"
+            seen = int(line)
+        time.sleep(delay)  # land the kill somewhere inside a later append
+        p.send_signal(signal.SIGKILL)
+        p.wait(timeout=30)
+        with LabelStore(path, "run", fingerprint=FP, dim=4) as st:  # opens, cuts any half-written rows
+            assert st.rows >= seen and st.rows % 64 == 0
+            data = st.read()
+            for k in range(st.rows // 64):
+                np.testing.assert_array_equal(data.z[64 * k:64 * (k + 1)], _rows(k))
+                assert data.round[64 * k] == k
+            committed = st.rows
+        g = zarr.open_group(str(path), mode="r")["run"]
+        assert all(g[name].shape[0] == committed for name in ("z", "label", "status", "source"))
+
+
+def test_foreign_and_damaged_stores(tmp_path):
+    path = tmp_path / "s.zarr"
+    with LabelStore(path, "run", fingerprint=FP, dim=4) as st:
+        st.append(_rows(0), np.ones(64, bool), kind="tlroa", horizon=2.25, source="uniform")
+    with pytest.raises(StoreError, match="labels of system"):
+        LabelStore(path, "run", fingerprint="ffffffffffffffff", dim=4)
+    with pytest.raises(StoreError, match="has dim"):
+        LabelStore(path, "run", fingerprint=FP, dim=6)
+    with pytest.raises(StoreError, match="no run 'other'"):
+        LabelStore(path, "other", mode="r")
+    with pytest.raises(StoreError, match="not a labelled-data store"):
+        LabelStore(tmp_path / "nothing", "run", mode="r")
+    chunk = next(p for p in (path / "run" / "z").rglob("*") if p.is_file() and p.name != "zarr.json")
+    chunk.write_bytes(chunk.read_bytes()[:7])  # a truncated chunk
+    with pytest.raises(StoreError, match="damaged chunk") as e:
+        LabelStore(path, "run", mode="r").read()
+    assert "\n" not in str(e.value)
