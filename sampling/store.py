@@ -14,7 +14,7 @@ Layout (zarr format 3, readable with plain ``zarr.open_group(path, mode="r")``):
         source         (n,)     int8      SOURCES: uniform, acquired, reverse, validation, test, baseline
 
 An append writes the rows of every array first and the group's ``rows`` attribute last; every
-zarr file write is atomic (write then rename), so ``rows`` always counts complete rows.  A kill
+zarr file write is atomic (write then rename; zarr >= 3.0), every chunk carries a CRC32C, so ``rows`` always counts complete rows.  A kill
 between the two leaves rows past ``rows``, which the next writer cuts off and a reader ignores:
 read ``arr[: group.attrs["rows"]]`` with plain zarr.  One writer at a time: :class:`LabelStore`
 holds an exclusive ``flock`` on ``STORE.lock`` beside it (released by the kernel when the process dies,
@@ -158,11 +158,14 @@ class LabelStore:
     def _create(self, root, fingerprint, dim, attrs):
         if fingerprint is None or dim is None:
             raise StoreError(f"store {self.path} has no run {self.run!r}; creating one needs its fingerprint and dim")
+        zarr = _zarr()
         g = root.create_group(self.run)
         dim = int(dim)
-        g.create_array("z", shape=(0, dim), chunks=(_CHUNK, dim), dtype="float64", fill_value=np.nan)
+        # a CRC32C per chunk: a flipped byte is a read error, not a silently different label
+        codecs = dict(compressors=[zarr.codecs.ZstdCodec(level=3), zarr.codecs.Crc32cCodec()])
+        g.create_array("z", shape=(0, dim), chunks=(_CHUNK, dim), dtype="float64", fill_value=np.nan, **codecs)
         for name, dt in _FIELDS.items():
-            g.create_array(name, shape=(0,), chunks=(_CHUNK,), dtype=dt, fill_value=0)
+            g.create_array(name, shape=(0,), chunks=(_CHUNK,), dtype=dt, fill_value=0, **codecs)
         g.attrs.update({**(attrs or {}), "fingerprint": fingerprint, "dim": dim, "rows": 0})
         return g
 
