@@ -14,7 +14,7 @@ Layout (zarr format 3, readable with plain ``zarr.open_group(path, mode="r")``):
         source         (n,)     int8      SOURCES: uniform, acquired, reverse, validation, test, baseline
 
 An append writes the rows of every array first and the group's ``rows`` attribute last; every
-zarr file write is atomic (write then rename; zarr >= 3.0), every chunk carries a CRC32C, so ``rows`` always counts complete rows.  A kill
+zarr file write is atomic (write then rename, zarr >= 3.1.3), every chunk carries a CRC32C, so ``rows`` always counts complete rows.  A kill
 between the two leaves rows past ``rows``, which the next writer cuts off and a reader ignores:
 read ``arr[: group.attrs["rows"]]`` with plain zarr.  One writer at a time: :class:`LabelStore`
 holds an exclusive ``flock`` on ``STORE.lock`` beside it (released by the kernel when the process dies,
