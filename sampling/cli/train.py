@@ -10,6 +10,7 @@ from the round checkpoint and reads back the labels the store holds instead of s
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -46,7 +47,7 @@ def run(args) -> int:
     run_name = args.run or f"{args.kind}-T{horizon:g}-seed{args.seed}"
     with open_executor(executor_spec(args)) as ex, LabelStore(
         store_path, run_name, fingerprint=system.fingerprint, dim=system.dim,
-        attrs={"case": str(args.case), "case_name": case.name, "kind": args.kind, "horizon": horizon,
+        attrs={"case": args.case if args.case == "seed" else str(Path(args.case).resolve()), "case_name": case.name, "kind": args.kind, "horizon": horizon,
                "seed": args.seed, "names": list(system.names)},
     ) as store:
         learner = ActiveLearner(
@@ -55,13 +56,13 @@ def run(args) -> int:
             executor=ex, store=store,
         )
         model, history = learner.run(label_budget=budget, batch_size=batch)
+        val = learner.validation_
+        zv = np.vstack([val["uniform"].z, val["band"].z])
+        yv = np.concatenate([val["uniform"].y, val["band"].y])
+        cal = model.calibrate(zv, yv, max_false_stable=args.max_false_stable)
         rng = np.random.default_rng([args.seed, 10_000])
         tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
                           n_uniform=args.test_points, n_band=max(200, args.test_points // 10))
-    val = learner.validation_
-    zv = np.vstack([val["uniform"].z, val["band"].z])
-    yv = np.concatenate([val["uniform"].y, val["band"].y])
-    cal = model.calibrate(zv, yv, max_false_stable=args.max_false_stable)
     elapsed = time.perf_counter() - t0
     metrics = {
         "case": case.name, "fingerprint": system.fingerprint, "kind": args.kind, "horizon_s": horizon,
