@@ -1,6 +1,7 @@
 """``roa tlroa``: reverse-time TLRoA of a case: summary, figures, points.
 
-    roa tlroa --case seed|CASE.toml [--system pre-fault|post-fault] [--n-initial N] [--horizon T] --out DIR
+    roa tlroa --case seed|CASE.toml [--system pre-fault|post-fault] [--n-initial N] [--horizon T]
+              [--executor SPEC] --out DIR
 
 ``--system post-fault``: the TLRoA at the clearing instant of the time-varying post-fault plant
 (:func:`sampling.models.system_for_case`), its inputs integrated backwards from t = T to t = 0
@@ -16,7 +17,7 @@ import numpy as np
 import torch
 
 from ..defaults import SYSTEMS
-from .common import CLIError, output_dir, positive_int, seed
+from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
 
 __all__ = ["add_parser", "run"]
 
@@ -25,6 +26,7 @@ def run(args) -> int:
     """Run ``roa tlroa``; returns the exit status 0."""
     from solvers import resolve_case, reverse_time_tlroa
 
+    from ..executors import open_executor
     from ..models import system_for_case
     from ..solver_plots import plot_ellipsoid_projections, plot_tlroa
 
@@ -38,7 +40,9 @@ def run(args) -> int:
     out = output_dir(args.out)
     t0 = time.perf_counter()
     system, ell = system_for_case(case, args.system)
-    res = reverse_time_tlroa(system, horizon, args.n_initial, ellipsoid=ell, n_samples=args.samples, seed=args.seed)
+    with open_executor(executor_spec(args)) as ex:
+        res = reverse_time_tlroa(system, horizon, args.n_initial, ellipsoid=ell, n_samples=args.samples,
+                                 seed=args.seed, executor=ex)
     elapsed = time.perf_counter() - t0
     in_dom = system.in_domain(torch.as_tensor(res.interior)).numpy()
     summary = {
@@ -78,6 +82,7 @@ def add_parser(subparsers):
     t.add_argument("--samples", type=int, default=20, help="interior samples per trajectory")
     t.add_argument("--horizon", type=float, default=None, help="T [s] (default: the case's)")
     t.add_argument("--seed", type=int, default=0)
+    add_executor_option(t)
     t.add_argument("--out", required=True, help="output directory")
     t.set_defaults(func=run)
     return t
