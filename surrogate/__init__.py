@@ -6,7 +6,7 @@ simulation take a labelling callable ``label_fn(z) -> bool array``.
 
 from .ensemble import MLPEnsemble, entropy, mutual_information, train_ensemble
 from .estimator import NotFittedError, OutOfDomainWarning, StabilitySurrogate
-from .threshold import ThresholdResult, conservative_threshold
+from .threshold import ThresholdResult, clopper_pearson_upper, conservative_threshold
 from .islands import Component, SliceReport, find_islands, find_islands_2d
 from .slices import SliceGrid, hyperplane_basis, plane_grid_2d, slice_grid
 
@@ -14,7 +14,7 @@ _PLOTS = ("plot_slice", "plot_plane_cut_3d", "plot_slice_proba")
 
 __all__ = [
     "MLPEnsemble", "entropy", "mutual_information", "train_ensemble",
-    "NotFittedError", "OutOfDomainWarning", "StabilitySurrogate", "ThresholdResult", "conservative_threshold",
+    "NotFittedError", "OutOfDomainWarning", "StabilitySurrogate", "ThresholdResult", "conservative_threshold", "clopper_pearson_upper",
     "Component", "SliceReport", "find_islands", "find_islands_2d",
     "SliceGrid", "hyperplane_basis", "plane_grid_2d", "slice_grid", *_PLOTS,
 ]

@@ -30,12 +30,13 @@ from sklearn.base import BaseEstimator
 
 from .domain import OUT_OF_DOMAIN, as_box, points_in_box
 from .ensemble import ACTIVATIONS, DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
-from .model_file import FILE_FORMAT, load_model, package_version, save_model
+from .model_file import FILE_FORMAT, describe_model, load_model, save_model
 from .threshold import ThresholdResult, as_labels, conservative_threshold
+from .verify import resolve_verifier, verification_margin, verified_labels
 
 __all__ = ["StabilitySurrogate", "NotFittedError", "OutOfDomainWarning", "FILE_FORMAT"]
 
-_FITTED = ("members_", "history_", "metadata_", "threshold_", "calibration_", "n_fits_")
+_FITTED = ("members_", "history_", "metadata_", "threshold_", "calibration_", "verify_margin_", "n_fits_")
 UNCERTAINTY_KINDS = ("mutual_information", "std", "entropy")
 _OUT_OF_DOMAIN = OUT_OF_DOMAIN
 
@@ -114,6 +115,11 @@ class StabilitySurrogate(BaseEstimator):
         Decision threshold set by :meth:`calibrate` (``None``: :meth:`predict` uses 0.5).
     calibration_ : ThresholdResult or None
         The result of the last :meth:`calibrate`.
+    verify_margin_ : float or None
+        Unsure half-width around the threshold of verified queries, set by
+        :meth:`calibrate_verification` (:mod:`surrogate.verify`).
+    label_fn_ : callable or None
+        The labelling ``verify=True`` uses, as given to :meth:`load` (or set by the caller).
     history_ : dict
         Per-epoch losses of the last :meth:`fit` (see :func:`surrogate.ensemble.train_ensemble`).
     metadata_ : dict
@@ -330,6 +336,7 @@ class StabilitySurrogate(BaseEstimator):
         self.history_ = history
         self.threshold_ = None
         self.calibration_ = None
+        self.verify_margin_ = None
 
         training = {
             "n_train": n,
@@ -351,6 +358,7 @@ class StabilitySurrogate(BaseEstimator):
         meta["training"] = training
         meta["threshold"] = None
         meta["calibration"] = None
+        meta["verify_margin"] = None
         self.metadata_ = meta
         return self
 
@@ -365,42 +373,7 @@ class StabilitySurrogate(BaseEstimator):
 
     def _describe(self) -> dict:
         """The metadata entries that describe the model (everything but training results)."""
-        sys_ = self.system
-        system = None
-        if sys_ is not None:
-            describe = sys_.describe() if hasattr(sys_, "describe") else None
-            system = {"fingerprint": getattr(sys_, "fingerprint", None), "describe": describe}
-        elif getattr(self, "metadata_", {}).get("system") is not None:
-            system = self.metadata_["system"]
-        params = {k: v for k, v in self.get_params(deep=False).items() if k != "system"}
-        for k in ("lower", "upper"):
-            if params[k] is not None:
-                params[k] = np.asarray(params[k], dtype=np.float64).tolist()
-        for k in ("names", "units", "hidden"):
-            if params[k] is not None:
-                params[k] = list(params[k])
-        ens = self.members_
-        return {
-            "package_version": package_version(),
-            "system": system,
-            "domain": {
-                "names": list(self.names_),
-                "units": list(self.units_),
-                "lower": self.lower_.tolist(),
-                "upper": self.upper_.tolist(),
-            },
-            "horizon": self.horizon,
-            "kind": self.kind,
-            "params": params,
-            "architecture": {
-                "n_in": ens.n_in,
-                "hidden": list(ens.hidden),
-                "n_members": ens.n_members,
-                "activation": ens.activation,
-                "n_parameters": sum(p.numel() for p in ens.parameters()),
-                "input_scaling": "affine, domain box -> [-1, 1]",
-            },
-        }
+        return describe_model(self)
 
     # ------------------------------------------------------------------ queries
     def predict_proba(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
@@ -429,8 +402,9 @@ class StabilitySurrogate(BaseEstimator):
         t = self._points(z, "z", out_of_domain)
         return self.members_.member_proba(self._scale(t), int(self.chunk_size)).numpy().astype(np.float64)
 
-    def predict(self, z, threshold: float | None = None, *, out_of_domain: str | None = None) -> np.ndarray:
-        """Stable (True) where ``predict_proba(z) >= threshold``.
+    def predict(self, z, threshold: float | None = None, *, out_of_domain: str | None = None,
+                verify=None, margin: float | None = None, return_verified: bool = False):
+        """Stable (True) where ``predict_proba(z) >= threshold``; optionally verified where unsure.
 
         Parameters
         ----------
@@ -441,10 +415,19 @@ class StabilitySurrogate(BaseEstimator):
             else 0.5.
         out_of_domain : {"warn", "raise", "ignore"}, optional
             Overrides the constructor's policy for this call.
+        verify : callable or bool, optional
+            Label the unsure points (``|p - threshold| < margin``) with ``verify(z) -> bool
+            array`` instead of answering from the ensemble; ``True`` uses ``label_fn_`` (given
+            to :meth:`load`).  See :mod:`surrogate.verify`.
+        margin : float, optional
+            Unsure half-width [-] for ``verify``; default ``verify_margin_``.
+        return_verified : bool
+            Also return which answers came from the labelling.
 
         Returns
         -------
         numpy.ndarray, shape (batch,), bool
+            Or ``(labels, verified)``, two such arrays, with ``return_verified=True``.
         """
         if threshold is None:
             threshold = getattr(self, "threshold_", None)
@@ -452,7 +435,18 @@ class StabilitySurrogate(BaseEstimator):
                 threshold = 0.5
         elif not math.isfinite(float(threshold)):
             raise ValueError(f"threshold must be a finite number, got {threshold}")
-        return self.predict_proba(z, out_of_domain=out_of_domain) >= float(threshold)
+        label_fn = resolve_verifier(verify, getattr(self, "label_fn_", None))
+        if label_fn is None:
+            labels = self.predict_proba(z, out_of_domain=out_of_domain) >= float(threshold)
+            return (labels, np.zeros(labels.shape, bool)) if return_verified else labels
+        margin = getattr(self, "verify_margin_", None) if margin is None else margin
+        if margin is None or not (float(margin) >= 0 and math.isfinite(float(margin))):
+            raise ValueError(f"verify needs a margin >= 0: pass margin=... or call calibrate_verification (got {margin!r})")
+        self._check_fitted()
+        t = self._points(z, "z", out_of_domain)
+        p = self.members_.mean_proba(self._scale(t), int(self.chunk_size)).numpy().astype(np.float64)
+        labels, verified = verified_labels(p, t.numpy(), float(threshold), float(margin), label_fn)
+        return (labels, verified) if return_verified else labels
 
     def uncertainty(self, z, kind: str = "mutual_information", *, out_of_domain: str | None = None) -> np.ndarray:
         """Disagreement or uncertainty of the ensemble at ``z``.
@@ -517,7 +511,32 @@ class StabilitySurrogate(BaseEstimator):
         self.calibration_ = result
         self.metadata_["threshold"] = result.threshold
         self.metadata_["calibration"] = result.to_dict()
+        self.verify_margin_ = None  # chosen for the old threshold
+        self.metadata_["verify_margin"] = None
         return result
+
+    def calibrate_verification(self, z_val, y_val, max_error: float = 0.0005) -> float:
+        """Set ``verify_margin_`` from held-out labelled points (:func:`surrogate.verify.verification_margin`).
+
+        Parameters
+        ----------
+        z_val : array_like, shape (n, dim)
+            Held-out points [coordinate units] (e.g. boundary-band validation points).
+        y_val : array_like, shape (n,)
+            Their solver labels (True / 1 = stable).
+        max_error : float
+            Allowed share of wrong verified answers on these points [-].
+
+        Returns
+        -------
+        float
+            The margin [-], also in ``metadata_["verify_margin"]`` (saved with the model).
+        """
+        p = self.predict_proba(z_val)
+        thr = 0.5 if getattr(self, "threshold_", None) is None else float(self.threshold_)
+        self.verify_margin_ = verification_margin(p, y_val, thr, max_error)
+        self.metadata_["verify_margin"] = self.verify_margin_
+        return self.verify_margin_
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike) -> Path:
@@ -537,7 +556,7 @@ class StabilitySurrogate(BaseEstimator):
         return save_model(self, path)
 
     @classmethod
-    def load(cls, path: str | os.PathLike, system=None) -> "StabilitySurrogate":
+    def load(cls, path: str | os.PathLike, system=None, label_fn=None) -> "StabilitySurrogate":
         """Read a model written by :meth:`save` (:func:`surrogate.model_file.load_model`).
 
         Parameters
@@ -546,6 +565,9 @@ class StabilitySurrogate(BaseEstimator):
             The file.
         system : ODESystem-like, optional
             The system the model will be used with; its ``fingerprint`` must equal the saved one.
+        label_fn : callable, optional
+            ``z -> bool labels`` of that system, kept as ``label_fn_`` for ``predict(z, verify=True)``
+            (``sampling.models.load_with_labeller`` finds a saved model's system and labeller).
 
         Raises
         ------
@@ -555,4 +577,8 @@ class StabilitySurrogate(BaseEstimator):
             If the file is truncated, corrupt or not a surrogate file, or if ``system``'s
             fingerprint differs from the one the model was trained for.
         """
-        return load_model(cls, path, system)
+        est = load_model(cls, path, system)
+        if label_fn is not None and not callable(label_fn):
+            raise ValueError(f"label_fn must be callable, got {type(label_fn).__name__}")
+        est.label_fn_ = label_fn
+        return est

@@ -18,13 +18,14 @@ import time
 import warnings
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from .ensemble import MLPEnsemble
 from .files import atomic_write
 from .threshold import ThresholdResult
 
-__all__ = ["save_model", "load_model", "package_version", "FILE_FORMAT", "FILE_FORMAT_VERSION"]
+__all__ = ["save_model", "load_model", "describe_model", "package_version", "FILE_FORMAT", "FILE_FORMAT_VERSION"]
 
 #: Value of the ``"format"`` entry that marks a saved surrogate.
 FILE_FORMAT = "wpp-roa-surrogate"
@@ -45,6 +46,7 @@ def save_model(est, path: str | os.PathLike) -> Path:
     path = Path(path)
     meta = dict(est.metadata_)
     meta["threshold"] = getattr(est, "threshold_", None)
+    meta["verify_margin"] = getattr(est, "verify_margin_", None)
     meta["package_version"] = package_version()
     meta["saved_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     try:
@@ -125,9 +127,50 @@ def load_model(cls, path: str | os.PathLike, system=None):
     est.metadata_ = meta
     est.n_fits_ = int(meta.get("training", {}).get("n_fits", 1))
     est.threshold_ = meta.get("threshold")
+    est.verify_margin_ = meta.get("verify_margin")
     cal = meta.get("calibration")
     est.calibration_ = ThresholdResult(**cal) if cal else None
     return est
+
+
+def describe_model(est) -> dict:
+    """The metadata entries that describe the fitted estimator ``est`` (everything but training results)."""
+    sys_ = est.system
+    system = None
+    if sys_ is not None:
+        describe = sys_.describe() if hasattr(sys_, "describe") else None
+        system = {"fingerprint": getattr(sys_, "fingerprint", None), "describe": describe}
+    elif getattr(est, "metadata_", {}).get("system") is not None:
+        system = est.metadata_["system"]
+    params = {k: v for k, v in est.get_params(deep=False).items() if k != "system"}
+    for k in ("lower", "upper"):
+        if params[k] is not None:
+            params[k] = np.asarray(params[k], dtype=np.float64).tolist()
+    for k in ("names", "units", "hidden"):
+        if params[k] is not None:
+            params[k] = list(params[k])
+    ens = est.members_
+    return {
+        "package_version": package_version(),
+        "system": system,
+        "domain": {
+            "names": list(est.names_),
+            "units": list(est.units_),
+            "lower": est.lower_.tolist(),
+            "upper": est.upper_.tolist(),
+        },
+        "horizon": est.horizon,
+        "kind": est.kind,
+        "params": params,
+        "architecture": {
+            "n_in": ens.n_in,
+            "hidden": list(ens.hidden),
+            "n_members": ens.n_members,
+            "activation": ens.activation,
+            "n_parameters": sum(p.numel() for p in ens.parameters()),
+            "input_scaling": "affine, domain box -> [-1, 1]",
+        },
+    }
 
 
 def _checksum(tensors: dict[str, torch.Tensor], meta_json: str) -> str:

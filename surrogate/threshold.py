@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-__all__ = ["ThresholdResult", "conservative_threshold", "as_labels"]
+__all__ = ["ThresholdResult", "conservative_threshold", "as_labels", "clopper_pearson_upper"]
 
 
 @dataclass(frozen=True)
@@ -178,3 +178,40 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
         n_false_stable=n_fs,
         n_false_unstable=n_fu,
     )
+
+
+def clopper_pearson_upper(k: int, n: int, confidence: float = 0.95) -> float:
+    """One-sided Clopper-Pearson upper confidence bound of a binomial rate.
+
+    With ``k`` events in ``n`` independent trials, the rate is at most the returned value with
+    probability at least ``confidence`` (exact, conservative): the ``confidence`` quantile of
+    ``Beta(k + 1, n - k)``, and 1 when ``k == n``.  For ``k = 0`` it is
+    ``1 - (1 - confidence) ** (1 / n)`` (about ``3 / n`` at 95 %, the rule of three).  Applied to
+    false stables among the unstable points of a held-out set, it bounds the false-stable rate.
+
+    Parameters
+    ----------
+    k : int
+        Events (e.g. unstable points called stable), ``0 <= k <= n``.
+    n : int
+        Trials (e.g. unstable points), ``n >= 1``.
+    confidence : float
+        One-sided confidence level in ``(0, 1)`` [-].
+
+    Returns
+    -------
+    float
+        The upper bound of the rate [-].
+    """
+    from scipy.stats import beta
+
+    k, n = int(k), int(n)
+    if n < 1:
+        raise ValueError(f"n must be at least 1 (no trials bound nothing), got {n}")
+    if not 0 <= k <= n:
+        raise ValueError(f"k must lie in [0, n] = [0, {n}], got {k}")
+    if not 0.0 < float(confidence) < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
+    if k == n:
+        return 1.0
+    return float(beta.ppf(float(confidence), k + 1, n - k))
