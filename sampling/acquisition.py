@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 __all__ = ["acquisition_scores", "select_diverse"]
 
@@ -53,20 +52,26 @@ def select_diverse(z_scaled: np.ndarray, scores: np.ndarray, k: int, radius: flo
     k = min(int(k), m)
     if k <= 0:
         return np.zeros(0, dtype=int)
-    zc = torch.as_tensor(z_scaled, dtype=torch.float32)
-    s = torch.as_tensor(scores, dtype=torch.float32).clamp_min(0) + 1e-12
-    dmin = torch.full((m,), float("inf"))
+    zc = np.ascontiguousarray(z_scaled, dtype=np.float64)
+    s = np.maximum(np.asarray(scores, dtype=np.float64), 0.0) + 1e-12
+    d2 = np.full(m, np.inf)  # squared distance to the nearest pick or avoided point
     if avoid is not None and len(avoid):
-        av = torch.as_tensor(avoid, dtype=torch.float32)
-        for start in range(0, len(av), 4096):
-            dmin = torch.minimum(dmin, torch.cdist(zc, av[start:start + 4096]).min(1).values)
-    picks = []
+        from scipy.spatial import cKDTree
+
+        d2 = cKDTree(np.asarray(avoid, dtype=np.float64)).query(zc, k=1)[0] ** 2
+    picks = np.empty(k, dtype=int)
     r2 = float(radius) ** 2
-    for _ in range(k):
-        gain = s * (1 - torch.exp(-dmin.square() / r2)) if r2 > 0 else s.clone()
-        if picks:
-            gain[torch.as_tensor(picks)] = -1.0
-        i = int(torch.argmax(gain))
-        picks.append(i)
-        dmin = torch.minimum(dmin, (zc - zc[i]).norm(dim=1))
-    return np.asarray(picks, dtype=int)
+    gain = s * -np.expm1(-d2 / r2) if r2 > 0 else s.copy()
+    # plain numpy on (m,) vectors, and only the gains a pick lowers are recomputed: one pick
+    # costs a few microseconds per thousand candidates
+    for j in range(k):
+        i = int(np.argmax(gain))
+        picks[j] = i
+        diff = zc - zc[i]
+        dn = np.einsum("ij,ij->i", diff, diff)
+        closer = np.flatnonzero(dn < d2)
+        d2[closer] = dn[closer]
+        if r2 > 0:
+            gain[closer] = s[closer] * -np.expm1(-d2[closer] / r2)
+        gain[i] = -1.0
+    return picks
