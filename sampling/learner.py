@@ -69,6 +69,10 @@ class ActiveLearner:
         Share of the budget spent on the round-0 uniform design [-].
     reverse_fraction : float
         Share of the budget spent on reverse-time runs (round 0 and adaptive seeding) [-].
+    seed_every : int
+        Adaptive reverse-time seeding every this many rounds, with that many rounds' share of
+        runs: a batch of backward runs costs about as much as a single run (the tight
+        tolerance makes it overhead-bound), so fewer, larger batches save most of the time.
     acquisition : {"entropy", "mutual_information", "std"}
     patience : int
         Rounds without improvement of the band validation accuracy before stopping.
@@ -81,6 +85,10 @@ class ActiveLearner:
     final_epochs : int, optional
         After the last round, continue training the model (warm start) for this many epochs on
         all the data; rounds use the template's ``epochs``.
+    round_epochs : int, optional
+        Epochs of the warm-started fits of rounds 1, 2, ... (default the template's ``epochs``,
+        which round 0's cold fit always uses): a warm start only has to absorb one round's new
+        labels, so it needs far fewer epochs than a fit from scratch.
     progress : bool
         Show progress bars (labelling, training).
     label_options : dict, optional
@@ -102,12 +110,14 @@ class ActiveLearner:
         pool_size: int = 20000,
         initial_fraction: float = 0.05,
         reverse_fraction: float = 0.0125,
+        seed_every: int = 4,
         acquisition: str = "entropy",
         patience: int = 3,
         min_improvement: float = 1e-3,
         baseline: bool = False,
         baseline_every: int = 2,
         final_epochs: int | None = None,
+        round_epochs: int | None = None,
         progress: bool = False,
         label_options: dict | None = None,
     ) -> None:
@@ -131,6 +141,9 @@ class ActiveLearner:
         self.pool_size = int(pool_size)
         self.initial_fraction = float(initial_fraction)
         self.reverse_fraction = float(reverse_fraction)
+        if int(seed_every) < 1:
+            raise ValueError(f"seed_every must be positive, got {seed_every}")
+        self.seed_every = int(seed_every)
         self.acquisition = acquisition
         self.patience = int(patience)
         self.min_improvement = float(min_improvement)
@@ -141,6 +154,9 @@ class ActiveLearner:
         if final_epochs is not None and int(final_epochs) < 1:
             raise ValueError(f"final_epochs must be positive, got {final_epochs}")
         self.final_epochs = None if final_epochs is None else int(final_epochs)
+        if round_epochs is not None and int(round_epochs) < 1:
+            raise ValueError(f"round_epochs must be positive, got {round_epochs}")
+        self.round_epochs = None if round_epochs is None else int(round_epochs)
         self.progress = bool(progress)
         self.label_options = dict(label_options or {})
         self.lower, self.upper = system.lower, system.upper
@@ -201,11 +217,18 @@ class ActiveLearner:
                                   "horizon": self.horizon, "kind": self.kind})
         return m
 
-    def _fit(self, model: StabilitySurrogate, z, y, warm: bool) -> float:
+    def _fit(self, model: StabilitySurrogate, z, y, warm: bool, epochs: int | None = None) -> float:
+        """Fit ``model`` (for ``epochs`` when given, else its own); returns the seconds taken."""
         t = time.perf_counter()
-        with _progress(self.progress, 1, f"training ({len(z)} points)", unit="fit") as bar:
-            model.fit(z, y, warm_start=warm)
-            bar.update(1)
+        keep = model.epochs
+        if epochs is not None:
+            model.set_params(epochs=int(epochs))
+        try:
+            with _progress(self.progress, 1, f"training ({len(z)} points)", unit="fit") as bar:
+                model.fit(z, y, warm_start=warm)
+                bar.update(1)
+        finally:
+            model.set_params(epochs=keep)
         return time.perf_counter() - t
 
     def _evaluate(self, model, sets: dict[str, TestSet]) -> dict:
@@ -323,7 +346,9 @@ class ActiveLearner:
         state.history.final_fit = False
         rng = np.random.default_rng([self.seed, rnd])
         left = state.label_budget - used
-        n_seed_runs = min(left // 2, max(0, int(self.reverse_fraction * batch_size)))
+        n_seed_runs = min(left // 2, max(0, int(self.reverse_fraction * batch_size * self.seed_every)))
+        if rnd % self.seed_every:
+            n_seed_runs = 0
         # early rounds are small: a batch never exceeds half the labels so far, so the model
         # is retrained often while it still learns a lot from each label
         n_fwd = min(left - n_seed_runs, batch_size, max(1, used // 2))
@@ -356,7 +381,7 @@ class ActiveLearner:
         state.add(rz, np.ones(len(rz), bool), "reverse")
         state.add(nz, ny, "acquired")
         state.labels_used = used + n_seed_runs + len(nz)
-        train_s = self._fit(model, state.z, state.y, warm=True)
+        train_s = self._fit(model, state.z, state.y, warm=True, epochs=self.round_epochs)
         rec = self._record(state, label_s, train_s, n_seed_runs)
         state.history.rounds.append(rec)
         acc = rec["val_band"]["accuracy"]
@@ -370,11 +395,7 @@ class ActiveLearner:
 
     def _final_fit(self, state: LearnerState) -> None:
         """The longer last fit (``final_epochs``) on all the data, recorded as a last entry."""
-        model = state.model
-        epochs = model.epochs
-        model.set_params(epochs=self.final_epochs)
-        secs = self._fit(model, state.z, state.y, warm=True)
-        model.set_params(epochs=epochs)
+        secs = self._fit(state.model, state.z, state.y, warm=True, epochs=self.final_epochs)
         state.history.final_fit = True
         rec = self._record(state, 0.0, secs, 0)
         rec["final_fit_epochs"] = self.final_epochs
