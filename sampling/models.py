@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from solvers import CaseError, PlantCase, PlantSystem, labeller, post_fault_system, resolve_case, seed_case
+from solvers import (CaseError, PlantCase, PlantSystem, labeller, lyapunov_ellipsoid, post_fault_system, resolve_case,
+                     seed_case)
 
-__all__ = ["system_for_model", "label_setting", "labeller_for_model", "LABEL_KINDS"]
+__all__ = ["system_for_model", "label_setting", "labeller_for_model", "load_with_labeller", "LABEL_KINDS"]
 
 LABEL_KINDS = ("tlroa", "roa")
 
@@ -119,3 +120,37 @@ def labeller_for_model(model, system, kind: str | None = None, horizon: float | 
     recorded.update(getattr(model, "metadata_", None) or {})
     k, h = label_setting(recorded, kind, horizon)
     return labeller(system, kind=k, horizon=h, **label_options)
+
+
+def load_with_labeller(path, case: str | None = None, **label_options):
+    """A saved model loaded with its system and the labelling it was trained on (``label_fn_``).
+
+    ``model.predict(z, verify=True)`` then labels the unsure points with the solver.  The
+    initial region is the case's (``lyapunov_ellipsoid(system, level=case.level)``, as
+    ``roa train`` labels) unless ``label_options`` names an ``ellipsoid``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The model file.
+    case : str, optional
+        ``"seed"`` or a case TOML path; default the case the model records
+        (:func:`system_for_model`).
+    **label_options
+        Passed on to :func:`labeller_for_model` (``kind``, ``horizon``, ``rtol``, ...).
+
+    Raises
+    ------
+    CaseError
+        If the model records no plant case and none is given, or the case does not match.
+    """
+    from surrogate import StabilitySurrogate
+
+    bare = StabilitySurrogate.load(path)
+    system = system_for_model(bare.metadata_, case)
+    if system is None:
+        raise CaseError(f"the model in {path} records no plant case; pass the case it was trained for")
+    if "ellipsoid" not in label_options:
+        level = getattr(getattr(system, "case", None), "level", None)
+        label_options["ellipsoid"] = lyapunov_ellipsoid(system, **({} if level is None else {"level": level}))
+    return StabilitySurrogate.load(path, system=system, label_fn=labeller_for_model(bare, system, **label_options))

@@ -1,6 +1,11 @@
 """``roa query``: P(stable) and uncertainty of points from a trained model.
 
-    roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy]
+    roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy] [--verify [--margin M] [--case CASE]]
+
+With ``--verify`` the points where the ensemble is unsure (P(stable) within the model's
+verification margin of its threshold, :mod:`surrogate.verify`) are labelled by the solver, with
+the system and labelling the model was trained on (:func:`sampling.models.load_with_labeller`);
+the ``verified`` column says which.
 """
 
 from __future__ import annotations
@@ -46,17 +51,34 @@ def run(args) -> int:
     mp = Path(args.model)
     if not mp.exists():
         raise CLIError(f"model file {args.model!r} does not exist")
-    model = StabilitySurrogate.load(mp)
+    if args.margin is not None and not args.verify:
+        raise CLIError("--margin needs --verify")
+    if args.margin is not None and not (np.isfinite(args.margin) and args.margin >= 0):
+        raise CLIError(f"--margin must be a number >= 0, got {args.margin}")
+    if args.verify:
+        from ..models import load_with_labeller
+
+        model = load_with_labeller(mp, args.case)
+        if args.margin is None and model.verify_margin_ is None:
+            raise CLIError(f"model {args.model!r} records no verification margin (trained before it was chosen); "
+                           "pass --margin")
+    else:
+        model = StabilitySurrogate.load(mp)
     z = read_points(Path(args.points))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         p = model.predict_proba(z, out_of_domain=args.out_of_domain)
         u = model.uncertainty(z, out_of_domain="ignore")
+        stable, verified = model.predict(z, out_of_domain="ignore", verify=bool(args.verify), margin=args.margin,
+                                         return_verified=True)
     for w in caught:
         print(f"roa: warning: {w.message}", file=sys.stderr)
-    stable = p >= (model.threshold_ if model.threshold_ is not None else 0.5)
-    table = np.column_stack([z, p, u, stable.astype(float)])
-    header = list(model.names_) + ["p_stable", "uncertainty", "stable"]
+    cols, header = [z, p, u, stable.astype(float)], list(model.names_) + ["p_stable", "uncertainty", "stable"]
+    if args.verify:
+        cols.append(verified.astype(float))
+        header.append("verified")
+        print(f"verified {int(verified.sum())} of {len(z)} points with the solver", file=sys.stderr)
+    table = np.column_stack(cols)
     if args.out:
         op = Path(args.out)
         if op.suffix == ".npy":
@@ -80,5 +102,10 @@ def add_parser(subparsers):
     q.add_argument("points", help="points, one per row in analysis coordinates (.csv or .npy)")
     q.add_argument("--out", default=None, help="write the results (.csv or .npy) instead of printing")
     q.add_argument("--out-of-domain", choices=("warn", "raise", "ignore"), default="warn")
+    q.add_argument("--verify", action="store_true",
+                   help="label the points where the ensemble is unsure with the solver (adds a 'verified' column)")
+    q.add_argument("--margin", type=float, default=None,
+                   help="unsure half-width around the threshold for --verify (default: the model's)")
+    q.add_argument("--case", default=None, help="for --verify: 'seed' or a case TOML (default: the model's)")
     q.set_defaults(func=run)
     return q
