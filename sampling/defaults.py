@@ -1,6 +1,6 @@
 """Training defaults shared by the ``roa train`` command and the benchmarks."""
 
-__all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "FINAL_EPOCHS"]
+__all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "TRAIN_BATCH_SIZE", "ROUND_EPOCHS", "FINAL_EPOCHS"]
 
 #: Training labels of ``roa train`` (forward runs + reverse runs).
 DEFAULT_BUDGET = 20000
@@ -9,5 +9,10 @@ DEFAULT_BATCH = 1000
 #: Hidden layers of each ensemble member trained by ``roa train``: wide enough for the seed case's
 #: boundary band (97.6 % vs 96.5 % with 32 units on the same 26k labels), still > 1.5 M queries/s.
 TRAIN_HIDDEN = (48, 48, 48)
+#: Points per member per optimisation step: from 256 on, an epoch costs about the same on one
+#: core (the step is compute-bound), 128 costs several times more.
+TRAIN_BATCH_SIZE = 256
+#: Epochs of each warm-started round (round 0's cold fit uses the estimator's ``epochs``).
+ROUND_EPOCHS = 10
 #: Epochs of the last, longer fit after the rounds.
-FINAL_EPOCHS = 150
+FINAL_EPOCHS = 100

@@ -5,17 +5,24 @@ from __future__ import annotations
 import numpy as np
 
 from surrogate.plots import pair_grid, plt
+from surrogate.threshold import clopper_pearson_upper
+from surrogate.verify import unsure
 
 from .evaluation import BAND_WIDTH, band_test_set, error_rates, uniform_test_set
 
-__all__ = ["test_metrics", "plot_learning_curve", "plot_labelled_points"]
+__all__ = ["test_metrics", "false_stable_bound", "plot_learning_curve", "plot_labelled_points"]
 
 
 def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_uniform: int = 20000,
                  n_band: int = 2000, band_width: float = BAND_WIDTH) -> dict:
     """Accuracy and both error kinds on fresh uniform and band points labelled by the solver.
 
-    Reported at threshold 0.5 and, when the model is calibrated, at its conservative threshold.
+    Reported at threshold 0.5 and, when the model is calibrated, at its conservative threshold;
+    each entry also carries ``false_stable_upper_95``, the one-sided 95 % Clopper-Pearson upper
+    bound of the false-stable rate from these held-out labels (:func:`false_stable_bound`).  With
+    a verification margin (``model.verify_margin_``), ``verified`` gives the same figures for the
+    verified answers (the solver's label where the ensemble is unsure; these points' labels come
+    from the same labelling) and the fraction sent to the solver.
     """
     sets = {
         "uniform": uniform_test_set(label_fn, lower, upper, n_uniform, rng),
@@ -24,10 +31,39 @@ def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_u
     out = {"band_width": band_width}
     for name, ts in sets.items():
         p = model.predict_proba(ts.z, out_of_domain="ignore")
-        out[name] = {"at_0.5": error_rates(p >= 0.5, ts.y), "labels_used": ts.labels_used}
+        out[name] = {"at_0.5": false_stable_bound(p >= 0.5, ts.y), "labels_used": ts.labels_used}
         if getattr(model, "threshold_", None) is not None:
-            out[name]["at_threshold"] = error_rates(p >= model.threshold_, ts.y)
+            out[name]["at_threshold"] = false_stable_bound(p >= model.threshold_, ts.y)
             out[name]["threshold"] = float(model.threshold_)
+        margin = getattr(model, "verify_margin_", None)
+        if margin is not None:  # the verified answers: the solver's label (these labels) where unsure
+            thr = 0.5 if getattr(model, "threshold_", None) is None else float(model.threshold_)
+            pred, sent = p >= thr, unsure(p, thr, margin)
+            pred[sent] = ts.y[sent]
+            out[name]["verified"] = {**false_stable_bound(pred, ts.y), "fraction_verified": float(sent.mean()),
+                                     "margin": float(margin)}
+    return out
+
+
+def false_stable_bound(pred: np.ndarray, y: np.ndarray) -> dict:
+    """:func:`error_rates` plus the counts and the 95 % Clopper-Pearson upper bound of the false-stable rate.
+
+    Parameters
+    ----------
+    pred, y : ndarray of bool, shape (n,)
+        Predicted and solver labels of held-out points (True = stable).
+
+    Returns
+    -------
+    dict
+        ``error_rates`` entries, ``n_unstable``, ``n_false_stable`` and
+        ``false_stable_upper_95`` (NaN when there is no unstable point).
+    """
+    out = error_rates(pred, y)
+    pred, y = np.asarray(pred, bool), np.asarray(y, bool)
+    n_u, k = int((~y).sum()), int((pred & ~y).sum())
+    out["n_unstable"], out["n_false_stable"] = n_u, k
+    out["false_stable_upper_95"] = clopper_pearson_upper(k, n_u, 0.95) if n_u else float("nan")
     return out
 
 

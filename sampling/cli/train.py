@@ -1,6 +1,6 @@
 """``roa train``: the stability surrogate of a case by active learning.
 
-    roa train --case seed|CASE.toml [--budget N] [--batch-size B] --out DIR
+    roa train --case seed|CASE.toml [--budget N] [--batch-size B] [--baseline] --out DIR
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from ..defaults import DEFAULT_BATCH, DEFAULT_BUDGET, FINAL_EPOCHS, TRAIN_HIDDEN
+from ..defaults import DEFAULT_BATCH, DEFAULT_BUDGET, FINAL_EPOCHS, ROUND_EPOCHS, TRAIN_BATCH_SIZE, TRAIN_HIDDEN
 from .common import CLIError, output_dir, positive_int
 
 __all__ = ["add_parser", "run"]
@@ -28,39 +28,58 @@ def run(args) -> int:
     budget = positive_int("--budget", args.budget)
     batch = positive_int("--batch-size", args.batch_size)
     positive_int("--final-epochs", args.final_epochs)
+    positive_int("--round-epochs", args.round_epochs)
     if not 0 < args.max_false_stable < 1:
         raise CLIError("--max-false-stable must lie in (0, 1)")
+    if not 0 <= args.verify_max_error < 1:
+        raise CLIError("--verify-max-error must lie in [0, 1)")
+    if args.baseline and args.no_baseline:
+        raise CLIError("--baseline and --no-baseline contradict each other")
     horizon = case.horizon if args.horizon is None else args.horizon
     out = output_dir(args.out)
     t0 = time.perf_counter()
     system = PlantSystem(case)
     ell = lyapunov_ellipsoid(system, level=case.level)
-    template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, seed=args.seed, out_of_domain="ignore")
+    template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, seed=args.seed,
+                                  out_of_domain="ignore")
     learner = ActiveLearner(
         system, template, horizon=horizon, kind=args.kind, seed=args.seed, workdir=out / "checkpoints",
-        ellipsoid=ell, baseline=not args.no_baseline, progress=not args.quiet, final_epochs=args.final_epochs,
+        ellipsoid=ell, baseline=args.baseline, progress=not args.quiet, final_epochs=args.final_epochs,
+        round_epochs=args.round_epochs,
     )
     model, history = learner.run(label_budget=budget, batch_size=batch)
+    t_learn = time.perf_counter()
     val = learner.validation_
     zv = np.vstack([val["uniform"].z, val["band"].z])
     yv = np.concatenate([val["uniform"].y, val["band"].y])
     cal = model.calibrate(zv, yv, max_false_stable=args.max_false_stable)
+    margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=args.verify_max_error)
     rng = np.random.default_rng([args.seed, 10_000])
     tm = test_metrics(model, learner.label_fn, system.lower, system.upper, rng, n_uniform=args.test_points,
                       n_band=max(200, args.test_points // 10))
-    elapsed = time.perf_counter() - t0
+    t_test = time.perf_counter()
     metrics = {
         "case": case.name, "fingerprint": system.fingerprint, "kind": args.kind, "horizon_s": horizon,
         "seed": args.seed, "label_budget": budget, "batch_size": batch,
         "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
-        "stopped": history.stopped, "threshold": cal.to_dict(), "test": tm,
-        "history": history.to_dict(), "seconds": round(elapsed, 1),
+        "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": margin, "test": tm,
+        "history": history.to_dict(),
     }
     model.metadata_["test_metrics"] = tm
     model.save(out / "model.pt")
-    atomic_write_json(out / "metrics.json", metrics)
     plot_learning_curve(history, out / "learning_curve.png")
     plot_labelled_points(system, learner.data_["z"], learner.data_["y"], out / "labelled_points.png")
+    t_end = time.perf_counter()
+    elapsed = t_end - t0
+    rounds = history.rounds
+    metrics["seconds"] = round(elapsed, 1)
+    metrics["phase_seconds"] = {  # where the time went (this process only: a resumed run counts its part)
+        "active_learning": round(t_learn - t0, 1),
+        "labelling_in_rounds": round(sum(r["label_seconds"] for r in rounds), 1),
+        "training_in_rounds": round(sum(r["train_seconds"] for r in rounds), 1),
+        "calibration_and_test_sets": round(t_test - t_learn, 1), "save_and_figures": round(t_end - t_test, 1),
+    }
+    atomic_write_json(out / "metrics.json", metrics)
     u, b = tm["uniform"]["at_0.5"], tm["band"]["at_0.5"]
     print(f"case {case.name}: {metrics['labels_used']} labels in {metrics['rounds']} rounds ({history.stopped})")
     print(f"test accuracy  uniform {100 * u['accuracy']:.2f} %  (n = {u['n']}),  "
@@ -68,9 +87,17 @@ def run(args) -> int:
     print(f"false-stable / false-unstable at 0.5: uniform {u['false_stable_rate']:.4f} / {u['false_unstable_rate']:.4f}, "
           f"band {b['false_stable_rate']:.4f} / {b['false_unstable_rate']:.4f}")
     if "at_threshold" in tm["uniform"]:
-        uc = tm["uniform"]["at_threshold"]
+        uc, bc = tm["uniform"]["at_threshold"], tm["band"]["at_threshold"]
         print(f"conservative threshold {cal.threshold:.3f} (validation false-stable <= {args.max_false_stable:g}): "
               f"uniform accuracy {100 * uc['accuracy']:.2f} %, false-stable {uc['false_stable_rate']:.4f}")
+        print(f"false-stable rate at the threshold, 95 % upper bound (Clopper-Pearson): "
+              f"uniform {100 * uc['false_stable_upper_95']:.3f} % ({uc['n_false_stable']} of {uc['n_unstable']}), "
+              f"band {100 * bc['false_stable_upper_95']:.3f} % ({bc['n_false_stable']} of {bc['n_unstable']})")
+    if "verified" in tm["band"]:
+        uv, bv = tm["uniform"]["verified"], tm["band"]["verified"]
+        print(f"verified queries (margin {margin:.3g}): band accuracy {100 * bv['accuracy']:.2f} % with "
+              f"{100 * bv['fraction_verified']:.1f} % sent to the solver, uniform {100 * uv['accuracy']:.2f} % "
+              f"with {100 * uv['fraction_verified']:.2f} %")
     if history.baseline:
         bl = history.baseline[-1]
         print(f"uniform baseline at {bl['labels_used']} labels: validation band accuracy "
@@ -92,7 +119,12 @@ def add_parser(subparsers):
                     help="target false-stable rate of the conservative threshold")
     tr.add_argument("--test-points", type=int, default=20000, help="fresh uniform points for the test metrics")
     tr.add_argument("--final-epochs", type=int, default=FINAL_EPOCHS, help="epochs of the last, longer fit")
-    tr.add_argument("--no-baseline", action="store_true", help="skip the uniform-sampling baseline")
+    tr.add_argument("--round-epochs", type=int, default=ROUND_EPOCHS, help="epochs of each warm-started round's fit")
+    tr.add_argument("--baseline", action="store_true",
+                    help="also train the uniform-sampling baseline at the same label counts (slower)")
+    tr.add_argument("--no-baseline", action="store_true", help="no baseline (the default; kept for old scripts)")
+    tr.add_argument("--verify-max-error", type=float, default=0.0005,
+                    help="share of band validation points allowed wrong when choosing the verification margin")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
     tr.add_argument("--out", required=True, help="output directory (resumes a run found there)")
     tr.set_defaults(func=run)

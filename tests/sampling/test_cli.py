@@ -107,6 +107,34 @@ def test_train_writes_model_metrics_and_figures(trained, seed_system):
     assert "test_metrics" in model.metadata_ and model.metadata_["active_learning"]["labels_used"] == TRAIN_BUDGET
     assert (out / "checkpoints" / "state.json").exists()
     assert stdout.startswith("case seed:") and "test accuracy" in stdout and "wrote" in stdout
+    for name in ("uniform", "band"):  # the Clopper-Pearson bound of the false-stable rate
+        at = m["test"][name]["at_threshold"]
+        assert at["false_stable_rate"] <= at["false_stable_upper_95"] <= 1
+        assert at["n_false_stable"] <= at["n_unstable"]
+        assert 0 <= m["test"][name]["verified"]["fraction_verified"] <= 1
+    assert "95 % upper bound (Clopper-Pearson)" in stdout and "verified queries" in stdout
+    assert model.verify_margin_ == m["verify_margin"] >= 0
+    assert set(m["phase_seconds"]) >= {"active_learning", "training_in_rounds", "calibration_and_test_sets"}
+    assert m["history"]["baseline"] == []  # the baseline is trained only with --baseline
+
+
+def test_query_verify_labels_the_unsure_points_with_the_solver(trained, points, tmp_path, seed_system):
+    from solvers import label, lyapunov_ellipsoid
+
+    out = trained[0]
+    npy = tmp_path / "pts.npy"
+    np.save(npy, points)
+    rc, stdout, stderr = run_main(["query", out / "model.pt", npy, "--verify", "--margin", "1"])
+    assert rc == 0, stderr
+    assert f"verified {len(points)} of {len(points)} points" in stderr
+    header, table = parse_table(stdout)
+    assert header[-2:] == ["stable", "verified"] and np.all(table[:, -1] == 1.0)
+    want = label(seed_system, points, horizon=HORIZON, kind="tlroa", ellipsoid=lyapunov_ellipsoid(seed_system))
+    np.testing.assert_array_equal(table[:, -2], want.astype(float))
+    rc, stdout, _ = run_main(["query", out / "model.pt", npy, "--verify", "--margin", "0"])
+    assert rc == 0 and np.all(parse_table(stdout)[1][:, -1] == 0.0)
+    rc, _, err = run_main(["query", out / "model.pt", npy, "--margin", "0.1"])
+    assert_one_line_error(rc, err, "--margin needs --verify")
 
 
 @pytest.fixture(scope="module")
