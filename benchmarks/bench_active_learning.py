@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from sampling import ActiveLearner
-from sampling.defaults import FINAL_EPOCHS, TRAIN_HIDDEN
+from sampling.defaults import FINAL_EPOCHS, ROUND_EPOCHS, TRAIN_BATCH_SIZE, TRAIN_HIDDEN
 from sampling.report import test_metrics
 from solvers import lyapunov_ellipsoid, seed_system
 from surrogate import StabilitySurrogate
@@ -43,9 +43,11 @@ def main() -> None:
     system = seed_system()
     ell = lyapunov_ellipsoid(system)
     # the settings of `roa train`
-    template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, seed=args.seed, out_of_domain="ignore")
+    template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, seed=args.seed,
+                                  out_of_domain="ignore")
     learner = ActiveLearner(system, template, seed=args.seed, ellipsoid=ell, baseline=True,
-                            baseline_every=10**6, final_epochs=FINAL_EPOCHS)  # baseline: final count only
+                            baseline_every=10**6, final_epochs=FINAL_EPOCHS,
+                            round_epochs=ROUND_EPOCHS)  # baseline: final count only
     t = time.perf_counter()
     model, history = learner.run(label_budget=args.budget, batch_size=args.batch_size)
     t_al = time.perf_counter() - t

@@ -1,0 +1,98 @@
+"""Verified queries against the plain ensemble and the solver alone, on a trained seed-case model.
+
+Loads a model written by ``roa train`` with its system and labelling
+(:func:`sampling.models.load_with_labeller`), draws fresh solver-labelled test points (uniform in
+the domain and in the boundary band, :mod:`sampling.evaluation`) and prints side by side, for the
+plain ensemble at its threshold and for ``predict(z, verify=True)`` with the model's margin:
+
+* accuracy, false-stable rate and its 95 % Clopper-Pearson upper bound, on uniform and band points;
+* the fraction of points sent to the solver;
+* the throughput of uniform queries [points/s] (the verified path calls the solver for its unsure
+  points inside the timing), next to the solver labelling every point;
+* the label noise near the boundary: band points relabelled at a tight tolerance (1e-9), and the
+  plain ensemble's band accuracy against those labels (what limits band accuracy, issue 10).
+
+Run: ``python benchmarks/bench_verify.py [--model runs/seed/model.pt] [--queries 200000]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout this script sits in
+
+from sampling.evaluation import band_test_set, uniform_test_set  # noqa: E402
+from sampling.models import labeller_for_model, load_with_labeller  # noqa: E402
+from sampling.report import false_stable_bound  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", default="runs/seed/model.pt", help="model file written by roa train")
+    ap.add_argument("--uniform", type=int, default=20000, help="uniform test points")
+    ap.add_argument("--band", type=int, default=4000, help="band test points")
+    ap.add_argument("--queries", type=int, default=200_000, help="uniform points of the throughput test")
+    ap.add_argument("--seed", type=int, default=123)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+
+    model = load_with_labeller(args.model)
+    system, label_fn = model.system, model.label_fn_
+    thr = 0.5 if model.threshold_ is None else float(model.threshold_)
+    rng = np.random.default_rng(args.seed)
+    sets = {"uniform": uniform_test_set(label_fn, system.lower, system.upper, args.uniform, rng),
+            "band": band_test_set(label_fn, system.lower, system.upper, args.band, rng)}
+
+    print(f"model {args.model}: threshold {thr:.4g}, verification margin {model.verify_margin_:.4g}; "
+          f"{torch.get_num_threads()} thread, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}\n")
+    head = f"{'':22}{'accuracy [%]':>14}{'false-stable':>14}{'95 % bound':>12}{'to solver [%]':>15}"
+    print(head)
+    print("-" * len(head))
+    for name, ts in sets.items():
+        plain = model.predict(ts.z, out_of_domain="ignore")
+        ver, sent = model.predict(ts.z, out_of_domain="ignore", verify=True, return_verified=True)
+        for what, pred, frac in (("ensemble", plain, 0.0), ("verified", ver, sent.mean())):
+            r = false_stable_bound(pred, ts.y)
+            print(f"{name + ', ' + what:22}{100 * r['accuracy']:>14.3f}{r['false_stable_rate']:>14.5f}"
+                  f"{r['false_stable_upper_95']:>12.5f}{100 * frac:>15.2f}   (n = {r['n']})")
+
+    zq = rng.uniform(system.lower, system.upper, (args.queries, system.dim))
+    model.predict(zq[:1000], verify=True)
+    t = time.perf_counter()
+    model.predict(zq, out_of_domain="ignore")
+    t_plain = time.perf_counter() - t
+    t = time.perf_counter()
+    _, sent = model.predict(zq, out_of_domain="ignore", verify=True, return_verified=True)
+    t_ver = time.perf_counter() - t
+    n_sol = min(args.queries, 20000)
+    t = time.perf_counter()
+    label_fn(zq[:n_sol])
+    t_sol = time.perf_counter() - t
+    print(f"\nuniform queries ({args.queries:,} points; solver alone on {n_sol:,}):")
+    print(f"  ensemble      {args.queries / t_plain:>12,.0f} points/s")
+    print(f"  verified      {args.queries / t_ver:>12,.0f} points/s  ({100 * sent.mean():.2f} % sent to the solver; "
+          f"{t_plain / t_ver:.3f} x the ensemble's rate, {t_sol / n_sol * args.queries / t_ver:.0f} x the solver's)")
+    print(f"  solver alone  {n_sol / t_sol:>12,.0f} points/s")
+
+    band = sets["band"]
+    tight = labeller_for_model(model, system, rtol=1e-9, atol=1e-9, ellipsoid=label_fn.options["ellipsoid"])
+    t = time.perf_counter()
+    y_tight = np.asarray(tight(band.z), dtype=bool)
+    plain = model.predict(band.z, out_of_domain="ignore")
+    p05 = model.predict(band.z, threshold=0.5, out_of_domain="ignore")
+    print(f"\nlabel noise on the {len(band.y)} band points (relabelled at rtol = atol = 1e-9 in "
+          f"{time.perf_counter() - t:.0f} s): {int((y_tight != band.y).sum())} labels differ from the default tolerance's")
+    print(f"  plain ensemble band accuracy at 0.5: {100 * (p05 == band.y).mean():.2f} % against the default labels, "
+          f"{100 * (p05 == y_tight).mean():.2f} % against the tight ones (at the threshold: "
+          f"{100 * (plain == band.y).mean():.2f} / {100 * (plain == y_tight).mean():.2f} %)")
+
+
+if __name__ == "__main__":
+    main()
