@@ -12,7 +12,9 @@ TRAIN_HIDDEN = (48, 48, 48)
 #: Points per member per optimisation step: from 256 on, an epoch costs about the same on one
 #: core (the step is compute-bound), 128 costs several times more.
 TRAIN_BATCH_SIZE = 256
-#: Epochs of each warm-started round (round 0's cold fit uses the estimator's ``epochs``).
-ROUND_EPOCHS = 10
+#: Epochs of each warm-started round (round 0's cold fit uses the estimator's ``epochs``).  On the
+#: seed case (batches of 256) 10 epochs left the band validation accuracy at 95.7 % (stopped at
+#: 16,730 labels), 25 reach 97.7 % at 20,000 labels, as 60 epochs of batches of 128 did.
+ROUND_EPOCHS = 25
 #: Epochs of the last, longer fit after the rounds.
 FINAL_EPOCHS = 100
