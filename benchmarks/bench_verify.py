@@ -40,10 +40,13 @@ def main() -> None:
     ap.add_argument("--band", type=int, default=4000, help="band test points")
     ap.add_argument("--queries", type=int, default=200_000, help="uniform points of the throughput test")
     ap.add_argument("--seed", type=int, default=123)
+    ap.add_argument("--margin", type=float, default=None, help="verification margin (default: the model's)")
     args = ap.parse_args()
     torch.set_num_threads(1)
 
     model = load_with_labeller(args.model)
+    if args.margin is not None:
+        model.verify_margin_ = float(args.margin)
     system, label_fn = model.system, model.label_fn_
     thr = 0.5 if model.threshold_ is None else float(model.threshold_)
     rng = np.random.default_rng(args.seed)

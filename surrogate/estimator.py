@@ -515,7 +515,7 @@ class StabilitySurrogate(BaseEstimator):
         self.metadata_["verify_margin"] = None
         return result
 
-    def calibrate_verification(self, z_val, y_val, max_error: float = 0.0005) -> float:
+    def calibrate_verification(self, z_val, y_val, max_error: float = 0.0005, slack: float = 0.1) -> float:
         """Set ``verify_margin_`` from held-out labelled points (:func:`surrogate.verify.verification_margin`).
 
         Parameters
@@ -526,6 +526,10 @@ class StabilitySurrogate(BaseEstimator):
             Their solver labels (True / 1 = stable).
         max_error : float
             Allowed share of wrong verified answers on these points [-].
+        slack : float
+            Added to the smallest such margin [-].  On the seed case (1,000 band validation
+            points) the smallest margin left 99.7 % band accuracy on 2,000 fresh band points,
+            0.1 more gave 100 %, sending 13 % of band and 0.7 % of uniform points to the solver.
 
         Returns
         -------
@@ -534,7 +538,7 @@ class StabilitySurrogate(BaseEstimator):
         """
         p = self.predict_proba(z_val)
         thr = 0.5 if getattr(self, "threshold_", None) is None else float(self.threshold_)
-        self.verify_margin_ = verification_margin(p, y_val, thr, max_error)
+        self.verify_margin_ = verification_margin(p, y_val, thr, max_error, slack)
         self.metadata_["verify_margin"] = self.verify_margin_
         return self.verify_margin_
 

@@ -37,7 +37,7 @@ def unsure(p: np.ndarray, threshold: float, margin: float) -> np.ndarray:
     return np.abs(np.asarray(p, dtype=np.float64) - float(threshold)) < float(margin)
 
 
-def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005) -> float:
+def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005, slack: float = 0.0) -> float:
     """Smallest margin whose ensemble-answered points err on at most ``max_error`` of all points.
 
     The points with ``|p - threshold| >= margin`` keep the ensemble's answer and the others are
@@ -54,6 +54,10 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005)
         Decision threshold of the answers [-].
     max_error : float
         Allowed share of wrong answers among all ``n`` points, in ``[0, 1)`` [-].
+    slack : float
+        Added to that margin when it is positive [-]: a thousand held-out points do not show
+        errors rarer than about one in a thousand, and fresh points have such errors a little
+        further from the threshold.
 
     Returns
     -------
@@ -66,13 +70,15 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005)
     stable = as_labels(y, p.size)
     if not 0.0 <= float(max_error) < 1.0:
         raise ValueError(f"max_error must lie in [0, 1), got {max_error}")
+    if not 0.0 <= float(slack) < 1.0:
+        raise ValueError(f"slack must lie in [0, 1), got {slack}")
     wrong = (p >= float(threshold)) != stable
     allowed = int(np.floor(float(max_error) * p.size))
     d = np.sort(np.abs(p[wrong] - float(threshold)))[::-1]  # the wrong points, surest first
     if d.size <= allowed:
         return 0.0
     # verify every wrong point down to the (allowed + 1)-th surest: margin just above its distance
-    return float(np.nextafter(d[allowed], np.inf))
+    return float(np.nextafter(d[allowed], np.inf)) + float(slack)
 
 
 def verified_labels(p: np.ndarray, z: np.ndarray, threshold: float, margin: float, label_fn) -> tuple[np.ndarray, np.ndarray]:

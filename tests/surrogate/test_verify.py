@@ -70,6 +70,11 @@ def test_margin_leaves_at_most_the_allowed_errors():
                 less = ~unsure(p, thr, np.nextafter(m, 0) - 1e-12)
                 assert (((p >= thr) != y) & less).sum() > math.floor(max_error * len(y))
     assert verification_margin(np.array([0.9, 0.1]), np.array([True, False])) == 0.0
+    base = verification_margin(p, y, 0.5, 0.001)
+    assert verification_margin(p, y, 0.5, 0.001, slack=0.05) == pytest.approx(base + 0.05)
+    assert verification_margin(np.array([0.9, 0.1]), np.array([True, False]), slack=0.1) == 0.0
+    with pytest.raises(ValueError, match="slack"):
+        verification_margin(p, y, 0.5, 0.001, slack=-0.1)
 
 
 def test_verified_labels_call_the_labeller_only_where_unsure():
