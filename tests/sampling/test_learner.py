@@ -160,6 +160,8 @@ def test_patience_stops(system, template):
     (dict(initial_fraction=1.0), "initial_fraction"),
     (dict(reverse_fraction=-0.1), "reverse_fraction"),
     (dict(acquisition="random"), "acquisition"),
+    (dict(round_epochs=0), "round_epochs"),
+    (dict(seed_every=0), "seed_every"),
 ])
 def test_bad_constructor_arguments(system, template, kwargs, match):
     with pytest.raises(ValueError, match=match):
