@@ -21,13 +21,14 @@ import time
 import warnings
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from .ensemble import MLPEnsemble
 from .files import atomic_write
 from .threshold import ThresholdResult
 
-__all__ = ["save_model", "load_model", "package_version", "FILE_FORMAT", "FILE_FORMAT_VERSION"]
+__all__ = ["save_model", "load_model", "describe_model", "package_version", "FILE_FORMAT", "FILE_FORMAT_VERSION"]
 
 #: Value of the ``"format"`` entry that marks a saved surrogate.
 FILE_FORMAT = "wpp-roa-surrogate"
@@ -50,6 +51,7 @@ def save_model(est, path: str | os.PathLike) -> Path:
     path = Path(path)
     meta = dict(est.metadata_)
     meta["threshold"] = getattr(est, "threshold_", None)
+    meta["verify_margin"] = getattr(est, "verify_margin_", None)
     meta["package_version"] = package_version()
     meta["saved_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     try:
@@ -152,6 +154,7 @@ def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "
         est.metadata_ = meta
         est.n_fits_ = int(meta.get("training", {}).get("n_fits", 1))
         est.threshold_ = meta.get("threshold")
+        est.verify_margin_ = meta.get("verify_margin")
         cal = meta.get("calibration")
         est.calibration_ = ThresholdResult(**cal) if cal else None
     except (KeyError, TypeError) as exc:  # a field of the right checksum but the wrong shape
@@ -179,9 +182,53 @@ def _check_fields(path, meta, tensors) -> None:
     if thr is not None and (isinstance(thr, bool) or not isinstance(thr, (int, float))
                             or not math.isfinite(thr) or not 0.0 <= thr <= 1.0):
         raise ValueError(f"{where} threshold must be a number in [0, 1] or null, got {thr!r}")
+    margin = meta.get("verify_margin")
+    if margin is not None and (isinstance(margin, bool) or not isinstance(margin, (int, float))
+                               or not math.isfinite(margin) or not 0.0 <= margin <= 1.0):
+        raise ValueError(f"{where} verify_margin must be a number in [0, 1] or null, got {margin!r}")
     for name, t in tensors.items():
         if t.is_floating_point() and not bool(torch.isfinite(t).all()):
             raise ValueError(f"{where} weights {name!r} hold NaN or infinite values")
+
+
+def describe_model(est) -> dict:
+    """The metadata entries that describe the fitted estimator ``est`` (everything but training results)."""
+    sys_ = est.system
+    system = None
+    if sys_ is not None:
+        describe = sys_.describe() if hasattr(sys_, "describe") else None
+        system = {"fingerprint": getattr(sys_, "fingerprint", None), "describe": describe}
+    elif getattr(est, "metadata_", {}).get("system") is not None:
+        system = est.metadata_["system"]
+    params = {k: v for k, v in est.get_params(deep=False).items() if k != "system"}
+    for k in ("lower", "upper"):
+        if params[k] is not None:
+            params[k] = np.asarray(params[k], dtype=np.float64).tolist()
+    for k in ("names", "units", "hidden"):
+        if params[k] is not None:
+            params[k] = list(params[k])
+    ens = est.members_
+    return {
+        "package_version": package_version(),
+        "system": system,
+        "domain": {
+            "names": list(est.names_),
+            "units": list(est.units_),
+            "lower": est.lower_.tolist(),
+            "upper": est.upper_.tolist(),
+        },
+        "horizon": est.horizon,
+        "kind": est.kind,
+        "params": params,
+        "architecture": {
+            "n_in": ens.n_in,
+            "hidden": list(ens.hidden),
+            "n_members": ens.n_members,
+            "activation": ens.activation,
+            "n_parameters": sum(p.numel() for p in ens.parameters()),
+            "input_scaling": "affine, domain box -> [-1, 1]",
+        },
+    }
 
 
 def _checksum(tensors: dict[str, torch.Tensor], meta_json: str, history_json: str | None = None) -> str:
