@@ -44,16 +44,22 @@ def test_threshold_above_one_says_so():  # item 2
 
 
 def test_disk_full_during_train_is_one_line(tmp_path, monkeypatch, capsys):  # item 3
+    # torch.save streaming into a file that stops taking bytes raises RuntimeError ("unexpected pos"), a traceback
     import surrogate.files as files
 
     real = files.os.fdopen
 
     class Full:
-        def __init__(self, f):
-            self.f = f
+        """A model file on a disk that fills up after its first kilobyte."""
+
+        def __init__(self, f, name):
+            self.f, self.name, self.n = f, name, 0
 
         def write(self, data):
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            self.n += len(data)
+            if "model" in self.name and self.n > 1000:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            return self.f.write(data)
 
         def __getattr__(self, k):
             return getattr(self.f, k)
@@ -64,7 +70,7 @@ def test_disk_full_during_train_is_one_line(tmp_path, monkeypatch, capsys):  # i
         def __exit__(self, *a):
             self.f.close()
 
-    monkeypatch.setattr(files.os, "fdopen", lambda fd, mode: Full(real(fd, mode)))
+    monkeypatch.setattr(files.os, "fdopen", lambda fd, mode: Full(real(fd, mode), os.readlink(f"/proc/self/fd/{fd}")))
     m = StabilitySurrogate(solvers.ODESystem(lambda t, x: -x, 2, [0, 0], [-1, -1], [1, 1]), hidden=(4,),
                            n_members=1, epochs=1).fit(np.random.default_rng(0).uniform(-1, 1, (16, 2)), np.arange(16) % 2 == 0)
     with pytest.raises(OSError, match="cannot write .*model.pt: No space left on device"):
