@@ -184,8 +184,8 @@ def _check_fields(path, meta, tensors) -> None:
         raise ValueError(f"{where} threshold must be a number in [0, 1] or null, got {thr!r}")
     margin = meta.get("verify_margin")
     if margin is not None and (isinstance(margin, bool) or not isinstance(margin, (int, float))
-                               or not math.isfinite(margin) or not 0.0 <= margin <= 1.0):
-        raise ValueError(f"{where} verify_margin must be a number in [0, 1] or null, got {margin!r}")
+                               or not math.isfinite(margin) or margin < 0.0):
+        raise ValueError(f"{where} verify_margin must be a finite number >= 0 or null, got {margin!r}")
     for name, t in tensors.items():
         if t.is_floating_point() and not bool(torch.isfinite(t).all()):
             raise ValueError(f"{where} weights {name!r} hold NaN or infinite values")
