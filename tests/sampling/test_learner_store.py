@@ -65,11 +65,11 @@ def test_stopped_mid_round_resumes_from_store(first, system, template, tmp_path,
     real_fit = ActiveLearner._fit
     fits = []
 
-    def fit_then_die(self, model, z, y, warm):
+    def fit_then_die(self, model, z, y, warm, **options):
         fits.append(len(z))
         if len(fits) == 3:  # round 2 has labelled its batch (in the store), not yet checkpointed
             raise _Stop
-        return real_fit(self, model, z, y, warm)
+        return real_fit(self, model, z, y, warm, **options)
 
     monkeypatch.setattr(ActiveLearner, "_fit", fit_then_die)
     with _store(path, system) as st, pytest.raises(_Stop):
