@@ -93,12 +93,16 @@ def test_worker_killed_mid_batch_is_retried(system, points, client, tmp_path):
 def test_failing_task_retried_then_raised(points, tmp_path):
     log = tmp_path / "calls"
 
+    first = tmp_path / "first"
+
     def flaky(z):  # runs from a pickled copy: it counts its calls in a file
         with open(log, "a") as fh:
             fh.write("x")
-        if log.read_text() == "x":
-            raise RuntimeError("transient")
-        return z.sum(axis=1)
+        try:  # exactly one call, whichever thread gets there first, fails (O_EXCL is atomic)
+            os.close(os.open(first, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            return z.sum(axis=1)
+        raise RuntimeError("transient")
 
     out = {}
     with ThreadPoolExecutor(2) as ex:
