@@ -343,7 +343,7 @@ class CCTVerification:
 
 
 def verify_cct(model, scenario, t_max: float, resolution: float = 0.01, *, step: float = 1e-3, tol: float = 1e-4,
-               threshold: float = 0.5, samples: FaultOnSamples | None = None) -> CCTVerification:
+               threshold: float = 0.5, samples: FaultOnSamples | None = None, executor=None) -> CCTVerification:
     """Surrogate estimate, surrogate-guided confirmation and the ground-truth scan, side by side.
 
     Parameters
@@ -352,12 +352,14 @@ def verify_cct(model, scenario, t_max: float, resolution: float = 0.01, *, step:
         As :func:`estimate_cct`.
     resolution : float
         Grid step of the ground-truth scan [s].
+    executor : object, optional
+        Where the scan's post-fault batch runs (:func:`solvers.clearing_windows`); default here.
     """
     sc = _scenario(scenario)
     est = estimate_cct(model, sc, t_max, step=step, tol=tol, threshold=threshold, samples=samples)
     guided = guided_clearing(sc, est, tol=tol)
     t0 = time.perf_counter()
-    truth = clearing_windows(sc, t_max, resolution, tol=tol)
+    truth = clearing_windows(sc, t_max, resolution, tol=tol, executor=executor)
     secs = time.perf_counter() - t0
     t_edges = [b[0] for b in truth.brackets]
     e_edges = [e for e, _ in est.edges]
@@ -451,7 +453,7 @@ def load_post_fault_model(path, scenario):
 
 
 def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = False, resolution: float = 0.01,
-            step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5) -> dict:
+            step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5, executor=None) -> dict:
     """Everything ``roa cct`` does: estimate, optional verification, Figs. 8-9 and a summary.
 
     Parameters
@@ -466,7 +468,7 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
         ``cct.txt``.
     verify : bool
         Also run the surrogate-guided confirmation and the ground-truth scan.
-    resolution, step, tol, threshold
+    resolution, step, tol, threshold, executor
         As :func:`verify_cct`.
 
     Returns
@@ -487,7 +489,8 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
     sc = _scenario(scenario)
     samples = fault_on_samples(sc, t_max, step)
     if verify:
-        ver = verify_cct(model, sc, t_max, resolution, step=step, tol=tol, threshold=threshold, samples=samples)
+        ver = verify_cct(model, sc, t_max, resolution, step=step, tol=tol, threshold=threshold, samples=samples,
+                         executor=executor)
         est, text = ver.estimate, ver.summary()
     else:
         ver, est = None, estimate_cct(model, sc, t_max, step=step, tol=tol, threshold=threshold, samples=samples)

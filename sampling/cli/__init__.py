@@ -5,7 +5,7 @@
     roa fit STORE [--run NAME] --out DIR
     roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy]
     roa slice MODEL --normal 1,1,1,1 --intercept 30 [--resolution N] --out FIG.png
-    roa cct --case seed|CASE.toml --model MODEL [--verify] [--t-max S] [--out DIR]
+    roa cct --case seed|CASE.toml --model MODEL [--verify] [--t-max S] [--executor SPEC] [--out DIR]
     roa network CASE.toml [--scan SCAN.csv] [--equivalents each|one|K] --out DIR
 
 ``roa --version`` prints the installed package version (``pyproject.toml``'s).  Bad paths, files and options end with a one-line ``roa: error: ...`` and exit status 2, never a

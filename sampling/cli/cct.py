@@ -1,21 +1,22 @@
 """``roa cct``: stable clearing windows and critical clearing time of a case's fault.
 
     roa cct --case seed|CASE.toml --model MODEL [--verify] [--t-max S] [--resolution S]
-            [--threshold P] [--out DIR]
+            [--threshold P] [--executor local|processes[=N]|dask[=N|ADDRESS]] [--out DIR]
 
 Classifies the fault-on trajectory every 1 ms with a surrogate of the post-fault plant
 (``roa train --system post-fault``), refines each change of class on the trajectory and prints
 the windows and the CCT (:func:`sampling.cct.run_cct`).  ``--verify`` puts the ground truth
 beside it (:func:`solvers.clearing.clearing_windows`, and the surrogate-guided confirmation with
 its number of simulations).  ``--out`` writes the paper's Fig. 8 (``fault_trajectory.png``),
-Fig. 9 (``clearing_traces.png``) and the summary (``cct.txt``).
+Fig. 9 (``clearing_traces.png``) and the summary (``cct.txt``).  ``--executor`` says where the
+ground-truth scan's post-fault simulations run.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from .common import output_dir
+from .common import add_executor_option, executor_spec, output_dir
 
 __all__ = ["add_parser", "run"]
 
@@ -32,12 +33,14 @@ def run(args) -> int:
     from solvers import fault_scenario, resolve_case
 
     from ..cct import load_post_fault_model, run_cct
+    from ..executors import open_executor
 
     scenario = fault_scenario(resolve_case(args.case))
     model = load_post_fault_model(args.model, scenario)
     out = None if args.out is None else output_dir(args.out)
-    res = run_cct(model, scenario, args.t_max, out=out, verify=args.verify, resolution=args.resolution,
-                  threshold=args.threshold)
+    with open_executor(executor_spec(args)) as ex:
+        res = run_cct(model, scenario, args.t_max, out=out, verify=args.verify, resolution=args.resolution,
+                      threshold=args.threshold, executor=ex)
     print(res["text"])
     if res["files"]:
         print(f"wrote {', '.join(str(f) for f in res['files'])}")
@@ -59,5 +62,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--resolution", type=float, default=0.01, help="grid of the ground-truth scan [s] (--verify)")
     p.add_argument("--threshold", type=float, default=0.5, help="P(stable) from which a clearing time is stable")
     p.add_argument("--out", default=None, help="directory for Figs. 8-9 and cct.txt")
+    add_executor_option(p)  # where the ground-truth scan of --verify runs
     p.set_defaults(func=run)
     return p

@@ -112,6 +112,12 @@ def test_cct_prints_windows_and_writes_figures(trained, tmp_path):
     for name in ("fault_trajectory.png", "clearing_traces.png", "cct.txt"):
         assert (tmp_path / "cct" / name).stat().st_size > 0, name
     assert (tmp_path / "cct" / "cct.txt").read_text().strip() in stdout
+    # the ground-truth scan on a process pool prints the same windows
+    rc, pooled, stderr = run_main(["cct", "--case", "seed", "--model", out / "model.pt", "--t-max", 0.3,
+                                   "--verify", "--resolution", 0.1, "--executor", "processes=2"])
+    assert rc == 0, stderr
+    truth = stdout[stdout.index("ground truth:"):].splitlines()[:3]
+    assert pooled[pooled.index("ground truth:"):].splitlines()[:3] == truth
 
 
 def test_tlroa_post_fault(tmp_path, post):
@@ -136,6 +142,8 @@ def test_errors_are_one_line(trained, no_fault_case, tmp_path):
     assert_one_line_error(rc, err, "resolution (0.2 s) must not exceed t_max (0.1 s)")
     rc, _, err = run_main(["cct", "--model", tmp_path / "missing.pt"])
     assert_one_line_error(rc, err, "missing.pt", "no such file")
+    rc, _, err = run_main(["cct", "--model", out / "model.pt", "--executor", "threads"])
+    assert_one_line_error(rc, err, "--executor")
     rc, _, err = run_main(["train", "--system", "during-fault", "--out", tmp_path / "x"])
     assert_one_line_error(rc, err, "--system", "during-fault")
 
