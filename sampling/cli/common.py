@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
-__all__ = ["CLIError", "OneLineParser", "output_dir", "positive_int", "seed", "add_executor_option", "executor_spec"]
+__all__ = ["CLIError", "OneLineParser", "output_dir", "positive_int", "horizon", "seed", "add_executor_option", "executor_spec"]
 
 
 class CLIError(Exception):
@@ -34,6 +35,13 @@ def positive_int(name: str, v: int) -> int:
     """``v`` if it is at least 1, else a :class:`CLIError` naming the option ``name``."""
     if v < 1:
         raise CLIError(f"{name} must be a positive integer, got {v}")
+    return v
+
+
+def horizon(v: float | None) -> float | None:
+    """``--horizon v`` [s] if it is None (the case's) or a positive finite number, else a :class:`CLIError`."""
+    if v is not None and not (math.isfinite(v) and v > 0):
+        raise CLIError(f"--horizon must be a positive number of seconds, got {v}")
     return v
 
 

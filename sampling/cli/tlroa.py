@@ -17,7 +17,8 @@ import numpy as np
 import torch
 
 from ..defaults import SYSTEMS
-from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
+from .common import add_executor_option, executor_spec, output_dir, positive_int, seed
+from .common import horizon as check_horizon
 
 __all__ = ["add_parser", "run"]
 
@@ -35,8 +36,7 @@ def run(args) -> int:
     positive_int("--n-initial", args.n_initial)
     positive_int("--samples", args.samples)
     seed(args.seed)
-    if args.horizon is not None and not (np.isfinite(args.horizon) and args.horizon > 0):
-        raise CLIError(f"--horizon must be a positive number of seconds, got {args.horizon}")
+    check_horizon(args.horizon)
     out = output_dir(args.out)
     t0 = time.perf_counter()
     system, ell = system_for_case(case, args.system)

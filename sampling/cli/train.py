@@ -23,6 +23,7 @@ from ..defaults import (
     DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, ROUND_EPOCHS, SYSTEMS, TRAIN_BATCH_SIZE, TRAIN_HIDDEN,
 )
 from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
+from .common import horizon as check_horizon
 
 __all__ = ["add_parser", "run"]
 
@@ -52,8 +53,7 @@ def run(args) -> int:
         raise CLIError("--verify-max-error must lie in [0, 1)")
     if args.baseline and args.no_baseline:
         raise CLIError("--baseline and --no-baseline contradict each other")
-    if args.horizon is not None and not (np.isfinite(args.horizon) and args.horizon > 0):
-        raise CLIError(f"--horizon must be a positive number of seconds, got {args.horizon}")
+    check_horizon(args.horizon)
     horizon = case.horizon if args.horizon is None else args.horizon
     out = output_dir(args.out)
     from surrogate.files import remove_orphans
