@@ -33,9 +33,9 @@ def output_dir(path: str) -> Path:
 
 def positive_int(name: str, v: int) -> int:
     """``v`` if it is at least 1, else a :class:`CLIError` naming the option ``name``."""
-    if v < 1:
-        raise CLIError(f"{name} must be a positive integer, got {v}")
-    return v
+    from solvers.checks import positive_int as check
+
+    return check(name, v, CLIError)
 
 
 def horizon(v: float | None) -> float | None:
