@@ -37,7 +37,12 @@ def initial_step(f, t, x, f0, order: int, rtol: float, atol: float, h_max: torch
 
 @dataclass(frozen=True)
 class StepController:
-    """Integral controller ``h_new = h * clamp(safety * err**(-1/order), fmin, fmax)``.
+    """Step-size controller ``h_new = h * clamp(safety * err**(-a) * err_prev**beta, fmin, fmax)``.
+
+    With ``beta = 0`` it is the integral controller (``a = 1/order``); with ``beta > 0`` the
+    proportional-integral one of Hairer & Wanner's DOPRI5 (``a = 1/order - 0.75 beta``, ``err_prev``
+    the error norm of the sample's last accepted step, at least 1e-4), which damps the grow/reject
+    cycle of the integral controller.  A rejected step always uses the integral factor, capped at 1.
 
     Parameters
     ----------
@@ -47,6 +52,8 @@ class StepController:
         Order used in the exponent (the lower order of the pair plus one).
     safety, factor_min, factor_max : float
         The usual safety factor and step-change limits.
+    beta : float
+        Weight of the previous error (0: integral control; Hairer & Wanner use 0.04).
     """
 
     rtol: float
@@ -55,6 +62,7 @@ class StepController:
     safety: float = 0.9
     factor_min: float = 0.2
     factor_max: float = 10.0
+    beta: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("rtol", "atol"):
@@ -62,12 +70,23 @@ class StepController:
             if not (v > 0 and v < 1):
                 raise ValueError(f"{name} must lie in (0, 1), got {v!r}")
 
-    def adapt(self, h: torch.Tensor, err: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Return ``(accept, h_next)`` per sample from the error norm ``err`` (NaN rejects)."""
+    def adapt(self, h: torch.Tensor, err: torch.Tensor,
+              err_prev: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(accept, h_next, err_prev_next)`` per sample from the error norm ``err`` (NaN rejects).
+
+        ``err_prev``: the error norm of each sample's last accepted step (None: 1e-4, as at the
+        start); ``err_prev_next`` is what to pass at the sample's next step.
+        """
         finite = torch.isfinite(err)
         accept = finite & (err <= 1.0)
         e = torch.where(finite, err, torch.full_like(err, 1e10)).clamp_min(1e-10)
-        factor = (self.safety * e.pow(-1.0 / self.order)).clamp(self.factor_min, self.factor_max)
-        # never grow after a rejection
-        factor = torch.where(accept, factor, factor.clamp_max(1.0))
-        return accept, h * factor
+        integral = self.safety * e.pow(-1.0 / self.order)
+        if err_prev is None:
+            err_prev = torch.full_like(e, 1e-4)
+        if self.beta > 0:
+            pi = self.safety * e.pow(0.75 * self.beta - 1.0 / self.order) * err_prev.pow(self.beta)
+            factor = torch.where(accept, pi, integral.clamp_max(1.0))
+        else:
+            factor = torch.where(accept, integral, integral.clamp_max(1.0))  # never grow after a rejection
+        factor = factor.clamp(self.factor_min, self.factor_max)
+        return accept, h * factor, torch.where(accept, e.clamp_min(1e-4), err_prev)

@@ -606,8 +606,10 @@ def test_error_norm_and_controller():
     ctrl = StepController(rtol=1e-6, atol=1e-9)
     h = torch.full((6,), 0.1, dtype=F64)
     e = torch.tensor([0.5, 1.0, 1.0001, 1e4, 1e-20, float("nan")], dtype=F64)
-    accept, h_next = ctrl.adapt(h, e)
+    accept, h_next, prev = ctrl.adapt(h, e)
     assert accept.tolist() == [True, True, False, False, True, False]
+    # the error to remember: each accepted step's (at least 1e-4); rejected ones keep the start's
+    assert prev.tolist() == pytest.approx([0.5, 1.0, 1e-4, 1e-4, 1e-4, 1e-4], rel=1e-14)
     fac = (h_next / h).tolist()
     assert fac[0] == pytest.approx(0.9 * 0.5 ** -0.2, rel=1e-14)
     assert fac[1] == pytest.approx(0.9, rel=1e-14)
@@ -615,8 +617,18 @@ def test_error_norm_and_controller():
     assert fac[3] == pytest.approx(0.2) and fac[4] == pytest.approx(10.0) and fac[5] == pytest.approx(0.2)
     # never grow after a rejection, even if the formula would
     loose = StepController(rtol=1e-6, atol=1e-9, safety=2.0)
-    acc, hn = loose.adapt(torch.tensor([0.1], dtype=F64), torch.tensor([1.5], dtype=F64))
+    acc, hn, _ = loose.adapt(torch.tensor([0.1], dtype=F64), torch.tensor([1.5], dtype=F64))
     assert not bool(acc[0]) and float(hn[0]) <= 0.1
+    # PI control (Hairer & Wanner): factor = safety * err**(0.75 beta - 1/order) * err_prev**beta
+    pi = StepController(rtol=1e-6, atol=1e-9, beta=0.04)
+    h2 = torch.full((3,), 0.1, dtype=F64)
+    e2 = torch.tensor([0.5, 0.5, 2.0], dtype=F64)
+    acc, hn, prev = pi.adapt(h2, e2, torch.tensor([1e-4, 0.8, 0.8], dtype=F64))
+    assert acc.tolist() == [True, True, False]
+    assert float(hn[0] / h2[0]) == pytest.approx(min(10.0, 0.9 * 0.5 ** (0.03 - 0.2) * 1e-4 ** 0.04), rel=1e-14)
+    assert float(hn[1] / h2[1]) == pytest.approx(0.9 * 0.5 ** (0.03 - 0.2) * 0.8 ** 0.04, rel=1e-14)
+    assert float(hn[2] / h2[2]) == pytest.approx(0.9 * 2.0 ** -0.2, rel=1e-14)  # rejected: integral factor
+    assert prev.tolist() == pytest.approx([0.5, 0.5, 0.8], rel=1e-14)
     for bad in (dict(rtol=0.0, atol=1e-9), dict(rtol=1e-6, atol=1.0), dict(rtol=-1.0, atol=1e-9)):
         with pytest.raises(ValueError, match="must lie in"):
             StepController(**bad)
