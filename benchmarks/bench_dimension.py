@@ -1,7 +1,8 @@
 """The loop at higher dimension: one plant as 1, 2, 3, 5 machine equivalents (dimension 4, 6, 8, 12).
 
     python benchmarks/bench_dimension.py [--case cases/five_strings.toml] [--dims 4,6,8,12]
-        [--budget 3000] [--batch-size 300] [--label-points 1000] [--islands] [--json out.json]
+        [--budget 3000] [--batch-size 300] [--label-points 1000] [--reverse-rtol 1e-10]
+        [--islands] [--json out.json]
 
 The plant of ``--case`` (a network description with strings) is reduced to ``k`` equivalents
 (``d = 2 (k + 1)`` with the STATCOM); for each dimension, side by side:
@@ -15,7 +16,8 @@ The plant of ``--case`` (a network description with strings) is reduced to ``k``
   / uniform; "> budget" where uniform does not get there);
 * the labels active learning needs to reach the band accuracy uniform sampling reaches with
   the whole budget, as a fraction of the budget (the goal at dimension 8: <= 1/10);
-* the wall time of the run (the ``roa train`` equivalent), split into labelling and training.
+* the wall time of the run (the ``roa train`` equivalent), split into labelling and training;
+  ``--reverse-rtol`` sets the tolerance of the reverse-time runs (default theirs, 1e-10).
 
 ``--islands`` also trains at dimension 8 and looks for islands on 2-D and 3-D slices through the
 equilibrium (a 7-D hyperplane grid is impossible), each component checked by the solver.
@@ -104,7 +106,9 @@ def run_dimension(case_path, k: int, n_strings: int, args) -> dict:
 
     template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, seed=args.seed, out_of_domain="ignore")
     learner = ActiveLearner(system, template, horizon=case.horizon, seed=args.seed, ellipsoid=ell,
-                            n_val=args.n_val, n_val_band=args.n_val_band, final_epochs=FINAL_EPOCHS)
+                            n_val=args.n_val, n_val_band=args.n_val_band, final_epochs=FINAL_EPOCHS,
+                            reverse_options=None if args.reverse_rtol is None else
+                            {"rtol": args.reverse_rtol, "atol": args.reverse_rtol})
     t = time.perf_counter()
     model, history = learner.run(label_budget=args.budget, batch_size=args.batch_size)
     t_run = time.perf_counter() - t
@@ -148,6 +152,7 @@ def main() -> None:
     ap.add_argument("--n-val-band", type=int, default=500, help="band validation points")
     ap.add_argument("--label-points", type=int, default=1000, help="points timed for labels/s")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--reverse-rtol", type=float, default=None, help="rtol = atol of the reverse-time runs")
     ap.add_argument("--islands", action="store_true", help="islands on 2-D/3-D slices at dimension 8")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()

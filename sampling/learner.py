@@ -93,6 +93,11 @@ class ActiveLearner:
         Show progress bars (labelling, training).
     label_options : dict, optional
         Extra keyword arguments for :func:`solvers.label` (tolerances, method).
+    reverse_options : dict, optional
+        Integrator settings of the reverse-time runs (``method``, ``rtol``, ``atol`` of
+        :func:`solvers.reverse_time_tlroa`; default its tight 1e-10).  Their samples are stored
+        as stable without a forward check, so a looser tolerance trades label noise next to
+        the boundary for time: at dimension 8 and above the tight runs dominate labelling.
     executor : object, optional
         Where labelling batches run (``solvers.label_details``'s ``executor``;
         :func:`sampling.executors.open_executor` builds one).  The labels do not depend on it.
@@ -127,6 +132,7 @@ class ActiveLearner:
         round_epochs: int | None = None,
         progress: bool = False,
         label_options: dict | None = None,
+        reverse_options: dict | None = None,
         executor=None,
         store=None,
     ) -> None:
@@ -168,6 +174,10 @@ class ActiveLearner:
         self.round_epochs = None if round_epochs is None else int(round_epochs)
         self.progress = bool(progress)
         self.label_options = dict(label_options or {})
+        self.reverse_options = dict(reverse_options or {})
+        unknown = sorted(set(self.reverse_options) - {"method", "rtol", "atol"})
+        if unknown:
+            raise ValueError(f"reverse_options takes method, rtol and atol, got {', '.join(map(repr, unknown))}")
         self.executor, self.store = executor, store
         self._round_now = 0
         self.lower, self.upper = system.lower, system.upper
@@ -224,7 +234,7 @@ class ActiveLearner:
         """
         z_ini = self.ellipsoid.from_sphere(s_dirs)
         res = reverse_time_tlroa(self.system, self.horizon, initial=z_ini, ellipsoid=self.ellipsoid,
-                                 n_samples=n_samples, seed=self.seed, executor=self.executor)
+                                 n_samples=n_samples, seed=self.seed, executor=self.executor, **self.reverse_options)
         pts = res.interior
         inside = self.system.in_domain(torch.as_tensor(pts)).numpy() if len(pts) else np.zeros(0, bool)
         if self.store is not None and inside.any():

@@ -162,6 +162,7 @@ def test_patience_stops(system, template):
     (dict(acquisition="random"), "acquisition"),
     (dict(round_epochs=0), "round_epochs"),
     (dict(seed_every=0), "seed_every"),
+    (dict(reverse_options={"rtol": 1e-8, "n_samples": 5}), "reverse_options takes method, rtol and atol, got 'n_samples'"),
 ])
 def test_bad_constructor_arguments(system, template, kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -174,3 +175,23 @@ def test_bad_run_arguments(system, template, tmp_path, budget, batch, match):
     with pytest.raises(ValueError, match=match):
         learner.run(label_budget=budget, batch_size=batch)
     assert not (tmp_path / "w" / "state.json").exists()
+
+
+def test_reverse_options_reach_the_reverse_runs(system, template, monkeypatch):
+    """The reverse-time runs use the learner's ``reverse_options`` (and the default without them)."""
+    import sampling.learner as mod
+
+    seen = []
+    real = mod.reverse_time_tlroa
+
+    def spy(*args, **kwargs):
+        seen.append({k: kwargs.get(k) for k in ("rtol", "atol", "method")})
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(mod, "reverse_time_tlroa", spy)
+    for options in ({"rtol": 1e-7, "atol": 1e-8}, None):
+        learner = ActiveLearner(system, template, kind="roa", seed=0, horizon=HORIZON, n_val=100, n_val_band=40,
+                                pool_size=256, reverse_fraction=0.1, reverse_options=options)
+        learner.run(label_budget=200, batch_size=50, max_rounds=1)
+    assert seen and seen[0] == {"rtol": 1e-7, "atol": 1e-8, "method": None}
+    assert seen[-1] == {"rtol": None, "atol": None, "method": None}  # reverse_time_tlroa's own 1e-10
