@@ -262,23 +262,27 @@ def _warn_once(key: str, msg: str) -> None:
         warnings.warn(msg, RuntimeWarning, stacklevel=3)
 
 
-class _Compiled:
-    """The fused right-hand side under ``torch.compile``; falls back to eager on any failure."""
+class _Compiled(FusedPlantRHS):
+    """The fused right-hand side, eager, plus whole compiled steps (:mod:`solvers.fused_step`).
 
-    def __init__(self, fused: FusedPlantRHS) -> None:
-        self._eager = fused
-        self._fn = torch.compile(fused.__call__, dynamic=True)
-        self._ok = True
+    A compiled right-hand side alone still leaves the step a chain of passes over memory; the
+    compiled unit is the step.  Right-hand sides outside steps (first stage, starting step,
+    switches, dense output) run eagerly.
+    """
 
-    def __call__(self, t, x, stage):
-        if self._ok:
-            try:
-                return self._fn(t, x, stage)
-            except Exception as exc:  # inductor needs a C compiler; any failure: run eagerly
-                self._ok = False
-                _warn_once("compile", f"torch.compile of the plant right-hand side failed ({type(exc).__name__}: "
-                           f"{str(exc).splitlines()[0] if str(exc) else ''}); using the eager fused form")
-        return self._eager(t, x, stage)
+    def __init__(self, system) -> None:
+        super().__init__(system)
+        self._kernels: dict[str, object] = {}
+
+    def rk_kernel(self, tab):
+        """The compiled step of ``tab`` (built once per tableau), or None where there is none."""
+        from .fused_step import CompiledStep, RowsPlantRHS
+
+        if self.K != 1 or self.ramps or not (tab.adaptive and tab.fsal):
+            return None
+        if tab.name not in self._kernels:
+            self._kernels[tab.name] = CompiledStep(RowsPlantRHS(self), tab)
+        return self._kernels[tab.name]
 
 
 def select_rhs(system, engine: str | None = None):
@@ -289,6 +293,8 @@ def select_rhs(system, engine: str | None = None):
     system : PlantSystem
     engine : {"fused", "elementwise", "compiled"}, optional
         Default: the environment variable ``WPP_ROA_RHS``, else ``"fused"`` (eager, never compiles).
+        ``"compiled"``: the fused form, whose adaptive steps :func:`solvers.integrate.integrate`
+        takes as one compiled loop each (single-stage systems; others step eagerly).
     """
     eng = (engine or os.environ.get(_ENV, "") or "fused").strip().lower()
     if eng not in ENGINES:
@@ -296,7 +302,4 @@ def select_rhs(system, engine: str | None = None):
         eng = "fused"
     if eng == "elementwise":
         return system.rhs_elementwise
-    fused = FusedPlantRHS(system)
-    if eng == "compiled":
-        return _Compiled(fused)
-    return fused
+    return _Compiled(system) if eng == "compiled" else FusedPlantRHS(system)

@@ -370,6 +370,7 @@ def integrate(
     else:
         w.h = torch.full((B,), float(dt), dtype=DTYPE)
     h_cap = float("inf") if h_max is None else float(h_max)
+    kernel = system.rk_kernel(tab) if tab.adaptive else None
 
     while True:
         done = w.code != int(Status.RUNNING)
@@ -392,10 +393,15 @@ def integrate(
         h_try = torch.where(lands, remaining, w.h)
 
         stage = w.stage
-        x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage), w.tau, w.x, h_try, w.k1)
+        fused = None if kernel is None else kernel(w.tau, w.x, h_try, w.k1, d, ctrl.rtol, ctrl.atol)
+        if fused is not None:
+            x_new, en, f_new = fused
+        else:
+            x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage), w.tau, w.x, h_try, w.k1)
+            if tab.adaptive:
+                en = error_norm(err, w.x, x_new, ctrl.rtol, ctrl.atol)
         n_rhs[rows] += tab.stages - (1 if tab.fsal else 0)
         if tab.adaptive:
-            en = error_norm(err, w.x, x_new, ctrl.rtol, ctrl.atol)
             accept, h_next, w.eprev = ctrl.adapt(h_try, en, w.eprev)
             # a step shortened to land on a switch or the end does not shrink the next proposal
             h_next = torch.where(accept & lands, torch.maximum(h_next, w.h), h_next)

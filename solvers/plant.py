@@ -328,6 +328,14 @@ class PlantSystem(ODESystem):
             f = self._rhs_fn = select_rhs(self)
         return f(t, x, stage)
 
+    def rk_kernel(self, tab):
+        """The compiled step of ``tab`` under ``WPP_ROA_RHS=compiled`` (:mod:`solvers.fused_step`), else None."""
+        f = self._rhs_fn
+        if f is None:
+            f = self._rhs_fn = select_rhs(self)
+        make = getattr(f, "rk_kernel", None)
+        return None if make is None else make(tab)
+
     def rhs_elementwise(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
         """The right-hand side term by term on per-sample columns (docs/model.md, the reference form)."""
         n, w0 = self.n, self.w0

@@ -324,6 +324,16 @@ class ODESystem:
             self._f_checked = True
         return dx
 
+    def rk_kernel(self, tab):
+        """A fused step of the Runge-Kutta pair ``tab``, or None (the default: the eager step).
+
+        A system that has one returns ``kernel(tau, x, h, k1, d, rtol, atol) -> (x_new,
+        err_norm, f_new)`` or None per call, meaning what :func:`~solvers.runge_kutta.rk_step`
+        and :func:`~solvers.controller.error_norm` give on ``d * f(d * tau, x)``; where the
+        kernel returns None, :func:`~solvers.integrate.integrate` takes the eager step.
+        """
+        return None
+
     def label_events(self, ellipsoid, horizon: float) -> tuple:
         """Terminal events that prove a trajectory will *not* enter ``ellipsoid`` by ``horizon``.
 

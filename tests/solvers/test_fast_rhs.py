@@ -124,25 +124,30 @@ def test_engine_switch(monkeypatch):
 
 
 def test_compiled_engine_falls_back_once_when_compilation_fails(monkeypatch):
-    import solvers.fused as fused
+    """A failing torch.compile: one warning, then the eager step, with the same labels."""
+    import solvers.fused_step as fused_step
 
     def broken(fn, **kw):
         def call(*a):
             raise RuntimeError("no C compiler")
         return call
 
-    monkeypatch.setattr(fused.torch, "compile", broken)
-    monkeypatch.setattr(fused, "_warned", set())
-    system = SYSTEMS["seed"]
-    f = select_rhs(system, "compiled")
-    t, x, stage = _random_inputs(system, 50, seed=3)
+    monkeypatch.setattr(fused_step.torch, "compile", broken)
+    monkeypatch.setattr(fused_step, "_failed", [])
+    monkeypatch.setenv("WPP_ROA_RHS", "compiled")
+    system = PlantSystem(seed_case())
+    ell = lyapunov_ellipsoid(system)
+    z = np.random.default_rng(3).uniform(system.lower, system.upper, size=(300, system.dim))
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
-        a = f(t, x, stage)
-        b = f(t, x, stage)
-    assert sum("torch.compile" in str(w.message) for w in rec) == 1
-    torch.testing.assert_close(a, FusedPlantRHS(system)(t, x, stage), rtol=0, atol=0)
-    torch.testing.assert_close(a, b, rtol=0, atol=0)
+        a = label_details(system, z, 2.25, "tlroa", ellipsoid=ell)
+        b = label_details(PlantSystem(seed_case()), z, 2.25, "tlroa", ellipsoid=ell)  # not tried again
+    assert sum("Runge-Kutta step failed" in str(w.message) for w in rec) == 1
+    monkeypatch.setenv("WPP_ROA_RHS", "fused")
+    ref = label_details(PlantSystem(seed_case()), z, 2.25, "tlroa", ellipsoid=ell)
+    for got in (a, b):
+        np.testing.assert_array_equal(got.labels, ref.labels)
+        np.testing.assert_array_equal(got.time_to_region, ref.time_to_region)
 
 
 @pytest.mark.parametrize("name,n_points", [("seed", 20_000), ("seed post-fault (ramp stages)", 2_000)])
