@@ -1,13 +1,17 @@
 """Labelling throughput on the seed case, side by side with the tools a user would otherwise pick.
 
     python benchmarks/bench_labels.py [--n 100000] [--subset 200] [--rtol 1e-5]
-                                      [--sizes 1000,10000,100000,1000000] [--threads 1] [--no-1m] [--compiled]
+                                      [--sizes 1000,10000,100000,1000000] [--threads 1] [--no-1m]
+                                      [--compiled] [--cores 2]
 
 * batch-size scaling: labels/s and peak memory for each of ``--sizes`` points in one call, with
-  today's term-by-term right-hand side (``WPP_ROA_RHS=elementwise``) and the fused one
-  (default) side by side, each in a fresh worker process (``--threads`` torch threads) so that
-  the peak RSS of each is its own; ``--compiled`` adds the fused form under torch.compile
-  (first call, compilation included, and the warm second call);
+  the term-by-term right-hand side (``WPP_ROA_RHS=elementwise``), the fused one (default) and,
+  with ``--compiled``, the compiled steps (``WPP_ROA_RHS=compiled``: each step one compiled loop;
+  its first call, compilation included, and the warm second call are both reported) side by side,
+  each in a fresh worker process (``--threads`` torch threads) so that the peak RSS of each is
+  its own;
+* ``--cores K``: the same ``n`` points on a pool of K worker processes of one thread each, eager
+  and compiled, first call (worker start and compilation included) and warm;
 
 * this project: ``solvers.label`` on ``n`` uniform points of the docs/model.md domain (``tlroa``,
   T = 2.25 s, dopri5 with early exit);
@@ -119,30 +123,59 @@ def scaling(args) -> None:
     sizes = [int(v) for v in args.sizes.split(",") if v]
     if args.no_1m:
         sizes = [n for n in sizes if n < 1_000_000]
-    engines = ["elementwise", "fused"]
+    engines = ["elementwise", "fused"] + (["compiled"] if args.compiled else [])
     print(f"batch-size scaling, {args.threads} torch thread(s) per worker, fresh process per cell")
     print(f"{'points':>9s} {'engine':>12s} {'time [s]':>9s} {'labels/s':>10s} {'peak RSS +MiB':>14s} "
-          f"{'fused/elem':>10s} {'same labels':>11s}")
+          f"{'x elem':>7s} {'same labels':>11s}  first call (compilation)")
     rates = {}
     for n in sizes:
         got = {}
         for eng in engines:
-            times, grow, peak, labels = run_worker(eng, n, args.threads, args.seed, args.rtol, args.atol)
+            repeat = 2 if eng == "compiled" else 1
+            times, grow, peak, labels = run_worker(eng, n, args.threads, args.seed, args.rtol, args.atol, repeat)
             got[eng] = labels
-            rates[eng, n] = n / times[0]
+            rates[eng, n] = n / times[-1]
             ratio = rates[eng, n] / rates["elementwise", n]
             same = "" if eng == "elementwise" else f"{int((labels == got['elementwise']).sum())}/{n}"
-            print(f"{n:9d} {eng:>12s} {times[0]:9.2f} {rates[eng, n]:10.0f} {grow:14.0f} {ratio:10.2f} {same:>11s}",
-                  flush=True)
-    if args.compiled:
-        n = min(100_000, max(sizes))
-        times, grow, peak, _ = run_worker("compiled", n, args.threads, args.seed, args.rtol, args.atol, repeat=2)
-        print(f"{n:9d} {'compiled':>12s} first call {times[0]:.2f} s ({n / times[0]:.0f} labels/s, compilation "
-              f"included), warm {times[1]:.2f} s ({n / times[1]:.0f} labels/s), peak RSS +{grow:.0f} MiB")
+            first = f"  {times[0]:.1f} s ({n / times[0]:.0f} labels/s)" if repeat > 1 else ""
+            print(f"{n:9d} {eng:>12s} {times[-1]:9.2f} {rates[eng, n]:10.0f} {grow:14.0f} {ratio:7.2f} {same:>11s}"
+                  f"{first}", flush=True)
     big = [n for n in sizes if n >= 100_000]
     if len(big) > 1:
         for eng in engines:
             print(f"{eng}: rate at {big[-1]} / rate at {big[0]} = {rates[eng, big[-1]] / rates[eng, big[0]]:.2f}")
+    print()
+
+
+def _pool_worker_init(engine):
+    import os
+    os.environ["WPP_ROA_RHS"] = engine
+    torch.set_num_threads(1)
+
+
+def cores(args) -> None:
+    """labels/s of ``n`` points on a pool of ``--cores`` single-thread worker processes."""
+    from concurrent.futures import ProcessPoolExecutor
+    import multiprocessing as mp
+
+    case = seed_case()
+    system = PlantSystem(case)
+    ell = lyapunov_ellipsoid(system)
+    z = np.random.default_rng(args.seed).uniform(system.lower, system.upper, size=(args.n, system.dim))
+    k = args.cores
+    print(f"{args.n} points on {k} worker processes (one torch thread each), {k} tasks")
+    print(f"{'engine':>12s} {'first call [s]':>15s} {'warm [s]':>9s} {'warm labels/s':>14s}")
+    for eng in ("fused", "compiled"):
+        with ProcessPoolExecutor(k, mp_context=mp.get_context("spawn"), initializer=_pool_worker_init,
+                                 initargs=(eng,)) as pool:
+            times = []
+            for _ in range(2):
+                t = time.perf_counter()
+                label_details(system, z, case.horizon, "tlroa", ellipsoid=ell, rtol=args.rtol, atol=args.atol,
+                              executor=pool, batch_size=-(-args.n // k), worker_threads=1)
+                times.append(time.perf_counter() - t)
+        print(f"{eng:>12s} {times[0]:15.2f} {times[1]:9.2f} {args.n / times[1]:14.0f}   "
+              f"({args.n / times[1] / 5e4:.2f} of the 50,000 labels/s goal)", flush=True)
     print()
 
 
@@ -156,11 +189,14 @@ def main() -> None:
     ap.add_argument("--sizes", default="1000,10000,100000,1000000", help="batch sizes for the scaling table")
     ap.add_argument("--no-1m", action="store_true", help="skip the 1,000,000-point case")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per scaling worker")
-    ap.add_argument("--compiled", action="store_true", help="also time the torch.compile engine")
+    ap.add_argument("--compiled", action="store_true", help="also time the compiled steps (WPP_ROA_RHS=compiled)")
+    ap.add_argument("--cores", type=int, default=0, help="also label --n points on this many worker processes")
     ap.add_argument("--no-scaling", action="store_true")
     args = ap.parse_args()
     if not args.no_scaling:
         scaling(args)
+    if args.cores:
+        cores(args)
 
     torch.set_num_threads(max(1, torch.get_num_threads()))
     case = seed_case()
@@ -211,7 +247,7 @@ def main() -> None:
     for name, n, d, r, ratio, agree in rows:
         print(f"{name:44s} {n:8d} {d:9.2f} {r:10.0f} {ratio:10.1f} {agree:7.3f}")
     print()
-    print(f"goal: >= 10000 labels/s -> {ours_rate / 1e4:.2f} of goal; >= 100x scipy -> {ours_rate / sp_rate:.0f}x")
+    print(f"in-process, default engine: {ours_rate:.0f} labels/s; {ours_rate / sp_rate:.0f}x the scipy loop")
 
 
 if __name__ == "__main__":
