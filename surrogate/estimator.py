@@ -487,7 +487,7 @@ class StabilitySurrogate(BaseEstimator):
         return float(np.mean(pred == stable))
 
     # ------------------------------------------------------------------ calibration
-    def calibrate(self, z_val, y_val, max_false_stable: float = 0.01) -> ThresholdResult:
+    def calibrate(self, z_val, y_val, max_false_stable: float = 0.01, groups=None) -> ThresholdResult:
         """Set ``threshold_`` to the conservative threshold on held-out labelled points.
 
         Parameters
@@ -499,6 +499,8 @@ class StabilitySurrogate(BaseEstimator):
         max_false_stable : float
             Target rate of unstable points called stable (see
             :func:`surrogate.threshold.conservative_threshold`).
+        groups : array_like, shape (n,), optional
+            A group name per point: the target then holds within each group.
 
         Returns
         -------
@@ -506,7 +508,7 @@ class StabilitySurrogate(BaseEstimator):
             Also stored as ``calibration_`` and in ``metadata_["calibration"]``.
         """
         p = self.predict_proba(z_val)
-        result = conservative_threshold(p, y_val, max_false_stable)
+        result = conservative_threshold(p, y_val, max_false_stable, groups=groups)
         self.threshold_ = result.threshold
         self.calibration_ = result
         self.metadata_["threshold"] = result.threshold

@@ -100,7 +100,7 @@ def as_labels(y, n: int | None = None, name: str = "y") -> np.ndarray:
     return a == 1
 
 
-def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 0.5) -> ThresholdResult:
+def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 0.5, groups=None) -> ThresholdResult:
     """Smallest threshold, but never below ``floor``, whose false-stable rate is at most the target.
 
     With ``k = floor(max_false_stable * n_unstable)`` false stables allowed, the threshold is the
@@ -122,6 +122,10 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
         Target false-stable rate in ``[0, 1]`` (unstable called stable / unstable points).
     floor : float
         Lowest threshold returned, in ``[0, 1]`` (0 gives the plain Neyman-Pearson cut).
+    groups : array_like, shape (n,), optional
+        A group name per point (say ``"uniform"`` and ``"band"`` validation points): the target
+        then holds within every group that has unstable points, the threshold being the largest
+        of the groups' own.  The counts of the result are over all points.
 
     Returns
     -------
@@ -163,7 +167,13 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
         k -= 1
     if not 0.0 <= floor <= 1.0:
         raise ValueError(f"floor must lie in [0, 1], got {floor}")
-    if k >= n_u:
+    if groups is not None:
+        g = np.asarray(groups)
+        if g.shape != p.shape:
+            raise ValueError(f"groups must have one entry per point ({p.size}), got shape {g.shape}")
+        threshold = max(conservative_threshold(p[g == name], stable[g == name], target, floor).threshold
+                        for name in np.unique(g) if (~stable[g == name]).any())
+    elif k >= n_u:
         threshold = 0.0
     else:
         threshold = float(np.nextafter(p_unstable[k], np.inf))

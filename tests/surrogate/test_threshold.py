@@ -132,3 +132,22 @@ def test_floor_keeps_the_majority_cut_when_it_already_meets_the_target():
     assert strict.threshold > 0.5 and strict.threshold == _ct(p, y, 0.001, floor=0.0).threshold
     with pytest.raises(ValueError, match="floor"):
         _ct(p, y, 0.01, floor=1.5)
+
+
+def test_groups_hold_the_target_in_each_group():
+    """With groups the false-stable target holds within each group, not only pooled."""
+    rng = np.random.default_rng(4)
+    # many easy 'uniform' points (unstable far below 0.5) and few hard 'band' points
+    p_u, y_u = np.r_[rng.uniform(0.0, 0.3, 900), rng.uniform(0.8, 1.0, 100)], np.r_[np.zeros(900), np.ones(100)]
+    p_b, y_b = np.r_[rng.uniform(0.3, 0.9, 100), rng.uniform(0.6, 1.0, 100)], np.r_[np.zeros(100), np.ones(100)]
+    p, y = np.r_[p_u, p_b], np.r_[y_u, y_b].astype(bool)
+    groups = np.repeat(["uniform", "band"], [1000, 200])
+    pooled = conservative_threshold(p, y, 0.02)
+    split = conservative_threshold(p, y, 0.02, groups=groups)
+    band_fs = lambda thr: float(((p_b >= thr) & ~y_b.astype(bool)).sum() / 100)  # noqa: E731
+    assert band_fs(pooled.threshold) > 0.02  # pooled, the band group misses the target
+    assert band_fs(split.threshold) <= 0.02 and split.threshold > pooled.threshold
+    assert split.threshold == conservative_threshold(p_b, y_b, 0.02).threshold  # the band group's own cut
+    assert split.n_unstable == 1000 and split.false_stable_rate <= 0.02  # counts over all points
+    with pytest.raises(ValueError, match="groups must have one entry per point"):
+        conservative_threshold(p, y, 0.02, groups=groups[:-1])
