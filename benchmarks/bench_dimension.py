@@ -2,7 +2,7 @@
 
     python benchmarks/bench_dimension.py [--case cases/five_strings.toml] [--dims 4,6,8,12]
         [--budget 3000] [--batch-size 300] [--label-points 1000] [--reverse-rtol 1e-10]
-        [--islands] [--json out.json]
+        [--uniform-max 24000] [--islands] [--json out.json]
 
 The plant of ``--case`` (a network description with strings) is reduced to ``k`` equivalents
 (``d = 2 (k + 1)`` with the STATCOM); for each dimension, side by side:
@@ -10,12 +10,15 @@ The plant of ``--case`` (a network description with strings) is reduced to ``k``
 * labels/s: forward TLRoA labels of uniform points (``solvers.label``);
 * active learning as ``roa train`` runs it (``sampling.ActiveLearner`` with the CLI's network
   and final fit, no baseline inside the run), and a uniform sample of the same sizes
-  (as ``sampling.uniform_baseline``, at ``budget x 1/16 .. 1``), both judged on the learner's
-  validation sets (fresh solver labels: uniform points and a band around the boundary);
+  (as ``sampling.uniform_baseline``, at ``budget x 1/16 .. 1`` and on, doubling, up to
+  ``--uniform-max`` labels), both judged on the learner's validation sets (fresh solver labels:
+  uniform points and a band around the boundary);
 * the labels each needs to reach 99 % uniform and 95 % band accuracy and their ratio (active
   / uniform; "> budget" where uniform does not get there);
 * the labels active learning needs to reach the band accuracy uniform sampling reaches with
-  the whole budget, as a fraction of the budget (the goal at dimension 8: <= 1/10);
+  the whole budget, as a fraction of the budget (the goal at dimension 8: <= 1/10), and the
+  other way round, the labels the uniform sample needs to reach what active learning reaches
+  with the budget (uniform and band accuracy; "> uniform-max" where it does not);
 * the wall time of the run (the ``roa train`` equivalent), split into labelling and training;
   ``--reverse-rtol`` sets the tolerance of the reverse-time runs (default theirs, 1e-10).
 
@@ -114,16 +117,19 @@ def run_dimension(case_path, k: int, n_strings: int, args) -> dict:
     t_run = time.perf_counter() - t
     rounds = history.rounds
     counts = sorted({max(100, int(args.budget * f)) for f in (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1)})
+    while counts[-1] * 2 <= args.uniform_max:
+        counts.append(counts[-1] * 2)
     t = time.perf_counter()
     base = _uniform_curve(learner, counts, args.seed)
     t_base = time.perf_counter() - t
+    at_budget = [r for r in base if r["labels_used"] <= args.budget][-1]
     out = {
         "dimension": system.dim, "equivalents": k, "ports": [c.name for c in case.converters],
         "labels_per_s": lps, "stable_fraction": float(y.mean()),
         "al_rounds": len(rounds), "stopped": history.stopped, "labels_used": rounds[-1]["labels_used"],
         "al_final": {"uniform": rounds[-1]["val_uniform"]["accuracy"], "band": rounds[-1]["val_band"]["accuracy"]},
-        "uniform_final": {"uniform": base[-1]["val_uniform"]["accuracy"], "band": base[-1]["val_band"]["accuracy"],
-                          "labels": base[-1]["labels_used"]},
+        "uniform_final": {"uniform": at_budget["val_uniform"]["accuracy"], "band": at_budget["val_band"]["accuracy"],
+                          "labels": at_budget["labels_used"]},
         "seconds": {"run": t_run, "labelling": sum(r["label_seconds"] for r in rounds),
                     "training": sum(r["train_seconds"] for r in rounds), "uniform_curve": t_base},
         "history": history.to_dict(), "uniform_curve": base,
@@ -131,10 +137,15 @@ def run_dimension(case_path, k: int, n_strings: int, args) -> dict:
     for key, target, name in (("val_uniform", 0.99, "uniform99"), ("val_band", 0.95, "band95")):
         a, u = _first(rounds, key, target), _first(base, key, target)
         out[name] = {"active": a, "uniform": u, "ratio": (a / u) if (a is not None and u is not None) else None}
-    target = base[-1]["val_band"]["accuracy"]
+    target = at_budget["val_band"]["accuracy"]
     reach = _first(rounds, "val_band", target)
     out["reach_uniform_final_band"] = {"target": target, "labels": reach,
-                                       "fraction_of_budget": None if reach is None else reach / base[-1]["labels_used"]}
+                                       "fraction_of_budget": None if reach is None else reach / at_budget["labels_used"]}
+    for key, name in (("val_uniform", "uniform"), ("val_band", "band")):
+        goal = rounds[-1][key]["accuracy"]
+        need = _first(base, key, goal)
+        out[f"uniform_to_al_{name}"] = {"target": goal, "labels": need,
+                                        "ratio_al_to_uniform": None if need is None else rounds[-1]["labels_used"] / need}
     if args.islands and system.dim == 8:
         t = time.perf_counter()
         out["slices"] = slices_through_equilibrium(model, system)
@@ -153,6 +164,7 @@ def main() -> None:
     ap.add_argument("--label-points", type=int, default=1000, help="points timed for labels/s")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--reverse-rtol", type=float, default=None, help="rtol = atol of the reverse-time runs")
+    ap.add_argument("--uniform-max", type=int, default=24000, help="largest uniform sample (doubling from the budget)")
     ap.add_argument("--islands", action="store_true", help="islands on 2-D/3-D slices at dimension 8")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -189,13 +201,21 @@ def main() -> None:
         ("AL val. acc. band [%]", lambda r: f"{100 * r['al_final']['band']:.2f}"),
         ("uniform val. acc. band [%]", lambda r: f"{100 * r['uniform_final']['band']:.2f}"),
         ("labels to 99 % uniform: AL", lambda r: _fmt(r["uniform99"]["active"])),
-        ("  uniform sample", lambda r: _fmt(r["uniform99"]["uniform"]) if r["uniform99"]["uniform"] else "> budget"),
+        ("  uniform sample", lambda r: _fmt(r["uniform99"]["uniform"]) if r["uniform99"]["uniform"] else f"> {args.uniform_max}"),
         ("  ratio", lambda r: _fmt(r["uniform99"]["ratio"])),
         ("labels to 95 % band: AL", lambda r: _fmt(r["band95"]["active"])),
-        ("  uniform sample", lambda r: _fmt(r["band95"]["uniform"]) if r["band95"]["uniform"] else "> budget"),
+        ("  uniform sample", lambda r: _fmt(r["band95"]["uniform"]) if r["band95"]["uniform"] else f"> {args.uniform_max}"),
         ("  ratio", lambda r: _fmt(r["band95"]["ratio"])),
         ("AL labels to uniform's final band acc.", lambda r: _fmt(r["reach_uniform_final_band"]["labels"])),
         ("  fraction of budget (goal d=8: <= 0.1)", lambda r: _fmt(r["reach_uniform_final_band"]["fraction_of_budget"])),
+        ("uniform labels to AL's final uniform acc.", lambda r: _fmt(r["uniform_to_al_uniform"]["labels"])
+         if r["uniform_to_al_uniform"]["labels"] else f"> {args.uniform_max}"),
+        ("  AL labels / uniform labels", lambda r: _fmt(r["uniform_to_al_uniform"]["ratio_al_to_uniform"])),
+        ("uniform labels to AL's final band acc.", lambda r: _fmt(r["uniform_to_al_band"]["labels"])
+         if r["uniform_to_al_band"]["labels"] else f"> {args.uniform_max}"),
+        ("  AL labels / uniform labels", lambda r: _fmt(r["uniform_to_al_band"]["ratio_al_to_uniform"])),
+        ("uniform at --uniform-max: unif./band [%]", lambda r: f"{100 * r['uniform_curve'][-1]['val_uniform']['accuracy']:.1f}/"
+         f"{100 * r['uniform_curve'][-1]['val_band']['accuracy']:.1f}"),
         ("roa train wall time [s]", lambda r: f"{r['seconds']['run']:.0f}"),
         ("  labelling / training [s]", lambda r: f"{r['seconds']['labelling']:.0f} / {r['seconds']['training']:.0f}"),
     ]
