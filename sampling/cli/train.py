@@ -83,8 +83,7 @@ def run(args) -> int:
         val = learner.validation_
         zv = np.vstack([val["uniform"].z, val["band"].z])
         yv = np.concatenate([val["uniform"].y, val["band"].y])
-        groups = np.repeat(["uniform", "band"], [len(val["uniform"].y), len(val["band"].y)])
-        cal = model.calibrate(zv, yv, max_false_stable=args.max_false_stable, groups=groups)
+        cal = model.calibrate(zv, yv, max_false_stable=args.max_false_stable)
         margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=args.verify_max_error)
         rng = np.random.default_rng([args.seed, 10_000])
         tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
@@ -120,8 +119,7 @@ def run(args) -> int:
           f"band {b['false_stable_rate']:.4f} / {b['false_unstable_rate']:.4f}")
     if "at_threshold" in tm["uniform"]:
         uc, bc = tm["uniform"]["at_threshold"], tm["band"]["at_threshold"]
-        print(f"conservative threshold {cal.threshold:.3f} (validation false-stable <= {args.max_false_stable:g} on "
-              f"uniform and on band points): "
+        print(f"conservative threshold {cal.threshold:.3f} (validation false-stable <= {args.max_false_stable:g}): "
               f"uniform accuracy {100 * uc['accuracy']:.2f} %, false-stable {uc['false_stable_rate']:.4f}")
         print(f"false-stable rate at the threshold, 95 % upper bound (Clopper-Pearson): "
               f"uniform {100 * uc['false_stable_upper_95']:.3f} % ({uc['n_false_stable']} of {uc['n_unstable']}), "
@@ -164,7 +162,7 @@ def add_parser(subparsers):
     tr.add_argument("--horizon", type=float, default=None, help="T [s] (default: the case's)")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--max-false-stable", type=float, default=0.01,
-                    help="target false-stable rate of the conservative threshold, on the uniform and on the band validation points each")
+                    help="target false-stable rate of the conservative threshold")
     tr.add_argument("--test-points", type=int, default=20000, help="fresh uniform points for the test metrics")
     tr.add_argument("--final-epochs", type=int, default=FINAL_EPOCHS, help="epochs of the last, longer fit")
     tr.add_argument("--round-epochs", type=int, default=ROUND_EPOCHS, help="epochs of each warm-started round's fit")
