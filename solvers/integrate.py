@@ -22,10 +22,13 @@ from .system import DTYPE, ODESystem
 
 __all__ = ["Event", "Solution", "integrate"]
 
-#: Weight of the previous step's error in the adaptive methods' PI step control (Hairer & Wanner's
-#: DOPRI5 value).  On the seed case's labels it takes 5 % fewer attempted steps than integral
-#: control (78.9 against 82.9 per label, rejections 8.3 against 15.6) with the same labels.
-PI_BETA = 0.04
+#: Weight of the previous step's error in the adaptive methods' step control (0: integral control).
+#: Hairer & Wanner's DOPRI5 uses 0.04: on the seed case's forward labels that takes 5 % fewer
+#: attempted steps (78.9 against 82.9 per label, rejections 8.3 against 15.6, same labels), but the
+#: 1e-10 reverse-time runs take about 5 % longer, so over a training run it is even; and a
+#: training run's labels then differ at round-off level, which moved the main job's band test
+#: accuracy by half a point (97.15 % against 97.75 %).  Integral control stays the default.
+PI_BETA = 0.0
 
 
 @dataclass(frozen=True)
