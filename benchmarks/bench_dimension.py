@@ -18,7 +18,9 @@ The plant of ``--case`` (a network description with strings) is reduced to ``k``
 * the labels active learning needs to reach the band accuracy uniform sampling reaches with
   the whole budget, as a fraction of the budget (the goal at dimension 8: <= 1/10), and the
   other way round, the labels the uniform sample needs to reach what active learning reaches
-  with the budget (uniform and band accuracy; "> uniform-max" where it does not);
+  with the budget (uniform and band accuracy; "> uniform-max" where it does not), and the labels
+  active learning needs to reach what the largest uniform sample (``--uniform-max``) reaches, as
+  a fraction of that sample;
 * the wall time of the run (the ``roa train`` equivalent), split into labelling and training;
   ``--reverse-rtol`` sets the tolerance of the reverse-time runs (default theirs, 1e-10).
 
@@ -142,6 +144,10 @@ def run_dimension(case_path, k: int, n_strings: int, args) -> dict:
     out["reach_uniform_final_band"] = {"target": target, "labels": reach,
                                        "fraction_of_budget": None if reach is None else reach / at_budget["labels_used"]}
     for key, name in (("val_uniform", "uniform"), ("val_band", "band")):
+        goal = base[-1][key]["accuracy"]  # what the largest uniform sample reaches
+        need = _first(rounds, key, goal)
+        out[f"al_to_uniform_max_{name}"] = {"target": goal, "labels": need, "uniform_labels": base[-1]["labels_used"],
+                                            "fraction": None if need is None else need / base[-1]["labels_used"]}
         goal = rounds[-1][key]["accuracy"]
         need = _first(base, key, goal)
         out[f"uniform_to_al_{name}"] = {"target": goal, "labels": need,
@@ -214,6 +220,10 @@ def main() -> None:
         ("uniform labels to AL's final band acc.", lambda r: _fmt(r["uniform_to_al_band"]["labels"])
          if r["uniform_to_al_band"]["labels"] else f"> {args.uniform_max}"),
         ("  AL labels / uniform labels", lambda r: _fmt(r["uniform_to_al_band"]["ratio_al_to_uniform"])),
+        ("AL labels to uniform@max's uniform acc.", lambda r: _fmt(r["al_to_uniform_max_uniform"]["labels"])),
+        ("  fraction of uniform@max's labels", lambda r: _fmt(r["al_to_uniform_max_uniform"]["fraction"])),
+        ("AL labels to uniform@max's band acc.", lambda r: _fmt(r["al_to_uniform_max_band"]["labels"])),
+        ("  fraction of uniform@max's labels", lambda r: _fmt(r["al_to_uniform_max_band"]["fraction"])),
         ("uniform at --uniform-max: unif./band [%]", lambda r: f"{100 * r['uniform_curve'][-1]['val_uniform']['accuracy']:.1f}/"
          f"{100 * r['uniform_curve'][-1]['val_band']['accuracy']:.1f}"),
         ("roa train wall time [s]", lambda r: f"{r['seconds']['run']:.0f}"),
