@@ -176,7 +176,8 @@ class CompiledStep:
 
     ``x``, ``k1`` are ``(batch, dim)`` as in the integrator; returns ``(x_new, err_norm, f_new)``
     as :func:`~solvers.runge_kutta.rk_step` followed by :func:`~solvers.controller.error_norm`
-    would, or None once compilation has failed (then the caller takes the eager step).
+    would, or None (then the caller takes the eager step) for a single sample and once
+    compilation has failed.
     """
 
     def __init__(self, rhs: RowsPlantRHS, tab: Tableau) -> None:
@@ -186,7 +187,9 @@ class CompiledStep:
         self._fn = None if _failed else torch.compile(_step_rows(rhs, tab), dynamic=True)
 
     def __call__(self, tau, x, h, k1, d: float, rtol: float, atol: float):
-        if self._fn is None or _failed:
+        # a batch of one sample would be compiled anew (the compiler specialises sizes 0 and 1):
+        # the last straggler of a batch steps eagerly instead
+        if self._fn is None or _failed or x.shape[0] < 2:
             return None
         one = torch.ones((), dtype=DTYPE)
         try:
