@@ -4,9 +4,7 @@ One table per entry point: API rows ``(id, call, exception, message fragment)``,
 ``(id, argv builder, message fragment)``.  A new entry point joins by adding rows here.
 """
 
-import contextlib
 import errno
-import io
 import json
 import pickle
 import tomllib
@@ -18,7 +16,7 @@ import torch
 
 import solvers
 import solvers.clearing
-from sampling.cli import main
+from roa_cli import run_main
 from solvers.cases import CaseError, save_case, seed_case
 from surrogate import StabilitySurrogate
 from surrogate.threshold import conservative_threshold
@@ -185,13 +183,6 @@ def test_api_bad_input(name, call, exc, fragment, tmp_path, model_file):
 
 
 # ---------------------------------------------------------------------- CLI rows
-def run_main(argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main([str(a) for a in argv])
-    return rc, out.getvalue(), err.getvalue()
-
-
 def _csv(tmp, text, name="p.csv", encoding="utf-8"):
     p = tmp / name
     p.write_bytes(text.encode(encoding))

@@ -6,34 +6,18 @@ seed points and bisection steps of the band test sets) by wrapping the library f
 command calls; the command's own code path is unchanged.
 """
 
-import contextlib
 import io
 import json
 
 import numpy as np
 import pytest
+from roa_cli import assert_one_line_error, run_main, small_training_run
 
 from sampling.cli import main
 from surrogate import StabilitySurrogate
 
 
 TRAIN_BUDGET, TRAIN_BATCH, HORIZON = 150, 60, 1.5
-
-
-def run_main(argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main([str(a) for a in argv])
-    return rc, out.getvalue(), err.getvalue()
-
-
-def assert_one_line_error(rc, err, *fragments):
-    assert rc == 2
-    assert err.startswith("roa: error:"), err
-    assert err.strip().count("\n") == 0, err
-    assert "Traceback" not in err
-    for f in fragments:
-        assert f in err, (f, err)
 
 
 # ---------------------------------------------------------------------- tlroa
@@ -59,27 +43,11 @@ def test_tlroa_writes_files_and_summary(tmp_path, capsys):
 # ---------------------------------------------------------------------- train
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    import sampling.learner as learner_mod
-    import sampling.report as report_mod
-
     out = tmp_path_factory.mktemp("train")
-    init = learner_mod.ActiveLearner.__init__
-    band = learner_mod.band_test_set
-
-    def small_init(self, *args, **kwargs):
-        init(self, *args, **{**kwargs, "n_val": 200, "n_val_band": 60, "pool_size": 1024})
-
-    def small_band(*args, **kwargs):
-        return band(*args, **{**kwargs, "n_seed": 300, "steps": 5})
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(learner_mod.ActiveLearner, "__init__", small_init)
-        mp.setattr(learner_mod, "band_test_set", small_band)
-        mp.setattr(report_mod, "band_test_set", small_band)
-        rc, stdout, stderr = run_main([
-            "train", "--case", "seed", "--budget", TRAIN_BUDGET, "--batch-size", TRAIN_BATCH,
-            "--horizon", HORIZON, "--test-points", 200, "--no-baseline", "--quiet", "--out", out,
-        ])
+    rc, stdout, stderr = small_training_run([
+        "train", "--case", "seed", "--budget", TRAIN_BUDGET, "--batch-size", TRAIN_BATCH,
+        "--horizon", HORIZON, "--test-points", 200, "--no-baseline", "--quiet", "--out", out,
+    ], n_val=200, n_val_band=60, pool_size=1024, n_seed=300, steps=5)
     assert rc == 0, stderr
     return out, stdout, stderr
 

@@ -5,33 +5,17 @@ and pool sizes cut as in tests/sampling/test_cli.py); what is checked is the plu
 model belongs to the post-fault plant and ``roa cct``, ``roa query`` and ``roa slice`` take it.
 """
 
-import contextlib
-import io
 import json
 
 import numpy as np
 import pytest
+from roa_cli import assert_one_line_error, run_main, small_training_run
 
-from sampling.cli import main
 from sampling.models import system_for_case, system_for_model
 from solvers import PlantSystem, fault_scenario, save_case, seed_case
 from surrogate import StabilitySurrogate
 
 BUDGET, BATCH = 80, 40
-
-
-def run_main(argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main([str(a) for a in argv])
-    return rc, out.getvalue(), err.getvalue()
-
-
-def assert_one_line_error(rc, err, *fragments):
-    assert rc == 2 and err.startswith("roa: error:"), err
-    assert err.strip().count("\n") == 0 and "Traceback" not in err, err
-    for f in fragments:
-        assert f in err, (f, err)
 
 
 @pytest.fixture(scope="module")
@@ -48,27 +32,11 @@ def no_fault_case(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    import sampling.learner as learner_mod
-    import sampling.report as report_mod
-
     out = tmp_path_factory.mktemp("post")
-    init = learner_mod.ActiveLearner.__init__
-    band = learner_mod.band_test_set
-
-    def small_init(self, *args, **kwargs):
-        init(self, *args, **{**kwargs, "n_val": 120, "n_val_band": 40, "pool_size": 512})
-
-    def small_band(*args, **kwargs):
-        return band(*args, **{**kwargs, "n_seed": 120, "steps": 3})
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(learner_mod.ActiveLearner, "__init__", small_init)
-        mp.setattr(learner_mod, "band_test_set", small_band)
-        mp.setattr(report_mod, "band_test_set", small_band)
-        rc, stdout, stderr = run_main([
-            "train", "--case", "seed", "--system", "post-fault", "--budget", BUDGET, "--batch-size", BATCH,
-            "--test-points", 60, "--final-epochs", 20, "--no-baseline", "--quiet", "--out", out,
-        ])
+    rc, stdout, stderr = small_training_run([
+        "train", "--case", "seed", "--system", "post-fault", "--budget", BUDGET, "--batch-size", BATCH,
+        "--test-points", 60, "--final-epochs", 20, "--no-baseline", "--quiet", "--out", out,
+    ], n_val=120, n_val_band=40, pool_size=512, n_seed=120, steps=3)
     assert rc == 0, stderr
     return out, stdout
 
