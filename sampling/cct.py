@@ -24,8 +24,8 @@ import numpy as np
 import torch
 
 from solvers.clearing import (
-    CLEARING_ATOL, CLEARING_RTOL, ClearingResult, clearing_outcomes, clearing_windows, fault_on_trajectory,
-    refine_edges, windows_from,
+    CLEARING_ATOL, CLEARING_RTOL, ClearingResult, check_resolution, check_seconds, clearing_outcomes,
+    clearing_windows, fault_on_trajectory, refine_edges, windows_from,
 )
 from solvers.faults import FaultScenario, fault_scenario
 from solvers.system import DTYPE
@@ -479,11 +479,9 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
     """
     from .cct_plots import plot_clearing_traces, plot_fault_trajectory
 
-    for nm, v in (("t_max", t_max), ("resolution", resolution), ("step", step), ("tol", tol)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{nm} must be positive and finite [s], got {v!r}")
-    if verify and resolution > t_max:
-        raise ValueError(f"resolution ({resolution:g} s) must not exceed t_max ({t_max:g} s)")
+    t_max, resolution, step, tol = check_seconds(t_max=t_max, resolution=resolution, step=step, tol=tol)
+    if verify:
+        check_resolution(t_max, resolution)
     if not 0 < threshold < 1:
         raise ValueError(f"threshold must lie in (0, 1), got {threshold!r}")
     sc = _scenario(scenario)

@@ -18,6 +18,7 @@ times can have several windows (a fault-on trajectory can leave the region and c
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -232,19 +233,26 @@ class ClearingResult:
         return self.summary()
 
 
-def _check_times(t_max, resolution, tol) -> tuple[float, float, float]:
+def check_seconds(**durations) -> tuple[float, ...]:
+    """Each keyword value as a positive finite float [s], in order; a ``ValueError`` naming it otherwise.
+
+    A string is not a number here (``"0.1"`` is refused, not read as 0.1).
+    """
     vals = []
-    for nm, v in (("t_max", t_max), ("resolution", resolution), ("tol", tol)):
-        try:
-            x = float(v)
-        except (TypeError, ValueError):
-            raise ValueError(f"{nm} must be a number [s], got {v!r}") from None
+    for nm, v in durations.items():
+        if not isinstance(v, (numbers.Real, np.floating, np.integer)):
+            raise ValueError(f"{nm} must be a number [s], got {v!r}")
+        x = float(v)
         if not (math.isfinite(x) and x > 0):
             raise ValueError(f"{nm} must be positive and finite [s], got {v!r}")
         vals.append(x)
-    if vals[1] > vals[0]:
-        raise ValueError(f"resolution ({vals[1]:g} s) must not exceed t_max ({vals[0]:g} s)")
-    return vals[0], vals[1], vals[2]
+    return tuple(vals)
+
+
+def check_resolution(t_max: float, resolution: float) -> None:
+    """A scan step no longer than the scan: ``resolution <= t_max`` [s]."""
+    if resolution > t_max:
+        raise ValueError(f"resolution ({resolution:g} s) must not exceed t_max ({t_max:g} s)")
 
 
 def windows_from(t: np.ndarray, y: np.ndarray) -> list[tuple[float, float]]:
@@ -347,7 +355,8 @@ def clearing_windows(
     CaseError
         For a plant case without a fault.
     """
-    t_max, resolution, tol = _check_times(t_max, resolution, tol)
+    t_max, resolution, tol = check_seconds(t_max=t_max, resolution=resolution, tol=tol)
+    check_resolution(t_max, resolution)
     sc = _as_scenario(case_or_scenario)
     n = int(math.floor(t_max / resolution + 1e-9)) + 1
     grid = np.arange(n) * resolution

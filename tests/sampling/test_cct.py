@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from sampling.cct import estimate_cct, fault_on_samples, guided_clearing, run_cct
@@ -46,6 +47,17 @@ def test_guided_confirmation_takes_few_simulations_and_matches():
     for (s, u, _), want in zip(g.brackets, (1 / 6, 5 / 6, 7 / 6)):
         assert abs(s - u) <= 1e-4 + 1e-12 and abs(s - want) <= 1.2e-4
     assert abs(g.cct - 1 / 6) <= 1.2e-4
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"t_max": "0.4"}, r"t_max must be a number \[s\]"),
+    ({"step": 0.0}, "step must be positive and finite"),
+    ({"resolution": 0.5, "verify": True}, r"resolution \(0.5 s\) must not exceed t_max \(0.4 s\)"),
+])
+def test_run_cct_checks_its_times_before_any_work(kw, msg):
+    """The same checks as ``clearing_windows`` (solvers.clearing.check_seconds), before any simulation."""
+    with pytest.raises(ValueError, match=msg):
+        run_cct(DiscModel(), disc_scenario(), **{"t_max": 0.4, **kw})
 
 
 def test_run_cct_writes_figures_and_summary(tmp_path):

@@ -58,6 +58,7 @@ def test_cct_beyond_t_max_is_not_a_number():
     ({"t_max": 1.0, "resolution": -0.01}, "resolution must be positive"),
     ({"t_max": 0.1, "resolution": 0.2}, r"resolution \(0.2 s\) must not exceed t_max \(0.1 s\)"),
     ({"t_max": float("nan"), "resolution": 0.01}, "t_max must be positive and finite"),
+    ({"t_max": "1.0", "resolution": 0.01}, r"t_max must be a number \[s\], got '1.0'"),
 ])
 def test_bad_times(kw, msg):
     with pytest.raises(ValueError, match=msg) as exc:
