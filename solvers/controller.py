@@ -75,18 +75,18 @@ class StepController:
         """``(accept, h_next, err_prev_next)`` per sample from the error norm ``err`` (NaN rejects).
 
         ``err_prev``: the error norm of each sample's last accepted step (None: 1e-4, as at the
-        start); ``err_prev_next`` is what to pass at the sample's next step.
+        start); ``err_prev_next`` is what to pass at the sample's next step (always None for
+        integral control, which does not use it).
         """
         finite = torch.isfinite(err)
         accept = finite & (err <= 1.0)
         e = torch.where(finite, err, torch.full_like(err, 1e10)).clamp_min(1e-10)
         integral = self.safety * e.pow(-1.0 / self.order)
+        if self.beta <= 0:
+            factor = torch.where(accept, integral, integral.clamp_max(1.0))  # never grow after a rejection
+            return accept, h * factor.clamp(self.factor_min, self.factor_max), None
         if err_prev is None:
             err_prev = torch.full_like(e, 1e-4)
-        if self.beta > 0:
-            pi = self.safety * e.pow(0.75 * self.beta - 1.0 / self.order) * err_prev.pow(self.beta)
-            factor = torch.where(accept, pi, integral.clamp_max(1.0))
-        else:
-            factor = torch.where(accept, integral, integral.clamp_max(1.0))  # never grow after a rejection
-        factor = factor.clamp(self.factor_min, self.factor_max)
+        pi = self.safety * e.pow(0.75 * self.beta - 1.0 / self.order) * err_prev.pow(self.beta)
+        factor = torch.where(accept, pi, integral.clamp_max(1.0)).clamp(self.factor_min, self.factor_max)
         return accept, h * factor, torch.where(accept, e.clamp_min(1e-4), err_prev)

@@ -320,21 +320,21 @@ class PlantSystem(ODESystem):
 
         The default is :class:`~solvers.fused.FusedPlantRHS` (a few large tensor operations, no
         compilation); ``WPP_ROA_RHS=elementwise`` selects :meth:`rhs_elementwise`, the term-by-term
-        form, and ``WPP_ROA_RHS=compiled`` the fused form under ``torch.compile`` (falls back to
-        the fused form, with one warning, where compilation fails).
+        form, and ``WPP_ROA_RHS=compiled`` the fused form here too, with whole adaptive steps
+        compiled (:meth:`rk_kernel`; eager steps, with one warning, where compilation fails).
         """
-        f = self._rhs_fn
-        if f is None:
-            f = self._rhs_fn = select_rhs(self)
-        return f(t, x, stage)
+        return self._engine()(t, x, stage)
 
     def rk_kernel(self, tab):
         """The compiled step of ``tab`` under ``WPP_ROA_RHS=compiled`` (:mod:`solvers.fused_step`), else None."""
-        f = self._rhs_fn
-        if f is None:
-            f = self._rhs_fn = select_rhs(self)
-        make = getattr(f, "rk_kernel", None)
+        make = getattr(self._engine(), "rk_kernel", None)
         return None if make is None else make(tab)
+
+    def _engine(self):
+        """The right-hand side callable of the chosen engine (:func:`solvers.fused.select_rhs`), built on first use."""
+        if self._rhs_fn is None:
+            self._rhs_fn = select_rhs(self)
+        return self._rhs_fn
 
     def rhs_elementwise(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
         """The right-hand side term by term on per-sample columns (docs/model.md, the reference form)."""

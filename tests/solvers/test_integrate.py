@@ -608,8 +608,7 @@ def test_error_norm_and_controller():
     e = torch.tensor([0.5, 1.0, 1.0001, 1e4, 1e-20, float("nan")], dtype=F64)
     accept, h_next, prev = ctrl.adapt(h, e)
     assert accept.tolist() == [True, True, False, False, True, False]
-    # the error to remember: each accepted step's (at least 1e-4); rejected ones keep the start's
-    assert prev.tolist() == pytest.approx([0.5, 1.0, 1e-4, 1e-4, 1e-4, 1e-4], rel=1e-14)
+    assert prev is None  # integral control remembers nothing
     fac = (h_next / h).tolist()
     assert fac[0] == pytest.approx(0.9 * 0.5 ** -0.2, rel=1e-14)
     assert fac[1] == pytest.approx(0.9, rel=1e-14)
@@ -628,7 +627,10 @@ def test_error_norm_and_controller():
     assert float(hn[0] / h2[0]) == pytest.approx(min(10.0, 0.9 * 0.5 ** (0.03 - 0.2) * 1e-4 ** 0.04), rel=1e-14)
     assert float(hn[1] / h2[1]) == pytest.approx(0.9 * 0.5 ** (0.03 - 0.2) * 0.8 ** 0.04, rel=1e-14)
     assert float(hn[2] / h2[2]) == pytest.approx(0.9 * 2.0 ** -0.2, rel=1e-14)  # rejected: integral factor
+    # the error to remember: each accepted step's (at least 1e-4); a rejected one keeps its previous
     assert prev.tolist() == pytest.approx([0.5, 0.5, 0.8], rel=1e-14)
+    _, _, start = pi.adapt(h, e)  # without a previous error: 1e-4, as at the start
+    assert start.tolist() == pytest.approx([0.5, 1.0, 1e-4, 1e-4, 1e-4, 1e-4], rel=1e-14)
     for bad in (dict(rtol=0.0, atol=1e-9), dict(rtol=1e-6, atol=1.0), dict(rtol=-1.0, atol=1e-9)):
         with pytest.raises(ValueError, match="must lie in"):
             StepController(**bad)
