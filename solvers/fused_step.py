@@ -184,18 +184,17 @@ class CompiledStep:
         if not (tab.adaptive and tab.fsal):
             raise ValueError(f"the compiled step needs an embedded FSAL pair, got {tab.name}")
         self.tab = tab
-        self._fn = None if _failed else torch.compile(_step_rows(rhs, tab), dynamic=True)
+        self._fn = torch.compile(_step_rows(rhs, tab), dynamic=True)  # compiles on the first call
 
     def __call__(self, tau, x, h, k1, d: float, rtol: float, atol: float):
         # a batch of one sample would be compiled anew (the compiler specialises sizes 0 and 1):
         # the last straggler of a batch steps eagerly instead
-        if self._fn is None or _failed or x.shape[0] < 2:
+        if _failed or x.shape[0] < 2:
             return None
         one = torch.ones((), dtype=DTYPE)
         try:
             X, en, F = self._fn(tau, x.t().contiguous(), h, k1.t().contiguous(), one * d, one * rtol, one * atol)
         except Exception as exc:  # inductor needs a C compiler; any failure: the eager step from now on
-            self._fn = None
             first = str(exc).splitlines()[0] if str(exc) else ""
             _failed.append(first)
             warnings.warn(f"torch.compile of the plant's Runge-Kutta step failed ({type(exc).__name__}: {first}); "

@@ -105,4 +105,6 @@ def test_compiled_engine_gives_the_eager_labels(monkeypatch):
     np.testing.assert_allclose(got.time_to_region[fin], ref.time_to_region[fin], rtol=0, atol=1e-8)
     if failed:
         pytest.skip(f"compilation unavailable here, the eager step ran: {failed[0]}")
-    assert system._rhs_fn.rk_kernel(DOPRI5)._fn is not None  # the compiled step did run
+    import solvers.fused_step as fused_step
+
+    assert not fused_step._failed  # the compiled step did run
