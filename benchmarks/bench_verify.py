@@ -31,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout thi
 from sampling.evaluation import band_test_set, uniform_test_set  # noqa: E402
 from sampling.models import labeller_for_model, load_with_labeller  # noqa: E402
 from sampling.report import false_stable_bound  # noqa: E402
+from surrogate.verify import as_margin  # noqa: E402
 
 
 def main() -> None:
@@ -40,20 +41,22 @@ def main() -> None:
     ap.add_argument("--band", type=int, default=4000, help="band test points")
     ap.add_argument("--queries", type=int, default=200_000, help="uniform points of the throughput test")
     ap.add_argument("--seed", type=int, default=123)
-    ap.add_argument("--margin", type=float, default=None, help="verification margin (default: the model's)")
+    ap.add_argument("--margin", type=float, nargs="+", default=None,
+                    help="verification margin, one number or below and above the threshold (default: the model's)")
     args = ap.parse_args()
     torch.set_num_threads(1)
 
     model = load_with_labeller(args.model)
     if args.margin is not None:
-        model.verify_margin_ = float(args.margin)
+        model.verify_margin_ = as_margin(args.margin)
     system, label_fn = model.system, model.label_fn_
     thr = 0.5 if model.threshold_ is None else float(model.threshold_)
     rng = np.random.default_rng(args.seed)
     sets = {"uniform": uniform_test_set(label_fn, system.lower, system.upper, args.uniform, rng),
             "band": band_test_set(label_fn, system.lower, system.upper, args.band, rng)}
 
-    print(f"model {args.model}: threshold {thr:.4g}, verification margin {model.verify_margin_:.4g}; "
+    below, above = model.verify_margin_
+    print(f"model {args.model}: threshold {thr:.4g}, verified where {thr - below:.4g} < p < {thr + above:.4g}; "
           f"{torch.get_num_threads()} thread, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}\n")
     head = f"{'':22}{'accuracy [%]':>14}{'false-stable':>14}{'95 % bound':>12}{'to solver [%]':>15}"
     print(head)

@@ -1,7 +1,7 @@
 """Training defaults shared by the ``roa train`` command and the benchmarks."""
 
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "TRAIN_BATCH_SIZE", "ROUND_EPOCHS", "FINAL_EPOCHS",
-           "SYSTEMS", "DEFAULT_KIND"]
+           "SYSTEMS", "DEFAULT_KIND", "MAX_FALSE_STABLE", "CONFIDENCE"]
 
 #: Training labels of ``roa train`` (forward runs + reverse runs).
 DEFAULT_BUDGET = 20000
@@ -25,3 +25,9 @@ SYSTEMS = ("pre-fault", "post-fault")
 #: The training label of each system: reaching A_ini within the horizon for the steady plant,
 #: settling after clearing (``roa``, 10 s) for the post-fault plant.
 DEFAULT_KIND = {"pre-fault": "tlroa", "post-fault": "roa"}
+#: Target false-stable rate of the conservative threshold, and the confidence it holds with on
+#: fresh points (:func:`surrogate.threshold.conservative_threshold`).  On the seed case (about 500
+#: unstable band validation points) the rate alone, 1 %, put the threshold at 0.599 and the test
+#: set's band bound at 2.5 %; with 95 % confidence the threshold is 0.667 and the bound 1.9 %.
+MAX_FALSE_STABLE = 0.01
+CONFIDENCE = 0.95

@@ -6,6 +6,7 @@ import numpy as np
 
 from surrogate import StabilitySurrogate
 
+from .defaults import CONFIDENCE, MAX_FALSE_STABLE
 from .evaluation import error_rates
 from .store import KIND_CODES, StoredLabels, StoreError
 
@@ -17,7 +18,8 @@ TRAINING_SOURCES = ("uniform", "reverse", "acquired")
 
 def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, seed: int = 0,
                    hidden: tuple[int, ...] = (48, 48, 48), epochs: int = 150,
-                   max_false_stable: float = 0.01) -> tuple[StabilitySurrogate, dict]:
+                   max_false_stable: float = MAX_FALSE_STABLE,
+                   confidence: float | None = CONFIDENCE) -> tuple[StabilitySurrogate, dict]:
     """Train a surrogate on a run's training rows; calibrate and score it on its validation rows.
 
     Parameters
@@ -38,6 +40,8 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, see
         Training epochs.
     max_false_stable : float
         Target false-stable rate of the conservative threshold [-].
+    confidence : float or None
+        Probability that the target holds on fresh points (None: on the validation rows).
 
     Returns
     -------
@@ -56,7 +60,7 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, see
     summary = {"training_rows": len(train), "stable": int(train.label.sum()), "seed": seed, "epochs": int(epochs)}
     val = mine.select("validation")
     if len(val) and val.label.any() and not val.label.all():
-        cal = model.calibrate(val.z, val.label, max_false_stable=max_false_stable)
+        cal = model.calibrate(val.z, val.label, max_false_stable=max_false_stable, confidence=confidence)
         summary["threshold"] = cal.to_dict()
         summary["validation"] = error_rates(model.predict(val.z, threshold=0.5, out_of_domain="ignore"), val.label)
         summary["validation_rows"] = len(val)

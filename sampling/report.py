@@ -6,7 +6,7 @@ import numpy as np
 
 from surrogate.plots import pair_grid, plt
 from surrogate.threshold import clopper_pearson_upper
-from surrogate.verify import unsure
+from surrogate.verify import as_margin, unsure
 
 from .evaluation import BAND_WIDTH, band_test_set, error_rates, uniform_test_set
 
@@ -41,7 +41,7 @@ def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_u
             pred, sent = p >= thr, unsure(p, thr, margin)
             pred[sent] = ts.y[sent]
             out[name]["verified"] = {**false_stable_bound(pred, ts.y), "fraction_verified": float(sent.mean()),
-                                     "margin": float(margin)}
+                                     "margin": list(as_margin(margin))}
     return out
 
 

@@ -32,13 +32,12 @@ from .domain import OUT_OF_DOMAIN, as_box, points_in_box
 from .ensemble import ACTIVATIONS, DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
 from .model_file import FILE_FORMAT, describe_model, load_model, save_model
 from .threshold import ThresholdResult, as_labels, conservative_threshold
-from .verify import resolve_verifier, verification_margin, verified_labels
+from .verify import as_margin, resolve_verifier, verification_margin, verified_labels
 
 __all__ = ["StabilitySurrogate", "NotFittedError", "OutOfDomainWarning", "FILE_FORMAT"]
 
 _FITTED = ("members_", "history_", "metadata_", "threshold_", "calibration_", "verify_margin_", "n_fits_")
 UNCERTAINTY_KINDS = ("mutual_information", "std", "entropy")
-_OUT_OF_DOMAIN = OUT_OF_DOMAIN
 
 
 class NotFittedError(sklearn.exceptions.NotFittedError):
@@ -115,8 +114,8 @@ class StabilitySurrogate(BaseEstimator):
         Decision threshold set by :meth:`calibrate` (``None``: :meth:`predict` uses 0.5).
     calibration_ : ThresholdResult or None
         The result of the last :meth:`calibrate`.
-    verify_margin_ : float or None
-        Unsure half-width around the threshold of verified queries, set by
+    verify_margin_ : (float, float) or None
+        Unsure interval ``(below, above)`` the threshold of verified queries [-], set by
         :meth:`calibrate_verification` (:mod:`surrogate.verify`).
     label_fn_ : callable or None
         The labelling ``verify=True`` uses, as given to :meth:`load` (or set by the caller).
@@ -203,8 +202,8 @@ class StabilitySurrogate(BaseEstimator):
         self._inv_half_t = 2.0 / (self._hi_t - self._lo_t)
 
     def _check_params(self) -> None:
-        if self.out_of_domain not in _OUT_OF_DOMAIN:
-            raise ValueError(f"out_of_domain must be one of {_OUT_OF_DOMAIN}, got {self.out_of_domain!r}")
+        if self.out_of_domain not in OUT_OF_DOMAIN:
+            raise ValueError(f"out_of_domain must be one of {OUT_OF_DOMAIN}, got {self.out_of_domain!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
         for name in ("n_members", "epochs", "batch_size", "chunk_size"):
@@ -235,8 +234,8 @@ class StabilitySurrogate(BaseEstimator):
     # ------------------------------------------------------------------ points
     def _points(self, z, name: str, out_of_domain: str | None) -> torch.Tensor:
         """Validate ``z``; return it as a ``(batch, dim)`` float64 tensor (no copy if possible)."""
-        if out_of_domain is not None and out_of_domain not in _OUT_OF_DOMAIN:
-            raise ValueError(f"out_of_domain must be one of {_OUT_OF_DOMAIN}, got {out_of_domain!r}")
+        if out_of_domain is not None and out_of_domain not in OUT_OF_DOMAIN:
+            raise ValueError(f"out_of_domain must be one of {OUT_OF_DOMAIN}, got {out_of_domain!r}")
         mode = self.out_of_domain if out_of_domain is None else out_of_domain
         return points_in_box(z, name, self._lo_t, self._hi_t, mode, OutOfDomainWarning, stacklevel=4)
 
@@ -416,11 +415,12 @@ class StabilitySurrogate(BaseEstimator):
         out_of_domain : {"warn", "raise", "ignore"}, optional
             Overrides the constructor's policy for this call.
         verify : callable or bool, optional
-            Label the unsure points (``|p - threshold| < margin``) with ``verify(z) -> bool
-            array`` instead of answering from the ensemble; ``True`` uses ``label_fn_`` (given
-            to :meth:`load`).  See :mod:`surrogate.verify`.
-        margin : float, optional
-            Unsure half-width [-] for ``verify``; default ``verify_margin_``.
+            Label the unsure points (``threshold - below < p < threshold + above``) with
+            ``verify(z) -> bool array`` instead of answering from the ensemble; ``True`` uses
+            ``label_fn_`` (given to :meth:`load`).  See :mod:`surrogate.verify`.
+        margin : float or (float, float), optional
+            Unsure interval ``(below, above)`` [-] for ``verify`` (a number: both); default
+            ``verify_margin_``.
         return_verified : bool
             Also return which answers came from the labelling.
 
@@ -440,12 +440,13 @@ class StabilitySurrogate(BaseEstimator):
             labels = self.predict_proba(z, out_of_domain=out_of_domain) >= float(threshold)
             return (labels, np.zeros(labels.shape, bool)) if return_verified else labels
         margin = getattr(self, "verify_margin_", None) if margin is None else margin
-        if margin is None or not (float(margin) >= 0 and math.isfinite(float(margin))):
-            raise ValueError(f"verify needs a margin >= 0: pass margin=... or call calibrate_verification (got {margin!r})")
+        if margin is None:
+            raise ValueError("verify needs a margin: pass margin=... or call calibrate_verification")
+        margin = as_margin(margin)
         self._check_fitted()
         t = self._points(z, "z", out_of_domain)
         p = self.members_.mean_proba(self._scale(t), int(self.chunk_size)).numpy().astype(np.float64)
-        labels, verified = verified_labels(p, t.numpy(), float(threshold), float(margin), label_fn)
+        labels, verified = verified_labels(p, t.numpy(), float(threshold), margin, label_fn)
         return (labels, verified) if return_verified else labels
 
     def uncertainty(self, z, kind: str = "mutual_information", *, out_of_domain: str | None = None) -> np.ndarray:
@@ -487,7 +488,8 @@ class StabilitySurrogate(BaseEstimator):
         return float(np.mean(pred == stable))
 
     # ------------------------------------------------------------------ calibration
-    def calibrate(self, z_val, y_val, max_false_stable: float = 0.01, groups=None) -> ThresholdResult:
+    def calibrate(self, z_val, y_val, max_false_stable: float = 0.01, groups=None,
+                  confidence: float | None = None) -> ThresholdResult:
         """Set ``threshold_`` to the conservative threshold on held-out labelled points.
 
         Parameters
@@ -501,6 +503,8 @@ class StabilitySurrogate(BaseEstimator):
             :func:`surrogate.threshold.conservative_threshold`).
         groups : array_like, shape (n,), optional
             A group name per point: the target then holds within each group.
+        confidence : float, optional
+            The target then holds on fresh points with this probability (in ``(0, 1)``).
 
         Returns
         -------
@@ -508,7 +512,7 @@ class StabilitySurrogate(BaseEstimator):
             Also stored as ``calibration_`` and in ``metadata_["calibration"]``.
         """
         p = self.predict_proba(z_val)
-        result = conservative_threshold(p, y_val, max_false_stable, groups=groups)
+        result = conservative_threshold(p, y_val, max_false_stable, groups=groups, confidence=confidence)
         self.threshold_ = result.threshold
         self.calibration_ = result
         self.metadata_["threshold"] = result.threshold
@@ -517,7 +521,8 @@ class StabilitySurrogate(BaseEstimator):
         self.metadata_["verify_margin"] = None
         return result
 
-    def calibrate_verification(self, z_val, y_val, max_error: float = 0.0005, slack: float = 0.1) -> float:
+    def calibrate_verification(self, z_val, y_val, max_error: float = 0.0005,
+                               slack: float = 0.15) -> tuple[float, float]:
         """Set ``verify_margin_`` from held-out labelled points (:func:`surrogate.verify.verification_margin`).
 
         Parameters
@@ -529,19 +534,20 @@ class StabilitySurrogate(BaseEstimator):
         max_error : float
             Allowed share of wrong verified answers on these points [-].
         slack : float
-            Added to the smallest such margin [-].  On the seed case (1,000 band validation
-            points) the smallest margin left 99.7 % band accuracy on 2,000 fresh band points,
-            0.1 more gave 100 %, sending 13 % of band and 0.7 % of uniform points to the solver.
+            Added to both sides of the narrowest such margin [-].  On the seed case (1,000 band
+            validation points) 0.1 left 99.88 % band accuracy on 4,000 fresh band points and 0.15
+            99.92 %, sending 12.6 % of band and 0.73 % of uniform points to the solver.
 
         Returns
         -------
-        float
-            The margin [-], also in ``metadata_["verify_margin"]`` (saved with the model).
+        (float, float)
+            The margin ``(below, above)`` [-], also in ``metadata_["verify_margin"]`` (saved with
+            the model).
         """
         p = self.predict_proba(z_val)
         thr = 0.5 if getattr(self, "threshold_", None) is None else float(self.threshold_)
         self.verify_margin_ = verification_margin(p, y_val, thr, max_error, slack)
-        self.metadata_["verify_margin"] = self.verify_margin_
+        self.metadata_["verify_margin"] = list(self.verify_margin_)
         return self.verify_margin_
 
     # ------------------------------------------------------------------ persistence

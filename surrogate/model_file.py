@@ -27,6 +27,7 @@ import torch
 from .ensemble import MLPEnsemble
 from .files import atomic_write
 from .threshold import ThresholdResult
+from .verify import as_margin
 
 __all__ = ["save_model", "load_model", "describe_model", "package_version", "FILE_FORMAT", "FILE_FORMAT_VERSION"]
 
@@ -51,7 +52,8 @@ def save_model(est, path: str | os.PathLike) -> Path:
     path = Path(path)
     meta = dict(est.metadata_)
     meta["threshold"] = getattr(est, "threshold_", None)
-    meta["verify_margin"] = getattr(est, "verify_margin_", None)
+    margin = getattr(est, "verify_margin_", None)
+    meta["verify_margin"] = None if margin is None else list(as_margin(margin, "verify_margin_"))
     meta["package_version"] = package_version()
     meta["saved_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     try:
@@ -154,7 +156,8 @@ def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "
         est.metadata_ = meta
         est.n_fits_ = int(meta.get("training", {}).get("n_fits", 1))
         est.threshold_ = meta.get("threshold")
-        est.verify_margin_ = meta.get("verify_margin")
+        margin = meta.get("verify_margin")  # a number in files written before the two sides
+        est.verify_margin_ = None if margin is None else as_margin(margin)
         cal = meta.get("calibration")
         est.calibration_ = ThresholdResult(**cal) if cal else None
     except (KeyError, TypeError) as exc:  # a field of the right checksum but the wrong shape
@@ -183,9 +186,12 @@ def _check_fields(path, meta, tensors) -> None:
                             or not math.isfinite(thr) or not 0.0 <= thr <= 1.0):
         raise ValueError(f"{where} threshold must be a number in [0, 1] or null, got {thr!r}")
     margin = meta.get("verify_margin")
-    if margin is not None and (isinstance(margin, bool) or not isinstance(margin, (int, float))
-                               or not math.isfinite(margin) or margin < 0.0):
-        raise ValueError(f"{where} verify_margin must be a finite number >= 0 or null, got {margin!r}")
+    if margin is not None:
+        try:
+            as_margin(margin)
+        except ValueError:
+            raise ValueError(f"{where} verify_margin must be a number >= 0, a pair [below, above] of them "
+                             f"or null, got {margin!r}") from None
     for name, t in tensors.items():
         if t.is_floating_point() and not bool(torch.isfinite(t).all()):
             raise ValueError(f"{where} weights {name!r} hold NaN or infinite values")

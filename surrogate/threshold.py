@@ -8,9 +8,11 @@ stable region as that target allows.
 
 A point is called stable when ``p >= threshold``.
 
-The rate is controlled on the validation points only: on fresh points it fluctuates around the
-validation value (binomially, with ``n_unstable`` trials), so use a few hundred unstable
-validation points or more, and a target with some room.
+By default the rate is controlled on the validation points only: on fresh points it fluctuates
+around the validation value (binomially, with ``n_unstable`` trials).  With ``confidence`` the
+cut is the Neyman-Pearson umbrella order statistic (Tong, Feng & Li, Sci. Adv. 2018): the
+false-stable rate on fresh points from the same distribution is at most the target with at least
+that probability over the draw of the validation points.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ class ThresholdResult:
         Validation points of each label.
     n_false_stable, n_false_unstable : int
         Counts of each error kind.
+    confidence : float or None
+        The confidence the target holds with on fresh points (None: on the validation points).
     """
 
     threshold: float
@@ -52,6 +56,7 @@ class ThresholdResult:
     n_unstable: int
     n_false_stable: int
     n_false_unstable: int
+    confidence: float | None = None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -100,10 +105,14 @@ def as_labels(y, n: int | None = None, name: str = "y") -> np.ndarray:
     return a == 1
 
 
-def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 0.5, groups=None) -> ThresholdResult:
+def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 0.5, groups=None,
+                           confidence: float | None = None) -> ThresholdResult:
     """Smallest threshold, but never below ``floor``, whose false-stable rate is at most the target.
 
-    With ``k = floor(max_false_stable * n_unstable)`` false stables allowed, the threshold is the
+    With ``k = floor(max_false_stable * n_unstable)`` false stables allowed (with ``confidence``:
+    the largest ``k`` with ``P(Binomial(n_unstable, max_false_stable) <= k) <= 1 - confidence``,
+    so that a cut whose true rate exceeds the target lets ``k`` or fewer validation points through
+    with probability at most ``1 - confidence``), the threshold is the
     smallest float above the ``(k + 1)``-th largest probability of an unstable point, so at most
     ``k`` unstable points (those strictly above it) are called stable; where that cut would lie
     above 1 (more than ``k`` unstable points have p = 1) it is kept, with a warning that nothing
@@ -126,6 +135,10 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
         A group name per point (say ``"uniform"`` and ``"band"`` validation points): the target
         then holds within every group that has unstable points, the threshold being the largest
         of the groups' own.  The counts of the result are over all points.
+    confidence : float, optional
+        In ``(0, 1)``: the target holds on fresh points with this probability (see above).  When
+        even ``k = 0`` cannot give it (fewer than ``log(1 - confidence) / log(1 - target)``
+        unstable points) the cut keeps every unstable point below it, with a warning.
 
     Returns
     -------
@@ -171,12 +184,13 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
         g = np.asarray(groups)
         if g.shape != p.shape:
             raise ValueError(f"groups must have one entry per point ({p.size}), got shape {g.shape}")
-        threshold = max(conservative_threshold(p[g == name], stable[g == name], target, floor).threshold
+        threshold = max(conservative_threshold(p[g == name], stable[g == name], target, floor,
+                                               confidence=confidence).threshold
                         for name in np.unique(g) if (~stable[g == name]).any())
-    elif k >= n_u:
-        threshold = 0.0
     else:
-        threshold = float(np.nextafter(p_unstable[k], np.inf))
+        if confidence is not None:
+            k = _umbrella_k(n_u, target, confidence)
+        threshold = 0.0 if k >= n_u else float(np.nextafter(p_unstable[k], np.inf))
     if threshold > 1.0:  # an unstable point has p = 1: no cut in [0, 1] meets the target
         n_one = int((p_unstable >= 1.0).sum())
         warnings.warn(
@@ -198,7 +212,27 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
         n_unstable=n_u,
         n_false_stable=n_fs,
         n_false_unstable=n_fu,
+        confidence=None if confidence is None else float(confidence),
     )
+
+
+def _umbrella_k(n_unstable: int, target: float, confidence) -> int:
+    """False stables allowed among ``n_unstable`` validation points for ``target`` at ``confidence``."""
+    from scipy.stats import binom
+
+    if isinstance(confidence, bool) or not isinstance(confidence, (int, float)) or not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be a number in (0, 1) or None, got {confidence!r}")
+    ks = np.arange(n_unstable + 1)
+    ok = ks[binom.cdf(ks, n_unstable, target) <= 1.0 - float(confidence)]
+    if ok.size:
+        return int(ok.max())
+    warnings.warn(
+        f"{n_unstable} unstable validation point(s) cannot show a false-stable rate <= {target:g} at "
+        f"confidence {confidence:g} (that needs {int(np.ceil(np.log1p(-confidence) / np.log1p(-target)))} "
+        f"or more); the threshold keeps all of them below it",
+        UserWarning, stacklevel=3,
+    )
+    return 0
 
 
 def clopper_pearson_upper(k: int, n: int, confidence: float = 0.95) -> float:

@@ -1,29 +1,53 @@
 """Verified answers: the ensemble where it is sure, a labelling callable where it is not.
 
-A query point is *unsure* when its P(stable) lies within ``margin`` of the decision threshold,
-``|p - threshold| < margin``: that is where the ensemble's answer can flip, and where its errors
-sit (the boundary band).  Unsure points are labelled by ``label_fn(z) -> bool array`` (a solver
-labelling, e.g. ``solvers.labeller``); the rest keep the ensemble's answer.  The surrogate
-imports no solver: the caller hands the callable in (:meth:`StabilitySurrogate.predict` with
+A query point is *unsure* when its P(stable) lies in the interval around the decision threshold
+given by the margin ``(below, above)``: ``threshold - below < p < threshold + above``.  That is
+where the ensemble's answer can flip, and where its errors sit (the boundary band).  The two
+sides are separate because the two errors are: false unstables (stable points with
+``p < threshold``) set ``below``, false stables (unstable points with ``p >= threshold``) set
+``above``, and a conservative threshold above 0.5 moves the first further away without moving
+the second.  Unsure points are labelled by ``label_fn(z) -> bool array`` (a solver labelling,
+e.g. ``solvers.labeller``); the rest keep the ensemble's answer.  The surrogate imports no
+solver: the caller hands the callable in (:meth:`StabilitySurrogate.predict` with
 ``verify=label_fn``, or ``verify=True`` with the ``label_fn`` given to
 :meth:`StabilitySurrogate.load`).
 
-:func:`verification_margin` chooses the margin on held-out labelled points: the smallest margin
-that leaves at most ``max_error`` of them wrong among the points answered by the ensemble.  A
-margin of 0 verifies nothing; a margin above ``max(threshold, 1 - threshold)`` verifies everything.
+:func:`verification_margin` chooses the margin on held-out labelled points: the narrowest
+interval that leaves at most ``max_error`` of them wrong among the points answered by the
+ensemble.  A margin of 0 verifies nothing; ``(threshold, 1 - threshold)`` or more verifies
+everything.  A single number is the same margin on both sides.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from .threshold import as_labels
 
-__all__ = ["verification_margin", "unsure", "verified_labels", "resolve_verifier"]
+__all__ = ["as_margin", "verification_margin", "unsure", "verified_labels", "resolve_verifier"]
 
 
-def unsure(p: np.ndarray, threshold: float, margin: float) -> np.ndarray:
-    """Bool mask of the points to verify: ``|p - threshold| < margin``.
+def as_margin(margin, name: str = "margin") -> tuple[float, float]:
+    """The margin ``(below, above)`` [-] from a number (both sides) or a pair of numbers.
+
+    Raises
+    ------
+    ValueError
+        Unless ``margin`` is one or two finite numbers >= 0 (a bool is not a number here).
+    """
+    values = margin if isinstance(margin, (list, tuple, np.ndarray)) else [margin]
+    if len(values) not in (1, 2) or not all(
+            isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, (bool, np.bool_))
+            and math.isfinite(float(v)) and float(v) >= 0.0 for v in values):
+        raise ValueError(f"{name} must be a number >= 0 or a pair (below, above) of them, got {margin!r}")
+    below, above = (float(values[0]), float(values[-1]))
+    return below, above
+
+
+def unsure(p: np.ndarray, threshold: float, margin) -> np.ndarray:
+    """Bool mask of the points to verify: ``threshold - below < p < threshold + above``.
 
     Parameters
     ----------
@@ -31,18 +55,25 @@ def unsure(p: np.ndarray, threshold: float, margin: float) -> np.ndarray:
         P(stable) from the ensemble [-].
     threshold : float
         Decision threshold (stable where ``p >= threshold``) [-].
-    margin : float
-        Half-width of the unsure interval around the threshold [-], ``>= 0``.
+    margin : float or (float, float)
+        Width of the unsure interval below and above the threshold [-], each ``>= 0``
+        (:func:`as_margin`).
     """
-    return np.abs(np.asarray(p, dtype=np.float64) - float(threshold)) < float(margin)
+    below, above = as_margin(margin)
+    d = np.asarray(p, dtype=np.float64) - float(threshold)  # distances as verification_margin takes them
+    return np.where(d < 0, -d < below, d < above)
 
 
-def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005, slack: float = 0.0) -> float:
-    """Smallest margin whose ensemble-answered points err on at most ``max_error`` of all points.
+def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
+                        slack: float = 0.0) -> tuple[float, float]:
+    """Narrowest margin ``(below, above)`` whose ensemble-answered points err on at most ``max_error`` of all points.
 
-    The points with ``|p - threshold| >= margin`` keep the ensemble's answer and the others are
-    verified (so they count as right); the margin returned is the smallest one that leaves at
-    most ``floor(max_error * n)`` wrong answers among the ``n`` points given.
+    The points outside the unsure interval (:func:`unsure`) keep the ensemble's answer and the
+    others are verified (so they count as right).  Of the ``n`` points given, at most
+    ``k = floor(max_error * n)`` may stay wrong; those are taken from the surest errors of each
+    side, split between the sides so that the fewest of the given points fall in the interval.
+    Each side's margin then lies just beyond the distance from the threshold of its surest
+    error that must be verified (0 when a side needs none).
 
     Parameters
     ----------
@@ -55,14 +86,14 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
     max_error : float
         Allowed share of wrong answers among all ``n`` points, in ``[0, 1)`` [-].
     slack : float
-        Added to that margin when it is positive [-]: a thousand held-out points do not show
+        Added to both sides when anything is verified [-]: a thousand held-out points do not show
         errors rarer than about one in a thousand, and fresh points have such errors a little
-        further from the threshold.
+        further from the threshold, on either side.
 
     Returns
     -------
-    float
-        The margin [-] (0 when the ensemble already meets the target).
+    (float, float)
+        ``(below, above)`` [-]; ``(0.0, 0.0)`` when the ensemble already meets the target.
     """
     p = np.asarray(p, dtype=np.float64).reshape(-1)
     if p.size == 0 or not np.all(np.isfinite(p)):
@@ -72,13 +103,25 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
         raise ValueError(f"max_error must lie in [0, 1), got {max_error}")
     if not 0.0 <= float(slack) < 1.0:
         raise ValueError(f"slack must lie in [0, 1), got {slack}")
-    wrong = (p >= float(threshold)) != stable
+    thr = float(threshold)
+    called = p >= thr
+    low = np.sort(thr - p[~called & stable])[::-1]  # false unstables' distances, surest first
+    high = np.sort(p[called & ~stable] - thr)[::-1]  # false stables' distances (>= 0), surest first
     allowed = int(np.floor(float(max_error) * p.size))
-    d = np.sort(np.abs(p[wrong] - float(threshold)))[::-1]  # the wrong points, surest first
-    if d.size <= allowed:
-        return 0.0
-    # verify every wrong point down to the (allowed + 1)-th surest: margin just above its distance
-    return float(np.nextafter(d[allowed], np.inf)) + float(slack)
+    if low.size + high.size <= allowed:
+        return 0.0, 0.0
+
+    def side(d: np.ndarray, left: int) -> float:  # just beyond the surest error not left wrong
+        return float(np.nextafter(d[left], np.inf)) if d.size > left else 0.0
+
+    best = None
+    for a in range(min(allowed, low.size) + 1):  # a errors left below, the rest above
+        m = (side(low, a), side(high, allowed - a))
+        key = (int(unsure(p, thr, m).sum()), m[0] + m[1])
+        if best is None or key < best[0]:
+            best = (key, m)
+    below, above = best[1]
+    return below + float(slack), above + float(slack)
 
 
 def verified_labels(p: np.ndarray, z: np.ndarray, threshold: float, margin: float, label_fn) -> tuple[np.ndarray, np.ndarray]:
@@ -90,8 +133,10 @@ def verified_labels(p: np.ndarray, z: np.ndarray, threshold: float, margin: floa
         P(stable) of the query points [-].
     z : ndarray, shape (n, dim)
         The query points [coordinate units], as handed to ``label_fn``.
-    threshold, margin : float
-        Decision threshold and unsure half-width [-] (:func:`unsure`).
+    threshold : float
+        Decision threshold [-].
+    margin : float or (float, float)
+        Unsure interval below and above the threshold [-] (:func:`unsure`).
     label_fn : callable
         ``label_fn(z[k]) -> bool array (k,)``, called once on all unsure points.
 

@@ -1,9 +1,9 @@
 """``roa query``: P(stable) and uncertainty of points from a trained model.
 
-    roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy] [--verify [--margin M] [--case CASE]]
+    roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy] [--verify [--margin M [M]] [--case CASE]]
 
 With ``--verify`` the points where the ensemble is unsure (P(stable) within the model's
-verification margin of its threshold, :mod:`surrogate.verify`) are labelled by the solver, with
+verification margin below or above its threshold, :mod:`surrogate.verify`) are labelled by the solver, with
 the system and labelling the model was trained on (:func:`sampling.models.load_with_labeller`);
 the ``verified`` column says which.
 """
@@ -100,8 +100,9 @@ def run(args) -> int:
         raise CLIError(f"model file {args.model!r} does not exist")
     if args.margin is not None and not args.verify:
         raise CLIError("--margin needs --verify")
-    if args.margin is not None and not (np.isfinite(args.margin) and args.margin >= 0):
-        raise CLIError(f"--margin must be a number >= 0, got {args.margin}")
+    if args.margin is not None and (len(args.margin) > 2 or not all(np.isfinite(m) and m >= 0 for m in args.margin)):
+        raise CLIError(f"--margin takes one or two numbers >= 0 (below and above the threshold), "
+                       f"got {' '.join(map(str, args.margin))}")
     if args.verify:
         from ..models import load_with_labeller
 
@@ -151,8 +152,9 @@ def add_parser(subparsers):
     q.add_argument("--out-of-domain", choices=("warn", "raise", "ignore"), default="warn")
     q.add_argument("--verify", action="store_true",
                    help="label the points where the ensemble is unsure with the solver (adds a 'verified' column)")
-    q.add_argument("--margin", type=float, default=None,
-                   help="unsure half-width around the threshold for --verify (default: the model's)")
+    q.add_argument("--margin", type=float, nargs="+", default=None, metavar="M",
+                   help="for --verify: the unsure interval's width below and above the threshold, "
+                        "one number for both or two (default: the model's)")
     q.add_argument("--case", default=None, help="for --verify: 'seed' or a case TOML (default: the model's)")
     q.set_defaults(func=run)
     return q

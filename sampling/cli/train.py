@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from ..defaults import (
-    DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, ROUND_EPOCHS, SYSTEMS, TRAIN_BATCH_SIZE, TRAIN_HIDDEN,
+    CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS,
+    TRAIN_BATCH_SIZE, TRAIN_HIDDEN,
 )
 from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
 from .common import horizon as check_horizon
@@ -49,6 +50,8 @@ def run(args) -> int:
     seed(args.seed)
     if not 0 < args.max_false_stable < 1:
         raise CLIError("--max-false-stable must lie in (0, 1)")
+    if not 0 <= args.confidence < 1:
+        raise CLIError("--confidence must lie in [0, 1) (0: the validation rate alone)")
     if not 0 <= args.verify_max_error < 1:
         raise CLIError("--verify-max-error must lie in [0, 1)")
     if args.baseline and args.no_baseline:
@@ -83,7 +86,9 @@ def run(args) -> int:
         val = learner.validation_
         zv = np.vstack([val["uniform"].z, val["band"].z])
         yv = np.concatenate([val["uniform"].y, val["band"].y])
-        cal = model.calibrate(zv, yv, max_false_stable=args.max_false_stable)
+        groups = np.repeat(["uniform", "band"], [len(val["uniform"].y), len(val["band"].y)])
+        cal = model.calibrate(zv, yv, max_false_stable=args.max_false_stable, groups=groups,
+                              confidence=args.confidence or None)
         margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=args.verify_max_error)
         rng = np.random.default_rng([args.seed, 10_000])
         tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
@@ -93,7 +98,7 @@ def run(args) -> int:
         "case": case.name, "fingerprint": system.fingerprint, "system": args.system, "kind": kind, "horizon_s": horizon,
         "seed": args.seed, "label_budget": budget, "batch_size": batch,
         "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
-        "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": margin, "test": tm,
+        "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
         "history": history.to_dict(),
     }
     model.metadata_["test_metrics"] = tm
@@ -119,14 +124,18 @@ def run(args) -> int:
           f"band {b['false_stable_rate']:.4f} / {b['false_unstable_rate']:.4f}")
     if "at_threshold" in tm["uniform"]:
         uc, bc = tm["uniform"]["at_threshold"], tm["band"]["at_threshold"]
-        print(f"conservative threshold {cal.threshold:.3f} (validation false-stable <= {args.max_false_stable:g}): "
-              f"uniform accuracy {100 * uc['accuracy']:.2f} %, false-stable {uc['false_stable_rate']:.4f}")
+        held = f"with {100 * args.confidence:g} % confidence" if args.confidence else "on validation points"
+        print(f"conservative threshold {cal.threshold:.3f} (false-stable <= {args.max_false_stable:g} {held}, "
+              f"on uniform and on band points): "
+              f"accuracy uniform {100 * uc['accuracy']:.2f} %, band {100 * bc['accuracy']:.2f} %; "
+              f"false-stable uniform {uc['false_stable_rate']:.4f}, band {bc['false_stable_rate']:.4f}")
         print(f"false-stable rate at the threshold, 95 % upper bound (Clopper-Pearson): "
               f"uniform {100 * uc['false_stable_upper_95']:.3f} % ({uc['n_false_stable']} of {uc['n_unstable']}), "
               f"band {100 * bc['false_stable_upper_95']:.3f} % ({bc['n_false_stable']} of {bc['n_unstable']})")
     if "verified" in tm["band"]:
         uv, bv = tm["uniform"]["verified"], tm["band"]["verified"]
-        print(f"verified queries (margin {margin:.3g}): band accuracy {100 * bv['accuracy']:.2f} % with "
+        print(f"verified queries (solver where {cal.threshold - margin[0]:.3g} < p < {cal.threshold + margin[1]:.3g}): "
+              f"band accuracy {100 * bv['accuracy']:.2f} % with "
               f"{100 * bv['fraction_verified']:.1f} % sent to the solver, uniform {100 * uv['accuracy']:.2f} % "
               f"with {100 * uv['fraction_verified']:.2f} %")
     if history.baseline:
@@ -161,8 +170,10 @@ def add_parser(subparsers):
                     help="label (default: tlroa; roa for --system post-fault)")
     tr.add_argument("--horizon", type=float, default=None, help="T [s] (default: the case's)")
     tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--max-false-stable", type=float, default=0.01,
+    tr.add_argument("--max-false-stable", type=float, default=MAX_FALSE_STABLE,
                     help="target false-stable rate of the conservative threshold")
+    tr.add_argument("--confidence", type=float, default=CONFIDENCE,
+                    help="probability that the target holds on fresh points (0: on the validation points)")
     tr.add_argument("--test-points", type=int, default=20000, help="fresh uniform points for the test metrics")
     tr.add_argument("--final-epochs", type=int, default=FINAL_EPOCHS, help="epochs of the last, longer fit")
     tr.add_argument("--round-epochs", type=int, default=ROUND_EPOCHS, help="epochs of each warm-started round's fit")

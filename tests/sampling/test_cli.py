@@ -81,7 +81,7 @@ def test_train_writes_model_metrics_and_figures(trained, seed_system):
         assert at["n_false_stable"] <= at["n_unstable"]
         assert 0 <= m["test"][name]["verified"]["fraction_verified"] <= 1
     assert "95 % upper bound (Clopper-Pearson)" in stdout and "verified queries" in stdout
-    assert model.verify_margin_ == m["verify_margin"] >= 0
+    assert list(model.verify_margin_) == m["verify_margin"] and min(m["verify_margin"]) >= 0
     assert set(m["phase_seconds"]) >= {"active_learning", "training_in_rounds", "calibration_and_test_sets"}
     assert m["history"]["baseline"] == []  # the baseline is trained only with --baseline
 

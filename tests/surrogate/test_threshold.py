@@ -151,3 +151,54 @@ def test_groups_hold_the_target_in_each_group():
     assert split.n_unstable == 1000 and split.false_stable_rate <= 0.02  # counts over all points
     with pytest.raises(ValueError, match="groups must have one entry per point"):
         conservative_threshold(p, y, 0.02, groups=groups[:-1])
+
+
+# ---------------------------------------------------------------------- with a confidence level
+def test_confidence_allows_the_umbrella_count_of_false_stables():
+    from scipy.stats import binom
+
+    p, y = _data(2000, seed=4)
+    n_u = int((~y).sum())
+    for target, conf in ((0.01, 0.95), (0.05, 0.9), (0.2, 0.99)):
+        r = conservative_threshold(p, y, target, confidence=conf)
+        k = r.n_false_stable
+        assert binom.cdf(k, n_u, target) <= 1 - conf < binom.cdf(k + 1, n_u, target)
+        assert r.confidence == conf and ThresholdResult(**r.to_dict()) == r
+        # stricter than the plain validation rate
+        assert r.threshold >= conservative_threshold(p, y, target).threshold
+
+
+def test_confidence_holds_on_fresh_points_where_the_validation_rate_alone_does_not():
+    # unstable scores uniform on [0, 1]: a cut t lets a share 1 - t of fresh unstable points through
+    rng = np.random.default_rng(5)
+    target, n_u, draws = 0.02, 600, 400
+    over = {None: 0, 0.95: 0}
+    for _ in range(draws):
+        p = rng.random(n_u)
+        for conf in over:
+            t = conservative_threshold(p, np.zeros(n_u, bool), target, confidence=conf).threshold
+            over[conf] += (1.0 - t) > target
+    assert over[0.95] / draws <= 0.05 + 0.03  # 95 % of draws keep the fresh rate within target
+    assert over[None] / draws > 0.3  # the rate on the validation points alone: about half do not
+
+
+def test_confidence_with_too_few_unstable_points_warns_and_lets_none_through():
+    p = np.array([0.1, 0.3, 0.6, 0.9, 0.95])
+    y = np.array([False, False, False, True, True])
+    with pytest.warns(UserWarning, match="that needs 299 or more"):
+        r = conservative_threshold(p, y, 0.01, confidence=0.95)
+    assert r.n_false_stable == 0 and r.threshold == np.nextafter(0.6, 1)
+
+
+@pytest.mark.parametrize("bad", [0.0, 1.0, -0.5, True, "0.95", float("nan")])
+def test_confidence_refuses_what_is_not_a_probability(bad):
+    p, y = _data(200, seed=6)
+    with pytest.raises(ValueError, match="confidence must be a number in"):
+        conservative_threshold(p, y, 0.01, confidence=bad)
+
+
+def test_a_result_saved_before_the_confidence_field_reads_back():
+    p, y = _data(300, seed=7)
+    d = conservative_threshold(p, y, 0.02).to_dict()
+    del d["confidence"]
+    assert ThresholdResult(**d).confidence is None

@@ -8,7 +8,7 @@ from scipy.stats import binomtest
 
 from solvers.system import ODESystem
 from surrogate import StabilitySurrogate, clopper_pearson_upper
-from surrogate.verify import resolve_verifier, unsure, verification_margin, verified_labels
+from surrogate.verify import as_margin, resolve_verifier, unsure, verification_margin, verified_labels
 
 R2 = 0.5
 
@@ -56,25 +56,59 @@ def test_bound_refuses_bad_input(k, n, conf, match):
 
 
 # ---------------------------------------------------------------------- the margin
-def test_margin_leaves_at_most_the_allowed_errors():
+def _wrong_answered(p, y, thr, m):
+    return int((((p >= thr) != y) & ~unsure(p, thr, m)).sum())
+
+
+def test_margin_leaves_at_most_the_allowed_errors_and_is_the_narrowest():
     rng = np.random.default_rng(2)
-    y = rng.random(4000) < 0.5
-    p = np.clip(np.where(y, 0.7, 0.3) + 0.2 * rng.standard_normal(4000), 0, 1)
+    y = rng.random(300) < 0.5
+    p = np.clip(np.where(y, 0.7, 0.3) + 0.2 * rng.standard_normal(300), 0, 1)
     for thr in (0.5, 0.8):
         for max_error in (0.0, 0.001, 0.01):
-            m = verification_margin(p, y, thr, max_error)
-            answered = ~unsure(p, thr, m)
-            wrong = ((p >= thr) != y) & answered
-            assert wrong.sum() <= math.floor(max_error * len(y))
-            if m > 0:  # smallest: a slightly smaller margin leaves one error too many
-                less = ~unsure(p, thr, np.nextafter(m, 0) - 1e-12)
-                assert (((p >= thr) != y) & less).sum() > math.floor(max_error * len(y))
-    assert verification_margin(np.array([0.9, 0.1]), np.array([True, False])) == 0.0
-    base = verification_margin(p, y, 0.5, 0.001)
-    assert verification_margin(p, y, 0.5, 0.001, slack=0.05) == pytest.approx(base + 0.05)
-    assert verification_margin(np.array([0.9, 0.1]), np.array([True, False]), slack=0.1) == 0.0
+            allowed = math.floor(max_error * len(y))
+            below, above = verification_margin(p, y, thr, max_error)
+            assert _wrong_answered(p, y, thr, (below, above)) <= allowed
+            inside = unsure(p, thr, (below, above)).sum()
+            # narrowest: every (below', above') pair over the errors' own distances that meets the
+            # target verifies at least as many of the points
+            low = np.sort(thr - p[(p < thr) & y])
+            high = np.sort(p[(p >= thr) & ~y] - thr)
+            for b in [0.0, *np.nextafter(low, np.inf)]:
+                for a in [0.0, *np.nextafter(high, np.inf)]:
+                    if _wrong_answered(p, y, thr, (b, a)) <= allowed:
+                        assert unsure(p, thr, (b, a)).sum() >= inside
+            for side in (0, 1):  # and each side is needed: a little less leaves one error too many
+                m = [below, above]
+                if m[side] > 0:
+                    m[side] = np.nextafter(m[side], 0) - 1e-12
+                    assert _wrong_answered(p, y, thr, m) > allowed or unsure(p, thr, m).sum() < inside
+
+
+def test_each_side_follows_its_own_errors():
+    # false unstables far below the threshold, false stables just above it
+    p = np.array([0.10, 0.45, 0.55, 0.62, 0.70, 0.95])
+    y = np.array([True, False, True, False, True, True])
+    below, above = verification_margin(p, y, threshold=0.6, max_error=0.0)
+    assert below == pytest.approx(0.5) and above == pytest.approx(0.02)
+    assert list(unsure(p, 0.6, (below, above))) == [True, True, True, True, False, False]
+    # a symmetric margin reaching the false unstable at 0.10 would also verify 0.70 and 0.95
+    assert unsure(p, 0.6, max(below, above)).sum() == 6
+    sb, sa = verification_margin(p, y, 0.6, 0.0, slack=0.05)
+    assert (sb, sa) == pytest.approx((below + 0.05, above + 0.05))
+    # one allowed error: the far false unstable is left, which verifies the fewest points
+    assert verification_margin(p, y, 0.6, 1 / 6)[0] == pytest.approx(0.05)
+    assert verification_margin(np.array([0.9, 0.1]), np.array([True, False])) == (0.0, 0.0)
+    assert verification_margin(np.array([0.9, 0.1]), np.array([True, False]), slack=0.1) == (0.0, 0.0)
     with pytest.raises(ValueError, match="slack"):
         verification_margin(p, y, 0.5, 0.001, slack=-0.1)
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), True, "0.1", (0.1, 0.2, 0.3), (0.1, -1.0), ()])
+def test_margin_refuses_what_is_not_one_or_two_numbers(bad):
+    with pytest.raises(ValueError, match="margin must be a number >= 0 or a pair"):
+        as_margin(bad)
+    assert as_margin(0.2) == (0.2, 0.2) and as_margin([0.1, 0.3]) == (0.1, 0.3)
 
 
 def test_verified_labels_call_the_labeller_only_where_unsure():
@@ -112,15 +146,37 @@ def test_calibrated_margin_is_saved_and_verify_true_uses_the_loaders_label_fn(mo
     zv = np.random.default_rng(4).uniform(-1, 1, (2000, 2))
     m = model.calibrate_verification(zv, disc(zv), max_error=0.0)
     labels = model.predict(zv, verify=disc)
-    assert m > 0 and np.array_equal(labels, disc(zv))  # no error left on the calibration points
+    assert max(m) > 0 and np.array_equal(labels, disc(zv))  # no error left on the calibration points
     model.save(tmp_path / "m.pt")
     back = StabilitySurrogate.load(tmp_path / "m.pt", label_fn=disc)
-    assert back.verify_margin_ == m
+    assert back.verify_margin_ == m and isinstance(m, tuple) and len(m) == 2
     np.testing.assert_array_equal(back.predict(zv, verify=True), labels)
     with pytest.raises(ValueError, match="verify=True needs the label_fn"):
         StabilitySurrogate.load(tmp_path / "m.pt").predict(zv, verify=True)
     with pytest.raises(ValueError, match="label_fn must be callable"):
         StabilitySurrogate.load(tmp_path / "m.pt", label_fn=3)
+
+
+def test_a_file_with_one_margin_number_reads_as_both_sides(model, tmp_path):
+    import json
+
+    import torch
+
+    from surrogate import model_file as mf
+
+    kept, model.verify_margin_ = model.verify_margin_, (0.2, 0.3)
+    try:
+        model.save(tmp_path / "m.pt")
+    finally:
+        model.verify_margin_ = kept
+    blob = torch.load(tmp_path / "m.pt", weights_only=True)
+    meta = json.loads(blob["metadata"])
+    assert meta["verify_margin"] == [0.2, 0.3]
+    meta["verify_margin"] = 0.25  # what files written before the two sides hold
+    blob["metadata"] = json.dumps(meta, sort_keys=True)
+    blob["checksum"] = mf._checksum(blob["tensors"], blob["metadata"], blob["history"])
+    torch.save(blob, tmp_path / "old.pt")
+    assert StabilitySurrogate.load(tmp_path / "old.pt").verify_margin_ == (0.25, 0.25)
 
 
 def test_verify_refuses_bad_arguments(model):
@@ -131,5 +187,7 @@ def test_verify_refuses_bad_arguments(model):
     assert fresh.verify_margin_ is None  # no margin until calibrate_verification
     with pytest.raises(ValueError, match="needs a margin"):
         fresh.predict(zt, verify=disc)
-    with pytest.raises(ValueError, match="needs a margin"):
+    with pytest.raises(ValueError, match="margin must be a number >= 0"):
         fresh.predict(zt, verify=disc, margin=-1.0)
+    with pytest.raises(ValueError, match="margin must be a number >= 0"):
+        fresh.predict(zt, verify=disc, margin=(0.1, 0.2, 0.3))
