@@ -93,6 +93,10 @@ class Solution:
         return {Status(int(c)).name: int(n) for c, n in zip(codes, counts)}
 
 
+#: Stopped rows are compacted out of the working set once they are at least 1/COMPACT_SHARE of it.
+COMPACT_SHARE = 16
+
+
 def _times(t, batch: int, name: str) -> torch.Tensor:
     tt = torch.as_tensor(t, dtype=DTYPE).reshape(-1)
     if tt.numel() == 1:
@@ -125,14 +129,14 @@ class _WorkingBatch:
     samples still running and no array can be forgotten.
     """
 
-    FIELDS = ("idx", "tau", "tau_end", "x", "k1", "h", "stage", "z", "code", "ev", "steps", "j", "eprev")
+    FIELDS = ("idx", "tau", "tau_end", "x", "k1", "h", "stage", "z", "code", "ev", "steps", "accepted", "j", "eprev")
 
     def __init__(self, **arrays) -> None:
         for name in self.FIELDS:
             setattr(self, name, arrays.get(name))
 
     def keep(self, rows: torch.Tensor) -> None:
-        """Keep only the rows where the boolean ``rows`` is True."""
+        """Keep only the given rows (a boolean mask or row indices)."""
         for name in self.FIELDS:
             a = getattr(self, name)
             if a is not None:
@@ -355,7 +359,7 @@ def integrate(
     k1 = F(tau, x, stage)
     n_rhs += 1
     w = _WorkingBatch(idx=torch.arange(B), tau=tau, tau_end=d * t1, x=x, k1=k1, stage=stage, z=z0.clone(),
-                      steps=torch.zeros(B, dtype=torch.long))
+                      steps=torch.zeros(B, dtype=torch.long), accepted=torch.zeros(B, dtype=torch.long))
     if dense is not None:
         dense.start(w, z0)
 
@@ -374,21 +378,33 @@ def integrate(
         w.h = torch.full((B,), float(dt), dtype=DTYPE)
     h_cap = float("inf") if h_max is None else float(h_max)
     kernel = system.rk_kernel(tab) if tab.adaptive else None
+    # right-hand sides per attempted step (an FSAL pair's last stage is the next step's first,
+    # other methods evaluate f at the new point): the counters are per row, written out as rows stop
+    rhs_per_step = tab.stages - 1 if tab.fsal else tab.stages + 1
 
     while True:
         done = w.code != int(Status.RUNNING)
-        if bool(done.any()):
-            rows = w.idx[done]
-            out_t[rows] = w.tau[done] * d
-            out_z[rows] = w.z[done]
-            out_status[rows] = w.code[done]
-            out_event[rows] = w.ev[done]
-            out_stage[rows] = w.stage[done]
-            w.keep(~done)
-        if len(w) == 0:
-            break
+        n_done, frozen = int(done.sum()), None
+        # stopped rows leave the working set once they are a share of it; until then they stay,
+        # frozen (no step of theirs is accepted, their status kept), which spares a compaction
+        # of every array at nearly every step
+        if n_done * COMPACT_SHARE >= len(w):
+            sel, keep = done.nonzero().squeeze(1), (~done).nonzero().squeeze(1)
+            rows = w.idx[sel]
+            out_t[rows] = w.tau[sel] * d
+            out_z[rows] = w.z[sel]
+            out_status[rows] = w.code[sel]
+            out_event[rows] = w.ev[sel]
+            out_stage[rows] = w.stage[sel]
+            n_steps[rows] = w.accepted[sel]
+            n_rej[rows] = w.steps[sel] - w.accepted[sel]
+            n_rhs[rows] += w.steps[sel] * rhs_per_step
+            w.keep(keep)
+            if len(w) == 0:
+                break
+        elif n_done:
+            frozen = done
 
-        rows = w.idx
         nxt, bound = stages.bound(w)
         remaining = bound - w.tau
         # within a few ulps counts as landing, so accumulated round-off never leaves a sliver step
@@ -403,7 +419,6 @@ def integrate(
             x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage), w.tau, w.x, h_try, w.k1)
             if tab.adaptive:
                 en = error_norm(err, w.x, x_new, ctrl.rtol, ctrl.atol)
-        n_rhs[rows] += tab.stages - (1 if tab.fsal else 0)
         if tab.adaptive:
             accept, h_next, w.eprev = ctrl.adapt(h_try, en, w.eprev)
             # a step shortened to land on a switch or the end does not shrink the next proposal
@@ -415,11 +430,12 @@ def integrate(
             accept = finite
             h_next = w.h
             nonfinite = ~finite
+        if frozen is not None:
+            accept = accept & ~frozen
 
         tau_new = torch.where(lands, bound, w.tau + h_try)
         if f_new is None:
             f_new = F(tau_new, x_new, stage)
-            n_rhs[rows] += 1
         if dense is not None:
             dense.record(w, accept, tau_new, h_try, x_new, f_new, system.to_z)
 
@@ -427,27 +443,28 @@ def integrate(
         w.x = torch.where(a2, x_new, w.x)
         w.k1 = torch.where(a2, f_new, w.k1)
         w.tau = torch.where(accept, tau_new, w.tau)
-        w.steps += 1
-        n_steps[rows] += accept.long()
-        n_rej[rows] += (~accept).long()
+        w.steps += 1 if frozen is None else (~frozen).long()
+        w.accepted += accept.long()
 
         reached_end = accept & lands & (bound >= w.tau_end)
         if nxt is not None:
             stages.cross(w, accept & lands & (nxt <= bound), F, n_rhs)
 
-        # status: events / escape first, then the final time.  Every row here was running; a
-        # rejected row still holds its last accepted point, which was checked already and gives
-        # the same answer again, so all rows are checked at once.
+        # status: events / escape first, then the final time.  A rejected row still holds its
+        # last accepted point, which was checked already and gives the same answer again, so all
+        # rows are checked at once; frozen rows keep the status they stopped with.
         code, ev, w.z = check(w.tau, w.x, w.stage)
+        if frozen is not None:
+            code, ev = torch.where(frozen, w.code, code), torch.where(frozen, w.ev, ev)
         code = torch.where(reached_end & (code == RUN), int(Status.FINISHED), code)
         running = code == int(Status.RUNNING)
         floor = 1e-13 * w.tau.abs().clamp_min(1.0)
         tiny = running & (h_next < floor)
-        code[tiny & nonfinite] = int(Status.NONFINITE)
-        code[tiny & ~nonfinite] = int(Status.STEP_TOO_SMALL)
+        code = torch.where(tiny & nonfinite, int(Status.NONFINITE), code)
+        code = torch.where(tiny & ~nonfinite, int(Status.STEP_TOO_SMALL), code)
         if not tab.adaptive:
-            code[running & nonfinite] = int(Status.NONFINITE)
-        code[(code == int(Status.RUNNING)) & (w.steps >= max_steps)] = int(Status.MAX_STEPS)
+            code = torch.where(running & nonfinite, int(Status.NONFINITE), code)
+        code = torch.where((code == RUN) & (w.steps >= max_steps), int(Status.MAX_STEPS), code)
         w.code, w.ev, w.h = code, ev, h_next
 
     return Solution(

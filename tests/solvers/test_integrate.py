@@ -103,7 +103,10 @@ def test_adaptive_matches_scipy(name, method):
     sol = integrate(system, z0, 0.0, T, method=method, rtol=1e-10, atol=1e-12)
     assert (sol.status == Status.FINISHED).all()
     assert torch.equal(sol.t, torch.full((len(z0),), T, dtype=F64))
-    assert (sol.n_steps > 10).all() and (sol.n_rhs >= 6 * sol.n_steps).all()
+    assert (sol.n_steps > 10).all() and (sol.n_rejected >= 0).all()
+    # f(t0) and the initial step's probe, then 6 new stages per attempted step (FSAL)
+    assert torch.equal(sol.n_rhs, 2 + 6 * (sol.n_steps + sol.n_rejected))
+    assert sol.status.dtype == torch.int8
     _assert_rel(sol.z.numpy(), _scipy(f_np, z0, 0.0, T), 1e-6)
     assert sol.method == method and sol.rtol == 1e-10 and sol.atol == 1e-12
 
@@ -295,6 +298,30 @@ def test_mixed_batch_statuses_and_independence(method):
         torch.testing.assert_close(alone.z[0], sol.z[i], rtol=1e-12, atol=1e-12)
         torch.testing.assert_close(alone.t[0], sol.t[i], rtol=1e-12, atol=1e-12)
         assert int(alone.n_steps[0]) == int(sol.n_steps[i])
+
+
+@pytest.mark.parametrize("method", ["dopri5", "rk4"])
+def test_rows_that_stop_early_stay_frozen_until_compacted(method):
+    # 60 rows that run to the end around the 5 of the mixed batch, so that the stopped rows are
+    # fewer than 1/COMPACT_SHARE of the working set and wait in it, frozen, for a while
+    from solvers.integrate import COMPACT_SHARE
+
+    special = torch.tensor([[1.0, 1.0, 0.0, 1.0], [-1.0, 1.0, 0.0, 500.0], [-1.0, 1.0, 0.0, 2.0]], dtype=F64)
+    filler = torch.tensor([[-1.0, 1.0, 0.0, 1.0]], dtype=F64).expand(60, 4)
+    z0 = torch.cat([filler[:30], special, filler[30:]])
+    assert 3 * COMPACT_SHARE < len(z0)
+    t1 = torch.full((len(z0),), 2.0, dtype=F64)
+    t1[5] = 0.5  # one filler row finishes early: it must not be revived by later steps
+    kw = dict(method=method, max_steps=300, events=[MIXED_EVENT])
+    kw.update(dict(rtol=1e-10, atol=1e-12) if method == "dopri5" else dict(dt=1e-2))
+    sol = integrate(MIXED, z0, 0.0, t1, **kw)
+    for i in (5, 30, 31, 32, 40):
+        alone = integrate(MIXED, z0[i:i + 1], 0.0, t1[i:i + 1], **kw)
+        for name in ("t", "z", "status", "event", "n_steps", "n_rejected", "n_rhs"):
+            # integer counts exactly; times and states to round-off (batched products differ in the last bits)
+            torch.testing.assert_close(getattr(alone, name)[0], getattr(sol, name)[i], rtol=1e-9, atol=1e-9)
+    assert int(sol.status[5]) == Status.FINISHED and float(sol.t[5]) == 0.5
+    assert Status(int(sol.status[30])) == Status.ESCAPED and Status(int(sol.status[32])) == Status.EVENT
 
 
 def test_blow_up_is_a_status_not_an_exception():
