@@ -535,8 +535,8 @@ class StabilitySurrogate(BaseEstimator):
             Allowed share of wrong verified answers on these points [-].
         slack : float
             Added to both sides of the narrowest such margin [-].  On the seed case (1,000 band
-            validation points) 0.1 left 99.88 % band accuracy on 4,000 fresh band points and 0.15
-            99.92 %, sending 12.6 % of band and 0.73 % of uniform points to the solver.
+            validation points) 0.1 left 99.875 % band accuracy on 4,000 fresh band points and
+            0.15 99.925 %, sending 11.3 % of band and 0.71 % of uniform points to the solver.
 
         Returns
         -------
