@@ -14,7 +14,7 @@ solver: the caller hands the callable in (:meth:`StabilitySurrogate.predict` wit
 
 :func:`verification_margin` chooses the margin on held-out labelled points: the narrowest
 interval that leaves at most ``max_error`` of them wrong among the points answered by the
-ensemble.  A margin of 0 verifies nothing; ``(threshold, 1 - threshold)`` or more verifies
+ensemble.  A margin of 0 verifies nothing; one above ``(threshold, 1 - threshold)`` verifies
 everything.  A single number is the same margin on both sides.
 """
 
