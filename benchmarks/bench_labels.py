@@ -2,7 +2,7 @@
 
     python benchmarks/bench_labels.py [--n 100000] [--subset 200] [--rtol 1e-5]
                                       [--sizes 1000,10000,100000,1000000] [--threads 1] [--no-1m]
-                                      [--compiled] [--cores 2]
+                                      [--compiled] [--cores 2] [--profile compiled]
 
 * batch-size scaling: labels/s and peak memory for each of ``--sizes`` points in one call, with
   the term-by-term right-hand side (``WPP_ROA_RHS=elementwise``), the fused one (default) and,
@@ -10,6 +10,8 @@
   its first call, compilation included, and the warm second call are both reported) side by side,
   each in a fresh worker process (``--threads`` torch threads) so that the peak RSS of each is
   its own;
+* ``--profile ENGINE``: only ``torch.profiler``'s table of a warm labelling call of ``n`` points
+  with that engine (where the time goes), nothing else;
 * ``--cores K``: the same ``n`` points on a pool of K worker processes of one thread each, eager
   and compiled, first call (worker start and compilation included) and warm;
 
@@ -179,6 +181,28 @@ def cores(args) -> None:
     print()
 
 
+def profile(args) -> None:
+    """Where a warm labelling call spends its time: the operators by self CPU time (one thread)."""
+    import os
+
+    from torch.profiler import ProfilerActivity
+    from torch.profiler import profile as torch_profile
+
+    os.environ["WPP_ROA_RHS"] = args.profile
+    torch.set_num_threads(1)
+    case = seed_case()
+    system = PlantSystem(case)
+    ell = lyapunov_ellipsoid(system)
+    z = np.random.default_rng(args.seed).uniform(system.lower, system.upper, size=(args.n, system.dim))
+    label_details(system, z[: min(args.n, 20000)], case.horizon, "tlroa", ellipsoid=ell, rtol=args.rtol, atol=args.atol)
+    with torch_profile(activities=[ProfilerActivity.CPU]) as prof:
+        t = time.perf_counter()
+        label_details(system, z, case.horizon, "tlroa", ellipsoid=ell, rtol=args.rtol, atol=args.atol)
+        wall = time.perf_counter() - t
+    print(f"engine {args.profile}, {args.n} points, warm call under the profiler: {wall:.2f} s wall")
+    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=25))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=100_000, help="points labelled by this project")
@@ -192,7 +216,13 @@ def main() -> None:
     ap.add_argument("--compiled", action="store_true", help="also time the compiled steps (WPP_ROA_RHS=compiled)")
     ap.add_argument("--cores", type=int, default=0, help="also label --n points on this many worker processes")
     ap.add_argument("--no-scaling", action="store_true")
+    ap.add_argument("--profile", default=None, metavar="ENGINE",
+                    help="only profile a warm labelling of --n points with this engine (fused, elementwise, "
+                         "compiled): torch.profiler's operators by self CPU time, then exit")
     args = ap.parse_args()
+    if args.profile:
+        profile(args)
+        return
     if not args.no_scaling:
         scaling(args)
     if args.cores:
