@@ -94,15 +94,19 @@ def read_points(path: Path, names=None) -> np.ndarray:
 def run(args) -> int:
     """Run ``roa query``; returns the exit status 0."""
     from surrogate import StabilitySurrogate
+    from surrogate.verify import as_margin
 
     mp = Path(args.model)
     if not mp.exists():
         raise CLIError(f"model file {args.model!r} does not exist")
     if args.margin is not None and not args.verify:
         raise CLIError("--margin needs --verify")
-    if args.margin is not None and (len(args.margin) > 2 or not all(np.isfinite(m) and m >= 0 for m in args.margin)):
-        raise CLIError(f"--margin takes one or two numbers >= 0 (below and above the threshold), "
-                       f"got {' '.join(map(str, args.margin))}")
+    if args.margin is not None:
+        try:
+            as_margin(args.margin)
+        except ValueError:
+            raise CLIError(f"--margin takes one or two numbers >= 0 (below and above the threshold), "
+                           f"got {' '.join(map(str, args.margin))}") from None
     if args.verify:
         from ..models import load_with_labeller
 
