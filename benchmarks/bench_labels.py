@@ -44,6 +44,14 @@ from solvers.plant import PlantSystem
 from solvers.reference import ReferencePlant
 
 
+def seed_points(n: int, seed: int):
+    """The seed case, its plant, its initial region and ``n`` uniform points of its domain."""
+    case = seed_case()
+    system = PlantSystem(case)
+    return case, system, lyapunov_ellipsoid(system), np.random.default_rng(seed).uniform(
+        system.lower, system.upper, size=(n, system.dim))
+
+
 def scipy_labels(case, system, ell, z, T, rtol, atol):
     from scipy.integrate import solve_ivp
 
@@ -94,10 +102,7 @@ def _worker(engine, n, threads, seed, rtol, atol, repeat, q):
     import os
     os.environ["WPP_ROA_RHS"] = engine
     torch.set_num_threads(threads)
-    case = seed_case()
-    system = PlantSystem(case)
-    ell = lyapunov_ellipsoid(system)
-    z = np.random.default_rng(seed).uniform(system.lower, system.upper, size=(n, system.dim))
+    case, system, ell, z = seed_points(n, seed)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     times = []
     for _ in range(repeat):
@@ -160,10 +165,7 @@ def cores(args) -> None:
     from concurrent.futures import ProcessPoolExecutor
     import multiprocessing as mp
 
-    case = seed_case()
-    system = PlantSystem(case)
-    ell = lyapunov_ellipsoid(system)
-    z = np.random.default_rng(args.seed).uniform(system.lower, system.upper, size=(args.n, system.dim))
+    case, system, ell, z = seed_points(args.n, args.seed)
     k = args.cores
     print(f"{args.n} points on {k} worker processes (one torch thread each), {k} tasks")
     print(f"{'engine':>12s} {'first call [s]':>15s} {'warm [s]':>9s} {'warm labels/s':>14s}")
@@ -190,10 +192,7 @@ def profile(args) -> None:
 
     os.environ["WPP_ROA_RHS"] = args.profile
     torch.set_num_threads(1)
-    case = seed_case()
-    system = PlantSystem(case)
-    ell = lyapunov_ellipsoid(system)
-    z = np.random.default_rng(args.seed).uniform(system.lower, system.upper, size=(args.n, system.dim))
+    case, system, ell, z = seed_points(args.n, args.seed)
     label_details(system, z[: min(args.n, 20000)], case.horizon, "tlroa", ellipsoid=ell, rtol=args.rtol, atol=args.atol)
     with torch_profile(activities=[ProfilerActivity.CPU]) as prof:
         t = time.perf_counter()
@@ -229,12 +228,8 @@ def main() -> None:
         cores(args)
 
     torch.set_num_threads(max(1, torch.get_num_threads()))
-    case = seed_case()
-    system = PlantSystem(case)
-    ell = lyapunov_ellipsoid(system)
+    case, system, ell, z = seed_points(args.n, args.seed)
     T = case.horizon
-    rng = np.random.default_rng(args.seed)
-    z = rng.uniform(system.lower, system.upper, size=(args.n, system.dim))
     sub = z[: args.subset]
 
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
