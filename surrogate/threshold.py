@@ -173,11 +173,6 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
             "y has no unstable point: the false-stable rate (unstable called stable / unstable) "
             "is undefined, so no threshold can be certified; add unstable validation points"
         )
-    k = int(np.floor(target * n_u))  # the largest k with k / n_u <= target, despite rounding
-    if (k + 1) / n_u <= target:
-        k += 1
-    elif k / n_u > target:
-        k -= 1
     if not 0.0 <= floor <= 1.0:
         raise ValueError(f"floor must lie in [0, 1], got {floor}")
     if groups is not None:
@@ -188,8 +183,7 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
                                                confidence=confidence).threshold
                         for name in np.unique(g) if (~stable[g == name]).any())
     else:
-        if confidence is not None:
-            k = _umbrella_k(n_u, target, confidence)
+        k = _rate_k(n_u, target) if confidence is None else _umbrella_k(n_u, target, confidence)
         threshold = 0.0 if k >= n_u else float(np.nextafter(p_unstable[k], np.inf))
     if threshold > 1.0:  # an unstable point has p = 1: no cut in [0, 1] meets the target
         n_one = int((p_unstable >= 1.0).sum())
@@ -214,6 +208,16 @@ def conservative_threshold(p, y, max_false_stable: float = 0.01, floor: float = 
         n_false_unstable=n_fu,
         confidence=None if confidence is None else float(confidence),
     )
+
+
+def _rate_k(n_unstable: int, target: float) -> int:
+    """The largest ``k`` with ``k / n_unstable <= target``, despite rounding."""
+    k = int(np.floor(target * n_unstable))
+    if (k + 1) / n_unstable <= target:
+        k += 1
+    elif k / n_unstable > target:
+        k -= 1
+    return k
 
 
 def _umbrella_k(n_unstable: int, target: float, confidence) -> int:
