@@ -19,7 +19,7 @@ from scipy.stats import qmc
 
 from .system import DTYPE, ODESystem, hurwitz_eigenvalues
 
-__all__ = ["Ellipsoid", "lyapunov_ellipsoid", "sphere_points"]
+__all__ = ["Ellipsoid", "lyapunov_ellipsoid", "quadratic_rows", "sphere_points"]
 
 
 def sphere_points(n: int, dim: int, seed: int = 0) -> np.ndarray:
@@ -39,6 +39,22 @@ def sphere_points(n: int, dim: int, seed: int = 0) -> np.ndarray:
     u = sob.random_base2(m)[:n]
     g = scipy.stats.norm.ppf(np.clip(u, 1e-12, 1 - 1e-12))
     return g / np.linalg.norm(g, axis=1, keepdims=True)
+
+
+def quadratic_rows(dz, P: torch.Tensor) -> torch.Tensor:
+    """``dz^T P dz`` per sample on rows: ``dz`` a sequence of ``dim`` tensors ``(batch,)``, ``P`` ``(dim, dim)``.
+
+    Element-wise operations only, the form the compiled engine fuses (events on rows,
+    :class:`solvers.integrate.Event`); :meth:`Ellipsoid.value` is the same on ``(batch, dim)``.
+    """
+    acc = None
+    for j, dj in enumerate(dz):
+        col = None
+        for i, di in enumerate(dz):
+            term = di * P[i, j]
+            col = term if col is None else col + term
+        acc = col * dj if acc is None else acc + col * dj
+    return acc
 
 
 @dataclass(frozen=True)
@@ -74,6 +90,11 @@ class Ellipsoid:
             zz = zz.unsqueeze(0)
         dz = zz - torch.as_tensor(self.center, dtype=DTYPE)
         return ((dz @ torch.as_tensor(self.P, dtype=DTYPE)) * dz).sum(1)
+
+    def tensors(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(P, center, level)`` as float64 tensors, the arguments of :func:`quadratic_rows` forms."""
+        return (torch.as_tensor(self.P, dtype=DTYPE), torch.as_tensor(self.center, dtype=DTYPE),
+                torch.tensor(float(self.level), dtype=DTYPE))
 
     def contains(self, z) -> np.ndarray | torch.Tensor:
         """Boolean per point; a torch tensor for tensor input, else a numpy array."""

@@ -18,6 +18,7 @@ import torch
 from .controller import StepController, error_norm, initial_step
 from .runge_kutta import METHODS, Tableau, rk_step
 from .status import Status
+from .step_rules import RUN, control, landing, point_status, step_status
 from .system import DTYPE, ODESystem
 
 __all__ = ["Event", "Solution", "integrate"]
@@ -38,13 +39,33 @@ class Event:
     Parameters
     ----------
     name : str
-    condition : callable
+    condition : callable, optional
         ``condition(t, z, stage) -> bool tensor (batch,)`` with ``t`` [s] and ``z`` in analysis
-        coordinates; True stops that sample with status ``EVENT``.
+        coordinates ``(batch, dim)``; True stops that sample with status ``EVENT``.  Default: the
+        ``rows`` form applied to the columns of ``z``.
+    rows : (callable, tuple), optional
+        The same condition on rows, ``fn(t, z_rows, stage, *args)`` for ``rows = (fn, args)``,
+        where ``z_rows`` holds the ``dim`` coordinates as tensors ``(batch,)``: element-wise
+        operations only, numbers that may change between calls passed in ``args`` as tensors.
+        The compiled engine fuses this form into its loop (:mod:`solvers.fused_step`); with an
+        event that has none, it steps in the eager loop.  Given with ``condition``, both must
+        agree.
     """
 
     name: str
-    condition: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+    condition: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor] | None = None
+    rows: tuple[Callable[..., torch.Tensor], tuple] | None = None
+
+    def __post_init__(self) -> None:
+        if self.rows is not None:
+            if not (isinstance(self.rows, tuple) and len(self.rows) == 2 and callable(self.rows[0])
+                    and isinstance(self.rows[1], tuple)):
+                raise ValueError(f"event {self.name!r}: rows must be a pair (function, tuple of arguments)")
+            if self.condition is None:
+                fn, args = self.rows
+                object.__setattr__(self, "condition", lambda t, z, stage: fn(t, z.unbind(1), stage, *args))
+        if not callable(self.condition):
+            raise ValueError(f"event {self.name!r} needs a condition or its rows form")
 
 
 @dataclass
@@ -124,9 +145,9 @@ def _hermite(x0, f0, x1, f1, h, s):
 class _WorkingBatch:
     """The per-sample arrays of the samples still running, compacted together.
 
-    Rows are samples; ``idx`` holds each row's index in the full batch.  :meth:`keep` drops the
-    rows of samples that stopped from every array at once, so the cost of a step follows the
-    samples still running and no array can be forgotten.
+    ``idx`` holds each sample's index in the full batch.  :meth:`keep` drops the samples that
+    stopped from every array at once, so the cost of a step follows the samples still running
+    and no array can be forgotten.
     """
 
     FIELDS = ("idx", "tau", "tau_end", "x", "k1", "h", "stage", "z", "code", "ev", "steps", "accepted", "j", "eprev")
@@ -135,12 +156,12 @@ class _WorkingBatch:
         for name in self.FIELDS:
             setattr(self, name, arrays.get(name))
 
-    def keep(self, rows: torch.Tensor) -> None:
-        """Keep only the given rows (a boolean mask or row indices)."""
+    def keep(self, samples: torch.Tensor) -> None:
+        """Keep only the given samples (a boolean mask or indices)."""
         for name in self.FIELDS:
             a = getattr(self, name)
             if a is not None:
-                setattr(self, name, a[rows])
+                setattr(self, name, a[samples])
 
     def __len__(self) -> int:
         return self.idx.numel()
@@ -325,27 +346,18 @@ def integrate(
     esc_lo = torch.as_tensor(system.escape_lower, dtype=DTYPE)
     esc_hi = torch.as_tensor(system.escape_upper, dtype=DTYPE)
     check_escape = escape and bool(torch.isfinite(torch.cat([esc_lo, esc_hi])).any())
-    RUN, EVT = int(Status.RUNNING), int(Status.EVENT)
 
     def check(tau, x, st):
         """Status codes from escape, events and non-finite states at the current points; and z."""
         z = system.to_z(x, tau * d, st)
-        code = torch.full((x.shape[0],), RUN, dtype=torch.int8)
-        ev = torch.full((x.shape[0],), -1, dtype=torch.long)
-        if check_escape:
-            out = ((z < esc_lo) | (z > esc_hi)).any(1)
-            code = torch.where(out, int(Status.ESCAPED), code)
-        for k, e in enumerate(events):
-            hit = e.condition(tau * d, z, st).to(torch.bool) & (code == RUN)
-            code = torch.where(hit, EVT, code)
-            ev = torch.where(hit, k, ev)
-        code = torch.where(torch.isfinite(z).all(1), code, int(Status.NONFINITE))
+        escaped = ((z < esc_lo) | (z > esc_hi)).any(1) if check_escape else None
+        code, ev = point_status(escaped, [e.condition(tau * d, z, st) for e in events], torch.isfinite(z).all(1))
         return code, ev, z
 
     # ---------------------------------------------------------------- outputs (full batch)
     out_t = torch.empty(B, dtype=DTYPE)
     out_z = torch.empty((B, dim), dtype=DTYPE)
-    out_status = torch.full((B,), int(Status.RUNNING), dtype=torch.int8)
+    out_status = torch.full((B,), RUN, dtype=torch.int8)
     out_event = torch.full((B,), -1, dtype=torch.long)
     out_stage = torch.empty(B, dtype=torch.long)
     n_steps = torch.zeros(B, dtype=torch.long)
@@ -364,8 +376,8 @@ def integrate(
         dense.start(w, z0)
 
     code, ev, _ = check(tau, x, stage)
-    code[~torch.isfinite(k1).all(1) & (code == int(Status.RUNNING))] = int(Status.NONFINITE)
-    code[(tau >= w.tau_end) & (code == int(Status.RUNNING))] = int(Status.FINISHED)
+    code[~torch.isfinite(k1).all(1) & (code == RUN)] = int(Status.NONFINITE)
+    code[(tau >= w.tau_end) & (code == RUN)] = int(Status.FINISHED)
     w.code, w.ev = code, ev
 
     if tab.adaptive:
@@ -383,7 +395,7 @@ def integrate(
     rhs_per_step = tab.stages - 1 if tab.fsal else tab.stages + 1
 
     while True:
-        done = w.code != int(Status.RUNNING)
+        done = w.code != RUN
         n_done, frozen = int(done.sum()), None
         # stopped rows leave the working set once they are a share of it; until then they stay,
         # frozen (no step of theirs is accepted, their status kept), which spares a compaction
@@ -406,11 +418,7 @@ def integrate(
             frozen = done
 
         nxt, bound = stages.bound(w)
-        remaining = bound - w.tau
-        # within a few ulps counts as landing, so accumulated round-off never leaves a sliver step
-        lands = w.h >= remaining - 64 * torch.finfo(DTYPE).eps * bound.abs().clamp_min(1.0)
-        h_try = torch.where(lands, remaining, w.h)
-
+        lands, h_try = landing(w.h, w.tau, bound)
         stage = w.stage
         fused = None if kernel is None else kernel(w.tau, w.x, h_try, w.k1, d, ctrl.rtol, ctrl.atol)
         if fused is not None:
@@ -420,11 +428,7 @@ def integrate(
             if tab.adaptive:
                 en = error_norm(err, w.x, x_new, ctrl.rtol, ctrl.atol)
         if tab.adaptive:
-            accept, h_next, w.eprev = ctrl.adapt(h_try, en, w.eprev)
-            # a step shortened to land on a switch or the end does not shrink the next proposal
-            h_next = torch.where(accept & lands, torch.maximum(h_next, w.h), h_next)
-            h_next = h_next.clamp_max(h_cap)
-            nonfinite = ~torch.isfinite(en)
+            accept, h_next, w.eprev, nonfinite = control(ctrl, w.h, h_try, lands, en, w.eprev, h_cap)
         else:
             finite = torch.isfinite(x_new).all(1)
             accept = finite
@@ -454,18 +458,9 @@ def integrate(
         # last accepted point, which was checked already and gives the same answer again, so all
         # rows are checked at once; frozen rows keep the status they stopped with.
         code, ev, w.z = check(w.tau, w.x, w.stage)
-        if frozen is not None:
-            code, ev = torch.where(frozen, w.code, code), torch.where(frozen, w.ev, ev)
-        code = torch.where(reached_end & (code == RUN), int(Status.FINISHED), code)
-        running = code == int(Status.RUNNING)
-        floor = 1e-13 * w.tau.abs().clamp_min(1.0)
-        tiny = running & (h_next < floor)
-        code = torch.where(tiny & nonfinite, int(Status.NONFINITE), code)
-        code = torch.where(tiny & ~nonfinite, int(Status.STEP_TOO_SMALL), code)
-        if not tab.adaptive:
-            code = torch.where(running & nonfinite, int(Status.NONFINITE), code)
-        code = torch.where((code == RUN) & (w.steps >= max_steps), int(Status.MAX_STEPS), code)
-        w.code, w.ev, w.h = code, ev, h_next
+        w.code, w.ev = step_status(code, ev, frozen, w.code, w.ev, reached_end, h_next, w.tau, nonfinite, w.steps,
+                                   max_steps, tab.adaptive)
+        w.h = h_next
 
     return Solution(
         t=out_t, z=out_z, status=out_status, event=out_event, stage=out_stage,

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from .checks import positive_int, positive_number
-from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
+from .ellipsoid import Ellipsoid, lyapunov_ellipsoid, quadratic_rows
 from .integrate import Event, integrate
 from .parallel import DEFAULT_RETRIES, run_batches
 from .status import Status
@@ -33,7 +33,13 @@ LABEL_ATOL = 1e-5
 def region_event(system: ODESystem, ellipsoid: Ellipsoid) -> Event:
     """Terminal event: inside ``ellipsoid`` while in the system's last stage."""
     last = system.n_stages - 1
-    return Event("entered initial region", lambda t, z, stage: ellipsoid.contains(z) & (stage == last))
+    return Event("entered initial region", lambda t, z, stage: ellipsoid.contains(z) & (stage == last),
+                 rows=(_inside_rows, (*ellipsoid.tensors(), last)))
+
+
+def _inside_rows(t, z, stage, P, center, level, last):
+    """:func:`region_event`'s condition on rows."""
+    return (quadratic_rows([zi - center[i] for i, zi in enumerate(z)], P) <= level) & (stage == last)
 
 
 @dataclass(frozen=True)

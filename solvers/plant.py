@@ -31,6 +31,7 @@ import torch
 
 from .cases import Network, PlantCase
 from .fused import select_rhs
+from .ellipsoid import quadratic_rows
 from .integrate import Event
 from .system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues
 
@@ -129,6 +130,30 @@ def _solve(M, b):
 
 
 _KEYS = ("Er", "Ei", "R", "L", "Ir", "Ii", "dIr", "dIi")
+
+
+_TWO_PI = 2 * math.pi
+
+
+def _unreachable_rows(t, z, stage, th0, r, wmax, T):
+    """The *unreachable* label event on rows: ``|theta_k - theta_k0| - r_k > wmax_k (T - t)`` for some k."""
+    out = None
+    for k in range(len(z) // 2):
+        far = ((z[2 * k] - th0[k]).abs() - r[k]) > wmax[k] * (T - t)
+        out = far if out is None else out | far
+    return out
+
+
+def _slipped_rows(t, z, stage, th0, P, center, level, last):
+    """The *pole slip* label event on rows: inside the ellipsoid shifted by ``2 pi m``, ``m != 0``."""
+    dz, moved = [], None
+    for i, zi in enumerate(z):
+        if i % 2 == 0:
+            m = torch.round((zi - th0[i // 2]) / _TWO_PI)
+            zi = zi - _TWO_PI * m
+            moved = (m != 0) if moved is None else moved | (m != 0)
+        dz.append(zi - center[i])
+    return moved & (quadratic_rows(dz, P) <= level) & (stage == last)
 
 
 class PlantSystem(ODESystem):
@@ -495,30 +520,26 @@ class PlantSystem(ODESystem):
           positively invariant, so the trajectory stays in that copy: it settles at
           ``theta0 + 2 pi m`` and never enters the region of ``theta0`` (docs/model.md).
         """
-        T = float(horizon)
+        T = torch.tensor(float(horizon), dtype=DTYPE)
         th0 = torch.as_tensor(self.z0[0::2], dtype=DTYPE)
         Pinv = np.linalg.inv(ellipsoid.P)
         r = torch.as_tensor(np.sqrt(ellipsoid.level * np.diag(Pinv))[0::2], dtype=DTYPE)
-        wmax = self._wmax_t
         last = self.n_stages - 1
-        two_pi = 2 * math.pi
 
-        def unreachable(t, z, stage):
-            gap = (z[:, 0::2] - th0).abs() - r
-            return (gap > wmax * (T - t).unsqueeze(1)).any(1)
-
-        def slipped(t, z, stage):
-            m = torch.round((z[:, 0::2] - th0) / two_pi)
+        def slipped(t, z, stage):  # the rows form below, with an early exit while no angle has moved
+            m = torch.round((z[:, 0::2] - th0) / _TWO_PI)
             moved = (m != 0).any(1)
             if not bool(moved.any()):
                 return moved
             zs = z.clone()
-            zs[:, 0::2] -= two_pi * m
+            zs[:, 0::2] -= _TWO_PI * m
             return moved & ellipsoid.contains(zs) & (stage == last)
 
         return (
-            Event("cannot reach the initial region within the horizon", unreachable),
-            Event("settled at another pole (pole slip)", slipped),
+            Event("cannot reach the initial region within the horizon",
+                  rows=(_unreachable_rows, (th0, r, self._wmax_t, T))),
+            Event("settled at another pole (pole slip)", slipped,
+                  rows=(_slipped_rows, (th0, *ellipsoid.tensors(), last))),
         )
 
     def describe(self) -> dict:
