@@ -6,7 +6,7 @@
 
 * batch-size scaling: labels/s and peak memory for each of ``--sizes`` points in one call, with
   the term-by-term right-hand side (``WPP_ROA_RHS=elementwise``), the fused one (default) and,
-  with ``--compiled``, the compiled steps (``WPP_ROA_RHS=compiled``: each step one compiled loop;
+  with ``--compiled``, the compiled engine (``WPP_ROA_RHS=compiled``: the integrator's loop compiled;
   its first call, compilation included, and the warm second call are both reported) side by side,
   each in a fresh worker process (``--threads`` torch threads) so that the peak RSS of each is
   its own;
@@ -212,7 +212,7 @@ def main() -> None:
     ap.add_argument("--sizes", default="1000,10000,100000,1000000", help="batch sizes for the scaling table")
     ap.add_argument("--no-1m", action="store_true", help="skip the 1,000,000-point case")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per scaling worker")
-    ap.add_argument("--compiled", action="store_true", help="also time the compiled steps (WPP_ROA_RHS=compiled)")
+    ap.add_argument("--compiled", action="store_true", help="also time the compiled engine (WPP_ROA_RHS=compiled)")
     ap.add_argument("--cores", type=int, default=0, help="also label --n points on this many worker processes")
     ap.add_argument("--no-scaling", action="store_true")
     ap.add_argument("--profile", default=None, metavar="ENGINE",

@@ -263,10 +263,11 @@ def _warn_once(key: str, msg: str) -> None:
 
 
 class _Compiled(FusedPlantRHS):
-    """The fused right-hand side, eager, plus whole compiled steps (:mod:`solvers.fused_step`).
+    """The fused right-hand side, eager, plus the compiled loop and steps (:mod:`solvers.fused_step`).
 
     A compiled right-hand side alone still leaves the step a chain of passes over memory; the
-    compiled unit is the step.  Right-hand sides outside steps (first stage, starting step,
+    compiled unit is the loop's body, or the step where the body cannot be (dense output, an
+    event without a rows form).  Right-hand sides outside steps (first stage, starting step,
     switches, dense output) run eagerly.
     """
 
@@ -293,8 +294,8 @@ def select_rhs(system, engine: str | None = None):
     system : PlantSystem
     engine : {"fused", "elementwise", "compiled"}, optional
         Default: the environment variable ``WPP_ROA_RHS``, else ``"fused"`` (eager, never compiles).
-        ``"compiled"``: the fused form, whose adaptive steps :func:`solvers.integrate.integrate`
-        takes as one compiled loop each (single-stage systems; others step eagerly).
+        ``"compiled"``: the fused form, with :func:`solvers.integrate.integrate`'s loop compiled
+        (:mod:`solvers.fused_step`; single-stage systems, others step eagerly).
     """
     eng = (engine or os.environ.get(_ENV, "") or "fused").strip().lower()
     if eng not in ENGINES:

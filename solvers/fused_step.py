@@ -1,29 +1,37 @@
-"""A whole Runge-Kutta step of the plant as one compiled loop over samples (the ``compiled`` engine).
+"""The compiled engine: the integrator's loop on rows, fused by ``torch.compile``.
 
 The eager right-hand side (:class:`~solvers.fused.FusedPlantRHS`) is a chain of tensor operations,
 each a pass over memory; a step of an embedded 5(4) pair is six of them plus the stage
-combinations and the error norm, some forty passes.  Here the same arithmetic is written on
+combinations and the error norm, some forty passes, and the loop around it (step control, the
+accepted states, the events, the status) as many again.  Here the same arithmetic is written on
 *rows* (one ``(batch,)`` tensor per state component, every coefficient a Python number), so that
-``torch.compile`` fuses the whole step, right-hand sides, stage combinations, error norm, into one
-vectorised loop in which each sample's numbers stay in registers.  The layout matters: over
-``(batch, dim)`` the compiler vectorises along the tiny ``dim`` and the loop runs scalar, over
-``(dim, batch)`` rows it vectorises along the batch.
+``torch.compile`` fuses it into vectorised loops over the samples in which each sample's numbers
+stay in registers.  The layout matters: over ``(batch, dim)`` the compiler vectorises along the
+tiny ``dim`` and the loop runs scalar, over ``(dim, batch)`` rows it vectorises along the batch.
+
+* :meth:`CompiledStep.loop`: one pass of :func:`solvers.integrate.integrate`'s loop over the
+  working set, under the rules of :mod:`solvers.step_rules`, where every event has a rows form
+  (:class:`solvers.integrate.Event`) and there is no dense output;
+* :meth:`CompiledStep.__call__`: the step alone, for the eager loop otherwise.
 
 Only single-stage systems (whose currents are constant) are handled; :meth:`solvers.plant.PlantSystem.rk_kernel`
 returns None for the others, and :func:`solvers.integrate.integrate` then takes the eager step.
-The tolerances and the direction of time are tensor arguments, so one compilation serves every
-tolerance and both directions.  Compilation needs a C compiler; any failure makes the kernel
-return None from then on (the eager step takes over) with one warning.
+Tolerances, the direction of time and the events' numbers are tensor arguments, so one
+compilation serves every call.  Compilation needs a C compiler; any failure makes both return
+None from then on (the eager loop takes over) with one warning.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import torch
 
+from .controller import StepController
 from .fused import FusedPlantRHS
 from .runge_kutta import Tableau
+from .step_rules import RUN, control, landing, point_status, step_status
 from .system import DTYPE
 
 __all__ = ["RowsPlantRHS", "CompiledStep", "solve_rows"]
@@ -91,6 +99,13 @@ class RowsPlantRHS:
         self.pairs = list(fused._fe.pairs)
         self.C0 = fused.C0T.tolist()
         self.wmax = [float(v) for v in fused.wmax.reshape(-1)]
+
+    def to_z(self, X: list[torch.Tensor]) -> list[torch.Tensor]:
+        """Analysis coordinates ``[theta_1, w_1, theta_2, w_2, ...]`` of state rows, as :meth:`PlantSystem.to_z`."""
+        n, z = self.n, []
+        for k, wm in enumerate(self.wmax):
+            z += [X[k], wm * torch.tanh(X[n + k] / wm)]
+        return z
 
     def __call__(self, t: torch.Tensor, X: list[torch.Tensor]) -> list[torch.Tensor]:
         n = self.n
@@ -171,6 +186,50 @@ def _step_rows(rhs: RowsPlantRHS, tab: Tableau):
     return step
 
 
+def _loop_body(rhs: RowsPlantRHS, tab: Tableau):
+    """One pass of the integrator's loop on rows, as two functions: ``propose`` (where the step
+    lands, the step itself) and ``settle`` (control, accepted states, checks, status); single
+    stage, no dense output.
+
+    The arrays are the working set's, the states rows ``(dim, batch)``; the rules are those of
+    the eager loop (:mod:`solvers.step_rules`), so that the two loops differ only in rounding.
+    Two compiled graphs rather than one: in one graph the compiler recomputes the whole step
+    wherever the accepted state is needed instead of storing it, which made a pass 2x slower.
+    """
+    step = _step_rows(rhs, tab)
+
+    def propose(tau, X, h, K1, tau_end, d, rtol, atol):
+        lands, h_try = landing(h, tau, tau_end)
+        return (lands, h_try, *step(tau, X, h_try, K1, d, rtol, atol))
+
+    def settle(tau, X, K1, h, eprev, code, ev, stage, tau_end, steps, accepted, lands, h_try, X_new, en, F_new,
+               d, h_cap, max_steps, ctrl, events, escape):
+        frozen = code != RUN
+        accept, h_next, eprev, nonfinite = control(ctrl, h, h_try, lands, en, eprev, h_cap)
+        accept = accept & ~frozen
+        tau = torch.where(accept, torch.where(lands, tau_end, tau + h_try), tau)
+        X = torch.where(accept, X_new, X)
+        K1 = torch.where(accept, F_new, K1)
+        steps = steps + (~frozen).long()
+        z = rhs.to_z(list(X.unbind(0)))
+        t = tau * d
+        escaped = None
+        if escape is not None:
+            lo, hi = escape
+            for i, zi in enumerate(z):
+                out = (zi < lo[i]) | (zi > hi[i])
+                escaped = out if escaped is None else escaped | out
+        finite = torch.isfinite(z[0])
+        for zi in z[1:]:
+            finite = finite & torch.isfinite(zi)
+        new_code, new_ev = point_status(escaped, [fn(t, z, stage, *args) for fn, args in events], finite)
+        code, ev = step_status(new_code, new_ev, frozen, code, ev, accept & lands, h_next, tau, nonfinite, steps,
+                               max_steps, True)
+        return tau, X, K1, h_next, eprev, code, ev, torch.stack(z, 0), steps, accepted + accept.long()
+
+    return propose, settle
+
+
 class CompiledStep:
     """A compiled step of one tableau for one plant: ``kernel(tau, x, h, k1, d, rtol, atol)``.
 
@@ -185,6 +244,8 @@ class CompiledStep:
             raise ValueError(f"the compiled step needs an embedded FSAL pair, got {tab.name}")
         self.tab = tab
         self._fn = torch.compile(_step_rows(rhs, tab), dynamic=True)  # compiles on the first call
+        self._propose, self._settle = (torch.compile(f, dynamic=True) for f in _loop_body(rhs, tab))
+        self._controllers: dict[tuple, StepController] = {}
 
     def __call__(self, tau, x, h, k1, d: float, rtol: float, atol: float):
         # a batch of one sample would be compiled anew (the compiler specialises sizes 0 and 1):
@@ -195,9 +256,46 @@ class CompiledStep:
         try:
             X, en, F = self._fn(tau, x.t().contiguous(), h, k1.t().contiguous(), one * d, one * rtol, one * atol)
         except Exception as exc:  # inductor needs a C compiler; any failure: the eager step from now on
-            first = str(exc).splitlines()[0] if str(exc) else ""
-            _failed.append(first)
-            warnings.warn(f"torch.compile of the plant's Runge-Kutta step failed ({type(exc).__name__}: {first}); "
-                          "using the eager step", RuntimeWarning, stacklevel=3)
+            _fail(exc)
             return None
         return X.t(), en, F.t()
+
+    def loop(self, tau, X, K1, h, eprev, code, ev, stage, tau_end, steps, accepted, *, d: float,
+             ctrl: StepController, h_cap: float, max_steps: int, events: list, escape):
+        """One pass of :func:`solvers.integrate.integrate`'s loop over the working set, compiled.
+
+        ``X``, ``K1`` are rows ``(dim, batch)``; ``events`` the events' rows forms ``(fn, args)``;
+        ``escape`` the escape box ``(lower, upper)`` or None.  Returns the working set's new
+        ``(tau, X, K1, h, eprev, code, ev, Z, steps, accepted)``, ``Z`` rows of analysis
+        coordinates, or None once compilation has failed (the caller's eager loop takes over).
+        A lone sample is stepped beside a copy of itself (the compiler specialises a batch of one).
+        """
+        if _failed:
+            return None
+        one = torch.ones((), dtype=DTYPE)
+        # the controller's constants are compiled in; one controller per set of them, whatever the
+        # tolerances (which enter as tensors), so that a new call does not compile anew
+        rtol, atol = one * ctrl.rtol, one * ctrl.atol
+        key = (ctrl.order, ctrl.safety, ctrl.factor_min, ctrl.factor_max, ctrl.beta)
+        ctrl = self._controllers.setdefault(key, dataclasses.replace(ctrl, rtol=0.5, atol=0.5))
+        per_sample = [tau, X, K1, h, eprev, code, ev, stage, tau_end, steps, accepted]
+        lone = tau.shape[0] == 1
+        if lone:
+            per_sample = [None if a is None else torch.cat([a, a], dim=a.ndim - 1) for a in per_sample]
+        tau, X, K1, h, _, _, _, _, tau_end, _, _ = per_sample
+        d = one * d
+        try:
+            proposed = self._propose(tau, X, h, K1, tau_end, d, rtol, atol)
+            got = self._settle(*per_sample, *proposed, d, one * h_cap, torch.tensor(max_steps), ctrl, events, escape)
+        except Exception as exc:
+            _fail(exc)
+            return None
+        return tuple(None if a is None else a[..., :1] for a in got) if lone else got
+
+
+def _fail(exc: Exception) -> None:
+    """Remember that compilation failed in this process, and say so once."""
+    first = str(exc).splitlines()[0] if str(exc) else ""
+    _failed.append(first)
+    warnings.warn(f"torch.compile of the plant's Runge-Kutta step failed ({type(exc).__name__}: {first}); "
+                  "using the eager step", RuntimeWarning, stacklevel=4)

@@ -147,21 +147,31 @@ class _WorkingBatch:
 
     ``idx`` holds each sample's index in the full batch.  :meth:`keep` drops the samples that
     stopped from every array at once, so the cost of a step follows the samples still running
-    and no array can be forgotten.
+    and no array can be forgotten.  The states (``STATES``) are ``(batch, dim)``, or, while
+    ``rows`` is set, rows ``(dim, batch)``, one per coordinate, as the compiled loop takes them.
     """
 
     FIELDS = ("idx", "tau", "tau_end", "x", "k1", "h", "stage", "z", "code", "ev", "steps", "accepted", "j", "eprev")
+    STATES = ("x", "k1", "z")  # (batch, dim), or (dim, batch) rows while ``rows`` is set
 
     def __init__(self, **arrays) -> None:
         for name in self.FIELDS:
             setattr(self, name, arrays.get(name))
+        self.rows = False
+
+    def to_rows(self, rows: bool) -> None:
+        """Hold the states as rows ``(dim, batch)`` (True) or as ``(batch, dim)`` (False)."""
+        if rows != self.rows:
+            for name in self.STATES:
+                setattr(self, name, getattr(self, name).t().contiguous())
+            self.rows = rows
 
     def keep(self, samples: torch.Tensor) -> None:
         """Keep only the given samples (a boolean mask or indices)."""
         for name in self.FIELDS:
             a = getattr(self, name)
             if a is not None:
-                setattr(self, name, a[samples])
+                setattr(self, name, a[:, samples] if self.rows and name in self.STATES else a[samples])
 
     def __len__(self) -> int:
         return self.idx.numel()
@@ -390,6 +400,13 @@ def integrate(
         w.h = torch.full((B,), float(dt), dtype=DTYPE)
     h_cap = float("inf") if h_max is None else float(h_max)
     kernel = system.rk_kernel(tab) if tab.adaptive else None
+    # the compiled engine's whole loop body (step, control, checks, status) on rows, where every
+    # piece has a form there; the working set's states are then kept as rows (dim, batch)
+    loop = None
+    if kernel is not None and dense is None and stages.K == 1 and all(e.rows is not None for e in events):
+        loop = getattr(kernel, "loop", None)
+    if loop is not None:
+        w.to_rows(True)
     # right-hand sides per attempted step (an FSAL pair's last stage is the next step's first,
     # other methods evaluate f at the new point): the counters are per row, written out as rows stop
     rhs_per_step = tab.stages - 1 if tab.fsal else tab.stages + 1
@@ -404,7 +421,7 @@ def integrate(
             sel, keep = done.nonzero().squeeze(1), (~done).nonzero().squeeze(1)
             rows = w.idx[sel]
             out_t[rows] = w.tau[sel] * d
-            out_z[rows] = w.z[sel]
+            out_z[rows] = w.z[:, sel].t() if w.rows else w.z[sel]
             out_status[rows] = w.code[sel]
             out_event[rows] = w.ev[sel]
             out_stage[rows] = w.stage[sel]
@@ -416,6 +433,16 @@ def integrate(
                 break
         elif n_done:
             frozen = done
+
+        if loop is not None:
+            got = loop(w.tau, w.x, w.k1, w.h, w.eprev, w.code, w.ev, w.stage, w.tau_end, w.steps, w.accepted,
+                       d=d, ctrl=ctrl, h_cap=h_cap, max_steps=int(max_steps), events=[e.rows for e in events],
+                       escape=(esc_lo, esc_hi) if check_escape else None)
+            if got is not None:
+                w.tau, w.x, w.k1, w.h, w.eprev, w.code, w.ev, w.z, w.steps, w.accepted = got
+                continue
+            loop = None  # compilation failed: the eager loop from here on
+            w.to_rows(False)
 
         nxt, bound = stages.bound(w)
         lands, h_try = landing(w.h, w.tau, bound)

@@ -86,7 +86,8 @@ def test_row_step_is_the_eager_step(tab, d):
 
 
 def test_compiled_engine_gives_the_eager_labels(monkeypatch):
-    """Compiled for real: the labels and statuses of the eager engine, times to region to 1e-8 s."""
+    """Compiled for real: the labels and statuses of the eager engine, times to region to 1e-8 s; then
+    a call with other settings and a lone point, neither compiled anew."""
     case = seed_case()
     z = np.random.default_rng(21).uniform(PlantSystem(case).lower, PlantSystem(case).upper, size=(3000, 4))
     monkeypatch.setenv("WPP_ROA_RHS", "fused")
@@ -106,5 +107,131 @@ def test_compiled_engine_gives_the_eager_labels(monkeypatch):
     if failed:
         pytest.skip(f"compilation unavailable here, the eager step ran: {failed[0]}")
     import solvers.fused_step as fused_step
+    from torch._dynamo.utils import counters
 
-    assert not fused_step._failed  # the compiled step did run
+    assert not fused_step._failed  # the compiled loop did run
+    # a new call (new event objects, another horizon and tolerance, a lone point) compiles nothing anew
+    graphs = counters["stats"]["unique_graphs"]
+    kernel = system.rk_kernel(DOPRI5)
+    loop, calls = kernel.loop, []
+    kernel.loop = lambda *a, **k: calls.append(a[0].shape[0]) or loop(*a, **k)
+    again = label_details(system, z[:500], 10.0, "roa", ellipsoid=ell, rtol=1e-6, atol=1e-6)
+    lone = label_details(system, z[:1], case.horizon, "tlroa", ellipsoid=ell)
+    assert counters["stats"]["unique_graphs"] == graphs and not fused_step._failed
+    assert calls and min(calls) == 1
+    monkeypatch.setenv("WPP_ROA_RHS", "fused")
+    eager_system = PlantSystem(case)
+    np.testing.assert_array_equal(again.labels, label_details(eager_system, z[:500], 10.0, "roa", ellipsoid=ell,
+                                                              rtol=1e-6, atol=1e-6).labels)
+    assert lone.labels[0] == ref.labels[0]
+
+
+def _uncompiled_loop(monkeypatch):
+    """The compiled engine with its loop functions run as they are, uncompiled (same rules, no compiler)."""
+    import solvers.fused_step as fused_step
+
+    init = fused_step.CompiledStep.__init__
+
+    def plain(self, rhs, tab):
+        init(self, rhs, tab)
+        self._propose, self._settle = fused_step._loop_body(rhs, tab)
+
+    monkeypatch.setattr(fused_step.CompiledStep, "__init__", plain)
+    monkeypatch.setattr(fused_step, "_failed", [])
+
+
+def _both_loops(monkeypatch, name, z, t1, **kw):
+    """integrate() of the same points in the eager loop (fused engine) and in the compiled engine's loop."""
+    from solvers.integrate import integrate
+    from solvers.labels import region_event
+
+    out, calls = {}, []
+    for engine in ("fused", "compiled"):
+        monkeypatch.setenv("WPP_ROA_RHS", engine)
+        system = PlantSystem(SYSTEMS[name].case)
+        lo, hi = kw.pop("escape_box", (None, None)) if engine == "fused" else escape
+        escape = (lo, hi)
+        if lo is not None:
+            system.escape_lower, system.escape_upper = lo, hi
+        ell = lyapunov_ellipsoid(system)
+        events = (region_event(system, ell), *system.label_events(ell, abs(t1)))
+        if engine == "compiled":
+            kernel = system.rk_kernel(DOPRI5)
+            loop = kernel.loop
+            kernel.loop = lambda *a, **k: calls.append(1) or loop(*a, **k)
+        out[engine] = integrate(system, z, 0.0, t1, rtol=1e-6, atol=1e-6, events=events, **kw)
+    return out["fused"], out["compiled"], len(calls)
+
+
+def _assert_same_solution(ref, got):
+    np.testing.assert_array_equal(got.status.numpy(), ref.status.numpy())
+    np.testing.assert_array_equal(got.event.numpy(), ref.event.numpy())
+    for field in ("n_steps", "n_rejected", "n_rhs"):
+        np.testing.assert_array_equal(getattr(got, field).numpy(), getattr(ref, field).numpy(), err_msg=field)
+    torch.testing.assert_close(got.t, ref.t, rtol=0, atol=1e-9)
+    torch.testing.assert_close(got.z, ref.z, rtol=1e-8, atol=1e-8)
+
+
+@pytest.mark.parametrize("name", ["seed", "three-port"])
+@pytest.mark.parametrize("scenario", ["events and step limit", "escape box"])
+def test_rows_loop_is_the_eager_loop(monkeypatch, name, scenario):
+    """Events, an escape box, the step limit and frozen rows: the same statuses, events, counters, and
+    end points to round-off as the eager loop, in the loop that the compiled engine compiles."""
+    _uncompiled_loop(monkeypatch)
+    base = SYSTEMS[name]
+    z = np.random.default_rng(2).uniform(base.lower, base.upper, size=(300, base.dim))
+    z[:, 1::2] *= 0.7
+    if scenario == "escape box":  # on the first angle, three times the domain: slipping trajectories leave it
+        lo, hi = np.full(base.dim, -np.inf), np.full(base.dim, np.inf)
+        lo[0], hi[0] = 3 * base.lower[0], 3 * base.upper[0]
+        kw, want = {"escape_box": (lo, hi)}, {"EVENT", "ESCAPED"}
+    else:
+        kw, want = {"max_steps": 100}, {"EVENT", "MAX_STEPS"}
+    ref, got, calls = _both_loops(monkeypatch, name, z, 2.25, **kw)
+    assert calls > 10
+    assert want <= set(ref.count()), ref.count()
+    if scenario != "escape box":
+        assert set(ref.event.tolist()) == {-1, 0, 1, 2}, "each of the three events, and none"
+    _assert_same_solution(ref, got)
+
+
+def test_rows_loop_reverse_time_and_a_lone_sample(monkeypatch):
+    """Backward in time, and one sample alone (stepped beside a copy of itself)."""
+    _uncompiled_loop(monkeypatch)
+    base = SYSTEMS["seed"]
+    z = np.random.default_rng(6).uniform(base.lower, base.upper, size=(40, base.dim))
+    ref, got, calls = _both_loops(monkeypatch, "seed", z, -0.4)
+    assert calls > 0 and bool((ref.t < 0).any())
+    _assert_same_solution(ref, got)
+    ref, got, calls = _both_loops(monkeypatch, "seed", z[:1], 2.25)
+    assert calls > 0
+    _assert_same_solution(ref, got)
+
+
+def test_rows_loop_falls_back_to_the_eager_loop(monkeypatch):
+    """A compilation that fails in the middle of a run: one warning, and the eager loop finishes the run."""
+    import solvers.fused_step as fused_step
+
+    _uncompiled_loop(monkeypatch)
+    init = fused_step.CompiledStep.__init__
+    n_calls = []
+
+    def failing_later(self, rhs, tab):
+        init(self, rhs, tab)
+        propose = self._propose
+
+        def maybe(*args):
+            n_calls.append(1)
+            if len(n_calls) > 5:
+                raise RuntimeError("no C compiler")
+            return propose(*args)
+
+        self._propose = maybe
+
+    monkeypatch.setattr(fused_step.CompiledStep, "__init__", failing_later)
+    base = SYSTEMS["seed"]
+    z = np.random.default_rng(9).uniform(base.lower, base.upper, size=(200, base.dim))
+    with pytest.warns(RuntimeWarning, match="no C compiler"):
+        ref, got, calls = _both_loops(monkeypatch, "seed", z, 2.25)
+    assert len(n_calls) == 6 and fused_step._failed
+    _assert_same_solution(ref, got)
