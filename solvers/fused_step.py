@@ -231,10 +231,12 @@ def _loop_body(rhs: RowsPlantRHS, tab: Tableau):
 
 
 class CompiledStep:
-    """A compiled step of one tableau for one plant: ``kernel(tau, x, h, k1, d, rtol, atol)``.
+    """The compiled loop and step of one tableau for one plant.
 
-    ``x``, ``k1`` are ``(batch, dim)`` as in the integrator; returns ``(x_new, err_norm, f_new)``
-    as :func:`~solvers.runge_kutta.rk_step` followed by :func:`~solvers.controller.error_norm`
+    :meth:`loop` is a whole pass of the integrator's loop on rows.  Called as
+    ``kernel(tau, x, h, k1, d, rtol, atol)`` it is the step alone: ``x``, ``k1`` are
+    ``(batch, dim)`` as in the eager loop; it returns ``(x_new, err_norm, f_new)`` as
+    :func:`~solvers.runge_kutta.rk_step` followed by :func:`~solvers.controller.error_norm`
     would, or None (then the caller takes the eager step) for a single sample and once
     compilation has failed.
     """
