@@ -92,7 +92,10 @@ class Ellipsoid:
         return ((dz @ torch.as_tensor(self.P, dtype=DTYPE)) * dz).sum(1)
 
     def tensors(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(P, center, level)`` as float64 tensors, the arguments of :func:`quadratic_rows` forms."""
+        """``(P, center, level)`` as float64 tensors, as an event's rows form takes its numbers.
+
+        See :class:`solvers.integrate.Event`.
+        """
         return (torch.as_tensor(self.P, dtype=DTYPE), torch.as_tensor(self.center, dtype=DTYPE),
                 torch.tensor(float(self.level), dtype=DTYPE))
 

@@ -30,8 +30,8 @@ import numpy as np
 import torch
 
 from .cases import Network, PlantCase
-from .fused import select_rhs
 from .ellipsoid import quadratic_rows
+from .fused import select_rhs
 from .integrate import Event
 from .system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues
 

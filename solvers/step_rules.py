@@ -68,7 +68,8 @@ def point_status(escaped: torch.Tensor | None, hits: Sequence[torch.Tensor],
 
 def step_status(code: torch.Tensor, ev: torch.Tensor, frozen: torch.Tensor | None, old_code: torch.Tensor,
                 old_ev: torch.Tensor, reached_end: torch.Tensor, h_next: torch.Tensor, tau: torch.Tensor,
-                nonfinite: torch.Tensor, steps: torch.Tensor, max_steps, adaptive: bool) -> tuple[torch.Tensor, torch.Tensor]:
+                nonfinite: torch.Tensor, steps: torch.Tensor, max_steps,
+                adaptive: bool) -> tuple[torch.Tensor, torch.Tensor]:
     """``(code, event)`` of each sample after its step.
 
     ``code``, ``ev``: :func:`point_status` at the sample's current point.  Frozen rows (stopped
