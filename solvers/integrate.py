@@ -407,6 +407,8 @@ def integrate(
         loop = getattr(kernel, "loop", None)
     if loop is not None:
         w.to_rows(True)
+        settings = dict(d=d, ctrl=ctrl, h_cap=h_cap, max_steps=int(max_steps), events=[e.rows for e in events],
+                        escape=(esc_lo, esc_hi) if check_escape else None)
     # right-hand sides per attempted step (an FSAL pair's last stage is the next step's first,
     # other methods evaluate f at the new point): the counters are per row, written out as rows stop
     rhs_per_step = tab.stages - 1 if tab.fsal else tab.stages + 1
@@ -436,8 +438,7 @@ def integrate(
 
         if loop is not None:
             got = loop(w.tau, w.x, w.k1, w.h, w.eprev, w.code, w.ev, w.stage, w.tau_end, w.steps, w.accepted,
-                       d=d, ctrl=ctrl, h_cap=h_cap, max_steps=int(max_steps), events=[e.rows for e in events],
-                       escape=(esc_lo, esc_hi) if check_escape else None)
+                       **settings)
             if got is not None:
                 w.tau, w.x, w.k1, w.h, w.eprev, w.code, w.ev, w.z, w.steps, w.accepted = got
                 continue
