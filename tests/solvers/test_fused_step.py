@@ -146,13 +146,12 @@ def _both_loops(monkeypatch, name, z, t1, **kw):
     from solvers.labels import region_event
 
     out, calls = {}, []
+    box = kw.pop("escape_box", None)
     for engine in ("fused", "compiled"):
         monkeypatch.setenv("WPP_ROA_RHS", engine)
         system = PlantSystem(SYSTEMS[name].case)
-        lo, hi = kw.pop("escape_box", (None, None)) if engine == "fused" else escape
-        escape = (lo, hi)
-        if lo is not None:
-            system.escape_lower, system.escape_upper = lo, hi
+        if box is not None:
+            system.escape_lower, system.escape_upper = box
         ell = lyapunov_ellipsoid(system)
         events = (region_event(system, ell), *system.label_events(ell, abs(t1)))
         if engine == "compiled":
