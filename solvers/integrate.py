@@ -359,9 +359,10 @@ def integrate(
 
     def check(tau, x, st):
         """Status codes from escape, events and non-finite states at the current points; and z."""
-        z = system.to_z(x, tau * d, st)
+        t = tau * d
+        z = system.to_z(x, t, st)
         escaped = ((z < esc_lo) | (z > esc_hi)).any(1) if check_escape else None
-        code, ev = point_status(escaped, [e.condition(tau * d, z, st) for e in events], torch.isfinite(z).all(1))
+        code, ev = point_status(escaped, [e.condition(t, z, st) for e in events], torch.isfinite(z).all(1))
         return code, ev, z
 
     # ---------------------------------------------------------------- outputs (full batch)
