@@ -112,9 +112,7 @@ def test_compiled_engine_gives_the_eager_labels(monkeypatch):
     assert not fused_step._failed  # the compiled loop did run
     # a new call (new event objects, another horizon and tolerance, a lone point) compiles nothing anew
     graphs = counters["stats"]["unique_graphs"]
-    kernel = system.rk_kernel(DOPRI5)
-    loop, calls = kernel.loop, []
-    kernel.loop = lambda *a, **k: calls.append(a[0].shape[0]) or loop(*a, **k)
+    calls = _spy_on_loop(system)
     again = label_details(system, z[:500], 10.0, "roa", ellipsoid=ell, rtol=1e-6, atol=1e-6)
     lone = label_details(system, z[:1], case.horizon, "tlroa", ellipsoid=ell)
     assert counters["stats"]["unique_graphs"] == graphs and not fused_step._failed
@@ -124,6 +122,14 @@ def test_compiled_engine_gives_the_eager_labels(monkeypatch):
     np.testing.assert_array_equal(again.labels, label_details(eager_system, z[:500], 10.0, "roa", ellipsoid=ell,
                                                               rtol=1e-6, atol=1e-6).labels)
     assert lone.labels[0] == ref.labels[0]
+
+
+def _spy_on_loop(system) -> list:
+    """The batch sizes the compiled engine's loop of ``system`` is called with, from now on."""
+    kernel = system.rk_kernel(DOPRI5)
+    loop, calls = kernel.loop, []
+    kernel.loop = lambda *a, **k: calls.append(a[0].shape[0]) or loop(*a, **k)
+    return calls
 
 
 def _uncompiled_loop(monkeypatch):
@@ -145,7 +151,7 @@ def _both_loops(monkeypatch, name, z, t1, **kw):
     from solvers.integrate import integrate
     from solvers.labels import region_event
 
-    out, calls = {}, []
+    out = {}
     box = kw.pop("escape_box", None)
     for engine in ("fused", "compiled"):
         monkeypatch.setenv("WPP_ROA_RHS", engine)
@@ -155,9 +161,7 @@ def _both_loops(monkeypatch, name, z, t1, **kw):
         ell = lyapunov_ellipsoid(system)
         events = (region_event(system, ell), *system.label_events(ell, abs(t1)))
         if engine == "compiled":
-            kernel = system.rk_kernel(DOPRI5)
-            loop = kernel.loop
-            kernel.loop = lambda *a, **k: calls.append(1) or loop(*a, **k)
+            calls = _spy_on_loop(system)
         out[engine] = integrate(system, z, 0.0, t1, rtol=1e-6, atol=1e-6, events=events, **kw)
     return out["fused"], out["compiled"], len(calls)
 
