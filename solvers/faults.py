@@ -5,8 +5,11 @@ network and currents of ``case.fault``; then the post-fault plant (the pre-fault
 stepped back, id ramping back) takes over, with its own clock: t = 0 at the clearing instant
 (docs/model.md, the seed fault).  theta and zeta are continuous at both switches.  The plant
 integrates ``(theta, u)`` with ``u = kp vq + zeta``, and vq jumps with the inputs, so the PLL
-frequency ``w`` jumps at clearing; :class:`FaultScenario.transfer` is the one place that maps
-a fault-on state at tc to the post-fault state at t = 0 (through :meth:`PlantSystem.jump`).
+frequency ``w`` jumps at both: at inception the fault starts from the pre-fault equilibrium's
+angles and ``zeta = 0`` with ``w(0+) = sat(kp vq_fault(0+))`` (:attr:`FaultOnSystem.z0`), and
+at clearing :class:`FaultScenario.transfer` maps a fault-on state at tc to the post-fault state
+at t = 0.  Both go through the same two maps, :meth:`PlantSystem.zeta` and
+:meth:`PlantSystem.z_from_zeta`.
 
 :class:`FaultScenario` is the pair the clearing-time computations work on; it is not tied to
 plants: any fault-on :class:`~solvers.system.ODESystem`, post-fault system and start point
@@ -56,9 +59,14 @@ class FaultOnSystem(PlantSystem):
     """The fault-on plant: a trajectory generator with no equilibrium of its own.
 
     With ``E = 0`` (a bolted fault) the fault-on plant has no synchronous equilibrium, and it
-    needs none: its trajectories start at the *pre-fault* equilibrium, which is what
-    :attr:`z0` holds here (the start point, also the centre of the domain box).  No Jacobian is
-    checked and :attr:`eigenvalues` is None; build no initial region from it.
+    needs none: its trajectories start where the pre-fault equilibrium crosses the inception
+    switch, which is what :attr:`z0` holds here: the pre-fault angles (also the centre of the
+    domain box), the PI integrators at their pre-fault value ``zeta = 0``, and so the PLL
+    frequencies ``w(0+) = wmax tanh(u / wmax)`` with ``u = kp vq_fault(theta, w(0+))``
+    (docs/model.md: theta and zeta are continuous at the switch, w jumps; for the seed fault
+    w_WT(0+) = 0.1456 rad/s, w_STATCOM(0+) = 0.0888 rad/s).  :attr:`pre_fault_z0` keeps the
+    pre-fault equilibrium.  No Jacobian is checked and :attr:`eigenvalues` is None; build no
+    initial region from it.
 
     Parameters
     ----------
@@ -73,6 +81,9 @@ class FaultOnSystem(PlantSystem):
         stage = Stage(f.network, f.id.astype(np.float64), f.iq.astype(np.float64), np.zeros(n), np.zeros(n))
         super().__init__(case, [stage])
         self.name = f"{case.name} (fault-on)"
+        self.pre_fault_z0 = self.z0.copy()
+        th = torch.as_tensor(self._start_theta, dtype=DTYPE).reshape(1, n)
+        self.z0 = self.z_from_zeta(th, torch.zeros_like(th), t=0.0, stage=0).numpy()[0]
 
     def _solve_equilibrium(self, tol: float = 1e-10, max_iter: int = 50) -> np.ndarray:
         return self._start_theta
@@ -201,26 +212,16 @@ class FaultScenario:
         return self.transfer(zz, tt)
 
 
-def _plant_transfer(case: PlantCase, fault_on: FaultOnSystem, post: PlantSystem):
-    """theta and zeta continuous at clearing, through :meth:`PlantSystem.jump` of a bridge system.
-
-    The bridge is the fault-on stage (any duration; 1 s here) followed by the post-fault stages,
-    so its switch from stage 0 to 1 is exactly the clearing switch (post-fault clock at 0).
-    """
-    first = fault_on.stages[0]
-    bridge = PlantSystem(case, [Stage(first.network, first.id, first.iq, first.did, first.diq, 1.0), *post.stages])
-
+def _plant_transfer(fault_on: FaultOnSystem, post: PlantSystem):
+    """theta and zeta continuous at clearing: zeta of the fault-on plant at tc, w of the post-fault one at t = 0."""
     def transfer(z: torch.Tensor, tc: torch.Tensor) -> torch.Tensor:
-        b = z.shape[0]
         ok = fault_on.is_state(z)
         out = torch.full_like(z, float("nan"))
         if bool(ok.any()):
-            x = fault_on.to_state(z[ok])
-            t = torch.full((int(ok.sum()),), 1.0, dtype=DTYPE)
-            zeros = torch.zeros(t.shape[0], dtype=torch.long)
-            xj = bridge.jump(x, t, zeros, zeros + 1)
-            out[ok] = post.to_z(xj)
-        return out if b else z.clone()
+            zo = z[ok]
+            zeta = fault_on.zeta(zo, t=tc[ok], stage=0)
+            out[ok] = post.z_from_zeta(zo[:, 0::2], zeta, t=0.0, stage=0)
+        return out if z.shape[0] else z.clone()
 
     return transfer
 
@@ -242,7 +243,7 @@ def fault_scenario(case: PlantCase, *, theta_halfwidth: float | None = POST_FAUL
     fo = fault_on_system(case)
     post = post_fault_system(case, theta_halfwidth=theta_halfwidth)
     ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(post, level=case.level)
-    return FaultScenario(fo, post, fo.z0.copy(), ell, _plant_transfer(case, fo, post), name=case.name, case=case)
+    return FaultScenario(fo, post, fo.z0.copy(), ell, _plant_transfer(fo, post), name=case.name, case=case)
 
 
 def with_partial_fault(case: PlantCase, retained_voltage: float = 0.0, frt_gain: float | None = None) -> PlantCase:

@@ -449,14 +449,20 @@ class PlantSystem(ODESystem):
         a, B, _, _ = self._aB(c, s, cy, sy, p, Ir, Ii)
         return self._vq(a, B, w)
 
-    def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
-        """Map the state across a switch: theta and zeta = u - kp vq are continuous."""
+    def _zeta_cols(self, th, u, t, stage):
+        """zeta_k = u_k - kp_k vq_k on per-sample columns (docs/model.md: the PI integrator)."""
+        vq = self._vq_cols(th, self._w(u), t, stage)
+        return [u[k] - self.kp[k] * vq[k] for k in range(self.n)]
+
+    def _u_of_zeta(self, th, zeta, t, stage, u=None):
+        """Newton on the algebraic loop ``u = kp (a + B w(u)) + zeta`` on per-sample columns.
+
+        Starts from ``u`` (default ``zeta``); stops when the largest step is below 1e-12 of the
+        largest |u| (a few iterations: kp B is about 1e-2), at most 30.
+        """
         n = self.n
-        cols = x.T.contiguous()
-        th, u = cols[:n], list(cols[n:])
-        vq_old = self._vq_cols(th, self._w(u), t, old)
-        zeta = [u[k] - self.kp[k] * vq_old[k] for k in range(n)]
-        p = self._params(new)
+        u = list(zeta) if u is None else list(u)
+        p = self._params(stage)
         Ir, Ii = self._currents(t, p)
         c, s, cy, sy = self._geometry(th)
         a, B, _, _ = self._aB(c, s, cy, sy, p, Ir, Ii)
@@ -470,7 +476,68 @@ class PlantSystem(ODESystem):
             step = max(float(d.abs().max()) for d in du) if du[0].numel() else 0.0
             if not step > 1e-12 * max(1.0, max(float(v.abs().max()) for v in u)):
                 break
-        return torch.stack(list(th) + u, dim=1)
+        return u
+
+    def _stage_rows(self, b: int, t, stage) -> tuple[torch.Tensor, torch.Tensor]:
+        tt = torch.as_tensor(t, dtype=DTYPE).reshape(-1).expand(b).contiguous()
+        k = self.n_stages - 1 if stage is None else stage
+        st = torch.as_tensor(k, dtype=torch.long).reshape(-1).expand(b).contiguous()
+        return tt, st
+
+    def zeta(self, z, t=0.0, stage=None) -> torch.Tensor:
+        """The PI integrator states ``zeta_k = u_k - kp_k vq_k`` at points ``z`` [rad/s], ``(batch, n)``.
+
+        Parameters
+        ----------
+        z : array_like, shape (batch, 2n)
+            Points in analysis coordinates.
+        t : float or array_like, shape (batch,)
+            Time [s] (matters only while currents ramp).
+        stage : int or array_like of int, shape (batch,), optional
+            Stage index (default: the last).
+        """
+        zz = self.check_z(z)
+        tt, st = self._stage_rows(zz.shape[0], t, stage)
+        x = self.to_state(zz)
+        n = self.n
+        cols = x.T.contiguous()
+        return torch.stack(self._zeta_cols(cols[:n], list(cols[n:]), tt, st), dim=1)
+
+    def z_from_zeta(self, theta, zeta, t=0.0, stage=None) -> torch.Tensor:
+        """The point whose angles are ``theta`` [rad] and PI integrators ``zeta`` [rad/s].
+
+        The PLL frequencies follow from the algebraic loop ``u = kp vq(theta, w(u)) + zeta``,
+        ``w = wmax tanh(u / wmax)``: the map a switch needs, where theta and zeta are continuous and
+        w jumps with the inputs (docs/model.md).
+
+        Parameters
+        ----------
+        theta, zeta : array_like, shape (batch, n)
+        t : float or array_like, shape (batch,)
+            Time [s].
+        stage : int or array_like of int, shape (batch,), optional
+            Stage index (default: the last).
+
+        Returns
+        -------
+        torch.Tensor, shape (batch, 2n)
+        """
+        th = torch.as_tensor(theta, dtype=DTYPE).reshape(-1, self.n)
+        ze = torch.as_tensor(zeta, dtype=DTYPE).reshape(-1, self.n)
+        if th.shape != ze.shape:
+            raise ValueError(f"theta has shape {tuple(th.shape)}, zeta {tuple(ze.shape)}")
+        tt, st = self._stage_rows(th.shape[0], t, stage)
+        thc = th.T.contiguous()
+        u = self._u_of_zeta(thc, list(ze.T.contiguous()), tt, st)
+        return self.to_z(torch.stack(list(thc) + u, dim=1))
+
+    def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
+        """Map the state across a switch: theta and zeta = u - kp vq are continuous."""
+        n = self.n
+        cols = x.T.contiguous()
+        th, u = cols[:n], list(cols[n:])
+        zeta = self._zeta_cols(th, u, t, old)
+        return torch.stack(list(th) + self._u_of_zeta(th, zeta, t, new, u), dim=1)
 
     # ------------------------------------------------------------------ equilibrium
     def _a_of_theta(self, theta: torch.Tensor) -> torch.Tensor:

@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 
 from .cases import PlantCase
 
-__all__ = ["ReferencePlant", "reference_trajectory"]
+__all__ = ["ReferencePlant", "reference_run", "reference_trajectory"]
 
 
 class ReferencePlant:
@@ -95,11 +95,18 @@ class ReferencePlant:
         return z
 
 
-def reference_trajectory(ref: ReferencePlant, z0, t0: float, t1: float, *, method: str = "DOP853",
-                         rtol: float = 1e-12, atol: float = 1e-12) -> np.ndarray:
-    """z at ``t1`` from ``z0`` at ``t0`` (either direction), stage by stage with solve_ivp.
+def reference_run(ref: ReferencePlant, y0, t0: float, t1: float, *, method: str = "DOP853", rtol: float = 1e-12,
+                  atol: float = 1e-12) -> tuple[np.ndarray, int]:
+    """The integration state ``y = [theta, zeta]`` at ``t1`` from ``y0`` at ``t0`` (either direction).
 
-    ``theta`` and ``zeta`` are carried continuously across each switching instant.
+    Stage by stage with solve_ivp; ``y`` is carried unchanged across each switching instant, which
+    is the model's rule that theta and zeta are continuous there (docs/model.md).
+
+    Returns
+    -------
+    y : ndarray, shape (2n,)
+    stage : int
+        The stage the run ended in (at a switching instant: the one it ran in up to it).
     """
     d = 1.0 if t1 >= t0 else -1.0
     K = len(ref.stages)
@@ -109,7 +116,7 @@ def reference_trajectory(ref: ReferencePlant, z0, t0: float, t1: float, *, metho
         return int(sum(1 for s in switches if (s <= t if d > 0 else s < t)))
 
     k = stage_at(t0)
-    y = ref.from_z(z0, t0, k)
+    y = np.array(y0, dtype=float)
     t = t0
     while True:
         if d > 0:
@@ -123,5 +130,18 @@ def reference_trajectory(ref: ReferencePlant, z0, t0: float, t1: float, *, metho
             y = sol.y[:, -1]
         t = t_next
         if t == t1:
-            return ref.to_z(y, t, k)
+            return y, k
         k += 1 if d > 0 else -1
+
+
+def reference_trajectory(ref: ReferencePlant, z0, t0: float, t1: float, *, method: str = "DOP853",
+                         rtol: float = 1e-12, atol: float = 1e-12) -> np.ndarray:
+    """z at ``t1`` from ``z0`` at ``t0`` (either direction), stage by stage with solve_ivp.
+
+    ``theta`` and ``zeta`` are carried continuously across each switching instant
+    (:func:`reference_run`).
+    """
+    switches = list(ref.starts[1:])
+    k0 = int(sum(1 for s in switches if (s <= t0 if t1 >= t0 else s < t0)))
+    y, k1 = reference_run(ref, ref.from_z(z0, t0, k0), t0, t1, method=method, rtol=rtol, atol=atol)
+    return ref.to_z(y, t1, k1)

@@ -77,8 +77,8 @@ def test_samples_interpolate_between_grid_points():
 
 
 #: The seed fault's CCT [s]: ``clearing_windows(fault_scenario(seed_fault_case()), 1.2, 0.01)``
-#: brackets it as (0.7547 stable, 0.7548 unstable) (benchmarks/bench_cct.py prints it).
-SEED_CCT = 0.7547
+#: brackets it as (0.7382 stable, 0.7383 unstable) (benchmarks/bench_cct.py prints it).
+SEED_CCT = 0.7382
 
 
 def test_guided_confirmation_of_the_seed_cct_from_an_estimate_1ms_off():

@@ -75,7 +75,7 @@ def test_cct_prints_windows_and_writes_figures(trained, tmp_path):
                                    "--verify", "--resolution", 0.1, "--out", tmp_path / "cct"])
     assert rc == 0, stderr
     assert "surrogate estimate (seed)" in stdout and "ground truth:" in stdout
-    # the seed CCT is 754.7 ms: the ground truth is stable for every clearing time up to 300 ms
+    # the seed CCT is 738.2 ms: the ground truth is stable for every clearing time up to 300 ms
     assert "stable for every clearing time up to t_max = 300.0 ms" in stdout
     for name in ("fault_trajectory.png", "clearing_traces.png", "cct.txt"):
         assert (tmp_path / "cct" / name).stat().st_size > 0, name

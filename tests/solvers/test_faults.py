@@ -9,7 +9,7 @@ from solvers.cases import CaseError, I_PK, N_WT, V_PK, load_case, save_case, see
 from solvers.faults import fault_on_system, fault_scenario, post_fault_system, seed_fault_case, with_partial_fault
 from solvers.integrate import integrate
 from solvers.plant import Stage
-from solvers.reference import ReferencePlant, reference_trajectory
+from solvers.reference import ReferencePlant, reference_run
 
 
 def test_partial_fault_currents_and_toml_round_trip(tmp_path):
@@ -79,9 +79,22 @@ def test_no_fault_is_a_named_error():
             fn(c)
 
 
-def test_fault_on_system_starts_at_the_pre_fault_equilibrium():
-    fo = fault_on_system(seed_case())
-    np.testing.assert_allclose(fo.z0, solvers.seed_system().z0)
+def test_fault_on_system_starts_where_zeta_is_continuous():
+    """At inception theta and zeta keep their pre-fault values (0 for zeta) and w jumps (docs/model.md)."""
+    case = seed_case()
+    fo = fault_on_system(case)
+    pre = solvers.seed_system()
+    np.testing.assert_allclose(fo.pre_fault_z0, pre.z0)
+    np.testing.assert_array_equal(fo.z0[0::2], pre.z0[0::2])
+    # zeta of the pre-fault equilibrium is 0 in the pre-fault plant, and stays 0 in the fault-on one
+    np.testing.assert_allclose(pre.zeta(pre.z0).numpy(), 0.0, atol=1e-12)
+    np.testing.assert_allclose(_zeta(fo, fo.z0[None]).numpy(), 0.0, atol=1e-12)
+    # w(0+) = sat(kp vq_fault(0+) + 0), by the reference model's own Newton on (theta, zeta = 0)
+    ref = ReferencePlant(case, fo.stages)
+    u = ref.solve_u(pre.z0[0::2], np.zeros(2), 0.0, 0)
+    np.testing.assert_allclose(fo.z0[1::2], ref.wmax * np.tanh(u / ref.wmax), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(fo.z0[1::2], [0.14555, 0.08875], atol=5e-6)
+    assert fault_scenario(case).start.tolist() == fo.z0.tolist()
     assert fo.eigenvalues is None and fo.n_stages == 1
     assert float(fo.stages[0].network.E[0].real) == 0.0
     assert solvers.post_fault_system is post_fault_system
@@ -114,22 +127,81 @@ def test_theta_and_zeta_continuous_at_clearing_and_ramp_end():
     np.testing.assert_allclose(zeta_after, zeta_before, atol=1e-5)
 
 
+def _reference_stages(case, tc):
+    """The seed fault's stages written from the case data alone: fault-on for tc, id ramp, steady."""
+    f, n = case.fault, case.n
+    target = np.array([c.id for c in case.converters])
+    gap = target - f.id
+    ramp = np.where(f.ramp_rate > 0, np.abs(gap) / np.where(f.ramp_rate > 0, f.ramp_rate, 1.0), 0.0)
+    rate = np.where(ramp > 0, np.sign(gap) * f.ramp_rate, 0.0)
+    zeros = np.zeros(n)
+    return [Stage(f.network, f.id, f.iq, zeros, zeros, float(tc)),
+            Stage(case.network, f.id, f.iq_post, rate, zeros, float(ramp.max())),
+            Stage(case.network, target, f.iq_post, zeros, zeros)]
+
+
+def _reference_fault(case, tc, t_end):
+    """Reference state y = (theta, zeta) at ``t_end`` after inception: starts at (theta0, zeta = 0), carried across."""
+    th0 = solvers.seed_system().z0[0::2] if case.name == "seed" else solvers.PlantSystem(case).z0[0::2]
+    ref = ReferencePlant(case, _reference_stages(case, tc))
+    y, k = reference_run(ref, np.concatenate([th0, np.zeros(case.n)]), 0.0, t_end, rtol=1e-11, atol=1e-11)
+    return ref, y, k, th0
+
+
+def test_fault_on_trajectory_matches_the_reference_from_the_pre_fault_state():
+    """The fault-on run vs solve_ivp of the plain model in (theta, zeta), started at (theta0, 0)."""
+    case = seed_case()
+    sc = fault_scenario(case)
+    from solvers.clearing import fault_on_trajectory
+
+    ts = np.array([0.1, 0.3, 0.74])
+    ours, _ = fault_on_trajectory(sc, ts, rtol=1e-11, atol=1e-11)
+    for k, t in enumerate(ts):
+        ref, y, stage, _ = _reference_fault(case, 5.0, float(t))
+        np.testing.assert_allclose(ours[k].numpy(), ref.to_z(y, float(t), stage), rtol=0, atol=1e-7)
+    # the issue's figure: w_WT(0.1 s) by the model's equations is 1.018 rad/s (0.873 with w continuous)
+    assert abs(float(ours[0, 1]) - 1.018) < 1e-3
+
+
 def test_fault_then_post_fault_matches_the_scipy_reference():
     """Fault-on run, switch, post-fault run vs solve_ivp of the plain model with theta, zeta carried."""
     case = seed_case()
     sc = fault_scenario(case)
     from solvers.clearing import fault_on_trajectory
 
-    tcs = np.array([0.6])
-    z_fo, _ = fault_on_trajectory(sc, tcs, rtol=1e-10, atol=1e-10)
-    zp = sc.to_post_fault(z_fo, torch.as_tensor(tcs))
-    tau = 0.6   # across the end of the ramp at 0.5 s
-    ours = integrate(sc.post_fault, zp, 0.0, tau, rtol=1e-10, atol=1e-10).z.numpy()
-    f = case.fault
-    for k, tc in enumerate(tcs):
-        stages = [Stage(f.network, f.id, f.iq, np.zeros(2), np.zeros(2), float(tc)), *sc.post_fault.stages]
-        ref = reference_trajectory(ReferencePlant(case, stages), sc.start, 0.0, tc + tau, rtol=1e-11, atol=1e-11)
-        np.testing.assert_allclose(ours[k], ref, rtol=0, atol=2e-5)
+    tc, tau = 0.6, 0.6   # across the end of the ramp at 0.5 s
+    z_fo, _ = fault_on_trajectory(sc, np.array([tc]), rtol=1e-10, atol=1e-10)
+    zp = sc.to_post_fault(z_fo, torch.tensor([tc]))
+    ours = integrate(sc.post_fault, zp, 0.0, tau, rtol=1e-10, atol=1e-10).z.numpy()[0]
+    ref, y, stage, _ = _reference_fault(case, tc, tc + tau)
+    np.testing.assert_allclose(ours, ref.to_z(y, tc + tau, stage), rtol=0, atol=2e-5)
+
+
+def test_seed_cct_agrees_with_the_reference_model():
+    """The CCT by bisection on the reference model (solve_ivp in (theta, zeta), no plant code) and by the project.
+
+    Reference: a clearing time is stable when 3 s after clearing the angles are back at theta0
+    (within 1e-3 rad); an unstable one has slipped poles by then.  Its edge, bisected to 0.05 ms,
+    lies at 738.2 ms; the project's ground truth puts the same clearing times on the same sides.
+    """
+    from solvers.clearing import clearing_outcomes
+
+    case = seed_case()
+
+    def ref_stable(tc):
+        _, y, _, th0 = _reference_fault(case, tc, tc + 3.0)
+        d = np.abs(y[:2] - th0).max()
+        assert d < 1e-3 or d > 1.0          # settled or slipped: nothing in between at 3 s
+        return d < 1e-3
+
+    lo, hi = 0.730, 0.750
+    assert ref_stable(lo) and not ref_stable(hi)
+    while hi - lo > 5e-5:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ref_stable(mid) else (lo, mid)
+    assert 0.7381 < lo < 0.7384
+    out = clearing_outcomes(fault_scenario(case), [lo - 1e-4, hi + 1e-4])
+    assert out.stable.tolist() == [True, False]
 
 
 def test_post_fault_domain_holds_the_fault_on_states():
