@@ -24,8 +24,8 @@ import numpy as np
 import torch
 
 from solvers.clearing import (
-    CLEARING_ATOL, CLEARING_RTOL, ClearingResult, check_resolution, check_seconds, clearing_outcomes,
-    clearing_windows, fault_on_trajectory, refine_edges, windows_from,
+    CLEARING_ATOL, CLEARING_RTOL, ClearingResult, cct_lines, check_resolution, check_seconds, clearing_outcomes,
+    clearing_windows, critical_clearing_time, fault_on_trajectory, refine_edges, windows_from,
 )
 from solvers.faults import FaultScenario, fault_scenario
 from solvers.system import DTYPE
@@ -112,7 +112,8 @@ class CCTEstimate:
     edges : list of (float, str)
         Each refined change of class, midway in its bracket [s], ``"exit"`` or ``"entry"``.
     cct : float or None
-        End of the first window [s]; None when stable up to t_max.
+        End of the window that starts at tc = 0 [s]; 0.0 when tc = 0 is classified unstable; None
+        when stable up to t_max (:func:`solvers.clearing.critical_clearing_time`).
     t_max, step, tol, threshold : float
     seconds : float
         Time of the estimate itself (classification and refinement) [s], without the fault-on run
@@ -139,14 +140,7 @@ class CCTEstimate:
         ms = 1e3
         lines = [f"surrogate estimate ({self.name}): trajectory every {self.step * ms:g} ms up to "
                  f"{self.t_max * ms:.1f} ms, edges to {self.tol * ms:g} ms"]
-        if self.cct is None:
-            lines.append(f"CCT: stable for every clearing time up to t_max = {self.t_max * ms:.1f} ms")
-        elif not self.windows:
-            lines.append("CCT: none: no clearing time is classified stable")
-        else:
-            lines.append(f"CCT: {self.cct * ms:.1f} ms")
-        for k, (a, b) in enumerate(self.windows):
-            lines.append(f"stable window {k + 1}: {a * ms:.1f} .. {b * ms:.1f} ms")
+        lines += cct_lines(self.cct, self.windows, self.t_max)
         lines.append(f"{self.n_queries} surrogate queries in {self.seconds * ms:.1f} ms")
         return "\n".join(lines)
 
@@ -201,9 +195,8 @@ def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: floa
     tt, yy, _, _ = refine_edges(ev, t, y, tol, points_per_pass=15)
     windows = windows_from(tt, yy)
     edges = [(float(0.5 * (tt[k] + tt[k + 1])), "exit" if yy[k] else "entry") for k in np.nonzero(yy[1:] != yy[:-1])[0]]
-    cct = None if yy.all() else (windows[0][1] if windows else 0.0)
-    return CCTEstimate(t, proba, y, windows, edges, cct, float(t_max), float(step), float(tol), float(threshold),
-                       time.perf_counter() - t0, n_q, sc.name)
+    return CCTEstimate(t, proba, y, windows, edges, critical_clearing_time(tt, yy), float(t_max), float(step),
+                       float(tol), float(threshold), time.perf_counter() - t0, n_q, sc.name)
 
 
 @dataclass
@@ -296,8 +289,7 @@ def guided_clearing(scenario, estimate: CCTEstimate, *, tol: float = 1e-4, horiz
     y_all = np.concatenate([[stable0], ylo, yhi, [bool(estimate.stable[-1])]])
     o = np.argsort(t_all, kind="stable")
     windows = windows_from(t_all[o], y_all[o])
-    cct = None if y_all.all() else (windows[0][1] if windows else 0.0)
-    return GuidedResult(brackets, windows, cct, n_sim, n_fo)
+    return GuidedResult(brackets, windows, critical_clearing_time(t_all[o], y_all[o]), n_sim, n_fo)
 
 
 @dataclass

@@ -31,8 +31,8 @@ from .labels import label_details
 from .status import Status
 from .system import DTYPE
 
-__all__ = ["ClearingResult", "clearing_windows", "clearing_outcomes", "fault_on_trajectory", "CLEARING_RTOL",
-           "CLEARING_ATOL"]
+__all__ = ["ClearingResult", "clearing_windows", "clearing_outcomes", "critical_clearing_time", "fault_on_trajectory",
+           "CLEARING_RTOL", "CLEARING_ATOL"]
 
 #: Tolerances of the ground-truth runs: an edge resolved to 0.1 ms needs post-fault labels that
 #: are right for states 1e-4 s of fault-on motion from the region's boundary.
@@ -171,8 +171,9 @@ class ClearingResult:
     brackets : list of (float, float, str)
         Each refined edge: ``(stable side, unstable side, "exit" | "entry")`` [s].
     cct : float or None
-        End of the first window [s]; None when every clearing time up to t_max is stable (the
-        CCT lies beyond t_max); 0.0 when no clearing time is stable.
+        End of the stable window that starts at tc = 0 [s] (:func:`critical_clearing_time`): 0.0
+        when clearing at once is already unstable; None when every clearing time up to t_max is
+        stable (the CCT lies beyond t_max).
     t_max, resolution, tol, horizon : float
         What produced it [s].
     n_simulations : int
@@ -215,16 +216,7 @@ class ClearingResult:
         ms = 1e3
         lines = [f"fault {self.name}: clearing times 0 .. {self.t_max * ms:.1f} ms, grid {self.resolution * ms:g} ms, "
                  f"edges to {self.tol * ms:g} ms"]
-        if self.cct is None:
-            lines.append(f"CCT: stable for every clearing time up to t_max = {self.t_max * ms:.1f} ms "
-                         "(no critical clearing time within t_max)")
-        elif not self.windows:
-            lines.append("CCT: none: no clearing time on the grid is stable")
-        else:
-            lines.append(f"CCT: {self.cct * ms:.1f} ms")
-        for k, (a, b) in enumerate(self.windows):
-            end = " (t_max)" if b >= self.t_max else ""
-            lines.append(f"stable window {k + 1}: {a * ms:.1f} .. {b * ms:.1f} ms{end}")
+        lines += cct_lines(self.cct, self.windows, self.t_max)
         lines.append(f"{self.n_simulations} post-fault simulations, {self.n_fault_on_runs} fault-on runs; "
                      f"grid statuses {self.status_counts()}")
         return "\n".join(lines)
@@ -266,6 +258,39 @@ def windows_from(t: np.ndarray, y: np.ndarray) -> list[tuple[float, float]]:
             out.append((float(start), float(t[k])))
             start = None
     return out
+
+
+def critical_clearing_time(t: np.ndarray, y: np.ndarray) -> float | None:
+    """The CCT of outcomes ``y`` at sorted clearing times ``t`` [s]: the one rule of the project.
+
+    The CCT is the end of the stable window that starts at tc = 0 (the last clearing time before
+    the first unstable one); 0.0 when clearing at tc = 0 is already unstable (however many stable
+    windows follow); None when every clearing time is stable (the CCT lies beyond the last one).
+    """
+    y = np.asarray(y, bool)
+    if len(y) == 0 or y.all():
+        return None
+    first_bad = int(np.argmin(y))
+    return 0.0 if first_bad == 0 else float(np.asarray(t, float)[first_bad - 1])
+
+
+def cct_lines(cct: float | None, windows, t_max: float) -> list[str]:
+    """The CCT and the stable windows as text lines [ms] (the summaries of every CCT result)."""
+    ms = 1e3
+    if cct is None:
+        lines = [f"CCT: stable for every clearing time up to t_max = {t_max * ms:.1f} ms "
+                 "(no critical clearing time within t_max)"]
+    elif not windows:
+        lines = ["CCT: 0.0 ms: no clearing time is stable"]
+    elif cct == 0.0:
+        lines = [f"CCT: 0.0 ms: clearing at once (tc = 0) is already unstable; the stable windows below "
+                 "open later"]
+    else:
+        lines = [f"CCT: {cct * ms:.1f} ms"]
+    for k, (a, b) in enumerate(windows):
+        end = " (t_max)" if b >= t_max else ""
+        lines.append(f"stable window {k + 1}: {a * ms:.1f} .. {b * ms:.1f} ms{end}")
+    return lines
 
 
 def refine_edges(evaluate, t: np.ndarray, y: np.ndarray, tol: float, points_per_pass: int = 9,
@@ -373,15 +398,9 @@ def clearing_windows(
             brackets.append((float(t[k]), float(t[k + 1]), "exit"))
         else:
             brackets.append((float(t[k + 1]), float(t[k]), "entry"))
-    if y.all():
-        cct = None
-    elif not windows:
-        cct = 0.0
-    else:
-        cct = windows[0][1]
     return ClearingResult(
         t_clear=grid, stable=out.stable, status=out.status, time_to_region=out.time_to_region,
-        windows=windows, brackets=brackets, cct=cct, t_max=t_max, resolution=resolution, tol=tol,
+        windows=windows, brackets=brackets, cct=critical_clearing_time(t, y), t_max=t_max, resolution=resolution, tol=tol,
         horizon=float(horizon), n_simulations=len(grid) + n_ref, n_fault_on_runs=1 + passes,
         evaluated_t=t, evaluated_stable=y, name=sc.name,
     )

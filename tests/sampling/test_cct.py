@@ -38,6 +38,17 @@ def test_estimate_windows_on_the_trajectory():
     assert "CCT: 166." in est.summary()
 
 
+def test_cct_is_zero_when_clearing_at_once_is_unstable():
+    """The same rule as the ground truth: a first window that opens after tc = 0 gives CCT 0, not its end."""
+    sc = disc_scenario()
+    late = FaultScenario(sc.fault_on, sc.post_fault, start=[2.0, 0.0], name="late")
+    est = estimate_cct(DiscModel(), late, t_max=1.0)
+    assert len(est.windows) == 1 and abs(est.windows[0][1] - 2 / 3) < 1e-4
+    assert est.cct == 0.0
+    g = guided_clearing(late, est, rtol=1e-9, atol=1e-9)
+    assert g.cct == 0.0 and len(g.brackets) == 2
+
+
 def test_guided_confirmation_takes_few_simulations_and_matches():
     sc = disc_scenario()
     # a slightly wrong surrogate (radius 0.999): the guide walks to the true edges

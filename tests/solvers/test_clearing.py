@@ -83,3 +83,26 @@ def test_refine_edges_and_windows_helpers():
     w = windows_from(t2, y2)
     assert abs(w[0][1] - 0.3337) < 1e-4 and abs(w[1][0] - 0.71234) < 1e-4 and passes == len(calls) - 1
     assert calls[1:] == [30, 30, 30]
+
+
+def test_cct_is_zero_when_clearing_at_once_is_unstable():
+    """Started at (2, 0) the circle is outside the disc until 1/3 s and inside until 2/3 s: CCT 0, not 2/3 s."""
+    sc = disc_scenario()
+    late = FaultScenario(sc.fault_on, sc.post_fault, start=[2.0, 0.0], name="late")
+    r = clearing_windows(late, t_max=1.0, resolution=0.05, rtol=1e-9, atol=1e-9)
+    assert len(r.windows) == 1 and abs(r.windows[0][0] - 1 / 3) <= 1.2e-4 and abs(r.windows[0][1] - 2 / 3) <= 1.2e-4
+    assert r.cct == 0.0
+    assert "CCT: 0.0 ms: clearing at once (tc = 0) is already unstable" in r.summary()
+
+
+@pytest.mark.parametrize("y, want", [
+    ([True, True, False, True], 0.2),
+    ([False, True, True, False], 0.0),
+    ([False, False], 0.0),
+    ([True, True, True, True], None),
+    ([True, False, False, False], 0.0),
+])
+def test_critical_clearing_time_rule(y, want):
+    from solvers.clearing import critical_clearing_time
+
+    assert critical_clearing_time(np.array([0.0, 0.2, 0.4, 0.6])[: len(y)], np.array(y)) == want
