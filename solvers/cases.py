@@ -194,10 +194,17 @@ class PlantCase:
             derived = ()
             v_ret = k_frt = None
             if partial:
+                explicit = [k for k in ("network", "id", "iq") if k in fd]
+                if explicit:
+                    given = [k for k in ("retained_voltage", "frt_gain") if k in fd]
+                    raise CaseError(
+                        f"{source}: fault.{' and fault.'.join(given)} derive the fault-on network, id and iq, so "
+                        f"fault.{', fault.'.join(explicit)} cannot be given with them: describe the fault either "
+                        "way, not both"
+                    )
                 v_ret, k_frt = _check_partial(fd.get("retained_voltage", 0.0), fd.get("frt_gain"))
-                pnet, pid, piq = partial_fault(network, converters, v_ret, k_frt) if (
-                    "network" not in fd or "id" not in fd or "iq" not in fd) else (None, None, None)
-                derived = tuple(k for k in ("network", "id", "iq") if k not in fd)
+                pnet, pid, piq = partial_fault(network, converters, v_ret, k_frt)
+                derived = ("network", "id", "iq")
             if "network" in fd:
                 fn = fd["network"]
                 _require(fn, ("R", "L", "E_d"), f"{source}: fault.network")

@@ -195,6 +195,9 @@ class NetworkDescription:
         """The same network with ``bus`` bolted to ground (a fault): a zero-impedance shunt."""
         if bus not in self.buses:
             raise CaseError(f"fault.short_bus: {bus!r} is not a bus of the network")
+        if bus == self.grid.bus:
+            raise CaseError(f"fault.short_bus: {bus!r} is the grid's ideal source bus, whose voltage the source holds: "
+                            "a fault there changes nothing; fault a bus behind the grid impedance")
         return replace(self, grounded=self.grounded + (bus,))
 
 

@@ -40,13 +40,49 @@ def test_partial_fault_currents_and_toml_round_trip(tmp_path):
     np.testing.assert_allclose(b.network.R, s.network.R)
 
 
-def test_explicit_currents_override_partial_fault():
+@pytest.mark.parametrize("extra", [
+    {"id": [1000.0, 0.0], "iq": [2000.0, 0.0]},
+    {"id": [1000.0, 0.0]},
+    {"iq": [2000.0, 0.0]},
+    {"network": {"R": [[1e-4, 0.0], [0.0, 1e-4]], "L": [[1e-6, 0.0], [0.0, 1e-6]], "E_d": [0.0, 0.0]}},
+])
+@pytest.mark.parametrize("partial", [{"retained_voltage": 0.5}, {"frt_gain": 1.0},
+                                     {"retained_voltage": 0.5, "frt_gain": 1.0}])
+def test_partial_fault_and_explicit_fields_contradict(partial, extra):
+    """retained_voltage / frt_gain derive the network and currents: explicit ones beside them are an error."""
     d = seed_case().to_dict()
-    d["fault"] = {"retained_voltage": 0.5, "frt_gain": 1.0, "id": [1000.0, 0.0], "iq": [2000.0, 0.0],
-                  "ramp_rate": [1e5, 0.0]}
-    c = solvers.PlantCase.from_dict(d)
-    assert c.fault.id[0] == 1000.0 and c.fault.iq[1] == 0.0 and c.fault.network.E[0] == pytest.approx(0.5 * V_PK)
-    assert c.fault.to_dict()["id"] == [1000.0, 0.0] and "network" not in c.fault.to_dict()
+    d["fault"] = {**partial, **extra, "ramp_rate": [1e5, 0.0]}
+    with pytest.raises(CaseError) as exc:
+        solvers.PlantCase.from_dict(d)
+    msg = str(exc.value)
+    assert "\n" not in msg and "cannot be given with them" in msg
+    for key in (*partial, *extra):
+        assert f"fault.{key}" in msg
+
+
+def test_partial_fault_with_an_explicit_network_says_so():
+    """Not "fault.network must be given" (it is given): the message names the contradiction."""
+    d = seed_case().to_dict()
+    d["fault"] = {"retained_voltage": 0.2, "network": d["network"], "id": [0.0, 0.0], "iq": [0.0, 0.0]}
+    with pytest.raises(CaseError, match="describe the fault either way, not both") as exc:
+        solvers.PlantCase.from_dict(d)
+    assert "must be given" not in str(exc.value)
+
+
+def test_network_description_fault_contradictions(tmp_path):
+    """short_bus is a bolted fault: no retained_voltage beside it; and no fault at the ideal source bus."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "cases" / "seed_network.toml").read_text()
+    bad = tmp_path / "partial.toml"
+    bad.write_text(text.replace('short_bus = "POC"', 'short_bus = "POC"\nretained_voltage = 0.3'))
+    with pytest.raises(CaseError, match=r"fault.short_bus is a bolted fault at that bus, so fault.retained_voltage"):
+        load_case(bad)
+    grid = tmp_path / "grid.toml"
+    grid.write_text(text.replace('short_bus = "POC"', 'short_bus = "GRID"'))
+    with pytest.raises(CaseError, match="'GRID' is the grid's ideal source bus.*changes nothing"):
+        load_case(grid)
+    assert load_case(Path(__file__).resolve().parents[2] / "cases" / "seed_network.toml").fault.retained_voltage is None
 
 
 @pytest.mark.parametrize("field, value, message", [
