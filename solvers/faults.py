@@ -38,7 +38,10 @@ __all__ = [
     "fault_scenario",
     "seed_fault_case",
     "with_partial_fault",
+    "ramp_plan",
+    "RampPlan",
     "POST_FAULT_THETA_HALFWIDTH",
+    "FAST_RAMP_SATURATION",
 ]
 
 #: Domain half-width of the post-fault angles [rad]: wider than the pre-fault 2 pi, since a
@@ -111,12 +114,77 @@ def fault_on_system(case: PlantCase) -> FaultOnSystem:
     return FaultOnSystem(case)
 
 
+#: An id ramp is taken as its limit (:func:`ramp_plan`) where it alone could drive another PLL this
+#: many times past its frequency limit, ``kp_k |L_kj| |dId_j/dt| >= 10 wmax_k`` (k != j): w can
+#: then come within 4e-9 of wmax during the ramp, where a point no longer resolves u, and the
+#: ramp is shorter than ``kp_k |L_kj| |dId_j| / (10 wmax_k)`` (36 us for the seed WT, above
+#: 7.9e9 A/s), during which an angle moves by at most 1.2 mrad.
+FAST_RAMP_SATURATION = 10.0
+
+
+@dataclass(frozen=True)
+class RampPlan:
+    """How the id references return after clearing (:func:`ramp_plan`).
+
+    Attributes
+    ----------
+    start, target : ndarray, shape (n,)
+        id at clearing (the fault value) and at the operating point [A peak].
+    duration : ndarray, shape (n,)
+        Length of each integrated ramp [s] (0 for a step or a ramp taken as its limit).
+    rate : ndarray, shape (n,)
+        Signed rate of each integrated ramp [A/s].
+    impulse : ndarray, shape (n,)
+        The change ``target - start`` of each ramp taken as its limit [A peak] (0 elsewhere).
+    """
+
+    start: np.ndarray
+    target: np.ndarray
+    duration: np.ndarray
+    rate: np.ndarray
+    impulse: np.ndarray
+
+
+def ramp_plan(case: PlantCase) -> RampPlan:
+    """The post-fault id ramps of ``case.fault``: which are integrated and which are taken as their limit.
+
+    A ramp of rate ``r`` changes the terminal voltages by ``L dI/dt``; as ``r`` grows its duration
+    shrinks as ``1/r`` while the PI integrators still gain ``ki * integral of vq dt``, whose ramp
+    part tends to ``ki_k sum_j L_kj dI_j sin(theta_j - theta_k)`` (the q-part of ``L dI e^{j(theta_j -
+    theta_k)}``); every other term vanishes with the duration.  So a ramp faster than
+    :data:`FAST_RAMP_SATURATION` allows is taken as that limit: a step of id at clearing with
+    that jump of zeta (:meth:`FaultScenario.transfer`), theta continuous.  A step
+    (``ramp_rate = 0``) is the ideal switch of docs/model.md: theta and zeta continuous.
+    """
+    f = _require_fault(case)
+    n = case.n
+    target = np.array([c.id for c in case.converters], dtype=np.float64)
+    start = f.id.astype(np.float64)
+    L = np.abs(case.network.L)
+    # an id ramp acts on the other ports' q-voltages only (the own port's is L_jj dId_j sin 0 = 0)
+    reach = np.array([max((c.kp * L[k, j] / c.wmax for k, c in enumerate(case.converters) if k != j), default=0.0)
+                      for j in range(n)])
+    duration, rate, impulse = np.zeros(n), np.zeros(n), np.zeros(n)
+    for j in range(n):
+        gap = target[j] - start[j]
+        if gap == 0 or f.ramp_rate[j] <= 0:
+            continue
+        if reach[j] * f.ramp_rate[j] >= FAST_RAMP_SATURATION:
+            impulse[j] = gap
+        else:
+            duration[j] = abs(gap) / f.ramp_rate[j]
+            rate[j] = math.copysign(f.ramp_rate[j], gap)
+    return RampPlan(start, target, duration, rate, impulse)
+
+
 def post_fault_system(case: PlantCase, *, theta_halfwidth: float | None = None) -> PlantSystem:
     """The post-fault plant, t = 0 at the clearing instant (docs/model.md, the seed fault).
 
     The network is the pre-fault one; iq steps to ``fault.iq_post`` at once and each id moves from
     its fault value to its operating value at ``fault.ramp_rate``.  One stage per ramp segment,
-    ending with the constant operating point.
+    ending with the constant operating point.  A ramp too fast to integrate is taken as its
+    limit (:func:`ramp_plan`): id is at its operating value from t = 0 here, and the jump of zeta
+    belongs to the clearing switch (:func:`fault_scenario`).
 
     Parameters
     ----------
@@ -131,15 +199,9 @@ def post_fault_system(case: PlantCase, *, theta_halfwidth: float | None = None) 
     if theta_halfwidth is not None:
         case = case.with_(theta_halfwidth=float(theta_halfwidth))
     n = case.n
-    target = np.array([c.id for c in case.converters])
-    start = f.id.astype(np.float64)
-    ends = np.full(n, 0.0)
-    rate = np.zeros(n)
-    for k in range(n):
-        gap = target[k] - start[k]
-        if gap != 0 and f.ramp_rate[k] > 0:
-            ends[k] = abs(gap) / f.ramp_rate[k]
-            rate[k] = math.copysign(f.ramp_rate[k], gap)
+    plan = ramp_plan(case)
+    target, ends, rate = plan.target, plan.duration, plan.rate
+    start = np.where(ends > 0, plan.start, target)
     cuts = sorted({float(e) for e in ends if e > 0})
     stages = []
     t_prev = 0.0
@@ -212,15 +274,21 @@ class FaultScenario:
         return self.transfer(zz, tt)
 
 
-def _plant_transfer(fault_on: FaultOnSystem, post: PlantSystem):
-    """theta and zeta continuous at clearing: zeta of the fault-on plant at tc, w of the post-fault one at t = 0."""
+def _plant_transfer(fault_on: FaultOnSystem, post: PlantSystem, impulse: np.ndarray):
+    """theta and zeta continuous at clearing (zeta plus the limit of the ramps too fast to integrate)."""
+    jumps = [(k, j, post.ki[k] * float(post.stages[0].network.L[k, j]) * float(impulse[j]))
+             for k in range(post.n) for j in range(post.n) if impulse[j] != 0 and post.stages[0].network.L[k, j] != 0]
+
     def transfer(z: torch.Tensor, tc: torch.Tensor) -> torch.Tensor:
         ok = fault_on.is_state(z)
         out = torch.full_like(z, float("nan"))
         if bool(ok.any()):
             zo = z[ok]
             zeta = fault_on.zeta(zo, t=tc[ok], stage=0)
-            out[ok] = post.z_from_zeta(zo[:, 0::2], zeta, t=0.0, stage=0)
+            th = zo[:, 0::2]
+            for k, j, c in jumps:
+                zeta[:, k] += c * torch.sin(th[:, j] - th[:, k])
+            out[ok] = post.z_from_zeta(th, zeta, t=0.0, stage=0)
         return out if z.shape[0] else z.clone()
 
     return transfer
@@ -243,7 +311,7 @@ def fault_scenario(case: PlantCase, *, theta_halfwidth: float | None = POST_FAUL
     fo = fault_on_system(case)
     post = post_fault_system(case, theta_halfwidth=theta_halfwidth)
     ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(post, level=case.level)
-    return FaultScenario(fo, post, fo.z0.copy(), ell, _plant_transfer(fo, post), name=case.name, case=case)
+    return FaultScenario(fo, post, fo.z0.copy(), ell, _plant_transfer(fo, post, ramp_plan(case).impulse), name=case.name, case=case)
 
 
 def with_partial_fault(case: PlantCase, retained_voltage: float = 0.0, frt_gain: float | None = None) -> PlantCase:

@@ -75,8 +75,18 @@ def _resolve(system, kind, horizon, roa_horizon):
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     if kind == "tlroa":
-        return positive_number("horizon [s]", horizon)
-    return positive_number("roa_horizon [s]", roa_horizon)
+        T = positive_number("horizon [s]", horizon)
+    else:
+        T = positive_number("roa_horizon [s]", roa_horizon)
+    switches = tuple(getattr(system, "switch_times", ()))
+    if switches and switches[-1] >= T:
+        raise ValueError(
+            f"{system.name}: its inputs become constant only {switches[-1]:.6g} s after t = 0 (the start of its last "
+            f"stage, e.g. the end of a fault's id ramp), not before the {kind} horizon of {T:g} s: A_ini counts only "
+            "in the last stage, so every label would be False; shorten the ramp (fault.ramp_rate [A/s]) or lengthen "
+            "the horizon"
+        )
+    return T
 
 
 @dataclass(frozen=True)

@@ -261,3 +261,51 @@ def test_reverse_time_tlroa_of_the_staged_post_fault_plant():
     # boundary points need a little more than T (they are on the boundary); interior ones less
     y2 = solvers.label(post, pts, horizon=1.05, kind="tlroa", ellipsoid=sc.ellipsoid, rtol=1e-9, atol=1e-9)
     assert y2.all()
+
+
+def _with_ramp_rate(rate):
+    case = seed_case()
+    f = case.fault
+    fault = type(f)(f.network, f.id, f.iq, f.iq_post, np.array([float(rate), 0.0]), f.retained_voltage, f.frt_gain,
+                    f.derived)
+    return case.with_(fault=fault)
+
+
+def test_a_very_fast_ramp_is_its_limit_not_a_numerical_failure():
+    """Above 7.9e9 A/s the ramp is a step of id with the zeta jump it leaves; just below it is integrated.
+
+    The two agree after the ramp (angles within 1.2 mrad, frequencies within 0.03 rad/s), where the
+    ideal step (zeta continuous) is 0.57 rad/s away: the limit keeps the PI integrator's impulse.
+    """
+    from solvers.clearing import clearing_outcomes, fault_on_trajectory
+    from solvers.faults import FAST_RAMP_SATURATION, ramp_plan
+
+    c = seed_case().converters
+    limit = FAST_RAMP_SATURATION * c[1].wmax / (c[1].kp * abs(seed_case().network.L[1, 0]))
+    below, fast, step = (fault_scenario(_with_ramp_rate(r)) for r in (0.999 * limit, 1e14, 0.0))
+    assert ramp_plan(_with_ramp_rate(0.999 * limit)).impulse.tolist() == [0.0, 0.0]
+    assert ramp_plan(_with_ramp_rate(1e14)).impulse[0] == pytest.approx(N_WT * I_PK)
+    assert fast.post_fault.n_stages == 1 and below.post_fault.n_stages == 2
+    tcs = np.array([0.1, 0.3, 0.5, 0.7, 0.74])
+    z, _ = fault_on_trajectory(below, tcs)
+    tt = torch.as_tensor(tcs)
+    after = integrate(below.post_fault, below.to_post_fault(z, tt), 0.0, below.post_fault.switch_times[0],
+                      rtol=1e-10, atol=1e-10).z
+    lim = fast.to_post_fault(z, tt)
+    assert float((after[:, 0::2] - lim[:, 0::2]).abs().max()) < 1.2e-3
+    assert float((after[:, 1::2] - lim[:, 1::2]).abs().max()) < 0.03
+    assert float((after[:, 1::2] - step.to_post_fault(z, tt)[:, 1::2]).abs().max()) > 0.3
+    out = clearing_outcomes(fast, [0.3, 0.8])
+    assert out.stable.tolist() == [True, False] and 3 not in out.status.tolist()
+
+
+def test_a_ramp_longer_than_the_horizon_is_refused_naming_both_times():
+    """2 A/s (a pu/s-for-A/s slip) ends 1.4e5 s after clearing: every clearing would be 'unstable'."""
+    from solvers.clearing import clearing_outcomes
+
+    sc = fault_scenario(_with_ramp_rate(2.0))
+    with pytest.raises(ValueError, match=r"constant only 141999 s after t = 0.*roa horizon of 10 s") as exc:
+        clearing_outcomes(sc, [0.3])
+    assert "\n" not in str(exc.value)
+    with pytest.raises(ValueError, match="tlroa horizon of 2.25 s"):
+        solvers.label(sc.post_fault, sc.post_fault.z0, horizon=2.25, ellipsoid=sc.ellipsoid)
