@@ -361,30 +361,23 @@ def verify_cct(model, scenario, t_max: float, resolution: float = 0.01, *, step:
                            est.seconds, secs)
 
 
-def train_post_fault(case, out=None, *, budget: int = 20000, batch_size: int = 1000, seed: int = 0,
-                     hidden: tuple[int, ...] = (48, 48, 48), progress: bool = False, final_epochs: int | None = 150,
-                     **learner_options):
-    """Train the post-fault stability surrogate with the existing active-learning loop.
+def train_post_fault(case, out=None, **options):
+    """Train the post-fault stability surrogate: what ``roa train --case CASE --system post-fault`` does.
 
-    What ``roa train --case CASE --system post-fault`` does: the learner gets the post-fault
-    plant of :func:`solvers.faults.fault_scenario` (t = 0 at clearing; its domain holds the
-    fault-on states) and its A_ini, and learns the ``roa`` label (settles after clearing
-    within 10 s); nothing else changes.
+    The one training pipeline (:func:`sampling.training.train_system`: active learning,
+    conservative threshold, verification margin, test metrics, files) on the post-fault plant of
+    :func:`solvers.faults.fault_scenario` (t = 0 at clearing; its domain holds the fault-on
+    states) and its A_ini, with the ``roa`` label (settles after clearing within 10 s) and the
+    command's defaults.
 
     Parameters
     ----------
     case : PlantCase or FaultScenario
     out : path, optional
-        Directory for checkpoints and ``model.pt``.
-    budget, batch_size : int
-        Label budget and forward labels per round.
-    seed : int
-    hidden : tuple of int
-        Hidden layers of each ensemble member.
-    progress : bool
-    final_epochs : int, optional
-    **learner_options
-        Passed to :class:`sampling.learner.ActiveLearner`.
+        Directory for checkpoints, the label store, ``model.pt``, ``metrics.json`` and figures.
+    **options
+        Passed to :func:`sampling.training.train_system` (``budget``, ``batch_size``, ``seed``,
+        ``final_epochs``, ``progress``, ``executor``, ...).
 
     Returns
     -------
@@ -392,22 +385,16 @@ def train_post_fault(case, out=None, *, budget: int = 20000, batch_size: int = 1
     history : History
     scenario : FaultScenario
     """
-    from surrogate import StabilitySurrogate
-
-    from .learner import ActiveLearner
+    from .training import train_system
 
     sc = _scenario(case)
-    system = sc.post_fault
-    template = StabilitySurrogate(system, hidden=hidden, seed=seed, out_of_domain="ignore")
-    workdir = None if out is None else Path(out) / "checkpoints"
-    learner = ActiveLearner(system, template, horizon=getattr(sc.case, "horizon", 2.25), kind="roa", seed=seed,
-                            workdir=workdir, ellipsoid=sc.ellipsoid, progress=progress, final_epochs=final_epochs,
-                            **learner_options)
-    model, history = learner.run(label_budget=budget, batch_size=batch_size)
-    if out is not None:
-        Path(out).mkdir(parents=True, exist_ok=True)
-        model.save(Path(out) / "model.pt")
-    return model, history, sc
+    plant_case = sc.case
+    options.setdefault("kind", "roa")
+    options.setdefault("horizon", getattr(plant_case, "horizon", 2.25))
+    attrs = {"system": "post-fault", "case_name": sc.name, "case": sc.name}
+    res = train_system(sc.post_fault, sc.ellipsoid, out=out, name=sc.name, store_attrs=attrs,
+                       extra_metrics={"system": "post-fault"}, **options)
+    return res.model, res.history, sc
 
 
 def load_post_fault_model(path, scenario):

@@ -40,6 +40,14 @@ class RoundStore:
     def exists(self) -> bool:
         return self.state_path.exists()
 
+    def seconds_done(self) -> float:
+        """Solver and training seconds of the rounds checkpointed here (0 when none or unreadable)."""
+        try:
+            rounds = json.loads(self.state_path.read_text())["history"]["rounds"]
+            return float(sum(r.get("label_seconds", 0.0) + r.get("train_seconds", 0.0) for r in rounds))
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            return 0.0
+
     def save(self, state: dict, data: dict[str, np.ndarray], model) -> None:
         """Write one finished round: data, model, then the state that names both."""
         r = int(state["round"])

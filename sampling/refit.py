@@ -4,19 +4,35 @@ from __future__ import annotations
 
 import numpy as np
 
+from solvers.labels import ROA_HORIZON
 from surrogate import StabilitySurrogate
 
 from .defaults import CONFIDENCE, MAX_FALSE_STABLE
 from .evaluation import error_rates
 from .store import KIND_CODES, StoredLabels, StoreError
 
-__all__ = ["TRAINING_SOURCES", "fit_from_store"]
+__all__ = ["TRAINING_SOURCES", "fit_from_store", "label_rows"]
 
 #: Sources whose rows are training data (validation, test and baseline rows are held out).
 TRAINING_SOURCES = ("uniform", "reverse", "acquired")
 
 
-def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, seed: int = 0,
+def label_rows(data: StoredLabels, kind: str, label_horizon: float) -> np.ndarray:
+    """Rows that answer "does the flow enter A_ini within ``label_horizon`` [s]?" for ``kind``.
+
+    A run's rows carry the horizon each was labelled at (forward ``roa`` runs 10 s, reverse runs
+    the TLRoA horizon).  Entering within h implies entering within any longer horizon, and not
+    entering within h implies not entering within any shorter one, so a stable row counts where
+    its horizon is at most ``label_horizon`` and an unstable one where it is at least that.
+    """
+    h = data.horizon
+    eps = 1e-12 * max(1.0, abs(label_horizon))
+    answers = np.where(data.label, h <= label_horizon + eps, h >= label_horizon - eps)
+    return (data.kind == KIND_CODES[kind]) & answers
+
+
+def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, label_horizon: float | None = None,
+                   seed: int = 0,
                    hidden: tuple[int, ...] = (48, 48, 48), epochs: int = 150,
                    max_false_stable: float = MAX_FALSE_STABLE,
                    confidence: float | None = CONFIDENCE) -> tuple[StabilitySurrogate, dict]:
@@ -31,7 +47,11 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, see
     kind : {"tlroa", "roa"}
         The label kind to train on; rows of the other kind are left out.
     horizon : float
-        Horizon of the labels [s]; rows with another horizon are left out.
+        The TLRoA horizon the model records [s] (``roa train``'s ``--horizon``).
+    label_horizon : float, optional
+        Horizon of the labels to train on [s] (default: ``horizon`` for ``tlroa``,
+        :data:`solvers.labels.ROA_HORIZON` for ``roa``); rows that do not answer it are left out
+        (:func:`label_rows`).
     seed : int
         The model's seed (members' initialisation and bootstrap).
     hidden : tuple of int
@@ -48,11 +68,13 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, see
     (StabilitySurrogate, dict)
         The fitted model and a summary (rows used, validation rates).
     """
-    same = (data.kind == KIND_CODES[kind]) & np.isclose(data.horizon, horizon, rtol=0, atol=1e-12)
+    if label_horizon is None:
+        label_horizon = horizon if kind == "tlroa" else ROA_HORIZON
+    same = label_rows(data, kind, float(label_horizon))
     mine = StoredLabels(**{k: getattr(data, k)[same] for k in StoredLabels.__dataclass_fields__})
     train = mine.select(*TRAINING_SOURCES)
     if len(train) < 10 or train.label.all() or not train.label.any():
-        raise StoreError(f"the store holds {len(train)} training labels of kind {kind} at horizon {horizon:g} s "
+        raise StoreError(f"the store holds {len(train)} training labels of kind {kind} at horizon {label_horizon:g} s "
                          f"({int(train.label.sum())} stable): too few, or of one class only, to fit a model")
     model = StabilitySurrogate(system, hidden=tuple(hidden), seed=seed, epochs=int(epochs), horizon=horizon,
                                kind=kind, out_of_domain="ignore")

@@ -23,9 +23,12 @@ from .parallel import DEFAULT_RETRIES, run_batches
 from .status import Status
 from .system import ODESystem
 
-__all__ = ["LabelResult", "Labeller", "label", "label_details", "labeller", "region_event", "KINDS", "LABEL_RTOL", "LABEL_ATOL"]
+__all__ = ["LabelResult", "Labeller", "label", "label_details", "labeller", "region_event", "KINDS", "ROA_HORIZON", "LABEL_RTOL",
+           "LABEL_ATOL"]
 
 KINDS = ("tlroa", "roa")
+#: Default horizon of the ``roa`` label [s]: settles (enters A_ini) within 10 s.
+ROA_HORIZON = 10.0
 LABEL_RTOL = 1e-5
 LABEL_ATOL = 1e-5
 
@@ -127,7 +130,7 @@ def label_details(
     kind: str = "tlroa",
     *,
     ellipsoid: Ellipsoid | None = None,
-    roa_horizon: float = 10.0,
+    roa_horizon: float = ROA_HORIZON,
     method: str = "dopri5",
     rtol: float = LABEL_RTOL,
     atol: float = LABEL_ATOL,

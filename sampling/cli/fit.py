@@ -13,9 +13,11 @@ __all__ = ["add_parser", "run"]
 
 def run(args) -> int:
     """Run ``roa fit``; returns the exit status 0."""
-    from solvers import PlantSystem, resolve_case
+    from solvers import resolve_case
     from surrogate.files import atomic_write_json
 
+    from ..defaults import SYSTEMS
+    from ..models import system_for_case
     from ..refit import fit_from_store
     from ..store import LabelStore
 
@@ -30,17 +32,22 @@ def run(args) -> int:
     st = LabelStore(args.store, run_name, mode="r")
     attrs = st.attrs
     case = resolve_case(args.case if args.case is not None else attrs.get("case", "seed"))
-    system = PlantSystem(case)
+    which = attrs.get("system", "pre-fault")
+    if which not in SYSTEMS:
+        raise CLIError(f"store run {run_name!r} records system {which!r}, not one of {SYSTEMS}")
+    system, _ = system_for_case(case, which)
     if system.fingerprint != attrs.get("fingerprint"):
-        raise CLIError(f"case {case.name!r} has fingerprint {system.fingerprint}, the store's run {run_name!r} "
+        raise CLIError(f"case {case.name!r} ({which}) has fingerprint {system.fingerprint}, the store's run {run_name!r} "
                        f"{attrs.get('fingerprint')}: pass the case it was labelled with (--case)")
     kind = attrs.get("kind", "tlroa")
+    if kind not in ("tlroa", "roa"):
+        raise CLIError(f"store run {run_name!r} records label kind {kind!r}, not one of ('tlroa', 'roa')")
     horizon = float(attrs.get("horizon", case.horizon))
     out = output_dir(args.out)
     model, summary = fit_from_store(st.read(), system, kind=kind, horizon=horizon, seed=args.seed, epochs=epochs)
     model.save(out / "model.pt")
     atomic_write_json(out / "metrics.json", {"store": str(args.store), "run": run_name, "case": case.name,
-                                              "fingerprint": system.fingerprint, "kind": kind,
+                                              "system": which, "fingerprint": system.fingerprint, "kind": kind,
                                               "horizon_s": horizon, **summary})
     msg = f"fitted on {summary['training_rows']} stored labels ({summary['stable']} stable)"
     if "validation" in summary:

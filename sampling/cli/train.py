@@ -14,15 +14,10 @@ from the round checkpoint and reads back the labels the store holds instead of s
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
-import numpy as np
-
-from ..defaults import (
-    CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS,
-    TRAIN_BATCH_SIZE, TRAIN_HIDDEN,
-)
+from ..defaults import CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS
+from ..training import TEST_POINTS, VERIFY_MAX_ERROR
 from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
 from .common import horizon as check_horizon
 
@@ -32,14 +27,9 @@ __all__ = ["add_parser", "run"]
 def run(args) -> int:
     """Run ``roa train``; returns the exit status 0."""
     from solvers import resolve_case
-    from surrogate import StabilitySurrogate
-    from surrogate.files import atomic_write_json
 
     from ..executors import open_executor
-    from ..learner import ActiveLearner
-    from ..models import system_for_case
-    from ..store import LabelStore
-    from ..report import plot_labelled_points, plot_learning_curve, test_metrics
+    from ..training import train_case
 
     case = resolve_case(args.case)
     budget = positive_int("--budget", args.budget)
@@ -57,65 +47,19 @@ def run(args) -> int:
     if args.baseline and args.no_baseline:
         raise CLIError("--baseline and --no-baseline contradict each other")
     check_horizon(args.horizon)
-    horizon = case.horizon if args.horizon is None else args.horizon
     out = output_dir(args.out)
-    from surrogate.files import remove_orphans
-
-    for d in (out, out / "checkpoints"):
-        remove_orphans(d)  # temporary files of a killed run
-    before = _seconds_before(out / "checkpoints")
-    t0 = time.perf_counter()
-    system, ell = system_for_case(case, args.system)
-    kind = args.kind if args.kind is not None else DEFAULT_KIND[args.system]
-    template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, seed=args.seed,
-                                  out_of_domain="ignore")
-    store_path = out / "labels.zarr" if args.store is None else args.store
-    run_name = args.run or f"{kind}-T{horizon:g}-seed{args.seed}"
-    with open_executor(executor_spec(args)) as ex, LabelStore(
-        store_path, run_name, fingerprint=system.fingerprint, dim=system.dim,
-        attrs={"case": args.case if args.case == "seed" else str(Path(args.case).resolve()), "case_name": case.name,
-               "system": args.system, "kind": kind, "horizon": horizon, "seed": args.seed, "names": list(system.names)},
-    ) as store:
-        learner = ActiveLearner(
-            system, template, horizon=horizon, kind=kind, seed=args.seed, workdir=out / "checkpoints",
-            ellipsoid=ell, baseline=args.baseline, progress=not args.quiet, final_epochs=args.final_epochs,
-            round_epochs=args.round_epochs, executor=ex, store=store,
+    spec = args.case if args.case == "seed" else str(Path(args.case).resolve())
+    with open_executor(executor_spec(args)) as ex:
+        res = train_case(
+            case, args.system, kind=args.kind, horizon=args.horizon, case_spec=spec, out=out, budget=budget,
+            batch_size=batch, seed=args.seed, baseline=args.baseline, progress=not args.quiet,
+            final_epochs=args.final_epochs, round_epochs=args.round_epochs, max_false_stable=args.max_false_stable,
+            confidence=args.confidence, verify_max_error=args.verify_max_error, test_points=args.test_points,
+            executor=ex, store=args.store, run_name=args.run,
         )
-        model, history = learner.run(label_budget=budget, batch_size=batch)
-        t_learn = time.perf_counter()
-        val = learner.validation_
-        zv = np.vstack([val["uniform"].z, val["band"].z])
-        yv = np.concatenate([val["uniform"].y, val["band"].y])
-        groups = np.repeat(["uniform", "band"], [len(val["uniform"].y), len(val["band"].y)])
-        cal = model.calibrate(zv, yv, max_false_stable=args.max_false_stable, groups=groups,
-                              confidence=args.confidence or None)
-        margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=args.verify_max_error)
-        rng = np.random.default_rng([args.seed, 10_000])
-        tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
-                          n_uniform=args.test_points, n_band=max(200, args.test_points // 10))
-        t_test = time.perf_counter()
-    metrics = {
-        "case": case.name, "fingerprint": system.fingerprint, "system": args.system, "kind": kind, "horizon_s": horizon,
-        "seed": args.seed, "label_budget": budget, "batch_size": batch,
-        "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
-        "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
-        "history": history.to_dict(),
-    }
-    model.metadata_["test_metrics"] = tm
-    model.save(out / "model.pt")
-    plot_learning_curve(history, out / "learning_curve.png")
-    plot_labelled_points(system, learner.data_["z"], learner.data_["y"], out / "labelled_points.png")
-    t_end = time.perf_counter()
-    elapsed = t_end - t0 + before  # a resumed run counts the rounds earlier processes finished
-    rounds = history.rounds
-    metrics["seconds"] = round(elapsed, 1)
-    metrics["phase_seconds"] = {  # where the time went (this process only: a resumed run counts its part)
-        "active_learning": round(t_learn - t0, 1),
-        "labelling_in_rounds": round(sum(r["label_seconds"] for r in rounds), 1),
-        "training_in_rounds": round(sum(r["train_seconds"] for r in rounds), 1),
-        "calibration_and_test_sets": round(t_test - t_learn, 1), "save_and_figures": round(t_end - t_test, 1),
-    }
-    atomic_write_json(out / "metrics.json", metrics)
+    metrics, history, tm = res.metrics, res.history, res.metrics["test"]
+    cal_threshold, margin = metrics["threshold"]["threshold"], metrics["verify_margin"]
+    elapsed = metrics["seconds"]
     u, b = tm["uniform"]["at_0.5"], tm["band"]["at_0.5"]
     print(f"case {case.name}: {metrics['labels_used']} labels in {metrics['rounds']} rounds ({history.stopped})")
     print(f"test accuracy  uniform {100 * u['accuracy']:.2f} %  (n = {u['n']}),  "
@@ -125,7 +69,7 @@ def run(args) -> int:
     if "at_threshold" in tm["uniform"]:
         uc, bc = tm["uniform"]["at_threshold"], tm["band"]["at_threshold"]
         held = f"with {100 * args.confidence:g} % confidence" if args.confidence else "on validation points"
-        print(f"conservative threshold {cal.threshold:.3f} (false-stable <= {args.max_false_stable:g} {held}, "
+        print(f"conservative threshold {cal_threshold:.3f} (false-stable <= {args.max_false_stable:g} {held}, "
               f"on uniform and on band points): "
               f"accuracy uniform {100 * uc['accuracy']:.2f} %, band {100 * bc['accuracy']:.2f} %; "
               f"false-stable uniform {uc['false_stable_rate']:.4f}, band {bc['false_stable_rate']:.4f}")
@@ -134,7 +78,7 @@ def run(args) -> int:
               f"band {100 * bc['false_stable_upper_95']:.3f} % ({bc['n_false_stable']} of {bc['n_unstable']})")
     if "verified" in tm["band"]:
         uv, bv = tm["uniform"]["verified"], tm["band"]["verified"]
-        print(f"verified queries (solver where {cal.threshold - margin[0]:.3g} < p < {cal.threshold + margin[1]:.3g}): "
+        print(f"verified queries (solver where {cal_threshold - margin[0]:.3g} < p < {cal_threshold + margin[1]:.3g}): "
               f"band accuracy {100 * bv['accuracy']:.2f} % with "
               f"{100 * bv['fraction_verified']:.1f} % sent to the solver, uniform {100 * uv['accuracy']:.2f} % "
               f"with {100 * uv['fraction_verified']:.2f} %")
@@ -144,18 +88,6 @@ def run(args) -> int:
               f"{100 * bl['val_band']['accuracy']:.2f} %  (active learning {100 * history.rounds[-1]['val_band']['accuracy']:.2f} %)")
     print(f"{elapsed:.0f} s; wrote {out / 'model.pt'}, metrics.json, learning_curve.png, labelled_points.png")
     return 0
-
-
-def _seconds_before(workdir) -> float:
-    """Solver and training seconds of the rounds that earlier processes finished in ``workdir`` (0 if none)."""
-    import json
-
-    try:
-        state = json.loads((workdir / "state.json").read_text())
-        rounds = state["history"]["rounds"]
-        return float(sum(r.get("label_seconds", 0.0) + r.get("train_seconds", 0.0) for r in rounds))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return 0.0
 
 
 def add_parser(subparsers):
@@ -174,13 +106,13 @@ def add_parser(subparsers):
                     help="target false-stable rate of the conservative threshold")
     tr.add_argument("--confidence", type=float, default=CONFIDENCE,
                     help="probability that the target holds on fresh points (0: on the validation points)")
-    tr.add_argument("--test-points", type=int, default=20000, help="fresh uniform points for the test metrics")
+    tr.add_argument("--test-points", type=int, default=TEST_POINTS, help="fresh uniform points for the test metrics")
     tr.add_argument("--final-epochs", type=int, default=FINAL_EPOCHS, help="epochs of the last, longer fit")
     tr.add_argument("--round-epochs", type=int, default=ROUND_EPOCHS, help="epochs of each warm-started round's fit")
     tr.add_argument("--baseline", action="store_true",
                     help="also train the uniform-sampling baseline at the same label counts (slower)")
     tr.add_argument("--no-baseline", action="store_true", help="no baseline (the default; kept for old scripts)")
-    tr.add_argument("--verify-max-error", type=float, default=0.0005,
+    tr.add_argument("--verify-max-error", type=float, default=VERIFY_MAX_ERROR,
                     help="share of band validation points allowed wrong when choosing the verification margin")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
     add_executor_option(tr)

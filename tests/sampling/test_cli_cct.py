@@ -55,6 +55,56 @@ def test_train_post_fault_saves_a_model_of_the_post_fault_plant(trained, post):
     assert stdout.startswith("case seed:")
 
 
+def test_fit_refits_a_post_fault_roa_store(trained, post, tmp_path):
+    """``roa fit`` builds the post-fault plant the run recorded and trains on its 10 s forward rows."""
+    out, _ = trained
+    from sampling.refit import TRAINING_SOURCES
+    from sampling.store import LabelStore
+
+    run, = LabelStore.runs(out / "labels.zarr")
+    data = LabelStore(out / "labels.zarr", run, mode="r").read()
+    n_train = int(np.isin(data.source, [0, 1, 2]).sum())
+    assert len(TRAINING_SOURCES) == 3 and set(np.unique(data.horizon[data.source == 0])) == {10.0}
+    rc, stdout, stderr = run_main(["fit", out / "labels.zarr", "--epochs", 5, "--out", tmp_path / "refit"])
+    assert rc == 0, stderr
+    m = json.loads((tmp_path / "refit" / "metrics.json").read_text())
+    assert m["system"] == "post-fault" and m["kind"] == "roa" and m["fingerprint"] == post.fingerprint
+    assert m["training_rows"] == n_train      # every training row answers "settles within 10 s"
+    StabilitySurrogate.load(tmp_path / "refit" / "model.pt", system=post)
+
+
+def test_label_rows_keep_what_answers_the_horizon():
+    """Stable at 2.25 s is stable at 10 s; unstable at 10 s is unstable at 2.25 s; not the converse."""
+    from sampling.refit import label_rows
+    from sampling.store import StoredLabels
+
+    n = 4
+    data = StoredLabels(z=np.zeros((n, 4)), label=np.array([True, False, True, False]),
+                        kind=np.array([1, 1, 1, 1], np.int8), horizon=np.array([2.25, 2.25, 10.0, 10.0]),
+                        time_to_region=np.full(n, np.inf), status=np.zeros(n, np.int8), round=np.zeros(n, np.int32),
+                        source=np.zeros(n, np.int8))
+    assert label_rows(data, "roa", 10.0).tolist() == [True, False, True, True]
+    assert label_rows(data, "roa", 2.25).tolist() == [True, True, False, True]
+    assert label_rows(data, "tlroa", 2.25).tolist() == [False] * 4
+
+
+def test_train_post_fault_is_the_commands_pipeline(tmp_path, post, monkeypatch):
+    """From Python the same pipeline as ``roa train --system post-fault``: calibrated, tested, same files."""
+    from sampling import cct, training
+
+    seen = {}
+
+    def spy(system, ellipsoid, **kw):
+        seen.update(kw, system=system)
+        raise RuntimeError("stop")
+
+    monkeypatch.setattr(training, "train_system", spy)
+    with pytest.raises(RuntimeError, match="stop"):
+        cct.train_post_fault(seed_case(), tmp_path / "p", budget=100)
+    assert seen["system"].fingerprint == post.fingerprint and seen["kind"] == "roa" and seen["budget"] == 100
+    assert seen["out"] == tmp_path / "p" and seen["store_attrs"]["system"] == "post-fault"
+
+
 def test_query_and_slice_take_the_post_fault_model(trained, post, tmp_path):
     out, _ = trained
     pts = tmp_path / "p.npy"

@@ -1,0 +1,208 @@
+"""The one training pipeline: learn, calibrate, verify margin, test sets, metrics, files.
+
+:func:`train_system` is what ``roa train`` does for any system and initial region (the steady
+plant, the post-fault plant of a fault, any :class:`solvers.ODESystem`): active learning
+(:class:`sampling.learner.ActiveLearner`), the conservative threshold on the validation points,
+the verification margin on the band validation points, the test metrics on fresh solver-labelled
+points, and, with an output directory, ``model.pt``, ``metrics.json`` and the two figures.
+:func:`train_case` picks the system of a plant case (``--system``); ``roa train`` and
+:func:`sampling.cct.train_post_fault` call it, and the command only parses and prints.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .defaults import (
+    CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS,
+    TRAIN_BATCH_SIZE, TRAIN_HIDDEN,
+)
+
+__all__ = ["TrainResult", "train_system", "train_case", "VERIFY_MAX_ERROR", "TEST_POINTS"]
+
+#: Share of band validation points allowed wrong when the verification margin is chosen.
+VERIFY_MAX_ERROR = 0.0005
+#: Fresh uniform points of the test metrics (and a tenth of them, at least 200, in the band).
+TEST_POINTS = 20000
+
+
+@dataclass
+class TrainResult:
+    """What a training run produced.
+
+    Attributes
+    ----------
+    model : StabilitySurrogate
+        Calibrated (threshold, verification margin), with its test metrics in ``metadata_``.
+    history : History
+    metrics : dict
+        What ``metrics.json`` holds.
+    system, ellipsoid
+        The system learned and its initial region.
+    files : list of Path
+        Files written (none without ``out``).
+    """
+
+    model: object
+    history: object
+    metrics: dict
+    system: object
+    ellipsoid: object
+    files: list = field(default_factory=list)
+
+
+def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: float = 2.25,
+                 budget: int = DEFAULT_BUDGET, batch_size: int = DEFAULT_BATCH, seed: int = 0,
+                 baseline: bool = False, progress: bool = False, final_epochs: int = FINAL_EPOCHS,
+                 round_epochs: int = ROUND_EPOCHS, max_false_stable: float = MAX_FALSE_STABLE,
+                 confidence: float = CONFIDENCE, verify_max_error: float = VERIFY_MAX_ERROR,
+                 test_points: int = TEST_POINTS, executor=None, store=None, store_attrs: dict | None = None,
+                 run_name: str | None = None, name: str | None = None,
+                 extra_metrics: dict | None = None) -> TrainResult:
+    """Train, calibrate and test the stability surrogate of ``system`` (the pipeline of ``roa train``).
+
+    Parameters
+    ----------
+    system : ODESystem
+    ellipsoid : Ellipsoid
+        Its initial region A_ini.
+    out : path, optional
+        Directory for checkpoints (a run found there resumes), ``labels.zarr`` (unless ``store``),
+        ``model.pt``, ``metrics.json``, ``learning_curve.png`` and ``labelled_points.png``.
+        None: nothing is written.
+    kind : {"tlroa", "roa"}
+    horizon : float
+        TLRoA horizon T [s] (also the reverse runs' horizon).
+    budget, batch_size : int
+        Training labels and labels per round.
+    seed : int
+    baseline : bool
+        Also train the uniform-sampling baseline.
+    progress : bool
+    final_epochs, round_epochs : int
+    max_false_stable, confidence : float
+        Target of the conservative threshold [-] and the probability it holds with (0: on the
+        validation points).
+    verify_max_error : float
+        Share of band validation points allowed wrong by verified answers [-].
+    test_points : int
+        Fresh uniform test points (a tenth, at least 200, in the band).
+    executor : object, optional
+        Where labelling runs (:func:`solvers.label_details`).
+    store : path, optional
+        Labelled-data store (default ``out/labels.zarr``; none without ``out``).
+    store_attrs : dict, optional
+        Extra attributes of the store's run (what produced it).
+    run_name : str, optional
+        The run's group in the store (default ``KIND-THORIZON-seedSEED``).
+    name : str, optional
+        Name in ``metrics.json`` (default the system's).
+    extra_metrics : dict, optional
+        More fields of ``metrics.json`` (e.g. which system of a case).
+
+    Returns
+    -------
+    TrainResult
+    """
+    from contextlib import nullcontext
+
+    from surrogate import StabilitySurrogate
+    from surrogate.files import atomic_write_json, remove_orphans
+
+    from .checkpoint import RoundStore
+    from .learner import ActiveLearner
+    from .report import plot_labelled_points, plot_learning_curve, test_metrics
+    from .store import LabelStore
+
+    out = None if out is None else Path(out)
+    before = 0.0
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        remove_orphans(out)  # temporary files of a killed run
+        before = RoundStore(out / "checkpoints").seconds_done()
+    t0 = time.perf_counter()
+    template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, seed=seed,
+                                  out_of_domain="ignore")
+    run_name = run_name or f"{kind}-T{horizon:g}-seed{seed}"
+    store_path = store if store is not None else (None if out is None else out / "labels.zarr")
+    opened = nullcontext(None) if store_path is None else LabelStore(
+        store_path, run_name, fingerprint=system.fingerprint, dim=system.dim,
+        attrs={**(store_attrs or {}), "kind": kind, "horizon": horizon, "seed": seed, "names": list(system.names)})
+    with opened as st:
+        learner = ActiveLearner(
+            system, template, horizon=horizon, kind=kind, seed=seed,
+            workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
+            progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
+        )
+        model, history = learner.run(label_budget=budget, batch_size=batch_size)
+        t_learn = time.perf_counter()
+        val = learner.validation_
+        zv = np.vstack([val["uniform"].z, val["band"].z])
+        yv = np.concatenate([val["uniform"].y, val["band"].y])
+        groups = np.repeat(["uniform", "band"], [len(val["uniform"].y), len(val["band"].y)])
+        cal = model.calibrate(zv, yv, max_false_stable=max_false_stable, groups=groups, confidence=confidence or None)
+        margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=verify_max_error)
+        rng = np.random.default_rng([seed, 10_000])
+        tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
+                          n_uniform=test_points, n_band=max(200, test_points // 10))
+        t_test = time.perf_counter()
+    metrics = {
+        "case": name or system.name, "fingerprint": system.fingerprint, **(extra_metrics or {}), "kind": kind,
+        "horizon_s": horizon,
+        "seed": seed, "label_budget": budget, "batch_size": batch_size,
+        "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
+        "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
+        "history": history.to_dict(),
+    }
+    model.metadata_["test_metrics"] = tm
+    files = []
+    if out is not None:
+        model.save(out / "model.pt")
+        plot_learning_curve(history, out / "learning_curve.png")
+        plot_labelled_points(system, learner.data_["z"], learner.data_["y"], out / "labelled_points.png")
+        files = [out / "model.pt", out / "metrics.json", out / "learning_curve.png", out / "labelled_points.png"]
+    t_end = time.perf_counter()
+    rounds = history.rounds
+    metrics["seconds"] = round(t_end - t0 + before, 1)  # a resumed run counts the rounds earlier processes finished
+    metrics["phase_seconds"] = {  # where the time went (this process only: a resumed run counts its part)
+        "active_learning": round(t_learn - t0, 1),
+        "labelling_in_rounds": round(sum(r["label_seconds"] for r in rounds), 1),
+        "training_in_rounds": round(sum(r["train_seconds"] for r in rounds), 1),
+        "calibration_and_test_sets": round(t_test - t_learn, 1), "save_and_figures": round(t_end - t_test, 1),
+    }
+    if out is not None:
+        atomic_write_json(out / "metrics.json", metrics)
+    return TrainResult(model, history, metrics, system, ellipsoid, files)
+
+
+def train_case(case, system: str = "pre-fault", *, kind: str | None = None, horizon: float | None = None,
+               case_spec: str | None = None, **options) -> TrainResult:
+    """:func:`train_system` on the system ``system`` of a plant case (what ``roa train --case`` does).
+
+    Parameters
+    ----------
+    case : PlantCase
+    system : {"pre-fault", "post-fault"}
+        :func:`sampling.models.system_for_case`.
+    kind : {"tlroa", "roa"}, optional
+        Default :data:`sampling.defaults.DEFAULT_KIND` of ``system``.
+    horizon : float, optional
+        Default the case's.
+    case_spec : str, optional
+        How the case was named (``"seed"`` or a file path), recorded in the store's run.
+    **options
+        Passed to :func:`train_system`.
+    """
+    from .models import system_for_case
+
+    sys_, ell = system_for_case(case, system)
+    kind = DEFAULT_KIND[system] if kind is None else kind
+    horizon = case.horizon if horizon is None else float(horizon)
+    attrs = {"case": case_spec or case.name, "case_name": case.name, "system": system,
+             **options.pop("store_attrs", {})}
+    return train_system(sys_, ell, kind=kind, horizon=horizon, store_attrs=attrs, name=case.name,
+                        extra_metrics={"system": system}, **options)
