@@ -24,76 +24,20 @@ import numpy as np
 import torch
 
 from solvers.clearing import (
-    CLEARING_ATOL, CLEARING_RTOL, ClearingResult, cct_lines, check_resolution, check_seconds, clearing_outcomes,
-    clearing_windows, critical_clearing_time, fault_on_trajectory, refine_edges, windows_from,
+    CLEARING_ATOL, CLEARING_RTOL, ClearingResult, FaultOnSamples, cct_lines, check_resolution, check_seconds,
+    clearing_outcomes, clearing_windows, critical_clearing_time, fault_on_samples, refine_edges, windows_from,
 )
 from solvers.faults import FaultScenario, fault_scenario
 from solvers.system import DTYPE
 
 __all__ = [
     "FaultOnSamples", "CCTEstimate", "GuidedResult", "CCTVerification", "fault_on_samples", "estimate_cct",
-    "guided_clearing", "verify_cct", "run_cct", "train_post_fault", "load_post_fault_model",
+    "guided_clearing", "verify_cct", "run_cct", "CCTRun", "train_post_fault", "load_post_fault_model",
 ]
 
 
 def _scenario(s) -> FaultScenario:
     return s if isinstance(s, FaultScenario) else fault_scenario(s)
-
-
-@dataclass
-class FaultOnSamples:
-    """The fault-on trajectory sampled every ``step``, with dz/dt for interpolation.
-
-    Attributes
-    ----------
-    t : ndarray, shape (m,)
-        Times since fault inception [s].
-    z, dz : torch.Tensor, shape (m, dim)
-        Fault-on states (analysis coordinates) and their time derivatives.
-    seconds : float
-        Time the solver run and the mapping across the switch took [s].
-    z_post : torch.Tensor, shape (m, dim), optional
-        The states mapped across the clearing switch (post-fault states at t = 0 for clearing
-        at each ``t``), computed once with the run.
-    """
-
-    t: np.ndarray
-    z: torch.Tensor
-    dz: torch.Tensor
-    seconds: float = 0.0
-    z_post: torch.Tensor | None = None
-
-    def at(self, tc) -> torch.Tensor:
-        """Fault-on states at times ``tc`` [s] (cubic Hermite between samples)."""
-        tc = np.clip(np.asarray(tc, dtype=np.float64).reshape(-1), self.t[0], self.t[-1])
-        h = self.t[1] - self.t[0] if len(self.t) > 1 else 1.0
-        k = np.clip(np.floor((tc - self.t[0]) / h + 1e-12).astype(int), 0, max(len(self.t) - 2, 0))
-        s = torch.as_tensor((tc - self.t[k]) / h, dtype=DTYPE).unsqueeze(1)
-        kk = torch.as_tensor(k)
-        x0, x1, f0, f1 = self.z[kk], self.z[(kk + 1).clamp_max(len(self.t) - 1)], self.dz[kk], \
-            self.dz[(kk + 1).clamp_max(len(self.t) - 1)]
-        s2, s3 = s * s, s * s * s
-        return (2 * s3 - 3 * s2 + 1) * x0 + (s3 - 2 * s2 + s) * h * f0 + (-2 * s3 + 3 * s2) * x1 + (s3 - s2) * h * f1
-
-
-def fault_on_samples(scenario, t_max: float, step: float = 1e-3, *, rtol: float = CLEARING_RTOL,
-                     atol: float = CLEARING_ATOL) -> FaultOnSamples:
-    """One fault-on run sampled every ``step`` up to ``t_max`` [s] (:class:`FaultOnSamples`)."""
-    sc = _scenario(scenario)
-    if not (math.isfinite(step) and step > 0):
-        raise ValueError(f"step must be positive and finite [s], got {step!r}")
-    if not (math.isfinite(t_max) and t_max >= step):
-        raise ValueError(f"t_max must be finite and at least step ({step:g} s), got {t_max!r}")
-    t0 = time.perf_counter()
-    n = int(math.ceil(t_max / step - 1e-9)) + 1
-    t = np.arange(n) * step
-    z, _ = fault_on_trajectory(sc, t, rtol=rtol, atol=atol)
-    ok = sc.fault_on.is_state(z)
-    dz = torch.full_like(z, float("nan"))
-    if bool(ok.any()):
-        dz[ok] = sc.fault_on.vector_field(z[ok])
-    z_post = sc.to_post_fault(z, torch.as_tensor(t, dtype=DTYPE))
-    return FaultOnSamples(t, z, dz, time.perf_counter() - t0, z_post)
 
 
 @dataclass
@@ -222,7 +166,8 @@ class GuidedResult:
 
 
 def guided_clearing(scenario, estimate: CCTEstimate, *, tol: float = 1e-4, horizon: float = 10.0,
-                    rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL, max_passes: int = 40) -> GuidedResult:
+                    rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL, max_passes: int = 40,
+                    samples: FaultOnSamples | None = None) -> GuidedResult:
     """Confirm each estimated edge by simulation: a bracket of width ``tol`` around it, walked if needed.
 
     Every edge starts with two clearing times ``tol / 2`` either side of the estimate (one batch for
@@ -230,6 +175,9 @@ def guided_clearing(scenario, estimate: CCTEstimate, *, tol: float = 1e-4, horiz
     doubling the step each pass until the outcome changes, then halves back (bisection);
     all edges share each pass's batch.  With an estimate within ``tol / 2`` an edge costs two
     simulations.
+
+    ``samples`` (:func:`solvers.clearing.fault_on_samples`, e.g. the estimate's) gives the
+    fault-on states; without it, or beyond it, each pass runs the fault-on system itself.
     """
     sc = _scenario(scenario)
     n_sim = n_fo = 0
@@ -242,8 +190,8 @@ def guided_clearing(scenario, estimate: CCTEstimate, *, tol: float = 1e-4, horiz
         nonlocal n_sim, n_fo
         tc = np.clip(np.asarray(tc, float), 0.0, None)
         n_sim += len(tc)
-        n_fo += 1
-        return clearing_outcomes(sc, tc, **kw).stable
+        n_fo += int(samples is None or not samples.covers(tc))
+        return clearing_outcomes(sc, tc, samples=samples, **kw).stable
 
     # state per edge: known stable-side time s, unstable-side time u (None until found)
     lo = np.array([e - tol / 2 for e, _ in edges])
@@ -348,10 +296,12 @@ def verify_cct(model, scenario, t_max: float, resolution: float = 0.01, *, step:
         Where the scan's post-fault batch runs (:func:`solvers.clearing_windows`); default here.
     """
     sc = _scenario(scenario)
+    if samples is None:
+        samples = fault_on_samples(sc, t_max, step)
     est = estimate_cct(model, sc, t_max, step=step, tol=tol, threshold=threshold, samples=samples)
-    guided = guided_clearing(sc, est, tol=tol)
+    guided = guided_clearing(sc, est, tol=tol, samples=samples)
     t0 = time.perf_counter()
-    truth = clearing_windows(sc, t_max, resolution, tol=tol, executor=executor)
+    truth = clearing_windows(sc, t_max, resolution, tol=tol, executor=executor, samples=samples)
     secs = time.perf_counter() - t0
     t_edges = [b[0] for b in truth.brackets]
     e_edges = [e for e, _ in est.edges]
@@ -415,25 +365,59 @@ def load_post_fault_model(path, scenario):
         another case): the message names both fingerprints.
     """
     from surrogate import StabilitySurrogate
+    from surrogate.model_file import SystemMismatch
 
     sc = _scenario(scenario)
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"model {str(path)!r}: no such file")
-    model = StabilitySurrogate.load(path)
-    saved = ((model.metadata_ or {}).get("system") or {}).get("fingerprint")
-    want = sc.post_fault.fingerprint
-    if saved != want:
+    try:
+        return StabilitySurrogate.load(path, system=sc.post_fault)   # one read, the fingerprint checked there
+    except SystemMismatch as exc:
         raise ValueError(
-            f"model {str(path)!r} was trained for system fingerprint {saved}, not for the post-fault plant of "
-            f"{sc.name!r} ({want}); train one with roa train --system post-fault"
-        )
-    return StabilitySurrogate.load(path, system=sc.post_fault)
+            f"model {str(path)!r} was trained for system fingerprint {exc.saved}, not for the post-fault plant of "
+            f"{sc.name!r} ({exc.given}); train one with roa train --system post-fault"
+        ) from None
+
+
+@dataclass
+class CCTRun:
+    """What ``roa cct`` produced (:func:`run_cct`).
+
+    Attributes
+    ----------
+    estimate : CCTEstimate
+    verification : CCTVerification or None
+        With ``verify=True``: the guided confirmation and the ground truth beside the estimate.
+    samples : FaultOnSamples
+        The one fault-on run every part used.
+    text : str
+        The summary the command prints.
+    files : list of Path
+        Figures and ``cct.txt`` written (none without ``out``).
+    """
+
+    estimate: CCTEstimate
+    verification: CCTVerification | None
+    samples: FaultOnSamples
+    text: str
+    files: list = field(default_factory=list)
+
+    @property
+    def cct(self) -> float | None:
+        """The CCT [s]: the ground truth's with ``verify=True``, else the surrogate estimate's."""
+        return self.estimate.cct if self.verification is None else self.verification.truth.cct
+
+    def __str__(self) -> str:
+        return self.text
 
 
 def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = False, resolution: float = 0.01,
-            step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5, executor=None) -> dict:
+            step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5, executor=None) -> CCTRun:
     """Everything ``roa cct`` does: estimate, optional verification, Figs. 8-9 and a summary.
+
+    One fault-on run (:func:`solvers.clearing.fault_on_samples`) serves the estimate, the guided
+    confirmation, the ground-truth scan and the figures.
 
     Parameters
     ----------
@@ -452,9 +436,7 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
 
     Returns
     -------
-    dict
-        ``"estimate"``, ``"verification"`` (or None), ``"text"`` (the summary printed by the CLI)
-        and ``"files"``.
+    CCTRun
     """
     from .cct_plots import plot_clearing_traces, plot_fault_trajectory
 
@@ -482,9 +464,9 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
         fig.savefig(out / "fault_trajectory.png", dpi=110)
         plt.close(fig)
         edges = [e for e, _ in est.edges]
-        fig = plot_clearing_traces(sc, edges, delta=max(2 * tol, 1e-3))
+        fig = plot_clearing_traces(sc, edges, delta=max(2 * tol, 1e-3), samples=samples)
         fig.savefig(out / "clearing_traces.png", dpi=110)
         plt.close(fig)
         (out / "cct.txt").write_text(text + "\n")
         files = [out / "fault_trajectory.png", out / "clearing_traces.png", out / "cct.txt"]
-    return {"estimate": est, "verification": ver, "text": text, "files": files}
+    return CCTRun(est, ver, samples, text, files)

@@ -22,8 +22,10 @@ def plot_fault_trajectory(scenario, samples, estimate, model=None, resolution: i
     """
     sc = scenario
     post = sc.post_fault
-    t = samples.t[samples.t <= estimate.t_max + 1e-12]
-    zp = sc.to_post_fault(samples.at(t), torch.as_tensor(t, dtype=DTYPE)).numpy()
+    on = samples.t <= estimate.t_max + 1e-12
+    t = samples.t[on]
+    zp = (sc.to_post_fault(samples.at(t), torch.as_tensor(t, dtype=DTYPE)) if samples.z_post is None
+          else samples.z_post[torch.as_tensor(on)]).numpy()
     dim = post.dim
     pairs = [(k, k + 1) for k in range(0, dim - 1, 2)] or [(0, 0)]
     fig, axes = plt.subplots(1, len(pairs), figsize=(5.5 * len(pairs), 4.5), squeeze=False)
@@ -56,7 +58,7 @@ def plot_fault_trajectory(scenario, samples, estimate, model=None, resolution: i
 
 
 def plot_clearing_traces(scenario, edges, delta: float = 1e-3, duration: float = 3.0, coordinate: int = 1,
-                         n_points: int = 600):
+                         n_points: int = 600, samples=None):
     """Fig. 9: ``x2`` (the WT PLL frequency) for clearing just inside and just outside each edge.
 
     Parameters
@@ -67,18 +69,24 @@ def plot_clearing_traces(scenario, edges, delta: float = 1e-3, duration: float =
         Offset either side of each edge [s].
     duration : float
         Post-fault time shown [s].
+    samples : FaultOnSamples, optional
+        The fault-on trajectory (:func:`solvers.clearing.fault_on_samples`); default: fault-on runs here.
     """
     sc = scenario
+
+    def fault_on(t):
+        return samples.at(t) if samples is not None and samples.covers(t) else fault_on_trajectory(sc, t)[0]
+
     fig, ax = plt.subplots(figsize=(7, 4))
     tcs = sorted({max(0.0, e + s * delta) for e in edges for s in (-1, 1)})
     if tcs:
-        z_fo, _ = fault_on_trajectory(sc, tcs)
+        z_fo = fault_on(tcs)
         zp = sc.to_post_fault(z_fo, torch.as_tensor(tcs, dtype=DTYPE))
         te = np.linspace(0, duration, n_points)
         post = integrate(sc.post_fault, zp, 0.0, duration, rtol=1e-7, atol=1e-7, t_eval=te)
         for k, tc in enumerate(tcs):
             tf = np.linspace(0, tc, max(2, int(200 * tc / max(tcs)) + 2))
-            zf, _ = fault_on_trajectory(sc, tf)
+            zf = fault_on(tf)
             ax.plot(np.r_[tf, tc + te], np.r_[zf[:, coordinate].numpy(), post.z_eval[k, :, coordinate].numpy()],
                     lw=0.9, label=f"tc = {tc * 1e3:.1f} ms")
     ax.set_xlabel("t [s] (fault at 0)")

@@ -7,11 +7,13 @@ post-fault trajectory enters A_ini once the post-fault inputs have become consta
 ``horizon`` (10 s) of clearing; a trajectory that settles a pole away is not stable (the
 ``roa`` label of :mod:`solvers.labels`).
 
-Everything is batched: one fault-on run with dense output at all clearing times, then all the
-post-fault runs as one batch.  Each change of outcome between neighbouring clearing times is
-then refined by batched bracketing: every pass puts ``points_per_pass`` clearing times inside
-every bracket still wider than ``tol`` and simulates them together (one fault-on run, one
-post-fault batch), so a 10 ms grid reaches 0.1 ms in two passes.  A stable set of clearing
+Everything is batched: one fault-on run, sampled every 1 ms with its time derivative
+(:class:`FaultOnSamples`: states between samples by cubic Hermite interpolation), gives the
+fault-on states at every clearing time; all the post-fault runs of a pass are one batch.  Each
+change of outcome between neighbouring clearing times is then refined by batched bracketing:
+every pass puts ``points_per_pass`` clearing times inside every bracket still wider than ``tol``
+and simulates them together (one post-fault batch, no new fault-on run), so a 10 ms grid reaches
+0.1 ms in two passes.  A stable set of clearing
 times can have several windows (a fault-on trajectory can leave the region and come back).
 """
 
@@ -26,13 +28,13 @@ import torch
 
 from .cases import PlantCase
 from .faults import FaultScenario, fault_scenario
-from .integrate import integrate
+from .integrate import hermite, integrate
 from .labels import label_details
 from .status import Status
 from .system import DTYPE
 
-__all__ = ["ClearingResult", "clearing_windows", "clearing_outcomes", "critical_clearing_time", "fault_on_trajectory",
-           "CLEARING_RTOL", "CLEARING_ATOL"]
+__all__ = ["ClearingResult", "FaultOnSamples", "clearing_windows", "clearing_outcomes", "critical_clearing_time",
+           "fault_on_samples", "fault_on_trajectory", "CLEARING_RTOL", "CLEARING_ATOL", "MAX_FAULT_ON_SAMPLES"]
 
 #: Tolerances of the ground-truth runs: an edge resolved to 0.1 ms needs post-fault labels that
 #: are right for states 1e-4 s of fault-on motion from the region's boundary.
@@ -88,6 +90,114 @@ def fault_on_trajectory(scenario: FaultScenario, t, *, rtol: float = CLEARING_RT
     return z, sol
 
 
+#: Most samples of one fault-on trajectory (30 minutes of fault at 1 ms; 2 x 115 MB at d = 4).
+MAX_FAULT_ON_SAMPLES = 1_800_001
+
+
+@dataclass
+class FaultOnSamples:
+    """The fault-on trajectory sampled every ``step``, with dz/dt for interpolation.
+
+    Attributes
+    ----------
+    t : ndarray, shape (m,)
+        Times since fault inception [s], ``0, step, 2 step, ...``.
+    z, dz : torch.Tensor, shape (m, dim)
+        Fault-on states (analysis coordinates) and their time derivatives (NaN after the run
+        stopped or where a state is no state of the fault-on system).
+    seconds : float
+        Time the solver run and the mapping across the switch took [s].
+    z_post : torch.Tensor, shape (m, dim), optional
+        The states mapped across the clearing switch (post-fault states at t = 0 for clearing
+        at each ``t``), computed once with the run.
+    """
+
+    t: np.ndarray
+    z: torch.Tensor
+    dz: torch.Tensor
+    seconds: float = 0.0
+    z_post: torch.Tensor | None = None
+
+    @property
+    def t_max(self) -> float:
+        """The last sampled time [s]."""
+        return float(self.t[-1])
+
+    def covers(self, tc) -> bool:
+        """Whether every time of ``tc`` [s] lies within the samples."""
+        tc = np.asarray(tc, dtype=np.float64).reshape(-1)
+        return not len(tc) or bool(tc.min() >= self.t[0] - 1e-12 and tc.max() <= self.t[-1] * (1 + 1e-12) + 1e-12)
+
+    def at(self, tc) -> torch.Tensor:
+        """Fault-on states at times ``tc`` [s] (cubic Hermite between samples), ``(len(tc), dim)``.
+
+        Raises
+        ------
+        ValueError
+            For a time outside ``[0, t_max]`` (the samples do not reach it).
+        """
+        tc = np.asarray(tc, dtype=np.float64).reshape(-1)
+        m = len(self.t)
+        if not self.covers(tc):
+            raise ValueError(f"clearing times {tc.min():g} .. {tc.max():g} s lie outside the fault-on samples "
+                             f"({self.t[0]:g} .. {self.t[-1]:g} s)")
+        tc = np.clip(tc, self.t[0], self.t[-1])
+        h = self.t[1] - self.t[0] if m > 1 else 1.0
+        k = np.clip(np.floor((tc - self.t[0]) / h + 1e-9).astype(int), 0, max(m - 2, 0))
+        s = torch.as_tensor(np.clip((tc - self.t[k]) / h, 0.0, 1.0), dtype=DTYPE)
+        kk = torch.as_tensor(k)
+        k1 = (kk + 1).clamp_max(m - 1)
+        return hermite(self.z[kk], self.dz[kk], self.z[k1], self.dz[k1], torch.full_like(s, h), s)
+
+
+def fault_on_samples(scenario, t_max: float, step: float = 1e-3, *, rtol: float = CLEARING_RTOL,
+                     atol: float = CLEARING_ATOL, transfer: bool = True) -> FaultOnSamples:
+    """One fault-on run sampled every ``step`` up to (at least) ``t_max`` [s].
+
+    Parameters
+    ----------
+    scenario : FaultScenario or PlantCase
+    t_max : float
+        Last clearing time needed [s]; the samples reach the first multiple of ``step`` at or
+        after it.
+    step : float
+        Sample spacing [s] (1 ms: the Hermite interpolant between samples is then far below the
+        run's tolerance).
+    rtol, atol : float
+        Integrator tolerances.
+    transfer : bool
+        Also map every sample across the clearing switch (:attr:`FaultOnSamples.z_post`).
+
+    Raises
+    ------
+    ValueError
+        For a ``step`` or ``t_max`` that is not a positive finite number, ``t_max < step``, or more
+        than :data:`MAX_FAULT_ON_SAMPLES` samples (the message says how many).
+    """
+    import time
+
+    sc = _as_scenario(scenario)
+    (step,) = check_seconds(step=step)
+    (t_max,) = check_seconds(t_max=t_max)
+    if t_max < step:
+        raise ValueError(f"t_max ({t_max:g} s) must be at least step ({step:g} s)")
+    n = int(math.ceil(t_max / step - 1e-9)) + 1
+    if n > MAX_FAULT_ON_SAMPLES:
+        raise ValueError(
+            f"t_max = {t_max:g} s needs {n:,} fault-on samples at {step * 1e3:g} ms ({n * sc.fault_on.dim * 16 / 1e9:.1f} GB), "
+            f"more than {MAX_FAULT_ON_SAMPLES:,}: ask for a shorter t_max or a coarser step"
+        )
+    t0 = time.perf_counter()
+    t = np.arange(n) * step
+    z, _ = fault_on_trajectory(sc, t, rtol=rtol, atol=atol)
+    ok = sc.fault_on.is_state(z)
+    dz = torch.full_like(z, float("nan"))
+    if bool(ok.any()):
+        dz[ok] = sc.fault_on.vector_field(z[ok])
+    z_post = sc.to_post_fault(z, torch.as_tensor(t, dtype=DTYPE)) if transfer else None
+    return FaultOnSamples(t, z, dz, time.perf_counter() - t0, z_post)
+
+
 @dataclass(frozen=True)
 class Outcomes:
     """Outcome of clearing at each of a set of clearing times.
@@ -114,8 +224,8 @@ class Outcomes:
 
 
 def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float = CLEARING_RTOL,
-                      atol: float = CLEARING_ATOL, executor=None) -> Outcomes:
-    """Simulate clearing at each of ``t_clear``: one fault-on run, then one post-fault batch.
+                      atol: float = CLEARING_ATOL, executor=None, samples: FaultOnSamples | None = None) -> Outcomes:
+    """Simulate clearing at each of ``t_clear``: the fault-on states, then one post-fault batch.
 
     Parameters
     ----------
@@ -128,6 +238,9 @@ def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float =
         Integrator tolerances (fault-on and post-fault runs).
     executor : object, optional
         Where the post-fault batch runs (:func:`~solvers.label_details`; ``None``: here).
+    samples : FaultOnSamples, optional
+        The fault-on trajectory of ``scenario`` (:func:`fault_on_samples`): where it reaches the
+        largest clearing time its states are interpolated instead of a new fault-on run.
     """
     sc = _as_scenario(scenario)
     tc = np.asarray(t_clear, dtype=np.float64).reshape(-1)
@@ -140,7 +253,10 @@ def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float =
         return Outcomes(tc, stable, status, ttr, zp)
     if np.any(tc < 0) or not np.all(np.isfinite(tc)):
         raise ValueError("t_clear must be finite and >= 0")
-    z_fo, _ = fault_on_trajectory(sc, tc, rtol=rtol, atol=atol)
+    if samples is not None and samples.covers(tc):
+        z_fo = samples.at(tc)
+    else:
+        z_fo = fault_on_trajectory(sc, tc, rtol=rtol, atol=atol)[0]
     z_post = sc.to_post_fault(z_fo, torch.as_tensor(tc, dtype=DTYPE))
     ok = sc.post_fault.is_state(z_post).numpy()
     zp[:] = z_post.numpy()
@@ -179,7 +295,7 @@ class ClearingResult:
     n_simulations : int
         Post-fault runs (one per clearing time simulated, grid and refinement).
     n_fault_on_runs : int
-        Fault-on runs (one for the grid, one per refinement pass).
+        Fault-on runs made here (one; none when the caller's samples were used).
     evaluated_t, evaluated_stable : ndarray
         Every clearing time simulated and its outcome, sorted by time.
     """
@@ -346,6 +462,7 @@ def clearing_windows(
     rtol: float = CLEARING_RTOL,
     atol: float = CLEARING_ATOL,
     executor=None,
+    samples: FaultOnSamples | None = None,
 ) -> ClearingResult:
     """Ground-truth stable clearing times and CCT by batched simulation.
 
@@ -368,6 +485,9 @@ def clearing_windows(
         Integrator tolerances.
     executor : object, optional
         Where the post-fault labelling batches run (:func:`~solvers.label_details`).
+    samples : FaultOnSamples, optional
+        The scenario's fault-on trajectory up to ``t_max`` (default: one run,
+        :func:`fault_on_samples`), shared by the grid and every refinement pass.
 
     Returns
     -------
@@ -387,7 +507,11 @@ def clearing_windows(
     grid = np.arange(n) * resolution
     if t_max - grid[-1] > 1e-12 * t_max:
         grid = np.append(grid, t_max)
-    kw = dict(horizon=horizon, rtol=rtol, atol=atol, executor=executor)
+    runs = 0
+    if samples is None:
+        samples = fault_on_samples(sc, t_max, rtol=rtol, atol=atol, transfer=False)
+        runs = 1
+    kw = dict(horizon=horizon, rtol=rtol, atol=atol, executor=executor, samples=samples)
     out = clearing_outcomes(sc, grid, **kw)
     t, y, n_ref, passes = refine_edges(lambda tc: clearing_outcomes(sc, tc, **kw).stable, grid, out.stable, tol,
                                        points_per_pass)
@@ -401,6 +525,6 @@ def clearing_windows(
     return ClearingResult(
         t_clear=grid, stable=out.stable, status=out.status, time_to_region=out.time_to_region,
         windows=windows, brackets=brackets, cct=critical_clearing_time(t, y), t_max=t_max, resolution=resolution, tol=tol,
-        horizon=float(horizon), n_simulations=len(grid) + n_ref, n_fault_on_runs=1 + passes,
+        horizon=float(horizon), n_simulations=len(grid) + n_ref, n_fault_on_runs=runs,
         evaluated_t=t, evaluated_stable=y, name=sc.name,
     )

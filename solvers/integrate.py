@@ -129,7 +129,7 @@ def _times(t, batch: int, name: str) -> torch.Tensor:
     return tt
 
 
-def _hermite(x0, f0, x1, f1, h, s):
+def hermite(x0, f0, x1, f1, h, s):
     """Cubic Hermite interpolant at fraction ``s`` of a step of size ``h`` (per sample)."""
     s = s.unsqueeze(1)
     hh = h.unsqueeze(1)
@@ -267,7 +267,7 @@ class _DenseOutput:
             if not bool(m.any()):
                 break
             s = ((te[jc] - batch.tau) / h_try)[m].clamp(0.0, 1.0)
-            xi = _hermite(batch.x[m], batch.k1[m], x_new[m], f_new[m], h_try[m], s)
+            xi = hermite(batch.x[m], batch.k1[m], x_new[m], f_new[m], h_try[m], s)
             self.z[batch.idx[m], j[m]] = to_z(xi, te[jc][m] * self.d, batch.stage[m])
             j[m] += 1
 

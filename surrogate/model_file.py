@@ -29,13 +29,22 @@ from .files import atomic_write
 from .threshold import ThresholdResult
 from .verify import as_margin
 
-__all__ = ["save_model", "load_model", "describe_model", "package_version", "FILE_FORMAT", "FILE_FORMAT_VERSION"]
+__all__ = ["save_model", "load_model", "describe_model", "package_version", "SystemMismatch", "FILE_FORMAT",
+           "FILE_FORMAT_VERSION"]
 
 #: Value of the ``"format"`` entry that marks a saved surrogate.
 FILE_FORMAT = "wpp-roa-surrogate"
 #: Version 2 puts the training history inside the checksum; version 1 files are still read.
 FILE_FORMAT_VERSION = 2
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+
+
+class SystemMismatch(ValueError):
+    """A model file trained for another system than the one given: ``saved`` and ``given`` fingerprints."""
+
+    def __init__(self, message: str, saved: str | None, given: str | None) -> None:
+        super().__init__(message)
+        self.saved, self.given = saved, given
 
 
 def package_version() -> str:
@@ -131,9 +140,9 @@ def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "
                 stacklevel=3,
             )
         elif fp != saved_fp:
-            raise ValueError(
+            raise SystemMismatch(
                 f"{path} was trained for system fingerprint {saved_fp}, but the given system "
-                f"has fingerprint {fp}"
+                f"has fingerprint {fp}", saved_fp, fp
             )
     try:
         known = cls._get_param_names()

@@ -41,9 +41,9 @@ def run(args) -> int:
     with open_executor(executor_spec(args)) as ex:
         res = run_cct(model, scenario, args.t_max, out=out, verify=args.verify, resolution=args.resolution,
                       threshold=args.threshold, executor=ex)
-    print(res["text"])
-    if res["files"]:
-        print(f"wrote {', '.join(str(f) for f in res['files'])}")
+    print(res.text)
+    if res.files:
+        print(f"wrote {', '.join(str(f) for f in res.files)}")
     return 0
 
 

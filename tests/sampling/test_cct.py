@@ -74,7 +74,8 @@ def test_run_cct_checks_its_times_before_any_work(kw, msg):
 def test_run_cct_writes_figures_and_summary(tmp_path):
     sc = disc_scenario()
     res = run_cct(DiscModel(), sc, t_max=0.4, out=tmp_path)
-    for f in res["files"]:
+    assert res.cct == res.estimate.cct and res.verification is None and str(res) == res.text
+    for f in res.files:
         assert f.exists() and f.stat().st_size > 0
     assert "CCT: 166." in (tmp_path / "cct.txt").read_text()
 

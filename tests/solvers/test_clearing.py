@@ -41,8 +41,9 @@ def test_two_windows_in_closed_form():
         assert abs(got - want) <= 1.2e-4
     assert r.cct == b0 and r.brackets[0][2] == "exit" and r.brackets[1][2] == "entry"
     assert all(abs(s - u) <= 1e-4 + 1e-12 for s, u, _ in r.brackets)
-    # batched bracketing: 26 grid points plus 9 per bracket and pass, 3 edges, 3 passes (50 ms -> 0.05 ms)
-    assert r.n_fault_on_runs == 4 and r.n_simulations == 26 + 3 * 9 * 3
+    # batched bracketing: 26 grid points plus 9 per bracket and pass, 3 edges, 3 passes (50 ms -> 0.05 ms),
+    # all on the one fault-on run
+    assert r.n_fault_on_runs == 1 and r.n_simulations == 26 + 3 * 9 * 3
     assert "CCT: 166." in r.summary() and "stable window 2" in str(r)
 
 
