@@ -93,7 +93,12 @@ class CCTEstimate:
 
 def _classify(model, sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray, threshold: float,
               z_post: torch.Tensor | None = None):
-    zp = sc.to_post_fault(samples.at(tc), torch.as_tensor(tc, dtype=DTYPE)) if z_post is None else z_post
+    if z_post is not None:
+        zp = z_post
+    elif samples.z_post is not None and samples.dz_post is not None:
+        zp = samples.post_at(tc)
+    else:
+        zp = sc.to_post_fault(samples.at(tc), torch.as_tensor(tc, dtype=DTYPE))
     p = np.zeros(len(tc))
     ok = (sc.post_fault.is_state(zp) & sc.post_fault.in_domain(zp)).numpy()
     if ok.any():

@@ -110,6 +110,9 @@ class FaultOnSamples:
     z_post : torch.Tensor, shape (m, dim), optional
         The states mapped across the clearing switch (post-fault states at t = 0 for clearing
         at each ``t``), computed once with the run.
+    dz_post : torch.Tensor, shape (m, dim), optional
+        Their derivatives along ``t`` (second-order differences of ``z_post``), for
+        :meth:`post_at`.
     """
 
     t: np.ndarray
@@ -117,6 +120,7 @@ class FaultOnSamples:
     dz: torch.Tensor
     seconds: float = 0.0
     z_post: torch.Tensor | None = None
+    dz_post: torch.Tensor | None = None
 
     @property
     def t_max(self) -> float:
@@ -141,13 +145,44 @@ class FaultOnSamples:
         if not self.covers(tc):
             raise ValueError(f"clearing times {tc.min():g} .. {tc.max():g} s lie outside the fault-on samples "
                              f"({self.t[0]:g} .. {self.t[-1]:g} s)")
+        return self._hermite(self.z, self.dz, tc)
+
+    def post_at(self, tc) -> torch.Tensor:
+        """Post-fault states at t = 0 for clearing at ``tc`` [s]: cubic Hermite of :attr:`z_post`.
+
+        Far cheaper than mapping :meth:`at` across the switch (no Newton solve); at 1 ms samples of
+        the seed fault the two agree to 1e-10 rad in the angles and 2e-6 rad/s in the frequencies
+        (``tests/solvers/test_clearing.py``).
+        """
+        if self.z_post is None or self.dz_post is None:
+            raise ValueError("these samples were taken without the clearing map (fault_on_samples(transfer=True))")
+        tc = np.asarray(tc, dtype=np.float64).reshape(-1)
+        if not self.covers(tc):
+            raise ValueError(f"clearing times {tc.min():g} .. {tc.max():g} s lie outside the fault-on samples "
+                             f"({self.t[0]:g} .. {self.t[-1]:g} s)")
+        return self._hermite(self.z_post, self.dz_post, tc)
+
+    def _hermite(self, z: torch.Tensor, dz: torch.Tensor, tc: np.ndarray) -> torch.Tensor:
+        m = len(self.t)
         tc = np.clip(tc, self.t[0], self.t[-1])
         h = self.t[1] - self.t[0] if m > 1 else 1.0
         k = np.clip(np.floor((tc - self.t[0]) / h + 1e-9).astype(int), 0, max(m - 2, 0))
         s = torch.as_tensor(np.clip((tc - self.t[k]) / h, 0.0, 1.0), dtype=DTYPE)
         kk = torch.as_tensor(k)
         k1 = (kk + 1).clamp_max(m - 1)
-        return hermite(self.z[kk], self.dz[kk], self.z[k1], self.dz[k1], torch.full_like(s, h), s)
+        return hermite(z[kk], dz[kk], z[k1], dz[k1], torch.full_like(s, h), s)
+
+
+def _derivative(z: torch.Tensor, h: float) -> torch.Tensor:
+    """d z / d t of rows sampled every ``h`` [s]: central differences, second-order one-sided at the ends."""
+    d = torch.empty_like(z)
+    if z.shape[0] < 3:
+        d[:] = (z[-1] - z[0]) / max(h * (z.shape[0] - 1), h)
+        return d
+    d[1:-1] = (z[2:] - z[:-2]) / (2 * h)
+    d[0] = (-3 * z[0] + 4 * z[1] - z[2]) / (2 * h)
+    d[-1] = (3 * z[-1] - 4 * z[-2] + z[-3]) / (2 * h)
+    return d
 
 
 def fault_on_samples(scenario, t_max: float, step: float = 1e-3, *, rtol: float = CLEARING_RTOL,
@@ -195,7 +230,8 @@ def fault_on_samples(scenario, t_max: float, step: float = 1e-3, *, rtol: float 
     if bool(ok.any()):
         dz[ok] = sc.fault_on.vector_field(z[ok])
     z_post = sc.to_post_fault(z, torch.as_tensor(t, dtype=DTYPE)) if transfer else None
-    return FaultOnSamples(t, z, dz, time.perf_counter() - t0, z_post)
+    dz_post = _derivative(z_post, step) if transfer else None
+    return FaultOnSamples(t, z, dz, time.perf_counter() - t0, z_post, dz_post)
 
 
 @dataclass(frozen=True)
@@ -365,15 +401,13 @@ def check_resolution(t_max: float, resolution: float) -> None:
 
 def windows_from(t: np.ndarray, y: np.ndarray) -> list[tuple[float, float]]:
     """Runs of True in a sorted sequence of clearing times -> ``[(first, last), ...]`` [s]."""
-    out = []
-    start = None
-    for k in range(len(t)):
-        if y[k] and start is None:
-            start = t[k]
-        if start is not None and (k == len(t) - 1 or not y[k + 1]):
-            out.append((float(start), float(t[k])))
-            start = None
-    return out
+    y = np.asarray(y, bool)
+    if not len(y):
+        return []
+    edge = np.diff(np.concatenate([[False], y, [False]]).astype(np.int8))
+    first, last = np.nonzero(edge == 1)[0], np.nonzero(edge == -1)[0] - 1
+    t = np.asarray(t, float)
+    return [(float(t[a]), float(t[b])) for a, b in zip(first, last)]
 
 
 def critical_clearing_time(t: np.ndarray, y: np.ndarray) -> float | None:

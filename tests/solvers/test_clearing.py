@@ -107,3 +107,22 @@ def test_critical_clearing_time_rule(y, want):
     from solvers.clearing import critical_clearing_time
 
     assert critical_clearing_time(np.array([0.0, 0.2, 0.4, 0.6])[: len(y)], np.array(y)) == want
+
+
+def test_fault_on_samples_interpolate_states_and_their_clearing_map():
+    """Between 1 ms samples: Hermite states match a direct run, Hermite post-fault states match the map."""
+    from solvers.clearing import fault_on_samples, fault_on_trajectory
+    from solvers.faults import fault_scenario
+
+    sc = fault_scenario(seed_case())
+    s = fault_on_samples(sc, 1.0)
+    tc = np.random.default_rng(0).uniform(0.0, 1.0, 300)
+    direct, _ = fault_on_trajectory(sc, tc)
+    assert float((s.at(tc) - direct).abs().max()) < 1e-7
+    mapped = sc.to_post_fault(s.at(tc), torch.as_tensor(tc))
+    diff = (s.post_at(tc) - mapped).abs().max(0).values
+    assert float(diff[0::2].max()) < 1e-9 and float(diff[1::2].max()) < 2e-6
+    with pytest.raises(ValueError, match="outside the fault-on samples"):
+        s.at([1.5])
+    with pytest.raises(ValueError, match=r"needs 1,000,000,001 fault-on samples .* ask for a shorter t_max"):
+        fault_on_samples(sc, 1e6)
