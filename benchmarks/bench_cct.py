@@ -30,9 +30,11 @@ from solvers.faults import FaultScenario, fault_scenario, seed_fault_case  # noq
 
 def _variants() -> list[tuple[float, float]]:
     """(v, K) of fault-on variants whose WT converter injects iq = 1 pu, id = 0 (K (1 - v) >= 1),
-    so that the post-fault plant (iq_post, id ramping from 0) is the seed fault's."""
-    out = [(v, 2.0) for v in (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.07, 0.1, 0.15, 0.2, 0.3, 0.5)]
-    return out + [(0.02, 5.0), (0.04, 10.0)]
+    so that the post-fault plant (iq_post, id ramping from 0) is the seed fault's.  With the fault
+    starting where zeta is continuous, retained voltages from 2 % on ride through every clearing
+    time up to 3 s; the variants below 2 % have CCTs from 738 ms to about 2 s."""
+    out = [(v, 2.0) for v in (0.0, 0.002, 0.004, 0.006, 0.008, 0.01, 0.012, 0.014, 0.016, 0.02, 0.05, 0.2)]
+    return out + [(0.005, 5.0), (0.01, 10.0)]
 
 
 def main() -> None:
@@ -81,8 +83,12 @@ def main() -> None:
         model, _, _ = train_post_fault(sc, out, budget=a.budget, batch_size=500, final_epochs=100)
         print(f"trained the post-fault surrogate on {a.budget} labels in {time.perf_counter() - t0:.0f} s -> {mp}")
     samples = fault_on_samples(sc, a.t_max)
-    est = estimate_cct(model, sc, a.t_max, samples=samples)
+    runs = [estimate_cct(model, sc, a.t_max, samples=samples) for _ in range(6)]
+    est = runs[0]
+    t_first = est.seconds
+    t_est = float(np.median([r.seconds for r in runs[1:]]))   # warm: the first call pays torch's warm-up
     print(est.summary())
+    print(f"estimate: first call {t_first * ms:.1f} ms, then median {t_est * ms:.1f} ms of 5")
     err = None if (est.cct is None or truth.cct is None) else (est.cct - truth.cct) * ms
     e_edges = [e for e, _ in est.edges]
     edge_err = [min((abs(s - e) for e in e_edges), default=np.inf) * ms for s, _, _ in truth.brackets]
@@ -92,14 +98,14 @@ def main() -> None:
     # guided confirmation over variants sharing the post-fault plant
     sims, no_cct_from, last_cct = [], None, None
     print(f"\nfault-on variants sharing the post-fault plant, clearing times up to {a.check_t_max:g} s")
-    print("  v     K   estimate CCT [ms]  confirmed CCT [ms]  simulations")
+    print("  v      K   estimate CCT [ms]  confirmed CCT [ms]  simulations")
     for v, k in _variants():
         var = fault_scenario(seed_fault_case(v, k))
         vs = FaultScenario(var.fault_on, sc.post_fault, var.start, sc.ellipsoid, var.transfer, name=f"v={v},K={k}")
         e = estimate_cct(model, vs, a.check_t_max)
         gv = guided_clearing(vs, e)
         fmt = (lambda c: "none <= t_max" if c is None else f"{c * ms:.1f}")
-        print(f"  {v:.2f}  {k:4g}  {fmt(e.cct):>17s}  {fmt(gv.cct):>18s}  {gv.n_simulations:11d}")
+        print(f"  {v:.3f} {k:4g}  {fmt(e.cct):>17s}  {fmt(gv.cct):>18s}  {gv.n_simulations:11d}")
         if gv.cct is not None:
             sims.append(gv.n_simulations)
             last_cct = v if (last_cct is None or v > last_cct) else last_cct
@@ -111,26 +117,26 @@ def main() -> None:
         var = fault_scenario(seed_fault_case(v, 10.0))
         vs = FaultScenario(var.fault_on, sc.post_fault, var.start, sc.ellipsoid, var.transfer)
         r = clearing_windows(vs, a.check_t_max, 0.1)
-        checks[f"{v:.2f}"] = "none" if r.cct is None else f"{r.cct * ms:.1f} ms"
-        print(f"ground truth at v = {v:.2f} (100 ms grid up to {a.check_t_max:g} s): CCT "
+        checks[f"{v:.3f}"] = "none" if r.cct is None else f"{r.cct * ms:.1f} ms"
+        print(f"ground truth at v = {v:.3f} (100 ms grid up to {a.check_t_max:g} s): CCT "
               f"{'none: stable for every clearing time up to t_max' if r.cct is None else f'{r.cct * ms:.1f} ms'}")
 
-    t_est, t_fo = est.seconds, samples.seconds
+    t_fo = samples.seconds
     rows = [
         ("ground-truth CCT (0.1 ms)", f"{truth.cct * ms:.1f} ms" if truth.cct is not None else "none <= t_max", ""),
         ("surrogate CCT", f"{est.cct * ms:.1f} ms" if est.cct is not None else "none <= t_max",
          f"error {err:+.2f} ms (goal |e| <= 2)" if err is not None else ""),
         ("windows found", f"{len(est.windows)} of {len(truth.windows)}", "goal: all"),
         ("edge errors", ", ".join(f"{x:.2f} ms" for x in edge_err) or "none", "goal <= 2 ms each"),
-        ("estimate vs 10 ms scan", f"{t_scan / t_est:.0f}x", f"estimate {t_est * ms:.1f} ms, scan {t_scan:.1f} s "
-         "(goal >= 1000x)"),
+        ("estimate vs 10 ms scan", f"{t_scan / t_est:.0f}x", f"estimate {t_est * ms:.1f} ms warm (first call "
+         f"{t_first * ms:.1f} ms: {t_scan / t_first:.0f}x), scan {t_scan:.1f} s (goal >= 1000x)"),
         ("  counting the fault-on run", f"{t_scan / (t_est + t_fo):.0f}x", f"fault-on run {t_fo * ms:.0f} ms"),
         ("  vs scan + refinement", f"{t_truth / t_est:.0f}x / {t_truth / (t_est + t_fo):.0f}x",
          "without / with the fault-on run"),
         ("batched scan vs loop", f"{t_loop / t_scan:.0f}x", f"same outcomes: {same} (goal >= 20x)"),
         ("guided confirmation", f"{np.mean(sims):.1f} sims on average" if sims else "n/a",
          f"over {len(sims)} variants with a CCT, seed {g.n_simulations} (goal <= 4)"),
-        (f"no CCT up to {a.check_t_max:g} s from", "n/a" if no_cct_from is None else f"v = {no_cct_from:.2f}",
+        (f"no CCT up to {a.check_t_max:g} s from", "n/a" if no_cct_from is None else f"v = {no_cct_from:.3f}",
          f"last variant with a CCT v = {last_cct}; ground truth {checks}"),
     ]
     print("\n" + "\n".join(f"{a_:28s} {b_:24s} {c_}" for a_, b_, c_ in rows))

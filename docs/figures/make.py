@@ -2,6 +2,7 @@
 
     python docs/figures/make.py               # all steps, outputs under runs/gallery/
     python docs/figures/make.py --skip-run    # only copy/compress what runs/gallery/ already holds
+    python docs/figures/make.py --only post-fault --only cct   # only the steps whose command says so
 
 Each figure in the README is one file written by one ``roa`` command in :data:`STEPS`; the README
 shows that command beside the picture (``tests/docs/test_figures.py`` checks that they agree).
@@ -84,12 +85,18 @@ def compress(src: Path, dst: Path, max_bytes: int = MAX_BYTES) -> int:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-run", action="store_true", help="do not run the commands, only copy their figures")
+    ap.add_argument("--only", action="append", default=None, metavar="TEXT",
+                    help="only the steps whose command contains TEXT (repeatable: any of them)")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     from sampling.cli import main as roa
 
     os.chdir(ROOT)
-    for step in STEPS:
+    steps = [s for s in STEPS if args.only is None or any(t in s.command for t in args.only)]
+    if not steps:
+        print(f"no step's command contains any of {args.only}", file=sys.stderr)
+        return 2
+    for step in steps:
         if not args.skip_run:
             print(f"$ {step.command}", flush=True)
             t0 = time.perf_counter()
