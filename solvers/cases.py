@@ -194,6 +194,7 @@ class PlantCase:
             derived = ()
             v_ret = k_frt = None
             if partial:
+                v_ret, k_frt = _check_partial(fd.get("retained_voltage", 0.0), fd.get("frt_gain"))
                 explicit = [k for k in ("network", "id", "iq") if k in fd]
                 if explicit:
                     given = [k for k in ("retained_voltage", "frt_gain") if k in fd]
@@ -202,7 +203,6 @@ class PlantCase:
                         f"fault.{', fault.'.join(explicit)} cannot be given with them: describe the fault either "
                         "way, not both"
                     )
-                v_ret, k_frt = _check_partial(fd.get("retained_voltage", 0.0), fd.get("frt_gain"))
                 pnet, pid, piq = partial_fault(network, converters, v_ret, k_frt)
                 derived = ("network", "id", "iq")
             if "network" in fd:

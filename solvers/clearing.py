@@ -369,7 +369,7 @@ class ClearingResult:
         lines = [f"fault {self.name}: clearing times 0 .. {self.t_max * ms:.1f} ms, grid {self.resolution * ms:g} ms, "
                  f"edges to {self.tol * ms:g} ms"]
         lines += cct_lines(self.cct, self.windows, self.t_max)
-        lines.append(f"{self.n_simulations} post-fault simulations, {self.n_fault_on_runs} fault-on runs; "
+        lines.append(f"{self.n_simulations} post-fault simulations from one fault-on run; "
                      f"grid statuses {self.status_counts()}")
         return "\n".join(lines)
 

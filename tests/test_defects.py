@@ -119,11 +119,11 @@ def test_orphans_and_modes(tmp_path):  # item 7
 
 
 def test_seconds_count_earlier_processes(tmp_path):  # item 7
-    from sampling.cli.train import _seconds_before
+    from sampling.checkpoint import RoundStore
 
     atomic_write_json(tmp_path / "state.json", {"history": {"rounds": [
         {"label_seconds": 2.0, "train_seconds": 1.5}, {"label_seconds": 1.0, "train_seconds": 0.5}]}})
-    assert _seconds_before(tmp_path) == 5.0 and _seconds_before(tmp_path / "none") == 0.0
+    assert RoundStore(tmp_path).seconds_done() == 5.0 and RoundStore(tmp_path / "none").seconds_done() == 0.0
 
 
 def test_version_matches_pyproject(capsys):  # item 7
