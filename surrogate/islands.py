@@ -18,7 +18,8 @@ With ``verify=True`` a few interior nodes of every reported component (those far
 component's edge) are labelled by an oracle the caller hands in, ``label_fn(z) -> bool array``
 (this project's solver through :func:`solvers.labeller`, another simulator, a measurement); a
 component is ``confirmed`` when the oracle agrees with its class on a majority of them, so a
-surrogate artefact is not reported as a finding.  An island (or hole) is confirmed only when it is
+surrogate artefact is not reported as a finding: an island or hole the oracle rejects takes the
+role ``rejected`` (a surrogate error, counted as such; :meth:`SliceReport.summary`).  An island (or hole) is confirmed only when it is
 also found apart from its nearest rival: the oracle labels a locally refined grid around both
 (2 and 4 times finer by default) and a path through its set at full connectivity joins them
 (``separation`` "joined", "separated" at a resolution, or "undecided";
@@ -200,6 +201,9 @@ def _analyse(model, grid: SliceGrid, *, verify, label_fn, connectivity, n_verify
 
     if verify and comps:
         verify_components(comps, lab_s, lab_u, grid, label_fn, n_verify, refine, max_refine_points)
+        for c in comps:  # what the solver rejects is a surrogate error, not an island or a hole of the set
+            if c.role in ("island", "hole") and c.verdict == "rejected":
+                c.role = "rejected"
 
     fp = getattr(label_fn, "fingerprint", None) if verify else None
     names = tuple(getattr(model, "names_", None) or (f"x{i + 1}" for i in range(dim)))

@@ -31,20 +31,64 @@ __all__ += ["plot_slice", "plot_plane_cut_3d", "plot_slice_proba"]
 
 _HOLE_STYLE = dict(marker="x", s=10, c="k", linewidths=0.6)
 
+#: How each group of components is drawn: the solver's findings strongest, the surrogate's
+#: fragments faint (``_groups``).
+_GROUP_STYLE = {
+    "main": dict(s=3, color="tab:green", alpha=0.9),
+    "confirmed island": dict(s=3, color="tab:blue", alpha=0.9),
+    "confirmed hole": dict(marker="x", s=12, c="k", linewidths=0.8),
+    "reference": dict(s=3, color="tab:green", alpha=0.9),
+    "joined fragment": dict(s=2, color="tab:cyan", alpha=0.35),
+    "undecided": dict(s=2, color="tab:orange", alpha=0.5),
+    "rejected (surrogate error)": dict(marker="x", s=6, c="0.55", linewidths=0.5, alpha=0.6),
+    "island": dict(s=2, color="tab:blue", alpha=0.7),
+    "hole": _HOLE_STYLE,
+}
+
 
 def _legend(ax) -> None:
     """A small legend whose scatter markers are all readable (tiny scatter points enlarged)."""
     leg = ax.legend(fontsize=7, loc="best")
+    _enlarge(leg)
+
+
+def _enlarge(leg) -> None:
     for h in leg.legend_handles:
         if hasattr(h, "set_sizes"):
             h.set_sizes([16])
+        if hasattr(h, "set_alpha"):
+            h.set_alpha(1.0)
 
 
-def _component_colour(n: int, role: str):
-    if role == "main":
-        return "tab:green"
-    cycle = ["tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:red"]
-    return cycle[n % len(cycle)]
+def _group(report, c) -> str:
+    """The legend group of a component: what the solver made of it, or the surrogate's role."""
+    if not report.verified:
+        if c.role == "island" and c is report.reference:
+            return "reference"
+        return {"main": "main", "hole": "hole"}.get(c.role, "island")
+    v = c.verdict
+    if v == "confirmed":
+        if c.role == "main":
+            return "main"
+        if c.separation == "separated":
+            return "confirmed island" if c.cls == "stable" else "confirmed hole"
+        return "reference"
+    return {"joined": "joined fragment", "undecided": "undecided"}.get(v, "rejected (surrogate error)")
+
+
+def _groups(report, rng, max_points: int) -> list:
+    """``(group, [(component, node indices), ...])`` in drawing order, the strongest last."""
+    order = list(_GROUP_STYLE)[::-1]
+    out: dict = {}
+    for c in report.components:
+        out.setdefault(_group(report, c), []).append((c, _component_cells(report, c, rng, max_points)))
+    return [(g, out[g]) for g in order if g in out]
+
+
+def _group_label(group: str, members: list) -> str:
+    n = len(members)
+    cells = sum(c.n_cells for c, _ in members)
+    return f"{group} ({n}, {cells} nodes)" if n > 1 else f"{group} ({cells} nodes)"
 
 
 def _component_cells(report, comp, rng, max_points: int) -> np.ndarray:
@@ -56,21 +100,21 @@ def _component_cells(report, comp, rng, max_points: int) -> np.ndarray:
     return idx
 
 
+def _scatter_groups(ax, groups, coords, labelled: bool = True) -> None:
+    """Draw every group's nodes (``coords(indices) -> columns``), one legend entry per group."""
+    for g, members in groups:
+        idx = np.concatenate([i for _, i in members]) if members else np.zeros(0, int)
+        ax.scatter(*coords(idx), rasterized=True, label=_group_label(g, members) if labelled else None,
+                   **_GROUP_STYLE[g])
+
+
 def _draw_slice_plane(ax, report, rng, max_points: int) -> None:
     """The slice's components in its own plane coordinates (2-D slices only)."""
     g = report.grid
     t = g.coords() + g.offsets
     outline = np.flatnonzero(g.mask.ravel())
     ax.scatter(t[outline, 0], t[outline, 1], s=1, c="0.9", rasterized=True, label="slice in the domain")
-    n_isl = 0
-    for c in report.components:
-        idx = _component_cells(report, c, rng, max_points)
-        if c.role == "hole":
-            ax.scatter(t[idx, 0], t[idx, 1], label=f"hole ({c.n_cells} cells)", rasterized=True, **_HOLE_STYLE)
-            continue
-        ax.scatter(t[idx, 0], t[idx, 1], s=2, color=_component_colour(n_isl, c.role), rasterized=True,
-                   label=f"{c.role} ({c.n_cells} cells)")
-        n_isl += c.role == "island"
+    _scatter_groups(ax, _groups(report, rng, max_points), lambda idx: (t[idx, 0], t[idx, 1]))
     if report.equilibrium_projection is not None:
         s0 = g.project(report.equilibrium_projection)[0] + g.offsets
         ax.plot(s0[0], s0[1], "r+", ms=8, label="equilibrium (projected)")
@@ -80,12 +124,45 @@ def _draw_slice_plane(ax, report, rng, max_points: int) -> None:
     ax.set_aspect("equal", adjustable="datalim")
 
 
-def plot_slice(report, *, max_points: int = 20000, seed: int = 0, ax_pairs=None):
-    """2-D projections of a slice's stable nodes on every coordinate pair (paper Fig. 7).
+def _draw_slice_3d(ax, report, rng, max_points: int) -> None:
+    """A 3-D slice in its own plane coordinates (paper Fig. 7): the cross-section itself, not a projection."""
+    g = report.grid
+    t = g.coords() + g.offsets
+    _scatter_groups(ax, _groups(report, rng, max_points), lambda idx: (t[idx, 0], t[idx, 1], t[idx, 2]),
+                    labelled=False)
+    if report.equilibrium_projection is not None:
+        s0 = g.project(report.equilibrium_projection)[0] + g.offsets
+        ax.scatter([s0[0]], [s0[1]], [s0[2]], marker="+", s=60, c="r")
+    for k, (axis, text) in enumerate(zip((ax.set_xlabel, ax.set_ylabel, ax.set_zlabel),
+                                         g.axis_labels(report.names, report.units))):
+        axis(f"s{k + 1}", fontsize=8)   # the full definitions stand in the title
+    ax.tick_params(labelsize=6)
+    ax.set_box_aspect(None, zoom=0.85)
+    defs = "\n".join(g.axis_labels(report.names, report.units))
+    ax.set_title(f"the cross-section itself, in 3-D (paper Fig. 7)\n{defs}", fontsize=7)
 
-    Each stable component gets its colour (the main one green), hole nodes are black crosses,
-    the equilibrium's projection onto the slice a red plus.  For a 2-D slice a last panel shows
-    the cross-section in its own plane coordinates, where holes cannot hide behind projections.
+
+def _headline(report) -> str:
+    """The figure's second title line: the solver's picture first, then the surrogate's fragments."""
+    k = report.counts()
+    if not report.verified:
+        return (f"not checked with the solver: the surrogate shows {k['stable_components']} stable component(s), "
+                f"{k['islands']} island(s), {k['holes']} hole(s)")
+    frag = [f"{k[key]} {key}" for key in ("joined", "rejected", "undecided") if k[key]]
+    return (f"solver confirms {k['confirmed_components']} stable component(s), {k['confirmed_islands']} island(s) "
+            f"and {k['confirmed_holes']} hole(s) apart" + (f"; surrogate fragments: {', '.join(frag)}" if frag else ""))
+
+
+def plot_slice(report, *, max_points: int = 20000, seed: int = 0, ax_pairs=None):
+    """2-D projections of a slice's nodes on every coordinate pair, and the slice itself (paper Fig. 7).
+
+    Components are drawn by what the solver made of them (a verified report): the main one and
+    the islands and holes found apart strongest, fragments joined to a neighbour, undecided or
+    rejected (surrogate errors) faint; an unverified report by the surrogate's roles.  The
+    equilibrium's projection onto the slice is a red plus.  A 2-D slice gets a last panel in its
+    own plane coordinates, a 3-D slice a 3-D view of the cross-section, where holes cannot hide
+    behind projections.  The title leads with the solver's picture; the legend, one entry per
+    group, sits outside the panels.
 
     Parameters
     ----------
@@ -96,7 +173,7 @@ def plot_slice(report, *, max_points: int = 20000, seed: int = 0, ax_pairs=None)
     seed : int
         Seed of the subsampling.
     ax_pairs : list of ((i, j), Axes), optional
-        Panels to draw on (default a new :func:`pair_grid`).
+        Panels to draw on (default a new figure; no plane or 3-D panel then).
 
     Returns
     -------
@@ -105,51 +182,48 @@ def plot_slice(report, *, max_points: int = 20000, seed: int = 0, ax_pairs=None)
     g = report.grid
     rng = np.random.default_rng(seed)
     fig = None
-    plane_ax = None
+    extra = None
     if ax_pairs is None:
         pairs = list(itertools.combinations(range(g.dim), 2))
         n = len(pairs) + (g.ndim == 2)
         cols = 2 if n == 4 else min(3, n)
         rows = int(np.ceil(n / cols))
-        fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols + 1, 3.2 * rows), squeeze=False, layout="constrained")
-        for a in axes.flat[n:]:
-            a.set_visible(False)
-        ax_pairs = list(zip(pairs, axes.flat))
+        solid = g.ndim == 3  # the 3-D cross-section gets a column of its own, all rows high
+        fig = plt.figure(figsize=(3.4 * cols + 2.6 + 5.0 * solid, 3.2 * rows + 0.6), layout="constrained")
+        gs = fig.add_gridspec(rows, cols + solid, width_ratios=[1] * cols + [1.6] * solid)
+        axes = [fig.add_subplot(gs[k // cols, k % cols]) for k in range(len(pairs))]
+        ax_pairs = list(zip(pairs, axes))
         if g.ndim == 2:
-            plane_ax = axes.flat[len(pairs)]
+            extra = fig.add_subplot(gs[len(pairs) // cols, len(pairs) % cols])
+        elif solid:
+            extra = fig.add_subplot(gs[:, cols], projection="3d")
     labels = [f"{n} [{u}]" for n, u in zip(report.names, report.units)]
-    picks = [(c, _component_cells(report, c, rng, max_points)) for c in report.components]
-    for (i, j), ax in ax_pairs:
-        n_isl = 0
-        for c, idx in picks:
-            pts = g.z[idx]
-            if c.role == "hole":
-                ax.scatter(pts[:, i], pts[:, j], label=f"hole ({c.n_cells})", rasterized=True, **_HOLE_STYLE)
-                continue
-            ax.scatter(pts[:, i], pts[:, j], s=2, color=_component_colour(n_isl, c.role), rasterized=True,
-                       label=f"{c.role} ({c.n_cells})")
-            n_isl += c.role == "island"
+    groups = _groups(report, rng, max_points)
+    for k, ((i, j), ax) in enumerate(ax_pairs):
+        _scatter_groups(ax, groups, lambda idx: (g.z[idx, i], g.z[idx, j]), labelled=k == 0)
         if report.equilibrium_projection is not None:
-            ax.plot(*report.equilibrium_projection[[i, j]], "r+", ms=8, label="equilibrium (projected)")
+            ax.plot(*report.equilibrium_projection[[i, j]], "r+", ms=8, label="equilibrium (projected)" if k == 0 else None)
         ax.set_xlim(g.lower[i], g.upper[i])
         ax.set_ylim(g.lower[j], g.upper[j])
         ax.set_xlabel(labels[i])
         ax.set_ylabel(labels[j])
-    if plane_ax is not None:
-        _draw_slice_plane(plane_ax, report, rng, max_points)
-        plane_ax.set_title("cross-section in plane coordinates", fontsize=9)
+    if extra is not None and g.ndim == 2:
+        _draw_slice_plane(extra, report, rng, max_points)
+        extra.set_title("cross-section in plane coordinates", fontsize=9)
+    elif extra is not None:
+        _draw_slice_3d(extra, report, rng, max_points)
     first = ax_pairs[0][1]
-    if report.components:
-        _legend(first)
     target = fig if fig is not None else first.figure
-    verdict = ""
-    if report.verified:
-        verdict = "; solver: " + ("all confirmed" if report.all_confirmed else "NOT all confirmed")
-    target.suptitle(
-        f"cross-section on the {report._plane()}\n{report.n_stable_components} stable component(s), "
-        f"{report.n_islands} island(s), {report.n_holes} hole(s){verdict}",
-        fontsize=10,
-    )
+    handles, names = first.get_legend_handles_labels()
+    if handles:
+        if fig is not None:
+            leg = fig.legend(handles, names, loc="outside right upper", fontsize=7, frameon=False)
+        else:
+            leg = first.legend(handles, names, fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+        _enlarge(leg)
+    note = report.reference_note()
+    target.suptitle(f"cross-section on the {report._plane()}\n{_headline(report)}" + (
+        f"\n({note})" if note else ""), fontsize=10)
     return target
 
 
@@ -272,7 +346,8 @@ def plot_plane_cut_3d(
     if report is not None:
         _draw_slice_plane(ax, report, rng, max_points)
         _legend(ax)
-        title = f"(c) cross-section: {report.n_stable_components} component(s), {report.n_holes} hole(s)"
+        k = report.counts()
+        title = f"(c) cross-section: {k['stable_components']} component(s), {k['holes']} hole(s)"
     else:
         width = tol if tol is not None else 0.02 * float(np.linalg.norm(hi - lo))
         near = np.abs(pts @ unit_n - c) <= width

@@ -27,9 +27,12 @@ class Component:
         Its value in :attr:`SliceReport.stable_labels` or :attr:`SliceReport.unstable_labels`.
     cls : {"stable", "unstable"}
         The surrogate's class on it.
-    role : {"main", "island", "hole"}
+    role : {"main", "island", "hole", "rejected"}
         ``main``: the stable component holding the equilibrium's projection; ``island``: any
-        other stable component; ``hole``: an unstable component touching no edge of the slice.
+        other stable component; ``hole``: an unstable component touching no edge of the slice;
+        ``rejected``: an island or hole of the surrogate whose checked nodes the solver puts,
+        mostly or all, in the other class (a surrogate error, not part of the set's picture;
+        only in verified reports).
     n_cells : int
         Number of grid nodes.
     volume : float
@@ -77,6 +80,23 @@ class Component:
     separation: str | None = None
     separation_h: float | None = None
 
+    @property
+    def verdict(self) -> str | None:
+        """What the solver made of it: ``"confirmed"``, ``"joined"``, ``"undecided"``, ``"rejected"``; None unchecked.
+
+        ``rejected``: at most half of its checked nodes agree with its class; ``joined``: they
+        agree but the solver's set joins it to its rival on a finer grid; ``undecided``: they
+        agree but the separation check could not decide; ``confirmed``: they agree and, for an
+        island or a hole, it is found apart.
+        """
+        if self.confirmed is None:
+            return None
+        if 2 * self.n_agree <= self.n_checked:
+            return "rejected"
+        if self.separation in ("joined", "undecided"):
+            return self.separation
+        return "confirmed" if self.confirmed else "rejected"
+
     def to_dict(self) -> dict:
         """JSON-able dict (arrays as lists, NaN as None)."""
         return {
@@ -93,6 +113,7 @@ class Component:
             "n_checked": int(self.n_checked),
             "n_agree": int(self.n_agree),
             "confirmed": self.confirmed,
+            "verdict": self.verdict,
             "separation": self.separation,
             "separation_h": self.separation_h,
             "checked_z": np.asarray(self.checked_z).tolist(),
@@ -100,16 +121,18 @@ class Component:
 
 
 def _confirmation(c: Component) -> str:
-    """The table's "confirmed" cell: yes (with the resolution of the separation), NO, undecided."""
-    if c.confirmed is None:
+    """The table's "solver says" cell: confirmed (with the spacing that separates it), joined, rejected, undecided."""
+    v = c.verdict
+    if v is None:
         return "-"
-    if c.separation == "joined":
-        return "NO joined"
-    if c.separation == "undecided":
-        return "undecided"
-    if not c.confirmed:
-        return "NO"
-    return "yes" if c.separation_h is None else f"yes, h={c.separation_h:.3g}"
+    if v == "confirmed" and c.separation_h is not None:
+        return f"apart, h={c.separation_h:.3g}"
+    return {"confirmed": "confirmed", "joined": "joined (finer grid)", "rejected": "rejected (error)",
+            "undecided": "undecided"}[v]
+
+
+def _count(n: int, what: str) -> str:
+    return f"{n} {what}" + ("" if n == 1 else "s")
 
 
 @dataclass
@@ -208,11 +231,84 @@ class SliceReport:
         return len(self.holes)
 
     @property
+    def reference(self) -> Component | None:
+        """The component the others are islands of: the main one, else the largest stable one (None if none)."""
+        stable = [c for c in self.components if c.cls == "stable"]
+        return self.main or max(stable, key=lambda c: c.n_cells, default=None)
+
+    @property
+    def rejected(self) -> list:
+        """Surrogate fragments the solver rejected (role ``rejected``): errors of the surrogate."""
+        return [c for c in self.components if c.role == "rejected"]
+
+    def with_verdict(self, verdict: str) -> list:
+        """The components with :attr:`Component.verdict` ``verdict``."""
+        return [c for c in self.components if c.verdict == verdict]
+
+    @property
     def all_confirmed(self) -> bool | None:
         """True when the solver confirmed every reported component; None when not verified."""
         if not self.verified:
             return None
         return all(bool(c.confirmed) for c in self.components)
+
+    def counts(self) -> dict:
+        """What the slice shows, the solver's picture first (``None`` entries when not verified).
+
+        ``confirmed_components``: stable components the solver confirms (the reference one
+        included); ``confirmed_islands`` / ``confirmed_holes``: islands and holes it finds apart;
+        ``joined``, ``rejected``, ``undecided``: the surrogate's other fragments; and the
+        surrogate's own counts ``stable_components``, ``islands``, ``holes``.
+        """
+        v = self.verified
+        ref = self.reference
+        apart = [c for c in self.components if c.verdict == "confirmed" and c.separation == "separated"]
+        return {
+            "confirmed_components": sum(c.cls == "stable" and c.verdict == "confirmed" for c in self.components)
+            if v else None,
+            "confirmed_islands": sum(c.cls == "stable" for c in apart) if v else None,
+            "confirmed_holes": sum(c.cls == "unstable" for c in apart) if v else None,
+            "joined": len(self.with_verdict("joined")) if v else None,
+            "rejected": len(self.with_verdict("rejected")) if v else None,
+            "undecided": len(self.with_verdict("undecided")) if v else None,
+            "stable_components": self.n_stable_components,
+            "islands": sum(c.cls == "stable" and c is not ref for c in self.components),
+            "holes": sum(c.cls == "unstable" for c in self.components),
+        }
+
+    def summary(self) -> str:
+        """One line, the verified picture first: confirmed components, islands and holes apart, then the fragments.
+
+        Without verification it says that nothing was checked, then gives the surrogate's counts.
+        Fragments are named by their rows in :meth:`table` (``#2``).
+        """
+        k = self.counts()
+        seen = (f"{_count(k['stable_components'], 'stable component')}, {_count(k['islands'], 'island')}, "
+                f"{_count(k['holes'], 'hole')}")
+        if not self.verified:
+            return f"summary: not checked with the solver; the surrogate shows {seen}"
+        h = "default horizon" if self.horizon is None else f"horizon {self.horizon:g} s"
+        apart = [c for c in self.components if c.verdict == "confirmed" and c.separation == "separated"]
+        spacing = sorted({c.separation_h for c in apart if c.separation_h is not None})
+        at = f" (separated at node spacing {', '.join(f'{v:.3g}' for v in spacing)})" if spacing else ""
+        rows = {id(c): n + 1 for n, c in enumerate(self.components)}
+        frag = []
+        for verdict, what in (("joined", "joined to a neighbour on a finer grid"),
+                              ("rejected", "rejected (surrogate errors)"), ("undecided", "undecided")):
+            cs = self.with_verdict(verdict)
+            if cs:
+                frag.append(f"{len(cs)} {what} (#{', #'.join(str(rows[id(c)]) for c in cs)})")
+        others = "the surrogate's other fragments: " + "; ".join(frag) if frag else "no other surrogate fragments"
+        return (f"summary: the solver ({self.kind}, {h}) confirms {_count(k['confirmed_components'], 'stable component')}, "
+                f"{_count(k['confirmed_islands'], 'island')} and {_count(k['confirmed_holes'], 'hole')} apart{at}; "
+                f"{others}; the surrogate alone shows {seen}")
+
+    def reference_note(self) -> str | None:
+        """What "island" means on this slice when the equilibrium's projection lies in no stable component."""
+        if self.equilibrium_projection is None or self.main is not None:
+            return None
+        return ("no stable component holds the equilibrium's projection, so none is the main one: an island "
+                "here is any stable component apart from the largest, which is the reference")
 
     # ------------------------------------------------------------------ output
     def _plane(self) -> str:
@@ -239,19 +335,19 @@ class SliceReport:
             f"threshold {'n/a' if self.threshold is None else f'{self.threshold:.4g}'}",
         ]
         if self.equilibrium_projection is None:
-            lines.append("equilibrium: unknown (no main component)")
+            lines.append("equilibrium: unknown (no main component; the largest stable component is the reference)")
+        elif self.main is not None:
+            lines.append(f"equilibrium projection ({self.equilibrium_distance:.4g} from the slice): in the main component")
         else:
-            where = "in the main component" if self.main is not None else "in no stable component"
-            lines.append(
-                f"equilibrium projection ({self.equilibrium_distance:.4g} from the slice): {where}"
-            )
+            lines.append(f"equilibrium projection ({self.equilibrium_distance:.4g} from the slice): {self.reference_note()}")
         scale = np.maximum(np.abs(g.lower), np.abs(g.upper))
 
         def num(v, i):  # rounding noise of a symmetric slice prints as 0
             return f"{0.0 if abs(v) < 1e-12 * max(scale[i], 1.0) else v:.4g}"
 
-        head = (f"{'#':>3}  {'role':6}  {'class':8}  {'cells':>8}  {'volume':>10}  {'mean unc.':>9}  {'solver':>7}  "
-                f"{'confirmed':16}  centroid")
+        ref = self.reference
+        head = (f"{'#':>3}  {'role':9}  {'class':8}  {'cells':>8}  {'volume':>10}  {'mean unc.':>9}  {'solver':>7}  "
+                f"{'solver says':19}  centroid")
         lines += [head, "-" * len(head)]
         for n, c in enumerate(self.components[:max_rows]):
             solver = f"{c.n_agree}/{c.n_checked}" if c.confirmed is not None else "-"
@@ -259,7 +355,7 @@ class SliceReport:
             unc = "n/a" if not np.isfinite(c.mean_uncertainty) else f"{c.mean_uncertainty:.3g}"
             cen = ", ".join(f"{nm}={num(v, i)}" for i, (nm, v) in enumerate(zip(self.names, c.centroid)))
             lines.append(
-                f"{n + 1:>3}  {c.role:6}  {c.cls:8}  {c.n_cells:>8d}  {c.volume:>10.4g}  {unc:>9}  {solver:>7}  {conf:16}  {cen}"
+                f"{n + 1:>3}  {'reference' if c is ref and c.role == 'island' else c.role:9}  {c.cls:8}  {c.n_cells:>8d}  {c.volume:>10.4g}  {unc:>9}  {solver:>7}  {conf:19}  {cen}"
             )
             box = ", ".join(
                 f"{nm} in [{num(lo, i)}, {num(hi, i)}]"
@@ -268,19 +364,7 @@ class SliceReport:
             lines.append(f"{'':>5}box: {box}")
         if len(self.components) > max_rows:
             lines.append(f"... and {len(self.components) - max_rows} more components")
-        summary = (
-            f"summary: {self.n_stable_components} stable component(s), {self.n_islands} island(s), "
-            f"{self.n_holes} hole(s)"
-        )
-        if self.verified:
-            bad = [str(i + 1) for i, c in enumerate(self.components) if not c.confirmed and c.separation != "undecided"]
-            open_ = [str(i + 1) for i, c in enumerate(self.components) if c.separation == "undecided"]
-            h = "default horizon" if self.horizon is None else f"horizon {self.horizon:g} s"
-            parts = ([f"NOT confirmed: #{', #'.join(bad)}"] if bad else []) + (
-                [f"separation undecided: #{', #'.join(open_)}"] if open_ else [])
-            summary += f"; solver ({self.kind}, {h}): " + ("; ".join(parts) if parts else "all confirmed")
-        else:
-            summary += "; not checked with the solver"
+        summary = self.summary()
         lines.append(summary)
         return "\n".join(lines)
 
@@ -314,6 +398,7 @@ class SliceReport:
             "n_islands": self.n_islands,
             "n_holes": self.n_holes,
             "n_unstable_components": self.n_unstable_components,
+            "counts": self.counts(),
             "verified": self.verified,
             "all_confirmed": self.all_confirmed,
             "kind": self.kind,

@@ -77,7 +77,7 @@ def test_the_command_line_verifies_a_plant_model_with_its_recorded_case(plant_mo
             "--resolution", "17", "--n-verify", "2", "--out", str(out)]
     assert roa(argv) == 0
     text = capsys.readouterr().out
-    assert re.search(r"\n +1 +main +stable +\d+ .* +2/2 +yes", text), text
+    assert re.search(r"\n +1 +main +stable +\d+ .* +2/2 +confirmed", text), text
     assert "solver (tlroa, horizon 2.25 s)" in text
     assert out.stat().st_size > 5000
     assert roa(argv[:-2] + ["--case", "seed", "--no-verify", "--out", str(out)]) == 0

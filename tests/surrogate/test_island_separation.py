@@ -80,7 +80,7 @@ def test_a_curved_filament_joins_the_island():
     island = r.islands[0]
     assert island.n_agree == island.n_checked  # the oracle agrees that the island's nodes are stable ...
     assert island.separation == "joined" and island.confirmed is False  # ... but it is not apart
-    assert "NO joined" in r.table() and not r.all_confirmed
+    assert "joined (finer grid)" in r.table() and not r.all_confirmed
     assert len(oracle.calls) == 3  # interior nodes, then one call per refinement level
 
 
@@ -91,7 +91,7 @@ def test_a_true_gap_is_separated_at_the_finest_resolution():
     island = r.islands[0]
     assert island.separation == "separated" and island.separation_h == pytest.approx(0.1 / 4)
     assert island.confirmed and r.all_confirmed
-    assert "yes, h=0.025" in r.table()
+    assert "apart, h=0.025" in r.table() and "1 island and 0 holes apart (separated at node spacing 0.025)" in r.table()
     d = r.to_dict()["components"][1]
     assert d["separation"] == "separated" and d["separation_h"] == pytest.approx(0.025)
 
@@ -101,7 +101,7 @@ def test_no_budget_no_verdict():
                      equilibrium=[-0.6, 0, 0], max_refine_points=10)
     island = r.islands[0]
     assert island.separation == "undecided" and island.confirmed is False and island.separation_h is None
-    assert "undecided" in r.table() and "separation undecided: #2" in r.table()
+    assert "undecided" in r.table() and "1 undecided (#2)" in r.table()
 
 
 def test_levels_that_disagree_give_undecided():

@@ -145,17 +145,35 @@ def test_counts_do_not_depend_on_connectivity_or_a_tilt(connectivity):
     assert ring.all_confirmed is None and ring.components[0].confirmed is None
 
 
-def test_planted_artefacts_are_reported_but_not_confirmed(cup):
-    # a stable blob far outside the region and an unstable blob inside the disc
+def test_planted_artefacts_are_reported_as_rejected_not_as_islands(cup):
+    """A stable blob far outside the region and an unstable blob inside the disc: surrogate errors."""
     model = ExactModel(1.0, cup, fake_stable=(np.array([1.2, 1.2, 0.0]), 0.2),
                        fake_unstable=(np.array([0.2, 0.2, 0.0]), 0.15))
     r = find_islands(model, [0, 0, 1], 0.0, label_fn=check(cup))
-    assert (r.n_stable_components, r.n_islands, r.n_holes) == (2, 1, 1)
-    assert r.main.confirmed
-    assert r.islands[0].confirmed is False and r.islands[0].n_agree == 0
-    assert r.holes[0].confirmed is False
+    assert r.n_stable_components == 2 and (r.n_islands, r.n_holes) == (0, 0)
+    assert r.main.confirmed and r.main.verdict == "confirmed"
+    blob, hole = r.rejected
+    assert (blob.cls, blob.n_agree, blob.verdict) == ("stable", 0, "rejected")
+    assert (hole.cls, hole.n_agree, hole.verdict) == ("unstable", 0, "rejected")
     assert r.all_confirmed is False
-    assert "NOT confirmed" in r.table()
+    k = r.counts()
+    assert (k["confirmed_components"], k["confirmed_islands"], k["confirmed_holes"], k["rejected"]) == (1, 0, 0, 2)
+    assert (k["islands"], k["holes"]) == (1, 1)   # what the surrogate alone shows
+    text = r.table()
+    assert "rejected (error)" in text and " island " not in text
+    assert r.summary().startswith("summary: the solver (roa, horizon 10 s) confirms 1 stable component, 0 islands and "
+                                  "0 holes apart; the surrogate's other fragments: 2 rejected (surrogate errors) (#2, #3)")
+    assert [c["role"] for c in r.to_dict()["components"]] == ["main", "rejected", "rejected"]
+
+
+def test_a_single_wrong_cell_is_rejected_not_an_island(cup):
+    """A stand-in that is the closed form except on one grid cell far outside the region."""
+    r0 = find_islands(ExactModel(1.0, cup), [0, 0, 1], 0.0, resolution=41, label_fn=check(cup))
+    cell = r0.grid.z[np.argmin(np.linalg.norm(r0.grid.z - [1.3, -1.3, 0.0], axis=1))]
+    r = find_islands(ExactModel(1.0, cup, fake_stable=(cell, 1e-9)), [0, 0, 1], 0.0, resolution=41,
+                     label_fn=check(cup))
+    assert r.n_stable_components == 2 and r.n_islands == 0 and len(r.rejected) == 1
+    assert r.rejected[0].n_cells == 1 and r.counts()["confirmed_components"] == 1
 
 
 def test_a_region_cut_in_two_by_the_model_is_not_reported_as_two_islands(cup):
@@ -167,7 +185,9 @@ def test_a_region_cut_in_two_by_the_model_is_not_reported_as_two_islands(cup):
     ref, other = r.islands  # the equilibrium lies in the cut: the larger half is the reference
     assert ref.separation is None and ref.confirmed
     assert other.separation == "joined" and other.confirmed is False  # ... but joined to the other
-    assert "NO joined" in r.table() and not r.all_confirmed
+    assert "joined (finer grid)" in r.table() and not r.all_confirmed and other.verdict == "joined"
+    assert "1 joined to a neighbour on a finer grid (#2)" in r.summary()
+    assert r.counts()["confirmed_components"] == 1 and r.counts()["confirmed_islands"] == 0
     assert [c["separation"] for c in r.to_dict()["components"][:2]] == [None, "joined"]
 
 
@@ -225,7 +245,8 @@ def test_slice_through_a_point_in_every_direction_is_the_whole_space(cup):
 def test_report_table_and_dict(cup):
     r = find_islands(ExactModel(1.0, cup), [0, 0, 1], 1.5, resolution=101, label_fn=check(cup))
     text = r.table()
-    assert "island" in text and "hole" in text and "x1 in [" in text and "1 hole(s)" in text
+    assert "island" in text and "hole" in text and "x1 in [" in text
+    assert "confirms 1 stable component, 0 islands and 1 hole apart" in text
     d = json.loads(json.dumps(r.to_dict()))
     assert d["n_holes"] == 1 and d["n_stable_components"] == 1 and d["slice"]["shape"] == [101, 101]
     assert d["components"][1]["role"] == "hole" and d["components"][1]["confirmed"] is True
@@ -291,3 +312,44 @@ def test_trained_surrogate_finds_the_ring_the_islands_and_the_disc(trained):
     disc = find_islands(trained[1.0], [0, 0, 1], 0.0, label_fn=check(trained[1.0].system))
     assert (disc.n_stable_components, disc.n_islands, disc.n_holes) == (1, 0, 0) and disc.all_confirmed
     assert disc.threshold == 0.5 and disc.fingerprint == trained[1.0].system.fingerprint
+
+
+@pytest.mark.parametrize("sign, intercept, want", [
+    (1.0, 1.5, (1, 0, 1)),     # the ring around its hole
+    (-1.0, 1.5, (2, 1, 0)),    # two lobes: one is the reference, the other an island apart from it
+    (1.0, 0.0, (1, 0, 0)),     # the disc holding the equilibrium
+])
+def test_confirmed_counts_equal_the_true_counts(cup, saddle, sign, intercept, want):
+    system = cup if sign > 0 else saddle
+    r = find_islands(ExactModel(sign, system), [0, 0, 1], intercept, label_fn=check(system))
+    k = r.counts()
+    assert (k["confirmed_components"], k["confirmed_islands"], k["confirmed_holes"]) == want
+    assert (k["joined"], k["rejected"], k["undecided"]) == (0, 0, 0)
+    assert f"confirms {want[0]} stable component" in r.summary()
+    if r.main is None:   # the ring: the equilibrium projects into the hole
+        assert "an island here is any stable component apart from the largest" in r.table()
+
+
+def test_summary_without_the_solver_says_nothing_was_checked(cup):
+    r = find_islands_through(ExactModel(1.0, cup), [0, 0, 1.5], (0, 1), verify=False)
+    assert r.summary() == "summary: not checked with the solver; the surrogate shows 1 stable component, 0 islands, 1 hole"
+    assert all(v is None for key, v in r.counts().items() if key.startswith("confirmed"))
+
+
+def test_the_figure_leads_with_the_solvers_picture(cup):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from surrogate.plots import plot_slice
+
+    model = ExactModel(1.0, cup, fake_stable=(np.array([1.2, 1.2, 0.0]), 0.2))
+    r = find_islands(model, [0, 0, 1], 0.0, resolution=61, label_fn=check(cup))
+    fig = plot_slice(r)
+    title = fig._suptitle.get_text()
+    assert "solver confirms 1 stable component(s), 0 island(s) and 0 hole(s) apart; surrogate fragments: 1 rejected" in title
+    legend = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+    assert any(t.startswith("main") for t in legend) and any(t.startswith("rejected (surrogate error)") for t in legend)
+    assert not any(t.startswith("island") for t in legend)
+    plt.close(fig)

@@ -71,8 +71,13 @@ def test_slice_projections_of_a_four_dimensional_model(tmp_path):
 
     report = find_islands(Ball4(), [1, 1, 1, 1], 0.5, resolution=15, verify=False)
     fig = plot_slice(report)
-    assert len([a for a in fig.axes if a.get_visible()]) == 6
+    flat = [a for a in fig.axes if a.get_visible() and not hasattr(a, "get_zlabel")]
+    solid = [a for a in fig.axes if hasattr(a, "get_zlabel")]
+    assert len(flat) == 6 and len(solid) == 1          # six projections and the 3-D cross-section (Fig. 7)
+    assert solid[0].get_zlabel().startswith("s3")
     assert "w2 [rad/s]" in _axis_labels(fig)
+    assert "not checked with the solver" in fig._suptitle.get_text()
+    assert fig.legends and not any(a.get_legend() for a in flat)   # the legend outside the panels
     _save(fig, tmp_path, "slice4.png")
 
 
