@@ -31,7 +31,7 @@ from sklearn.base import BaseEstimator
 from .domain import OUT_OF_DOMAIN, as_box, points_in_box
 from .ensemble import ACTIVATIONS, DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
 from .model_file import FILE_FORMAT, describe_model, load_model, save_model
-from .threshold import ThresholdResult, as_labels, conservative_threshold
+from .threshold import ThresholdResult, as_labels, check_threshold, conservative_threshold
 from .verify import as_margin, resolve_verifier, verification_margin, verified_labels
 
 __all__ = ["StabilitySurrogate", "NotFittedError", "OutOfDomainWarning", "FILE_FORMAT"]
@@ -433,8 +433,8 @@ class StabilitySurrogate(BaseEstimator):
             threshold = getattr(self, "threshold_", None)
             if threshold is None:
                 threshold = 0.5
-        elif not math.isfinite(float(threshold)):
-            raise ValueError(f"threshold must be a finite number, got {threshold}")
+        else:
+            threshold = check_threshold(threshold)
         label_fn = resolve_verifier(verify, getattr(self, "label_fn_", None))
         if label_fn is None:
             labels = self.predict_proba(z, out_of_domain=out_of_domain) >= float(threshold)

@@ -26,7 +26,7 @@ import torch
 
 from .ensemble import MLPEnsemble
 from .files import atomic_write
-from .threshold import ThresholdResult
+from .threshold import ThresholdResult, check_threshold
 from .verify import as_margin
 
 __all__ = ["save_model", "load_model", "describe_model", "package_version", "SystemMismatch", "FILE_FORMAT",
@@ -191,9 +191,12 @@ def _check_fields(path, meta, tensors) -> None:
     if len(dom["lower"]) != len(dom["upper"]) or any(a >= b for a, b in zip(dom["lower"], dom["upper"])):
         raise ValueError(f"{where} domain.lower must lie below domain.upper, entry by entry")
     thr = meta.get("threshold")
-    if thr is not None and (isinstance(thr, bool) or not isinstance(thr, (int, float))
-                            or not math.isfinite(thr) or not 0.0 <= thr <= 1.0):
-        raise ValueError(f"{where} threshold must be a number in [0, 1] or null, got {thr!r}")
+    if thr is not None:
+        try:
+            check_threshold(thr)
+        except ValueError:
+            raise ValueError(f"{where} threshold must be a number in [0, 1] (or just above 1: nothing stable) "
+                             f"or null, got {thr!r}") from None
     margin = meta.get("verify_margin")
     if margin is not None:
         try:

@@ -23,7 +23,25 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-__all__ = ["ThresholdResult", "conservative_threshold", "as_labels", "clopper_pearson_upper"]
+__all__ = ["ThresholdResult", "conservative_threshold", "as_labels", "clopper_pearson_upper", "NONE_STABLE",
+           "check_threshold"]
+
+#: The threshold that calls no point stable: the float just above 1 (every P(stable) is at most 1).
+#: :func:`conservative_threshold` returns it where no cut in [0, 1] meets the target, and a saved
+#: model with it loads (nothing is then called stable).
+NONE_STABLE = float(np.nextafter(1.0, 2.0))
+
+
+def check_threshold(threshold, name: str = "threshold") -> float:
+    """``threshold`` as a float in [0, 1] or :data:`NONE_STABLE`; a ``ValueError`` naming it otherwise."""
+    import math
+    import numbers
+
+    if isinstance(threshold, bool) or not isinstance(threshold, numbers.Real) or not math.isfinite(float(threshold)) \
+            or not 0.0 <= float(threshold) <= NONE_STABLE:
+        raise ValueError(f"{name} must be a probability cut in [0, 1] (or NONE_STABLE, just above 1: nothing "
+                         f"stable), got {threshold!r}")
+    return float(threshold)
 
 
 @dataclass(frozen=True)

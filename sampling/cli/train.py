@@ -69,6 +69,10 @@ def run(args) -> int:
     if "at_threshold" in tm["uniform"]:
         uc, bc = tm["uniform"]["at_threshold"], tm["band"]["at_threshold"]
         held = f"with {100 * args.confidence:g} % confidence" if args.confidence else "on validation points"
+        if cal_threshold > 1:
+            print(f"no threshold in [0, 1] keeps the false-stable rate <= {args.max_false_stable:g} {held}: the model "
+                  "calls nothing stable (its threshold is stored just above 1); train longer or allow a larger "
+                  "--max-false-stable")
         print(f"conservative threshold {cal_threshold:.3f} (false-stable <= {args.max_false_stable:g} {held}, "
               f"on uniform and on band points): "
               f"accuracy uniform {100 * uc['accuracy']:.2f} %, band {100 * bc['accuracy']:.2f} %; "

@@ -327,3 +327,22 @@ def test_save_replaces_atomically_and_refuses_unjsonable_metadata(small, tmp_pat
     del small.metadata_["bad"]
     StabilitySurrogate.load(path)  # the earlier file is intact
     assert os.listdir(tmp_path) == ["m.pt"]
+
+
+def test_a_model_that_calls_nothing_stable_saves_and_loads(small, system, tmp_path):
+    """No cut in [0, 1] meets the target (an unstable point at p = 1): NONE_STABLE, just above 1, and the file loads."""
+    import copy
+
+    from surrogate.threshold import NONE_STABLE, conservative_threshold
+
+    with pytest.warns(UserWarning, match=r"no threshold in \[0, 1\]"):
+        r = conservative_threshold(np.array([1.0, 0.2, 0.9]), np.array([False, False, True]), 0.0)
+    assert r.threshold == NONE_STABLE and 1.0 < NONE_STABLE < 1.0 + 1e-15
+    m = copy.deepcopy(small)
+    m.threshold_ = r.threshold
+    m.save(tmp_path / "none.pt")
+    back = StabilitySurrogate.load(tmp_path / "none.pt", system=system)
+    zv = uniform(400, 12)
+    assert back.threshold_ == NONE_STABLE and not back.predict(zv).any()
+    with pytest.raises(ValueError, match=r"threshold must be a probability cut in \[0, 1\]"):
+        back.predict(zv, threshold=2.0)
