@@ -43,11 +43,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .cases import CaseError
+from .checks import number
 
 __all__ = [
     "Branch", "Cable", "Shunt", "GridSource", "Port", "NetworkDescription",
     "parse_description", "is_description", "nodal_matrix", "port_scan", "open_circuit_voltages",
-    "DESCRIPTION_KEYS", "default_frequencies",
+    "DESCRIPTION_KEYS", "default_frequencies", "MAX_SECTIONS",
 ]
 
 #: Keys of a ``[network]`` table that make it a description rather than port matrices.
@@ -202,13 +203,13 @@ class NetworkDescription:
 
 
 # --------------------------------------------------------------------------- parsing
+#: Most pi sections of one cable: each adds a bus to the nodal matrix of every scan frequency.
+MAX_SECTIONS = 1000
+
+
 def _num(where: str, v, *, minimum: float | None = 0.0, strict: bool = False) -> float:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise CaseError(f"{where} must be a number, got {v!r}") from None
-    if not math.isfinite(x):
-        raise CaseError(f"{where} must be finite, got {v!r}")
+    """A number field takes a number only (``true`` is not 1, ``"0.06e-3"`` is not a resistance)."""
+    x = number(where, v, CaseError)
     if minimum is not None and (x < minimum or (strict and x <= minimum)):
         raise CaseError(f"{where} must be {'positive' if strict else 'non-negative'}, got {x:g}")
     return x
@@ -358,6 +359,9 @@ def _cable(where: str, nm: str, c, bus) -> Cable:
     sec = _num(f"{where}.sections", c.get("sections", 1), strict=True)
     if sec != int(sec):
         raise CaseError(f"{where}.sections must be a whole number, got {sec:g}")
+    if sec > MAX_SECTIONS:
+        raise CaseError(f"{where}.sections = {int(sec)} is more than {MAX_SECTIONS} pi sections (each adds a bus to "
+                        "the nodal matrix); a cable of a few km needs a few sections")
     cab = Cable(nm, bus(where, c["from"]), bus(where, c["to"]), _num(f"{where}.R", c["R"]), _num(f"{where}.L", c["L"]),
                 _num(f"{where}.C", c["C"]), int(sec))
     _check_series(where, Branch(nm, cab.a, cab.b, cab.R, cab.L))

@@ -63,6 +63,22 @@ class Scan:
     Z: np.ndarray
     ports: tuple
 
+    def __post_init__(self) -> None:
+        f, Z = np.asarray(self.f), np.asarray(self.Z)
+        if f.ndim != 1 or not np.issubdtype(f.dtype, np.number) or np.iscomplexobj(f) or not np.all(np.isfinite(f)):
+            raise CaseError(f"Scan: f must be a 1-D array of finite real frequencies [Hz], got shape {f.shape}")
+        if Z.ndim != 3 or Z.shape[0] != len(f) or Z.shape[1] != Z.shape[2]:
+            raise CaseError(f"Scan: Z must have shape (len(f), n, n) = ({len(f)}, n, n), got {Z.shape}")
+        if not np.all(np.isfinite(Z)):
+            raise CaseError("Scan: Z must be finite")
+        if len(tuple(self.ports)) != Z.shape[1]:
+            raise CaseError(f"Scan: {len(tuple(self.ports))} port name(s) for a {Z.shape[1]}-port Z")
+        bad = np.flatnonzero(np.diff(f) <= 0)
+        if len(bad):
+            k = int(bad[0])
+            raise CaseError(f"Scan: frequencies must increase strictly: f[{k + 1}] = {f[k + 1]:g} Hz follows "
+                            f"f[{k}] = {f[k]:g} Hz (sort the scan by frequency)")
+
     @property
     def n(self) -> int:
         return self.Z.shape[1]

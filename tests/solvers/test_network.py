@@ -239,6 +239,13 @@ def test_bad_networks_give_one_line_errors_naming_the_element():
     d = _ok(); d["converter"][0]["bus"] = "G"; cases.append((d, "converter 'P1' is on the grid source bus 'G'"))
     d = _ok(); d["network"]["grid"]["bus"] = "Q"; cases.append((d, "network.grid: bus 'Q' is not in network.buses"))
     d = _ok(); d["network"]["branch"][0]["X"] = 1; cases.append((d, r"branch 't' has unknown field\(s\) \['X'\]"))
+    # a number field takes a number only: no strings, no booleans
+    d = _ok(); d["network"]["branch"][0]["R"] = "0.06e-3"; cases.append((d, r"branch 't'.R must be a number, got '0.06e-3'"))
+    d = _ok(); d["network"]["grid"]["v"] = True; cases.append((d, "network.grid.v must be a number, got True"))
+    d = _ok(); d["network"]["grid"]["phase"] = "0.5"; cases.append((d, "network.grid.phase must be a number, got '0.5'"))
+    d = _ok(); d["network"]["cable"] = [{"name": "k", "from": "A", "to": "POC", "R": 1e-4, "L": 1e-6, "C": 1e-7,
+                                         "sections": 100000}]
+    cases.append((d, "sections = 100000 is more than 1000 pi sections"))
     for d, match in cases:
         with pytest.raises(CaseError, match=match) as ei:
             PlantCase.from_dict(d)
@@ -316,3 +323,27 @@ def test_three_strings_at_dimension_8_and_as_one_aggregate():
     z = np.vstack([res.interior[:10], np.random.default_rng(0).uniform(s.lower, s.upper, (30, 8))])
     y = label(s, z, horizon=2.25, kind="tlroa", ellipsoid=ell)
     assert y[:10].sum() >= 9 and y.shape == (40,)
+
+
+@pytest.mark.parametrize("old, new, match", [
+    ("units = 20 ", "units = true ", "string 'WT'.units must be a number, got True"),
+    ("units = 20 ", 'units = "20" ', "string 'WT'.units must be a number, got '20'"),
+])
+def test_string_units_take_a_number_only(tmp_path, old, new, match):
+    text = (CASES / "seed_network.toml").read_text()
+    assert old in text
+    (tmp_path / "c.toml").write_text(text.replace(old, new))
+    with pytest.raises(CaseError, match=match):
+        load_case(tmp_path / "c.toml")
+
+
+def test_a_scan_with_shuffled_frequencies_is_refused_not_fitted():
+    f = np.linspace(40.0, 60.0, 21)
+    Z = (1e-3 + 2j * np.pi * f * 1e-5)[:, None, None] * np.ones((1, 1, 1))
+    fit = fit_scan(Scan(f, Z, ("P",)), 50.0)
+    assert fit.L[0, 0] == pytest.approx(1e-5)
+    order = np.random.default_rng(0).permutation(len(f))
+    with pytest.raises(CaseError, match=r"frequencies must increase strictly: f\[\d+\] = .* Hz follows"):
+        Scan(f[order], Z[order], ("P",))
+    with pytest.raises(CaseError, match="1 port name"):
+        Scan(f, np.ones((21, 2, 2), complex), ("P",))
