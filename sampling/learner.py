@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from solvers import ODESystem, label_details, lyapunov_ellipsoid, reverse_time_tlroa
-from solvers.labels import KINDS
+from solvers.labels import KINDS, ROA_HORIZON
 from surrogate import StabilitySurrogate
 
 from .acquisition import acquisition_scores, select_diverse
@@ -197,7 +197,7 @@ class ActiveLearner:
         todo = np.arange(n)
         st = self.store
         if st is not None and n:
-            found, rows = st.lookup(z)
+            found, rows = st.lookup(z, kind=self.kind, horizon=self._label_horizon)
             if found.any():
                 old = st.read()
                 y[found], s[found] = old.label[rows[found]], old.time_to_region[rows[found]]
@@ -216,6 +216,13 @@ class ActiveLearner:
                                   progress=bar.update, on_batch=keep, **self.label_options)
                 y[todo], s[todo] = r.labels, r.time_to_region
         return y, s
+
+    @property
+    def _label_horizon(self) -> float:
+        """The horizon the forward labels answer [s]: T for ``tlroa``, the ``roa`` horizon for ``roa``."""
+        if self.kind == "tlroa":
+            return self.horizon
+        return float(self.label_options.get("roa_horizon", ROA_HORIZON))
 
     def label_fn(self, z):
         """``z -> bool labels`` with this learner's settings (for test sets and bisection; no bar)."""
@@ -238,7 +245,7 @@ class ActiveLearner:
         pts = res.interior
         inside = self.system.in_domain(torch.as_tensor(pts)).numpy() if len(pts) else np.zeros(0, bool)
         if self.store is not None and inside.any():
-            new = ~self.store.lookup(pts[inside])[0]
+            new = ~self.store.lookup(pts[inside], kind=self.kind, horizon=self.horizon)[0]
             self.store.append(pts[inside][new], np.ones(int(new.sum()), bool), kind=self.kind, horizon=self.horizon,
                               source="reverse", round=self._round_now, time_to_region=res.interior_time[inside][new])
         dim = self.system.dim

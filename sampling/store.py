@@ -162,12 +162,33 @@ class LabelStore:
         g = root.create_group(self.run)
         dim = int(dim)
         # a CRC32C per chunk: a flipped byte is a read error, not a silently different label
+        # append writes every chunk, even one that equals the fill value: a missing chunk is damage, never data
         codecs = dict(compressors=[zarr.codecs.ZstdCodec(level=3), zarr.codecs.Crc32cCodec()])
         g.create_array("z", shape=(0, dim), chunks=(_CHUNK, dim), dtype="float64", fill_value=np.nan, **codecs)
         for name, dt in _FIELDS.items():
             g.create_array(name, shape=(0,), chunks=(_CHUNK,), dtype=dt, fill_value=0, **codecs)
-        g.attrs.update({**(attrs or {}), "fingerprint": fingerprint, "dim": dim, "rows": 0})
+        g.attrs.update({**(attrs or {}), "fingerprint": fingerprint, "dim": dim, "all_chunks_written": True, "rows": 0})
         return g
+
+    def _check_chunks(self, n: int) -> None:
+        """Every chunk that holds one of the ``n`` rows is on disk; a one-line error naming the first missing one.
+
+        zarr reads a missing chunk as its fill value, so a lost file would read as labels (False,
+        "uniform").  Runs made before every chunk was written are checked where a fill value
+        cannot be data (z NaN, horizon 0, time_to_region 0).
+        """
+        names = ("z", *_FIELDS) if self.group.attrs.get("all_chunks_written") else ("z", "horizon", "time_to_region")
+        base = self.path / self.run
+        for name in names:
+            for c in range(-(-n // _CHUNK)):
+                key = base / name / "c" / str(c)
+                if name == "z":  # (rows, dim) in chunks of (_CHUNK, dim): one chunk column
+                    key = key / "0"
+                if not key.is_file():
+                    lo, hi = c * _CHUNK, min(n, (c + 1) * _CHUNK) - 1
+                    raise StoreError(f"store {self.path} run {self.run!r}: chunk {c} of {name!r} (rows {lo}-{hi}) is "
+                                     "missing, so those rows cannot be read; restore the store from a copy or remove "
+                                     "the run")
 
     def _check(self, fingerprint, dim) -> None:
         a = self.group.attrs
@@ -225,6 +246,7 @@ class LabelStore:
     def read(self) -> StoredLabels:
         """All complete rows."""
         n = self.rows
+        self._check_chunks(n)
         try:
             return StoredLabels(z=self.group["z"][:n], **{k: self.group[k][:n] for k in _FIELDS})
         except Exception as exc:  # a truncated or corrupt chunk
@@ -275,29 +297,55 @@ class LabelStore:
         if k == 0:
             return self.rows
         n = self.rows
-        for name, v in (("z", z), *cols.items()):
-            arr = self.group[name]
-            arr.resize((n + k, *arr.shape[1:]))
-            arr[n:n + k] = v
+        with _zarr().config.set({"array.write_empty_chunks": True}):  # a missing chunk is then never data
+            for name, v in (("z", z), *cols.items()):
+                arr = self.group[name]
+                arr.resize((n + k, *arr.shape[1:]))
+                arr[n:n + k] = v
         self.group.attrs["rows"] = n + k  # the commit: written last, atomically
         if self._index is not None:
-            self._add_to_index(z, n)
+            self._add_to_index(z, n, cols["kind"], cols["horizon"], cols["label"])
         return n + k
 
     # ------------------------------------------------------------------ lookup
-    def _add_to_index(self, z: np.ndarray, first: int) -> None:
+    def _add_to_index(self, z: np.ndarray, first: int, kind, horizon, label) -> None:
         for i, row in enumerate(np.ascontiguousarray(z, dtype=np.float64)):
-            self._index.setdefault(row.tobytes(), first + i)
+            self._index.setdefault(row.tobytes(), []).append(first + i)
+        self._answers = [np.concatenate([a, np.asarray(b)]) for a, b in zip(self._answers, (kind, horizon, label))]
 
-    def lookup(self, z) -> tuple[np.ndarray, np.ndarray]:
-        """``(found, row)``: which points of ``z`` the run already holds (same coordinates, bit
-        for bit) and their row (-1 where not found)."""
+    def lookup(self, z, *, kind: str | None = None, horizon: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(found, row)``: which points of ``z`` the run already holds and their row (-1 where not found).
+
+        A row matches a point with the same coordinates, bit for bit.  With ``kind`` and
+        ``horizon`` [s] it must also answer that question: the same label kind, and a stable row
+        labelled at a horizon of at most ``horizon`` or an unstable one at least ``horizon``
+        (entering A_ini within h implies entering within any longer horizon); a row of another
+        question is not reused.
+        """
         if self._index is None:
-            self._index = {}
+            self._index, self._answers = {}, [np.zeros(0, np.int8), np.zeros(0), np.zeros(0, bool)]
             if self.rows:
-                self._add_to_index(self.read().z, 0)
+                old = self.read()
+                self._add_to_index(old.z, 0, old.kind, old.horizon, old.label)
         z = np.ascontiguousarray(np.asarray(z, dtype=np.float64))
-        rows = np.array([self._index.get(r.tobytes(), -1) for r in z], dtype=np.int64)
+        if (kind is None) != (horizon is None):
+            raise ValueError("lookup: give both kind and horizon, or neither")
+        if kind is not None and kind not in KIND_CODES:
+            raise StoreError(f"lookup: unknown kind {kind!r}")
+        k_arr, h_arr, y_arr = self._answers
+
+        def pick(cands):
+            if kind is None:
+                return cands[0]
+            for r in cands:
+                h, y = h_arr[r], y_arr[r]
+                eps = 1e-12 * max(1.0, abs(horizon))
+                if k_arr[r] == KIND_CODES[kind] and (h <= horizon + eps if y else h >= horizon - eps):
+                    return r
+            return -1
+
+        rows = np.array([pick(self._index[key]) if key in self._index else -1 for key in (r.tobytes() for r in z)],
+                        dtype=np.int64)
         return rows >= 0, rows
 
     def close(self) -> None:

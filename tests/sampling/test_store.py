@@ -41,6 +41,40 @@ def test_append_read_and_plain_zarr(tmp_path):
     assert g.attrs["fingerprint"] == FP and g.attrs["seed"] == 1
 
 
+def test_lookup_reuses_only_rows_that_answer_the_question(tmp_path):
+    """Stable at 2.25 s answers "within 10 s" but not "within 1 s"; unstable at 2.25 s the converse; kinds apart."""
+    with LabelStore(tmp_path / "s.zarr", "run", fingerprint=FP, dim=4) as st:
+        z = _rows(0, 4)
+        st.append(z, np.array([True, False, True, False]), kind="tlroa", horizon=2.25, source="acquired")
+        assert st.lookup(z, kind="tlroa", horizon=2.25)[0].tolist() == [True] * 4
+        assert st.lookup(z, kind="tlroa", horizon=1.0)[0].tolist() == [False, True, False, True]
+        assert st.lookup(z, kind="tlroa", horizon=10.0)[0].tolist() == [True, False, True, False]
+        assert not st.lookup(z, kind="roa", horizon=2.25)[0].any()
+        st.append(z[:1], np.array([False]), kind="tlroa", horizon=1.0, source="acquired")   # a second row, same z
+        found, row = st.lookup(z[:1], kind="tlroa", horizon=0.5)
+        assert found.tolist() == [True] and row.tolist() == [4]
+        with pytest.raises(ValueError, match="give both kind and horizon"):
+            st.lookup(z, kind="tlroa")
+
+
+def test_a_run_at_another_horizon_on_the_same_store_simulates_anew(tmp_path):
+    """The issue's case: one store, two horizons, the same run name: no label of the first is taken by the second."""
+    import solvers
+    from sampling.learner import ActiveLearner
+    from surrogate import StabilitySurrogate
+
+    system = solvers.seed_system()
+    z = np.random.default_rng(3).uniform(system.lower, system.upper, (40, 4))
+    with LabelStore(tmp_path / "s.zarr", "run", fingerprint=system.fingerprint, dim=4) as st:
+        learners = [ActiveLearner(system, StabilitySurrogate(system), horizon=h, store=st, progress=False)
+                    for h in (2.25, 0.05)]
+        y_long = learners[0].label_fn(z)
+        y_short = learners[1].label_fn(z)
+        assert st.rows == 40 + int(y_long.sum())  # the stable ones were simulated again at 0.05 s
+    np.testing.assert_array_equal(y_short, solvers.label(system, z, horizon=0.05))
+    assert y_long.any() and not y_short.any()
+
+
 def test_second_writer_refused(tmp_path):
     path = tmp_path / "s.zarr"
     first = LabelStore(path, "run", fingerprint=FP, dim=4)
@@ -120,5 +154,22 @@ def test_foreign_and_damaged_stores(tmp_path):
     chunk = next(p for p in (path / "run" / "z").rglob("*") if p.is_file() and p.name != "zarr.json")
     chunk.write_bytes(chunk.read_bytes()[:7])  # a truncated chunk
     with pytest.raises(StoreError, match="damaged chunk") as e:
+        LabelStore(path, "run", mode="r").read()
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("name", ["label", "source", "z", "kind"])
+def test_a_missing_chunk_is_an_error_not_data(tmp_path, name):
+    """A deleted chunk file would read as fill values (all unstable, all 'uniform'): it is a one-line error."""
+    import shutil
+
+    path = tmp_path / "s.zarr"
+    with LabelStore(path, "run", fingerprint=FP, dim=4) as st:
+        st.append(_rows(0, 100), np.zeros(100, bool), kind="tlroa", horizon=2.25, source="uniform")
+        assert len(st.read()) == 100        # all-False labels, all-zero kinds and sources: still written
+    chunk = path / "run" / name / "c" / "0"
+    assert chunk.exists()
+    (shutil.rmtree if chunk.is_dir() else os.remove)(chunk)
+    with pytest.raises(StoreError, match=rf"chunk 0 of '{name}' \(rows 0-99\) is missing") as e:
         LabelStore(path, "run", mode="r").read()
     assert "\n" not in str(e.value)
