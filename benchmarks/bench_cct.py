@@ -37,6 +37,22 @@ def _variants() -> list[tuple[float, float]]:
     return out + [(0.005, 5.0), (0.01, 10.0)]
 
 
+def _ramp_sweep(rates) -> None:
+    """CCT of the seed fault for each WT id ramp rate (20 ms grid, edges to 0.1 ms)."""
+    from dataclasses import replace
+
+    from solvers.faults import ramp_plan
+
+    case = seed_fault_case()
+    print("  ramp rate [A/s]   CCT [ms]   ramp")
+    for r in rates:
+        c = case.with_(fault=replace(case.fault, ramp_rate=np.array([r, 0.0])))
+        res = clearing_windows(fault_scenario(c), 0.8, 0.02)
+        plan = ramp_plan(c)
+        how = "step" if r == 0 else ("taken as its limit" if plan.impulse[0] else f"integrated, {plan.duration[0] * 1e6:.0f} us")
+        print(f"  {r:15.4g}   {res.cct * 1e3:8.1f}   {how}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--budget", type=int, default=3000)
@@ -46,7 +62,13 @@ def main() -> None:
                     help="t_max [s] of the fault-on variants and of the ground-truth scans that check where a CCT "
                     "stops existing")
     ap.add_argument("--out", default="runs/bench_cct")
+    ap.add_argument("--ramp-rates", default=None, metavar="R1,R2,...",
+                    help="only the seed fault's CCT with the WT id ramp rate replaced by each of these [A/s] "
+                    "(0: a step; fast ramps are taken as their limit, solvers.faults.ramp_plan)")
     a = ap.parse_args()
+    if a.ramp_rates is not None:
+        _ramp_sweep([float(r) for r in a.ramp_rates.split(",")])
+        return
     torch.set_num_threads(1)
     ms = 1e3
     rows = []
