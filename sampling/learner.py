@@ -315,6 +315,7 @@ class ActiveLearner:
             raise ValueError(f"label_budget must be at least 50, got {label_budget}")
         if batch_size < 1:
             raise ValueError(f"batch_size must be positive, got {batch_size}")
+        self._batch_size = batch_size  # part of the settings a resumed run must share
         store = RoundStore(self.workdir) if self.workdir is not None else None
         if store is not None and store.exists():
             state = store.load_state(self._load_model, self.scale, check=self._check_state)
@@ -489,7 +490,10 @@ class ActiveLearner:
 
     def _settings(self) -> dict:
         """What a checkpoint must share with the run that resumes it."""
-        return {"fingerprint": self.system.fingerprint, "kind": self.kind, "horizon": self.horizon, "seed": self.seed}
+        out = {"fingerprint": self.system.fingerprint, "kind": self.kind, "horizon": self.horizon, "seed": self.seed}
+        if getattr(self, "_batch_size", None) is not None:
+            out["batch_size"] = self._batch_size
+        return out
 
     def _save(self, store, state: LearnerState) -> None:
         if store is not None:
@@ -497,6 +501,8 @@ class ActiveLearner:
 
     def _check_state(self, meta: dict) -> None:
         for key, mine in self._settings().items():
+            if key == "batch_size" and key not in meta:
+                continue  # a checkpoint written before the batch size was recorded
             if meta.get(key) != mine:
                 raise ValueError(
                     f"checkpoint in {self.workdir} was made with {key} = {meta.get(key)!r}, this run has {mine!r}"

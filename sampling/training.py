@@ -127,7 +127,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
     t0 = time.perf_counter()
     template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, seed=seed,
                                   out_of_domain="ignore")
-    run_name = run_name or f"{kind}-T{horizon:g}-seed{seed}"
+    run_name = f"{kind}-T{horizon:g}-seed{seed}" if run_name is None else run_name  # '' is refused by the store
     store_path = store if store is not None else (None if out is None else out / "labels.zarr")
     opened = nullcontext(None) if store_path is None else LabelStore(
         store_path, run_name, fingerprint=system.fingerprint, dim=system.dim,

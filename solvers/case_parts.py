@@ -38,13 +38,13 @@ def _positive(name: str, v) -> float:
 
 
 def _array(name: str, v) -> np.ndarray:
+    """A flat list of numbers (one per converter or port); nested lists, strings and booleans are refused."""
     items = v.tolist() if isinstance(v, np.ndarray) else v
     if not isinstance(items, (list, tuple)):
         items = [items]
-    flat = []
     for x in items:
-        flat.extend(x if isinstance(x, (list, tuple)) else [x])
-    for x in flat:
+        if isinstance(x, (list, tuple)):
+            raise CaseError(f"{name} must be a flat list of numbers, got a nested list {x!r}")
         if isinstance(x, (bool, str)) or x is None:
             raise CaseError(f"{name} must be a list of numbers, got entry {x!r}")
     try:

@@ -384,7 +384,7 @@ def check_seconds(**durations) -> tuple[float, ...]:
     """
     vals = []
     for nm, v in durations.items():
-        if not isinstance(v, (numbers.Real, np.floating, np.integer)):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.floating, np.integer)):
             raise ValueError(f"{nm} must be a number [s], got {v!r}")
         x = float(v)
         if not (math.isfinite(x) and x > 0):

@@ -48,6 +48,10 @@ class OutOfDomainWarning(UserWarning):
     """Query points outside the domain box: the surrogate extrapolates there."""
 
 
+#: Largest scaled coordinate the ensemble sees [box half-widths] (:meth:`StabilitySurrogate._scale`).
+_FAR = 1e6
+
+
 class StabilitySurrogate(BaseEstimator):
     """Deep-ensemble classifier of stability over a domain box, with a conservative threshold.
 
@@ -240,8 +244,12 @@ class StabilitySurrogate(BaseEstimator):
         return points_in_box(z, name, self._lo_t, self._hi_t, mode, OutOfDomainWarning, stacklevel=4)
 
     def _scale(self, t: torch.Tensor) -> torch.Tensor:
-        """Affine map of the domain box onto ``[-1, 1]``, returned as float32."""
-        return ((t - self._center_t) * self._inv_half_t).to(torch.float32)
+        """Affine map of the domain box onto ``[-1, 1]``, returned as float32.
+
+        Scaled values are clipped to +-1e6 half-widths first: a finite point far outside the box
+        (beyond float32's 3.4e38) would otherwise become inf and its probability NaN.
+        """
+        return ((t - self._center_t) * self._inv_half_t).clamp_(-_FAR, _FAR).to(torch.float32)
 
     # ------------------------------------------------------------------ training
     def fit(

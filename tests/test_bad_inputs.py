@@ -144,6 +144,12 @@ API = [
     ("fault ramp longer than the horizon", lambda tmp, mf: solvers.clearing.clearing_outcomes(
         solvers.fault_scenario(solvers.load_case(_write_case(tmp, _set(("fault", "ramp_rate"), [2.0, 0.0])))), [0.1]),
      ValueError, "before the roa horizon of 10 s"),
+    ("fault vector nested", lambda tmp, mf: solvers.load_case(_write_case(tmp, _set(("fault", "iq_post"), [[0.0], [1.0]]))),
+     CaseError, "fault.iq_post must be a flat list of numbers, got a nested list"),
+    ("clearing_windows t_max bool", lambda tmp, mf: solvers.clearing.clearing_windows(seed_case(), True, 0.01),
+     ValueError, "t_max must be a number [s], got True"),
+    ("predict threshold 2", lambda tmp, mf: StabilitySurrogate.load(mf).predict(np.zeros((1, 2)), threshold=2.0),
+     ValueError, "threshold must be a probability cut in [0, 1]"),
     ("fault-on samples too many", lambda tmp, mf: solvers.clearing.fault_on_samples(seed_case(), 1e7), ValueError,
      "fault-on samples at 1 ms"),
     ("fault_scenario no fault", lambda tmp, mf: solvers.fault_scenario(seed_case().with_(fault=None)), CaseError, "has no [fault] table"),
@@ -201,6 +207,11 @@ def _csv(tmp, text, name="p.csv", encoding="utf-8"):
     return p
 
 
+def _npz_as_npy(tmp):
+    np.savez(tmp / "a.npz", a=np.zeros((2, 2)))
+    return (tmp / "a.npz").rename(tmp / "a.npy")
+
+
 def _npy(tmp, arr):
     p = tmp / "p.npy"
     np.save(p, arr)
@@ -238,6 +249,9 @@ CLI = [
      "threshold must be a number"),
     ("query pickle model", lambda tmp, mf: (tmp / "e.pt").write_bytes(pickle.dumps(_Evil())) and ["query", tmp / "e.pt", _csv(tmp, "0,0\n")],
      "pickled Python objects"),
+    ("query complex npy", lambda tmp, mf: ["query", mf, _npy(tmp, np.zeros((3, 2), complex))], "holds complex numbers"),
+    ("query npz named npy", lambda tmp, mf: ["query", mf, _npz_as_npy(tmp)], "is an .npz archive"),
+    ("train --run ''", lambda tmp, mf: ["train", "--run", "", "--out", tmp / "o"], "run name must be a plain non-empty name"),
     ("slice --normal", lambda tmp, mf: ["slice", mf, "--normal", "a,b", "--intercept", "0", "--out", tmp / "s.png"], "--normal must be comma-separated"),
     ("slice --n-verify 0", lambda tmp, mf: ["slice", mf, "--normal", "1,1", "--intercept", "0", "--n-verify", "0", "--out", tmp / "s.png"],
      "--n-verify must be positive"),

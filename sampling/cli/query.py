@@ -82,8 +82,13 @@ def read_points(path: Path, names=None) -> np.ndarray:
             z = np.load(path, allow_pickle=False)
         except (ValueError, OSError, EOFError) as exc:
             raise CLIError(f"cannot read points from {str(path)!r}: {str(exc).splitlines()[0]}") from None
+        if not isinstance(z, np.ndarray):  # an .npz archive under an .npy name
+            z.close()
+            raise CLIError(f"points file {str(path)!r} is an .npz archive of arrays, not one .npy array")
         if z.dtype.names is not None or not (np.issubdtype(z.dtype, np.number) or z.dtype == bool):
             raise CLIError(f"points file {str(path)!r} must hold a plain numeric array, got dtype {z.dtype}")
+        if np.iscomplexobj(z):
+            raise CLIError(f"points file {str(path)!r} holds complex numbers ({z.dtype}); coordinates are real")
         if z.ndim not in (1, 2) or z.size == 0:
             raise CLIError(f"points file {str(path)!r} must hold a non-empty (n, dim) array, got shape {z.shape}")
     else:

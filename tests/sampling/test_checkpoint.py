@@ -166,6 +166,16 @@ def test_foreign_checkpoint_is_refused(system, template, small_checkpoint, chang
     assert {p.name: p.read_bytes() for p in small_checkpoint.iterdir()} == before  # untouched
 
 
+def test_a_resume_with_another_batch_size_is_refused(system, template, small_checkpoint):
+    """The rounds ran with batches of 20: a resume asking for 30 would write 30 to metrics.json, wrongly."""
+    before = {p.name: p.read_bytes() for p in small_checkpoint.iterdir()}
+    learner = ActiveLearner(system, template, workdir=small_checkpoint, seed=0, kind="roa", horizon=3.0, n_val=60,
+                            n_val_band=40, pool_size=128)
+    with pytest.raises(ValueError, match=r"checkpoint in .* was made with batch_size = 20, this run has 30"):
+        learner.run(100, 30)
+    assert {p.name: p.read_bytes() for p in small_checkpoint.iterdir()} == before
+
+
 # ---------------------------------------------------------------------- files
 class FakeModel:
     def __init__(self, tag=b"model"):

@@ -346,3 +346,10 @@ def test_a_model_that_calls_nothing_stable_saves_and_loads(small, system, tmp_pa
     assert back.threshold_ == NONE_STABLE and not back.predict(zv).any()
     with pytest.raises(ValueError, match=r"threshold must be a probability cut in \[0, 1\]"):
         back.predict(zv, threshold=2.0)
+
+
+def test_huge_finite_points_get_a_probability_not_nan(small):
+    z = np.array([[3.5e38, 0.0], [-1e300, 1e300], [0.1, 0.1]])
+    p = small.predict_proba(z, out_of_domain="ignore")
+    assert np.all(np.isfinite(p)) and np.all((p >= 0) & (p <= 1))
+    np.testing.assert_allclose(p[2], small.predict_proba(z[2:])[0])
