@@ -49,7 +49,8 @@ def _ramp_sweep(rates) -> None:
         c = case.with_(fault=replace(case.fault, ramp_rate=np.array([r, 0.0])))
         res = clearing_windows(fault_scenario(c), 0.8, 0.02)
         plan = ramp_plan(c)
-        how = "step" if r == 0 else ("taken as its limit" if plan.impulse[0] else f"integrated, {plan.duration[0] * 1e6:.0f} us")
+        how = ("step" if r == 0 else "taken as its limit" if plan.impulse[0]
+               else f"integrated, {plan.duration[0] * 1e6:.0f} us")
         print(f"  {r:15.4g}   {res.cct * 1e3:8.1f}   {how}")
 
 

@@ -120,63 +120,99 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
 
     out = None if out is None else Path(out)
     before = 0.0
+    guard = nullcontext()
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
+        guard = _OutLock(out)  # one run per --out: a second would resume the first's checkpoints mid-run
         remove_orphans(out)  # temporary files of a killed run
         before = RoundStore(out / "checkpoints").seconds_done()
-    t0 = time.perf_counter()
-    template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, seed=seed,
-                                  out_of_domain="ignore")
-    run_name = f"{kind}-T{horizon:g}-seed{seed}" if run_name is None else run_name  # '' is refused by the store
-    store_path = store if store is not None else (None if out is None else out / "labels.zarr")
-    opened = nullcontext(None) if store_path is None else LabelStore(
-        store_path, run_name, fingerprint=system.fingerprint, dim=system.dim,
-        attrs={**(store_attrs or {}), "kind": kind, "horizon": horizon, "seed": seed, "names": list(system.names)})
-    with opened as st:
-        learner = ActiveLearner(
-            system, template, horizon=horizon, kind=kind, seed=seed,
-            workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
-            progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
-        )
-        model, history = learner.run(label_budget=budget, batch_size=batch_size)
-        t_learn = time.perf_counter()
-        val = learner.validation_
-        zv = np.vstack([val["uniform"].z, val["band"].z])
-        yv = np.concatenate([val["uniform"].y, val["band"].y])
-        groups = np.repeat(["uniform", "band"], [len(val["uniform"].y), len(val["band"].y)])
-        cal = model.calibrate(zv, yv, max_false_stable=max_false_stable, groups=groups, confidence=confidence or None)
-        margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=verify_max_error)
-        rng = np.random.default_rng([seed, 10_000])
-        tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
-                          n_uniform=test_points, n_band=max(200, test_points // 10))
-        t_test = time.perf_counter()
-    metrics = {
-        "case": name or system.name, "fingerprint": system.fingerprint, **(extra_metrics or {}), "kind": kind,
-        "horizon_s": horizon,
-        "seed": seed, "label_budget": budget, "batch_size": batch_size,
-        "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
-        "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
-        "history": history.to_dict(),
-    }
-    model.metadata_["test_metrics"] = tm
-    files = []
-    if out is not None:
-        model.save(out / "model.pt")
-        plot_learning_curve(history, out / "learning_curve.png")
-        plot_labelled_points(system, learner.data_["z"], learner.data_["y"], out / "labelled_points.png")
-        files = [out / "model.pt", out / "metrics.json", out / "learning_curve.png", out / "labelled_points.png"]
-    t_end = time.perf_counter()
-    rounds = history.rounds
-    metrics["seconds"] = round(t_end - t0 + before, 1)  # a resumed run counts the rounds earlier processes finished
-    metrics["phase_seconds"] = {  # where the time went (this process only: a resumed run counts its part)
-        "active_learning": round(t_learn - t0, 1),
-        "labelling_in_rounds": round(sum(r["label_seconds"] for r in rounds), 1),
-        "training_in_rounds": round(sum(r["train_seconds"] for r in rounds), 1),
-        "calibration_and_test_sets": round(t_test - t_learn, 1), "save_and_figures": round(t_end - t_test, 1),
-    }
-    if out is not None:
-        atomic_write_json(out / "metrics.json", metrics)
-    return TrainResult(model, history, metrics, system, ellipsoid, files)
+    with guard:
+        t0 = time.perf_counter()
+        template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, seed=seed,
+                                      out_of_domain="ignore")
+        run_name = f"{kind}-T{horizon:g}-seed{seed}" if run_name is None else run_name  # '' is refused by the store
+        store_path = store if store is not None else (None if out is None else out / "labels.zarr")
+        opened = nullcontext(None) if store_path is None else LabelStore(
+            store_path, run_name, fingerprint=system.fingerprint, dim=system.dim,
+            attrs={**(store_attrs or {}), "kind": kind, "horizon": horizon, "seed": seed, "names": list(system.names)})
+        with opened as st:
+            learner = ActiveLearner(
+                system, template, horizon=horizon, kind=kind, seed=seed,
+                workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
+                progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
+            )
+            model, history = learner.run(label_budget=budget, batch_size=batch_size)
+            t_learn = time.perf_counter()
+            val = learner.validation_
+            zv = np.vstack([val["uniform"].z, val["band"].z])
+            yv = np.concatenate([val["uniform"].y, val["band"].y])
+            groups = np.repeat(["uniform", "band"], [len(val["uniform"].y), len(val["band"].y)])
+            cal = model.calibrate(zv, yv, max_false_stable=max_false_stable, groups=groups,
+                                  confidence=confidence or None)
+            margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=verify_max_error)
+            rng = np.random.default_rng([seed, 10_000])
+            tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
+                              n_uniform=test_points, n_band=max(200, test_points // 10))
+            t_test = time.perf_counter()
+        metrics = {
+            "case": name or system.name, "fingerprint": system.fingerprint, **(extra_metrics or {}), "kind": kind,
+            "horizon_s": horizon, "seed": seed, "label_budget": budget, "batch_size": batch_size,
+            "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
+            "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
+            "history": history.to_dict(),
+        }
+        model.metadata_["test_metrics"] = tm
+        files = []
+        if out is not None:
+            model.save(out / "model.pt")
+            plot_learning_curve(history, out / "learning_curve.png")
+            plot_labelled_points(system, learner.data_["z"], learner.data_["y"], out / "labelled_points.png")
+            files = [out / "model.pt", out / "metrics.json", out / "learning_curve.png", out / "labelled_points.png"]
+        t_end = time.perf_counter()
+        rounds = history.rounds
+        metrics["seconds"] = round(t_end - t0 + before, 1)  # a resumed run counts the rounds earlier processes finished
+        metrics["phase_seconds"] = {  # where the time went (this process only: a resumed run counts its part)
+            "active_learning": round(t_learn - t0, 1),
+            "labelling_in_rounds": round(sum(r["label_seconds"] for r in rounds), 1),
+            "training_in_rounds": round(sum(r["train_seconds"] for r in rounds), 1),
+            "calibration_and_test_sets": round(t_test - t_learn, 1), "save_and_figures": round(t_end - t_test, 1),
+        }
+        if out is not None:
+            atomic_write_json(out / "metrics.json", metrics)
+        return TrainResult(model, history, metrics, system, ellipsoid, files)
+
+
+class _OutLock:
+    """An exclusive ``flock`` on ``OUT/.lock`` while a run writes there (released by the kernel if it dies)."""
+
+    def __init__(self, out: Path) -> None:
+        import fcntl
+        import os
+
+        self.path = out / ".lock"
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise ValueError(f"--out {out} is in use by another training run ({holder}); wait for it to finish "
+                             "or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
+        self.fd = fd
+
+    def __enter__(self) -> "_OutLock":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import fcntl
+        import os
+
+        fcntl.flock(self.fd, fcntl.LOCK_UN)
+        os.close(self.fd)
+
+
 
 
 def train_case(case, system: str = "pre-fault", *, kind: str | None = None, horizon: float | None = None,

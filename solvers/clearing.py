@@ -219,7 +219,8 @@ def fault_on_samples(scenario, t_max: float, step: float = 1e-3, *, rtol: float 
     n = int(math.ceil(t_max / step - 1e-9)) + 1
     if n > MAX_FAULT_ON_SAMPLES:
         raise ValueError(
-            f"t_max = {t_max:g} s needs {n:,} fault-on samples at {step * 1e3:g} ms ({n * sc.fault_on.dim * 16 / 1e9:.1f} GB), "
+            f"t_max = {t_max:g} s needs {n:,} fault-on samples at {step * 1e3:g} ms "
+            f"({n * sc.fault_on.dim * 16 / 1e9:.1f} GB), "
             f"more than {MAX_FAULT_ON_SAMPLES:,}: ask for a shorter t_max or a coarser step"
         )
     t0 = time.perf_counter()
@@ -558,7 +559,8 @@ def clearing_windows(
             brackets.append((float(t[k + 1]), float(t[k]), "entry"))
     return ClearingResult(
         t_clear=grid, stable=out.stable, status=out.status, time_to_region=out.time_to_region,
-        windows=windows, brackets=brackets, cct=critical_clearing_time(t, y), t_max=t_max, resolution=resolution, tol=tol,
+        windows=windows, brackets=brackets, cct=critical_clearing_time(t, y), t_max=t_max, resolution=resolution,
+        tol=tol,
         horizon=float(horizon), n_simulations=len(grid) + n_ref, n_fault_on_runs=runs,
         evaluated_t=t, evaluated_stable=y, name=sc.name,
     )

@@ -311,7 +311,8 @@ def fault_scenario(case: PlantCase, *, theta_halfwidth: float | None = POST_FAUL
     fo = fault_on_system(case)
     post = post_fault_system(case, theta_halfwidth=theta_halfwidth)
     ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(post, level=case.level)
-    return FaultScenario(fo, post, fo.z0.copy(), ell, _plant_transfer(fo, post, ramp_plan(case).impulse), name=case.name, case=case)
+    transfer = _plant_transfer(fo, post, ramp_plan(case).impulse)
+    return FaultScenario(fo, post, fo.z0.copy(), ell, transfer, name=case.name, case=case)
 
 
 def with_partial_fault(case: PlantCase, retained_voltage: float = 0.0, frt_gain: float | None = None) -> PlantCase:

@@ -23,8 +23,8 @@ from .parallel import DEFAULT_RETRIES, run_batches
 from .status import Status
 from .system import ODESystem
 
-__all__ = ["LabelResult", "Labeller", "label", "label_details", "labeller", "region_event", "KINDS", "ROA_HORIZON", "LABEL_RTOL",
-           "LABEL_ATOL"]
+__all__ = ["LabelResult", "Labeller", "label", "label_details", "labeller", "region_event", "KINDS", "ROA_HORIZON",
+           "LABEL_RTOL", "LABEL_ATOL"]
 
 KINDS = ("tlroa", "roa")
 #: Default horizon of the ``roa`` label [s]: settles (enters A_ini) within 10 s.

@@ -209,8 +209,9 @@ def _fault(fd, desc: NetworkDescription, red: ReducedNetwork, source: str) -> di
             raise CaseError(f"{source}: fault has both short_bus and a network table; give one")
         partial = [k for k in ("retained_voltage", "frt_gain") if k in fd]
         if partial:
-            raise CaseError(f"{source}: fault.short_bus is a bolted fault at that bus, so fault.{' and fault.'.join(partial)} "
-                            "cannot be given with it: give short_bus with id and iq, or retained_voltage without it")
+            given = " and fault.".join(partial)
+            raise CaseError(f"{source}: fault.short_bus is a bolted fault at that bus, so fault.{given} cannot be "
+                            "given with it: give short_bus with id and iq, or retained_voltage without it")
         bus = fd.pop("short_bus")
         faulted = desc.short(str(bus))
         f = red.full_scan.f if not red.measured else default_frequencies(desc.frequency, red.fit.half_band)

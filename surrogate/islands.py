@@ -19,7 +19,8 @@ component's edge) are labelled by an oracle the caller hands in, ``label_fn(z) -
 (this project's solver through :func:`solvers.labeller`, another simulator, a measurement); a
 component is ``confirmed`` when the oracle agrees with its class on a majority of them, so a
 surrogate artefact is not reported as a finding: an island or hole the oracle rejects takes the
-role ``rejected`` (a surrogate error, counted as such; :meth:`SliceReport.summary`).  An island (or hole) is confirmed only when it is
+role ``rejected`` (a surrogate error, counted as such; :meth:`SliceReport.summary`).
+An island (or hole) is confirmed only when it is
 also found apart from its nearest rival: the oracle labels a locally refined grid around both
 (2 and 4 times finer by default) and a path through its set at full connectivity joins them
 (``separation`` "joined", "separated" at a resolution, or "undecided";

@@ -202,7 +202,8 @@ def plot_slice(report, *, max_points: int = 20000, seed: int = 0, ax_pairs=None)
     for k, ((i, j), ax) in enumerate(ax_pairs):
         _scatter_groups(ax, groups, lambda idx: (g.z[idx, i], g.z[idx, j]), labelled=k == 0)
         if report.equilibrium_projection is not None:
-            ax.plot(*report.equilibrium_projection[[i, j]], "r+", ms=8, label="equilibrium (projected)" if k == 0 else None)
+            ax.plot(*report.equilibrium_projection[[i, j]], "r+", ms=8,
+                    label="equilibrium (projected)" if k == 0 else None)
         ax.set_xlim(g.lower[i], g.upper[i])
         ax.set_ylim(g.lower[j], g.upper[j])
         ax.set_xlabel(labels[i])

@@ -299,7 +299,8 @@ class SliceReport:
             if cs:
                 frag.append(f"{len(cs)} {what} (#{', #'.join(str(rows[id(c)]) for c in cs)})")
         others = "the surrogate's other fragments: " + "; ".join(frag) if frag else "no other surrogate fragments"
-        return (f"summary: the solver ({self.kind}, {h}) confirms {_count(k['confirmed_components'], 'stable component')}, "
+        confirmed = _count(k["confirmed_components"], "stable component")
+        return (f"summary: the solver ({self.kind}, {h}) confirms {confirmed}, "
                 f"{_count(k['confirmed_islands'], 'island')} and {_count(k['confirmed_holes'], 'hole')} apart{at}; "
                 f"{others}; the surrogate alone shows {seen}")
 
@@ -337,9 +338,11 @@ class SliceReport:
         if self.equilibrium_projection is None:
             lines.append("equilibrium: unknown (no main component; the largest stable component is the reference)")
         elif self.main is not None:
-            lines.append(f"equilibrium projection ({self.equilibrium_distance:.4g} from the slice): in the main component")
+            lines.append(f"equilibrium projection ({self.equilibrium_distance:.4g} from the slice): "
+                         "in the main component")
         else:
-            lines.append(f"equilibrium projection ({self.equilibrium_distance:.4g} from the slice): {self.reference_note()}")
+            lines.append(f"equilibrium projection ({self.equilibrium_distance:.4g} from the slice): "
+                         f"{self.reference_note()}")
         scale = np.maximum(np.abs(g.lower), np.abs(g.upper))
 
         def num(v, i):  # rounding noise of a symmetric slice prints as 0
@@ -355,7 +358,8 @@ class SliceReport:
             unc = "n/a" if not np.isfinite(c.mean_uncertainty) else f"{c.mean_uncertainty:.3g}"
             cen = ", ".join(f"{nm}={num(v, i)}" for i, (nm, v) in enumerate(zip(self.names, c.centroid)))
             lines.append(
-                f"{n + 1:>3}  {'reference' if c is ref and c.role == 'island' else c.role:9}  {c.cls:8}  {c.n_cells:>8d}  {c.volume:>10.4g}  {unc:>9}  {solver:>7}  {conf:19}  {cen}"
+                f"{n + 1:>3}  {'reference' if c is ref and c.role == 'island' else c.role:9}  {c.cls:8}  "
+                f"{c.n_cells:>8d}  {c.volume:>10.4g}  {unc:>9}  {solver:>7}  {conf:19}  {cen}"
             )
             box = ", ".join(
                 f"{nm} in [{num(lo, i)}, {num(hi, i)}]"

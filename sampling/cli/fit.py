@@ -37,7 +37,8 @@ def run(args) -> int:
         raise CLIError(f"store run {run_name!r} records system {which!r}, not one of {SYSTEMS}")
     system, _ = system_for_case(case, which)
     if system.fingerprint != attrs.get("fingerprint"):
-        raise CLIError(f"case {case.name!r} ({which}) has fingerprint {system.fingerprint}, the store's run {run_name!r} "
+        raise CLIError(f"case {case.name!r} ({which}) has fingerprint {system.fingerprint}, "
+                       f"the store's run {run_name!r} "
                        f"{attrs.get('fingerprint')}: pass the case it was labelled with (--case)")
     kind = attrs.get("kind", "tlroa")
     if kind not in ("tlroa", "roa"):
