@@ -16,7 +16,7 @@ import os
 from dataclasses import dataclass
 from typing import Iterator
 
-__all__ = ["ExecutorSpec", "parse_executor", "open_executor", "EXECUTOR_HELP"]
+__all__ = ["ExecutorSpec", "parse_executor", "open_executor", "RestartingProcessPool", "EXECUTOR_HELP"]
 
 EXECUTOR_HELP = ("where labelling runs: local (this process, default), processes[=N] (a pool of N "
                  "processes), dask[=N] (a local Dask cluster of N workers) or dask=ADDRESS (a running "
@@ -56,16 +56,77 @@ def parse_executor(text: str) -> ExecutorSpec:
         raise ValueError(f"--executor {kind}= needs a value, got {text!r}")
     if not arg:
         return ExecutorSpec(kind)
-    if arg.isdigit():
+    if arg.lstrip("+-").isdigit():
         n = int(arg)
         if not 1 <= n <= 4096:
-            raise ValueError(f"--executor {kind}=N needs 1 <= N <= 4096, got {arg}")
+            raise ValueError(f"--executor {kind}=N needs a worker count 1 <= N <= 4096, got {arg}")
         return ExecutorSpec(kind, workers=n)
     if kind == "processes":
         raise ValueError(f"--executor processes=N needs a worker count, got {arg!r}")
-    if "://" not in arg and ":" not in arg:
-        raise ValueError(f"--executor dask=ADDRESS needs a scheduler address such as tcp://host:8786, got {arg!r}")
-    return ExecutorSpec(kind, address=arg)
+    return ExecutorSpec(kind, address=_check_address(arg))
+
+
+def _check_address(arg: str) -> str:
+    """A Dask scheduler address the command can reach: ``[tcp://]host:port``; one-line errors else."""
+    scheme, sep, rest = arg.partition("://")
+    if not sep:
+        scheme, rest = "tcp", arg
+    scheme = scheme.lower()
+    if scheme == "inproc":
+        raise ValueError(f"--executor dask={arg}: an inproc:// scheduler lives inside one Python process; "
+                         "from the command line give tcp://host:port")
+    if scheme in ("tls", "wss"):
+        raise ValueError(f"--executor dask={arg}: a {scheme}:// scheduler needs TLS certificates, which --executor "
+                         "does not take; connect a distributed.Client with them and pass it from Python")
+    if scheme not in ("tcp", "ws", "ucx"):
+        raise ValueError(f"--executor dask={arg}: unknown scheme {scheme!r}; give tcp://host:port")
+    host, colon, port = rest.rpartition(":")
+    if not colon or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ValueError(f"--executor dask={arg} needs a scheduler address host:port (port 1-65535), such as "
+                         "tcp://host:8786")
+    return arg
+
+
+class RestartingProcessPool:
+    """A spawn-context process pool that replaces itself when a worker dies.
+
+    A :class:`concurrent.futures.ProcessPoolExecutor` whose worker is killed (SIGKILL, the OOM
+    killer) is broken for good: every pending future raises ``BrokenProcessPool`` and so does
+    every later ``submit``.  Here ``submit`` on a broken pool starts a fresh one, so the
+    failed tasks that :func:`solvers.parallel.run_batches` resubmits run again, as on Dask.
+    """
+
+    def __init__(self, workers: int, threads: int) -> None:
+        self.workers, self.threads = int(workers), int(threads)
+        self.restarts = 0
+        self._pool = self._new()
+
+    def _new(self):
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn: a forked child would inherit the parent's torch thread pool mid-state
+        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_one_thread, initargs=(self.threads,))
+
+    def submit(self, fn, *args, **kwargs):
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            return self._pool.submit(fn, *args, **kwargs)
+        except BrokenProcessPool:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = self._new()
+            self.restarts += 1
+            return self._pool.submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+    def __enter__(self) -> "RestartingProcessPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.shutdown()
 
 
 def _one_thread(threads: int) -> None:
@@ -88,7 +149,7 @@ def open_executor(spec: str | ExecutorSpec | None, *, threads: int = 1) -> Itera
 
     Yields
     ------
-    None, concurrent.futures.ProcessPoolExecutor or distributed.Client
+    None, RestartingProcessPool or distributed.Client
     """
     if spec is None:
         yield None
@@ -99,11 +160,7 @@ def open_executor(spec: str | ExecutorSpec | None, *, threads: int = 1) -> Itera
     if spec.kind == "local":
         yield None
     elif spec.kind == "processes":
-        from concurrent.futures import ProcessPoolExecutor
-
-        # spawn: a forked child would inherit the parent's torch thread pool mid-state
-        with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"),
-                                 initializer=_one_thread, initargs=(threads,)) as pool:
+        with RestartingProcessPool(n, threads) as pool:
             yield pool
     else:
         try:
@@ -113,7 +170,7 @@ def open_executor(spec: str | ExecutorSpec | None, *, threads: int = 1) -> Itera
         if spec.address:
             try:
                 client = Client(spec.address, timeout="10s")
-            except (OSError, TimeoutError) as exc:
+            except (OSError, TimeoutError, TypeError, ValueError) as exc:
                 raise ValueError(f"no Dask scheduler answers at {spec.address}: {exc}".splitlines()[0]) from None
             with client:
                 yield client

@@ -43,6 +43,17 @@ def test_parse_executor():
         with pytest.raises(ValueError) as e:
             parse_executor(bad)
         assert "\n" not in str(e.value)
+    assert parse_executor("dask=host:8786").address == "host:8786"
+    for bad, match in (("dask=tls://127.0.0.1:1", "needs TLS certificates"),
+                       ("dask=inproc://192.168.1.1/1234/1", "lives inside one Python process"),
+                       ("dask=:", "needs a scheduler address host:port"),
+                       ("dask=-1", "needs a worker count 1 <= N <= 4096, got -1"),
+                       ("processes=-2", "needs a worker count 1 <= N <= 4096"),
+                       ("dask=tcp://host:99999", "port 1-65535"),
+                       ("dask=http://host:80", "unknown scheme 'http'")):
+        with pytest.raises(ValueError, match=match) as e:
+            parse_executor(bad)
+        assert "\n" not in str(e.value)
 
 
 def test_local_cluster_gives_in_process_labels(system, points, client):
@@ -86,6 +97,22 @@ def test_worker_killed_mid_batch_is_retried(system, points, client, tmp_path):
     run_batches(fn, points, client, batch_size=150, on_result=take)
     assert (tmp_path / "killed").exists()  # the kill did happen
     assert sorted(got) == [0, 150, 300, 450]
+    labels = np.concatenate([got[lo][0] for lo in sorted(got)])
+    np.testing.assert_array_equal(labels, solvers.label(system, points))
+
+
+def test_process_pool_worker_killed_mid_batch_is_retried(system, points, tmp_path):
+    """--executor processes=2: a killed worker breaks a plain pool for good; this one starts anew."""
+    from solvers.labels import _LabelWork
+
+    ell = solvers.lyapunov_ellipsoid(system)
+    work = _LabelWork(system, ell, 2.25, "dopri5", 1e-5, 1e-5, None, 200_000)
+    fn = _KillOnce(work, str(tmp_path), float(points[300, 0]))
+    got = {}
+    with open_executor("processes=2") as pool:
+        run_batches(fn, points, pool, batch_size=150, on_result=lambda lo, hi, r: got.setdefault(lo, r))
+        assert pool.restarts >= 1
+    assert (tmp_path / "killed").exists() and sorted(got) == [0, 150, 300, 450]
     labels = np.concatenate([got[lo][0] for lo in sorted(got)])
     np.testing.assert_array_equal(labels, solvers.label(system, points))
 
