@@ -23,6 +23,7 @@ from .case_parts import (  # the parts, re-exported: a case's fields are read fr
     CONVERTER_KINDS, DEFAULT_FRT_GAIN, CaseError, Converter, Fault, Network, _array, _check_current, _check_partial,
     _finite, _positive, _unknown, fault_on_network, partial_fault,
 )
+from .checks import read_text
 
 __all__ = [
     "CaseError",
@@ -321,17 +322,7 @@ def load_case(path) -> PlantCase:
         If the file is missing, is not TOML, or a field is missing or invalid (named).
     """
     p = Path(path)
-    try:
-        with p.open("rb") as fh:
-            raw = fh.read(MAX_CASE_BYTES + 1)  # never more: /dev/zero is a "file" too
-    except OSError as exc:
-        raise CaseError(f"cannot read case file {p}: {exc.strerror}") from None
-    if len(raw) > MAX_CASE_BYTES:
-        raise CaseError(f"case file {p} is larger than {MAX_CASE_BYTES // 1024} KiB: not a case")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise CaseError(f"case file {p} is not UTF-8 text (a binary file?)") from None
+    text = read_text(p, "case file", CaseError, max_bytes=MAX_CASE_BYTES)  # /dev/zero is a "file" too
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import CaseError, PlantCase
+from .cases import MAX_CASE_BYTES, CaseError, PlantCase
+from .checks import read_text
 from .equivalents import group_ports, merged_converters, reduction_matrix
 from .network import (NetworkDescription, default_frequencies, is_description, open_circuit_voltages,
                       parse_description, port_scan)
@@ -226,10 +227,7 @@ def _fault(fd, desc: NetworkDescription, red: ReducedNetwork, source: str) -> di
 def read_case_dict(path) -> dict:
     """The nested dict of a case TOML file (either form), with one-line errors."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise CaseError(f"cannot read case file {p}: {exc.strerror}") from None
+    text = read_text(p, "case file", CaseError, max_bytes=MAX_CASE_BYTES)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

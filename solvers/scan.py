@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .cases import CaseError
+from .checks import read_text
 
 __all__ = ["Scan", "ScanFit", "NonlinearBandWarning", "fit_scan", "read_scan_csv", "write_scan_csv",
            "HALF_BAND", "FIT_RTOL"]
@@ -259,15 +260,13 @@ def read_scan_csv(path, ports=None) -> Scan:
         does not increase, or a scan that is not symmetric.
     """
     p = Path(path)
-    try:
-        lines = p.read_text().splitlines()
-    except OSError as exc:
-        raise CaseError(f"cannot read scan file {p}: {exc.strerror}") from None
+    lines = read_text(p, "scan file", CaseError, latin1=True).splitlines()
     comments = [ln for ln in lines if ln.lstrip().startswith("#")]
     rows = [(k + 1, ln) for k, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")]
     if len(rows) < 2:
         raise CaseError(f"{p.name}: a scan needs a header line and at least one data row")
-    head = [c.strip() for c in rows[0][1].split(",")]
+    split, decimal_comma = _dialect(rows[0][1], rows[1][1])
+    head = [c.strip() for c in split(rows[0][1])]
     if not head[0] or _ENTRY.match(head[0]) or not head[0].lower().startswith("f"):
         raise CaseError(f"{p.name}: the first column must be the frequency [Hz] (e.g. 'f_Hz'), got {head[0]!r}")
     entries = {}
@@ -293,7 +292,9 @@ def read_scan_csv(path, ports=None) -> Scan:
                                     f"nor Z{j + 1}{i + 1} is given)")
     vals = []
     for lineno, ln in rows[1:]:
-        parts = [v.strip() for v in ln.split(",")]
+        parts = [v.strip() for v in split(ln)]
+        if decimal_comma:
+            parts = [v.replace(",", ".") for v in parts]
         if len(parts) != len(head):
             raise CaseError(f"{p.name}: line {lineno} has {len(parts)} values, the header {len(head)}")
         try:
@@ -325,6 +326,23 @@ def read_scan_csv(path, ports=None) -> Scan:
     if len(ports) != n:
         raise CaseError(f"{p.name}: the scan has {n} ports, {len(ports)} port names given ({', '.join(ports)})")
     return Scan(f, Z, ports)
+
+
+def _dialect(header: str, first_row: str):
+    """How a scan CSV separates its fields, and whether its numbers use a decimal comma.
+
+    Commas (this project's layout), semicolons (PowerFactory and European spreadsheets, which
+    then write ``0,5`` for 0.5), tabs, or runs of spaces; the header decides.
+    """
+    if ";" in header:
+        sep = ";"
+    elif "\t" in header:
+        sep = "\t"
+    elif "," in header:
+        sep = ","
+    else:
+        return (lambda ln: ln.split()), "," in first_row
+    return (lambda ln: ln.split(sep)), sep != "," and "," in first_row
 
 
 def _ports_from_comments(comments, n: int) -> tuple:

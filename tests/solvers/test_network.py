@@ -347,3 +347,30 @@ def test_a_scan_with_shuffled_frequencies_is_refused_not_fitted():
         Scan(f[order], Z[order], ("P",))
     with pytest.raises(CaseError, match="1 port name"):
         Scan(f, np.ones((21, 2, 2), complex), ("P",))
+
+
+@pytest.mark.parametrize("sep, decimal, encoding, bom", [
+    (";", ",", "latin-1", False),     # PowerFactory / a European spreadsheet
+    ("\t", ".", "utf-8", True),       # tab separated with a byte-order mark
+    (" ", ".", "utf-8", False),       # space separated
+    (";", ".", "utf-8", False),
+])
+def test_scan_csvs_as_tools_write_them(tmp_path, sep, decimal, encoding, bom):
+    f = np.linspace(40.0, 60.0, 11)
+    Z = (1e-3 + 2j * np.pi * f * 1e-5)[:, None, None] * np.ones((1, 1, 1))
+    ref = tmp_path / "ref.csv"
+    write_scan_csv(Scan(f, Z, ("P",)), ref)
+    lines = ref.read_text().splitlines()
+    out = ["# Impedanz-Scan, Zähler ° (Latin-1 text)" if encoding == "latin-1" else lines[0]]
+    out += [sep.join(v.replace(".", decimal) if decimal == "," else v for v in ln.split(",")) for ln in lines[1:]]
+    text = ("\ufeff" if bom else "") + "\n".join(out) + "\n"
+    path = tmp_path / "scan.csv"
+    path.write_bytes(text.encode(encoding))
+    back = read_scan_csv(path, ports=("P",))
+    np.testing.assert_allclose(back.f, f)
+    np.testing.assert_allclose(back.Z, Z, rtol=1e-12)
+
+
+def test_scan_files_that_are_no_text_are_named():
+    with pytest.raises(CaseError, match="scan file /dev/zero is larger than 65536 KiB"):
+        read_scan_csv("/dev/zero")
