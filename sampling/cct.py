@@ -287,8 +287,28 @@ class CCTVerification:
     __str__ = summary
 
 
+class _LazyBar:
+    """A progress bar (tqdm, on stderr) that appears with the first finished work, not before: an input
+    refused before any work leaves the one-line error alone on stderr."""
+
+    def __init__(self, desc: str, unit: str) -> None:
+        self.desc, self.unit, self.bar = desc, unit, None
+
+    def __call__(self, n: int) -> None:
+        if self.bar is None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(desc=self.desc, unit=self.unit, leave=False)
+        self.bar.update(n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def verify_cct(model, scenario, t_max: float, resolution: float = 0.01, *, step: float = 1e-3, tol: float = 1e-4,
-               threshold: float = 0.5, samples: FaultOnSamples | None = None, executor=None) -> CCTVerification:
+               threshold: float = 0.5, samples: FaultOnSamples | None = None, executor=None,
+               progress: bool = False) -> CCTVerification:
     """Surrogate estimate, surrogate-guided confirmation and the ground-truth scan, side by side.
 
     Parameters
@@ -299,6 +319,8 @@ def verify_cct(model, scenario, t_max: float, resolution: float = 0.01, *, step:
         Grid step of the ground-truth scan [s].
     executor : object, optional
         Where the scan's post-fault batch runs (:func:`solvers.clearing_windows`); default here.
+    progress : bool
+        A progress bar of the ground-truth simulations (on stderr).
     """
     sc = _scenario(scenario)
     if samples is None:
@@ -306,7 +328,13 @@ def verify_cct(model, scenario, t_max: float, resolution: float = 0.01, *, step:
     est = estimate_cct(model, sc, t_max, step=step, tol=tol, threshold=threshold, samples=samples)
     guided = guided_clearing(sc, est, tol=tol, samples=samples)
     t0 = time.perf_counter()
-    truth = clearing_windows(sc, t_max, resolution, tol=tol, executor=executor, samples=samples)
+    bar = _LazyBar("ground truth", "sim") if progress else None
+    try:
+        truth = clearing_windows(sc, t_max, resolution, tol=tol, executor=executor, samples=samples,
+                                 progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
     secs = time.perf_counter() - t0
     t_edges = [b[0] for b in truth.brackets]
     e_edges = [e for e, _ in est.edges]
@@ -418,7 +446,8 @@ class CCTRun:
 
 
 def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = False, resolution: float = 0.01,
-            step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5, executor=None) -> CCTRun:
+            step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5, executor=None,
+            progress: bool = False) -> CCTRun:
     """Everything ``roa cct`` does: estimate, optional verification, Figs. 8-9 and a summary.
 
     One fault-on run (:func:`solvers.clearing.fault_on_samples`) serves the estimate, the guided
@@ -436,7 +465,7 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
         ``cct.txt``.
     verify : bool
         Also run the surrogate-guided confirmation and the ground-truth scan.
-    resolution, step, tol, threshold, executor
+    resolution, step, tol, threshold, executor, progress
         As :func:`verify_cct`.
 
     Returns
@@ -454,7 +483,7 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
     samples = fault_on_samples(sc, t_max, step)
     if verify:
         ver = verify_cct(model, sc, t_max, resolution, step=step, tol=tol, threshold=threshold, samples=samples,
-                         executor=executor)
+                         executor=executor, progress=progress)
         est, text = ver.estimate, ver.summary()
     else:
         ver, est = None, estimate_cct(model, sc, t_max, step=step, tol=tol, threshold=threshold, samples=samples)

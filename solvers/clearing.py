@@ -34,7 +34,8 @@ from .status import Status
 from .system import DTYPE
 
 __all__ = ["ClearingResult", "FaultOnSamples", "clearing_windows", "clearing_outcomes", "critical_clearing_time",
-           "fault_on_samples", "fault_on_trajectory", "CLEARING_RTOL", "CLEARING_ATOL", "MAX_FAULT_ON_SAMPLES"]
+           "fault_on_samples", "fault_on_trajectory", "CLEARING_RTOL", "CLEARING_ATOL", "MAX_FAULT_ON_SAMPLES",
+           "MAX_CLEARING_TIMES"]
 
 #: Tolerances of the ground-truth runs: an edge resolved to 0.1 ms needs post-fault labels that
 #: are right for states 1e-4 s of fault-on motion from the region's boundary.
@@ -90,6 +91,8 @@ def fault_on_trajectory(scenario: FaultScenario, t, *, rtol: float = CLEARING_RT
     return z, sol
 
 
+#: Most clearing times of one ground-truth grid (120,001, a 10 us grid over 1.2 s, took 48 s here).
+MAX_CLEARING_TIMES = 1_000_001
 #: Most samples of one fault-on trajectory (30 minutes of fault at 1 ms; 2 x 115 MB at d = 4).
 MAX_FAULT_ON_SAMPLES = 1_800_001
 
@@ -261,7 +264,8 @@ class Outcomes:
 
 
 def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float = CLEARING_RTOL,
-                      atol: float = CLEARING_ATOL, executor=None, samples: FaultOnSamples | None = None) -> Outcomes:
+                      atol: float = CLEARING_ATOL, executor=None, samples: FaultOnSamples | None = None,
+                      progress=None) -> Outcomes:
     """Simulate clearing at each of ``t_clear``: the fault-on states, then one post-fault batch.
 
     Parameters
@@ -278,6 +282,8 @@ def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float =
     samples : FaultOnSamples, optional
         The fault-on trajectory of ``scenario`` (:func:`fault_on_samples`): where it reaches the
         largest clearing time its states are interpolated instead of a new fault-on run.
+    progress : callable, optional
+        ``progress(n)`` as each batch of ``n`` post-fault runs finishes (a progress bar's ``update``).
     """
     sc = _as_scenario(scenario)
     tc = np.asarray(t_clear, dtype=np.float64).reshape(-1)
@@ -299,7 +305,8 @@ def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float =
     zp[:] = z_post.numpy()
     if ok.any():
         r = label_details(sc.post_fault, z_post[torch.as_tensor(ok)], kind="roa", roa_horizon=horizon,
-                          ellipsoid=sc.ellipsoid, rtol=rtol, atol=atol, executor=executor)
+                          ellipsoid=sc.ellipsoid, rtol=rtol, atol=atol, executor=executor, progress=progress,
+                          batch_size=None if executor is not None or progress is None else 20_000)
         stable[ok], status[ok], ttr[ok] = r.labels, r.status, r.time_to_region
     return Outcomes(tc, stable, status, ttr, zp)
 
@@ -498,6 +505,7 @@ def clearing_windows(
     atol: float = CLEARING_ATOL,
     executor=None,
     samples: FaultOnSamples | None = None,
+    progress=None,
 ) -> ClearingResult:
     """Ground-truth stable clearing times and CCT by batched simulation.
 
@@ -523,6 +531,8 @@ def clearing_windows(
     samples : FaultOnSamples, optional
         The scenario's fault-on trajectory up to ``t_max`` (default: one run,
         :func:`fault_on_samples`), shared by the grid and every refinement pass.
+    progress : callable, optional
+        ``progress(n)`` as post-fault runs finish (grid and refinement).
 
     Returns
     -------
@@ -531,7 +541,8 @@ def clearing_windows(
     Raises
     ------
     ValueError
-        For a non-positive ``t_max``, ``resolution`` or ``tol``, or ``resolution > t_max``.
+        For a non-positive ``t_max``, ``resolution`` or ``tol``, ``resolution > t_max``, or a grid
+        of more than :data:`MAX_CLEARING_TIMES` clearing times.
     CaseError
         For a plant case without a fault.
     """
@@ -539,6 +550,10 @@ def clearing_windows(
     check_resolution(t_max, resolution)
     sc = _as_scenario(case_or_scenario)
     n = int(math.floor(t_max / resolution + 1e-9)) + 1
+    if n > MAX_CLEARING_TIMES:
+        raise ValueError(f"a {resolution * 1e3:g} ms grid up to {t_max:g} s is {n:,} post-fault simulations, more "
+                         f"than {MAX_CLEARING_TIMES:,}: take a coarser resolution (the edges are refined to tol "
+                         "anyway)")
     grid = np.arange(n) * resolution
     if t_max - grid[-1] > 1e-12 * t_max:
         grid = np.append(grid, t_max)
@@ -546,7 +561,7 @@ def clearing_windows(
     if samples is None:
         samples = fault_on_samples(sc, t_max, rtol=rtol, atol=atol, transfer=False)
         runs = 1
-    kw = dict(horizon=horizon, rtol=rtol, atol=atol, executor=executor, samples=samples)
+    kw = dict(horizon=horizon, rtol=rtol, atol=atol, executor=executor, samples=samples, progress=progress)
     out = clearing_outcomes(sc, grid, **kw)
     t, y, n_ref, passes = refine_edges(lambda tc: clearing_outcomes(sc, tc, **kw).stable, grid, out.stable, tol,
                                        points_per_pass)

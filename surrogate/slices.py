@@ -27,7 +27,8 @@ from scipy.optimize import linprog
 
 from .domain import as_box, as_vector
 
-__all__ = ["SliceGrid", "hyperplane_basis", "slice_grid", "plane_grid", "plane_grid_2d", "default_resolution", "plane_axis_labels"]
+__all__ = ["SliceGrid", "hyperplane_basis", "slice_grid", "plane_grid", "plane_grid_2d", "default_resolution",
+           "plane_axis_labels", "MAX_SLICE_NODES"]
 
 #: Default nodes per plane axis, by slice dimension (about 40k nodes in 2-D, 230k in 3-D).
 _DEFAULT_RESOLUTION = {1: 2001, 2: 201, 3: 61, 4: 21}
@@ -227,6 +228,10 @@ def plane_axis_labels(basis, names: Sequence[str], units: Sequence[str]) -> list
     return labels
 
 
+#: Most nodes of one slice grid (a 3-D slice at 215 nodes per axis; 2 GB at d = 4).
+MAX_SLICE_NODES = 10_000_000
+
+
 def _resolution(resolution, k: int) -> tuple[int, ...]:
     if resolution is None:
         return (default_resolution(k),) * k
@@ -242,6 +247,11 @@ def _resolution(resolution, k: int) -> tuple[int, ...]:
         if v < 2:
             raise ValueError(f"resolution must be at least 2 nodes per axis, got {int(v)}")
         out.append(int(v))
+    n = int(np.prod(out, dtype=np.float64))
+    if n > MAX_SLICE_NODES:
+        raise ValueError(f"resolution {' x '.join(map(str, out))} makes {n:.3g} slice nodes, more than "
+                         f"{MAX_SLICE_NODES:,} (each holds a point, its probability and labels: "
+                         f"{n * 8 * (k + 8) / 1e9:.3g} GB); ask for fewer nodes per axis")
     return tuple(out)
 
 

@@ -150,6 +150,10 @@ API = [
      ValueError, "t_max must be a number [s], got True"),
     ("predict threshold 2", lambda tmp, mf: StabilitySurrogate.load(mf).predict(np.zeros((1, 2)), threshold=2.0),
      ValueError, "threshold must be a probability cut in [0, 1]"),
+    ("clearing_windows grid too fine", lambda tmp, mf: solvers.clearing.clearing_windows(seed_case(), 1.2, 1e-6),
+     ValueError, "is 1,200,001 post-fault simulations, more than 1,000,001"),
+    ("slice grid too large", lambda tmp, mf: __import__("surrogate.slices", fromlist=["x"]).slice_grid(
+        np.zeros(4), np.ones(4), [1, 1, 1, 1], 2.0, resolution=100000), ValueError, "more than 10,000,000"),
     ("fault-on samples too many", lambda tmp, mf: solvers.clearing.fault_on_samples(seed_case(), 1e7), ValueError,
      "fault-on samples at 1 ms"),
     ("fault_scenario no fault", lambda tmp, mf: solvers.fault_scenario(seed_case().with_(fault=None)), CaseError, "has no [fault] table"),

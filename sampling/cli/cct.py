@@ -40,7 +40,7 @@ def run(args) -> int:
     out = None if args.out is None else output_dir(args.out)
     with open_executor(executor_spec(args)) as ex:
         res = run_cct(model, scenario, args.t_max, out=out, verify=args.verify, resolution=args.resolution,
-                      threshold=args.threshold, executor=ex)
+                      threshold=args.threshold, executor=ex, progress=True)
     print(res.text)
     if res.files:
         print(f"wrote {', '.join(str(f) for f in res.files)}")
