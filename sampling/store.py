@@ -117,6 +117,9 @@ class LabelStore:
                 root.attrs.update({"format": FORMAT, "version": 1})
             if root.attrs.get("format") != FORMAT:
                 raise StoreError(f"{self.path} is a zarr store but not a wpp-roa labels store")
+            if run in root and mode == "a" and "rows" not in root[run].attrs:
+                # a group whose creation never finished (killed, disk full): nothing was committed to it
+                del root[run]
             if run in root:
                 self.group = root[run]
             elif mode == "r":
@@ -193,6 +196,10 @@ class LabelStore:
     def _check(self, fingerprint, dim) -> None:
         a = self.group.attrs
         rows = a.get("rows")
+        if rows is None:
+            raise StoreError(f"store {self.path} run {self.run!r} was never finished being created (it has no rows "
+                             f"attribute), so it holds nothing: the next roa train on it makes it again, or delete "
+                             f"{self.path / self.run}")
         if not isinstance(rows, int) or rows < 0:
             raise StoreError(f"store {self.path} run {self.run!r}: attribute rows is {rows!r}, not a count")
         if fingerprint is not None and a.get("fingerprint") != fingerprint:

@@ -27,6 +27,8 @@ import numpy as np
 import torch
 
 from .cases import PlantCase
+from .checks import positive_int
+from .parallel import check_executor
 from .faults import FaultScenario, fault_scenario
 from .integrate import hermite, integrate
 from .labels import label_details
@@ -473,8 +475,7 @@ def refine_edges(evaluate, t: np.ndarray, y: np.ndarray, tol: float, points_per_
     n_points, n_passes : int
         Points evaluated here, passes made.
     """
-    if points_per_pass < 1:
-        raise ValueError(f"points_per_pass must be positive, got {points_per_pass}")
+    points_per_pass = positive_int("points_per_pass", points_per_pass)
     t, y = np.asarray(t, float), np.asarray(y, bool)
     n_points = n_passes = 0
     for _ in range(max_passes):
@@ -548,6 +549,8 @@ def clearing_windows(
     """
     t_max, resolution, tol = check_seconds(t_max=t_max, resolution=resolution, tol=tol)
     check_resolution(t_max, resolution)
+    points_per_pass = positive_int("points_per_pass", points_per_pass)
+    check_executor(executor)
     sc = _as_scenario(case_or_scenario)
     n = int(math.floor(t_max / resolution + 1e-9)) + 1
     if n > MAX_CLEARING_TIMES:

@@ -248,6 +248,9 @@ def load_network_case(path, equivalents=None, scan: Scan | None = None, warn: bo
     warn : bool
         Warn where the fit band is not near-linear.
     """
+    if scan is not None and not isinstance(scan, Scan):
+        raise TypeError(f"scan must be a solvers.scan.Scan, got {type(scan).__name__} {scan!r}; read a CSV with "
+                        "solvers.scan.read_scan_csv(path)")
     d = read_case_dict(path)
     name = Path(path).name
     if not is_description(d.get("network")):

@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["run_batches", "batch_bounds", "DEFAULT_RETRIES"]
+__all__ = ["run_batches", "batch_bounds", "check_executor", "DEFAULT_RETRIES"]
 
 #: Resubmissions of a failed task before its error is raised.
 DEFAULT_RETRIES = 2
@@ -51,6 +51,15 @@ def _task(blob: bytes, digest: str, z: np.ndarray, threads: int | None):
         while len(_CACHE) > 8:  # a long-lived worker sees a few systems, not thousands
             _CACHE.pop(next(iter(_CACHE)))
     return fn(z)
+
+
+def check_executor(executor) -> None:
+    """A ``TypeError`` naming the problem unless ``executor`` is None or has ``submit(fn, *args)``."""
+    if executor is not None and not callable(getattr(executor, "submit", None)):
+        hint = (f": build one with sampling.executors.open_executor({executor!r})" if isinstance(executor, str)
+                else "")
+        raise TypeError("executor must have submit(fn, *args) returning a future (a concurrent.futures.Executor, "
+                        f"a distributed.Client), got {type(executor).__name__} {executor!r}{hint}")
 
 
 def batch_bounds(n: int, batch_size: int) -> list[tuple[int, int]]:
@@ -94,6 +103,7 @@ def run_batches(
         torch threads of each worker (``None``: leave them as they are).
     """
     bounds = batch_bounds(len(z), batch_size)
+    check_executor(executor)
     if executor is None:
         for lo, hi in bounds:
             on_result(lo, hi, fn(z[lo:hi]))

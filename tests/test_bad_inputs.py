@@ -154,6 +154,13 @@ API = [
      ValueError, "is 1,200,001 post-fault simulations, more than 1,000,001"),
     ("slice grid too large", lambda tmp, mf: __import__("surrogate.slices", fromlist=["x"]).slice_grid(
         np.zeros(4), np.ones(4), [1, 1, 1, 1], 2.0, resolution=100000), ValueError, "more than 10,000,000"),
+    ("clearing_windows executor string", lambda tmp, mf: solvers.clearing.clearing_windows(seed_case(), 0.1, 0.05,
+     executor="dask=2"), TypeError, "build one with sampling.executors.open_executor('dask=2')"),
+    ("clearing_windows points_per_pass string", lambda tmp, mf: solvers.clearing.clearing_windows(
+        seed_case(), 0.1, 0.05, points_per_pass="3"), ValueError, "points_per_pass must be a positive integer, got '3'"),
+    ("load_network_case scan path", lambda tmp, mf: __import__("solvers.network_case", fromlist=["x"]).load_network_case(
+        Path(__file__).resolve().parents[1] / "cases" / "seed_network.toml", scan="file.csv"), TypeError,
+     "scan must be a solvers.scan.Scan, got str 'file.csv'"),
     ("fault-on samples too many", lambda tmp, mf: solvers.clearing.fault_on_samples(seed_case(), 1e7), ValueError,
      "fault-on samples at 1 ms"),
     ("fault_scenario no fault", lambda tmp, mf: solvers.fault_scenario(seed_case().with_(fault=None)), CaseError, "has no [fault] table"),

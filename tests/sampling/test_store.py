@@ -173,3 +173,18 @@ def test_a_missing_chunk_is_an_error_not_data(tmp_path, name):
     with pytest.raises(StoreError, match=rf"chunk 0 of '{name}' \(rows 0-99\) is missing") as e:
         LabelStore(path, "run", mode="r").read()
     assert "\n" not in str(e.value)
+
+
+def test_a_half_made_run_is_made_again(tmp_path):
+    """Creation interrupted (a full disk, a kill) before the run's attributes: the next writer starts it afresh."""
+    path = tmp_path / "s.zarr"
+    root = zarr.open_group(str(path), mode="a", zarr_format=3)
+    root.attrs.update({"format": "wpp-roa labels", "version": 1})
+    g = root.create_group("run")
+    g.create_array("z", shape=(0, 4), chunks=(8192, 4), dtype="float64")   # and then the disk was full
+    with pytest.raises(StoreError, match="was never finished being created .* holds nothing"):
+        LabelStore(path, "run", mode="r")
+    with LabelStore(path, "run", fingerprint=FP, dim=4) as st:
+        assert st.rows == 0
+        st.append(_rows(0, 8), np.ones(8, bool), kind="tlroa", horizon=2.25, source="uniform")
+    assert LabelStore(path, "run", mode="r").rows == 8
