@@ -107,6 +107,11 @@ class LabelStore:
         self.path, self.run, self.mode = Path(path), run, mode
         self._lock_fd = None
         if mode == "a":
+            if self.path.is_dir() and not (self.path / "zarr.json").exists() and any(self.path.iterdir()):
+                raise StoreError(f"store {str(path)!r} is a directory with other files in it, not a labelled-data "
+                                 "store (no zarr.json): name a new or an existing store, e.g. OUT/labels.zarr")
+            if self.path.exists() and not self.path.is_dir():
+                raise StoreError(f"store {str(path)!r} is a file, not a labelled-data store directory")
             self.path.mkdir(parents=True, exist_ok=True)
             self._lock()
         elif not (self.path / "zarr.json").exists():
@@ -143,7 +148,8 @@ class LabelStore:
     @property
     def lock_path(self) -> Path:
         """The writers' lock file, beside the store (inside it zarr would take it for a node)."""
-        return self.path.with_name(self.path.name + ".lock")
+        p = self.path.resolve()
+        return p.with_name(p.name + ".lock")
 
     def _lock(self) -> None:
         fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)

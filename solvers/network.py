@@ -313,6 +313,9 @@ def parse_description(d: dict, source: str = "case") -> NetworkDescription:
         units = int(units)
         to = bus(w, s["to"])
         mv = f"{nm}/MV"
+        if mv in seen:
+            raise CaseError(f"{w} makes the bus {mv!r} (its transformers' medium-voltage side), which network.buses "
+                            "already lists: rename that bus or the string")
         seen += [nm, mv]
         t = _table(f"{w}.transformer", s["transformer"], ("R", "L"))
         tr = Branch(unique("string", f"{nm}/transformer"), nm, mv,

@@ -52,7 +52,9 @@ def run(args) -> int:
                                               "horizon_s": horizon, **summary})
     msg = f"fitted on {summary['training_rows']} stored labels ({summary['stable']} stable)"
     if "validation" in summary:
-        msg += f"; validation accuracy {100 * summary['validation']['accuracy']:.2f} % (n = {summary['validation_rows']})"
+        msg += (f"; accuracy {100 * summary['validation']['accuracy']:.2f} % on the run's "
+                f"{summary['validation_rows']} validation rows (uniform points and a band around the boundary "
+                "together, so below what uniform points alone would give)")
     print(f"{msg}; wrote {out / 'model.pt'}, metrics.json")
     return 0
 

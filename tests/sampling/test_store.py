@@ -188,3 +188,13 @@ def test_a_half_made_run_is_made_again(tmp_path):
         assert st.rows == 0
         st.append(_rows(0, 8), np.ones(8, bool), kind="tlroa", horizon=2.25, source="uniform")
     assert LabelStore(path, "run", mode="r").rows == 8
+
+
+def test_a_store_that_is_a_used_directory_or_a_file_is_refused(tmp_path, monkeypatch):
+    (tmp_path / "notes.txt").write_text("x")
+    monkeypatch.chdir(tmp_path)
+    for where in (".", tmp_path):
+        with pytest.raises(StoreError, match="is a directory with other files in it, not a labelled-data store"):
+            LabelStore(where, "run", fingerprint=FP, dim=4)
+    with pytest.raises(StoreError, match="is a file, not a labelled-data store"):
+        LabelStore(tmp_path / "notes.txt", "run", fingerprint=FP, dim=4)

@@ -374,3 +374,12 @@ def test_scan_csvs_as_tools_write_them(tmp_path, sep, decimal, encoding, bom):
 def test_scan_files_that_are_no_text_are_named():
     with pytest.raises(CaseError, match="scan file /dev/zero is larger than 65536 KiB"):
         read_scan_csv("/dev/zero")
+
+
+def test_a_bus_named_like_a_strings_mv_side_is_named_not_singular(tmp_path):
+    text = (CASES / "seed_network.toml").read_text()
+    old = 'buses = ["POC", "ST", "GRID"]'
+    assert old in text
+    (tmp_path / "c.toml").write_text(text.replace(old, 'buses = ["POC", "ST", "GRID", "WT/MV"]'))
+    with pytest.raises(CaseError, match=r"string 'WT' makes the bus 'WT/MV' .* which network.buses already lists"):
+        load_case(tmp_path / "c.toml")
