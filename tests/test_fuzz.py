@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 import solvers  # noqa: E402
@@ -160,3 +160,95 @@ def test_fuzzed_stores(tmp_path_factory, which, cut, flip, pos, attr, bad):
     np.testing.assert_array_equal(got.z, z)
     np.testing.assert_array_equal(got.label, z[:, 0] > 0)
     assert (got.round == 3).all()
+
+
+# ----------------------------------------------------------------------------- network descriptions and scans
+_ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+@FAST
+@given(data=st.data())
+def test_fuzzed_network_descriptions(tmp_path, data):
+    """A mutated network description loads to a valid plant case, or is refused in one line."""
+    text = data.draw(_edits((_ROOT / "cases" / "seed_network.toml").read_text()))
+    p = tmp_path / "net.toml"
+    p.write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # a near-resonant fit band warns, and that is an answer too
+        try:
+            case = load_case(p)
+            system = solvers.PlantSystem(case)
+        except (CaseError, EquilibriumError, ValueError) as exc:
+            _one_line(exc)
+            return
+    assert np.all(np.isfinite(case.network.R)) and np.all(np.isfinite(case.network.L))
+    assert np.all(np.isfinite(system.z0))
+
+
+@pytest.fixture(scope="module")
+def scan_csv(tmp_path_factory) -> str:
+    from solvers.scan import Scan, write_scan_csv
+
+    f = np.linspace(40.0, 60.0, 9)
+    Z = np.stack([np.array([[1e-3 + 2j * np.pi * x * 2e-5, 2e-4 + 2j * np.pi * x * 1e-6],
+                            [2e-4 + 2j * np.pi * x * 1e-6, 3e-4 + 2j * np.pi * x * 1.6e-5]]) for x in f])
+    p = tmp_path_factory.mktemp("scan") / "scan.csv"
+    write_scan_csv(Scan(f, Z, ("WT", "ST")), p)
+    return p.read_text()
+
+
+@FAST
+@given(data=st.data(), sep=st.sampled_from([",", ";", "\t"]))
+def test_fuzzed_scan_files(tmp_path, scan_csv, data, sep):
+    """A mutated scan reads back to a scan whose fit is finite, or is refused in one line."""
+    from solvers.scan import fit_scan, read_scan_csv
+
+    text = data.draw(_edits(scan_csv.replace(",", sep)))
+    p = tmp_path / "scan.csv"
+    p.write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            scan = read_scan_csv(p)
+            fit = fit_scan(scan, 50.0)
+        except CaseError as exc:
+            _one_line(exc)
+            return
+    assert np.all(np.diff(scan.f) > 0) and np.all(np.isfinite(fit.R)) and np.all(np.isfinite(fit.L))
+
+
+# ----------------------------------------------------------------------------- the command line
+@pytest.fixture(scope="module")
+def model_path(model, tmp_path_factory):
+    p = tmp_path_factory.mktemp("model") / "m.pt"
+    model.save(p)
+    return p
+
+
+_CELLS = st.sampled_from(["0.1", "-3", "1e3", "nan", "inf", "x", "", "0,5", "1e400", "0x10", " 2 ", "4.5"])
+
+
+@FAST
+@given(rows=st.lists(st.lists(_CELLS, min_size=0, max_size=6), min_size=0, max_size=4),
+       header=st.booleans(), sep=st.sampled_from([",", ";"]))
+@example(rows=[["0.1", "-3", "1e3", "4.5"], [" 2 ", "0.1", "4.5", "-3"]], header=True, sep=",")  # answered
+@example(rows=[["0.1", "x", "1e3", "4.5"]], header=False, sep=",")                               # refused
+def test_fuzzed_cli_queries(model, model_path, tmp_path_factory, rows, header, sep):
+    """``roa query`` on a generated CSV: exit 0 with the model's own answers, or exit 2 with one line."""
+    from roa_cli import run_main
+
+    d = tmp_path_factory.mktemp("q")
+    lines = (["x1,x2,y1,y2"] if header else []) + [sep.join(r) for r in rows]
+    (d / "p.csv").write_text("\n".join(lines) + "\n")
+    rc, out, err = run_main(["query", model_path, d / "p.csv"])
+    assert "Traceback" not in err
+    if rows == [["0.1", "-3", "1e3", "4.5"], [" 2 ", "0.1", "4.5", "-3"]]:
+        assert rc == 0, err   # the example that must be answered is
+    if rc != 0:
+        assert rc == 2 and err.startswith("roa: error:") and err.strip().count("\n") == 0, err
+        return
+    body = [ln for ln in out.splitlines() if ln and not ln.startswith("#")][1:]
+    z = np.array([[float(v) for v in ln.split(",")[:4]] for ln in body])
+    p = np.array([float(ln.split(",")[4]) for ln in body])
+    assert np.all(np.isfinite(z)) and np.all((p >= 0) & (p <= 1))
+    np.testing.assert_allclose(p, model.predict_proba(z), atol=1e-6)
