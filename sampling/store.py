@@ -23,12 +23,12 @@ even by SIGKILL); a second writer gets a one-line refusal.
 
 from __future__ import annotations
 
-import fcntl
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from .locks import ExclusiveLock
 
 __all__ = ["LabelStore", "StoreError", "StoredLabels", "STORE_SOURCES", "KIND_CODES"]
 
@@ -105,7 +105,7 @@ class LabelStore:
             raise StoreError(f"run name must be a plain non-empty name, got {run!r}")
         zarr = _zarr()
         self.path, self.run, self.mode = Path(path), run, mode
-        self._lock_fd = None
+        self._writer_lock = None
         if mode == "a":
             if self.path.is_dir() and not (self.path / "zarr.json").exists() and any(self.path.iterdir()):
                 raise StoreError(f"store {str(path)!r} is a directory with other files in it, not a labelled-data "
@@ -152,17 +152,9 @@ class LabelStore:
         return p.with_name(p.name + ".lock")
 
     def _lock(self) -> None:
-        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
-            os.close(fd)
-            raise StoreError(f"store {self.path} is being written by another run ({holder}); "
-                             "wait for it to finish or use another --store") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
-        self._lock_fd = fd
+        self._writer_lock = ExclusiveLock(self.lock_path, lambda holder: StoreError(
+            f"store {self.path} is being written by another run ({holder}); wait for it to finish or use another "
+            "--store"))
 
     def _create(self, root, fingerprint, dim, attrs):
         if fingerprint is None or dim is None:
@@ -363,10 +355,9 @@ class LabelStore:
 
     def close(self) -> None:
         """Release the writer's lock."""
-        if self._lock_fd is not None:
-            fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
-            os.close(self._lock_fd)
-            self._lock_fd = None
+        if self._writer_lock is not None:
+            self._writer_lock.release()
+            self._writer_lock = None
 
     def __enter__(self) -> "LabelStore":
         return self

@@ -123,7 +123,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
     guard = nullcontext()
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        guard = _OutLock(out)  # one run per --out: a second would resume the first's checkpoints mid-run
+        guard = _out_lock(out)  # one run per --out: a second would resume the first's checkpoints mid-run
         remove_orphans(out)  # temporary files of a killed run
         before = RoundStore(out / "checkpoints").seconds_done()
     with guard:
@@ -182,37 +182,12 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         return TrainResult(model, history, metrics, system, ellipsoid, files)
 
 
-class _OutLock:
-    """An exclusive ``flock`` on ``OUT/.lock`` while a run writes there (released by the kernel if it dies)."""
+def _out_lock(out: Path):
+    """The lock of a training run's output directory, ``OUT/.lock`` (:class:`sampling.locks.ExclusiveLock`)."""
+    from .locks import ExclusiveLock
 
-    def __init__(self, out: Path) -> None:
-        import fcntl
-        import os
-
-        self.path = out / ".lock"
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
-            os.close(fd)
-            raise ValueError(f"--out {out} is in use by another training run ({holder}); wait for it to finish "
-                             "or choose another --out") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
-        self.fd = fd
-
-    def __enter__(self) -> "_OutLock":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        import fcntl
-        import os
-
-        fcntl.flock(self.fd, fcntl.LOCK_UN)
-        os.close(self.fd)
-
-
+    return ExclusiveLock(out / ".lock", lambda holder: ValueError(
+        f"--out {out} is in use by another training run ({holder}); wait for it to finish or choose another --out"))
 
 
 def train_case(case, system: str = "pre-fault", *, kind: str | None = None, horizon: float | None = None,

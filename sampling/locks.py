@@ -1,0 +1,53 @@
+"""One writer at a time: an exclusive ``flock`` on a lock file, released by the kernel when the process dies.
+
+:class:`ExclusiveLock` takes it without waiting and writes the holder's pid into the file, so a
+second writer is refused in one line that names the holder.  The label store
+(:class:`sampling.store.LabelStore`) and a training run's output directory
+(:func:`sampling.training.train_system`) hold one each.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+from pathlib import Path
+
+__all__ = ["ExclusiveLock"]
+
+
+class ExclusiveLock:
+    """An exclusive, non-blocking ``flock`` on ``path`` (created if missing) until :meth:`release`.
+
+    Parameters
+    ----------
+    path : path
+        The lock file.
+    busy : callable
+        ``busy(holder) -> Exception`` raised when another process holds it (``holder``: ``"pid N"``).
+    """
+
+    def __init__(self, path, busy) -> None:
+        self.path = Path(path)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise busy(holder) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
+        self._fd = fd
+
+    def release(self) -> None:
+        """Give the lock back (again: nothing)."""
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> "ExclusiveLock":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
