@@ -125,6 +125,13 @@ class Box:
         hi = _vector(upper, lo.size, "upper")
         if np.any(hi <= lo):
             k = int(np.argmax(hi <= lo))
+            if hi[k] == lo[k]:
+                raise ValueError(
+                    f"the box is flat in coordinate {k} (lower = upper = {lo[k]:g}; a box needs upper > lower): "
+                    f"a region of attraction needs a box of full dimension; to study the plane x{k + 1} = "
+                    f"{lo[k]:g}, give the box a width there and cut it with a slice "
+                    "(surrogate.find_islands_through, surrogate.find_islands), or fix that coordinate inside f "
+                    "and pose a system of one dimension less")
             raise ValueError(f"upper[{k}] = {hi[k]} must exceed lower[{k}] = {lo[k]} (a box needs upper > lower)")
         n = lo.size
         names = tuple(map(str, names)) if names is not None else tuple(f"x{i + 1}" for i in range(n))
@@ -194,6 +201,15 @@ class ODESystem:
         widened by its own width on each side.
     name : str
         A short name for reports.
+    fixed_point : bool
+        Check that ``f(0, equilibrium)`` vanishes (default).  ``False`` for a system whose
+        ``equilibrium`` is only where its trajectories start (a fault-on system).
+
+    Raises
+    ------
+    ValueError
+        Naming the problem: ``f`` not callable, a bad ``dim``, box or equilibrium, a box that is
+        flat in a coordinate, ``f`` returning another shape or dtype, or ``f(equilibrium)`` not 0.
     """
 
     def __init__(
@@ -208,6 +224,7 @@ class ODESystem:
         *,
         escape=None,
         name: str = "system",
+        fixed_point: bool = True,
     ) -> None:
         if not callable(f):
             raise ValueError("f must be callable as f(t, x)")
@@ -217,6 +234,31 @@ class ODESystem:
         self._f_checked = False
         self.name = str(name)
         self._set_geometry(int(dim), equilibrium, lower, upper, names, units, escape)
+        if fixed_point:
+            self._check_fixed_point()
+
+    def _check_fixed_point(self, rtol: float = 1e-8) -> None:
+        """``f(0, equilibrium)`` must vanish: relative to ``f``'s size on the box, at most ``rtol``.
+
+        A slightly wrong equilibrium would otherwise surface as an initial region that never
+        satisfies dV/dt < 0.  The scale is the largest ``|f_i|`` over the box's corners and
+        centre (2^d + 1 points, at most 257).
+        """
+        d = self.dim
+        corners = np.array(np.meshgrid(*[(lo, hi) for lo, hi in zip(self.lower, self.upper)], indexing="ij"))
+        pts = np.vstack([self.z0[None], corners.reshape(d, -1).T[:256], 0.5 * (self.lower + self.upper)[None]])
+        x = torch.as_tensor(pts, dtype=DTYPE)
+        with torch.no_grad():
+            fx = self.rhs(torch.zeros(len(x), dtype=DTYPE), x, torch.zeros(len(x), dtype=torch.long))
+        f0 = fx[0].abs()
+        scale = float(fx[1:].abs().max()) if torch.isfinite(fx[1:]).all() else float("inf")
+        if not bool(torch.isfinite(f0).all()) or float(f0.max()) > rtol * max(scale, 1e-300):
+            k = int(torch.argmax(torch.nan_to_num(f0, nan=float("inf"))))
+            raise ValueError(
+                f"system {self.name!r}: f(equilibrium) = {fx[0].tolist()} is not 0 (|f_{k + 1}| = {float(f0[k]):.3g}, "
+                f"against {scale:.3g} on the box): give the equilibrium the flow rests at, e.g. found with "
+                "scipy.optimize.root"
+            )
 
     # ------------------------------------------------------------------ geometry
     def _set_geometry(self, dim, equilibrium, lower, upper, names, units, escape) -> None:
@@ -317,9 +359,13 @@ class ODESystem:
             if not isinstance(dx, torch.Tensor) or tuple(dx.shape) != tuple(x.shape) or dx.dtype != x.dtype:
                 got = (f"shape {tuple(dx.shape)} and dtype {dx.dtype}" if isinstance(dx, torch.Tensor)
                        else type(dx).__name__)
+                hint = ""
+                if isinstance(dx, torch.Tensor) and dx.dtype != x.dtype and tuple(dx.shape) == tuple(x.shape):
+                    hint = (f" (the input x was {x.dtype}; a constant made without dtype=x.dtype, e.g. "
+                            "torch.tensor([...]) or torch.zeros(n), turns the result into its own dtype)")
                 raise ValueError(
                     f"f(t, x) of system {self.name!r} must return a tensor of x's shape {tuple(x.shape)} and "
-                    f"dtype {x.dtype}, got {got}"
+                    f"dtype {x.dtype}, got {got}{hint}"
                 )
             self._f_checked = True
         return dx

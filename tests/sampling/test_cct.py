@@ -14,7 +14,8 @@ from solvers.faults import FaultScenario
 def disc_scenario() -> FaultScenario:
     """As in tests/solvers/test_clearing.py: windows [0, 1/6] and [5/6, 7/6] s."""
     w = 2 * math.pi
-    fo = ODESystem(lambda t, z: torch.stack([-w * z[:, 1], w * (z[:, 0] - 1.0)], 1), 2, [0.0, 0.0], [-3, -3], [3, 3])
+    fo = ODESystem(lambda t, z: torch.stack([-w * z[:, 1], w * (z[:, 0] - 1.0)], 1), 2, [0.0, 0.0], [-3, -3], [3, 3],
+                    fixed_point=False)
     pf = ODESystem(lambda t, z: -z * (1.0 - (z * z).sum(1, keepdim=True)), 2, [0.0, 0.0], [-2, -2], [2, 2])
     return FaultScenario(fo, pf, name="disc")
 

@@ -27,7 +27,7 @@ def disc_scenario() -> FaultScenario:
         r2 = (z * z).sum(1, keepdim=True)
         return -z * (1.0 - r2)
 
-    fo = ODESystem(fault_on, 2, [0.0, 0.0], [-3, -3], [3, 3], name="circle")
+    fo = ODESystem(fault_on, 2, [0.0, 0.0], [-3, -3], [3, 3], name="circle", fixed_point=False)
     pf = ODESystem(post, 2, [0.0, 0.0], [-2, -2], [2, 2], name="disc")
     return FaultScenario(fo, pf, name="disc")
 

@@ -603,12 +603,19 @@ def test_odesystem_validation():
         ODESystem(f, 0, [], [], [])
     with pytest.raises(ValueError, match="equilibrium must have 2 entries"):
         ODESystem(f, 2, [0], [-1, -1], [1, 1])
-    with pytest.raises(ValueError, match=r"upper\[1\] = -1.0 must exceed lower\[1\]"):
+    with pytest.raises(ValueError, match=r"upper\[1\] = -2.0 must exceed lower\[1\]"):
+        ODESystem(f, 2, [0, 0], [-1, -1], [1, -2])
+    with pytest.raises(ValueError, match=r"the box is flat in coordinate 1 \(lower = upper = -1;.*cut it with a slice"):
         ODESystem(f, 2, [0, 0], [-1, -1], [1, -1])
     with pytest.raises(ValueError, match="outside the domain box"):
         ODESystem(f, 2, [0, 5], [-1, -1], [1, 1])
     with pytest.raises(ValueError, match="escape box must contain the domain box"):
         ODESystem(f, 1, [0], [-1], [1], escape=([-0.5], [2]))
+    with pytest.raises(ValueError, match=r"f\(equilibrium\) = \[0.5, 0.0\] is not 0 \(\|f_1\| = 0.5"):
+        ODESystem(f, 2, [0.5, 0], [-1, -1], [1, 1])          # x' = x rests at 0, not at 0.5
+    assert ODESystem(f, 2, [0.5, 0], [-1, -1], [1, 1], fixed_point=False).z0[0] == 0.5   # a start point
+    with pytest.raises(ValueError, match=r"dtype torch.float32 \(the input x was torch.float64"):
+        ODESystem(lambda t, x: x.float(), 2, [0, 0], [-1, -1], [1, 1])
     s = ODESystem(f, 2, [0, 0], [-1, -2], [1, 2])
     np.testing.assert_array_equal(s.escape_lower, [-3, -6])
     np.testing.assert_array_equal(s.escape_upper, [3, 6])
