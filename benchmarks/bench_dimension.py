@@ -43,7 +43,8 @@ from sampling.defaults import FINAL_EPOCHS, TRAIN_HIDDEN
 from sampling.models import labeller_for_model
 from solvers import PlantSystem, label, lyapunov_ellipsoid
 from solvers.network import parse_description
-from solvers.network_case import load_network_case, read_case_dict
+from solvers.cases import load_network_case
+from solvers.network_case import read_case_dict
 from surrogate import StabilitySurrogate, find_islands_through
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,6 +19,10 @@ __all__ = ["CaseError", "Network", "Converter", "Fault", "partial_fault", "fault
            "DEFAULT_FRT_GAIN"]
 
 
+#: Largest case file read [bytes]; a real case is a few KiB.
+MAX_CASE_BYTES = 1 << 20
+
+
 class CaseError(ValueError):
     """A case field is missing or invalid; the message names the field."""
 

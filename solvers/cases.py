@@ -20,10 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from .case_parts import (  # the parts, re-exported: a case's fields are read from here
-    CONVERTER_KINDS, DEFAULT_FRT_GAIN, CaseError, Converter, Fault, Network, _array, _check_current, _check_partial,
-    _finite, _positive, _unknown, fault_on_network, partial_fault,
+    CONVERTER_KINDS, DEFAULT_FRT_GAIN, MAX_CASE_BYTES, CaseError, Converter, Fault, Network, _array, _check_current,
+    _check_partial, _finite, _positive, _unknown, fault_on_network, partial_fault,
 )
 from .checks import read_text
+from .network_case import case_dict_from_description, is_description, read_case_dict
+from .scan import Scan
 
 __all__ = [
     "CaseError",
@@ -37,6 +39,7 @@ __all__ = [
     "DEFAULT_FRT_GAIN",
     "seed_case",
     "load_case",
+    "load_network_case",
     "resolve_case",
     "save_case",
     "SEED",
@@ -149,8 +152,6 @@ class PlantCase:
         """Build and validate a case from the nested-dict (TOML) layout."""
         if not isinstance(d, dict):
             raise CaseError(f"{source}: a case must be a table")
-        from .network_case import case_dict_from_description, is_description  # imports this module
-
         if is_description(d.get("network")):  # a network description: reduce it to port matrices
             d = case_dict_from_description(d, source)
         _require(d, ("network", "converter"), source)
@@ -308,10 +309,6 @@ def seed_case() -> PlantCase:
 
 
 # --------------------------------------------------------------------------- TOML
-#: Largest case file read [bytes]; a real case is a few KiB.
-MAX_CASE_BYTES = 1 << 20
-
-
 def load_case(path) -> PlantCase:
     """Read and validate a case from a TOML file (layout: :meth:`PlantCase.to_dict`, or a network
     description, :mod:`solvers.network`).
@@ -329,6 +326,31 @@ def load_case(path) -> PlantCase:
         raise CaseError(f"{p} is not valid TOML: {exc}") from None
     return PlantCase.from_dict(d, source=p.name)
 
+
+
+def load_network_case(path, equivalents=None, scan: Scan | None = None, warn: bool = True) -> PlantCase:
+    """Read a case file with a network description, optionally with other equivalents or a measured scan.
+
+    Parameters
+    ----------
+    path : path
+        Case TOML file with a ``[network]`` description.
+    equivalents : optional
+        Overrides the file's ``[network] equivalents`` (:func:`solvers.equivalents.group_ports`).
+    scan : Scan, optional
+        Measured scan of the description's ports.
+    warn : bool
+        Warn where the fit band is not near-linear.
+    """
+    if scan is not None and not isinstance(scan, Scan):
+        raise TypeError(f"scan must be a solvers.scan.Scan, got {type(scan).__name__} {scan!r}; read a CSV with "
+                        "solvers.scan.read_scan_csv(path)")
+    d = read_case_dict(path)
+    name = Path(path).name
+    if not is_description(d.get("network")):
+        raise CaseError(f"{name}: [network] is not a network description (it has no buses, grid or elements)")
+    return PlantCase.from_dict(case_dict_from_description(d, name, equivalents=equivalents, scan=scan, warn=warn),
+                               source=name)
 
 
 def resolve_case(spec) -> PlantCase:

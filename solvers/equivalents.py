@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cases import CaseError
+from .case_parts import CaseError
 
 __all__ = ["group_ports", "reduction_matrix", "merged_converters"]
 

@@ -21,7 +21,6 @@ round-off.  Multi-stage systems gather their stage's block of a wider product.
 
 from __future__ import annotations
 
-import os
 import warnings
 
 import numpy as np
@@ -29,7 +28,7 @@ import torch
 
 from .system import DTYPE
 
-__all__ = ["FusedPlantRHS", "select_rhs", "ENGINES"]
+__all__ = ["FusedPlantRHS", "ENGINES"]
 
 
 class _Features:
@@ -260,47 +259,3 @@ def _warn_once(key: str, msg: str) -> None:
     if key not in _warned:
         _warned.add(key)
         warnings.warn(msg, RuntimeWarning, stacklevel=3)
-
-
-class _Compiled(FusedPlantRHS):
-    """The fused right-hand side, eager, plus the compiled loop and steps (:mod:`solvers.fused_step`).
-
-    A compiled right-hand side alone still leaves the step a chain of passes over memory; the
-    compiled unit is the loop's body, or the step where the body cannot be (dense output, an
-    event without a rows form).  Right-hand sides outside steps (first stage, starting step,
-    switches, dense output) run eagerly.
-    """
-
-    def __init__(self, system) -> None:
-        super().__init__(system)
-        self._kernels: dict[str, object] = {}
-
-    def rk_kernel(self, tab):
-        """The compiled step of ``tab`` (built once per tableau), or None where there is none."""
-        from .fused_step import CompiledStep, RowsPlantRHS
-
-        if self.K != 1 or self.ramps or not (tab.adaptive and tab.fsal):
-            return None
-        if tab.name not in self._kernels:
-            self._kernels[tab.name] = CompiledStep(RowsPlantRHS(self), tab)
-        return self._kernels[tab.name]
-
-
-def select_rhs(system, engine: str | None = None):
-    """The right-hand side callable ``f(t, x, stage)`` of a plant system.
-
-    Parameters
-    ----------
-    system : PlantSystem
-    engine : {"fused", "elementwise", "compiled"}, optional
-        Default: the environment variable ``WPP_ROA_RHS``, else ``"fused"`` (eager, never compiles).
-        ``"compiled"``: the fused form, with :func:`solvers.integrate.integrate`'s loop compiled
-        (:mod:`solvers.fused_step`; single-stage systems, others step eagerly).
-    """
-    eng = (engine or os.environ.get(_ENV, "") or "fused").strip().lower()
-    if eng not in ENGINES:
-        _warn_once(f"engine:{eng}", f"{_ENV}={eng!r} is not one of {ENGINES}; using 'fused'")
-        eng = "fused"
-    if eng == "elementwise":
-        return system.rhs_elementwise
-    return _Compiled(system) if eng == "compiled" else FusedPlantRHS(system)

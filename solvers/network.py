@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .cases import CaseError
+from .case_parts import CaseError
 from .checks import number
 
 __all__ = [

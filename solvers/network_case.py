@@ -29,15 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import MAX_CASE_BYTES, CaseError, PlantCase
+from .case_parts import MAX_CASE_BYTES, CaseError
 from .checks import read_text
 from .equivalents import group_ports, merged_converters, reduction_matrix
 from .network import (NetworkDescription, default_frequencies, is_description, open_circuit_voltages,
                       parse_description, port_scan)
 from .scan import FIT_RTOL, HALF_BAND, Scan, ScanFit, fit_scan
 
-__all__ = ["ReducedNetwork", "reduce_network", "case_dict_from_description", "load_network_case",
-           "read_case_dict", "is_description"]
+__all__ = ["ReducedNetwork", "reduce_network", "case_dict_from_description", "read_case_dict", "is_description"]
 
 _FAULT_VECTORS = ("id", "iq", "iq_post", "ramp_rate")
 
@@ -232,28 +231,3 @@ def read_case_dict(path) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{p} is not valid TOML: {exc}") from None
-
-
-def load_network_case(path, equivalents=None, scan: Scan | None = None, warn: bool = True) -> PlantCase:
-    """Read a case file with a network description, optionally with other equivalents or a measured scan.
-
-    Parameters
-    ----------
-    path : path
-        Case TOML file with a ``[network]`` description.
-    equivalents : optional
-        Overrides the file's ``[network] equivalents`` (:func:`solvers.equivalents.group_ports`).
-    scan : Scan, optional
-        Measured scan of the description's ports.
-    warn : bool
-        Warn where the fit band is not near-linear.
-    """
-    if scan is not None and not isinstance(scan, Scan):
-        raise TypeError(f"scan must be a solvers.scan.Scan, got {type(scan).__name__} {scan!r}; read a CSV with "
-                        "solvers.scan.read_scan_csv(path)")
-    d = read_case_dict(path)
-    name = Path(path).name
-    if not is_description(d.get("network")):
-        raise CaseError(f"{name}: [network] is not a network description (it has no buses, grid or elements)")
-    return PlantCase.from_dict(case_dict_from_description(d, name, equivalents=equivalents, scan=scan, warn=warn),
-                               source=name)

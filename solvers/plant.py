@@ -31,7 +31,8 @@ import torch
 
 from .cases import Network, PlantCase
 from .ellipsoid import quadratic_rows
-from .fused import select_rhs
+from .engines import select_rhs
+from .plant_algebra import _m, _s, _solve
 from .integrate import Event
 from .system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues
 
@@ -73,60 +74,6 @@ class Stage:
             "diq": np.asarray(self.diq).tolist(),
             "duration": None if math.isinf(self.duration) else float(self.duration),
         }
-
-
-def _m(*factors):
-    """Product that is exactly 0.0 when a float factor is 0 (skips the tensor ops)."""
-    out = 1.0
-    for f in factors:
-        if isinstance(f, float) and f == 0.0:
-            return 0.0
-    for f in factors:
-        out = f * out if isinstance(out, float) else out * f
-    return out
-
-
-def _s(*terms):
-    """Sum that skips float zeros."""
-    out = 0.0
-    for t in terms:
-        if isinstance(t, float):
-            if t != 0.0:
-                out = out + t
-        else:
-            out = t if isinstance(out, float) and out == 0.0 else out + t
-    return out
-
-
-def _solve(M, b):
-    """Solve ``M y = b`` for lists of per-sample entries (Gaussian elimination, no pivoting).
-
-    ``M = I - kp B S`` is a small perturbation of the identity (``|kp B| ~ 1e-2`` for the seed
-    case), so elimination without pivoting is stable; a singular loop gives non-finite values,
-    which the integrator reports as a status.
-    """
-    n = len(b)
-    if n == 1:
-        return [b[0] / M[0][0]]
-    if n == 2:
-        det = M[0][0] * M[1][1] - M[0][1] * M[1][0]
-        return [(M[1][1] * b[0] - M[0][1] * b[1]) / det, (M[0][0] * b[1] - M[1][0] * b[0]) / det]
-    A = [list(r) for r in M]
-    y = list(b)
-    for p in range(n):
-        inv = 1.0 / A[p][p]
-        for r in range(p + 1, n):
-            f = A[r][p] * inv
-            for q in range(p + 1, n):
-                A[r][q] = A[r][q] - f * A[p][q]
-            y[r] = y[r] - f * y[p]
-    out = [None] * n
-    for p in reversed(range(n)):
-        acc = y[p]
-        for q in range(p + 1, n):
-            acc = acc - A[p][q] * out[q]
-        out[p] = acc / A[p][p]
-    return out
 
 
 _KEYS = ("Er", "Ei", "R", "L", "Ir", "Ii", "dIr", "dIi")
@@ -356,7 +303,7 @@ class PlantSystem(ODESystem):
         return None if make is None else make(tab)
 
     def _engine(self):
-        """The right-hand side callable of the chosen engine (:func:`solvers.fused.select_rhs`), built on first use."""
+        """The right-hand side callable of the chosen engine (:func:`solvers.engines.select_rhs`), built on first use."""
         if self._rhs_fn is None:
             self._rhs_fn = select_rhs(self)
         return self._rhs_fn

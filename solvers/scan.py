@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import CaseError
+from .case_parts import CaseError
 from .checks import read_text
 
 __all__ = ["Scan", "ScanFit", "NonlinearBandWarning", "fit_scan", "read_scan_csv", "write_scan_csv",

@@ -12,7 +12,7 @@ import warnings
 import numpy as np
 import torch
 
-__all__ = ["as_vector", "as_box", "points_in_box", "OUT_OF_DOMAIN"]
+__all__ = ["as_vector", "as_box", "points_in_box", "to_unit_box", "OUT_OF_DOMAIN", "FAR"]
 
 #: What to do with points outside the box: warn with the count, raise ``ValueError``, nothing.
 OUT_OF_DOMAIN = ("warn", "raise", "ignore")
@@ -123,3 +123,16 @@ def points_in_box(z, name: str, lower: torch.Tensor, upper: torch.Tensor, mode: 
                 raise ValueError(msg)
             warnings.warn(msg, warning, stacklevel=stacklevel)
     return t
+
+
+#: Largest scaled coordinate the ensemble sees [box half-widths] (:func:`to_unit_box`).
+FAR = 1e6
+
+
+def to_unit_box(t, center, inv_half):
+    """Affine map of a box (``center``, ``1 / half-width``) onto ``[-1, 1]``, returned as float32.
+
+    Scaled values are clipped to +-:data:`FAR` half-widths first: a finite point far outside the
+    box (beyond float32's 3.4e38) would otherwise become inf and its probability NaN.
+    """
+    return ((t - center) * inv_half).clamp_(-FAR, FAR).to(torch.float32)

@@ -28,7 +28,7 @@ import sklearn.exceptions
 import torch
 from sklearn.base import BaseEstimator
 
-from .domain import OUT_OF_DOMAIN, as_box, points_in_box
+from .domain import OUT_OF_DOMAIN, as_box, points_in_box, to_unit_box
 from .ensemble import ACTIVATIONS, DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
 from .model_file import FILE_FORMAT, describe_model, load_model, save_model
 from .threshold import ThresholdResult, as_labels, check_threshold, conservative_threshold
@@ -46,10 +46,6 @@ class NotFittedError(sklearn.exceptions.NotFittedError):
 
 class OutOfDomainWarning(UserWarning):
     """Query points outside the domain box: the surrogate extrapolates there."""
-
-
-#: Largest scaled coordinate the ensemble sees [box half-widths] (:meth:`StabilitySurrogate._scale`).
-_FAR = 1e6
 
 
 class StabilitySurrogate(BaseEstimator):
@@ -244,12 +240,8 @@ class StabilitySurrogate(BaseEstimator):
         return points_in_box(z, name, self._lo_t, self._hi_t, mode, OutOfDomainWarning, stacklevel=4)
 
     def _scale(self, t: torch.Tensor) -> torch.Tensor:
-        """Affine map of the domain box onto ``[-1, 1]``, returned as float32.
-
-        Scaled values are clipped to +-1e6 half-widths first: a finite point far outside the box
-        (beyond float32's 3.4e38) would otherwise become inf and its probability NaN.
-        """
-        return ((t - self._center_t) * self._inv_half_t).clamp_(-_FAR, _FAR).to(torch.float32)
+        """The domain box mapped onto ``[-1, 1]``, as float32 (:func:`surrogate.domain.to_unit_box`)."""
+        return to_unit_box(t, self._center_t, self._inv_half_t)
 
     # ------------------------------------------------------------------ training
     def fit(

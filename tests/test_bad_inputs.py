@@ -158,7 +158,7 @@ API = [
      executor="dask=2"), TypeError, "build one with sampling.executors.open_executor('dask=2')"),
     ("clearing_windows points_per_pass string", lambda tmp, mf: solvers.clearing.clearing_windows(
         seed_case(), 0.1, 0.05, points_per_pass="3"), ValueError, "points_per_pass must be a positive integer, got '3'"),
-    ("load_network_case scan path", lambda tmp, mf: __import__("solvers.network_case", fromlist=["x"]).load_network_case(
+    ("load_network_case scan path", lambda tmp, mf: __import__("solvers.cases", fromlist=["x"]).load_network_case(
         Path(__file__).resolve().parents[1] / "cases" / "seed_network.toml", scan="file.csv"), TypeError,
      "scan must be a solvers.scan.Scan, got str 'file.csv'"),
     ("fault-on samples too many", lambda tmp, mf: solvers.clearing.fault_on_samples(seed_case(), 1e7), ValueError,

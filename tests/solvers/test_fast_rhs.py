@@ -11,7 +11,8 @@ import torch
 
 from solvers import label_details, lyapunov_ellipsoid, seed_case
 from solvers.cases import Converter, Network, PlantCase
-from solvers.fused import FusedPlantRHS, select_rhs
+from solvers.engines import select_rhs
+from solvers.fused import FusedPlantRHS
 from solvers.faults import post_fault_system
 from solvers.plant import PlantSystem, Stage
 

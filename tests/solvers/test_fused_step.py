@@ -10,7 +10,8 @@ import torch
 
 from solvers import label_details, lyapunov_ellipsoid, seed_case
 from solvers.controller import error_norm
-from solvers.fused import FusedPlantRHS, select_rhs
+from solvers.engines import select_rhs
+from solvers.fused import FusedPlantRHS
 from solvers.fused_step import RowsPlantRHS, _step_rows, solve_rows
 from solvers.plant import PlantSystem
 from solvers.runge_kutta import DOPRI5, RK4, TSIT5, rk_step

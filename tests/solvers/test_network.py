@@ -13,7 +13,8 @@ import pytest
 from solvers import label, load_case
 from solvers.cases import CaseError, PlantCase
 from solvers.network import open_circuit_voltages, parse_description, port_scan
-from solvers.network_case import case_dict_from_description, load_network_case, reduce_network
+from solvers.cases import load_network_case
+from solvers.network_case import case_dict_from_description, reduce_network
 from solvers.scan import NonlinearBandWarning, Scan, fit_scan, read_scan_csv, write_scan_csv
 
 CASES = Path(__file__).resolve().parents[2] / "cases"

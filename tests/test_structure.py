@@ -1,0 +1,109 @@
+"""The layering of the packages, read from every module's imports (those inside functions too).
+
+``solvers`` (physics and numerics) imports neither of the others; ``surrogate`` (learning and
+the geometry of a learned set) imports no solver and no sampling code; ``sampling`` joins them.
+No two modules import each other, directly or round a cycle; no library module exceeds 600
+lines (docs/architecture.md).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("solvers", "surrogate", "sampling")
+#: Which packages each may import.
+ALLOWED = {"solvers": {"solvers"}, "surrogate": {"surrogate"}, "sampling": {"solvers", "surrogate", "sampling"}}
+MAX_LINES = 600
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for pkg in PACKAGES:
+        for p in sorted((ROOT / pkg).rglob("*.py")):
+            parts = p.relative_to(ROOT).with_suffix("").parts
+            out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = p
+    return out
+
+
+MODULES = _modules()
+
+
+def _imports(name: str, path: Path) -> set[str]:
+    """Every project module ``name`` imports, at any depth of its code."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                base = ".".join(up + ([node.module] if node.module else []))
+            targets = [base] + [f"{base}.{a.name}" for a in node.names]
+        else:
+            continue
+        found |= {t for t in targets if t in MODULES}
+    return found - {name}
+
+
+GRAPH = {m: _imports(m, p) for m, p in MODULES.items()}
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_imports_follow_the_layers(module):
+    pkg = module.split(".")[0]
+    bad = sorted(t for t in GRAPH[module] if t.split(".")[0] not in ALLOWED[pkg])
+    assert not bad, f"{module} imports {bad}, against the layers {ALLOWED}"
+
+
+def test_no_import_cycle():
+    """Tarjan's strongly connected components of the module graph (a package's __init__ re-exports: left out)."""
+    graph = {m: {t for t in ts if t not in PACKAGES} for m, ts in GRAPH.items() if m not in PACKAGES}
+    index, low, stack, on, cycles = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in graph:
+                continue
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    assert not cycles, f"import cycles: {cycles}"
+
+
+def test_a_cycle_would_be_found(monkeypatch):
+    """The check itself: two modules importing each other make a cycle it reports."""
+    monkeypatch.setitem(GRAPH, "solvers.cases", GRAPH["solvers.cases"] | {"solvers.labels"})
+    monkeypatch.setitem(GRAPH, "solvers.labels", GRAPH["solvers.labels"] | {"solvers.cases"})
+    with pytest.raises(AssertionError, match="import cycles"):
+        test_no_import_cycle()
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_modules_stay_readable(module):
+    n = len(MODULES[module].read_text().splitlines())
+    assert n <= MAX_LINES, f"{module} has {n} lines, more than {MAX_LINES}: split it by concept"
