@@ -17,13 +17,14 @@ from solvers import (
     seed_case,
 )
 from solvers.faults import POST_FAULT_THETA_HALFWIDTH
+from solvers.labels import KINDS
 
 from .defaults import SYSTEMS
 
 __all__ = ["system_for_model", "system_for_case", "label_setting", "labeller_for_model", "load_with_labeller",
            "LABEL_KINDS", "SYSTEMS"]
 
-LABEL_KINDS = ("tlroa", "roa")
+LABEL_KINDS = KINDS  # the label kinds are solvers.labels.KINDS
 
 
 def system_for_case(case: PlantCase, system: str = "pre-fault"):

@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from solvers.labels import KINDS
+
 from .locks import ExclusiveLock
 
 __all__ = ["LabelStore", "StoreError", "StoredLabels", "STORE_SOURCES", "KIND_CODES"]
@@ -35,7 +37,7 @@ __all__ = ["LabelStore", "StoreError", "StoredLabels", "STORE_SOURCES", "KIND_CO
 #: Codes of the ``source`` array.
 STORE_SOURCES = {"uniform": 0, "reverse": 1, "acquired": 2, "validation": 3, "test": 4, "baseline": 5}
 #: Codes of the ``kind`` array.
-KIND_CODES = {"tlroa": 0, "roa": 1}
+KIND_CODES = {kind: code for code, kind in enumerate(KINDS)}  # the solvers' kinds, in their order: 0 tlroa, 1 roa
 _FIELDS = {"label": "bool", "kind": "int8", "horizon": "float64", "time_to_region": "float64",
            "status": "int8", "round": "int32", "source": "int8"}
 _CHUNK = 8192

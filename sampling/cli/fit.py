@@ -14,6 +14,7 @@ __all__ = ["add_parser", "run"]
 def run(args) -> int:
     """Run ``roa fit``; returns the exit status 0."""
     from solvers import resolve_case
+    from solvers.labels import KINDS
     from surrogate.files import atomic_write_json
 
     from ..defaults import SYSTEMS
@@ -41,8 +42,8 @@ def run(args) -> int:
                        f"the store's run {run_name!r} "
                        f"{attrs.get('fingerprint')}: pass the case it was labelled with (--case)")
     kind = attrs.get("kind", "tlroa")
-    if kind not in ("tlroa", "roa"):
-        raise CLIError(f"store run {run_name!r} records label kind {kind!r}, not one of ('tlroa', 'roa')")
+    if kind not in KINDS:
+        raise CLIError(f"store run {run_name!r} records label kind {kind!r}, not one of {KINDS}")
     horizon = float(attrs.get("horizon", case.horizon))
     out = output_dir(args.out)
     model, summary = fit_from_store(st.read(), system, kind=kind, horizon=horizon, seed=args.seed, epochs=epochs)

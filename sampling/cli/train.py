@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from solvers.labels import KINDS
+
 from ..defaults import CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS
 from ..training import TEST_POINTS, VERIFY_MAX_ERROR
 from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
@@ -102,7 +104,7 @@ def add_parser(subparsers):
     tr.add_argument("--batch-size", type=int, default=DEFAULT_BATCH, help="labels per round")
     tr.add_argument("--system", choices=SYSTEMS, default="pre-fault",
                     help="the steady plant or the post-fault plant of the case's [fault]")
-    tr.add_argument("--kind", choices=("tlroa", "roa"), default=None,
+    tr.add_argument("--kind", choices=KINDS, default=None,
                     help="label (default: tlroa; roa for --system post-fault)")
     tr.add_argument("--horizon", type=float, default=None, help="T [s] (default: the case's)")
     tr.add_argument("--seed", type=int, default=0)

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip("zarr")
+import zarr  # noqa: E402,F401  a dependency: a broken install fails, not skips
 
 import solvers  # noqa: E402
 from sampling.cli import main  # noqa: E402

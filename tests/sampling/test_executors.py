@@ -15,7 +15,7 @@ import solvers
 from sampling.executors import ExecutorSpec, open_executor, parse_executor
 from solvers.parallel import run_batches
 
-distributed = pytest.importorskip("distributed")
+import distributed  # noqa: E402,F401  a dependency: a broken install fails, not skips
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("zarr")
+import zarr  # noqa: E402,F401  a dependency: a broken install fails, not skips
 
 from sampling import ActiveLearner  # noqa: E402
 from sampling.store import STORE_SOURCES, LabelStore  # noqa: E402

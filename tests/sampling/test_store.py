@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-zarr = pytest.importorskip("zarr")
+import zarr  # noqa: E402  a dependency: a broken install fails here, it does not skip
 
 from sampling.store import LabelStore, StoreError  # noqa: E402
 
