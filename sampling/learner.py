@@ -52,9 +52,12 @@ class ActiveLearner:
     surrogate : StabilitySurrogate, optional
         An unfitted model with the hyperparameters to use (default: ``StabilitySurrogate(system)``).
     horizon : float
-        TLRoA horizon T [s].
+        TLRoA horizon T [s]: the ``tlroa`` labels' horizon and, for both kinds, the reverse runs'.
     kind : {"tlroa", "roa"}
         Which label to learn.
+    roa_horizon : float, optional
+        For ``kind="roa"``: the labels settle within it [s] (default
+        :data:`solvers.labels.ROA_HORIZON`, 10 s); refused with ``kind="tlroa"``.
     seed : int
         The only source of randomness of the loop (rounds draw from ``(seed, round)``).
     workdir : path, optional
@@ -113,6 +116,7 @@ class ActiveLearner:
         surrogate: StabilitySurrogate | None = None,
         horizon: float = 2.25,
         kind: str = "tlroa",
+        roa_horizon: float | None = None,
         seed: int = 0,
         workdir=None,
         *,
@@ -174,6 +178,17 @@ class ActiveLearner:
         self.round_epochs = None if round_epochs is None else int(round_epochs)
         self.progress = bool(progress)
         self.label_options = dict(label_options or {})
+        if "roa_horizon" in self.label_options:  # the older spelling, through label_options
+            old = self.label_options.pop("roa_horizon")
+            if roa_horizon is not None and float(old) != float(roa_horizon):
+                raise ValueError(f"roa_horizon ({roa_horizon!r}) and label_options['roa_horizon'] ({old!r}) disagree")
+            roa_horizon = old
+        if roa_horizon is not None and kind != "roa":
+            raise ValueError(f"roa_horizon ({roa_horizon!r}) is the label horizon of kind 'roa'; kind {kind!r} "
+                             "labels within horizon")
+        self.roa_horizon = float(ROA_HORIZON if roa_horizon is None else roa_horizon)
+        if not (np.isfinite(self.roa_horizon) and self.roa_horizon > 0):
+            raise ValueError(f"roa_horizon must be positive, got {roa_horizon!r}")
         self.reverse_options = dict(reverse_options or {})
         unknown = sorted(set(self.reverse_options) - {"method", "rtol", "atol"})
         if unknown:
@@ -211,7 +226,7 @@ class ActiveLearner:
         with _progress(self.progress if show is None else show, n, desc) as bar:
             bar.update(n - len(todo))
             if len(todo):
-                r = label_details(self.system, z[todo], self.horizon, self.kind, ellipsoid=self.ellipsoid,
+                r = label_details(self.system, z[todo], self._label_horizon, self.kind, ellipsoid=self.ellipsoid,
                                   executor=self.executor, batch_size=None if self.executor is not None else 5000,
                                   progress=bar.update, on_batch=keep, **self.label_options)
                 y[todo], s[todo] = r.labels, r.time_to_region
@@ -220,9 +235,7 @@ class ActiveLearner:
     @property
     def _label_horizon(self) -> float:
         """The horizon the forward labels answer [s]: T for ``tlroa``, the ``roa`` horizon for ``roa``."""
-        if self.kind == "tlroa":
-            return self.horizon
-        return float(self.label_options.get("roa_horizon", ROA_HORIZON))
+        return self.horizon if self.kind == "tlroa" else self.roa_horizon
 
     def label_fn(self, z):
         """``z -> bool labels`` with this learner's settings (for test sets and bisection; no bar)."""
@@ -343,7 +356,7 @@ class ActiveLearner:
         """A checkpoint's model with this learner's hyperparameters."""
         model = StabilitySurrogate.load(path, system=self.system)
         model.set_params(**{k: v for k, v in self.template.get_params(deep=False).items() if k != "system"})
-        model.set_params(horizon=self.horizon, kind=self.kind)
+        model.set_params(horizon=self._label_horizon, kind=self.kind)  # the horizon its labels answer
         return model
 
     def _start(self, label_budget: int) -> LearnerState:
@@ -491,6 +504,8 @@ class ActiveLearner:
     def _settings(self) -> dict:
         """What a checkpoint must share with the run that resumes it."""
         out = {"fingerprint": self.system.fingerprint, "kind": self.kind, "horizon": self.horizon, "seed": self.seed}
+        if self.kind == "roa":
+            out["roa_horizon"] = self.roa_horizon
         if getattr(self, "_batch_size", None) is not None:
             out["batch_size"] = self._batch_size
         return out
@@ -501,8 +516,8 @@ class ActiveLearner:
 
     def _check_state(self, meta: dict) -> None:
         for key, mine in self._settings().items():
-            if key == "batch_size" and key not in meta:
-                continue  # a checkpoint written before the batch size was recorded
+            if key in ("batch_size", "roa_horizon") and key not in meta:
+                continue  # a checkpoint written before these were recorded
             if meta.get(key) != mine:
                 raise ValueError(
                     f"checkpoint in {self.workdir} was made with {key} = {meta.get(key)!r}, this run has {mine!r}"

@@ -56,6 +56,7 @@ class TrainResult:
 
 
 def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: float = 2.25,
+                 roa_horizon: float | None = None,
                  budget: int = DEFAULT_BUDGET, batch_size: int = DEFAULT_BATCH, seed: int = 0,
                  baseline: bool = False, progress: bool = False, final_epochs: int = FINAL_EPOCHS,
                  round_epochs: int = ROUND_EPOCHS, max_false_stable: float = MAX_FALSE_STABLE,
@@ -77,6 +78,8 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
     kind : {"tlroa", "roa"}
     horizon : float
         TLRoA horizon T [s] (also the reverse runs' horizon).
+    roa_horizon : float, optional
+        For ``kind="roa"``: the labels settle within it [s] (default 10 s).
     budget, batch_size : int
         Training labels and labels per round.
     seed : int
@@ -137,7 +140,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             attrs={**(store_attrs or {}), "kind": kind, "horizon": horizon, "seed": seed, "names": list(system.names)})
         with opened as st:
             learner = ActiveLearner(
-                system, template, horizon=horizon, kind=kind, seed=seed,
+                system, template, horizon=horizon, kind=kind, roa_horizon=roa_horizon, seed=seed,
                 workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
                 progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
             )
@@ -156,7 +159,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             t_test = time.perf_counter()
         metrics = {
             "case": name or system.name, "fingerprint": system.fingerprint, **(extra_metrics or {}), "kind": kind,
-            "horizon_s": horizon, "seed": seed, "label_budget": budget, "batch_size": batch_size,
+            "horizon_s": horizon, "label_horizon_s": learner._label_horizon, "seed": seed, "label_budget": budget, "batch_size": batch_size,
             "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
             "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
             "history": history.to_dict(),

@@ -29,6 +29,8 @@ __all__ = ["LabelResult", "Labeller", "label", "label_details", "labeller", "reg
 KINDS = ("tlroa", "roa")
 #: Default horizon of the ``roa`` label [s]: settles (enters A_ini) within 10 s.
 ROA_HORIZON = 10.0
+#: Default horizon of the ``tlroa`` label [s] (the seed case's T).
+DEFAULT_HORIZON = 2.25
 LABEL_RTOL = 1e-5
 LABEL_ATOL = 1e-5
 
@@ -75,12 +77,25 @@ class LabelResult:
 
 
 def _resolve(system, kind, horizon, roa_horizon):
+    """The label horizon [s]: ``horizon`` for either kind when given; a user's horizon is never ignored.
+
+    ``tlroa``: ``horizon`` (default 2.25 s); a ``roa_horizon`` is refused.  ``roa``: ``horizon``
+    or its older name ``roa_horizon`` (default :data:`ROA_HORIZON`); both at once must agree.
+    """
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     if kind == "tlroa":
-        T = positive_number("horizon [s]", horizon)
+        if roa_horizon is not None:
+            raise ValueError(f"roa_horizon ({roa_horizon!r}) is the horizon of kind 'roa'; kind 'tlroa' labels "
+                             "within horizon: pass horizon=...")
+        T = positive_number("horizon [s]", DEFAULT_HORIZON if horizon is None else horizon)
     else:
-        T = positive_number("roa_horizon [s]", roa_horizon)
+        if horizon is not None and roa_horizon is not None and float(horizon) != float(roa_horizon):
+            raise ValueError(f"horizon ({horizon!r}) and roa_horizon ({roa_horizon!r}) disagree: for kind 'roa' "
+                             "they name the same horizon; give one")
+        given = horizon if horizon is not None else roa_horizon
+        T = positive_number("horizon [s]" if horizon is not None else "roa_horizon [s]",
+                            ROA_HORIZON if given is None else given)
     switches = tuple(getattr(system, "switch_times", ()))
     if switches and switches[-1] >= T:
         raise ValueError(
@@ -126,11 +141,11 @@ class _LabelWork:
 def label_details(
     system: ODESystem,
     z,
-    horizon: float = 2.25,
+    horizon: float | None = None,
     kind: str = "tlroa",
     *,
     ellipsoid: Ellipsoid | None = None,
-    roa_horizon: float = ROA_HORIZON,
+    roa_horizon: float | None = None,
     method: str = "dopri5",
     rtol: float = LABEL_RTOL,
     atol: float = LABEL_ATOL,
@@ -150,14 +165,16 @@ def label_details(
     system : ODESystem
     z : array_like or torch.Tensor, shape (batch, dim) or (dim,)
         Points in analysis coordinates.
-    horizon : float
-        TLRoA horizon T [s] (``kind="tlroa"``).
+    horizon : float, optional
+        The label's horizon [s], for either kind: ``tlroa`` enters the initial region within it
+        (default 2.25 s, the TLRoA horizon T), ``roa`` settles within it (default
+        :data:`ROA_HORIZON`, 10 s).
     kind : {"tlroa", "roa"}
-        ``tlroa``: enters the initial region within ``horizon``; ``roa``: within ``roa_horizon``.
     ellipsoid : Ellipsoid, optional
         The initial region (default :func:`~solvers.ellipsoid.lyapunov_ellipsoid` at level 1e-3).
-    roa_horizon : float
-        Horizon of the ``roa`` label [s].
+    roa_horizon : float, optional
+        The older name of ``horizon`` for ``kind="roa"`` [s] (both at once must agree; refused with
+        ``kind="tlroa"``).
     method, rtol, atol, dt
         Integrator settings (:func:`~solvers.integrate.integrate`).  On the seed case the
         defaults (1e-5) give the same labels as 1e-9 on 20,000 uniform points and on 4,000
@@ -255,13 +272,9 @@ class Labeller:
 
     def __call__(self, z) -> np.ndarray:
         opts = dict(self.options)
-        if self.kind == "roa":
-            if self.horizon is not None:
-                opts.setdefault("roa_horizon", self.horizon)
-            return np.asarray(label(self.system, z, kind="roa", **opts), dtype=bool)
         if self.horizon is not None:
             opts["horizon"] = self.horizon
-        return np.asarray(label(self.system, z, kind="tlroa", **opts), dtype=bool)
+        return np.asarray(label(self.system, z, kind=self.kind, **opts), dtype=bool)
 
 
 def labeller(system: ODESystem, kind: str = "tlroa", horizon: float | None = None, **label_options) -> Labeller:

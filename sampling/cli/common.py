@@ -38,10 +38,10 @@ def positive_int(name: str, v: int) -> int:
     return check(name, v, CLIError)
 
 
-def horizon(v: float | None) -> float | None:
-    """``--horizon v`` [s] if it is None (the case's) or a positive finite number, else a :class:`CLIError`."""
+def horizon(v: float | None, name: str = "--horizon") -> float | None:
+    """``--horizon v`` [s] if it is None (the default) or a positive finite number, else a :class:`CLIError`."""
     if v is not None and not (math.isfinite(v) and v > 0):
-        raise CLIError(f"--horizon must be a positive number of seconds, got {v}")
+        raise CLIError(f"{name} must be a positive number of seconds, got {v}")
     return v
 
 

@@ -18,7 +18,9 @@ from pathlib import Path
 
 from solvers.labels import KINDS
 
-from ..defaults import CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS
+from ..defaults import (
+    CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS,
+)
 from ..training import TEST_POINTS, VERIFY_MAX_ERROR
 from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
 from .common import horizon as check_horizon
@@ -49,11 +51,16 @@ def run(args) -> int:
     if args.baseline and args.no_baseline:
         raise CLIError("--baseline and --no-baseline contradict each other")
     check_horizon(args.horizon)
+    if args.roa_horizon is not None:
+        check_horizon(args.roa_horizon, "--roa-horizon")
+        if (args.kind or DEFAULT_KIND[args.system]) != "roa":
+            raise CLIError("--roa-horizon is the label horizon of --kind roa; --kind tlroa labels within --horizon")
     out = output_dir(args.out)
     spec = args.case if args.case == "seed" else str(Path(args.case).resolve())
     with open_executor(executor_spec(args)) as ex:
         res = train_case(
-            case, args.system, kind=args.kind, horizon=args.horizon, case_spec=spec, out=out, budget=budget,
+            case, args.system, kind=args.kind, horizon=args.horizon, roa_horizon=args.roa_horizon, case_spec=spec,
+            out=out, budget=budget,
             batch_size=batch, seed=args.seed, baseline=args.baseline, progress=not args.quiet,
             final_epochs=args.final_epochs, round_epochs=args.round_epochs, max_false_stable=args.max_false_stable,
             confidence=args.confidence, verify_max_error=args.verify_max_error, test_points=args.test_points,
@@ -106,7 +113,10 @@ def add_parser(subparsers):
                     help="the steady plant or the post-fault plant of the case's [fault]")
     tr.add_argument("--kind", choices=KINDS, default=None,
                     help="label (default: tlroa; roa for --system post-fault)")
-    tr.add_argument("--horizon", type=float, default=None, help="T [s] (default: the case's)")
+    tr.add_argument("--horizon", type=float, default=None,
+                    help="T [s]: the tlroa labels' horizon and the reverse runs' (default: the case's)")
+    tr.add_argument("--roa-horizon", type=float, default=None,
+                    help="--kind roa: the labels settle within it [s] (default 10)")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--max-false-stable", type=float, default=MAX_FALSE_STABLE,
                     help="target false-stable rate of the conservative threshold")

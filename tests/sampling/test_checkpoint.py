@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from solvers import ODESystem
+from solvers.labels import ROA_HORIZON
 from surrogate import StabilitySurrogate
 from sampling import ActiveLearner, RoundStore
 from surrogate.files import atomic_savez, atomic_write_bytes, atomic_write_json
@@ -92,8 +93,9 @@ def test_resume_after_finished_run_does_nothing_new(system, template, tmp_path):
 def test_resumed_model_keeps_horizon_and_kind(system, template, tmp_path):
     ActiveLearner(system, template, seed=0, workdir=tmp_path, **KW).run(150, BATCH)
     model, _ = ActiveLearner(system, template, seed=0, workdir=tmp_path, **KW).run(BUDGET, BATCH)
-    assert model.horizon == KW["horizon"] and model.kind == KW["kind"]
-    assert model.metadata_["horizon"] == KW["horizon"] and model.metadata_["kind"] == KW["kind"]
+    # a roa model records the horizon its labels answer (10 s), not the reverse runs' T
+    assert model.horizon == ROA_HORIZON and model.kind == KW["kind"]
+    assert model.metadata_["horizon"] == ROA_HORIZON and model.metadata_["kind"] == KW["kind"]
 
 
 def test_kill_during_training_resumes_from_last_finished_round(system, template, tmp_path, monkeypatch,
@@ -174,6 +176,19 @@ def test_a_resume_with_another_batch_size_is_refused(system, template, small_che
     with pytest.raises(ValueError, match=r"checkpoint in .* was made with batch_size = 20, this run has 30"):
         learner.run(100, 30)
     assert {p.name: p.read_bytes() for p in small_checkpoint.iterdir()} == before
+
+
+def test_a_roa_learner_labels_within_its_roa_horizon(system, template):
+    """roa_horizon is the roa labels' horizon (the user's, never the 10 s default in its place); refused for tlroa."""
+    learner = ActiveLearner(system, template, seed=0, kind="roa", horizon=3.0, roa_horizon=0.5, n_val=20,
+                            n_val_band=10, pool_size=64)
+    assert learner._label_horizon == 0.5
+    z = np.array([[0.5, 0.0], [0.05, 0.0]])
+    from solvers import label
+
+    np.testing.assert_array_equal(learner.label_fn(z), label(system, z, horizon=0.5, kind="roa"))
+    with pytest.raises(ValueError, match="roa_horizon .* is the label horizon of kind 'roa'"):
+        ActiveLearner(system, template, kind="tlroa", roa_horizon=5.0)
 
 
 # ---------------------------------------------------------------------- files

@@ -50,7 +50,7 @@ def test_closed_form_premises(system):
     z = fresh_points(400, 1)
     r2 = (z**2).sum(1)
     far = np.abs(r2 - 1) > 1e-3
-    assert np.array_equal(label(system, z, HORIZON, "roa", ellipsoid=ell)[far], (r2 < 1)[far])
+    assert np.array_equal(label(system, z, kind="roa", ellipsoid=ell)[far], (r2 < 1)[far])   # settles within 10 s
     far = np.abs(r2 - tlroa_r2(HORIZON)) > 1e-3
     assert np.array_equal(label(system, z, HORIZON, "tlroa", ellipsoid=ell)[far], (r2 < tlroa_r2(HORIZON))[far])
 

@@ -85,3 +85,19 @@ def test_staged_system_counts_region_only_in_last_stage(post_fault):
     r = label_details(post_fault, post_fault.z0, 2.25, ellipsoid=ell)
     # the ramp disturbs the equilibrium, which then returns after the ramp ends at t = 0.5 s
     assert r.labels[0] and r.time_to_region[0] >= 0.5
+
+
+def test_a_users_horizon_is_never_ignored():
+    """label(..., horizon=h, kind="roa") settles within h, not within the 10 s default."""
+    import solvers
+
+    f = lambda t, x: -0.5 * x  # noqa: E731  slow decay: reaches A_ini after about 6.7 s
+    system = solvers.ODESystem(f, 1, [0.0], [-1.0], [1.0])
+    z = np.array([[0.9]])
+    r = solvers.label_details(system, z, kind="roa")
+    assert r.horizon == solvers.labels.ROA_HORIZON
+    t_in = float(r.time_to_region[0])
+    assert 0 < t_in < 10.0
+    assert not solvers.label(system, z, horizon=t_in / 2, kind="roa")[0]       # honoured: too short
+    assert solvers.label(system, z, horizon=t_in * 1.5, kind="roa")[0]
+    assert solvers.labeller(system, kind="roa", horizon=t_in / 2)(z).tolist() == [False]
