@@ -35,16 +35,42 @@ LABEL_RTOL = 1e-5
 LABEL_ATOL = 1e-5
 
 
-def region_event(system: ODESystem, ellipsoid: Ellipsoid) -> Event:
-    """Terminal event: inside ``ellipsoid`` while in the system's last stage."""
+def region_event(system: ODESystem, ellipsoid: Ellipsoid, modulo_period: bool = False) -> Event:
+    """Terminal event: inside ``ellipsoid`` while in the system's last stage.
+
+    With ``modulo_period`` the system's periodic coordinates (:attr:`ODESystem.periodic`) are
+    first moved by whole periods to the copy nearest the ellipsoid's centre, so that settling at
+    the equilibrium plus a whole number of periods counts as entering it.
+    """
     last = system.n_stages - 1
-    return Event("entered initial region", lambda t, z, stage: ellipsoid.contains(z) & (stage == last),
-                 rows=(_inside_rows, (*ellipsoid.tensors(), last)))
+    if not modulo_period:
+        return Event("entered initial region", lambda t, z, stage: ellipsoid.contains(z) & (stage == last),
+                     rows=(_inside_rows, (*ellipsoid.tensors(), last)))
+    per = torch.zeros(system.dim, dtype=torch.float64)
+    for k, p in system.periodic.items():
+        per[k] = p
+    P, center, level = ellipsoid.tensors()
+
+    def inside(t, z, stage):
+        return _inside_rows_wrapped(t, list(z.T), stage, P, center, level, last, per)
+
+    return Event("entered initial region (modulo the periods)", inside,
+                 rows=(_inside_rows_wrapped, (P, center, level, last, per)))
 
 
 def _inside_rows(t, z, stage, P, center, level, last):
     """:func:`region_event`'s condition on rows."""
     return (quadratic_rows([zi - center[i] for i, zi in enumerate(z)], P) <= level) & (stage == last)
+
+
+def _inside_rows_wrapped(t, z, stage, P, center, level, last, per):
+    """:func:`region_event`'s condition on rows, periodic coordinates taken to the copy nearest the centre."""
+    dz = []
+    for i, zi in enumerate(z):
+        d = zi - center[i]
+        safe = torch.where(per[i] > 0, per[i], torch.ones_like(per[i]))
+        dz.append(torch.where(per[i] > 0, d - safe * torch.round(d / safe), d))
+    return (quadratic_rows(dz, P) <= level) & (stage == last)
 
 
 @dataclass(frozen=True)
@@ -119,10 +145,14 @@ class _LabelWork:
     atol: float
     dt: float | None
     chunk: int
+    modulo_period: bool = False
 
     def __call__(self, zz) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         zz = torch.as_tensor(zz, dtype=torch.float64)
-        events = (region_event(self.system, self.ellipsoid), *self.system.label_events(self.ellipsoid, self.T))
+        # the system's own early exits (pole slips, unreachable angles) prove strict labels; modulo the
+        # periods a slip is no failure, so they are left out
+        own = () if self.modulo_period else self.system.label_events(self.ellipsoid, self.T)
+        events = (region_event(self.system, self.ellipsoid, self.modulo_period), *own)
         n = zz.shape[0]
         labels = np.zeros(n, dtype=bool)
         ttr = np.full(n, np.inf)
@@ -157,6 +187,7 @@ def label_details(
     on_batch: Callable[[int, int, "LabelResult"], object] | None = None,
     retries: int = DEFAULT_RETRIES,
     worker_threads: int | None = 1,
+    modulo_period: bool = False,
 ) -> LabelResult:
     """Stability labels from forward runs with early exit, with times-to-region and statuses.
 
@@ -201,6 +232,11 @@ def label_details(
         Resubmissions of a failed or lost task before its error is raised.
     worker_threads : int or None
         torch threads in each worker of an ``executor`` (default 1; ``None``: leave them).
+    modulo_period : bool
+        Count settling at the equilibrium plus whole periods of the system's periodic coordinates
+        (:attr:`ODESystem.periodic`) as entering A_ini (default False: strict, a pole slip is a
+        loss of synchronism, as the plant's labels are).  The system's own early exits are then
+        not used.
 
     Raises
     ------
@@ -216,7 +252,10 @@ def label_details(
     chunk = positive_int("chunk", chunk)
     zz = system.check_z(z)
     ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(system)
-    work = _LabelWork(system, ell, T, method, float(rtol), float(atol), dt, int(chunk))
+    if modulo_period and not getattr(system, "periodic", None):
+        raise ValueError(f"modulo_period=True needs periodic coordinates, and system {system.name!r} declares none "
+                         "(ODESystem(..., periodic={index: period}))")
+    work = _LabelWork(system, ell, T, method, float(rtol), float(atol), dt, int(chunk), bool(modulo_period))
     n = zz.shape[0]
     labels = np.zeros(n, dtype=bool)
     ttr = np.full(n, np.inf)

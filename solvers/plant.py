@@ -161,6 +161,7 @@ class PlantSystem(ODESystem):
             names = tuple(f"{p}{k + 1}" for k in range(n) for p in ("theta", "w"))
         units = ("rad", "rad/s") * n
         self.name = case.name
+        self.periodic = {2 * k: 2 * math.pi for k in range(n)}  # the PLL angles (labels stay strict by default)
         self._f = None
         self._rhs_fn = None
         self._set_geometry(2 * n, z0, lower, upper, names, units, (esc_lo, esc_hi))

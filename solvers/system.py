@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -24,6 +25,25 @@ import torch
 DTYPE = torch.float64
 
 __all__ = ["ODESystem", "Box", "as_batch", "hurwitz_eigenvalues", "DTYPE"]
+
+
+def _periods(periodic, dim: int) -> dict[int, float]:
+    """``{coordinate: period}`` checked: indices in ``range(dim)``, periods positive and finite."""
+    if periodic is None:
+        return {}
+    try:
+        items = dict(periodic).items()
+    except (TypeError, ValueError):
+        raise ValueError(f"periodic must map coordinate indices to periods, e.g. {{0: 2 * math.pi}}, got {periodic!r}")
+    out = {}
+    for k, p in items:
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < dim:
+            raise ValueError(f"periodic: coordinate {k!r} is not an index in 0..{dim - 1}")
+        if isinstance(p, bool) or not isinstance(p, (int, float, np.floating, np.integer)) or not (
+                math.isfinite(p) and p > 0):
+            raise ValueError(f"periodic: the period of coordinate {k} must be a positive number, got {p!r}")
+        out[int(k)] = float(p)
+    return out
 
 
 def as_batch(z, dim: int, name: str = "z") -> torch.Tensor:
@@ -204,6 +224,11 @@ class ODESystem:
     fixed_point : bool
         Check that ``f(0, equilibrium)`` vanishes (default).  ``False`` for a system whose
         ``equilibrium`` is only where its trajectories start (a fault-on system).
+    periodic : mapping of int to float, optional
+        Coordinates that are angles, and their periods: ``{0: 2 * math.pi}``.  Labels may then
+        count a settle at the equilibrium modulo the period as settled
+        (``label_details(..., modulo_period=True)``); by default they stay strict.  The default
+        escape box does not bound them (an angle may wind any number of periods).
 
     Raises
     ------
@@ -211,6 +236,9 @@ class ODESystem:
         Naming the problem: ``f`` not callable, a bad ``dim``, box or equilibrium, a box that is
         flat in a coordinate, ``f`` returning another shape or dtype, or ``f(equilibrium)`` not 0.
     """
+
+    #: Periodic coordinates and their periods (``{index: period}``); none unless declared.
+    periodic: dict = {}
 
     def __init__(
         self,
@@ -225,6 +253,7 @@ class ODESystem:
         escape=None,
         name: str = "system",
         fixed_point: bool = True,
+        periodic=None,
     ) -> None:
         if not callable(f):
             raise ValueError("f must be callable as f(t, x)")
@@ -234,6 +263,10 @@ class ODESystem:
         self._f_checked = False
         self.name = str(name)
         self._set_geometry(int(dim), equilibrium, lower, upper, names, units, escape)
+        self.periodic = _periods(periodic, int(dim))
+        if escape is None:  # an angle may wind any number of periods: no escape bound on it
+            for k in self.periodic:
+                self.escape_lower[k], self.escape_upper[k] = -np.inf, np.inf
         if fixed_point:
             self._check_fixed_point()
 

@@ -190,20 +190,15 @@ def _check_fields(path, meta, tensors) -> None:
             raise ValueError(f"{where} domain.{key} must be a list of finite numbers, got {v!r}")
     if len(dom["lower"]) != len(dom["upper"]) or any(a >= b for a, b in zip(dom["lower"], dom["upper"])):
         raise ValueError(f"{where} domain.lower must lie below domain.upper, entry by entry")
-    thr = meta.get("threshold")
-    if thr is not None:
-        try:
-            check_threshold(thr)
-        except ValueError:
-            raise ValueError(f"{where} threshold must be a number in [0, 1] (or just above 1: nothing stable) "
-                             f"or null, got {thr!r}") from None
-    margin = meta.get("verify_margin")
-    if margin is not None:
-        try:
-            as_margin(margin)
-        except ValueError:
-            raise ValueError(f"{where} verify_margin must be a number >= 0, a pair [below, above] of them "
-                             f"or null, got {margin!r}") from None
+    for key, check, what in (
+            ("threshold", check_threshold, "a number in [0, 1] (or just above 1: nothing stable)"),
+            ("verify_margin", as_margin, "a number >= 0, a pair [below, above] of them")):
+        v = meta.get(key)
+        if v is not None:
+            try:
+                check(v)
+            except ValueError:
+                raise ValueError(f"{where} {key} must be {what} or null, got {v!r}") from None
     for name, t in tensors.items():
         if t.is_floating_point() and not bool(torch.isfinite(t).all()):
             raise ValueError(f"{where} weights {name!r} hold NaN or infinite values")

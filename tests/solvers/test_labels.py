@@ -101,3 +101,58 @@ def test_a_users_horizon_is_never_ignored():
     assert not solvers.label(system, z, horizon=t_in / 2, kind="roa")[0]       # honoured: too short
     assert solvers.label(system, z, horizon=t_in * 1.5, kind="roa")[0]
     assert solvers.labeller(system, kind="roa", horizon=t_in / 2)(z).tolist() == [False]
+
+
+def _pendulum(alpha=0.5, torque=0.5, k=1.0):
+    import math
+
+    import solvers
+
+    th0 = math.asin(torque / k)
+    f = lambda t, z: torch.stack([z[:, 1], -alpha * z[:, 1] + torque - k * torch.sin(z[:, 0])], 1)  # noqa: E731
+    return solvers.ODESystem(f, 2, [th0, 0.0], [th0 - math.pi, -6.0], [th0 + math.pi, 6.0],
+                             periodic={0: 2 * math.pi}, name="pendulum")
+
+
+def test_wrapped_labels_of_a_damped_driven_pendulum_agree_with_scipy():
+    """Settling at theta* + 2 pi m counts with modulo_period=True, by the scipy reference on every point."""
+    import math
+
+    from scipy.integrate import solve_ivp
+
+    import solvers
+
+    s = _pendulum()
+    ell = solvers.lyapunov_ellipsoid(s)
+    z = np.random.default_rng(5).uniform(s.lower, s.upper, (60, 2))
+    strict = solvers.label(s, z, horizon=60.0, kind="roa", ellipsoid=ell, rtol=1e-9, atol=1e-9)
+    wrapped = solvers.label(s, z, horizon=60.0, kind="roa", ellipsoid=ell, rtol=1e-9, atol=1e-9, modulo_period=True)
+
+    def rhs(t, y):
+        return [y[1], -0.5 * y[1] + 0.5 - math.sin(y[0])]
+
+    want_wrapped, want_strict = [], []
+    for z0 in z:
+        end = solve_ivp(rhs, (0.0, 60.0), z0, method="DOP853", rtol=1e-10, atol=1e-10).y[:, -1]
+        d = end - s.z0
+        dw = d.copy()
+        dw[0] = (d[0] + math.pi) % (2 * math.pi) - math.pi
+        want_wrapped.append(dw @ ell.P @ dw <= ell.level)
+        want_strict.append(d @ ell.P @ d <= ell.level)
+    np.testing.assert_array_equal(wrapped, want_wrapped)
+    np.testing.assert_array_equal(strict, want_strict)
+    assert wrapped.sum() > strict.sum()          # some settle a period away
+    assert (wrapped | ~strict).all()             # strict-stable points stay stable
+
+
+def test_modulo_period_needs_periodic_coordinates():
+    import solvers
+
+    plain = solvers.ODESystem(lambda t, x: -x, 1, [0.0], [-1.0], [1.0], name="plain")
+    with pytest.raises(ValueError, match="modulo_period=True needs periodic coordinates, and system 'plain'"):
+        solvers.label(plain, [[0.5]], kind="roa", modulo_period=True)
+    with pytest.raises(ValueError, match="periodic: the period of coordinate 0 must be a positive number"):
+        solvers.ODESystem(lambda t, x: -x, 1, [0.0], [-1.0], [1.0], periodic={0: -1.0})
+    with pytest.raises(ValueError, match="periodic: coordinate 3 is not an index"):
+        solvers.ODESystem(lambda t, x: -x, 1, [0.0], [-1.0], [1.0], periodic={3: 1.0})
+    assert solvers.seed_system().periodic == {0: 2 * np.pi, 2: 2 * np.pi}
