@@ -194,6 +194,8 @@ class ActiveLearner:
         if unknown:
             raise ValueError(f"reverse_options takes method, rtol and atol, got {', '.join(map(repr, unknown))}")
         self.executor, self.store = executor, store
+        if store is not None:  # the stored rows must answer this learner's question
+            store.require_settings(modulo_period=bool(self.label_options.get("modulo_period", False)))
         self._round_now = 0
         self.lower, self.upper = system.lower, system.upper
         self.scale = self.upper - self.lower

@@ -250,6 +250,21 @@ class LabelStore:
     def attrs(self) -> dict:
         return dict(self.group.attrs)
 
+    def require_settings(self, **settings) -> None:
+        """Label settings this run's rows must share (``modulo_period=True``, ...): recorded while
+        the run is empty, compared once it has rows (a setting never recorded counts as its default,
+        False); a one-line :class:`StoreError` where they differ, since rows of another question
+        would otherwise be reused."""
+        recorded = dict(self.group.attrs.get("label_settings") or {})
+        if self.rows:
+            for key, want in settings.items():
+                have = recorded.get(key, False)
+                if have != want:
+                    raise StoreError(f"store {self.path} run {self.run!r} holds labels made with {key} = {have!r}, "
+                                     f"this run asks for {want!r}: use another --run or --store")
+        elif self.mode == "a":
+            self.group.attrs["label_settings"] = {**recorded, **settings}
+
     def read(self) -> StoredLabels:
         """All complete rows."""
         n = self.rows

@@ -198,3 +198,12 @@ def test_a_store_that_is_a_used_directory_or_a_file_is_refused(tmp_path, monkeyp
             LabelStore(where, "run", fingerprint=FP, dim=4)
     with pytest.raises(StoreError, match="is a file, not a labelled-data store"):
         LabelStore(tmp_path / "notes.txt", "run", fingerprint=FP, dim=4)
+
+
+def test_rows_of_strict_labels_are_not_reused_for_wrapped_ones(tmp_path):
+    with LabelStore(tmp_path / "s.zarr", "run", fingerprint=FP, dim=4) as st:
+        st.require_settings(modulo_period=False)
+        st.append(_rows(0, 4), np.ones(4, bool), kind="roa", horizon=10.0, source="uniform")
+        st.require_settings(modulo_period=False)
+        with pytest.raises(StoreError, match="holds labels made with modulo_period = False, this run asks for True"):
+            st.require_settings(modulo_period=True)
