@@ -9,7 +9,7 @@ from surrogate import StabilitySurrogate
 
 from .defaults import CONFIDENCE, MAX_FALSE_STABLE
 from .evaluation import error_rates
-from .store import KIND_CODES, StoredLabels, StoreError
+from .store import StoredLabels, StoreError, answers
 
 __all__ = ["TRAINING_SOURCES", "fit_from_store", "label_rows"]
 
@@ -25,10 +25,7 @@ def label_rows(data: StoredLabels, kind: str, label_horizon: float) -> np.ndarra
     entering within h implies not entering within any shorter one, so a stable row counts where
     its horizon is at most ``label_horizon`` and an unstable one where it is at least that.
     """
-    h = data.horizon
-    eps = 1e-12 * max(1.0, abs(label_horizon))
-    answers = np.where(data.label, h <= label_horizon + eps, h >= label_horizon - eps)
-    return (data.kind == KIND_CODES[kind]) & answers
+    return answers(data.kind, data.horizon, data.label, kind, label_horizon)
 
 
 def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, label_horizon: float | None = None,

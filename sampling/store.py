@@ -32,7 +32,7 @@ from solvers.labels import KINDS
 
 from .locks import ExclusiveLock
 
-__all__ = ["LabelStore", "StoreError", "StoredLabels", "STORE_SOURCES", "KIND_CODES"]
+__all__ = ["LabelStore", "StoreError", "StoredLabels", "STORE_SOURCES", "KIND_CODES", "answers"]
 
 #: Codes of the ``source`` array.
 STORE_SOURCES = {"uniform": 0, "reverse": 1, "acquired": 2, "validation": 3, "test": 4, "baseline": 5}
@@ -42,6 +42,18 @@ _FIELDS = {"label": "bool", "kind": "int8", "horizon": "float64", "time_to_regio
            "status": "int8", "round": "int32", "source": "int8"}
 _CHUNK = 8192
 FORMAT = "wpp-roa labels"
+
+
+def answers(kind_codes, horizons, labels, kind: str, horizon: float) -> np.ndarray:
+    """Which rows answer "does the flow enter A_ini within ``horizon`` [s]?" for label ``kind``.
+
+    Entering within h implies entering within any longer horizon, and not entering within h
+    implies not entering within any shorter one: a stable row answers where its horizon is at
+    most ``horizon``, an unstable one where it is at least that (same kind in both cases).
+    """
+    h = np.asarray(horizons, dtype=np.float64)
+    eps = 1e-12 * max(1.0, abs(horizon))
+    return (np.asarray(kind_codes) == KIND_CODES[kind]) & np.where(labels, h <= horizon + eps, h >= horizon - eps)
 
 
 class StoreError(ValueError):
@@ -354,17 +366,10 @@ class LabelStore:
             raise ValueError("lookup: give both kind and horizon, or neither")
         if kind is not None and kind not in KIND_CODES:
             raise StoreError(f"lookup: unknown kind {kind!r}")
-        k_arr, h_arr, y_arr = self._answers
+        ok = None if kind is None else answers(*self._answers, kind, horizon)
 
         def pick(cands):
-            if kind is None:
-                return cands[0]
-            for r in cands:
-                h, y = h_arr[r], y_arr[r]
-                eps = 1e-12 * max(1.0, abs(horizon))
-                if k_arr[r] == KIND_CODES[kind] and (h <= horizon + eps if y else h >= horizon - eps):
-                    return r
-            return -1
+            return next((r for r in cands if ok is None or ok[r]), -1)
 
         rows = np.array([pick(self._index[key]) if key in self._index else -1 for key in (r.tobytes() for r in z)],
                         dtype=np.int64)
