@@ -145,11 +145,6 @@ class FaultOnSamples:
         ValueError
             For a time outside ``[0, t_max]`` (the samples do not reach it).
         """
-        tc = np.asarray(tc, dtype=np.float64).reshape(-1)
-        m = len(self.t)
-        if not self.covers(tc):
-            raise ValueError(f"clearing times {tc.min():g} .. {tc.max():g} s lie outside the fault-on samples "
-                             f"({self.t[0]:g} .. {self.t[-1]:g} s)")
         return self._hermite(self.z, self.dz, tc)
 
     def post_at(self, tc) -> torch.Tensor:
@@ -161,13 +156,14 @@ class FaultOnSamples:
         """
         if self.z_post is None or self.dz_post is None:
             raise ValueError("these samples were taken without the clearing map (fault_on_samples(transfer=True))")
+        return self._hermite(self.z_post, self.dz_post, tc)
+
+    def _hermite(self, z: torch.Tensor, dz: torch.Tensor, tc) -> torch.Tensor:
+        """Rows of ``z`` (with derivatives ``dz``) at times ``tc`` [s]; a ``ValueError`` outside the samples."""
         tc = np.asarray(tc, dtype=np.float64).reshape(-1)
         if not self.covers(tc):
             raise ValueError(f"clearing times {tc.min():g} .. {tc.max():g} s lie outside the fault-on samples "
                              f"({self.t[0]:g} .. {self.t[-1]:g} s)")
-        return self._hermite(self.z_post, self.dz_post, tc)
-
-    def _hermite(self, z: torch.Tensor, dz: torch.Tensor, tc: np.ndarray) -> torch.Tensor:
         m = len(self.t)
         tc = np.clip(tc, self.t[0], self.t[-1])
         h = self.t[1] - self.t[0] if m > 1 else 1.0
