@@ -68,18 +68,25 @@ def _edits(draw, text: str):
     return "\n".join(lines) + "\n"
 
 
+def _load_plant(path, text):
+    """``(case, PlantSystem)`` of the case file ``text`` written to ``path``, or None after checking
+    that its refusal is one line."""
+    path.write_text(text)
+    try:
+        case = load_case(path)
+        return case, solvers.PlantSystem(case)
+    except (CaseError, EquilibriumError, ValueError) as exc:
+        _one_line(exc)
+        return None
+
+
 @FAST
 @given(data=st.data())
 def test_fuzzed_case_files(tmp_path, seed_toml, data):
-    text = data.draw(_edits(seed_toml))
-    p = tmp_path / "case.toml"
-    p.write_text(text)
-    try:
-        case = load_case(p)
-        system = solvers.PlantSystem(case)
-    except (CaseError, EquilibriumError, ValueError) as exc:
-        _one_line(exc)
+    loaded = _load_plant(tmp_path / "case.toml", data.draw(_edits(seed_toml)))
+    if loaded is None:
         return
+    case, system = loaded
     # accepted: the case is what it says; saving and loading it again gives the same system
     save_case(case, tmp_path / "again.toml")
     assert solvers.PlantSystem(load_case(tmp_path / "again.toml")).fingerprint == system.fingerprint
@@ -171,16 +178,12 @@ _ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 def test_fuzzed_network_descriptions(tmp_path, data):
     """A mutated network description loads to a valid plant case, or is refused in one line."""
     text = data.draw(_edits((_ROOT / "cases" / "seed_network.toml").read_text()))
-    p = tmp_path / "net.toml"
-    p.write_text(text)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # a near-resonant fit band warns, and that is an answer too
-        try:
-            case = load_case(p)
-            system = solvers.PlantSystem(case)
-        except (CaseError, EquilibriumError, ValueError) as exc:
-            _one_line(exc)
-            return
+        loaded = _load_plant(tmp_path / "net.toml", text)
+    if loaded is None:
+        return
+    case, system = loaded
     assert np.all(np.isfinite(case.network.R)) and np.all(np.isfinite(case.network.L))
     assert np.all(np.isfinite(system.z0))
 
