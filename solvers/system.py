@@ -277,9 +277,9 @@ class ODESystem:
         satisfies dV/dt < 0.  The scale is the largest ``|f_i|`` over the box's corners and
         centre (2^d + 1 points, at most 257).
         """
-        d = self.dim
-        corners = np.array(np.meshgrid(*[(lo, hi) for lo, hi in zip(self.lower, self.upper)], indexing="ij"))
-        pts = np.vstack([self.z0[None], corners.reshape(d, -1).T[:256], 0.5 * (self.lower + self.upper)[None]])
+        idx = np.arange(2 ** min(self.dim, 8))  # corners by the bits of their index, never all 2^d of them
+        corners = np.where((idx[:, None] >> np.arange(self.dim)) & 1, self.upper, self.lower)
+        pts = np.vstack([self.z0[None], corners, 0.5 * (self.lower + self.upper)[None]])
         x = torch.as_tensor(pts, dtype=DTYPE)
         with torch.no_grad():
             fx = self.rhs(torch.zeros(len(x), dtype=DTYPE), x, torch.zeros(len(x), dtype=torch.long))

@@ -614,6 +614,7 @@ def test_odesystem_validation():
     with pytest.raises(ValueError, match=r"f\(equilibrium\) = \[0.5, 0.0\] is not 0 \(\|f_1\| = 0.5"):
         ODESystem(f, 2, [0.5, 0], [-1, -1], [1, 1])          # x' = x rests at 0, not at 0.5
     assert ODESystem(f, 2, [0.5, 0], [-1, -1], [1, 1], fixed_point=False).z0[0] == 0.5   # a start point
+    assert ODESystem(f, 40, np.zeros(40), -np.ones(40), np.ones(40)).dim == 40   # the check never forms all 2^d corners
     with pytest.raises(ValueError, match=r"dtype torch.float32 \(the input x was torch.float64"):
         ODESystem(lambda t, x: x.float(), 2, [0, 0], [-1, -1], [1, 1])
     s = ODESystem(f, 2, [0, 0], [-1, -2], [1, 2])
