@@ -17,6 +17,8 @@ that probability over the draw of the validation points.
 
 from __future__ import annotations
 
+import math
+import numbers
 import warnings
 from dataclasses import asdict, dataclass
 
@@ -34,9 +36,6 @@ NONE_STABLE = float(np.nextafter(1.0, 2.0))
 
 def check_threshold(threshold, name: str = "threshold") -> float:
     """``threshold`` as a float in [0, 1] or :data:`NONE_STABLE`; a ``ValueError`` naming it otherwise."""
-    import math
-    import numbers
-
     if isinstance(threshold, bool) or not isinstance(threshold, numbers.Real) or not math.isfinite(float(threshold)) \
             or not 0.0 <= float(threshold) <= NONE_STABLE:
         raise ValueError(f"{name} must be a probability cut in [0, 1] (or NONE_STABLE, just above 1: nothing "
