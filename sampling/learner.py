@@ -282,10 +282,18 @@ class ActiveLearner:
         return unc
 
     # ------------------------------------------------------------------ model
+    def _model_params(self) -> dict:
+        """The template's hyperparameters; with labels modulo the period, the system's periodic
+        coordinates as the model's (unless the template names its own): the label is periodic
+        in them, so the model is too."""
+        params = {k: v for k, v in self.template.get_params(deep=False).items() if k != "system"}
+        if self.label_options.get("modulo_period") and params.get("periodic") is None:
+            params["periodic"] = dict(self.system.periodic)
+        return params
+
     def _new_model(self) -> StabilitySurrogate:
-        m = StabilitySurrogate(**{**self.template.get_params(deep=False), "system": self.system,
-                                  "horizon": self.horizon, "kind": self.kind})
-        return m
+        return StabilitySurrogate(**{**self._model_params(), "system": self.system, "horizon": self.horizon,
+                                     "kind": self.kind})
 
     def _fit(self, model: StabilitySurrogate, z, y, warm: bool, epochs: int | None = None) -> float:
         """Fit ``model`` (for ``epochs`` when given, else its own); returns the seconds taken."""
@@ -357,7 +365,7 @@ class ActiveLearner:
     def _load_model(self, path) -> StabilitySurrogate:
         """A checkpoint's model with this learner's hyperparameters."""
         model = StabilitySurrogate.load(path, system=self.system)
-        model.set_params(**{k: v for k, v in self.template.get_params(deep=False).items() if k != "system"})
+        model.set_params(**self._model_params())
         model.set_params(horizon=self._label_horizon, kind=self.kind)  # the horizon its labels answer
         return model
 

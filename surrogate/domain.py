@@ -2,17 +2,21 @@
 
 The box type itself is :class:`solvers.Box`; the surrogate imports no solver, so it reads any
 object with ``.lower`` and ``.upper`` (a ``Box``, an ``ODESystem``, a fitted model) or plain
-arrays, here, once, for the estimator and the slices alike.
+arrays, here, once, for the estimator and the slices alike.  :func:`network_inputs` maps points onto
+what the networks read: the box onto ``[-1, 1]``, a periodic coordinate onto the sine and cosine
+of its phase.
 """
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
 import torch
 
-__all__ = ["as_vector", "as_box", "points_in_box", "to_unit_box", "OUT_OF_DOMAIN", "FAR"]
+__all__ = ["as_vector", "as_box", "domain_of", "as_periodic", "points_in_box", "to_unit_box", "network_inputs",
+           "OUT_OF_DOMAIN", "FAR"]
 
 #: What to do with points outside the box: warn with the count, raise ``ValueError``, nothing.
 OUT_OF_DOMAIN = ("warn", "raise", "ignore")
@@ -136,3 +140,80 @@ def to_unit_box(t, center, inv_half):
     box (beyond float32's 3.4e38) would otherwise become inf and its probability NaN.
     """
     return ((t - center) * inv_half).clamp_(-FAR, FAR).to(torch.float32)
+
+
+
+def domain_of(system, lower=None, upper=None, names=None, units=None) -> tuple:
+    """A model's domain: ``(lower, upper, names, units)`` from ``system`` and the explicit overrides.
+
+    ``lower``/``upper`` as :func:`as_box`; ``names`` default the system's, else ``x1..xn``;
+    ``units`` the system's, else ``"-"``.
+
+    Raises
+    ------
+    ValueError
+        Without a box, when the box's length differs from ``system.dim``, or when names or units
+        do not have one entry per coordinate.
+    """
+    if getattr(system, "lower", None) is None and lower is None or (
+            getattr(system, "upper", None) is None and upper is None):
+        raise ValueError("StabilitySurrogate needs a domain box: pass system=... (with .lower/.upper) "
+                         "or lower=... and upper=...")
+    lo, hi = as_box(system, lower=lower, upper=upper)
+    dim = lo.size
+    if system is not None and getattr(system, "dim", dim) != dim:
+        raise ValueError(f"the domain box has {dim} entries but system.dim = {system.dim}")
+    names = names if names is not None else getattr(system, "names", None)
+    units = units if units is not None else getattr(system, "units", None)
+    names = tuple(names) if names is not None else tuple(f"x{i + 1}" for i in range(dim))
+    units = tuple(units) if units is not None else ("-",) * dim
+    if len(names) != dim or len(units) != dim:
+        raise ValueError(f"names and units must have {dim} entries each, got {len(names)} and {len(units)}")
+    return lo, hi, tuple(map(str, names)), tuple(map(str, units))
+
+def as_periodic(periodic, dim: int) -> dict[int, float]:
+    """``periodic`` as ``{coordinate index: period [coordinate units]}``, checked.
+
+    Keys may be integers or their strings (a saved model's JSON).
+
+    Raises
+    ------
+    ValueError
+        Naming the entry: not a mapping, an index outside ``0..dim-1``, a period that is not a
+        positive finite number.
+    """
+    if periodic is None:
+        return {}
+    try:
+        items = list(dict(periodic).items())
+    except (TypeError, ValueError):
+        raise ValueError(f"periodic must map coordinate indices to periods, got {periodic!r}") from None
+    out = {}
+    for k, v in items:
+        try:
+            i = int(k)
+            ok = str(k).strip().lstrip("-").isdigit() and not isinstance(k, bool)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok or not 0 <= i < dim:
+            raise ValueError(f"periodic: {k!r} is not a coordinate index in 0..{dim - 1}")
+        try:
+            p = float(v)
+        except (TypeError, ValueError):
+            p = float("nan")
+        if not (math.isfinite(p) and p > 0):
+            raise ValueError(f"periodic: the period of coordinate {i} must be a positive number, got {v!r}")
+        out[i] = p
+    return out
+
+
+def network_inputs(t: torch.Tensor, center: torch.Tensor, inv_half: torch.Tensor, periodic_index: torch.Tensor,
+                   frequency: torch.Tensor) -> torch.Tensor:
+    """The networks' float32 inputs: :func:`to_unit_box`, with each periodic coordinate as the sine of its
+    phase (``frequency`` [rad per coordinate unit] times it) in its own column and the cosine appended."""
+    x = to_unit_box(t, center, inv_half)
+    if not len(periodic_index):
+        return x
+    phase = t[:, periodic_index].to(torch.float64) * frequency
+    x[:, periodic_index] = torch.sin(phase).to(x.dtype)
+    return torch.cat([x, torch.cos(phase).to(x.dtype)], dim=1)

@@ -28,7 +28,7 @@ import sklearn.exceptions
 import torch
 from sklearn.base import BaseEstimator
 
-from .domain import OUT_OF_DOMAIN, as_box, points_in_box, to_unit_box
+from .domain import OUT_OF_DOMAIN, as_periodic, domain_of, network_inputs, points_in_box
 from .ensemble import ACTIVATIONS, DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
 from .model_file import FILE_FORMAT, describe_model, load_model, save_model
 from .threshold import ThresholdResult, as_labels, check_threshold, conservative_threshold
@@ -86,6 +86,11 @@ class StabilitySurrogate(BaseEstimator):
         Early-stopping patience [epochs], used when validation data are given to :meth:`fit`.
     seed : int
         The only source of randomness: initial weights, bootstrap draws and batch order.
+    periodic : dict of int to float, optional
+        Coordinates the *label* is periodic in, with their periods [coordinate units] (``system.periodic``
+        for labels modulo the period).  Each reaches the networks as the sine and cosine of its phase,
+        so the learned set is periodic in it.  Default none: the plant's strict labels tell theta0
+        from theta0 + 2 pi, so its angles stay linear.
     out_of_domain : {"warn", "raise", "ignore"}
         What to do with points outside the domain box, in :meth:`fit` and in queries (overridable
         per call): warn with the count (:class:`OutOfDomainWarning`), raise ``ValueError``, or
@@ -108,6 +113,8 @@ class StabilitySurrogate(BaseEstimator):
     names_, units_ : tuple of str
     n_features_in_ : int
         The dimension ``dim``.
+    periodic_ : dict of int to float
+        The checked ``periodic`` (empty: none).
     fingerprint_ : str or None
         Fingerprint of the system the model was trained for.
     threshold_ : float or None
@@ -145,6 +152,7 @@ class StabilitySurrogate(BaseEstimator):
         epochs: int = 60, lr: float = 1e-2, weight_decay: float = 0.0,
         batch_size: int = 128, bootstrap: bool = True, patience: int = 20,
         seed: int = 0,
+        periodic: dict | None = None,
         out_of_domain: str = "warn",
         chunk_size: int = DEFAULT_CHUNK,
         train_threads: int | None = 1,
@@ -169,30 +177,18 @@ class StabilitySurrogate(BaseEstimator):
         self.out_of_domain = out_of_domain
         self.chunk_size = chunk_size
         self.train_threads = train_threads
+        self.periodic = periodic
 
     # ------------------------------------------------------------------ set-up
     def _resolve_domain(self) -> None:
-        sys_ = self.system
-        if getattr(sys_, "lower", None) is None and self.lower is None or (
-                getattr(sys_, "upper", None) is None and self.upper is None):
-            raise ValueError(
-                "StabilitySurrogate needs a domain box: pass system=... (with .lower/.upper) "
-                "or lower=... and upper=..."
-            )
-        lower, upper = as_box(sys_, lower=self.lower, upper=self.upper)
+        lower, upper, names, units = domain_of(self.system, self.lower, self.upper, self.names, self.units)
         dim = lower.size
-        if sys_ is not None and getattr(sys_, "dim", dim) != dim:
-            raise ValueError(f"the domain box has {dim} entries but system.dim = {sys_.dim}")
-        names = self.names if self.names is not None else getattr(sys_, "names", None)
-        units = self.units if self.units is not None else getattr(sys_, "units", None)
-        names = tuple(names) if names is not None else tuple(f"x{i + 1}" for i in range(dim))
-        units = tuple(units) if units is not None else ("-",) * dim
-        if len(names) != dim or len(units) != dim:
-            raise ValueError(f"names and units must have {dim} entries each, got {len(names)} and {len(units)}")
+        sys_ = self.system
         self.lower_, self.upper_ = lower, upper
-        self.names_, self.units_ = tuple(map(str, names)), tuple(map(str, units))
+        self.names_, self.units_ = names, units
         self.n_features_in_ = dim
         self.fingerprint_ = getattr(sys_, "fingerprint", None) if sys_ is not None else None
+        self.periodic_ = as_periodic(self.periodic, dim)
         self._set_scaling()
 
     def _set_scaling(self) -> None:
@@ -200,6 +196,9 @@ class StabilitySurrogate(BaseEstimator):
         self._hi_t = torch.as_tensor(self.upper_, dtype=torch.float64)
         self._center_t = (self._hi_t + self._lo_t) / 2
         self._inv_half_t = 2.0 / (self._hi_t - self._lo_t)
+        per = getattr(self, "periodic_", {})
+        self._per_idx = torch.tensor(sorted(per), dtype=torch.long)
+        self._per_freq = torch.tensor([2 * math.pi / per[k] for k in sorted(per)], dtype=torch.float64)
 
     def _check_params(self) -> None:
         if self.out_of_domain not in OUT_OF_DOMAIN:
@@ -240,8 +239,8 @@ class StabilitySurrogate(BaseEstimator):
         return points_in_box(z, name, self._lo_t, self._hi_t, mode, OutOfDomainWarning, stacklevel=4)
 
     def _scale(self, t: torch.Tensor) -> torch.Tensor:
-        """The domain box mapped onto ``[-1, 1]``, as float32 (:func:`surrogate.domain.to_unit_box`)."""
-        return to_unit_box(t, self._center_t, self._inv_half_t)
+        """The networks' float32 inputs (:func:`surrogate.domain.network_inputs`)."""
+        return network_inputs(t, self._center_t, self._inv_half_t, self._per_idx, self._per_freq)
 
     # ------------------------------------------------------------------ training
     def fit(
@@ -313,7 +312,8 @@ class StabilitySurrogate(BaseEstimator):
         n_fits = getattr(self, "n_fits_", 0) if warm else 0
         if not warm:
             self.members_ = MLPEnsemble(
-                self.n_features_in_, tuple(self.hidden), int(self.n_members), self.activation, seed=int(self.seed)
+                self.n_features_in_ + len(self.periodic_), tuple(self.hidden), int(self.n_members), self.activation,
+                seed=int(self.seed),
             )
         history = train_ensemble(
             self.members_,
@@ -597,3 +597,4 @@ class StabilitySurrogate(BaseEstimator):
         est = load_model(cls, path, system, out_of_domain)
         est.label_fn_ = label_fn
         return est
+

@@ -220,6 +220,8 @@ def describe_model(est) -> dict:
     for k in ("names", "units", "hidden"):
         if params[k] is not None:
             params[k] = list(params[k])
+    if params.get("periodic") is not None:  # JSON keys are strings: the checked form, {"index": period}
+        params["periodic"] = {str(k): v for k, v in est.periodic_.items()}
     ens = est.members_
     return {
         "package_version": package_version(),
@@ -239,7 +241,9 @@ def describe_model(est) -> dict:
             "n_members": ens.n_members,
             "activation": ens.activation,
             "n_parameters": sum(p.numel() for p in ens.parameters()),
-            "input_scaling": "affine, domain box -> [-1, 1]",
+            "input_scaling": "affine, domain box -> [-1, 1]" + (
+                f"; periodic coordinates {sorted(est.periodic_)} as sine and cosine of their phase"
+                if getattr(est, "periodic_", None) else ""),
         },
     }
 

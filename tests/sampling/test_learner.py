@@ -8,10 +8,15 @@ it).  With ``A = -I`` the Lyapunov matrix is ``P = I / 2`` and the initial regio
 disc ``u0 <= 2c / (2c + e^{-2T} (1 - 2c))``.
 """
 
+import math
+
 import numpy as np
 import pytest
+import torch
 
 from sampling import ActiveLearner
+from solvers import ODESystem
+from surrogate import StabilitySurrogate
 
 
 LEVEL = 1e-3
@@ -195,3 +200,23 @@ def test_reverse_options_reach_the_reverse_runs(system, template, monkeypatch):
         learner.run(label_budget=200, batch_size=50, max_rounds=1)
     assert seen and seen[0] == {"rtol": 1e-7, "atol": 1e-8, "method": None}
     assert seen[-1] == {"rtol": None, "atol": None, "method": None}  # reverse_time_tlroa's own 1e-10
+
+
+
+def _pendulum():
+    """A damped driven pendulum (damping 0.4, torque 0.8): it settles (22 % of the box, 15 % at theta*
+    itself) or rotates for ever (torque / damping > 4 / pi)."""
+    th0 = math.asin(0.8)
+    f = lambda t, z: torch.stack([z[:, 1], -0.4 * z[:, 1] + 0.8 - torch.sin(z[:, 0])], 1)  # noqa: E731
+    return ODESystem(f, 2, [th0, 0.0], [th0 - math.pi, -6.0], [th0 + math.pi, 6.0], periodic={0: 2 * math.pi})
+
+
+@pytest.mark.parametrize("wrapped", [True, False])
+def test_labels_modulo_the_period_give_a_model_periodic_in_the_angle(wrapped):
+    pend = _pendulum()
+    template = StabilitySurrogate(pend, hidden=(8, 8), n_members=2, epochs=3, out_of_domain="ignore")
+    learner = ActiveLearner(pend, template, kind="roa", roa_horizon=60.0, horizon=1.0, seed=0, n_val=60,
+                            n_val_band=20, pool_size=256, label_options={"modulo_period": wrapped})
+    model, _ = learner.run(label_budget=120, batch_size=60, max_rounds=1)
+    assert model.periodic_ == ({0: 2 * math.pi} if wrapped else {})
+    assert template.periodic is None  # the user's template is left as it was
