@@ -53,7 +53,7 @@ def main() -> None:
     t_al = time.perf_counter() - t
 
     # the baseline model at the full budget, for the test sets
-    base = learner._new_model()
+    base = learner.new_model()
     base.set_params(epochs=FINAL_EPOCHS)  # as long a fit as the learner's final one
     n_base = history.baseline[-1]["labels_used"]
     rng = np.random.default_rng([args.seed, 99])

@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sampling import ActiveLearner, error_rates
+from sampling import ActiveLearner, error_rates, evaluate
 from sampling.defaults import FINAL_EPOCHS, TRAIN_HIDDEN
 from sampling.models import labeller_for_model
 from solvers import PlantSystem, label, lyapunov_ellipsoid
@@ -91,9 +91,8 @@ def _uniform_curve(learner, counts, seed: int) -> list[dict]:
             ev = {k: error_rates(np.full(len(ts.y), bool(by[0])), ts.y) for k, ts in val.items()}
             ev["one_class"] = True
         else:
-            m = learner._new_model()
-            learner._fit(m, bz, by, warm=False)
-            ev = learner._evaluate(m, val)
+            m = learner.new_model().fit(bz, by)
+            ev = evaluate(m, val)
         out.append({"round": r, "labels_used": int(len(bz)), "val_uniform": ev["uniform"], "val_band": ev["band"],
                     "stable_labels": int(by.sum())})
     return out

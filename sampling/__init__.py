@@ -2,7 +2,7 @@
 
 from .acquisition import acquisition_scores, select_diverse
 from .checkpoint import RoundStore
-from .evaluation import TestSet, band_test_set, error_rates, uniform_test_set
+from .evaluation import TestSet, band_test_set, error_rates, evaluate, uniform_test_set
 from .learner import ActiveLearner
 from .state import History, LearnerState
 from .pools import bisect_boundary, near_boundary, sobol_points, uniform_points
@@ -13,6 +13,6 @@ from .store import LabelStore, StoredLabels, StoreError
 __all__ = [
     "ActiveLearner", "History", "LearnerState", "RoundStore", "SurfaceSeeds",
     "acquisition_scores", "select_diverse", "sobol_points", "uniform_points", "near_boundary",
-    "bisect_boundary", "TestSet", "uniform_test_set", "band_test_set", "error_rates",
+    "bisect_boundary", "TestSet", "uniform_test_set", "band_test_set", "error_rates", "evaluate",
     "ExecutorSpec", "open_executor", "parse_executor", "LabelStore", "StoredLabels", "StoreError",
 ]

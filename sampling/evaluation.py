@@ -13,7 +13,7 @@ import numpy as np
 
 from .pools import bisect_boundary, uniform_points
 
-__all__ = ["TestSet", "uniform_test_set", "band_test_set", "error_rates", "BAND_WIDTH"]
+__all__ = ["TestSet", "uniform_test_set", "band_test_set", "error_rates", "evaluate", "BAND_WIDTH"]
 
 #: Half-width of the boundary band as a fraction of each domain width [-].
 BAND_WIDTH = 0.02
@@ -96,3 +96,9 @@ def error_rates(pred: np.ndarray, y: np.ndarray) -> dict:
         "false_unstable_rate": float((~pred & y).sum() / n_st) if n_st else 0.0,
         "n": int(len(y)),
     }
+
+
+def evaluate(model, sets: dict) -> dict:
+    """:func:`error_rates` of ``model`` at threshold 0.5 on each named test set (``{name: TestSet}``)."""
+    return {name: error_rates(model.predict(ts.z, threshold=0.5, out_of_domain="ignore"), ts.y)
+            for name, ts in sets.items()}

@@ -28,7 +28,7 @@ from surrogate import StabilitySurrogate
 
 from .acquisition import acquisition_scores, select_diverse
 from .checkpoint import RoundStore
-from .evaluation import TestSet, band_test_set, error_rates, uniform_test_set
+from .evaluation import band_test_set, evaluate, uniform_test_set
 from .pools import near_boundary, sobol_points, uniform_points
 from .seeding import SurfaceSeeds
 from .state import History, LearnerState
@@ -214,7 +214,7 @@ class ActiveLearner:
         todo = np.arange(n)
         st = self.store
         if st is not None and n:
-            found, rows = st.lookup(z, kind=self.kind, horizon=self._label_horizon)
+            found, rows = st.lookup(z, kind=self.kind, horizon=self.label_horizon)
             if found.any():
                 old = st.read()
                 y[found], s[found] = old.label[rows[found]], old.time_to_region[rows[found]]
@@ -228,14 +228,14 @@ class ActiveLearner:
         with _progress(self.progress if show is None else show, n, desc) as bar:
             bar.update(n - len(todo))
             if len(todo):
-                r = label_details(self.system, z[todo], self._label_horizon, self.kind, ellipsoid=self.ellipsoid,
+                r = label_details(self.system, z[todo], self.label_horizon, self.kind, ellipsoid=self.ellipsoid,
                                   executor=self.executor, batch_size=None if self.executor is not None else 5000,
                                   progress=bar.update, on_batch=keep, **self.label_options)
                 y[todo], s[todo] = r.labels, r.time_to_region
         return y, s
 
     @property
-    def _label_horizon(self) -> float:
+    def label_horizon(self) -> float:
         """The horizon the forward labels answer [s]: T for ``tlroa``, the ``roa`` horizon for ``roa``."""
         return self.horizon if self.kind == "tlroa" else self.roa_horizon
 
@@ -291,7 +291,9 @@ class ActiveLearner:
             params["periodic"] = dict(self.system.periodic)
         return params
 
-    def _new_model(self) -> StabilitySurrogate:
+    def new_model(self) -> StabilitySurrogate:
+        """An unfitted surrogate with this learner's settings (the template's hyperparameters, the system,
+        the horizon and kind, periodic inputs where the labels are wrapped): what each fit starts from."""
         return StabilitySurrogate(**{**self._model_params(), "system": self.system, "horizon": self.horizon,
                                      "kind": self.kind})
 
@@ -308,12 +310,6 @@ class ActiveLearner:
         finally:
             model.set_params(epochs=keep)
         return time.perf_counter() - t
-
-    def _evaluate(self, model, sets: dict[str, TestSet]) -> dict:
-        out = {}
-        for name, ts in sets.items():
-            out[name] = error_rates(model.predict(ts.z, threshold=0.5, out_of_domain="ignore"), ts.y)
-        return out
 
     # ------------------------------------------------------------------ the loop
     def run(self, label_budget: int, batch_size: int = 500, max_rounds: int = 100):
@@ -366,7 +362,7 @@ class ActiveLearner:
         """A checkpoint's model with this learner's hyperparameters."""
         model = StabilitySurrogate.load(path, system=self.system)
         model.set_params(**self._model_params())
-        model.set_params(horizon=self._label_horizon, kind=self.kind)  # the horizon its labels answer
+        model.set_params(horizon=self.label_horizon, kind=self.kind)  # the horizon its labels answer
         return model
 
     def _start(self, label_budget: int) -> LearnerState:
@@ -391,7 +387,7 @@ class ActiveLearner:
         state = LearnerState(
             round=0, labels_used=n_rev + n_uni, label_budget=label_budget, z=np.zeros((0, dim)),
             y=np.zeros(0, bool), source=np.zeros(0, np.int8), seeds=seeds, validation=val,
-            model=self._new_model(), history=History(), best=0.0, stale=0,
+            model=self.new_model(), history=History(), best=0.0, stale=0,
             base_z=np.zeros((0, dim)), base_y=np.zeros(0, bool),
         )
         state.add(rz, np.ones(len(rz), bool), "reverse")
@@ -484,7 +480,7 @@ class ActiveLearner:
 
     # ------------------------------------------------------------------ pieces
     def _record(self, state: LearnerState, label_s, train_s, n_rev) -> dict:
-        ev = self._evaluate(state.model, state.validation)
+        ev = evaluate(state.model, state.validation)
         return {
             "round": state.round,
             "labels_used": int(state.labels_used),
@@ -505,9 +501,9 @@ class ActiveLearner:
             nz = uniform_points(self.lower, self.upper, need, rng)
             ny, _ = self._label(nz, "labelling (baseline)", source="baseline")
             state.base_z, state.base_y = np.vstack([state.base_z, nz]), np.concatenate([state.base_y, ny])
-        m = self._new_model()
+        m = self.new_model()
         self._fit(m, state.base_z, state.base_y, warm=False)
-        ev = self._evaluate(m, state.validation)
+        ev = evaluate(m, state.validation)
         state.history.baseline.append({"round": state.round, "labels_used": int(len(state.base_z)),
                                        "val_uniform": ev["uniform"], "val_band": ev["band"]})
 

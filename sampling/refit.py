@@ -9,12 +9,13 @@ from surrogate import StabilitySurrogate
 
 from .defaults import CONFIDENCE, MAX_FALSE_STABLE
 from .evaluation import error_rates
+from .state import SOURCES
 from .store import StoredLabels, StoreError, answers
 
 __all__ = ["TRAINING_SOURCES", "fit_from_store", "label_rows"]
 
 #: Sources whose rows are training data (validation, test and baseline rows are held out).
-TRAINING_SOURCES = ("uniform", "reverse", "acquired")
+TRAINING_SOURCES = tuple(SOURCES)  # the learner's training sources
 
 
 def label_rows(data: StoredLabels, kind: str, label_horizon: float) -> np.ndarray:

@@ -17,11 +17,13 @@ import numpy as np
 
 from .evaluation import TestSet
 from .seeding import SurfaceSeeds
+from .store import STORE_SOURCES
 
 __all__ = ["History", "LearnerState", "SOURCES"]
 
-#: Codes of ``LearnerState.source``: how each labelled point was made.
-SOURCES = {"uniform": 0, "reverse": 1, "acquired": 2}
+#: Codes of ``LearnerState.source``: how each training point was made (the store's codes,
+#: :data:`sampling.store.STORE_SOURCES`, of the training sources).
+SOURCES = {k: STORE_SOURCES[k] for k in ("uniform", "reverse", "acquired")}
 
 
 @dataclass

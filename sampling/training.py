@@ -159,7 +159,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             t_test = time.perf_counter()
         metrics = {
             "case": name or system.name, "fingerprint": system.fingerprint, **(extra_metrics or {}), "kind": kind,
-            "horizon_s": horizon, "label_horizon_s": learner._label_horizon, "seed": seed, "label_budget": budget, "batch_size": batch_size,
+            "horizon_s": horizon, "label_horizon_s": learner.label_horizon, "seed": seed, "label_budget": budget, "batch_size": batch_size,
             "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
             "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
             "history": history.to_dict(),

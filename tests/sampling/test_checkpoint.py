@@ -182,7 +182,7 @@ def test_a_roa_learner_labels_within_its_roa_horizon(system, template):
     """roa_horizon is the roa labels' horizon (the user's, never the 10 s default in its place); refused for tlroa."""
     learner = ActiveLearner(system, template, seed=0, kind="roa", horizon=3.0, roa_horizon=0.5, n_val=20,
                             n_val_band=10, pool_size=64)
-    assert learner._label_horizon == 0.5
+    assert learner.label_horizon == 0.5
     z = np.array([[0.5, 0.0], [0.05, 0.0]])
     from solvers import label
 
