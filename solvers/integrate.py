@@ -333,6 +333,7 @@ def integrate(
     else:
         if dt is None or not (dt > 0):
             raise ValueError(f"{method} needs a positive step dt [s], got {dt!r}")
+        ctrl = None  # fixed steps: no step control
     if int(max_steps) < 1:
         raise ValueError(f"max_steps must be positive, got {max_steps!r}")
 
@@ -365,42 +366,14 @@ def integrate(
         code, ev = point_status(escaped, [e.condition(t, z, st) for e in events], torch.isfinite(z).all(1))
         return code, ev, z
 
-    # ---------------------------------------------------------------- outputs (full batch)
-    out_t = torch.empty(B, dtype=DTYPE)
-    out_z = torch.empty((B, dim), dtype=DTYPE)
-    out_status = torch.full((B,), RUN, dtype=torch.int8)
-    out_event = torch.full((B,), -1, dtype=torch.long)
-    out_stage = torch.empty(B, dtype=torch.long)
-    n_steps = torch.zeros(B, dtype=torch.long)
-    n_rej = torch.zeros(B, dtype=torch.long)
-    n_rhs = torch.zeros(B, dtype=torch.long)
+    out = _Outputs(B, dim)
 
-    # ---------------------------------------------------------------- working set
-    tau = d * t0
-    stage = stages.initial.clone()
-    x = system.to_state(z0, t0, stage)
-    k1 = F(tau, x, stage)
-    n_rhs += 1
-    w = _WorkingBatch(idx=torch.arange(B), tau=tau, tau_end=d * t1, x=x, k1=k1, stage=stage, z=z0.clone(),
-                      steps=torch.zeros(B, dtype=torch.long), accepted=torch.zeros(B, dtype=torch.long))
+    w = _initial_batch(system, z0, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt, out.n_rhs)
     if dense is not None:
         dense.start(w, z0)
-
-    code, ev, _ = check(tau, x, stage)
-    code[~torch.isfinite(k1).all(1) & (code == RUN)] = int(Status.NONFINITE)
-    code[(tau >= w.tau_end) & (code == RUN)] = int(Status.FINISHED)
-    w.code, w.ev = code, ev
-
-    if tab.adaptive:
-        hm = (w.tau_end - tau).abs().clamp_min(1e-300)
-        if h_max is not None:
-            hm = hm.clamp_max(float(h_max))
-        w.h = initial_step(lambda tt, xx: F(tt, xx, stage), tau, x, k1, tab.order, ctrl.rtol, ctrl.atol, hm)
-        n_rhs += 1
-    else:
-        w.h = torch.full((B,), float(dt), dtype=DTYPE)
     h_cap = float("inf") if h_max is None else float(h_max)
     kernel = system.rk_kernel(tab) if tab.adaptive else None
+    eager = _EagerStep(tab, ctrl, kernel, F, d, stages, dense, system, check, h_cap, int(max_steps), out.n_rhs)
     # the compiled engine's whole loop body (step, control, checks, status) on rows, where every
     # piece has a form there; the working set's states are then kept as rows (dim, batch)
     loop = None
@@ -421,17 +394,7 @@ def integrate(
         # frozen (no step of theirs is accepted, their status kept), which spares a compaction
         # of every array at nearly every step
         if n_done * COMPACT_SHARE >= len(w):
-            sel, keep = done.nonzero().squeeze(1), (~done).nonzero().squeeze(1)
-            rows = w.idx[sel]
-            out_t[rows] = w.tau[sel] * d
-            out_z[rows] = w.z[:, sel].t() if w.rows else w.z[sel]
-            out_status[rows] = w.code[sel]
-            out_event[rows] = w.ev[sel]
-            out_stage[rows] = w.stage[sel]
-            n_steps[rows] = w.accepted[sel]
-            n_rej[rows] = w.steps[sel] - w.accepted[sel]
-            n_rhs[rows] += w.steps[sel] * rhs_per_step
-            w.keep(keep)
+            out.retire(w, done, d, rhs_per_step)
             if len(w) == 0:
                 break
         elif n_done:
@@ -445,11 +408,96 @@ def integrate(
                 continue
             loop = None  # compilation failed: the eager loop from here on
             w.to_rows(False)
+        eager(w, frozen)
 
-        nxt, bound = stages.bound(w)
+    return Solution(
+        t=out.t, z=out.z, status=out.status, event=out.event, stage=out.stage,
+        t_eval=None if dense is None else dense.te * d,
+        z_eval=None if dense is None else dense.z,
+        n_steps=out.n_steps, n_rejected=out.n_rej, n_rhs=out.n_rhs,
+        method=method, rtol=rtol, atol=atol, dt=dt,
+    )
+
+
+def _initial_batch(system, z0, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt, n_rhs) -> _WorkingBatch:
+    """The working set at the start: states, first slopes, statuses (a sample may stop at once) and
+    first step sizes; ``n_rhs`` counts the right-hand sides this takes."""
+    B = z0.shape[0]
+    tau = d * t0
+    stage = stages.initial.clone()
+    x = system.to_state(z0, t0, stage)
+    k1 = F(tau, x, stage)
+    n_rhs += 1
+    w = _WorkingBatch(idx=torch.arange(B), tau=tau, tau_end=d * t1, x=x, k1=k1, stage=stage, z=z0.clone(),
+                      steps=torch.zeros(B, dtype=torch.long), accepted=torch.zeros(B, dtype=torch.long))
+    code, ev, _ = check(tau, x, stage)
+    code[~torch.isfinite(k1).all(1) & (code == RUN)] = int(Status.NONFINITE)
+    code[(tau >= w.tau_end) & (code == RUN)] = int(Status.FINISHED)
+    w.code, w.ev = code, ev
+    if tab.adaptive:
+        hm = (w.tau_end - tau).abs().clamp_min(1e-300)
+        if h_max is not None:
+            hm = hm.clamp_max(float(h_max))
+        w.h = initial_step(lambda tt, xx: F(tt, xx, stage), tau, x, k1, tab.order, ctrl.rtol, ctrl.atol, hm)
+        n_rhs += 1
+    else:
+        w.h = torch.full((B,), float(dt), dtype=DTYPE)
+    return w
+
+
+class _Outputs:
+    """The full batch's results, written as rows stop and leave the working set."""
+
+    def __init__(self, B: int, dim: int) -> None:
+        self.t = torch.empty(B, dtype=DTYPE)
+        self.z = torch.empty((B, dim), dtype=DTYPE)
+        self.status = torch.full((B,), RUN, dtype=torch.int8)
+        self.event = torch.full((B,), -1, dtype=torch.long)
+        self.stage = torch.empty(B, dtype=torch.long)
+        self.n_steps = torch.zeros(B, dtype=torch.long)
+        self.n_rej = torch.zeros(B, dtype=torch.long)
+        self.n_rhs = torch.zeros(B, dtype=torch.long)
+
+    def retire(self, w: _WorkingBatch, done: torch.Tensor, d: float, rhs_per_step: int) -> None:
+        """Write the ``done`` rows of ``w`` out and drop them from it."""
+        sel, keep = done.nonzero().squeeze(1), (~done).nonzero().squeeze(1)
+        rows = w.idx[sel]
+        self.t[rows] = w.tau[sel] * d
+        self.z[rows] = w.z[:, sel].t() if w.rows else w.z[sel]
+        self.status[rows] = w.code[sel]
+        self.event[rows] = w.ev[sel]
+        self.stage[rows] = w.stage[sel]
+        self.n_steps[rows] = w.accepted[sel]
+        self.n_rej[rows] = w.steps[sel] - w.accepted[sel]
+        self.n_rhs[rows] += w.steps[sel] * rhs_per_step
+        w.keep(keep)
+
+
+@dataclass
+class _EagerStep:
+    """One step of the eager engine for the whole working set: landing on switches and the final
+    time, the Runge-Kutta step (a system's fused kernel where it has one), step control, dense
+    output, stage crossings and the statuses."""
+
+    tab: Tableau
+    ctrl: StepController | None
+    kernel: object
+    F: Callable
+    d: float
+    stages: _Stages
+    dense: _DenseOutput | None
+    system: ODESystem
+    check: Callable
+    h_cap: float
+    max_steps: int
+    n_rhs: torch.Tensor
+
+    def __call__(self, w: _WorkingBatch, frozen: torch.Tensor | None) -> None:
+        tab, ctrl, F = self.tab, self.ctrl, self.F
+        nxt, bound = self.stages.bound(w)
         lands, h_try = landing(w.h, w.tau, bound)
         stage = w.stage
-        fused = None if kernel is None else kernel(w.tau, w.x, h_try, w.k1, d, ctrl.rtol, ctrl.atol)
+        fused = None if self.kernel is None else self.kernel(w.tau, w.x, h_try, w.k1, self.d, ctrl.rtol, ctrl.atol)
         if fused is not None:
             x_new, en, f_new = fused
         else:
@@ -457,7 +505,7 @@ def integrate(
             if tab.adaptive:
                 en = error_norm(err, w.x, x_new, ctrl.rtol, ctrl.atol)
         if tab.adaptive:
-            accept, h_next, w.eprev, nonfinite = control(ctrl, w.h, h_try, lands, en, w.eprev, h_cap)
+            accept, h_next, w.eprev, nonfinite = control(ctrl, w.h, h_try, lands, en, w.eprev, self.h_cap)
         else:
             finite = torch.isfinite(x_new).all(1)
             accept = finite
@@ -469,8 +517,8 @@ def integrate(
         tau_new = torch.where(lands, bound, w.tau + h_try)
         if f_new is None:
             f_new = F(tau_new, x_new, stage)
-        if dense is not None:
-            dense.record(w, accept, tau_new, h_try, x_new, f_new, system.to_z)
+        if self.dense is not None:
+            self.dense.record(w, accept, tau_new, h_try, x_new, f_new, self.system.to_z)
 
         a2 = accept.unsqueeze(1)
         w.x = torch.where(a2, x_new, w.x)
@@ -481,20 +529,12 @@ def integrate(
 
         reached_end = accept & lands & (bound >= w.tau_end)
         if nxt is not None:
-            stages.cross(w, accept & lands & (nxt <= bound), F, n_rhs)
+            self.stages.cross(w, accept & lands & (nxt <= bound), F, self.n_rhs)
 
         # status: events / escape first, then the final time.  A rejected row still holds its
         # last accepted point, which was checked already and gives the same answer again, so all
         # rows are checked at once; frozen rows keep the status they stopped with.
-        code, ev, w.z = check(w.tau, w.x, w.stage)
+        code, ev, w.z = self.check(w.tau, w.x, w.stage)
         w.code, w.ev = step_status(code, ev, frozen, w.code, w.ev, reached_end, h_next, w.tau, nonfinite, w.steps,
-                                   max_steps, tab.adaptive)
+                                   self.max_steps, tab.adaptive)
         w.h = h_next
-
-    return Solution(
-        t=out_t, z=out_z, status=out_status, event=out_event, stage=out_stage,
-        t_eval=None if dense is None else dense.te * d,
-        z_eval=None if dense is None else dense.z,
-        n_steps=n_steps, n_rejected=n_rej, n_rhs=n_rhs,
-        method=method, rtol=rtol, atol=atol, dt=dt,
-    )

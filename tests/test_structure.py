@@ -3,7 +3,7 @@
 ``solvers`` (physics and numerics) imports neither of the others; ``surrogate`` (learning and
 the geometry of a learned set) imports no solver and no sampling code; ``sampling`` joins them.
 No two modules import each other, directly or round a cycle; no library module exceeds 600
-lines (docs/architecture.md).
+lines and no function or method 150 (docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ PACKAGES = ("solvers", "surrogate", "sampling")
 #: Which packages each may import.
 ALLOWED = {"solvers": {"solvers"}, "surrogate": {"surrogate"}, "sampling": {"solvers", "surrogate", "sampling"}}
 MAX_LINES = 600
+MAX_FUNCTION_LINES = 150
 
 
 def _modules() -> dict[str, Path]:
@@ -107,3 +108,21 @@ def test_a_cycle_would_be_found(monkeypatch):
 def test_modules_stay_readable(module):
     n = len(MODULES[module].read_text().splitlines())
     assert n <= MAX_LINES, f"{module} has {n} lines, more than {MAX_LINES}: split it by concept"
+
+
+def _long_functions(source: str, limit: int) -> list[str]:
+    """``name (n lines)`` of every function or method in ``source`` longer than ``limit`` lines."""
+    return [f"{n.name} ({n.end_lineno - n.lineno + 1} lines)" for n in ast.walk(ast.parse(source))
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.end_lineno - n.lineno + 1 > limit]
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_functions_stay_readable(module):
+    long = _long_functions(MODULES[module].read_text(), MAX_FUNCTION_LINES)
+    assert not long, f"{module}: {', '.join(long)} over {MAX_FUNCTION_LINES} lines: split them into steps"
+
+
+def test_a_long_function_would_be_found():
+    body = "\n".join(f"    x{i} = {i}" for i in range(MAX_FUNCTION_LINES))
+    assert _long_functions(f"def f():\n{body}\n", MAX_FUNCTION_LINES) == [f"f ({MAX_FUNCTION_LINES + 1} lines)"]
+    assert _long_functions("def g():\n    return 1\n", MAX_FUNCTION_LINES) == []
