@@ -377,8 +377,8 @@ def integrate(
     # the compiled engine's whole loop body (step, control, checks, status) on rows, where every
     # piece has a form there; the working set's states are then kept as rows (dim, batch)
     loop = None
-    if kernel is not None and dense is None and stages.K == 1 and all(e.rows is not None for e in events):
-        loop = getattr(kernel, "loop", None)
+    if tab.adaptive and dense is None and stages.K == 1 and all(e.rows is not None for e in events):
+        loop = system.rk_loop(tab)
     if loop is not None:
         w.to_rows(True)
         settings = dict(d=d, ctrl=ctrl, h_cap=h_cap, max_steps=int(max_steps), events=[e.rows for e in events],

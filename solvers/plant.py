@@ -31,7 +31,7 @@ import torch
 
 from .cases import Network, PlantCase
 from .ellipsoid import quadratic_rows
-from .engines import select_rhs
+from .engines import ENGINES, select_rhs
 from .plant_algebra import _m, _s, _solve
 from .integrate import Event
 from .system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues
@@ -114,9 +114,16 @@ class PlantSystem(ODESystem):
         Time-varying inputs; stage ``k`` starts at the sum of the previous durations (t = 0 is
         the start of stage 0) and the last stage must have constant inputs and infinite
         duration.  Default: one stage with the case's network and operating currents.
+    engine : {"fused", "elementwise", "compiled"}, optional
+        How the right-hand side and the integrator's loop run (:mod:`solvers.engines`; the same
+        labels, not the same speed).  Default: the environment variable ``WPP_ROA_RHS``, else
+        ``"fused"``.  Not part of the fingerprint.
     """
 
-    def __init__(self, case: PlantCase, stages: Sequence[Stage] | None = None) -> None:
+    def __init__(self, case: PlantCase, stages: Sequence[Stage] | None = None, *, engine: str | None = None) -> None:
+        if engine is not None and engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES} (or None: WPP_ROA_RHS, else 'fused'), got {engine!r}")
+        self.engine = engine
         self.case = case
         n = case.n
         self.n = n
@@ -289,24 +296,29 @@ class PlantSystem(ODESystem):
         return [self.wmax[k] * torch.tanh(u[k] / self.wmax[k]) for k in range(self.n)]
 
     def rhs(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
-        """du/dt and d theta/dt on the integration state, by the engine chosen in :mod:`solvers.fused`.
+        """du/dt and d theta/dt on the integration state, by the plant's ``engine``.
 
         The default is :class:`~solvers.fused.FusedPlantRHS` (a few large tensor operations, no
-        compilation); ``WPP_ROA_RHS=elementwise`` selects :meth:`rhs_elementwise`, the term-by-term
-        form, and ``WPP_ROA_RHS=compiled`` the fused form here too, with whole adaptive steps
-        compiled (:meth:`rk_kernel`; eager steps, with one warning, where compilation fails).
+        compilation); ``"elementwise"`` is :meth:`rhs_elementwise`, the term-by-term form, and
+        ``"compiled"`` the fused form here too, with the integrator's loop body compiled
+        (:meth:`rk_loop`, :meth:`rk_kernel`; eager steps, with one warning, where compilation fails).
         """
         return self._engine()(t, x, stage)
 
     def rk_kernel(self, tab):
-        """The compiled step of ``tab`` under ``WPP_ROA_RHS=compiled`` (:mod:`solvers.fused_step`), else None."""
+        """The compiled step of ``tab`` with the ``compiled`` engine (:mod:`solvers.fused_step`), else None."""
         make = getattr(self._engine(), "rk_kernel", None)
         return None if make is None else make(tab)
 
+    def rk_loop(self, tab):
+        """The compiled loop body of ``tab`` with the ``compiled`` engine (:meth:`ODESystem.rk_loop`), else None."""
+        kernel = self.rk_kernel(tab)
+        return None if kernel is None else kernel.loop
+
     def _engine(self):
-        """The right-hand side callable of the chosen engine (:func:`solvers.engines.select_rhs`), built on first use."""
+        """The right-hand side callable of the engine (:func:`solvers.engines.select_rhs`), built on first use."""
         if self._rhs_fn is None:
-            self._rhs_fn = select_rhs(self)
+            self._rhs_fn = select_rhs(self, getattr(self, "engine", None))
         return self._rhs_fn
 
     def rhs_elementwise(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:

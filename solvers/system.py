@@ -413,6 +413,18 @@ class ODESystem:
         """
         return None
 
+    def rk_loop(self, tab):
+        """A compiled pass of the integrator's whole loop for ``tab``, or None (the default: the eager loop).
+
+        The engine protocol of :func:`~solvers.integrate.integrate`: where a system returns one
+        (a plant with ``engine="compiled"``), single-stage runs without dense output whose events
+        all have a rows form call ``loop(tau, X, K1, h, eprev, code, ev, stage, tau_end, steps,
+        accepted, *, d, ctrl, h_cap, max_steps, events, escape)`` on rows ``(dim, batch)``
+        (:meth:`solvers.fused_step.CompiledStep.loop`); a call that returns None (compilation
+        failed) hands the rest of the run to the eager loop.
+        """
+        return None
+
     def label_events(self, ellipsoid, horizon: float) -> tuple:
         """Terminal events that prove a trajectory will *not* enter ``ellipsoid`` by ``horizon``.
 

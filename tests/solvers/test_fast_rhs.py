@@ -124,6 +124,33 @@ def test_engine_switch(monkeypatch):
     assert any("WPP_ROA_RHS" in str(w.message) for w in rec)
 
 
+def test_engine_is_a_parameter_of_the_plant(monkeypatch):
+    """PlantSystem(case, engine=...) wins over WPP_ROA_RHS, which stays the default; the same labels,
+    the same fingerprint, kept through pickling; an unknown engine is refused by name."""
+    import pickle
+
+    from solvers.runge_kutta import DOPRI5
+
+    monkeypatch.setenv("WPP_ROA_RHS", "elementwise")
+    explicit = PlantSystem(seed_case(), engine="fused")
+    default = PlantSystem(seed_case())
+    assert isinstance(explicit._engine(), FusedPlantRHS)
+    assert default._engine() == default.rhs_elementwise
+    assert explicit.fingerprint == default.fingerprint
+    ell = lyapunov_ellipsoid(explicit)
+    z = np.random.default_rng(11).uniform(explicit.lower, explicit.upper, size=(2000, 4))
+    a, b = label_details(explicit, z, 2.25, ellipsoid=ell), label_details(default, z, 2.25, ellipsoid=ell)
+    np.testing.assert_array_equal(a.labels, b.labels)
+    np.testing.assert_array_equal(a.status, b.status)
+    back = pickle.loads(pickle.dumps(explicit))
+    assert back.engine == "fused" and isinstance(back._engine(), FusedPlantRHS)
+    assert PlantSystem(seed_case(), engine="compiled").rk_loop(DOPRI5) is not None  # built, not yet compiled
+    assert explicit.rk_loop(DOPRI5) is None
+    with pytest.raises(ValueError, match=r"engine must be one of \('fused', 'elementwise', 'compiled'\) "
+                                         r"\(or None: WPP_ROA_RHS, else 'fused'\), got 'gpu'"):
+        PlantSystem(seed_case(), engine="gpu")
+
+
 def test_compiled_engine_falls_back_once_when_compilation_fails(monkeypatch):
     """A failing torch.compile: one warning, then the eager step, with the same labels."""
     import solvers.fused_step as fused_step
