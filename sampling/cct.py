@@ -7,7 +7,7 @@ post-fault system (anything with ``predict_proba(z)``, e.g. a trained
 :class:`surrogate.StabilitySurrogate`); each change of class along the trajectory is refined
 on the trajectory to ``tol`` with the surrogate alone (:func:`estimate_cct`).  The solver then
 confirms each edge with a handful of simulations placed by the estimate
-(:func:`guided_clearing`), and :func:`verify_cct` puts the full ground-truth scan
+(:func:`guided_clearing`, the estimate's edges handed to :func:`solvers.guided.guided_clearing`), and :func:`verify_cct` puts the full ground-truth scan
 (:func:`solvers.clearing.clearing_windows`) beside it.  :func:`run_cct` is everything
 ``roa cct`` does: estimate, optional verification, the figures (paper Figs. 8-9) and a text
 summary.
@@ -24,10 +24,12 @@ import numpy as np
 import torch
 
 from solvers.clearing import (
-    CLEARING_ATOL, CLEARING_RTOL, ClearingResult, FaultOnSamples, cct_lines, check_resolution, check_seconds,
-    clearing_outcomes, clearing_windows, critical_clearing_time, fault_on_samples, refine_edges, windows_from,
+    ClearingResult, FaultOnSamples, cct_lines, check_resolution, check_seconds, clearing_windows,
+    critical_clearing_time, fault_on_samples, refine_edges, windows_from,
 )
 from solvers.faults import FaultScenario, fault_scenario
+from solvers.guided import GuidedResult
+from solvers.guided import guided_clearing as _guided
 from solvers.system import DTYPE
 
 __all__ = [
@@ -148,101 +150,14 @@ def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: floa
                        float(tol), float(threshold), time.perf_counter() - t0, n_q, sc.name)
 
 
-@dataclass
-class GuidedResult:
-    """Ground-truth edges confirmed by simulations placed at the surrogate's edges.
+def guided_clearing(scenario, estimate: CCTEstimate, **options) -> GuidedResult:
+    """Confirm the edges of a surrogate estimate by simulation (:func:`solvers.guided.guided_clearing`).
 
-    Attributes
-    ----------
-    brackets : list of (float, float, str)
-        ``(stable side, unstable side, kind)`` per confirmed edge [s], at most ``tol`` apart.
-    windows : list of (float, float)
-    cct : float or None
-    n_simulations : int
-        Post-fault runs used.
-    n_fault_on_runs : int
+    ``options``: ``tol`` [s], ``horizon`` [s], ``rtol``, ``atol``, ``max_passes``, ``samples``
+    (the fault-on samples, e.g. the estimate's).
     """
-
-    brackets: list
-    windows: list
-    cct: float | None
-    n_simulations: int
-    n_fault_on_runs: int
-
-
-def guided_clearing(scenario, estimate: CCTEstimate, *, tol: float = 1e-4, horizon: float = 10.0,
-                    rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL, max_passes: int = 40,
-                    samples: FaultOnSamples | None = None) -> GuidedResult:
-    """Confirm each estimated edge by simulation: a bracket of width ``tol`` around it, walked if needed.
-
-    Every edge starts with two clearing times ``tol / 2`` either side of the estimate (one batch for
-    all edges).  Where both come out on the same side, the bracket steps outward by ``tol``,
-    doubling the step each pass until the outcome changes, then halves back (bisection);
-    all edges share each pass's batch.  With an estimate within ``tol / 2`` an edge costs two
-    simulations.
-
-    ``samples`` (:func:`solvers.clearing.fault_on_samples`, e.g. the estimate's) gives the
-    fault-on states; without it, or beyond it, each pass runs the fault-on system itself.
-    """
-    sc = _scenario(scenario)
-    n_sim = n_fo = 0
-    kw = dict(horizon=horizon, rtol=rtol, atol=atol)
-    edges = estimate.edges
-    if not edges:
-        return GuidedResult([], list(estimate.windows), estimate.cct, 0, 0)
-
-    def run(tc):
-        nonlocal n_sim, n_fo
-        tc = np.clip(np.asarray(tc, float), 0.0, None)
-        n_sim += len(tc)
-        n_fo += int(samples is None or not samples.covers(tc))
-        return clearing_outcomes(sc, tc, samples=samples, **kw).stable
-
-    # state per edge: known stable-side time s, unstable-side time u (None until found)
-    lo = np.array([e - tol / 2 for e, _ in edges])
-    hi = np.array([e + tol / 2 for e, _ in edges])
-    kinds = [k for _, k in edges]
-    y = run(np.concatenate([lo, hi]))
-    ylo, yhi = y[: len(edges)], y[len(edges):]
-    step = np.full(len(edges), tol)
-    for _ in range(max_passes):
-        todo = [i for i in range(len(edges)) if not (ylo[i] != yhi[i] and hi[i] - lo[i] <= tol * (1 + 1e-9))]
-        if not todo:
-            break
-        pts, where = [], []
-        for i in todo:
-            if ylo[i] == yhi[i]:
-                # same outcome on both sides: the edge is further out, on the side the outcome says
-                exit_ = kinds[i] == "exit"
-                right = ylo[i] == exit_          # exit: stable on both -> edge to the right
-                pts.append(hi[i] + step[i] if right else lo[i] - step[i])
-                where.append((i, "hi" if right else "lo"))
-                step[i] *= 2
-            else:
-                pts.append(0.5 * (lo[i] + hi[i]))
-                where.append((i, "mid"))
-        yn = run(np.array(pts))
-        for (i, w), p, v in zip(where, pts, yn):
-            if w == "hi":
-                lo[i], ylo[i] = hi[i], yhi[i]
-                hi[i], yhi[i] = p, v
-            elif w == "lo":
-                hi[i], yhi[i] = lo[i], ylo[i]
-                lo[i], ylo[i] = p, v
-            elif v == ylo[i]:
-                lo[i] = p
-            else:
-                hi[i] = p
-    brackets = []
-    for i in range(len(edges)):
-        s, u = (lo[i], hi[i]) if ylo[i] else (hi[i], lo[i])
-        brackets.append((float(s), float(u), "exit" if ylo[i] and not yhi[i] else "entry"))
-    t_all = np.concatenate([[0.0], lo, hi, [estimate.t_max]])
-    stable0 = bool(estimate.stable[0])
-    y_all = np.concatenate([[stable0], ylo, yhi, [bool(estimate.stable[-1])]])
-    o = np.argsort(t_all, kind="stable")
-    windows = windows_from(t_all[o], y_all[o])
-    return GuidedResult(brackets, windows, critical_clearing_time(t_all[o], y_all[o]), n_sim, n_fo)
+    return _guided(_scenario(scenario), estimate.edges, estimate.t_max, bool(estimate.stable[0]),
+                   bool(estimate.stable[-1]), **options)
 
 
 @dataclass
