@@ -7,7 +7,8 @@ post-fault system (anything with ``predict_proba(z)``, e.g. a trained
 :class:`surrogate.StabilitySurrogate`); each change of class along the trajectory is refined
 on the trajectory to ``tol`` with the surrogate alone (:func:`estimate_cct`).  The solver then
 confirms each edge with a handful of simulations placed by the estimate
-(:func:`guided_clearing`, the estimate's edges handed to :func:`solvers.guided.guided_clearing`), and :func:`verify_cct` puts the full ground-truth scan
+(:func:`guided_clearing`, the estimate's edges handed to :func:`solvers.guided.confirm_edges`),
+and :func:`verify_cct` puts the full ground-truth scan
 (:func:`solvers.clearing.clearing_windows`) beside it.  :func:`run_cct` is everything
 ``roa cct`` does: estimate, optional verification, the figures (paper Figs. 8-9) and a text
 summary.
@@ -29,7 +30,7 @@ from solvers.clearing import (
 )
 from solvers.faults import FaultScenario, fault_scenario
 from solvers.guided import GuidedResult
-from solvers.guided import guided_clearing as _guided
+from solvers.guided import confirm_edges
 from solvers.system import DTYPE
 
 __all__ = [
@@ -151,12 +152,12 @@ def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: floa
 
 
 def guided_clearing(scenario, estimate: CCTEstimate, **options) -> GuidedResult:
-    """Confirm the edges of a surrogate estimate by simulation (:func:`solvers.guided.guided_clearing`).
+    """Confirm the edges of a surrogate estimate by simulation (:func:`solvers.guided.confirm_edges`).
 
     ``options``: ``tol`` [s], ``horizon`` [s], ``rtol``, ``atol``, ``max_passes``, ``samples``
     (the fault-on samples, e.g. the estimate's).
     """
-    return _guided(_scenario(scenario), estimate.edges, estimate.t_max, bool(estimate.stable[0]),
+    return confirm_edges(_scenario(scenario), estimate.edges, estimate.t_max, bool(estimate.stable[0]),
                    bool(estimate.stable[-1]), **options)
 
 

@@ -17,7 +17,7 @@ from .clearing import (
 )
 from .faults import FaultScenario
 
-__all__ = ["GuidedResult", "guided_clearing"]
+__all__ = ["GuidedResult", "confirm_edges"]
 
 
 @dataclass
@@ -42,9 +42,9 @@ class GuidedResult:
     n_fault_on_runs: int
 
 
-def guided_clearing(scenario: FaultScenario, edges, t_max: float, stable_first: bool, stable_last: bool, *,
-                    tol: float = 1e-4, horizon: float = 10.0, rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL,
-                    max_passes: int = 40, samples: FaultOnSamples | None = None) -> GuidedResult:
+def confirm_edges(scenario: FaultScenario, edges, t_max: float, stable_first: bool, stable_last: bool, *,
+                  tol: float = 1e-4, horizon: float = 10.0, rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL,
+                  max_passes: int = 40, samples: FaultOnSamples | None = None) -> GuidedResult:
     """Confirm each estimated edge by simulation: a bracket of width ``tol`` around it, walked if needed.
 
     ``edges`` are the estimated edges ``[(clearing time [s], "exit" | "entry"), ...]`` (an exit

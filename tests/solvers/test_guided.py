@@ -12,7 +12,7 @@ import torch
 
 from solvers import ODESystem
 from solvers.faults import FaultScenario
-from solvers.guided import guided_clearing
+from solvers.guided import confirm_edges
 
 
 def disc_scenario(start=None) -> FaultScenario:
@@ -25,7 +25,7 @@ def disc_scenario(start=None) -> FaultScenario:
 
 def test_edges_off_by_a_few_ms_are_walked_to_the_true_ones():
     edges = [(1 / 6 + 0.003, "exit"), (5 / 6 - 0.002, "entry"), (7 / 6 + 0.001, "exit")]
-    g = guided_clearing(disc_scenario(), edges, 1.25, True, False, rtol=1e-9, atol=1e-9)
+    g = confirm_edges(disc_scenario(), edges, 1.25, True, False, rtol=1e-9, atol=1e-9)
     assert [k for _, _, k in g.brackets] == ["exit", "entry", "exit"]
     for (s, u, _), want in zip(g.brackets, (1 / 6, 5 / 6, 7 / 6)):
         assert abs(s - u) <= 1e-4 + 1e-12 and min(s, u) - 1e-12 <= want <= max(s, u) + 1e-12
@@ -35,5 +35,5 @@ def test_edges_off_by_a_few_ms_are_walked_to_the_true_ones():
 
 @pytest.mark.parametrize("stable, windows, cct", [(True, [(0.0, 0.1)], None), (False, [], 0.0)])
 def test_no_edge_takes_no_simulation(stable, windows, cct):
-    g = guided_clearing(disc_scenario(), [], 0.1, stable, stable)
+    g = confirm_edges(disc_scenario(), [], 0.1, stable, stable)
     assert (g.windows, g.cct, g.n_simulations, g.brackets) == (windows, cct, 0, [])
