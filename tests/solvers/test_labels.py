@@ -145,6 +145,46 @@ def test_wrapped_labels_of_a_damped_driven_pendulum_agree_with_scipy():
     assert (wrapped | ~strict).all()             # strict-stable points stay stable
 
 
+def test_labels_of_a_stick_slip_friction_oscillator_agree_with_scipy():
+    """The basin-stability literature's friction oscillator (belt speed 1.5, damping ratio 0.05, static /
+    dynamic friction 2, dynamic 0.5, v0 = 0.5): steady sliding at disp* = 0.5 + 0.5 e^-3 or a stick-slip
+    limit cycle; a non-smooth field (regimes chosen by torch.where).  Settled within 500 s, by the scipy
+    reference on every point."""
+    import math
+
+    from scipy.integrate import solve_ivp
+
+    import solvers
+
+    vd, xi, musd, mud, v0 = 1.5, 0.05, 2.0, 0.5, 0.5
+
+    def field(disp, vel, where, tanh, exp):
+        vrel = vel - vd
+        ff = mud + mud * (musd - 1.0) * exp(-abs(vrel) / v0)
+        slip, trans = abs(vrel) > 1e-4, abs(disp + 2 * xi * vel) > mud * musd
+        acc = where(slip, -disp - 2 * xi * vel - tanh(50 * vrel) * ff,
+                    where(trans, -disp - 2 * xi * vel + mud * musd * tanh(50 * ff), -(vel - vd)))
+        return where(slip | trans, vel, vd + 0 * vel), acc
+
+    def f(t, z):
+        return torch.stack(field(z[:, 0], z[:, 1], torch.where, torch.tanh, torch.exp), 1)
+
+    def rhs(t, q):
+        return [float(v) for v in field(np.float64(q[0]), np.float64(q[1]), np.where, np.tanh, np.exp)]
+
+    x0 = mud + mud * (musd - 1.0) * math.exp(-vd / v0)
+    s = solvers.ODESystem(f, 2, [x0, 0.0], [0.0, -2.5], [3.0, 0.5], name="friction oscillator")
+    ell = solvers.lyapunov_ellipsoid(s)
+    z = np.random.default_rng(42).uniform([0.5, -2.0], [2.5, 0.0], (8, 2))
+    got = solvers.label(s, z, horizon=500.0, kind="roa", ellipsoid=ell, rtol=1e-7, atol=1e-7)
+    want = []
+    for z0 in z:
+        d = solve_ivp(rhs, (0.0, 500.0), z0, method="RK45", rtol=1e-9, atol=1e-9).y[:, -1] - s.z0
+        want.append(d @ ell.P @ d <= ell.level)
+    np.testing.assert_array_equal(got, want)
+    assert 0 < got.sum() < len(got)  # both the steady sliding and the stick-slip cycle
+
+
 def test_modulo_period_needs_periodic_coordinates():
     import solvers
 
