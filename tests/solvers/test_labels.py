@@ -145,6 +145,7 @@ def test_wrapped_labels_of_a_damped_driven_pendulum_agree_with_scipy():
     assert (wrapped | ~strict).all()             # strict-stable points stay stable
 
 
+@pytest.mark.slow
 def test_labels_of_a_stick_slip_friction_oscillator_agree_with_scipy():
     """The basin-stability literature's friction oscillator (belt speed 1.5, damping ratio 0.05, static /
     dynamic friction 2, dynamic 0.5, v0 = 0.5): steady sliding at disp* = 0.5 + 0.5 e^-3 or a stick-slip
