@@ -29,8 +29,7 @@ from solvers.clearing import (
     critical_clearing_time, fault_on_samples, refine_edges, windows_from,
 )
 from solvers.faults import FaultScenario, fault_scenario
-from solvers.guided import GuidedResult
-from solvers.guided import confirm_edges
+from solvers.guided import GuidedResult, confirm_edges
 from solvers.system import DTYPE
 
 __all__ = [
@@ -158,7 +157,7 @@ def guided_clearing(scenario, estimate: CCTEstimate, **options) -> GuidedResult:
     (the fault-on samples, e.g. the estimate's).
     """
     return confirm_edges(_scenario(scenario), estimate.edges, estimate.t_max, bool(estimate.stable[0]),
-                   bool(estimate.stable[-1]), **options)
+                         bool(estimate.stable[-1]), **options)
 
 
 @dataclass

@@ -22,7 +22,7 @@ __all__ = ["GuidedResult", "confirm_edges"]
 
 @dataclass
 class GuidedResult:
-    """Ground-truth edges confirmed by simulations placed at the surrogate's edges.
+    """Ground-truth edges confirmed by simulations placed at the estimated edges.
 
     Attributes
     ----------

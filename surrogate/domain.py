@@ -142,7 +142,6 @@ def to_unit_box(t, center, inv_half):
     return ((t - center) * inv_half).clamp_(-FAR, FAR).to(torch.float32)
 
 
-
 def domain_of(system, lower=None, upper=None, names=None, units=None) -> tuple:
     """A model's domain: ``(lower, upper, names, units)`` from ``system`` and the explicit overrides.
 
@@ -170,6 +169,7 @@ def domain_of(system, lower=None, upper=None, names=None, units=None) -> tuple:
     if len(names) != dim or len(units) != dim:
         raise ValueError(f"names and units must have {dim} entries each, got {len(names)} and {len(units)}")
     return lo, hi, tuple(map(str, names)), tuple(map(str, units))
+
 
 def as_periodic(periodic, dim: int) -> dict[int, float]:
     """``periodic`` as ``{coordinate index: period [coordinate units]}``, checked.
