@@ -75,14 +75,16 @@ class FaultOnSystem(PlantSystem):
     ----------
     case : PlantCase
         A case with a fault; the fault-on inputs are constant (one stage).
+    engine : str, optional
+        :class:`~solvers.plant.PlantSystem`'s ``engine``.
     """
 
-    def __init__(self, case: PlantCase) -> None:
+    def __init__(self, case: PlantCase, *, engine: str | None = None) -> None:
         f = _require_fault(case)
         self._start_theta = PlantSystem(case).z0[0::2].copy()
         n = case.n
         stage = Stage(f.network, f.id.astype(np.float64), f.iq.astype(np.float64), np.zeros(n), np.zeros(n))
-        super().__init__(case, [stage])
+        super().__init__(case, [stage], engine=engine)
         self.name = f"{case.name} (fault-on)"
         self.pre_fault_z0 = self.z0.copy()
         th = torch.as_tensor(self._start_theta, dtype=DTYPE).reshape(1, n)
@@ -98,20 +100,22 @@ class FaultOnSystem(PlantSystem):
         return {**super().describe(), "kind": "FaultOnSystem"}
 
 
-def fault_on_system(case: PlantCase) -> FaultOnSystem:
+def fault_on_system(case: PlantCase, *, engine: str | None = None) -> FaultOnSystem:
     """The fault-on plant of ``case.fault`` (constant fault-on network and currents).
 
     Parameters
     ----------
     case : PlantCase
         A case with a ``[fault]`` table.
+    engine : str, optional
+        :class:`~solvers.plant.PlantSystem`'s ``engine``.
 
     Returns
     -------
     FaultOnSystem
         Its :attr:`~FaultOnSystem.z0` is the pre-fault equilibrium, the start of every fault.
     """
-    return FaultOnSystem(case)
+    return FaultOnSystem(case, engine=engine)
 
 
 #: An id ramp is taken as its limit (:func:`ramp_plan`) where it alone could drive another PLL this
@@ -177,7 +181,8 @@ def ramp_plan(case: PlantCase) -> RampPlan:
     return RampPlan(start, target, duration, rate, impulse)
 
 
-def post_fault_system(case: PlantCase, *, theta_halfwidth: float | None = None) -> PlantSystem:
+def post_fault_system(case: PlantCase, *, theta_halfwidth: float | None = None,
+                      engine: str | None = None) -> PlantSystem:
     """The post-fault plant, t = 0 at the clearing instant (docs/model.md, the seed fault).
 
     The network is the pre-fault one; iq steps to ``fault.iq_post`` at once and each id moves from
@@ -194,6 +199,8 @@ def post_fault_system(case: PlantCase, *, theta_halfwidth: float | None = None) 
         Domain half-width of the angles [rad] (default: the case's ``theta_halfwidth``).  Use
         :data:`POST_FAULT_THETA_HALFWIDTH` (or :func:`fault_scenario`'s post-fault system) where
         the domain must hold the states fault-on trajectories reach.
+    engine : str, optional
+        :class:`~solvers.plant.PlantSystem`'s ``engine``.
     """
     f = _require_fault(case)
     if theta_halfwidth is not None:
@@ -211,7 +218,7 @@ def post_fault_system(case: PlantCase, *, theta_halfwidth: float | None = None) 
         stages.append(Stage(case.network, id_now, f.iq_post.copy(), did, np.zeros(n), cut - t_prev))
         t_prev = cut
     stages.append(Stage(case.network, target.copy(), f.iq_post.copy(), np.zeros(n), np.zeros(n)))
-    return PlantSystem(case, stages)
+    return PlantSystem(case, stages, engine=engine)
 
 
 def settle_time(system: ODESystem) -> float:
@@ -295,7 +302,7 @@ def _plant_transfer(fault_on: FaultOnSystem, post: PlantSystem, impulse: np.ndar
 
 
 def fault_scenario(case: PlantCase, *, theta_halfwidth: float | None = POST_FAULT_THETA_HALFWIDTH,
-                   ellipsoid: Ellipsoid | None = None) -> FaultScenario:
+                   ellipsoid: Ellipsoid | None = None, engine: str | None = None) -> FaultScenario:
     """The fault scenario of a plant case: fault-on plant, post-fault plant, A_ini, the switch.
 
     Parameters
@@ -307,9 +314,12 @@ def fault_scenario(case: PlantCase, *, theta_halfwidth: float | None = POST_FAUL
         :data:`POST_FAULT_THETA_HALFWIDTH`; None: the case's own).
     ellipsoid : Ellipsoid, optional
         A_ini of the post-fault plant (default ``lyapunov_ellipsoid(post, level=case.level)``).
+    engine : str, optional
+        The engine of both plants (:class:`~solvers.plant.PlantSystem`; default ``WPP_ROA_RHS``,
+        else "fused").
     """
-    fo = fault_on_system(case)
-    post = post_fault_system(case, theta_halfwidth=theta_halfwidth)
+    fo = fault_on_system(case, engine=engine)
+    post = post_fault_system(case, theta_halfwidth=theta_halfwidth, engine=engine)
     ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(post, level=case.level)
     transfer = _plant_transfer(fo, post, ramp_plan(case).impulse)
     return FaultScenario(fo, post, fo.z0.copy(), ell, transfer, name=case.name, case=case)

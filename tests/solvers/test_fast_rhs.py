@@ -151,6 +151,20 @@ def test_engine_is_a_parameter_of_the_plant(monkeypatch):
         PlantSystem(seed_case(), engine="gpu")
 
 
+def test_a_fault_scenario_passes_its_engine_to_both_plants(monkeypatch):
+    from solvers import fault_scenario, seed_fault_case
+    from solvers.clearing import clearing_outcomes
+
+    monkeypatch.setenv("WPP_ROA_RHS", "fused")
+    sc = fault_scenario(seed_fault_case(), engine="elementwise")
+    assert sc.fault_on.engine == sc.post_fault.engine == "elementwise"
+    assert sc.post_fault._engine() == sc.post_fault.rhs_elementwise
+    default = fault_scenario(seed_fault_case())
+    assert default.fault_on.engine is None and isinstance(default.post_fault._engine(), FusedPlantRHS)
+    tc = [0.7382, 0.7383]  # either side of the seed CCT: the same edge with either engine
+    assert clearing_outcomes(sc, tc).stable.tolist() == clearing_outcomes(default, tc).stable.tolist() == [True, False]
+
+
 def test_compiled_engine_falls_back_once_when_compilation_fails(monkeypatch):
     """A failing torch.compile: one warning, then the eager step, with the same labels."""
     import solvers.fused_step as fused_step
