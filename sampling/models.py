@@ -27,7 +27,7 @@ __all__ = ["system_for_model", "system_for_case", "label_setting", "labeller_for
 LABEL_KINDS = KINDS  # the label kinds are solvers.labels.KINDS
 
 
-def system_for_case(case: PlantCase, system: str = "pre-fault"):
+def system_for_case(case: PlantCase, system: str = "pre-fault", *, engine: str | None = None):
     """The plant system ``system`` of ``case`` and its initial region A_ini.
 
     Parameters
@@ -37,6 +37,8 @@ def system_for_case(case: PlantCase, system: str = "pre-fault"):
         ``"pre-fault"``: :class:`solvers.PlantSystem` of the case; ``"post-fault"``: the
         post-fault plant of :func:`solvers.fault_scenario` (what ``roa train --system post-fault``
         trains and ``roa cct`` classifies with).
+    engine : {"fused", "elementwise", "compiled"}, optional
+        The plant's engine (:class:`solvers.PlantSystem`; default ``WPP_ROA_RHS``, else "fused").
 
     Returns
     -------
@@ -53,9 +55,9 @@ def system_for_case(case: PlantCase, system: str = "pre-fault"):
     if system not in SYSTEMS:
         raise ValueError(f"system must be one of {SYSTEMS}, got {system!r}")
     if system == "post-fault":
-        sc = fault_scenario(case)
+        sc = fault_scenario(case, engine=engine)
         return sc.post_fault, sc.ellipsoid
-    plant = PlantSystem(case)
+    plant = PlantSystem(case, engine=engine)
     return plant, lyapunov_ellipsoid(plant, level=case.level)
 
 

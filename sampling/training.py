@@ -194,7 +194,7 @@ def _out_lock(out: Path):
 
 
 def train_case(case, system: str = "pre-fault", *, kind: str | None = None, horizon: float | None = None,
-               case_spec: str | None = None, **options) -> TrainResult:
+               case_spec: str | None = None, engine: str | None = None, **options) -> TrainResult:
     """:func:`train_system` on the system ``system`` of a plant case (what ``roa train --case`` does).
 
     Parameters
@@ -208,12 +208,14 @@ def train_case(case, system: str = "pre-fault", *, kind: str | None = None, hori
         Default the case's.
     case_spec : str, optional
         How the case was named (``"seed"`` or a file path), recorded in the store's run.
+    engine : {"fused", "elementwise", "compiled"}, optional
+        The plant's engine (the same labels; default ``WPP_ROA_RHS``, else "fused").
     **options
         Passed to :func:`train_system`.
     """
     from .models import system_for_case
 
-    sys_, ell = system_for_case(case, system)
+    sys_, ell = system_for_case(case, system, engine=engine)
     kind = DEFAULT_KIND[system] if kind is None else kind
     horizon = case.horizon if horizon is None else float(horizon)
     attrs = {"case": case_spec or case.name, "case_name": case.name, "system": system,

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from solvers.engines import ENGINES
 from solvers.labels import KINDS
 
 from ..defaults import (
@@ -64,7 +65,7 @@ def run(args) -> int:
             batch_size=batch, seed=args.seed, baseline=args.baseline, progress=not args.quiet,
             final_epochs=args.final_epochs, round_epochs=args.round_epochs, max_false_stable=args.max_false_stable,
             confidence=args.confidence, verify_max_error=args.verify_max_error, test_points=args.test_points,
-            executor=ex, store=args.store, run_name=args.run,
+            executor=ex, store=args.store, run_name=args.run, engine=args.engine,
         )
     metrics, history, tm = res.metrics, res.history, res.metrics["test"]
     cal_threshold, margin = metrics["threshold"]["threshold"], metrics["verify_margin"]
@@ -131,6 +132,9 @@ def add_parser(subparsers):
     tr.add_argument("--verify-max-error", type=float, default=VERIFY_MAX_ERROR,
                     help="share of band validation points allowed wrong when choosing the verification margin")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
+    tr.add_argument("--engine", choices=ENGINES, default=None,
+                    help="the plant's engine (the same labels; default WPP_ROA_RHS, else fused; compiled pays off "
+                         "from a few hundred thousand labels)")
     add_executor_option(tr)
     tr.add_argument("--store", default=None, help="labelled-data store (zarr; default OUT/labels.zarr)")
     tr.add_argument("--run", default=None, help="the run's group in the store (default KIND-THORIZON-seedSEED)")

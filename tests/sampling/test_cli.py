@@ -280,6 +280,7 @@ def test_case_file_not_toml(case_file, tmp_path):
     (["--budget", "10"], "label_budget"),
     (["--max-false-stable", "1.5"], "--max-false-stable"),
     (["--budget", "many"], "--budget"),
+    (["--engine", "gpu"], "--engine"),
 ])
 def test_train_bad_options(tmp_path, args, fragment):
     rc, _, err = run_main(["train", "--case", "seed", *args, "--out", tmp_path / "o", "--quiet"])
