@@ -318,7 +318,7 @@ class PlantSystem(ODESystem):
     def _engine(self):
         """The right-hand side callable of the engine (:func:`solvers.engines.select_rhs`), built on first use."""
         if self._rhs_fn is None:
-            self._rhs_fn = select_rhs(self, getattr(self, "engine", None))
+            self._rhs_fn = select_rhs(self, self.engine)
         return self._rhs_fn
 
     def rhs_elementwise(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:

@@ -196,7 +196,7 @@ class StabilitySurrogate(BaseEstimator):
         self._hi_t = torch.as_tensor(self.upper_, dtype=torch.float64)
         self._center_t = (self._hi_t + self._lo_t) / 2
         self._inv_half_t = 2.0 / (self._hi_t - self._lo_t)
-        per = getattr(self, "periodic_", {})
+        per = self.periodic_
         self._per_idx = torch.tensor(sorted(per), dtype=torch.long)
         self._per_freq = torch.tensor([2 * math.pi / per[k] for k in sorted(per)], dtype=torch.float64)
 
