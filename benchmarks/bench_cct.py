@@ -24,8 +24,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sampling.cct import estimate_cct, fault_on_samples, guided_clearing, train_post_fault  # noqa: E402
-from solvers.clearing import clearing_outcomes, clearing_windows  # noqa: E402
-from solvers.faults import FaultScenario, fault_scenario, seed_fault_case  # noqa: E402
+from solvers.faults.clearing import clearing_outcomes, clearing_windows  # noqa: E402
+from solvers.faults.scenario import FaultScenario, fault_scenario, seed_fault_case  # noqa: E402
 
 
 def _variants() -> list[tuple[float, float]]:
@@ -41,7 +41,7 @@ def _ramp_sweep(rates) -> None:
     """CCT of the seed fault for each WT id ramp rate (20 ms grid, edges to 0.1 ms)."""
     from dataclasses import replace
 
-    from solvers.faults import ramp_plan
+    from solvers.faults.scenario import ramp_plan
 
     case = seed_fault_case()
     print("  ramp rate [A/s]   CCT [ms]   ramp")
@@ -65,7 +65,7 @@ def main() -> None:
     ap.add_argument("--out", default="runs/bench_cct")
     ap.add_argument("--ramp-rates", default=None, metavar="R1,R2,...",
                     help="only the seed fault's CCT with the WT id ramp rate replaced by each of these [A/s] "
-                    "(0: a step; fast ramps are taken as their limit, solvers.faults.ramp_plan)")
+                    "(0: a step; fast ramps are taken as their limit, solvers.faults.scenario.ramp_plan)")
     a = ap.parse_args()
     if a.ramp_rates is not None:
         _ramp_sweep([float(r) for r in a.ramp_rates.split(",")])

@@ -42,9 +42,9 @@ from sampling import ActiveLearner, error_rates, evaluate
 from sampling.defaults import FINAL_EPOCHS, TRAIN_HIDDEN
 from sampling.models import labeller_for_model
 from solvers import PlantSystem, label, lyapunov_ellipsoid
-from solvers.network import parse_description
-from solvers.cases import load_network_case
-from solvers.network_case import read_case_dict
+from solvers.network.description import parse_description
+from solvers.case_files import load_network_case
+from solvers.network.reduction import read_case_dict
 from surrogate import StabilitySurrogate, find_islands_through
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -87,7 +87,7 @@ def main(argv=None) -> dict:
     z = np.random.default_rng(0).uniform(pend.lower, pend.upper, (a.points, 2))
     rows, labels = [], {}
     for wrapped in (False, True):
-        for rtol, atol in ((solvers.labels.LABEL_RTOL, solvers.labels.LABEL_ATOL), (1e-8, 1e-6)):
+        for rtol, atol in ((solvers.region.labels.LABEL_RTOL, solvers.region.labels.LABEL_ATOL), (1e-8, 1e-6)):
             t = time.perf_counter()
             y = solvers.label(pend, z, horizon=a.horizon, kind="roa", modulo_period=wrapped, rtol=rtol, atol=atol)
             s = time.perf_counter() - t
@@ -95,7 +95,7 @@ def main(argv=None) -> dict:
             rows.append({"labels": "wrapped" if wrapped else "strict", "rtol": rtol, "atol": atol,
                          "points_per_s": round(len(z) / s, 1), "stable_share": float(y.mean())})
     out = {"case": pend.name, "horizon_s": a.horizon, "points": a.points, "labelling": rows,
-           "tolerance_agreement": {w: float((labels[(w == "wrapped", solvers.labels.LABEL_RTOL)]
+           "tolerance_agreement": {w: float((labels[(w == "wrapped", solvers.region.labels.LABEL_RTOL)]
                                              == labels[(w == "wrapped", 1e-8)]).mean()) for w in ("strict", "wrapped")}}
     print(f"{'labels':8} {'rtol':>7} {'atol':>7} {'points/s':>9} {'stable':>7}")
     for r in rows:
@@ -103,7 +103,7 @@ def main(argv=None) -> dict:
     fr = friction_oscillator()
     zf = np.random.default_rng(42).uniform([0.5, -2.0], [2.5, 0.0], (a.friction_points, 2))
     out["friction"] = []
-    for rtol, atol in ((solvers.labels.LABEL_RTOL, solvers.labels.LABEL_ATOL), (1e-8, 1e-6)):
+    for rtol, atol in ((solvers.region.labels.LABEL_RTOL, solvers.region.labels.LABEL_ATOL), (1e-8, 1e-6)):
         t = time.perf_counter()
         y = solvers.label(fr, zf, horizon=500.0, kind="roa", rtol=rtol, atol=atol)
         s = time.perf_counter() - t

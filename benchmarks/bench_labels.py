@@ -18,7 +18,7 @@
 * this project: ``solvers.label`` on ``n`` uniform points of the docs/model.md domain (``tlroa``,
   T = 2.25 s, dopri5 with early exit);
 * scipy: ``solve_ivp(method="RK45")`` at the same tolerances, one trajectory at a time, over the
-  plain single-trajectory right-hand side of :mod:`solvers.reference` (the docs/model.md
+  plain single-trajectory right-hand side of :mod:`solvers.plant.reference` (the docs/model.md
   ``(theta, zeta)`` form with a Newton solve inside), with a terminal event on entering the
   initial region;
 * torchode (if installed): its batched Dopri5 on the same points, same tolerances, over this
@@ -39,9 +39,9 @@ import numpy as np
 import torch
 
 from solvers import label_details, lyapunov_ellipsoid, seed_case
-from solvers.labels import LABEL_ATOL, LABEL_RTOL
-from solvers.plant import PlantSystem
-from solvers.reference import ReferencePlant
+from solvers.region.labels import LABEL_ATOL, LABEL_RTOL
+from solvers.plant.model import PlantSystem
+from solvers.plant.reference import ReferencePlant
 
 
 def seed_points(n: int, seed: int):

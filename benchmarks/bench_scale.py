@@ -61,8 +61,8 @@ def main() -> None:
     import cloudpickle
 
     from sampling.executors import open_executor
-    from solvers.labels import _LabelWork
-    from solvers.parallel import run_batches
+    from solvers.region.labels import _LabelWork
+    from solvers.ode.parallel import run_batches
 
     torch.set_num_threads(1)
     system = solvers.seed_system()

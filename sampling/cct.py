@@ -7,9 +7,9 @@ post-fault system (anything with ``predict_proba(z)``, e.g. a trained
 :class:`surrogate.StabilitySurrogate`); each change of class along the trajectory is refined
 on the trajectory to ``tol`` with the surrogate alone (:func:`estimate_cct`).  The solver then
 confirms each edge with a handful of simulations placed by the estimate
-(:func:`guided_clearing`, the estimate's edges handed to :func:`solvers.guided.confirm_edges`),
+(:func:`guided_clearing`, the estimate's edges handed to :func:`solvers.faults.guided.confirm_edges`),
 and :func:`verify_cct` puts the full ground-truth scan
-(:func:`solvers.clearing.clearing_windows`) beside it.  :func:`run_cct` is everything
+(:func:`solvers.faults.clearing.clearing_windows`) beside it.  :func:`run_cct` is everything
 ``roa cct`` does: estimate, optional verification, the figures (paper Figs. 8-9) and a text
 summary.
 """
@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from solvers.clearing import (
+from solvers.faults.clearing import (
     ClearingResult, FaultOnSamples, cct_lines, check_resolution, check_seconds, clearing_windows,
     critical_clearing_time, fault_on_samples, refine_edges, windows_from,
 )
-from solvers.faults import FaultScenario, fault_scenario
-from solvers.guided import GuidedResult, confirm_edges
-from solvers.system import DTYPE
+from solvers.faults.scenario import FaultScenario, fault_scenario
+from solvers.faults.guided import GuidedResult, confirm_edges
+from solvers.ode.system import DTYPE
 
 __all__ = [
     "FaultOnSamples", "CCTEstimate", "GuidedResult", "CCTVerification", "fault_on_samples", "estimate_cct",
@@ -59,7 +59,7 @@ class CCTEstimate:
         Each refined change of class, midway in its bracket [s], ``"exit"`` or ``"entry"``.
     cct : float or None
         End of the window that starts at tc = 0 [s]; 0.0 when tc = 0 is classified unstable; None
-        when stable up to t_max (:func:`solvers.clearing.critical_clearing_time`).
+        when stable up to t_max (:func:`solvers.faults.clearing.critical_clearing_time`).
     t_max, step, tol, threshold : float
     seconds : float
         Time of the estimate itself (classification and refinement) [s], without the fault-on run
@@ -151,7 +151,7 @@ def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: floa
 
 
 def guided_clearing(scenario, estimate: CCTEstimate, **options) -> GuidedResult:
-    """Confirm the edges of a surrogate estimate by simulation (:func:`solvers.guided.confirm_edges`).
+    """Confirm the edges of a surrogate estimate by simulation (:func:`solvers.faults.guided.confirm_edges`).
 
     ``options``: ``tol`` [s], ``horizon`` [s], ``rtol``, ``atol``, ``max_passes``, ``samples``
     (the fault-on samples, e.g. the estimate's).
@@ -264,7 +264,7 @@ def train_post_fault(case, out=None, **options):
 
     The one training pipeline (:func:`sampling.training.train_system`: active learning,
     conservative threshold, verification margin, test metrics, files) on the post-fault plant of
-    :func:`solvers.faults.fault_scenario` (t = 0 at clearing; its domain holds the fault-on
+    :func:`solvers.faults.scenario.fault_scenario` (t = 0 at clearing; its domain holds the fault-on
     states) and its A_ini, with the ``roa`` label (settles after clearing within 10 s) and the
     command's defaults.
 
@@ -365,7 +365,7 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
             progress: bool = False) -> CCTRun:
     """Everything ``roa cct`` does: estimate, optional verification, Figs. 8-9 and a summary.
 
-    One fault-on run (:func:`solvers.clearing.fault_on_samples`) serves the estimate, the guided
+    One fault-on run (:func:`solvers.faults.clearing.fault_on_samples`) serves the estimate, the guided
     confirmation, the ground-truth scan and the figures.
 
     Parameters

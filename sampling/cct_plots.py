@@ -6,9 +6,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from solvers.clearing import fault_on_trajectory
-from solvers.integrate import integrate
-from solvers.system import DTYPE
+from solvers.faults.clearing import fault_on_trajectory
+from solvers.ode.integrator import integrate
+from solvers.ode.system import DTYPE
 
 __all__ = ["plot_fault_trajectory", "plot_clearing_traces"]
 
@@ -70,7 +70,7 @@ def plot_clearing_traces(scenario, edges, delta: float = 1e-3, duration: float =
     duration : float
         Post-fault time shown [s].
     samples : FaultOnSamples, optional
-        The fault-on trajectory (:func:`solvers.clearing.fault_on_samples`); default: fault-on runs here.
+        The fault-on trajectory (:func:`solvers.faults.clearing.fault_on_samples`); default: fault-on runs here.
     """
     sc = scenario
 

@@ -4,7 +4,7 @@
 ``dask[=N|ADDRESS]``); :func:`open_executor` builds the executor and shuts it down after use.
 ``solvers.label_details(..., executor=ex)`` takes what it yields (``None`` for ``local``).
 Dask is imported only when asked for.  Every worker process runs one torch thread unless told
-otherwise: the tasks set it (``solvers.parallel``), the process pool's initializer and Dask's
+otherwise: the tasks set it (``solvers.ode.parallel``), the process pool's initializer and Dask's
 nanny (``OMP_NUM_THREADS=1`` before a worker starts) set it too.
 """
 
@@ -93,7 +93,7 @@ class RestartingProcessPool:
     A :class:`concurrent.futures.ProcessPoolExecutor` whose worker is killed (SIGKILL, the OOM
     killer) is broken for good: every pending future raises ``BrokenProcessPool`` and so does
     every later ``submit``.  Here ``submit`` on a broken pool starts a fresh one, so the
-    failed tasks that :func:`solvers.parallel.run_batches` resubmits run again, as on Dask.
+    failed tasks that :func:`solvers.ode.parallel.run_batches` resubmits run again, as on Dask.
     """
 
     def __init__(self, workers: int, threads: int) -> None:

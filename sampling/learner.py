@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from solvers import ODESystem, label_details, lyapunov_ellipsoid, reverse_time_tlroa
-from solvers.labels import KINDS, ROA_HORIZON
+from solvers.region.labels import KINDS, ROA_HORIZON
 from surrogate import StabilitySurrogate
 
 from .acquisition import acquisition_scores, select_diverse
@@ -57,7 +57,7 @@ class ActiveLearner:
         Which label to learn.
     roa_horizon : float, optional
         For ``kind="roa"``: the labels settle within it [s] (default
-        :data:`solvers.labels.ROA_HORIZON`, 10 s); refused with ``kind="tlroa"``.
+        :data:`solvers.region.labels.ROA_HORIZON`, 10 s); refused with ``kind="tlroa"``.
     seed : int
         The only source of randomness of the loop (rounds draw from ``(seed, round)``).
     workdir : path, optional

@@ -16,15 +16,15 @@ from solvers import (
     CaseError, PlantCase, PlantSystem, fault_scenario, labeller, lyapunov_ellipsoid, post_fault_system, resolve_case,
     seed_case,
 )
-from solvers.faults import POST_FAULT_THETA_HALFWIDTH
-from solvers.labels import KINDS
+from solvers.faults.scenario import POST_FAULT_THETA_HALFWIDTH
+from solvers.region.labels import KINDS
 
 from .defaults import SYSTEMS
 
 __all__ = ["system_for_model", "system_for_case", "label_setting", "labeller_for_model", "load_with_labeller",
            "LABEL_KINDS", "SYSTEMS"]
 
-LABEL_KINDS = KINDS  # the label kinds are solvers.labels.KINDS
+LABEL_KINDS = KINDS  # the label kinds are solvers.region.labels.KINDS
 
 
 def system_for_case(case: PlantCase, system: str = "pre-fault", *, engine: str | None = None):

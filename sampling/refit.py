@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from solvers.labels import ROA_HORIZON
+from solvers.region.labels import ROA_HORIZON
 from surrogate import StabilitySurrogate
 
 from .defaults import CONFIDENCE, MAX_FALSE_STABLE
@@ -48,7 +48,7 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
         The TLRoA horizon the model records [s] (``roa train``'s ``--horizon``).
     label_horizon : float, optional
         Horizon of the labels to train on [s] (default: ``horizon`` for ``tlroa``,
-        :data:`solvers.labels.ROA_HORIZON` for ``roa``); rows that do not answer it are left out
+        :data:`solvers.region.labels.ROA_HORIZON` for ``roa``); rows that do not answer it are left out
         (:func:`label_rows`).
     seed : int
         The model's seed (members' initialisation and bootstrap).

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from solvers.labels import KINDS
+from solvers.region.labels import KINDS
 
 from .locks import ExclusiveLock
 

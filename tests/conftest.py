@@ -15,20 +15,20 @@ torch.set_num_threads(1)
 
 @pytest.fixture(scope="session")
 def seed_case():
-    from solvers.cases import seed_case as make
+    from solvers.plant.case import seed_case as make
 
     return make()
 
 
 @pytest.fixture(scope="session")
 def seed_system(seed_case):
-    from solvers.plant import PlantSystem
+    from solvers.plant.model import PlantSystem
 
     return PlantSystem(seed_case)
 
 
 @pytest.fixture(scope="session")
 def post_fault(seed_case):
-    from solvers.faults import post_fault_system
+    from solvers.faults.scenario import post_fault_system
 
     return post_fault_system(seed_case)

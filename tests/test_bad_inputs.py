@@ -15,9 +15,9 @@ import pytest
 import torch
 
 import solvers
-import solvers.clearing
+import solvers.faults.clearing
 from roa_cli import run_main
-from solvers.cases import CaseError, save_case, seed_case
+from solvers.plant.case import CaseError, save_case, seed_case
 from surrogate import StabilitySurrogate
 from surrogate.threshold import conservative_threshold
 
@@ -145,33 +145,33 @@ API = [
     ("fault retained_voltage with explicit network and currents",
      lambda tmp, mf: solvers.load_case(_write_case(tmp, _set(("fault", "retained_voltage"), 0.5))),
      CaseError, "fault.network, fault.id, fault.iq cannot be given with them"),
-    ("fault ramp longer than the horizon", lambda tmp, mf: solvers.clearing.clearing_outcomes(
+    ("fault ramp longer than the horizon", lambda tmp, mf: solvers.faults.clearing.clearing_outcomes(
         solvers.fault_scenario(solvers.load_case(_write_case(tmp, _set(("fault", "ramp_rate"), [2.0, 0.0])))), [0.1]),
      ValueError, "before the roa horizon of 10 s"),
     ("fault vector nested", lambda tmp, mf: solvers.load_case(_write_case(tmp, _set(("fault", "iq_post"), [[0.0], [1.0]]))),
      CaseError, "fault.iq_post must be a flat list of numbers, got a nested list"),
-    ("clearing_windows t_max bool", lambda tmp, mf: solvers.clearing.clearing_windows(seed_case(), True, 0.01),
+    ("clearing_windows t_max bool", lambda tmp, mf: solvers.faults.clearing.clearing_windows(seed_case(), True, 0.01),
      ValueError, "t_max must be a number [s], got True"),
     ("predict threshold 2", lambda tmp, mf: StabilitySurrogate.load(mf).predict(np.zeros((1, 2)), threshold=2.0),
      ValueError, "threshold must be a probability cut in [0, 1]"),
-    ("clearing_windows grid too fine", lambda tmp, mf: solvers.clearing.clearing_windows(seed_case(), 1.2, 1e-6),
+    ("clearing_windows grid too fine", lambda tmp, mf: solvers.faults.clearing.clearing_windows(seed_case(), 1.2, 1e-6),
      ValueError, "is 1,200,001 post-fault simulations, more than 1,000,001"),
     ("slice grid too large", lambda tmp, mf: __import__("surrogate.slices", fromlist=["x"]).slice_grid(
         np.zeros(4), np.ones(4), [1, 1, 1, 1], 2.0, resolution=100000), ValueError, "more than 10,000,000"),
-    ("clearing_windows executor string", lambda tmp, mf: solvers.clearing.clearing_windows(seed_case(), 0.1, 0.05,
+    ("clearing_windows executor string", lambda tmp, mf: solvers.faults.clearing.clearing_windows(seed_case(), 0.1, 0.05,
      executor="dask=2"), TypeError, "build one with sampling.executors.open_executor('dask=2')"),
-    ("clearing_windows points_per_pass string", lambda tmp, mf: solvers.clearing.clearing_windows(
+    ("clearing_windows points_per_pass string", lambda tmp, mf: solvers.faults.clearing.clearing_windows(
         seed_case(), 0.1, 0.05, points_per_pass="3"), ValueError, "points_per_pass must be a positive integer, got '3'"),
-    ("load_network_case scan path", lambda tmp, mf: __import__("solvers.cases", fromlist=["x"]).load_network_case(
+    ("load_network_case scan path", lambda tmp, mf: __import__("solvers.case_files", fromlist=["x"]).load_network_case(
         Path(__file__).resolve().parents[1] / "cases" / "seed_network.toml", scan="file.csv"), TypeError,
-     "scan must be a solvers.scan.Scan, got str 'file.csv'"),
-    ("fault-on samples too many", lambda tmp, mf: solvers.clearing.fault_on_samples(seed_case(), 1e7), ValueError,
+     "scan must be a solvers.network.scan.Scan, got str 'file.csv'"),
+    ("fault-on samples too many", lambda tmp, mf: solvers.faults.clearing.fault_on_samples(seed_case(), 1e7), ValueError,
      "fault-on samples at 1 ms"),
     ("fault_scenario no fault", lambda tmp, mf: solvers.fault_scenario(seed_case().with_(fault=None)), CaseError, "has no [fault] table"),
     ("fault_scenario not a case", lambda tmp, mf: solvers.fault_scenario("seed"), TypeError, "case must be a PlantCase"),
-    ("clearing_windows t_max", lambda tmp, mf: solvers.clearing.clearing_windows(seed_case(), 0.0, 0.01), ValueError, "t_max must be positive"),
-    ("clearing_windows resolution", lambda tmp, mf: solvers.clearing.clearing_windows(seed_case(), 0.1, 0.5), ValueError, "must not exceed t_max"),
-    ("clearing_windows not a case", lambda tmp, mf: solvers.clearing.clearing_windows(3, 0.1, 0.01), TypeError, "clearing_windows needs a PlantCase"),
+    ("clearing_windows t_max", lambda tmp, mf: solvers.faults.clearing.clearing_windows(seed_case(), 0.0, 0.01), ValueError, "t_max must be positive"),
+    ("clearing_windows resolution", lambda tmp, mf: solvers.faults.clearing.clearing_windows(seed_case(), 0.1, 0.5), ValueError, "must not exceed t_max"),
+    ("clearing_windows not a case", lambda tmp, mf: solvers.faults.clearing.clearing_windows(3, 0.1, 0.01), TypeError, "clearing_windows needs a PlantCase"),
     ("load truncated", lambda tmp, mf: (tmp / "t.pt").write_bytes(Path(mf).read_bytes()[:200]) and StabilitySurrogate.load(tmp / "t.pt"),
      ValueError, "is truncated or not a surrogate file"),
     ("load pickle", lambda tmp, mf: (tmp / "p.pt").write_bytes(pickle.dumps(_Evil())) and StabilitySurrogate.load(tmp / "p.pt"),

@@ -190,7 +190,7 @@ def test_fuzzed_network_descriptions(tmp_path, data):
 
 @pytest.fixture(scope="module")
 def scan_csv(tmp_path_factory) -> str:
-    from solvers.scan import Scan, write_scan_csv
+    from solvers.network.scan import Scan, write_scan_csv
 
     f = np.linspace(40.0, 60.0, 9)
     Z = np.stack([np.array([[1e-3 + 2j * np.pi * x * 2e-5, 2e-4 + 2j * np.pi * x * 1e-6],
@@ -204,7 +204,7 @@ def scan_csv(tmp_path_factory) -> str:
 @given(data=st.data(), sep=st.sampled_from([",", ";", "\t"]))
 def test_fuzzed_scan_files(tmp_path, scan_csv, data, sep):
     """A mutated scan reads back to a scan whose fit is finite, or is refused in one line."""
-    from solvers.scan import fit_scan, read_scan_csv
+    from solvers.network.scan import fit_scan, read_scan_csv
 
     text = data.draw(_edits(scan_csv.replace(",", sep)))
     p = tmp_path / "scan.csv"

@@ -17,6 +17,11 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("solvers", "surrogate", "sampling")
 #: Which packages each may import.
 ALLOWED = {"solvers": {"solvers"}, "surrogate": {"surrogate"}, "sampling": {"solvers", "surrogate", "sampling"}}
+#: The layers inside ``solvers``, lowest first: a module imports its own subpackage and those of lower
+#: rank only (network and faults share a rank and import neither each other); the modules directly in
+#: ``solvers`` (case files, the package's re-exports) sit above them all.
+SOLVER_LAYERS = {"solvers.ode": 0, "solvers.region": 1, "solvers.plant": 2, "solvers.network": 3, "solvers.faults": 3}
+SOLVER_TOP = 4
 MAX_LINES = 600
 MAX_FUNCTION_LINES = 150
 
@@ -98,10 +103,47 @@ def test_no_import_cycle():
 
 def test_a_cycle_would_be_found(monkeypatch):
     """The check itself: two modules importing each other make a cycle it reports."""
-    monkeypatch.setitem(GRAPH, "solvers.cases", GRAPH["solvers.cases"] | {"solvers.labels"})
-    monkeypatch.setitem(GRAPH, "solvers.labels", GRAPH["solvers.labels"] | {"solvers.cases"})
+    monkeypatch.setitem(GRAPH, "solvers.plant.case", GRAPH["solvers.plant.case"] | {"solvers.region.labels"})
+    monkeypatch.setitem(GRAPH, "solvers.region.labels", GRAPH["solvers.region.labels"] | {"solvers.plant.case"})
     with pytest.raises(AssertionError, match="import cycles"):
         test_no_import_cycle()
+
+
+def _solver_layer(module: str) -> tuple[str, int]:
+    """The subpackage of a ``solvers`` module and its rank (:data:`SOLVER_LAYERS`)."""
+    sub = ".".join(module.split(".")[:2])
+    return (sub, SOLVER_LAYERS[sub]) if sub in SOLVER_LAYERS else ("solvers", SOLVER_TOP)
+
+
+def _against_solver_layers(module: str, targets) -> list[str]:
+    sub, rank = _solver_layer(module)
+    bad = []
+    for t in targets:
+        if not t.startswith("solvers.") or t in PACKAGES:
+            continue
+        tsub, trank = _solver_layer(t)
+        if tsub != sub and trank >= rank:
+            bad.append(t)
+    return sorted(bad)
+
+
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if m.startswith("solvers.")))
+def test_solvers_layers_import_downwards(module):
+    bad = _against_solver_layers(module, GRAPH[module])
+    assert not bad, f"{module} imports {bad}: against the layer order {SOLVER_LAYERS} (docs/architecture.md)"
+
+
+def test_an_upward_import_would_be_found():
+    assert _against_solver_layers("solvers.ode.system", {"solvers.plant.model"}) == ["solvers.plant.model"]
+    assert _against_solver_layers("solvers.network.scan", {"solvers.faults.clearing"}) == ["solvers.faults.clearing"]
+    assert _against_solver_layers("solvers.faults.clearing", {"solvers.plant.case", "solvers.faults.scenario"}) == []
+    assert _against_solver_layers("solvers.case_files", {"solvers.network.reduction"}) == []
+
+
+def test_every_solvers_module_is_in_a_layer():
+    loose = sorted(m for m in MODULES if m.count(".") == 1 and m.startswith("solvers.")
+                   and m not in SOLVER_LAYERS and m != "solvers.case_files")
+    assert not loose, f"{loose} sit directly in solvers/: put each in its layer's subpackage"
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))

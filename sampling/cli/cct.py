@@ -6,7 +6,7 @@
 Classifies the fault-on trajectory every 1 ms with a surrogate of the post-fault plant
 (``roa train --system post-fault``), refines each change of class on the trajectory and prints
 the windows and the CCT (:func:`sampling.cct.run_cct`).  ``--verify`` puts the ground truth
-beside it (:func:`solvers.clearing.clearing_windows`, and the surrogate-guided confirmation with
+beside it (:func:`solvers.faults.clearing.clearing_windows`, and the surrogate-guided confirmation with
 its number of simulations).  ``--out`` writes the paper's Fig. 8 (``fault_trajectory.png``),
 Fig. 9 (``clearing_traces.png``) and the summary (``cct.txt``).  ``--executor`` says where the
 ground-truth scan's post-fault simulations run.

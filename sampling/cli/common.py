@@ -33,7 +33,7 @@ def output_dir(path: str) -> Path:
 
 def positive_int(name: str, v: int) -> int:
     """``v`` if it is at least 1, else a :class:`CLIError` naming the option ``name``."""
-    from solvers.checks import positive_int as check
+    from solvers.ode.checks import positive_int as check
 
     return check(name, v, CLIError)
 

@@ -14,7 +14,7 @@ __all__ = ["add_parser", "run"]
 def run(args) -> int:
     """Run ``roa fit``; returns the exit status 0."""
     from solvers import resolve_case
-    from solvers.labels import KINDS
+    from solvers.region.labels import KINDS
     from surrogate.files import atomic_write_json
 
     from ..defaults import SYSTEMS

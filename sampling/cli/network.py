@@ -25,7 +25,7 @@ def _equivalents(text: str | None):
 
 def run(args) -> int:
     """Run ``roa network``; returns the exit status 0."""
-    from solvers.network_report import network_report
+    from solvers.network.report import network_report
 
     report = network_report(args.case, args.out, args.scan, equivalents=_equivalents(args.equivalents),
                             half_band=args.half_band)

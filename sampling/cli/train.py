@@ -16,8 +16,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from solvers.engines import ENGINES
-from solvers.labels import KINDS
+from solvers.plant.engines import ENGINES
+from solvers.region.labels import KINDS
 
 from ..defaults import (
     CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS,

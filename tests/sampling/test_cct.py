@@ -8,11 +8,11 @@ import torch
 
 from sampling.cct import estimate_cct, fault_on_samples, guided_clearing, run_cct
 from solvers import ODESystem
-from solvers.faults import FaultScenario
+from solvers.faults.scenario import FaultScenario
 
 
 def disc_scenario() -> FaultScenario:
-    """As in tests/solvers/test_clearing.py: windows [0, 1/6] and [5/6, 7/6] s."""
+    """As in tests/solvers/faults/test_clearing.py: windows [0, 1/6] and [5/6, 7/6] s."""
     w = 2 * math.pi
     fo = ODESystem(lambda t, z: torch.stack([-w * z[:, 1], w * (z[:, 0] - 1.0)], 1), 2, [0.0, 0.0], [-3, -3], [3, 3],
                     fixed_point=False)
@@ -67,7 +67,7 @@ def test_guided_confirmation_takes_few_simulations_and_matches():
     ({"resolution": 0.5, "verify": True}, r"resolution \(0.5 s\) must not exceed t_max \(0.4 s\)"),
 ])
 def test_run_cct_checks_its_times_before_any_work(kw, msg):
-    """The same checks as ``clearing_windows`` (solvers.clearing.check_seconds), before any simulation."""
+    """The same checks as ``clearing_windows`` (solvers.faults.clearing.check_seconds), before any simulation."""
     with pytest.raises(ValueError, match=msg):
         run_cct(DiscModel(), disc_scenario(), **{"t_max": 0.4, **kw})
 
@@ -96,7 +96,7 @@ SEED_CCT = 0.7382
 
 def test_guided_confirmation_of_the_seed_cct_from_an_estimate_1ms_off():
     from sampling.cct import CCTEstimate
-    from solvers.faults import fault_scenario, seed_fault_case
+    from solvers.faults.scenario import fault_scenario, seed_fault_case
 
     sc = fault_scenario(seed_fault_case())
     guess = SEED_CCT + 0.9e-3          # a synthetic estimate, 0.9 ms late

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from solvers import ODESystem
-from solvers.labels import ROA_HORIZON
+from solvers.region.labels import ROA_HORIZON
 from surrogate import StabilitySurrogate
 from sampling import ActiveLearner, RoundStore
 from surrogate.files import atomic_savez, atomic_write_bytes, atomic_write_json

@@ -252,7 +252,7 @@ def test_missing_case_file(tmp_path, command):
 
 @pytest.fixture
 def case_file(tmp_path):
-    from solvers.cases import save_case, seed_case
+    from solvers.plant.case import save_case, seed_case
 
     p = tmp_path / "case.toml"
     save_case(seed_case(), p)

@@ -13,7 +13,7 @@ import pytest
 
 import solvers
 from sampling.executors import ExecutorSpec, open_executor, parse_executor
-from solvers.parallel import run_batches
+from solvers.ode.parallel import run_batches
 
 import distributed  # noqa: E402,F401  a dependency: a broken install fails, not skips
 
@@ -83,7 +83,7 @@ class _KillOnce:
 
 
 def test_worker_killed_mid_batch_is_retried(system, points, client, tmp_path):
-    from solvers.labels import _LabelWork
+    from solvers.region.labels import _LabelWork
 
     ell = solvers.lyapunov_ellipsoid(system)
     work = _LabelWork(system, ell, 2.25, "dopri5", 1e-5, 1e-5, None, 200_000)
@@ -103,7 +103,7 @@ def test_worker_killed_mid_batch_is_retried(system, points, client, tmp_path):
 
 def test_process_pool_worker_killed_mid_batch_is_retried(system, points, tmp_path):
     """--executor processes=2: a killed worker breaks a plain pool for good; this one starts anew."""
-    from solvers.labels import _LabelWork
+    from solvers.region.labels import _LabelWork
 
     ell = solvers.lyapunov_ellipsoid(system)
     work = _LabelWork(system, ell, 2.25, "dopri5", 1e-5, 1e-5, None, 200_000)

@@ -11,7 +11,7 @@ import torch
 from sklearn.base import clone
 from sklearn.utils.validation import check_is_fitted
 
-from solvers.system import ODESystem
+from solvers.ode.system import ODESystem
 from surrogate import NotFittedError, OutOfDomainWarning, StabilitySurrogate, ThresholdResult
 
 R2 = 0.5  # the stable set is the disc x^2 + y^2 < 0.5 in the box [-1, 1]^2

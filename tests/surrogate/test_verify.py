@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import binomtest
 
-from solvers.system import ODESystem
+from solvers.ode.system import ODESystem
 from surrogate import StabilitySurrogate, clopper_pearson_upper
 from surrogate.verify import as_margin, resolve_verifier, unsure, verification_margin, verified_labels
 

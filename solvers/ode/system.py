@@ -1,0 +1,462 @@
+"""Batched dynamical systems in analysis coordinates, with a domain box.
+
+An :class:`ODESystem` is what every algorithm of the project works on: the integrator, the
+Lyapunov initial region, reverse-time TLRoA, labels, the surrogate and the slices.  Its public
+face speaks *analysis coordinates* ``z`` (``(batch, dim)`` float64); the state it integrates is
+private to it, and :meth:`ODESystem.to_state` / :meth:`ODESystem.to_z` are the one place that
+converts between the two.  For a user system both are the identity; the converter plant
+(:mod:`solvers.plant.model`) integrates ``(theta, zeta)`` while its users see ``(theta, w)``.
+
+Systems may be *staged*: their inputs change at switching instants (a fault, its clearing, the
+end of a current ramp).  Stage ``k`` covers ``[s_{k-1}, s_k)`` with ``s_{-1} = -inf`` and
+``s_{K-1} = +inf``; the integrator tracks each sample's stage and lands exactly on every switch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import torch
+
+DTYPE = torch.float64
+
+__all__ = ["ODESystem", "Box", "as_batch", "hurwitz_eigenvalues", "DTYPE"]
+
+
+def _periods(periodic, dim: int) -> dict[int, float]:
+    """``{coordinate: period}`` checked: indices in ``range(dim)``, periods positive and finite."""
+    if periodic is None:
+        return {}
+    try:
+        items = dict(periodic).items()
+    except (TypeError, ValueError):
+        raise ValueError(f"periodic must map coordinate indices to periods, e.g. {{0: 2 * math.pi}}, got {periodic!r}")
+    out = {}
+    for k, p in items:
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < dim:
+            raise ValueError(f"periodic: coordinate {k!r} is not an index in 0..{dim - 1}")
+        if isinstance(p, bool) or not isinstance(p, (int, float, np.floating, np.integer)) or not (
+                math.isfinite(p) and p > 0):
+            raise ValueError(f"periodic: the period of coordinate {k} must be a positive number, got {p!r}")
+        out[int(k)] = float(p)
+    return out
+
+
+def as_batch(z, dim: int, name: str = "z") -> torch.Tensor:
+    """Validate points and return them as a ``(batch, dim)`` float64 tensor.
+
+    Parameters
+    ----------
+    z : array_like or torch.Tensor
+        One point ``(dim,)`` or a batch ``(batch, dim)``.
+    dim : int
+        Expected number of coordinates.
+    name : str
+        Name used in error messages.
+
+    Raises
+    ------
+    ValueError
+        If the shape is wrong or any entry is NaN or infinite.
+    """
+    if isinstance(z, torch.Tensor):
+        t = z.detach().to(DTYPE)
+    else:
+        try:
+            t = torch.as_tensor(np.asarray(z, dtype=np.float64))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name} must be numeric, got {type(z).__name__}: {exc}") from None
+    if t.ndim == 1:
+        t = t.unsqueeze(0)
+    if t.ndim != 2 or t.shape[1] != dim:
+        raise ValueError(
+            f"{name} must have shape (batch, {dim}) or ({dim},), got {tuple(t.shape)}"
+        )
+    bad = ~torch.isfinite(t)
+    if bad.any():
+        row, col = (int(i) for i in torch.nonzero(bad)[0])
+        raise ValueError(f"{name}[{row}, {col}] is {t[row, col].item()}: points must be finite")
+    return t
+
+
+def _vector(v, dim: int | None, name: str) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    if dim is not None and a.shape != (dim,):
+        raise ValueError(f"{name} must have {dim} entries, got {a.size}")
+    if a.size == 0 or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be a non-empty finite vector, got {a.tolist()}")
+    return a
+
+
+def hurwitz_eigenvalues(A, error: type[Exception] = ValueError) -> np.ndarray:
+    """The eigenvalues of the Jacobian ``A`` when all lie in the open left half-plane.
+
+    The one stability check of an equilibrium (the plant refuses an unstable operating point,
+    the Lyapunov initial region needs a Hurwitz ``A``).
+
+    Raises
+    ------
+    error
+        "the Jacobian at the equilibrium is not Hurwitz", with the eigenvalues, when one is
+        not finite or has a real part >= 0.
+    """
+    ev = np.linalg.eigvals(np.asarray(A, dtype=np.float64))
+    if not np.all(np.isfinite(ev)) or ev.real.max() >= 0:
+        raise error(
+            f"the Jacobian at the equilibrium is not Hurwitz, so the equilibrium is not asymptotically "
+            f"stable (eigenvalues {np.round(ev, 4).tolist()})"
+        )
+    return ev
+
+
+class Box:
+    """A domain box ``[lower, upper]`` of analysis coordinates, with names and units.
+
+    The one value type for a domain: the system's (:attr:`ODESystem.box`), the candidate pools'
+    of the learning loop, and what the surrogate scales its inputs from (it reads ``.lower`` and
+    ``.upper``, duck-typed, since the surrogate imports no solver).
+
+    Parameters
+    ----------
+    lower, upper : array_like, shape (dim,)
+        Bounds [coordinate units]; finite, ``upper > lower`` in every coordinate.
+    names : sequence of str, optional
+        Coordinate names (default ``x1 .. xn``).
+    units : sequence of str, optional
+        Coordinate units (default ``"-"``).
+    dim : int, optional
+        Expected dimension (checked).
+
+    Raises
+    ------
+    ValueError
+        Naming the bad field: a wrong length, a non-finite bound, ``upper <= lower``.
+    """
+
+    __slots__ = ("lower", "upper", "names", "units")
+
+    def __init__(self, lower, upper, names: Sequence[str] | None = None, units: Sequence[str] | None = None,
+                 *, dim: int | None = None) -> None:
+        lo = _vector(lower, dim, "lower")
+        hi = _vector(upper, lo.size, "upper")
+        if np.any(hi <= lo):
+            k = int(np.argmax(hi <= lo))
+            if hi[k] == lo[k]:
+                raise ValueError(
+                    f"the box is flat in coordinate {k} (lower = upper = {lo[k]:g}; a box needs upper > lower): "
+                    f"a region of attraction needs a box of full dimension; to study the plane x{k + 1} = "
+                    f"{lo[k]:g}, give the box a width there and cut it with a slice "
+                    "(surrogate.find_islands_through, surrogate.find_islands), or fix that coordinate inside f "
+                    "and pose a system of one dimension less")
+            raise ValueError(f"upper[{k}] = {hi[k]} must exceed lower[{k}] = {lo[k]} (a box needs upper > lower)")
+        n = lo.size
+        names = tuple(map(str, names)) if names is not None else tuple(f"x{i + 1}" for i in range(n))
+        units = tuple(map(str, units)) if units is not None else ("-",) * n
+        if len(names) != n or len(units) != n:
+            raise ValueError(f"names and units must have {n} entries each")
+        self.lower, self.upper, self.names, self.units = lo, hi, names, units
+
+    @property
+    def dim(self) -> int:
+        return self.lower.size
+
+    @property
+    def width(self) -> np.ndarray:
+        """``upper - lower`` [coordinate units]."""
+        return self.upper - self.lower
+
+    def contains(self, z: torch.Tensor) -> torch.Tensor:
+        """Boolean ``(batch,)``: which rows of ``z`` (a ``(batch, dim)`` tensor) lie in the box."""
+        lo = torch.as_tensor(self.lower, dtype=z.dtype)
+        hi = torch.as_tensor(self.upper, dtype=z.dtype)
+        return ((z >= lo) & (z <= hi)).all(dim=1)
+
+    def check(self, z: torch.Tensor, name: str = "z") -> None:
+        """Raise ``ValueError`` naming the first row of ``z`` outside the box."""
+        inside = self.contains(z)
+        if not bool(inside.all()):
+            i = int(torch.nonzero(~inside)[0])
+            raise ValueError(
+                f"{name}[{i}] = {z[i].tolist()} lies outside the domain box "
+                f"[{self.lower.tolist()}, {self.upper.tolist()}]"
+            )
+
+    def to_unit(self, z):
+        """The affine map of the box onto ``[-1, 1]`` (numpy arrays or tensors)."""
+        return (z - (self.upper + self.lower) / 2) * (2.0 / self.width)
+
+    def from_unit(self, u):
+        """The inverse of :meth:`to_unit`: ``[-1, 1]`` back to coordinates."""
+        return u * (self.width / 2) + (self.upper + self.lower) / 2
+
+    def __repr__(self) -> str:
+        return f"Box(lower={self.lower.tolist()}, upper={self.upper.tolist()}, names={list(self.names)})"
+
+
+class ODESystem:
+    """Batched dynamics ``dx/dt = f(t, x)`` with an equilibrium and a domain box.
+
+    Parameters
+    ----------
+    f : callable
+        ``f(t, x) -> dx/dt`` on torch float64 tensors: ``t`` of shape ``(batch,)`` [s], ``x`` and
+        the result of shape ``(batch, dim)``.  It must be vectorised over the batch and must not
+        mix samples.
+    dim : int
+        State dimension.
+    equilibrium : array_like, shape (dim,)
+        The equilibrium whose region of attraction is studied.
+    lower, upper : array_like, shape (dim,)
+        Domain box for sampling, slices and the surrogate's input scaling.
+    names : sequence of str, optional
+        Coordinate names (default ``x1 .. xn``).
+    units : sequence of str, optional
+        Coordinate units, used on plot axes (default ``"-"``).
+    escape : (array_like, array_like), optional
+        Box outside which a trajectory counts as diverged and stops early.  Default: the domain
+        widened by its own width on each side.
+    name : str
+        A short name for reports.
+    fixed_point : bool
+        Check that ``f(0, equilibrium)`` vanishes (default).  ``False`` for a system whose
+        ``equilibrium`` is only where its trajectories start (a fault-on system).
+    periodic : mapping of int to float, optional
+        Coordinates that are angles, and their periods: ``{0: 2 * math.pi}``.  Labels may then
+        count a settle at the equilibrium modulo the period as settled
+        (``label_details(..., modulo_period=True)``); by default they stay strict.  The default
+        escape box does not bound them (an angle may wind any number of periods).
+
+    Raises
+    ------
+    ValueError
+        Naming the problem: ``f`` not callable, a bad ``dim``, box or equilibrium, a box that is
+        flat in a coordinate, ``f`` returning another shape or dtype, or ``f(equilibrium)`` not 0.
+    """
+
+    #: Periodic coordinates and their periods (``{index: period}``); none unless declared.
+    periodic: dict = {}
+
+    def __init__(
+        self,
+        f: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+        dim: int,
+        equilibrium,
+        lower,
+        upper,
+        names: Sequence[str] | None = None,
+        units: Sequence[str] | None = None,
+        *,
+        escape=None,
+        name: str = "system",
+        fixed_point: bool = True,
+        periodic=None,
+    ) -> None:
+        if not callable(f):
+            raise ValueError("f must be callable as f(t, x)")
+        if int(dim) != dim or dim < 1:
+            raise ValueError(f"dim must be a positive integer, got {dim!r}")
+        self._f = f
+        self._f_checked = False
+        self.name = str(name)
+        self._set_geometry(int(dim), equilibrium, lower, upper, names, units, escape)
+        self.periodic = _periods(periodic, int(dim))
+        if escape is None:  # an angle may wind any number of periods: no escape bound on it
+            for k in self.periodic:
+                self.escape_lower[k], self.escape_upper[k] = -np.inf, np.inf
+        if fixed_point:
+            self._check_fixed_point()
+
+    def _check_fixed_point(self, rtol: float = 1e-8) -> None:
+        """``f(0, equilibrium)`` must vanish: relative to ``f``'s size on the box, at most ``rtol``.
+
+        A slightly wrong equilibrium would otherwise surface as an initial region that never
+        satisfies dV/dt < 0.  The scale is the largest ``|f_i|`` over the box's corners and
+        centre (2^d + 1 points, at most 257).
+        """
+        idx = np.arange(2 ** min(self.dim, 8))  # corners by the bits of their index, never all 2^d of them
+        corners = np.where((idx[:, None] >> np.arange(self.dim)) & 1, self.upper, self.lower)
+        pts = np.vstack([self.z0[None], corners, 0.5 * (self.lower + self.upper)[None]])
+        x = torch.as_tensor(pts, dtype=DTYPE)
+        with torch.no_grad():
+            fx = self.rhs(torch.zeros(len(x), dtype=DTYPE), x, torch.zeros(len(x), dtype=torch.long))
+        f0 = fx[0].abs()
+        scale = float(fx[1:].abs().max()) if torch.isfinite(fx[1:]).all() else float("inf")
+        if not bool(torch.isfinite(f0).all()) or float(f0.max()) > rtol * max(scale, 1e-300):
+            k = int(torch.argmax(torch.nan_to_num(f0, nan=float("inf"))))
+            raise ValueError(
+                f"system {self.name!r}: f(equilibrium) = {fx[0].tolist()} is not 0 (|f_{k + 1}| = {float(f0[k]):.3g}, "
+                f"against {scale:.3g} on the box): give the equilibrium the flow rests at, e.g. found with "
+                "scipy.optimize.root"
+            )
+
+    # ------------------------------------------------------------------ geometry
+    def _set_geometry(self, dim, equilibrium, lower, upper, names, units, escape) -> None:
+        self.dim = dim
+        self.z0 = _vector(equilibrium, dim, "equilibrium")
+        self.box = Box(lower, upper, names, units, dim=dim)
+        self.lower, self.upper = self.box.lower, self.box.upper
+        self.names, self.units = self.box.names, self.box.units
+        if np.any(self.z0 < self.lower) or np.any(self.z0 > self.upper):
+            raise ValueError(f"equilibrium {self.z0.tolist()} lies outside the domain box")
+        if escape is None:
+            width = self.upper - self.lower
+            self.escape_lower, self.escape_upper = self.lower - width, self.upper + width
+        else:
+            self.escape_lower = np.asarray(escape[0], dtype=np.float64).reshape(dim)
+            self.escape_upper = np.asarray(escape[1], dtype=np.float64).reshape(dim)
+            if np.isnan(self.escape_lower).any() or np.isnan(self.escape_upper).any():
+                raise ValueError("the escape box must not contain NaN (use +-inf for no bound)")
+            if np.any(self.escape_lower > self.lower) or np.any(self.escape_upper < self.upper):
+                raise ValueError("the escape box must contain the domain box")
+
+    @property
+    def equilibrium(self) -> np.ndarray:
+        """The equilibrium in analysis coordinates, shape ``(dim,)``."""
+        return self.z0.copy()
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """Axis labels ``"name [unit]"``."""
+        return tuple(f"{n} [{u}]" for n, u in zip(self.names, self.units))
+
+    def describe(self) -> dict:
+        """JSON-able description that identifies the system (hashed by :attr:`fingerprint`)."""
+        f = self._f
+        code = getattr(f, "__code__", None)
+        return {
+            "kind": "ODESystem",
+            "name": self.name,
+            "f": f"{getattr(f, '__module__', '?')}.{getattr(f, '__qualname__', type(f).__name__)}",
+            "code": hashlib.sha256(code.co_code).hexdigest() if code is not None else None,
+            "dim": self.dim,
+            "equilibrium": self.z0.tolist(),
+            "lower": self.lower.tolist(),
+            "upper": self.upper.tolist(),
+            "names": list(self.names),
+        }
+
+    @property
+    def fingerprint(self) -> str:
+        """SHA-256 of :meth:`describe`, to check that a model or dataset belongs to this system."""
+        blob = json.dumps(self.describe(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    def in_domain(self, z: torch.Tensor) -> torch.Tensor:
+        """Boolean ``(batch,)``: which points lie inside the domain box."""
+        return self.box.contains(z)
+
+    # ------------------------------------------------------------------ points
+    def check_z(self, z, name: str = "z") -> torch.Tensor:
+        """Validate analysis-coordinate points; return a ``(batch, dim)`` float64 tensor."""
+        return as_batch(z, self.dim, name)
+
+    def is_state(self, z: torch.Tensor) -> torch.Tensor:
+        """Boolean ``(batch,)``: which rows are valid states (finite here)."""
+        return torch.isfinite(z).all(dim=1)
+
+    def check_domain(self, z: torch.Tensor, name: str = "z") -> None:
+        """Raise ``ValueError`` naming the first point outside the domain box."""
+        self.box.check(z, name)
+
+    # ------------------------------------------------------------------ integration interface
+    # These four are the integrator's view; users work with z.
+    n_stages: int = 1
+    _f_checked: bool = False  # set by the first call of rhs
+    switch_times: tuple[float, ...] = ()
+
+    @property
+    def state_dim(self) -> int:
+        """Dimension of the integration state."""
+        return self.dim
+
+    def to_state(self, z: torch.Tensor, t: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        """Map analysis coordinates to the integration state (identity here)."""
+        return z
+
+    def to_z(self, x: torch.Tensor, t: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        """Map the integration state to analysis coordinates (identity here)."""
+        return x
+
+    def rhs(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        """Right-hand side on the integration state; ``stage`` is each sample's stage index.
+
+        The first call checks that ``f`` returns a float64 tensor of the shape of ``x`` (a wrong
+        shape would otherwise be broadcast into wrong labels).
+        """
+        dx = self._f(t, x)
+        if not self._f_checked:
+            if not isinstance(dx, torch.Tensor) or tuple(dx.shape) != tuple(x.shape) or dx.dtype != x.dtype:
+                got = (f"shape {tuple(dx.shape)} and dtype {dx.dtype}" if isinstance(dx, torch.Tensor)
+                       else type(dx).__name__)
+                hint = ""
+                if isinstance(dx, torch.Tensor) and dx.dtype != x.dtype and tuple(dx.shape) == tuple(x.shape):
+                    hint = (f" (the input x was {x.dtype}; a constant made without dtype=x.dtype, e.g. "
+                            "torch.tensor([...]) or torch.zeros(n), turns the result into its own dtype)")
+                raise ValueError(
+                    f"f(t, x) of system {self.name!r} must return a tensor of x's shape {tuple(x.shape)} and "
+                    f"dtype {x.dtype}, got {got}{hint}"
+                )
+            self._f_checked = True
+        return dx
+
+    def rk_kernel(self, tab):
+        """A fused step of the Runge-Kutta pair ``tab``, or None (the default: the eager step).
+
+        A system that has one returns ``kernel(tau, x, h, k1, d, rtol, atol) -> (x_new,
+        err_norm, f_new)`` or None per call, meaning what :func:`~solvers.ode.tableaux.rk_step`
+        and :func:`~solvers.ode.controller.error_norm` give on ``d * f(d * tau, x)``; where the
+        kernel returns None, :func:`~solvers.ode.integrator.integrate` takes the eager step.
+        """
+        return None
+
+    def rk_loop(self, tab):
+        """A compiled pass of the integrator's whole loop for ``tab``, or None (the default: the eager loop).
+
+        The engine protocol of :func:`~solvers.ode.integrator.integrate`: where a system returns one
+        (a plant with ``engine="compiled"``), single-stage runs without dense output whose events
+        all have a rows form call ``loop(tau, X, K1, h, eprev, code, ev, stage, tau_end, steps,
+        accepted, *, d, ctrl, h_cap, max_steps, events, escape)`` on rows ``(dim, batch)``
+        (:meth:`solvers.plant.compiled.CompiledStep.loop`); a call that returns None (compilation
+        failed) hands the rest of the run to the eager loop.
+        """
+        return None
+
+    def label_events(self, ellipsoid, horizon: float) -> tuple:
+        """Terminal events that prove a trajectory will *not* enter ``ellipsoid`` by ``horizon``.
+
+        None for a general system (divergence is caught by the escape box); a system that knows
+        more about its dynamics (periodic angles, bounded speeds) returns early exits here.
+        """
+        return ()
+
+    def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
+        """Map the integration state across a switch from stage ``old`` to ``new`` (identity here)."""
+        return x
+
+    def vector_field(self, z: torch.Tensor, t: float = 0.0) -> torch.Tensor:
+        """dz/dt in analysis coordinates, in the last (final) stage, for Jacobians and dV/dt.
+
+        Parameters
+        ----------
+        z : torch.Tensor, shape (batch, dim)
+            Points in analysis coordinates.
+        t : float
+            Time [s] (only systems with explicit time dependence use it).
+        """
+        tt = torch.full((z.shape[0],), float(t), dtype=DTYPE)
+        st = torch.full((z.shape[0],), self.n_stages - 1, dtype=torch.long)
+        x = self.to_state(z, tt, st)
+        dx = self.rhs(tt, x, st)
+        return torch.func.jvp(lambda xx: self.to_z(xx, tt, st), (x,), (dx,))[1]
+
+    def jacobian(self, z=None) -> np.ndarray:
+        """Jacobian d(dz/dt)/dz at ``z`` (default: the equilibrium), by automatic differentiation."""
+        zz = torch.as_tensor(self.z0 if z is None else np.asarray(z, dtype=np.float64), dtype=DTYPE)
+        return torch.func.jacrev(lambda v: self.vector_field(v.unsqueeze(0))[0])(zz).numpy()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, dim={self.dim}, fingerprint={self.fingerprint})"

@@ -1,0 +1,577 @@
+"""n grid-following converters with saturated PLLs on a multi-port network (docs/model.md).
+
+Analysis coordinates (public): ``z = [theta_1, w_1, theta_2, w_2, ...]`` [rad, rad/s].
+
+Integration state (private): ``x = [theta_1..theta_n, u_1..u_n]`` with ``u_k`` the unsaturated PI
+output, ``w_k = wmax_k tanh(u_k / wmax_k)``.  docs/model.md writes the PLL with the integrator state
+``zeta_k = u_k - kp_k vq_k``; inside a stage ``(theta, u)`` and ``(theta, zeta)`` are the same
+state in other coordinates, and differentiating ``u = kp vq + zeta`` exactly (the ``tanh'``
+factor kept, unlike the paper's mass term) turns the algebraic loop ``u = kp (a + B w(u)) + zeta``
+into one small *linear* solve per right-hand side::
+
+    (I - kp B S) du/dt = kp D + ki vq,      S = diag(1 - (w / wmax)^2)
+
+where ``vq = a + B w`` and ``D`` is the time derivative of ``vq`` at frozen ``w``.  At a switching
+instant ``zeta`` is continuous (docs/model.md), so :meth:`PlantSystem.jump` maps ``u`` across the
+switch by solving the algebraic loop once with the new inputs.  ``to_z`` and ``to_state`` are
+closed-form.
+
+Every expression below works on per-sample ``(batch,)`` tensors or on Python floats (the
+parameters of a single-stage system), and terms whose parameter is exactly zero are skipped.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .case import Network, PlantCase
+from ..region.ellipsoid import quadratic_rows
+from .engines import ENGINES, select_rhs
+from .algebra import _m, _s, _solve
+from ..ode.events import Event
+from ..ode.system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues
+
+__all__ = ["Stage", "PlantSystem", "EquilibriumError"]
+
+
+class EquilibriumError(ValueError):
+    """No usable equilibrium: Newton failed, the Jacobian is singular, or it is not Hurwitz."""
+
+
+@dataclass(frozen=True)
+class Stage:
+    """Inputs of one stage: a network and affine-in-time current references.
+
+    Attributes
+    ----------
+    network : Network
+    id, iq : ndarray, shape (n,)
+        Current references at the start of the stage [A peak].
+    did, diq : ndarray, shape (n,)
+        Their rates of change during the stage [A/s].
+    duration : float
+        Length of the stage [s]; ``inf`` for the last one.
+    """
+
+    network: Network
+    id: np.ndarray
+    iq: np.ndarray
+    did: np.ndarray
+    diq: np.ndarray
+    duration: float = math.inf
+
+    def to_dict(self) -> dict:
+        return {
+            "network": self.network.to_dict(),
+            "id": np.asarray(self.id).tolist(),
+            "iq": np.asarray(self.iq).tolist(),
+            "did": np.asarray(self.did).tolist(),
+            "diq": np.asarray(self.diq).tolist(),
+            "duration": None if math.isinf(self.duration) else float(self.duration),
+        }
+
+
+_KEYS = ("Er", "Ei", "R", "L", "Ir", "Ii", "dIr", "dIi")
+
+
+_TWO_PI = 2 * math.pi
+
+
+def _unreachable_rows(t, z, stage, th0, r, wmax, T):
+    """The *unreachable* label event on rows: ``|theta_k - theta_k0| - r_k > wmax_k (T - t)`` for some k."""
+    out = None
+    for k in range(len(z) // 2):
+        far = ((z[2 * k] - th0[k]).abs() - r[k]) > wmax[k] * (T - t)
+        out = far if out is None else out | far
+    return out
+
+
+def _slipped_rows(t, z, stage, th0, P, center, level, last):
+    """The *pole slip* label event on rows: inside the ellipsoid shifted by ``2 pi m``, ``m != 0``."""
+    dz, moved = [], None
+    for i, zi in enumerate(z):
+        if i % 2 == 0:
+            m = torch.round((zi - th0[i // 2]) / _TWO_PI)
+            zi = zi - _TWO_PI * m
+            moved = (m != 0) if moved is None else moved | (m != 0)
+        dz.append(zi - center[i])
+    return moved & (quadratic_rows(dz, P) <= level) & (stage == last)
+
+
+class PlantSystem(ODESystem):
+    """The converter plant as an :class:`ODESystem` (docs/model.md), possibly staged.
+
+    Parameters
+    ----------
+    case : PlantCase
+        Converters, network, analysis settings.
+    stages : sequence of Stage, optional
+        Time-varying inputs; stage ``k`` starts at the sum of the previous durations (t = 0 is
+        the start of stage 0) and the last stage must have constant inputs and infinite
+        duration.  Default: one stage with the case's network and operating currents.
+    engine : {"fused", "elementwise", "compiled"}, optional
+        How the right-hand side and the integrator's loop run (:mod:`solvers.plant.engines`; the same
+        labels, not the same speed).  Default: the environment variable ``WPP_ROA_RHS``, else
+        ``"fused"``.  Not part of the fingerprint.
+    """
+
+    def __init__(self, case: PlantCase, stages: Sequence[Stage] | None = None, *, engine: str | None = None) -> None:
+        if engine is not None and engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES} (or None: WPP_ROA_RHS, else 'fused'), got {engine!r}")
+        self.engine = engine
+        self.case = case
+        n = case.n
+        self.n = n
+        self.w0 = case.w0
+        self.kp = [c.kp for c in case.converters]
+        self.ki = [c.ki for c in case.converters]
+        self.wmax = [c.wmax for c in case.converters]
+        self._wmax_t = torch.tensor(self.wmax, dtype=DTYPE)
+        if stages is None:
+            stages = [
+                Stage(case.network, np.array([c.id for c in case.converters]),
+                      np.array([c.iq for c in case.converters]), np.zeros(n), np.zeros(n))
+            ]
+        stages = tuple(stages)
+        self._check_stages(stages)
+        self.stages = stages
+        self.n_stages = len(stages)
+        starts = np.concatenate([[0.0], np.cumsum([s.duration for s in stages[:-1]])])
+        self.switch_times = tuple(float(v) for v in starts[1:])
+        self._starts = starts
+        self._ramps = any(np.any(s.did != 0) or np.any(s.diq != 0) for s in stages)
+        self._tables = [self._stage_floats(s, st) for s, st in zip(stages, starts)]
+        if self.n_stages > 1:
+            flat = [self._flatten(tb) for tb in self._tables]
+            self._table = torch.tensor(np.array(flat).T, dtype=DTYPE)  # (n_params, K)
+        theta0 = self._solve_equilibrium()
+        z0 = np.zeros(2 * n)
+        z0[0::2] = theta0
+        hw = case.theta_halfwidth
+        wf = case.w_fraction
+        lower = np.zeros(2 * n)
+        upper = np.zeros(2 * n)
+        lower[0::2], upper[0::2] = theta0 - hw, theta0 + hw
+        lower[1::2] = [-wf * w for w in self.wmax]
+        upper[1::2] = [wf * w for w in self.wmax]
+        # Angles have no escape bound: a wound-up PLL (w near wmax, large u) can travel many
+        # poles and still come back within the horizon; label_events gives the exact early exits.
+        esc_lo, esc_hi = np.full(2 * n, -np.inf), np.full(2 * n, np.inf)
+        if n == 2:
+            names = ("x1", "x2", "y1", "y2")
+        else:
+            names = tuple(f"{p}{k + 1}" for k in range(n) for p in ("theta", "w"))
+        units = ("rad", "rad/s") * n
+        self.name = case.name
+        self.periodic = {2 * k: 2 * math.pi for k in range(n)}  # the PLL angles (labels stay strict by default)
+        self._f = None
+        self._rhs_fn = None
+        self._set_geometry(2 * n, z0, lower, upper, names, units, (esc_lo, esc_hi))
+        self._check_hurwitz()
+
+    def __getstate__(self) -> dict:
+        # the right-hand side is a cache built on first use (possibly inside a torch.func
+        # transform, whose wrapped tensors cannot be pickled): a copy sent to a worker rebuilds it
+        return {**self.__dict__, "_rhs_fn": None}
+
+    # ------------------------------------------------------------------ set-up
+    def _check_stages(self, stages) -> None:
+        n = self.n
+        if not stages:
+            raise ValueError("stages must not be empty")
+        for k, s in enumerate(stages):
+            if s.network.n != n:
+                raise ValueError(f"stage {k}: network has {s.network.n} ports, the case has {n} converters")
+            for nm in ("id", "iq", "did", "diq"):
+                if np.asarray(getattr(s, nm)).shape != (n,):
+                    raise ValueError(f"stage {k}: {nm} must have {n} entries")
+            last = k == len(stages) - 1
+            if last and not math.isinf(s.duration):
+                raise ValueError("the last stage must have infinite duration")
+            if not last and not (0 < s.duration < math.inf):
+                raise ValueError(f"stage {k}: duration must be positive and finite, got {s.duration}")
+        last = stages[-1]
+        if np.any(last.did != 0) or np.any(last.diq != 0):
+            raise ValueError("the last stage must have constant currents (did = diq = 0)")
+
+    def _stage_floats(self, s: Stage, start: float) -> dict:
+        n = self.n
+        return {
+            "Er": [float(v) for v in s.network.E.real],
+            "Ei": [float(v) for v in s.network.E.imag],
+            "R": [[float(s.network.R[k, j]) for j in range(n)] for k in range(n)],
+            "L": [[float(s.network.L[k, j]) for j in range(n)] for k in range(n)],
+            "Ir": [float(v) for v in s.id],
+            "Ii": [float(v) for v in s.iq],
+            "dIr": [float(v) for v in s.did],
+            "dIi": [float(v) for v in s.diq],
+            "t_ref": float(start),
+        }
+
+    def _flatten(self, tb: dict) -> list[float]:
+        out = []
+        for key in _KEYS:
+            v = tb[key]
+            out.extend(x for row in v for x in (row if isinstance(row, list) else [row]))
+        out.append(tb["t_ref"])
+        return out
+
+    def _params(self, stage: torch.Tensor | None) -> dict:
+        """Stage inputs: Python floats for a single stage, else per-sample (batch,) rows."""
+        if self.n_stages == 1 or stage is None:
+            return self._tables[-1 if stage is None else 0]
+        rows = self._table.index_select(1, stage)
+        n = self.n
+        it = iter(range(rows.shape[0]))
+        out = {}
+        for key in _KEYS:
+            if key in ("R", "L"):
+                out[key] = [[rows[next(it)] for _ in range(n)] for _ in range(n)]
+            else:
+                out[key] = [rows[next(it)] for _ in range(n)]
+        out["t_ref"] = rows[next(it)]
+        return out
+
+    # ------------------------------------------------------------------ the physics
+    def _currents(self, t, p):
+        if not self._ramps:
+            return p["Ir"], p["Ii"]
+        dt = t - p["t_ref"]
+        Ir = [_s(p["Ir"][j], _m(p["dIr"][j], dt)) for j in range(self.n)]
+        Ii = [_s(p["Ii"][j], _m(p["dIi"][j], dt)) for j in range(self.n)]
+        return Ir, Ii
+
+    def _geometry(self, th):
+        n = self.n
+        c = [torch.cos(th[k]) for k in range(n)]
+        s = [torch.sin(th[k]) for k in range(n)]
+        cy = [[1.0] * n for _ in range(n)]
+        sy = [[0.0] * n for _ in range(n)]
+        for k in range(n):
+            for j in range(k + 1, n):
+                cj = c[j] * c[k] + s[j] * s[k]          # cos(theta_j - theta_k)
+                sj = s[j] * c[k] - c[j] * s[k]          # sin(theta_j - theta_k)
+                cy[k][j], sy[k][j] = cj, sj
+                cy[j][k], sy[j][k] = cj, -sj
+        return c, s, cy, sy
+
+    def _aB(self, c, s, cy, sy, p, Ir, Ii):
+        """a_k(theta, t) and B_kj(theta, t) of ``vq = a + B w`` (docs/model.md)."""
+        n, w0 = self.n, self.w0
+        R, L = p["R"], p["L"]
+        a, B, Cr, Ci = [], [], [], []
+        for k in range(n):
+            crk, cik = [], []
+            terms = [_m(c[k], p["Ei"][k]), -_m(s[k], p["Er"][k])]
+            Bk = []
+            for j in range(n):
+                cr = _s(_m(R[k][j], Ir[j]), -_m(w0, L[k][j], Ii[j]), _m(L[k][j], p["dIr"][j]))
+                ci = _s(_m(R[k][j], Ii[j]), _m(w0, L[k][j], Ir[j]), _m(L[k][j], p["dIi"][j]))
+                crk.append(cr)
+                cik.append(ci)
+                terms.append(_m(cr, sy[k][j]))
+                terms.append(_m(ci, cy[k][j]))
+                Bk.append(_m(L[k][j], _s(_m(Ir[j], cy[k][j]), -_m(Ii[j], sy[k][j]))))
+            a.append(_s(*terms))
+            B.append(Bk)
+            Cr.append(crk)
+            Ci.append(cik)
+        return a, B, Cr, Ci
+
+    def _vq(self, a, B, w):
+        return [_s(a[k], *[_m(B[k][j], w[j]) for j in range(self.n)]) for k in range(self.n)]
+
+    def _loop_matrix(self, B, w):
+        """``I - kp B S`` with ``S = diag(1 - (w / wmax)^2)``: the Jacobian of the algebraic loop in u."""
+        n = self.n
+        S = [1.0 - (w[j] / self.wmax[j]) ** 2 for j in range(n)]
+        return [[_s(1.0 if k == j else 0.0, -_m(self.kp[k], B[k][j], S[j])) for j in range(n)] for k in range(n)]
+
+    def _w(self, u):
+        return [self.wmax[k] * torch.tanh(u[k] / self.wmax[k]) for k in range(self.n)]
+
+    def rhs(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        """du/dt and d theta/dt on the integration state, by the plant's ``engine``.
+
+        The default is :class:`~solvers.plant.fused.FusedPlantRHS` (a few large tensor operations, no
+        compilation); ``"elementwise"`` is :meth:`rhs_elementwise`, the term-by-term form, and
+        ``"compiled"`` the fused form here too, with the integrator's loop body compiled
+        (:meth:`rk_loop`, :meth:`rk_kernel`; eager steps, with one warning, where compilation fails).
+        """
+        return self._engine()(t, x, stage)
+
+    def rk_kernel(self, tab):
+        """The compiled step of ``tab`` with the ``compiled`` engine (:mod:`solvers.plant.compiled`), else None."""
+        make = getattr(self._engine(), "rk_kernel", None)
+        return None if make is None else make(tab)
+
+    def rk_loop(self, tab):
+        """The compiled loop body of ``tab`` with the ``compiled`` engine (:meth:`ODESystem.rk_loop`), else None."""
+        kernel = self.rk_kernel(tab)
+        return None if kernel is None else kernel.loop
+
+    def _engine(self):
+        """The right-hand side callable of the engine (:func:`solvers.plant.engines.select_rhs`), built on first use."""
+        if self._rhs_fn is None:
+            self._rhs_fn = select_rhs(self, self.engine)
+        return self._rhs_fn
+
+    def rhs_elementwise(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        """The right-hand side term by term on per-sample columns (docs/model.md, the reference form)."""
+        n, w0 = self.n, self.w0
+        cols = x.T.contiguous()
+        th, u = cols[:n], cols[n:]
+        p = self._params(stage)
+        Ir, Ii = self._currents(t, p)
+        c, s, cy, sy = self._geometry(th)
+        w = self._w(u)
+        a, B, Cr, Ci = self._aB(c, s, cy, sy, p, Ir, Ii)
+        vq = self._vq(a, B, w)
+        R, L = p["R"], p["L"]
+        rhs_u = []
+        for k in range(n):
+            terms = [-(w[k] * _s(_m(c[k], p["Er"][k]), _m(s[k], p["Ei"][k])))]
+            for j in range(n):
+                if j != k:
+                    gr = _s(Cr[k][j], -_m(L[k][j], Ii[j], w[j]))
+                    gi = _s(Ci[k][j], _m(L[k][j], Ir[j], w[j]))
+                    re_gy = _s(_m(gr, cy[k][j]), -_m(gi, sy[k][j]))
+                    terms.append(_m(w[j] - w[k], re_gy))
+                if self._ramps:
+                    wj = w0 + w[j]
+                    hr = _s(_m(R[k][j], p["dIr"][j]), -_m(L[k][j], wj, p["dIi"][j]))
+                    hi = _s(_m(R[k][j], p["dIi"][j]), _m(L[k][j], wj, p["dIr"][j]))
+                    terms.append(_m(hr, sy[k][j]))
+                    terms.append(_m(hi, cy[k][j]))
+            D = _s(*terms)
+            rhs_u.append(_s(_m(self.kp[k], D), _m(self.ki[k], vq[k])))
+        du = _solve(self._loop_matrix(B, w), rhs_u)
+        return torch.stack(w + du, dim=1)
+
+    # ------------------------------------------------------------------ coordinates
+    def check_z(self, z, name: str = "z") -> torch.Tensor:
+        zz = as_batch(z, self.dim, name)
+        over = zz[:, 1::2].abs() >= self._wmax_t
+        if bool(over.any()):
+            i, k = (int(v) for v in torch.nonzero(over)[0])
+            raise ValueError(
+                f"{name}[{i}]: |{self.names[2 * k + 1]}| = {abs(zz[i, 2 * k + 1].item()):.6g} rad/s is not below "
+                f"wmax = {self.wmax[k]:.6g} rad/s: not a state of the saturated PLL"
+            )
+        return zz
+
+    def is_state(self, z: torch.Tensor) -> torch.Tensor:
+        """Finite rows with every ``|w_k| < wmax_k`` (a ``w`` that rounds to ``wmax`` is not a state)."""
+        return torch.isfinite(z).all(dim=1) & (z[:, 1::2].abs() < self._wmax_t).all(dim=1)
+
+    @property
+    def state_dim(self) -> int:
+        return 2 * self.n
+
+    def to_state(self, z: torch.Tensor, t=None, stage=None) -> torch.Tensor:
+        th = z[:, 0::2]
+        u = self._wmax_t * torch.atanh(z[:, 1::2] / self._wmax_t)
+        return torch.cat([th, u], dim=1)
+
+    def to_z(self, x: torch.Tensor, t=None, stage=None) -> torch.Tensor:
+        n = self.n
+        w = self._wmax_t * torch.tanh(x[:, n:] / self._wmax_t)
+        return torch.stack([x[:, :n], w], dim=2).reshape(x.shape[0], 2 * n)
+
+    def vq(self, z, t=0.0, stage: int | None = None) -> torch.Tensor:
+        """q-axis voltage seen by each PLL [V peak], shape ``(batch, n)``.
+
+        Parameters
+        ----------
+        z : array_like, shape (batch, 2n)
+            Points in analysis coordinates.
+        t : float
+            Time [s] (matters only while currents ramp).
+        stage : int, optional
+            Stage index (default: the last).
+        """
+        zz = self.check_z(z)
+        st = torch.full((zz.shape[0],), self.n_stages - 1 if stage is None else int(stage), dtype=torch.long)
+        tt = torch.full((zz.shape[0],), float(t), dtype=DTYPE)
+        cols = self._vq_cols(zz[:, 0::2].T.contiguous(), list(zz[:, 1::2].T.contiguous()), tt, st)
+        # a port whose q-voltage does not depend on the state (decoupled, no id) comes back as a float
+        return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(tt, c) for c in cols], 1)
+
+    def _vq_cols(self, th, w, t, stage):
+        p = self._params(stage)
+        Ir, Ii = self._currents(t, p)
+        c, s, cy, sy = self._geometry(th)
+        a, B, _, _ = self._aB(c, s, cy, sy, p, Ir, Ii)
+        return self._vq(a, B, w)
+
+    def _zeta_cols(self, th, u, t, stage):
+        """zeta_k = u_k - kp_k vq_k on per-sample columns (docs/model.md: the PI integrator)."""
+        vq = self._vq_cols(th, self._w(u), t, stage)
+        return [u[k] - self.kp[k] * vq[k] for k in range(self.n)]
+
+    def _u_of_zeta(self, th, zeta, t, stage, u=None):
+        """Newton on the algebraic loop ``u = kp (a + B w(u)) + zeta`` on per-sample columns.
+
+        Starts from ``u`` (default ``zeta``); stops when the largest step is below 1e-12 of the
+        largest |u| (a few iterations: kp B is about 1e-2), at most 30.
+        """
+        n = self.n
+        u = list(zeta) if u is None else list(u)
+        p = self._params(stage)
+        Ir, Ii = self._currents(t, p)
+        c, s, cy, sy = self._geometry(th)
+        a, B, _, _ = self._aB(c, s, cy, sy, p, Ir, Ii)
+        a = [ak if not isinstance(ak, float) else torch.full_like(u[0], ak) for ak in a]
+        for _ in range(30):
+            w = self._w(u)
+            vq = self._vq(a, B, w)
+            g = [u[k] - self.kp[k] * vq[k] - zeta[k] for k in range(n)]
+            du = _solve(self._loop_matrix(B, w), g)
+            u = [u[k] - du[k] for k in range(n)]
+            step = max(float(d.abs().max()) for d in du) if du[0].numel() else 0.0
+            if not step > 1e-12 * max(1.0, max(float(v.abs().max()) for v in u)):
+                break
+        return u
+
+    def _stage_rows(self, b: int, t, stage) -> tuple[torch.Tensor, torch.Tensor]:
+        tt = torch.as_tensor(t, dtype=DTYPE).reshape(-1).expand(b).contiguous()
+        k = self.n_stages - 1 if stage is None else stage
+        st = torch.as_tensor(k, dtype=torch.long).reshape(-1).expand(b).contiguous()
+        return tt, st
+
+    def zeta(self, z, t=0.0, stage=None) -> torch.Tensor:
+        """The PI integrator states ``zeta_k = u_k - kp_k vq_k`` at points ``z`` [rad/s], ``(batch, n)``.
+
+        Parameters
+        ----------
+        z : array_like, shape (batch, 2n)
+            Points in analysis coordinates.
+        t : float or array_like, shape (batch,)
+            Time [s] (matters only while currents ramp).
+        stage : int or array_like of int, shape (batch,), optional
+            Stage index (default: the last).
+        """
+        zz = self.check_z(z)
+        tt, st = self._stage_rows(zz.shape[0], t, stage)
+        x = self.to_state(zz)
+        n = self.n
+        cols = x.T.contiguous()
+        return torch.stack(self._zeta_cols(cols[:n], list(cols[n:]), tt, st), dim=1)
+
+    def z_from_zeta(self, theta, zeta, t=0.0, stage=None) -> torch.Tensor:
+        """The point whose angles are ``theta`` [rad] and PI integrators ``zeta`` [rad/s].
+
+        The PLL frequencies follow from the algebraic loop ``u = kp vq(theta, w(u)) + zeta``,
+        ``w = wmax tanh(u / wmax)``: the map a switch needs, where theta and zeta are continuous and
+        w jumps with the inputs (docs/model.md).
+
+        Parameters
+        ----------
+        theta, zeta : array_like, shape (batch, n)
+        t : float or array_like, shape (batch,)
+            Time [s].
+        stage : int or array_like of int, shape (batch,), optional
+            Stage index (default: the last).
+
+        Returns
+        -------
+        torch.Tensor, shape (batch, 2n)
+        """
+        th = torch.as_tensor(theta, dtype=DTYPE).reshape(-1, self.n)
+        ze = torch.as_tensor(zeta, dtype=DTYPE).reshape(-1, self.n)
+        if th.shape != ze.shape:
+            raise ValueError(f"theta has shape {tuple(th.shape)}, zeta {tuple(ze.shape)}")
+        tt, st = self._stage_rows(th.shape[0], t, stage)
+        thc = th.T.contiguous()
+        u = self._u_of_zeta(thc, list(ze.T.contiguous()), tt, st)
+        return self.to_z(torch.stack(list(thc) + u, dim=1))
+
+    def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
+        """Map the state across a switch: theta and zeta = u - kp vq are continuous."""
+        n = self.n
+        cols = x.T.contiguous()
+        th, u = cols[:n], list(cols[n:])
+        zeta = self._zeta_cols(th, u, t, old)
+        return torch.stack(list(th) + self._u_of_zeta(th, zeta, t, new, u), dim=1)
+
+    # ------------------------------------------------------------------ equilibrium
+    def _a_of_theta(self, theta: torch.Tensor) -> torch.Tensor:
+        th = theta.reshape(self.n, 1)
+        p = self._tables[-1]
+        c, s, cy, sy = self._geometry(th)
+        a, _, _, _ = self._aB(c, s, cy, sy, p, p["Ir"], p["Ii"])
+        return torch.stack([ak.reshape(()) if not isinstance(ak, float) else torch.tensor(ak, dtype=DTYPE) for ak in a])
+
+    def _solve_equilibrium(self, tol: float = 1e-10, max_iter: int = 50) -> np.ndarray:
+        """Newton on a(theta) = 0 from the paper's eq. 13 guess [rad]."""
+        p = self._tables[-1]
+        guess = []
+        for k in range(self.n):
+            E = complex(p["Er"][k], p["Ei"][k])
+            if abs(E) == 0:
+                raise EquilibriumError(f"port {k + 1} has no open-circuit voltage (E = 0): no synchronous equilibrium")
+            arg = (p["R"][k][k] * p["Ii"][k] + self.w0 * p["L"][k][k] * p["Ir"][k]) / abs(E)
+            guess.append(math.asin(max(-1.0, min(1.0, arg))) + math.atan2(E.imag, E.real))
+        th = torch.tensor(guess, dtype=DTYPE)
+        scale = max(abs(complex(p["Er"][k], p["Ei"][k])) for k in range(self.n))
+        for it in range(max_iter):
+            a = self._a_of_theta(th)
+            if float(a.abs().max()) <= tol * scale:
+                return th.numpy().copy()
+            J = torch.func.jacrev(self._a_of_theta)(th)
+            if not torch.isfinite(J).all() or abs(float(torch.linalg.det(J))) < 1e-12 * scale**self.n:
+                raise EquilibriumError(f"singular Jacobian of a(theta) at Newton iterate {it} (theta = {th.tolist()})")
+            th = th - torch.linalg.solve(J, a)
+        raise EquilibriumError(
+            f"Newton for the equilibrium did not converge in {max_iter} iterations "
+            f"(|a| = {float(self._a_of_theta(th).abs().max()):.3g} V): the operating point may not exist "
+            "(too much current for the grid strength)"
+        )
+
+    def _check_hurwitz(self) -> None:
+        self.eigenvalues = hurwitz_eigenvalues(self.jacobian(), EquilibriumError)
+
+    def label_events(self, ellipsoid, horizon: float) -> tuple:
+        """Two exact early exits for labels (both prove the region is not entered in time).
+
+        * *unreachable*: ``|theta_k - theta_k0| > r_k + wmax_k (T - t)`` for some k, where ``r_k`` is
+          the ellipsoid's half-extent in ``theta_k``; since ``|d theta_k/dt| < wmax_k`` the region
+          cannot be reached by ``T``.
+        * *pole slip*: the point lies in a copy of the ellipsoid shifted by ``2 pi m`` (``m != 0``)
+          in the angles.  The dynamics are ``2 pi``-periodic in each angle and the ellipsoid is
+          positively invariant, so the trajectory stays in that copy: it settles at
+          ``theta0 + 2 pi m`` and never enters the region of ``theta0`` (docs/model.md).
+        """
+        T = torch.tensor(float(horizon), dtype=DTYPE)
+        th0 = torch.as_tensor(self.z0[0::2], dtype=DTYPE)
+        Pinv = np.linalg.inv(ellipsoid.P)
+        r = torch.as_tensor(np.sqrt(ellipsoid.level * np.diag(Pinv))[0::2], dtype=DTYPE)
+        last = self.n_stages - 1
+
+        def slipped(t, z, stage):  # the rows form below, with an early exit while no angle has moved
+            m = torch.round((z[:, 0::2] - th0) / _TWO_PI)
+            moved = (m != 0).any(1)
+            if not bool(moved.any()):
+                return moved
+            zs = z.clone()
+            zs[:, 0::2] -= _TWO_PI * m
+            return moved & ellipsoid.contains(zs) & (stage == last)
+
+        return (
+            Event("cannot reach the initial region within the horizon",
+                  rows=(_unreachable_rows, (th0, r, self._wmax_t, T))),
+            Event("settled at another pole (pole slip)", slipped,
+                  rows=(_slipped_rows, (th0, *ellipsoid.tensors(), last))),
+        )
+
+    def describe(self) -> dict:
+        return {
+            "kind": "PlantSystem",
+            "case": self.case.to_dict(),
+            "stages": [s.to_dict() for s in self.stages],
+        }
