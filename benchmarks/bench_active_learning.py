@@ -26,7 +26,7 @@ import numpy as np
 
 from sampling import ActiveLearner
 from sampling.defaults import FINAL_EPOCHS, ROUND_EPOCHS, TRAIN_BATCH_SIZE, TRAIN_HIDDEN
-from sampling.report import test_metrics
+from sampling.metrics import test_metrics
 from solvers import lyapunov_ellipsoid, seed_system
 from surrogate import StabilitySurrogate
 

@@ -40,7 +40,7 @@ import torch
 
 from sampling import ActiveLearner, error_rates, evaluate
 from sampling.defaults import FINAL_EPOCHS, TRAIN_HIDDEN
-from sampling.models import labeller_for_model
+from sampling.systems import labeller_for_model
 from solvers import PlantSystem, label, lyapunov_ellipsoid
 from solvers.network.description import parse_description
 from solvers.case_files import load_network_case

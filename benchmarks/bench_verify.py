@@ -1,7 +1,7 @@
 """Verified queries against the plain ensemble and the solver alone, on a trained seed-case model.
 
 Loads a model written by ``roa train`` with its system and labelling
-(:func:`sampling.models.load_with_labeller`), draws fresh solver-labelled test points (uniform in
+(:func:`sampling.systems.load_with_labeller`), draws fresh solver-labelled test points (uniform in
 the domain and in the boundary band, :mod:`sampling.evaluation`) and prints side by side, for the
 plain ensemble at its threshold and for ``predict(z, verify=True)`` with the model's margin:
 
@@ -29,8 +29,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout this script sits in
 
 from sampling.evaluation import band_test_set, uniform_test_set  # noqa: E402
-from sampling.models import labeller_for_model, load_with_labeller  # noqa: E402
-from sampling.report import false_stable_bound  # noqa: E402
+from sampling.systems import labeller_for_model, load_with_labeller  # noqa: E402
+from sampling.metrics import false_stable_bound  # noqa: E402
 from surrogate.verify import as_margin  # noqa: E402
 
 

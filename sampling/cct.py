@@ -387,7 +387,7 @@ def run_cct(model, scenario, t_max: float = 1.2, *, out=None, verify: bool = Fal
     -------
     CCTRun
     """
-    from .cct_plots import plot_clearing_traces, plot_fault_trajectory
+    from .plots import plot_clearing_traces, plot_fault_trajectory
 
     t_max, resolution, step, tol = check_seconds(t_max=t_max, resolution=resolution, step=step, tol=tol)
     if verify:

@@ -20,7 +20,7 @@ ROUND_EPOCHS = 25
 #: Epochs of the last, longer fit after the rounds.
 FINAL_EPOCHS = 100
 #: The systems of a case a command works on (``--system``), the first the default; see
-#: :func:`sampling.models.system_for_case`.
+#: :func:`sampling.systems.system_for_case`.
 SYSTEMS = ("pre-fault", "post-fault")
 #: The training label of each system: reaching A_ini within the horizon for the steady plant,
 #: settling after clearing (``roa``, 10 s) for the post-fault plant.

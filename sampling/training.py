@@ -118,7 +118,8 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
 
     from .checkpoint import RoundStore
     from .learner import ActiveLearner
-    from .report import plot_labelled_points, plot_learning_curve, test_metrics
+    from .metrics import test_metrics
+    from .plots import plot_labelled_points, plot_learning_curve
     from .store import LabelStore
 
     out = None if out is None else Path(out)
@@ -201,7 +202,7 @@ def train_case(case, system: str = "pre-fault", *, kind: str | None = None, hori
     ----------
     case : PlantCase
     system : {"pre-fault", "post-fault"}
-        :func:`sampling.models.system_for_case`.
+        :func:`sampling.systems.system_for_case`.
     kind : {"tlroa", "roa"}, optional
         Default :data:`sampling.defaults.DEFAULT_KIND` of ``system``.
     horizon : float, optional
@@ -213,7 +214,7 @@ def train_case(case, system: str = "pre-fault", *, kind: str | None = None, hori
     **options
         Passed to :func:`train_system`.
     """
-    from .models import system_for_case
+    from .systems import system_for_case
 
     sys_, ell = system_for_case(case, system, engine=engine)
     kind = DEFAULT_KIND[system] if kind is None else kind

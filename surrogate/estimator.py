@@ -579,7 +579,7 @@ class StabilitySurrogate(BaseEstimator):
             The system the model will be used with; its ``fingerprint`` must equal the saved one.
         label_fn : callable, optional
             ``z -> bool labels`` of that system, kept as ``label_fn_`` for ``predict(z, verify=True)``
-            (``sampling.models.load_with_labeller`` finds a saved model's system and labeller).
+            (``sampling.systems.load_with_labeller`` finds a saved model's system and labeller).
         out_of_domain : {"warn", "raise", "ignore"}
             Handling of points outside the domain box by the loaded model (the class default;
             the setting the model was saved with is not restored).

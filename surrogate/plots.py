@@ -2,7 +2,7 @@
 
 Every function draws on matplotlib axes it creates (or is given) and returns the figure; axis
 labels carry names and units (``x1 [rad]``).  The backend is the caller's: nothing here
-switches it (pictures of solver output are in :mod:`sampling.solver_plots`).
+switches it (pictures of solver output are in :mod:`sampling.plots`).
 """
 
 from __future__ import annotations

@@ -32,7 +32,7 @@ def assert_one_line_error(rc, err, *fragments):
 def small_training_run(argv, *, n_val, n_val_band, pool_size, n_seed, steps):
     """``run_main(argv)`` of a ``roa train`` with small validation sets, pools and band test sets."""
     import sampling.learner as learner_mod
-    import sampling.report as report_mod
+    import sampling.metrics as metrics_mod
 
     init = learner_mod.ActiveLearner.__init__
     band = learner_mod.band_test_set
@@ -46,5 +46,5 @@ def small_training_run(argv, *, n_val, n_val_band, pool_size, n_seed, steps):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(learner_mod.ActiveLearner, "__init__", small_init)
         mp.setattr(learner_mod, "band_test_set", small_band)
-        mp.setattr(report_mod, "band_test_set", small_band)
+        mp.setattr(metrics_mod, "band_test_set", small_band)
         return run_main(argv)

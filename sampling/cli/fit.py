@@ -18,7 +18,7 @@ def run(args) -> int:
     from surrogate.files import atomic_write_json
 
     from ..defaults import SYSTEMS
-    from ..models import system_for_case
+    from ..systems import system_for_case
     from ..refit import fit_from_store
     from ..store import LabelStore
 

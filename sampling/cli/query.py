@@ -4,7 +4,7 @@
 
 With ``--verify`` the points where the ensemble is unsure (P(stable) within the model's
 verification margin below or above its threshold, :mod:`surrogate.verify`) are labelled by the solver, with
-the system and labelling the model was trained on (:func:`sampling.models.load_with_labeller`);
+the system and labelling the model was trained on (:func:`sampling.systems.load_with_labeller`);
 the ``verified`` column says which.
 """
 
@@ -113,7 +113,7 @@ def run(args) -> int:
             raise CLIError(f"--margin takes one or two numbers >= 0 (below and above the threshold), "
                            f"got {' '.join(map(str, args.margin))}") from None
     if args.verify:
-        from ..models import load_with_labeller
+        from ..systems import load_with_labeller
 
         model = load_with_labeller(mp, args.case)
         if args.margin is None and model.verify_margin_ is None:

@@ -8,8 +8,8 @@ Prints the component table (:meth:`surrogate.SliceReport.table`) and writes the
 cross-section figure (:func:`surrogate.plots.plot_slice`, paper Fig. 7).  Components are checked
 with the solver unless ``--no-verify``; the system for that is rebuilt from ``--case`` or, by
 default, from the plant case recorded in the model's metadata, and must have the fingerprint the
-model was trained for (steady or post-fault plant of the case): :func:`sampling.models.system_for_model`,
-labelled as the model records (:func:`sampling.models.labeller_for_model`).
+model was trained for (steady or post-fault plant of the case): :func:`sampling.systems.system_for_model`,
+labelled as the model records (:func:`sampling.systems.labeller_for_model`).
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def run(args) -> int:
     from surrogate.islands import CONNECTIVITIES
     from surrogate.plots import plot_slice
 
-    from ..models import labeller_for_model, system_for_model
+    from ..systems import labeller_for_model, system_for_model
 
     import matplotlib.pyplot as plt
 

@@ -4,7 +4,7 @@
               [--executor SPEC] --out DIR
 
 ``--system post-fault``: the TLRoA at the clearing instant of the time-varying post-fault plant
-(:func:`sampling.models.system_for_case`), its inputs integrated backwards from t = T to t = 0
+(:func:`sampling.systems.system_for_case`), its inputs integrated backwards from t = T to t = 0
 (:func:`solvers.reverse_time_tlroa`).
 """
 
@@ -28,8 +28,8 @@ def run(args) -> int:
     from solvers import resolve_case, reverse_time_tlroa
 
     from ..executors import open_executor
-    from ..models import system_for_case
-    from ..solver_plots import plot_ellipsoid_projections, plot_tlroa
+    from ..systems import system_for_case
+    from ..plots import plot_ellipsoid_projections, plot_tlroa
 
     case = resolve_case(args.case)
     horizon = case.horizon if args.horizon is None else args.horizon

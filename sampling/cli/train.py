@@ -4,7 +4,7 @@
               [--executor local|processes[=N]|dask[=ADDRESS]] [--store STORE] [--run NAME] --out DIR
 
 ``--system post-fault`` trains the surrogate of the case's post-fault plant
-(:func:`sampling.models.system_for_case`: t = 0 at clearing, the domain of
+(:func:`sampling.systems.system_for_case`: t = 0 at clearing, the domain of
 :func:`solvers.fault_scenario`), by default with the ``roa`` label (settles after clearing); its
 ``model.pt`` is what ``roa cct`` classifies the fault-on trajectory with.
 

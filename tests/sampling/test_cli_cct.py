@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from roa_cli import assert_one_line_error, run_main, small_training_run
 
-from sampling.models import system_for_case, system_for_model
+from sampling.systems import system_for_case, system_for_model
 from solvers import PlantSystem, fault_scenario, save_case, seed_case
 from surrogate import StabilitySurrogate
 

@@ -10,7 +10,7 @@ import torch
 
 from sampling import cli
 from sampling.cli.slice import run as cmd_slice
-from sampling.models import system_for_model
+from sampling.systems import system_for_model
 from solvers import ODESystem
 from surrogate import StabilitySurrogate
 

@@ -1,16 +1,16 @@
-"""What a training run leaves behind: test metrics against fresh solver labels, and figures."""
+"""A trained model's test metrics against fresh solver labels, and the bound on its false-stable rate
+(the figures of a run are :mod:`sampling.plots`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from surrogate.plots import pair_grid, plt
 from surrogate.threshold import clopper_pearson_upper
 from surrogate.verify import as_margin, unsure
 
 from .evaluation import BAND_WIDTH, band_test_set, error_rates, uniform_test_set
 
-__all__ = ["test_metrics", "false_stable_bound", "plot_learning_curve", "plot_labelled_points"]
+__all__ = ["test_metrics", "false_stable_bound"]
 
 
 def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_uniform: int = 20000,
@@ -65,41 +65,3 @@ def false_stable_bound(pred: np.ndarray, y: np.ndarray) -> dict:
     out["n_unstable"], out["n_false_stable"] = n_u, k
     out["false_stable_upper_95"] = clopper_pearson_upper(k, n_u, 0.95) if n_u else float("nan")
     return out
-
-
-def plot_learning_curve(history, path=None):
-    """Validation accuracy against labels used, active learning and uniform baseline."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
-    for ax, key, title in ((axes[0], "val_uniform", "uniform points"), (axes[1], "val_band", "boundary band")):
-        for rows, name, style in ((history.rounds, "active learning", "o-"), (history.baseline, "uniform baseline", "s--")):
-            if rows:
-                ax.plot([r["labels_used"] for r in rows], [100 * r[key]["accuracy"] for r in rows], style, label=name)
-        ax.set_xlabel("labels used [-]")
-        ax.set_ylabel("accuracy [%]")
-        ax.set_title(f"validation accuracy, {title}")
-        ax.grid(alpha=0.3)
-        ax.legend()
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig
-
-
-def plot_labelled_points(system, z, y, path=None, max_points: int = 20000, seed: int = 0):
-    """2-D projections of the labelled points on every coordinate pair (stable green, unstable grey)."""
-    rng = np.random.default_rng(seed)
-    if len(z) > max_points:
-        keep = rng.choice(len(z), max_points, replace=False)
-        z, y = z[keep], y[keep]
-    fig, pairs = pair_grid(system.dim)
-    for (i, j), ax in pairs:
-        ax.scatter(z[~y, i], z[~y, j], s=1, c="0.6", label="unstable", rasterized=True)
-        ax.scatter(z[y, i], z[y, j], s=1, c="tab:green", label="stable", rasterized=True)
-        ax.set_xlim(system.lower[i], system.upper[i])
-        ax.set_ylim(system.lower[j], system.upper[j])
-        ax.set_xlabel(system.labels[i])
-        ax.set_ylabel(system.labels[j])
-    pairs[0][1].legend(markerscale=8, loc="upper right")
-    fig.suptitle(f"labelled points ({len(z)} shown)")
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig

@@ -1,8 +1,8 @@
-"""sampling.models: the system of a case a command trains, with the plant's engine passed through."""
+"""sampling.systems: the system of a case a command trains, with the plant's engine passed through."""
 
 import pytest
 
-from sampling.models import system_for_case
+from sampling.systems import system_for_case
 from solvers import seed_fault_case
 
 
