@@ -43,6 +43,7 @@ def test_threshold_above_one_says_so():  # item 2
     assert r.threshold > 1.0 and r.false_stable_rate == 0.0
 
 
+@pytest.mark.slow
 def test_disk_full_during_train_is_one_line(tmp_path, monkeypatch, capsys):  # item 3
     # torch.save streaming into a file that stops taking bytes raises RuntimeError ("unexpected pos"), a traceback
     import surrogate.files as files

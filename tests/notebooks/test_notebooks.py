@@ -23,6 +23,7 @@ def test_committed_without_outputs(path):
             assert not cell.outputs and cell.execution_count is None, f"{path.name} has stale outputs"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_runs_in_fast_mode(path, tmp_path, monkeypatch):
     monkeypatch.setenv("ROA_NOTEBOOK_FAST", "1")

@@ -94,6 +94,7 @@ def test_samples_interpolate_between_grid_points():
 SEED_CCT = 0.7382
 
 
+@pytest.mark.slow
 def test_guided_confirmation_of_the_seed_cct_from_an_estimate_1ms_off():
     from sampling.cct import CCTEstimate
     from solvers.faults.scenario import fault_scenario, seed_fault_case

@@ -52,6 +52,7 @@ def trained(tmp_path_factory):
     return out, stdout, stderr
 
 
+@pytest.mark.slow
 def test_train_writes_model_metrics_and_figures(trained, seed_system):
     out, stdout, _ = trained
     for name in ("model.pt", "metrics.json", "learning_curve.png", "labelled_points.png"):

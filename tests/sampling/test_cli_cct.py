@@ -41,6 +41,7 @@ def trained(tmp_path_factory):
     return out, stdout
 
 
+@pytest.mark.slow
 def test_train_post_fault_saves_a_model_of_the_post_fault_plant(trained, post):
     out, stdout = trained
     m = json.loads((out / "metrics.json").read_text())
@@ -119,6 +120,7 @@ def test_query_and_slice_take_the_post_fault_model(trained, post, tmp_path):
     assert (tmp_path / "s.png").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_cct_prints_windows_and_writes_figures(trained, tmp_path):
     out, _ = trained
     rc, stdout, stderr = run_main(["cct", "--case", "seed", "--model", out / "model.pt", "--t-max", 0.3,

@@ -76,6 +76,7 @@ def test_train_refuses_a_store_in_use(store, tmp_path, capsys):
     assert rc == 2 and "being written by another run" in err and err.count("\n") == 1, err
 
 
+@pytest.mark.slow
 def test_tlroa_on_a_process_pool(tmp_path, capsys):
     rc, out, err = _run(["tlroa", "--n-initial", 8, "--samples", 2, "--executor", "processes=1",
                          "--out", tmp_path / "t"], capsys)

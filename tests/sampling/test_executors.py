@@ -101,6 +101,7 @@ def test_worker_killed_mid_batch_is_retried(system, points, client, tmp_path):
     np.testing.assert_array_equal(labels, solvers.label(system, points))
 
 
+@pytest.mark.slow
 def test_process_pool_worker_killed_mid_batch_is_retried(system, points, tmp_path):
     """--executor processes=2: a killed worker breaks a plain pool for good; this one starts anew."""
     from solvers.region.labels import _LabelWork
@@ -146,6 +147,7 @@ def test_failing_task_retried_then_raised(points, tmp_path):
                         threads=None)
 
 
+@pytest.mark.slow
 def test_process_pool_and_reverse_runs(system, points, client):
     with open_executor("processes=2") as pool:
         a = solvers.label_details(system, points[:200], executor=pool, batch_size=50)

@@ -111,6 +111,7 @@ _WRITER = textwrap.dedent("""
 """).format(fp=FP)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.0, 0.017])
 def test_sigkill_during_appends_keeps_every_committed_row(tmp_path, delay):
     path = tmp_path / "s.zarr"

@@ -110,6 +110,7 @@ def test_infinite_bus_is_a_2d_fault_case(scenario):
     assert scenario.fault_on.dim == scenario.post_fault.dim == 2 and scenario.post_fault.n_stages == 2
 
 
+@pytest.mark.slow
 def test_cct_by_clearing_times_and_by_the_reverse_time_region_agree(scenario):
     truth = clearing_windows(scenario, 0.8, 0.05, horizon=T)
     assert truth.cct is not None and 0.3 < truth.cct < 0.8 and len(truth.windows) == 1

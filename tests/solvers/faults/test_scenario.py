@@ -214,6 +214,7 @@ def test_fault_then_post_fault_matches_the_scipy_reference():
     np.testing.assert_allclose(ours, ref.to_z(y, tc + tau, stage), rtol=0, atol=2e-5)
 
 
+@pytest.mark.slow
 def test_seed_cct_agrees_with_the_reference_model():
     """The CCT by bisection on the reference model (solve_ivp in (theta, zeta), no plant code) and by the project.
 

@@ -86,6 +86,7 @@ def test_row_step_is_the_eager_step(tab, d):
     torch.testing.assert_close(en, en_ref, rtol=1e-7, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_compiled_engine_gives_the_eager_labels(monkeypatch):
     """Compiled for real: the labels and statuses of the eager engine, times to region to 1e-8 s; then
     a call with other settings and a lone point, neither compiled anew."""

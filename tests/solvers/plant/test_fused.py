@@ -151,6 +151,7 @@ def test_engine_is_a_parameter_of_the_plant(monkeypatch):
         PlantSystem(seed_case(), engine="gpu")
 
 
+@pytest.mark.slow
 def test_a_fault_scenario_passes_its_engine_to_both_plants(monkeypatch):
     from solvers import fault_scenario, seed_fault_case
     from solvers.faults.clearing import clearing_outcomes
