@@ -21,6 +21,8 @@ from typing import Callable
 
 import numpy as np
 
+from .checks import positive_int
+
 __all__ = ["run_batches", "batch_bounds", "check_executor", "DEFAULT_RETRIES"]
 
 #: Resubmissions of a failed task before its error is raised.
@@ -64,8 +66,7 @@ def check_executor(executor) -> None:
 
 def batch_bounds(n: int, batch_size: int) -> list[tuple[int, int]]:
     """``[(lo, hi), ...]`` covering ``range(n)`` in batches of at most ``batch_size``."""
-    if batch_size < 1:
-        raise ValueError(f"batch_size must be positive, got {batch_size}")
+    batch_size = positive_int("batch_size", batch_size)
     return [(lo, min(lo + batch_size, n)) for lo in range(0, n, batch_size)]
 
 

@@ -22,6 +22,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
+from .checks import positive_int
+
 DTYPE = torch.float64
 
 __all__ = ["ODESystem", "Box", "as_batch", "hurwitz_eigenvalues", "DTYPE"]
@@ -257,8 +259,7 @@ class ODESystem:
     ) -> None:
         if not callable(f):
             raise ValueError("f must be callable as f(t, x)")
-        if int(dim) != dim or dim < 1:
-            raise ValueError(f"dim must be a positive integer, got {dim!r}")
+        dim = positive_int("dim", dim)
         self._f = f
         self._f_checked = False
         self.name = str(name)

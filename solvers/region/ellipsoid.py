@@ -17,6 +17,7 @@ import scipy.stats
 import torch
 from scipy.stats import qmc
 
+from ..ode.checks import positive_int, positive_number
 from ..ode.system import DTYPE, ODESystem, hurwitz_eigenvalues
 
 __all__ = ["Ellipsoid", "lyapunov_ellipsoid", "quadratic_rows", "sphere_points"]
@@ -27,8 +28,7 @@ def sphere_points(n: int, dim: int, seed: int = 0) -> np.ndarray:
 
     For ``dim == 2`` the points are equally spaced angles with a seeded random offset.
     """
-    if n < 1:
-        raise ValueError(f"n must be positive, got {n}")
+    n = positive_int("n", n)
     if dim == 1:
         return np.where(np.arange(n) % 2 == 0, 1.0, -1.0).reshape(n, 1)
     if dim == 2:
@@ -158,8 +158,7 @@ def lyapunov_ellipsoid(
     ValueError
         If ``level`` or ``Q`` is invalid, the Jacobian is not Hurwitz, or no level passes.
     """
-    if not (np.isfinite(level) and level > 0):
-        raise ValueError(f"level must be positive and finite, got {level!r}")
+    level = positive_number("level", level)
     dim = system.dim
     Qm = np.eye(dim) if Q is None else np.asarray(Q, dtype=np.float64)
     if Qm.shape != (dim, dim):

@@ -17,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..ode.checks import positive_int, positive_number
 from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
 from ..ode.integrator import integrate
 from ..ode.parallel import DEFAULT_RETRIES, run_batches
@@ -132,15 +133,12 @@ def reverse_time_tlroa(
     worker_threads : int or None
         torch threads in each worker (default 1; ``None``: leave them).
     """
-    T = float(horizon)
-    if not (np.isfinite(T) and T > 0):
-        raise ValueError(f"horizon must be positive and finite, got {horizon!r}")
+    T = positive_number("horizon [s]", horizon)
     if n_samples < 0:
         raise ValueError(f"n_samples must be >= 0, got {n_samples}")
     ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(system)
     if initial is None:
-        if n_initial < 1:
-            raise ValueError(f"n_initial must be positive, got {n_initial}")
+        n_initial = positive_int("n_initial", n_initial)
         z_ini = ell.sample_surface(int(n_initial), seed=seed)
     else:
         z_ini = system.check_z(initial, "initial").numpy()
