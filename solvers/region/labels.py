@@ -11,7 +11,7 @@ escape box or fails numerically is labelled False and counted in the status.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -24,8 +24,8 @@ from ..ode.parallel import DEFAULT_RETRIES, run_batches
 from ..ode.status import Status
 from ..ode.system import ODESystem
 
-__all__ = ["LabelResult", "Labeller", "label", "label_details", "labeller", "region_event", "KINDS", "ROA_HORIZON",
-           "LABEL_RTOL", "LABEL_ATOL"]
+__all__ = ["LabelResult", "Along", "along_times", "Labeller", "label", "label_details", "labeller", "region_event",
+           "KINDS", "ROA_HORIZON", "LABEL_RTOL", "LABEL_ATOL"]
 
 KINDS = ("tlroa", "roa")
 #: Default horizon of the ``roa`` label [s]: settles (enters A_ini) within 10 s.
@@ -92,6 +92,9 @@ class LabelResult:
         The system's fingerprint.
     level : float
         Level of the initial region used.
+    along : Along or None
+        The states the runs passed at the ``along`` times, with their own exact labels (only when
+        :func:`label_details` was asked for them).
     """
 
     labels: np.ndarray
@@ -101,6 +104,52 @@ class LabelResult:
     horizon: float
     fingerprint: str
     level: float
+    along: "Along | None" = None
+
+
+@dataclass(frozen=True)
+class Along:
+    """States passed by labelled runs, each with its own label: labels at no extra simulation.
+
+    A run from ``z`` that enters the initial region at ``t_e`` (or never) says of the state
+    ``z(t)`` it passes at time ``t`` that its own run enters at ``t_e - t``: ``z(t)`` is stable
+    for the horizon T when ``t_e - t <= T``.  The runs go on to ``T + max(times)`` so that this
+    holds for every ``t`` asked for; the pole-slip and unreachable early exits stay exact.  As
+    for any label, an entry is seen at the end of the step that made it, so a state whose own
+    entry falls within a step of T may get the other label from a run of its own (1 in 2,000 of
+    the states passed in the first 0.3 s at d = 8, none of those in the first 0.15 s:
+    ``benchmarks/along_labels.py``).
+
+    Attributes
+    ----------
+    z : ndarray, shape (m, dim)
+        The states passed (analysis coordinates), those of runs still going at their time.
+    labels : ndarray of bool, shape (m,)
+    origin : ndarray of int, shape (m,)
+        Row of the labelled point whose run passed each state.
+    t : ndarray, shape (m,)
+        Time after that point at which it was passed [s].
+    time_to_region : ndarray, shape (m,)
+        Each state's own time to the initial region [s] (``inf`` where its label is False).
+    """
+
+    z: np.ndarray
+    labels: np.ndarray
+    origin: np.ndarray
+    t: np.ndarray
+    time_to_region: np.ndarray
+
+    @staticmethod
+    def concat(parts: "list[tuple[int, Along]]", dim: int) -> "Along":
+        """One :class:`Along` of the parts ``(row offset, part)`` of a labelling call's batches."""
+        parts = [(lo, a) for lo, a in parts if a is not None]
+        if not parts:
+            return Along(np.zeros((0, dim)), np.zeros(0, bool), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
+
+        def cat(f):
+            return np.concatenate([a.origin + lo if f == "origin" else getattr(a, f) for lo, a in parts])
+
+        return Along(*(cat(f) for f in ("z", "labels", "origin", "t", "time_to_region")))
 
 
 def _resolve(system, kind, horizon, roa_horizon):
@@ -147,26 +196,46 @@ class _LabelWork:
     dt: float | None
     chunk: int
     modulo_period: bool = False
+    along: tuple[float, ...] = ()
 
-    def __call__(self, zz) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def __call__(self, zz) -> tuple:
         zz = torch.as_tensor(zz, dtype=torch.float64)
+        # the runs go on past T by the latest along time: the label of z(t) asks for entry by t + T
+        t_end = self.T + (max(self.along) if self.along else 0.0)
         # the system's own early exits (pole slips, unreachable angles) prove strict labels; modulo the
         # periods a slip is no failure, so they are left out
-        own = () if self.modulo_period else self.system.label_events(self.ellipsoid, self.T)
+        own = () if self.modulo_period else self.system.label_events(self.ellipsoid, t_end)
         events = (region_event(self.system, self.ellipsoid, self.modulo_period), *own)
         n = zz.shape[0]
         labels = np.zeros(n, dtype=bool)
         ttr = np.full(n, np.inf)
         status = np.zeros(n, dtype=np.int8)
+        passed = []
         for s in range(0, n, self.chunk):
             part = zz[s : s + self.chunk]
-            sol = integrate(self.system, part, 0.0, self.T, method=self.method, rtol=self.rtol, atol=self.atol,
-                            dt=self.dt, events=events)
-            hit = ((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy()
+            sol = integrate(self.system, part, 0.0, t_end, method=self.method, rtol=self.rtol, atol=self.atol,
+                            dt=self.dt, events=events, t_eval=self.along or None)
+            entry = np.where(((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy(), sol.t.numpy(), np.inf)
+            hit = entry <= self.T * (1 + 1e-12)
             labels[s : s + self.chunk] = hit
-            ttr[s : s + self.chunk] = np.where(hit, sol.t.numpy(), np.inf)
+            ttr[s : s + self.chunk] = np.where(hit, entry, np.inf)
             status[s : s + self.chunk] = sol.status.numpy()
-        return labels, ttr, status
+            if self.along:
+                passed.append((s, self._passed(sol, entry)))
+        along = Along.concat(passed, self.system.dim) if self.along else None
+        return labels, ttr, status, along
+
+    def _passed(self, sol, entry: np.ndarray) -> Along:
+        """The states of ``sol`` at the along times, labelled by their own entry times."""
+        te = np.asarray(self.along)
+        ze = sol.z_eval.numpy()                                    # (batch, m, dim), NaN once a run stopped
+        # runs that failed numerically are no evidence for the states they passed
+        sound = np.isin(sol.status.numpy(), (int(Status.EVENT), int(Status.FINISHED), int(Status.ESCAPED)))
+        ok = np.isfinite(ze).all(2) & sound[:, None]
+        rows, cols = np.nonzero(ok)
+        own = entry[rows] - te[cols]
+        y = own <= self.T * (1 + 1e-12)
+        return Along(ze[rows, cols], y, rows.astype(np.int64), te[cols], np.where(y, own, np.inf))
 
 
 def label_details(
@@ -189,6 +258,7 @@ def label_details(
     retries: int = DEFAULT_RETRIES,
     worker_threads: int | None = 1,
     modulo_period: bool = False,
+    along: Sequence[float] | None = None,
 ) -> LabelResult:
     """Stability labels from forward runs with early exit, with times-to-region and statuses.
 
@@ -238,6 +308,12 @@ def label_details(
         (:attr:`ODESystem.periodic`) as entering A_ini (default False: strict, a pole slip is a
         loss of synchronism, as the plant's labels are).  The system's own early exits are then
         not used.
+    along : sequence of float, optional
+        Times after the start [s], each > 0 (none: as None): also return the states each run passes at these
+        times, with their own exact labels (:class:`Along`, ``result.along``), at the cost of
+        running every run up to ``horizon + max(along)`` instead of ``horizon``.  For systems
+        with one stage, whose flow does not depend on the time (what reverse-time runs assume
+        too).
 
     Raises
     ------
@@ -256,25 +332,42 @@ def label_details(
     if modulo_period and not getattr(system, "periodic", None):
         raise ValueError(f"modulo_period=True needs periodic coordinates, and system {system.name!r} declares none "
                          "(ODESystem(..., periodic={index: period}))")
-    work = _LabelWork(system, ell, T, method, float(rtol), float(atol), dt, int(chunk), bool(modulo_period))
+    times = along_times(system, along)
+    work = _LabelWork(system, ell, T, method, float(rtol), float(atol), dt, int(chunk), bool(modulo_period), times)
     n = zz.shape[0]
     labels = np.zeros(n, dtype=bool)
     ttr = np.full(n, np.inf)
     status = np.zeros(n, dtype=np.int8)
+    passed = []
     if batch_size is None:
         batch_size = int(chunk) if executor is None else int(min(5000, max(250, -(-n // 4))))
     batch_size = max(1, min(int(batch_size), max(n, 1)))
 
     def take(lo, hi, got):
-        labels[lo:hi], ttr[lo:hi], status[lo:hi] = got
+        labels[lo:hi], ttr[lo:hi], status[lo:hi], part = got
+        passed.append((lo, part))
         if on_batch is not None:
-            on_batch(lo, hi, LabelResult(*got, kind, T, system.fingerprint, ell.level))
+            on_batch(lo, hi, LabelResult(*got[:3], kind, T, system.fingerprint, ell.level, part))
         if progress is not None:
             progress(hi - lo)
 
     run_batches(work, zz.numpy(), executor, batch_size=batch_size, on_result=take, retries=retries,
                 threads=worker_threads)
-    return LabelResult(labels, ttr, status, kind, T, system.fingerprint, ell.level)
+    res = Along.concat(sorted(passed, key=lambda p: p[0]), system.dim) if times else None
+    return LabelResult(labels, ttr, status, kind, T, system.fingerprint, ell.level, res)
+
+
+def along_times(system: ODESystem, along) -> tuple[float, ...]:
+    """``along`` as a sorted tuple of distinct positive finite times [s] (empty for None or none given)."""
+    if along is None:
+        return ()
+    if isinstance(along, (str, bytes)) or not hasattr(along, "__iter__"):
+        raise ValueError(f"along must be a sequence of times [s], got {along!r}")
+    ts = [positive_number("along times [s]", v) for v in along]
+    if ts and int(system.n_stages) != 1:
+        raise ValueError(f"{system.name}: along needs a system with one stage (its inputs constant in time): a state "
+                         "passed in a later stage is not a start of the same system")
+    return tuple(sorted(set(ts)))
 
 
 def label(system: ODESystem, z, *args, **options) -> np.ndarray:

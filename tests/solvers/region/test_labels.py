@@ -197,3 +197,66 @@ def test_modulo_period_needs_periodic_coordinates():
     with pytest.raises(ValueError, match="periodic: coordinate 3 is not an index"):
         solvers.ODESystem(lambda t, x: -x, 1, [0.0], [-1.0], [1.0], periodic={3: 1.0})
     assert solvers.seed_system().periodic == {0: 2 * np.pi, 2: 2 * np.pi}
+
+
+def test_states_passed_along_the_runs_get_their_closed_form_labels():
+    """x' = -x in 2-D, A_ini the disc of radius r: a run from |x0| enters at ln(|x0| / r), and the state
+    it passes at t (radius |x0| e^-t) enters t earlier; stable for T exactly when ln(|x0| / r) - t <= T."""
+    from solvers import Ellipsoid
+
+    system = ODESystem(lambda t, x: -x, 2, [0.0, 0.0], [-40.0, -40.0], [40.0, 40.0])
+    r_in, T = 0.1, 2.0
+    ell = Ellipsoid(np.zeros(2), np.eye(2), r_in ** 2, -np.eye(2), 2 * np.eye(2))
+    # enters at ln(radius / 0.1); each radius is well away from the thresholds 0.1 e^(T + t) of the
+    # times t asked for (an entry is seen at the end of the step that made it)
+    radius = np.array([0.5, 0.65, 1.0, 1.6, 3.0, 30.0])
+    z = np.stack([radius / math.sqrt(2), radius / math.sqrt(2)], axis=1)
+    times = (0.1, 0.5, 1.0)
+    res = label_details(system, z, T, ellipsoid=ell, along=times, rtol=1e-10, atol=1e-10)
+    entry = np.log(radius / r_in)
+    np.testing.assert_array_equal(res.labels, entry <= T)
+    a = res.along
+    assert a.z.shape[1] == 2 and set(a.t) <= set(times)
+    # a run stops on entering A_ini: it passes only the times before its entry
+    np.testing.assert_array_equal(np.bincount(a.origin, minlength=len(z)),
+                                  [sum(t < e for t in times) for e in entry])
+    np.testing.assert_allclose(np.linalg.norm(a.z, axis=1), radius[a.origin] * np.exp(-a.t), rtol=1e-7)
+    np.testing.assert_array_equal(a.labels, entry[a.origin] - a.t <= T)
+    # an entry is seen at the end of the step that made it: at most one step late
+    lag = a.time_to_region[a.labels] - (entry[a.origin] - a.t)[a.labels]
+    assert np.all((lag > -1e-9) & (lag < 0.05)), lag
+    assert np.all(np.isinf(a.time_to_region[~a.labels]))
+    # a run that is not stable for T passes states that are: ln 16 - 1 < 2 < ln 16 - 0.5
+    assert not res.labels[3]
+    assert a.labels[(a.origin == 3) & (a.t == 1.0)].tolist() == [True]
+    assert a.labels[(a.origin == 3) & (a.t == 0.5)].tolist() == [False]
+
+
+def test_along_labels_agree_with_fresh_labels_of_the_states_passed(seed_system):
+    rng = np.random.default_rng(3)
+    z = rng.uniform(seed_system.lower, seed_system.upper, (1500, 4))
+    plain = label_details(seed_system, z)
+    res = label_details(seed_system, z, along=(0.05, 0.1, 0.15), batch_size=400)
+    # the runs go on to T + 0.15 s, the labels of the points themselves are the same
+    np.testing.assert_array_equal(res.labels, plain.labels)
+    np.testing.assert_allclose(res.time_to_region, plain.time_to_region, rtol=1e-9)  # steps fit the longer span
+    a = res.along
+    assert len(a.labels) > 2 * len(z) and 0.05 < a.labels.mean() < 0.95
+    inside = seed_system.in_domain(torch.as_tensor(a.z)).numpy()
+    np.testing.assert_array_equal(label(seed_system, a.z[inside]), a.labels[inside])
+
+
+@pytest.mark.parametrize("along, match", [
+    ((0.1, -0.2), "along times"), ((float("nan"),), "along times"),
+    (0.1, "sequence of times"), (("0.1",), "along times"),
+])
+def test_bad_along_times_are_one_line_errors(seed_system, along, match):
+    with pytest.raises(ValueError, match=match) as exc:
+        label_details(seed_system, seed_system.z0, along=along)
+    assert "\n" not in str(exc.value)
+
+
+def test_along_needs_a_system_of_one_stage(post_fault):
+    with pytest.raises(ValueError, match="along needs a system with one stage"):
+        label_details(post_fault, post_fault.z0, along=(0.1,))
+    assert label_details(post_fault, post_fault.z0, along=()).along is None   # no times: none asked for
