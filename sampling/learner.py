@@ -23,7 +23,8 @@ import numpy as np
 import torch
 
 from solvers import ODESystem, label_details, lyapunov_ellipsoid, reverse_time_tlroa
-from solvers.region.labels import KINDS, ROA_HORIZON
+from solvers.ode.checks import positive_int, positive_number
+from solvers.region.labels import KINDS, ROA_HORIZON, along_times
 from surrogate import StabilitySurrogate
 
 from .acquisition import acquisition_scores, select_diverse
@@ -108,6 +109,14 @@ class ActiveLearner:
         The labelled-data store: every labelled batch is appended as it finishes, and a point
         the store already holds (a run killed mid-round and started again) is read back, not
         simulated again.
+    along : sequence of float, optional
+        Times after the start [s] at which the states that the runs of the uniform design and of
+        the acquired batches pass are labelled too, exactly and at no extra simulation
+        (:func:`solvers.label_details`'s ``along``); those inside the domain join the training
+        data as source ``"along"`` (stored too) and count nothing against the budget, which
+        counts simulations.  Runs from points near the boundary stay near it for a while, so
+        short times give labels where they are scarce.  Default: none.  Needs a system with one
+        stage.
     """
 
     def __init__(
@@ -139,11 +148,11 @@ class ActiveLearner:
         reverse_options: dict | None = None,
         executor=None,
         store=None,
+        along=None,
     ) -> None:
         if kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
-        if not (np.isfinite(horizon) and horizon > 0):
-            raise ValueError(f"horizon must be positive, got {horizon!r}")
+        horizon = positive_number("horizon [s]", horizon)
         for nm, v in (("initial_fraction", initial_fraction), ("reverse_fraction", reverse_fraction)):
             if not 0 <= v < 1:
                 raise ValueError(f"{nm} must lie in [0, 1), got {v}")
@@ -160,22 +169,14 @@ class ActiveLearner:
         self.pool_size = int(pool_size)
         self.initial_fraction = float(initial_fraction)
         self.reverse_fraction = float(reverse_fraction)
-        if int(seed_every) < 1:
-            raise ValueError(f"seed_every must be positive, got {seed_every}")
-        self.seed_every = int(seed_every)
+        self.seed_every = positive_int("seed_every", seed_every)
         self.acquisition = acquisition
         self.patience = int(patience)
         self.min_improvement = float(min_improvement)
         self.baseline = bool(baseline)
-        if int(baseline_every) < 1:
-            raise ValueError(f"baseline_every must be positive, got {baseline_every}")
-        self.baseline_every = int(baseline_every)
-        if final_epochs is not None and int(final_epochs) < 1:
-            raise ValueError(f"final_epochs must be positive, got {final_epochs}")
-        self.final_epochs = None if final_epochs is None else int(final_epochs)
-        if round_epochs is not None and int(round_epochs) < 1:
-            raise ValueError(f"round_epochs must be positive, got {round_epochs}")
-        self.round_epochs = None if round_epochs is None else int(round_epochs)
+        self.baseline_every = positive_int("baseline_every", baseline_every)
+        self.final_epochs = None if final_epochs is None else positive_int("final_epochs", final_epochs)
+        self.round_epochs = None if round_epochs is None else positive_int("round_epochs", round_epochs)
         self.progress = bool(progress)
         self.label_options = dict(label_options or {})
         if "roa_horizon" in self.label_options:  # the older spelling, through label_options
@@ -186,14 +187,13 @@ class ActiveLearner:
         if roa_horizon is not None and kind != "roa":
             raise ValueError(f"roa_horizon ({roa_horizon!r}) is the label horizon of kind 'roa'; kind {kind!r} "
                              "labels within horizon")
-        self.roa_horizon = float(ROA_HORIZON if roa_horizon is None else roa_horizon)
-        if not (np.isfinite(self.roa_horizon) and self.roa_horizon > 0):
-            raise ValueError(f"roa_horizon must be positive, got {roa_horizon!r}")
+        self.roa_horizon = positive_number("roa_horizon [s]", ROA_HORIZON if roa_horizon is None else roa_horizon)
         self.reverse_options = dict(reverse_options or {})
         unknown = sorted(set(self.reverse_options) - {"method", "rtol", "atol"})
         if unknown:
             raise ValueError(f"reverse_options takes method, rtol and atol, got {', '.join(map(repr, unknown))}")
         self.executor, self.store = executor, store
+        self.along = along_times(system, along)
         if store is not None:  # the stored rows must answer this learner's question
             store.require_settings(modulo_period=bool(self.label_options.get("modulo_period", False)))
         self._round_now = 0
@@ -202,37 +202,70 @@ class ActiveLearner:
 
     # ------------------------------------------------------------------ oracle
     def _label(self, z: np.ndarray, desc: str = "labelling", show: bool | None = None,
-               source: str = "acquired") -> tuple[np.ndarray, np.ndarray]:
+               source: str = "acquired", along: bool = False) -> tuple[np.ndarray, np.ndarray, tuple | None]:
         """Solver labels and times-to-region under a progress bar (counting labels).
 
         With a store, points it already holds are read back and each new batch is appended
-        as it finishes (tagged with ``source`` and the current round).
+        as it finishes (tagged with ``source`` and the current round).  With ``along`` (and
+        the learner's :attr:`along` times) also ``(z, y)`` of the in-domain states the runs
+        passed, else None; the store does not keep which run passed a state, so there every
+        point is run again and only what it lacks is appended.
         """
+        times = self.along if along else ()
         n = len(z)
         y = np.zeros(n, dtype=bool)
         s = np.full(n, np.inf)
         todo = np.arange(n)
+        known = np.zeros(n, bool)
         st = self.store
         if st is not None and n:
             found, rows = st.lookup(z, kind=self.kind, horizon=self.label_horizon)
             if found.any():
                 old = st.read()
                 y[found], s[found] = old.label[rows[found]], old.time_to_region[rows[found]]
-                todo = np.nonzero(~found)[0]
+                known = found
+                if not times:
+                    todo = np.nonzero(~found)[0]
+        passed = []
 
         def keep(lo, hi, r):
-            if st is not None:
-                st.append(z[todo[lo:hi]], r.labels, kind=self.kind, horizon=r.horizon, source=source,
-                          round=self._round_now, time_to_region=r.time_to_region, status=r.status)
+            rows_ = todo[lo:hi]
+            passed.append(self._in_domain(r.along, rows_))
+            if st is None:
+                return
+            new = ~known[rows_]
+            if new.any():
+                st.append(z[rows_][new], r.labels[new], kind=self.kind, horizon=r.horizon, source=source,
+                          round=self._round_now, time_to_region=r.time_to_region[new], status=r.status[new])
+            a = passed[-1]
+            if a is not None and len(a[1]):
+                fresh = ~st.lookup(a[0], kind=self.kind, horizon=r.horizon)[0]
+                st.append(a[0][fresh], a[1][fresh], kind=self.kind, horizon=r.horizon, source="along",
+                          round=self._round_now, time_to_region=a[2][fresh])
 
         with _progress(self.progress if show is None else show, n, desc) as bar:
             bar.update(n - len(todo))
             if len(todo):
                 r = label_details(self.system, z[todo], self.label_horizon, self.kind, ellipsoid=self.ellipsoid,
                                   executor=self.executor, batch_size=None if self.executor is not None else 5000,
-                                  progress=bar.update, on_batch=keep, **self.label_options)
+                                  progress=bar.update, on_batch=keep, along=times or None, **self.label_options)
                 y[todo], s[todo] = r.labels, r.time_to_region
-        return y, s
+        if not times:
+            return y, s, None
+        # in the order of the points whatever order the batches finished in (an executor's)
+        parts = sorted((p for p in passed if p is not None), key=lambda p: p[3])
+        dim = self.system.dim
+        return (y, s, (np.concatenate([p[0] for p in parts]) if parts else np.zeros((0, dim)),
+                       np.concatenate([p[1] for p in parts]) if parts else np.zeros(0, bool)))
+
+    def _in_domain(self, along, rows: np.ndarray):
+        """``(z, y, time_to_region, first row)`` of the passed states inside the domain, in the order of ``rows``."""
+        if along is None:
+            return None
+        inside = self.system.in_domain(torch.as_tensor(along.z)).numpy() if len(along.z) else np.zeros(0, bool)
+        order = np.argsort(rows[along.origin[inside]], kind="stable")
+        return (along.z[inside][order], along.labels[inside][order], along.time_to_region[inside][order],
+                int(rows.min()) if len(rows) else 0)
 
     @property
     def label_horizon(self) -> float:
@@ -332,8 +365,7 @@ class ActiveLearner:
         label_budget, batch_size = int(label_budget), int(batch_size)
         if label_budget < 50:
             raise ValueError(f"label_budget must be at least 50, got {label_budget}")
-        if batch_size < 1:
-            raise ValueError(f"batch_size must be positive, got {batch_size}")
+        batch_size = positive_int("batch_size", batch_size)
         self._batch_size = batch_size  # part of the settings a resumed run must share
         store = RoundStore(self.workdir) if self.workdir is not None else None
         if store is not None and store.exists():
@@ -382,7 +414,7 @@ class ActiveLearner:
         seeds.add(s_dirs, rend, rep=rep)
         uz = uniform_points(self.lower, self.upper, n_uni, rng)
         t = time.perf_counter()
-        uy, _ = self._label(uz, "labelling (initial)", source="uniform")
+        uy, _, u_along = self._label(uz, "labelling (initial)", source="uniform", along=True)
         label_s = time.perf_counter() - t
         state = LearnerState(
             round=0, labels_used=n_rev + n_uni, label_budget=label_budget, z=np.zeros((0, dim)),
@@ -392,6 +424,8 @@ class ActiveLearner:
         )
         state.add(rz, np.ones(len(rz), bool), "reverse")
         state.add(uz, uy, "uniform")
+        if u_along is not None:
+            state.add(*u_along, "along")
         train_s = self._fit(state.model, state.z, state.y, warm=False)
         rec = self._record(state, label_s, train_s, n_rev)
         state.history.rounds.append(rec)
@@ -453,10 +487,12 @@ class ActiveLearner:
         radius = 0.5 / max(n_fwd, 1) ** (1.0 / max(dim - 1, 1))
         pick = top[select_diverse(zs, score[top], n_fwd, radius, avoid=avoid)]
         nz = pool[pick]
-        ny, _ = self._label(nz, f"labelling (round {rnd})")
+        ny, _, n_along = self._label(nz, f"labelling (round {rnd})", along=True)
         label_s = time.perf_counter() - t
         state.add(rz, np.ones(len(rz), bool), "reverse")
         state.add(nz, ny, "acquired")
+        if n_along is not None:
+            state.add(*n_along, "along")
         state.labels_used = used + n_seed_runs + len(nz)
         train_s = self._fit(model, state.z, state.y, warm=True, epochs=self.round_epochs)
         rec = self._record(state, label_s, train_s, n_seed_runs)
@@ -499,7 +535,7 @@ class ActiveLearner:
         if need > 0:
             rng = np.random.default_rng([self.seed, state.round, 7])
             nz = uniform_points(self.lower, self.upper, need, rng)
-            ny, _ = self._label(nz, "labelling (baseline)", source="baseline")
+            ny, _, _ = self._label(nz, "labelling (baseline)", source="baseline")
             state.base_z, state.base_y = np.vstack([state.base_z, nz]), np.concatenate([state.base_y, ny])
         m = self.new_model()
         self._fit(m, state.base_z, state.base_y, warm=False)
@@ -514,6 +550,7 @@ class ActiveLearner:
             out["roa_horizon"] = self.roa_horizon
         if getattr(self, "_batch_size", None) is not None:
             out["batch_size"] = self._batch_size
+        out["along"] = list(self.along)
         return out
 
     def _save(self, store, state: LearnerState) -> None:
@@ -524,7 +561,7 @@ class ActiveLearner:
         for key, mine in self._settings().items():
             if key in ("batch_size", "roa_horizon") and key not in meta:
                 continue  # a checkpoint written before these were recorded
-            if meta.get(key) != mine:
+            if meta.get(key, [] if key == "along" else None) != mine:  # no along times before they were recorded
                 raise ValueError(
                     f"checkpoint in {self.workdir} was made with {key} = {meta.get(key)!r}, this run has {mine!r}"
                 )

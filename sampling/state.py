@@ -23,7 +23,7 @@ __all__ = ["History", "LearnerState", "SOURCES"]
 
 #: Codes of ``LearnerState.source``: how each training point was made (the store's codes,
 #: :data:`sampling.store.STORE_SOURCES`, of the training sources).
-SOURCES = {k: STORE_SOURCES[k] for k in ("uniform", "reverse", "acquired")}
+SOURCES = {k: STORE_SOURCES[k] for k in ("uniform", "reverse", "acquired", "along")}
 
 
 @dataclass

@@ -11,7 +11,7 @@ Layout (zarr format 3, readable with plain ``zarr.open_group(path, mode="r")``):
         time_to_region (n,)     float64   [s], inf where not known or not entered
         status         (n,)     int8      solver status (solvers.Status; -1: none, a reverse run's sample)
         round          (n,)     int32     active-learning round (-1: outside the loop)
-        source         (n,)     int8      SOURCES: uniform, acquired, reverse, validation, test, baseline
+        source         (n,)     int8      SOURCES: uniform, acquired, reverse, validation, test, baseline, along
 
 An append writes the rows of every array first and the group's ``rows`` attribute last; every
 zarr file write is atomic (write then rename, zarr >= 3.1.3), every chunk carries a CRC32C, so ``rows`` always counts complete rows.  A kill
@@ -35,7 +35,7 @@ from .locks import ExclusiveLock
 __all__ = ["LabelStore", "StoreError", "StoredLabels", "STORE_SOURCES", "KIND_CODES", "answers"]
 
 #: Codes of the ``source`` array.
-STORE_SOURCES = {"uniform": 0, "reverse": 1, "acquired": 2, "validation": 3, "test": 4, "baseline": 5}
+STORE_SOURCES = {"uniform": 0, "reverse": 1, "acquired": 2, "validation": 3, "test": 4, "baseline": 5, "along": 6}
 #: Codes of the ``kind`` array.
 KIND_CODES = {kind: code for code, kind in enumerate(KINDS)}  # the solvers' kinds, in their order: 0 tlroa, 1 roa
 _FIELDS = {"label": "bool", "kind": "int8", "horizon": "float64", "time_to_region": "float64",

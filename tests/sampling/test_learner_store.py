@@ -55,6 +55,22 @@ def test_same_seed_same_labels_and_model(first, system, template, tmp_path):
     assert np.max(np.abs(model.predict_proba(z) - model2.predict_proba(z))) <= 1e-5
 
 
+def _die_in_round_2(monkeypatch):
+    """Make the learner stop in round 2 once its batch is labelled (in the store), not yet checkpointed;
+    returns the real fit to put back."""
+    real_fit = ActiveLearner._fit
+    fits = []
+
+    def fit_then_die(self, model, z, y, warm, **options):
+        fits.append(len(z))
+        if len(fits) == 3:
+            raise _Stop
+        return real_fit(self, model, z, y, warm, **options)
+
+    monkeypatch.setattr(ActiveLearner, "_fit", fit_then_die)
+    return real_fit
+
+
 class _Stop(Exception):
     pass
 
@@ -62,16 +78,7 @@ class _Stop(Exception):
 def test_stopped_mid_round_resumes_from_store(first, system, template, tmp_path, monkeypatch):
     _, _, data = first
     path, work = tmp_path / "s.zarr", tmp_path / "ckpt"
-    real_fit = ActiveLearner._fit
-    fits = []
-
-    def fit_then_die(self, model, z, y, warm, **options):
-        fits.append(len(z))
-        if len(fits) == 3:  # round 2 has labelled its batch (in the store), not yet checkpointed
-            raise _Stop
-        return real_fit(self, model, z, y, warm, **options)
-
-    monkeypatch.setattr(ActiveLearner, "_fit", fit_then_die)
+    real_fit = _die_in_round_2(monkeypatch)
     with _store(path, system) as st, pytest.raises(_Stop):
         _run(system, template, st, workdir=work)
     with LabelStore(path, "run", mode="r") as st:
@@ -98,3 +105,58 @@ def test_stopped_mid_round_resumes_from_store(first, system, template, tmp_path,
     assert sum(simulated) == (after.source[len(before):] != STORE_SOURCES["reverse"]).sum()
     for k in ("z", "label", "source", "round"):
         np.testing.assert_array_equal(np.sort(getattr(after, k), axis=0), np.sort(getattr(data, k), axis=0))
+
+
+ALONG = (0.05, 0.2)
+
+
+def _run_along(system, template, store, workdir=None):
+    learner = ActiveLearner(system, template, workdir=workdir, store=store, along=ALONG, **KW)
+    learner.run(label_budget=BUDGET, batch_size=BATCH)
+    return learner
+
+
+def test_states_passed_along_the_runs_are_training_data_and_stored(system, template, tmp_path):
+    with _store(tmp_path / "s.zarr", system) as st:
+        learner = _run_along(system, template, st)
+        data = st.read()
+    src = learner.data_["source"]
+    along = src == STORE_SOURCES["along"]
+    n_runs = int(((src == STORE_SOURCES["uniform"]) | (src == STORE_SOURCES["acquired"])).sum())
+    assert 0 < along.sum() <= len(ALONG) * n_runs
+    # they count nothing against the budget, which counts simulations
+    assert learner.data_["z"].shape[0] > BUDGET
+    # exact labels of the unit disc (|z| < 1 settles): the states passed keep their side
+    z, y = learner.data_["z"][along], learner.data_["y"][along]
+    np.testing.assert_array_equal(y, np.linalg.norm(z, axis=1) < 1)
+    assert np.all(np.abs(z) <= 1.5)  # inside the domain only
+    stored = data.select("along")
+    assert len(stored.label) == along.sum()
+    np.testing.assert_array_equal(np.sort(stored.z, axis=0), np.sort(z, axis=0))
+
+
+def test_a_run_with_along_labels_resumes_to_the_same_data(system, template, tmp_path, monkeypatch):
+    with _store(tmp_path / "a.zarr", system) as st:
+        whole = _run_along(system, template, st)
+        whole_rows = st.read()
+    path, work = tmp_path / "s.zarr", tmp_path / "ckpt"
+    real_fit = _die_in_round_2(monkeypatch)
+    with _store(path, system) as st, pytest.raises(_Stop):
+        _run_along(system, template, st, workdir=work)
+    monkeypatch.setattr(ActiveLearner, "_fit", real_fit)
+    with _store(path, system) as st:
+        resumed = _run_along(system, template, st, workdir=work)
+        rows = st.read()
+    for k in ("z", "y", "source"):
+        np.testing.assert_array_equal(resumed.data_[k], whole.data_[k])
+    # nothing stored twice: the same rows as the uninterrupted run's
+    assert len(rows.label) == len(whole_rows.label)
+    np.testing.assert_array_equal(np.sort(rows.z, axis=0), np.sort(whole_rows.z, axis=0))
+
+
+def test_a_checkpoint_without_along_does_not_resume_with_it(system, template, tmp_path):
+    work = tmp_path / "ckpt"
+    learner = ActiveLearner(system, template, workdir=work, **KW)
+    learner.run(label_budget=BUDGET, batch_size=BATCH, max_rounds=1)
+    with pytest.raises(ValueError, match="along"):
+        ActiveLearner(system, template, workdir=work, along=ALONG, **KW).run(label_budget=BUDGET, batch_size=BATCH)
