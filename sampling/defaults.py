@@ -1,7 +1,8 @@
 """Training defaults shared by the ``roa train`` command and the benchmarks."""
 
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "TRAIN_BATCH_SIZE", "ROUND_EPOCHS", "FINAL_EPOCHS",
-           "SYSTEMS", "DEFAULT_KIND", "MAX_FALSE_STABLE", "CONFIDENCE"]
+           "SYSTEMS", "DEFAULT_KIND", "MAX_FALSE_STABLE", "CONFIDENCE", "ALONG_TIMES", "HIGH_DIM", "ALONG_MAX_DIM",
+           "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "defaults_for"]
 
 #: Training labels of ``roa train`` (forward runs + reverse runs).
 DEFAULT_BUDGET = 20000
@@ -31,3 +32,38 @@ DEFAULT_KIND = {"pre-fault": "tlroa", "post-fault": "roa"}
 #: set's band bound at 2.5 %; with 95 % confidence the threshold is 0.667 and the bound 1.9 %.
 MAX_FALSE_STABLE = 0.01
 CONFIDENCE = 0.95
+
+#: Times after the start at which ``roa train`` also labels the states a run passes [s]
+#: (:class:`sampling.learner.ActiveLearner`'s ``along``): six over the first 0.15 s, where a run
+#: from near the boundary is still near it.  At d = 8 (20,000 labelled points, one cold fit,
+#: ``benchmarks/along_labels.py``) six times over 0.15 s raise the band accuracy most; longer
+#: spans add states that have left the boundary (benchmarks/README.md).
+ALONG_TIMES = (0.025, 0.05, 0.075, 0.1, 0.125, 0.15)
+#: Smallest dimension at which ``roa train`` defaults to the along labels and the settings below.
+HIGH_DIM = 6
+#: Largest dimension with the along labels by default: at d = 12 (five strings) they left the band
+#: accuracy where it was (56.85 % against 54.9 %) and the conservative threshold, calibrated on
+#: validation points near the few crossings a band there has, did not hold on the test band
+#: (false-stable bound 10.1 % against 0.29 % without them).
+ALONG_MAX_DIM = 10
+#: Labels per round from :data:`HIGH_DIM` on: with along labels the fits over four to five times
+#: as many training points dominate, and half as many rounds halve them (d = 8: band 85.4 % in
+#: 256 s against 86.25 % in 471 s with 1,000 per round and 100 final epochs).
+HIGH_DIM_BATCH = 2000
+#: Epochs of the last fit from :data:`HIGH_DIM` on.
+HIGH_DIM_FINAL_EPOCHS = 40
+
+
+def defaults_for(system) -> dict:
+    """``roa train``'s settings that depend on the system: ``batch_size``, ``final_epochs``, ``along``.
+
+    Below dimension :data:`HIGH_DIM`: :data:`DEFAULT_BATCH`, :data:`FINAL_EPOCHS` and no along
+    labels (the seed case's figures).  From it on: :data:`HIGH_DIM_BATCH` and
+    :data:`HIGH_DIM_FINAL_EPOCHS`, and up to :data:`ALONG_MAX_DIM` :data:`ALONG_TIMES` where the
+    system has one stage (the states passed in a later stage are no starts of the same system).
+    """
+    if system.dim < HIGH_DIM:
+        return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": ()}
+    along = int(getattr(system, "n_stages", 1)) == 1 and system.dim <= ALONG_MAX_DIM
+    return {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS,
+            "along": ALONG_TIMES if along else ()}

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from .defaults import (
-    CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS,
-    TRAIN_BATCH_SIZE, TRAIN_HIDDEN,
+    CONFIDENCE, DEFAULT_BUDGET, DEFAULT_KIND, MAX_FALSE_STABLE, ROUND_EPOCHS,
+    TRAIN_BATCH_SIZE, TRAIN_HIDDEN, defaults_for,
 )
 
 __all__ = ["TrainResult", "train_system", "train_case", "VERIFY_MAX_ERROR", "TEST_POINTS"]
@@ -57,13 +57,13 @@ class TrainResult:
 
 def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: float = 2.25,
                  roa_horizon: float | None = None,
-                 budget: int = DEFAULT_BUDGET, batch_size: int = DEFAULT_BATCH, seed: int = 0,
-                 baseline: bool = False, progress: bool = False, final_epochs: int = FINAL_EPOCHS,
+                 budget: int = DEFAULT_BUDGET, batch_size: int | None = None, seed: int = 0,
+                 baseline: bool = False, progress: bool = False, final_epochs: int | None = None,
                  round_epochs: int = ROUND_EPOCHS, max_false_stable: float = MAX_FALSE_STABLE,
                  confidence: float = CONFIDENCE, verify_max_error: float = VERIFY_MAX_ERROR,
                  test_points: int = TEST_POINTS, executor=None, store=None, store_attrs: dict | None = None,
                  run_name: str | None = None, name: str | None = None,
-                 extra_metrics: dict | None = None) -> TrainResult:
+                 extra_metrics: dict | None = None, along="auto") -> TrainResult:
     """Train, calibrate and test the stability surrogate of ``system`` (the pipeline of ``roa train``).
 
     Parameters
@@ -80,13 +80,17 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         TLRoA horizon T [s] (also the reverse runs' horizon).
     roa_horizon : float, optional
         For ``kind="roa"``: the labels settle within it [s] (default 10 s).
-    budget, batch_size : int
-        Training labels and labels per round.
+    budget : int
+        Training labels (simulations: the along labels do not count).
+    batch_size : int, optional
+        Labels per round (default :func:`sampling.defaults.defaults_for` the system).
     seed : int
     baseline : bool
         Also train the uniform-sampling baseline.
     progress : bool
-    final_epochs, round_epochs : int
+    final_epochs : int, optional
+        Epochs of the last fit (default :func:`sampling.defaults.defaults_for` the system).
+    round_epochs : int
     max_false_stable, confidence : float
         Target of the conservative threshold [-] and the probability it holds with (0: on the
         validation points).
@@ -106,6 +110,10 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         Name in ``metrics.json`` (default the system's).
     extra_metrics : dict, optional
         More fields of ``metrics.json`` (e.g. which system of a case).
+    along : sequence of float, "auto" or None
+        Times [s] at which the states the runs pass are labelled too
+        (:class:`~sampling.learner.ActiveLearner`'s ``along``); ``"auto"``:
+        :func:`sampling.defaults.defaults_for` the system; None: none.
 
     Returns
     -------
@@ -140,10 +148,15 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             store_path, run_name, fingerprint=system.fingerprint, dim=system.dim,
             attrs={**(store_attrs or {}), "kind": kind, "horizon": horizon, "seed": seed, "names": list(system.names)})
         with opened as st:
+            auto = defaults_for(system)
+            along = auto["along"] if isinstance(along, str) and along == "auto" else along
+            batch_size = auto["batch_size"] if batch_size is None else batch_size
+            final_epochs = auto["final_epochs"] if final_epochs is None else final_epochs
             learner = ActiveLearner(
                 system, template, horizon=horizon, kind=kind, roa_horizon=roa_horizon, seed=seed,
                 workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
                 progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
+                along=along,
             )
             model, history = learner.run(label_budget=budget, batch_size=batch_size)
             t_learn = time.perf_counter()
@@ -160,8 +173,10 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             t_test = time.perf_counter()
         metrics = {
             "case": name or system.name, "fingerprint": system.fingerprint, **(extra_metrics or {}), "kind": kind,
-            "horizon_s": horizon, "label_horizon_s": learner.label_horizon, "seed": seed, "label_budget": budget, "batch_size": batch_size,
+            "horizon_s": horizon, "label_horizon_s": learner.label_horizon, "seed": seed, "label_budget": budget,
+            "batch_size": batch_size, "final_epochs": final_epochs,
             "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
+            "along_s": list(learner.along), "training_points": int(history.rounds[-1]["n_points"]),
             "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
             "history": history.to_dict(),
         }

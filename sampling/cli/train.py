@@ -1,7 +1,8 @@
 """``roa train``: the stability surrogate of a case by active learning.
 
     roa train --case seed|CASE.toml [--system pre-fault|post-fault] [--budget N] [--batch-size B] [--baseline]
-              [--executor local|processes[=N]|dask[=ADDRESS]] [--store STORE] [--run NAME] --out DIR
+              [--along auto|none|T1,T2,...] [--executor local|processes[=N]|dask[=ADDRESS]] [--store STORE]
+              [--run NAME] --out DIR
 
 ``--system post-fault`` trains the surrogate of the case's post-fault plant
 (:func:`sampling.systems.system_for_case`: t = 0 at clearing, the domain of
@@ -20,7 +21,8 @@ from solvers.plant.engines import ENGINES
 from solvers.region.labels import KINDS
 
 from ..defaults import (
-    CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS,
+    ALONG_MAX_DIM, CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, HIGH_DIM, HIGH_DIM_BATCH,
+    HIGH_DIM_FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS,
 )
 from ..training import TEST_POINTS, VERIFY_MAX_ERROR
 from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
@@ -38,8 +40,9 @@ def run(args) -> int:
 
     case = resolve_case(args.case)
     budget = positive_int("--budget", args.budget)
-    batch = positive_int("--batch-size", args.batch_size)
-    positive_int("--final-epochs", args.final_epochs)
+    batch = None if args.batch_size is None else positive_int("--batch-size", args.batch_size)
+    if args.final_epochs is not None:
+        positive_int("--final-epochs", args.final_epochs)
     positive_int("--test-points", args.test_points)
     positive_int("--round-epochs", args.round_epochs)
     seed(args.seed)
@@ -56,6 +59,7 @@ def run(args) -> int:
         check_horizon(args.roa_horizon, "--roa-horizon")
         if (args.kind or DEFAULT_KIND[args.system]) != "roa":
             raise CLIError("--roa-horizon is the label horizon of --kind roa; --kind tlroa labels within --horizon")
+    along = _along(args.along)
     out = output_dir(args.out)
     spec = args.case if args.case == "seed" else str(Path(args.case).resolve())
     with open_executor(executor_spec(args)) as ex:
@@ -65,13 +69,15 @@ def run(args) -> int:
             batch_size=batch, seed=args.seed, baseline=args.baseline, progress=not args.quiet,
             final_epochs=args.final_epochs, round_epochs=args.round_epochs, max_false_stable=args.max_false_stable,
             confidence=args.confidence, verify_max_error=args.verify_max_error, test_points=args.test_points,
-            executor=ex, store=args.store, run_name=args.run, engine=args.engine,
+            executor=ex, store=args.store, run_name=args.run, engine=args.engine, along=along,
         )
     metrics, history, tm = res.metrics, res.history, res.metrics["test"]
     cal_threshold, margin = metrics["threshold"]["threshold"], metrics["verify_margin"]
     elapsed = metrics["seconds"]
     u, b = tm["uniform"]["at_0.5"], tm["band"]["at_0.5"]
-    print(f"case {case.name}: {metrics['labels_used']} labels in {metrics['rounds']} rounds ({history.stopped})")
+    print(f"case {case.name}: {metrics['labels_used']} labels in {metrics['rounds']} rounds ({history.stopped})"
+          + (f"; {metrics['training_points']} training points with the states the runs passed at "
+             f"{', '.join(f'{1e3 * a:g}' for a in metrics['along_s'])} ms" if metrics["along_s"] else ""))
     print(f"test accuracy  uniform {100 * u['accuracy']:.2f} %  (n = {u['n']}),  "
           f"band {100 * b['accuracy']:.2f} %  (n = {b['n']}, half-width {tm['band_width']:g} of the domain)")
     print(f"false-stable / false-unstable at 0.5: uniform {u['false_stable_rate']:.4f} / {u['false_unstable_rate']:.4f}, "
@@ -104,12 +110,28 @@ def run(args) -> int:
     return 0
 
 
+def _along(text):
+    """``--along``: "auto" (the default), "none", or comma-separated positive times [s]."""
+    if text is None or text == "auto":
+        return "auto"
+    if text == "none":
+        return None
+    try:
+        times = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise CLIError(f"--along must be 'auto', 'none' or comma-separated times in seconds, got {text!r}") from None
+    if not all(0 < v < float("inf") for v in times):
+        raise CLIError(f"--along times must be positive and finite seconds, got {text!r}")
+    return times
+
+
 def add_parser(subparsers):
     """Register ``train`` on the ``roa`` sub-command set."""
     tr = subparsers.add_parser("train", help="train the stability surrogate by active learning")
     tr.add_argument("--case", default="seed", help="'seed' or a case TOML file")
     tr.add_argument("--budget", type=int, default=DEFAULT_BUDGET, help="training labels (forward runs + reverse runs)")
-    tr.add_argument("--batch-size", type=int, default=DEFAULT_BATCH, help="labels per round")
+    tr.add_argument("--batch-size", type=int, default=None,
+                    help=f"labels per round (default {DEFAULT_BATCH}, {HIGH_DIM_BATCH} from dimension {HIGH_DIM} on)")
     tr.add_argument("--system", choices=SYSTEMS, default="pre-fault",
                     help="the steady plant or the post-fault plant of the case's [fault]")
     tr.add_argument("--kind", choices=KINDS, default=None,
@@ -124,13 +146,18 @@ def add_parser(subparsers):
     tr.add_argument("--confidence", type=float, default=CONFIDENCE,
                     help="probability that the target holds on fresh points (0: on the validation points)")
     tr.add_argument("--test-points", type=int, default=TEST_POINTS, help="fresh uniform points for the test metrics")
-    tr.add_argument("--final-epochs", type=int, default=FINAL_EPOCHS, help="epochs of the last, longer fit")
+    tr.add_argument("--final-epochs", type=int, default=None,
+                    help=f"epochs of the last, longer fit (default {FINAL_EPOCHS}, {HIGH_DIM_FINAL_EPOCHS} from "
+                         f"dimension {HIGH_DIM} on)")
     tr.add_argument("--round-epochs", type=int, default=ROUND_EPOCHS, help="epochs of each warm-started round's fit")
     tr.add_argument("--baseline", action="store_true",
                     help="also train the uniform-sampling baseline at the same label counts (slower)")
     tr.add_argument("--no-baseline", action="store_true", help="no baseline (the default; kept for old scripts)")
     tr.add_argument("--verify-max-error", type=float, default=VERIFY_MAX_ERROR,
                     help="share of band validation points allowed wrong when choosing the verification margin")
+    tr.add_argument("--along", default="auto", metavar="TIMES",
+                    help="also label the states each run passes at these times [s] (comma-separated; 'none'; "
+                         f"default 'auto': six over the first 0.15 s at dimensions {HIGH_DIM} to {ALONG_MAX_DIM})")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
     tr.add_argument("--engine", choices=ENGINES, default=None,
                     help="the plant's engine (the same labels; default WPP_ROA_RHS, else fused; compiled pays off "

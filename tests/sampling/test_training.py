@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from types import SimpleNamespace
+
 import pytest
 from roa_cli import run_main
 
 import solvers
 from sampling.training import _out_lock, train_system
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_an_out_in_use_is_refused(tmp_path):
@@ -19,3 +24,27 @@ def test_an_out_in_use_is_refused(tmp_path):
     assert not (tmp_path / "checkpoints").exists()   # nothing was started
     with _out_lock(tmp_path):   # released: the next run takes it
         pass
+
+
+def test_settings_that_depend_on_the_dimension():
+    """Below dimension 6 the seed case's settings; from 6 on fewer, larger rounds, a shorter last fit and,
+    up to 10, the along labels, which a system of several stages does not get (its later states are no
+    starts)."""
+    import math
+
+    from sampling.defaults import (
+        ALONG_TIMES, DEFAULT_BATCH, FINAL_EPOCHS, HIGH_DIM_BATCH, HIGH_DIM_FINAL_EPOCHS, defaults_for,
+    )
+
+    seed = defaults_for(solvers.seed_system())
+    assert seed == {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": ()}
+    six = solvers.ODESystem(lambda t, x: -x, 6, [0.0] * 6, [-1.0] * 6, [1.0] * 6)
+    high = {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS, "along": ALONG_TIMES}
+    assert defaults_for(six) == high
+    eight = solvers.PlantSystem(solvers.resolve_case(str(ROOT / "cases" / "three_strings.toml")))
+    assert eight.dim == 8 and defaults_for(eight)["along"] == ALONG_TIMES
+    twelve = SimpleNamespace(dim=12, n_stages=1)   # what defaults_for reads of a system
+    assert defaults_for(twelve) == {**high, "along": ()}
+    staged = SimpleNamespace(dim=8, n_stages=2)
+    assert defaults_for(staged)["along"] == () and defaults_for(staged)["batch_size"] == HIGH_DIM_BATCH
+    assert all(0 < a <= 0.15 and math.isfinite(a) for a in ALONG_TIMES)
