@@ -362,7 +362,7 @@ class ActiveLearner:
         -------
         (StabilitySurrogate, History)
         """
-        label_budget, batch_size = int(label_budget), int(batch_size)
+        label_budget = positive_int("label_budget", label_budget)
         if label_budget < 50:
             raise ValueError(f"label_budget must be at least 50, got {label_budget}")
         batch_size = positive_int("batch_size", batch_size)

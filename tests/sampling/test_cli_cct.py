@@ -60,12 +60,13 @@ def test_fit_refits_a_post_fault_roa_store(trained, post, tmp_path):
     """``roa fit`` builds the post-fault plant the run recorded and trains on its 10 s forward rows."""
     out, _ = trained
     from sampling.refit import TRAINING_SOURCES
-    from sampling.store import LabelStore
+    from sampling.store import STORE_SOURCES, LabelStore
 
     run, = LabelStore.runs(out / "labels.zarr")
     data = LabelStore(out / "labels.zarr", run, mode="r").read()
-    n_train = int(np.isin(data.source, [0, 1, 2]).sum())
-    assert len(TRAINING_SOURCES) == 3 and set(np.unique(data.horizon[data.source == 0])) == {10.0}
+    n_train = int(np.isin(data.source, [STORE_SOURCES[s] for s in TRAINING_SOURCES]).sum())
+    assert set(TRAINING_SOURCES) == {"uniform", "reverse", "acquired", "along"}
+    assert set(np.unique(data.horizon[data.source == 0])) == {10.0}
     rc, stdout, stderr = run_main(["fit", out / "labels.zarr", "--epochs", 5, "--out", tmp_path / "refit"])
     assert rc == 0, stderr
     m = json.loads((tmp_path / "refit" / "metrics.json").read_text())
