@@ -93,6 +93,10 @@ class ActiveLearner:
         Epochs of the warm-started fits of rounds 1, 2, ... (default the template's ``epochs``,
         which round 0's cold fit always uses): a warm start only has to absorb one round's new
         labels, so it needs far fewer epochs than a fit from scratch.
+    replay : float, optional
+        The warm fits of rounds 1, 2, ... train on the round's new points and at most ``replay``
+        times as many earlier ones drawn at random (from ``(seed, round)``), not on all points;
+        the last fit (``final_epochs``) and round 0 use all.  Default None: all points.
     progress : bool
         Show progress bars (labelling, training).
     label_options : dict, optional
@@ -149,6 +153,7 @@ class ActiveLearner:
         executor=None,
         store=None,
         along=None,
+        replay: float | None = None,
     ) -> None:
         if kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
@@ -194,6 +199,7 @@ class ActiveLearner:
             raise ValueError(f"reverse_options takes method, rtol and atol, got {', '.join(map(repr, unknown))}")
         self.executor, self.store = executor, store
         self.along = along_times(system, along)
+        self.replay = None if replay is None else positive_number("replay", replay)
         if store is not None:  # the stored rows must answer this learner's question
             store.require_settings(modulo_period=bool(self.label_options.get("modulo_period", False)))
         self._round_now = 0
@@ -489,12 +495,14 @@ class ActiveLearner:
         nz = pool[pick]
         ny, _, n_along = self._label(nz, f"labelling (round {rnd})", along=True)
         label_s = time.perf_counter() - t
+        n_before = len(state.z)
         state.add(rz, np.ones(len(rz), bool), "reverse")
         state.add(nz, ny, "acquired")
         if n_along is not None:
             state.add(*n_along, "along")
         state.labels_used = used + n_seed_runs + len(nz)
-        train_s = self._fit(model, state.z, state.y, warm=True, epochs=self.round_epochs)
+        fz, fy = state.replay_sample(n_before, self.replay, np.random.default_rng([self.seed, rnd, 11]))
+        train_s = self._fit(model, fz, fy, warm=True, epochs=self.round_epochs)
         rec = self._record(state, label_s, train_s, n_seed_runs)
         state.history.rounds.append(rec)
         acc = rec["val_band"]["accuracy"]
@@ -551,6 +559,7 @@ class ActiveLearner:
         if getattr(self, "_batch_size", None) is not None:
             out["batch_size"] = self._batch_size
         out["along"] = list(self.along)
+        out["replay"] = self.replay
         return out
 
     def _save(self, store, state: LearnerState) -> None:
@@ -561,7 +570,7 @@ class ActiveLearner:
         for key, mine in self._settings().items():
             if key in ("batch_size", "roa_horizon") and key not in meta:
                 continue  # a checkpoint written before these were recorded
-            if meta.get(key, [] if key == "along" else None) != mine:  # no along times before they were recorded
+            if meta.get(key, [] if key == "along" else None) != mine:  # none of either before they were recorded
                 raise ValueError(
                     f"checkpoint in {self.workdir} was made with {key} = {meta.get(key)!r}, this run has {mine!r}"
                 )

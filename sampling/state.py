@@ -114,6 +114,15 @@ class LearnerState:
         self.y = np.concatenate([self.y, y])
         self.source = np.concatenate([self.source, np.full(len(z), SOURCES[source], np.int8)])
 
+    def replay_sample(self, n_before: int, replay: float | None, rng: np.random.Generator):
+        """``(z, y)`` a round's warm fit trains on: all points (``replay`` None), or the points from
+        row ``n_before`` on (the round's) and at most ``replay`` times as many earlier ones drawn by ``rng``."""
+        if replay is None or n_before == 0:
+            return self.z, self.y
+        k = min(n_before, int(np.ceil(replay * (len(self.z) - n_before))))
+        rows = np.concatenate([np.sort(rng.choice(n_before, size=k, replace=False)), np.arange(n_before, len(self.z))])
+        return self.z[rows], self.y[rows]
+
     # ------------------------------------------------------------------ files
     def to_files(self) -> tuple[dict, dict]:
         """``(meta, arrays)``: the JSON-able part and the arrays of the state (the model apart)."""

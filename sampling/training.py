@@ -63,7 +63,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
                  confidence: float = CONFIDENCE, verify_max_error: float = VERIFY_MAX_ERROR,
                  test_points: int = TEST_POINTS, executor=None, store=None, store_attrs: dict | None = None,
                  run_name: str | None = None, name: str | None = None,
-                 extra_metrics: dict | None = None, along="auto") -> TrainResult:
+                 extra_metrics: dict | None = None, along="auto", replay: float | None = None) -> TrainResult:
     """Train, calibrate and test the stability surrogate of ``system`` (the pipeline of ``roa train``).
 
     Parameters
@@ -114,6 +114,9 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         Times [s] at which the states the runs pass are labelled too
         (:class:`~sampling.learner.ActiveLearner`'s ``along``); ``"auto"``:
         :func:`sampling.defaults.defaults_for` the system; None: none.
+    replay : float, optional
+        Warm fits of the rounds on the new points and at most this many times as many earlier
+        ones (:class:`~sampling.learner.ActiveLearner`'s ``replay``); None: on all points.
 
     Returns
     -------
@@ -156,7 +159,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
                 system, template, horizon=horizon, kind=kind, roa_horizon=roa_horizon, seed=seed,
                 workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
                 progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
-                along=along,
+                along=along, replay=replay,
             )
             model, history = learner.run(label_budget=budget, batch_size=batch_size)
             t_learn = time.perf_counter()

@@ -285,6 +285,7 @@ CLI = [
      "--along must be 'auto', 'none' or comma-separated times in seconds"),
     ("train --batch-size 0", lambda tmp, mf: ["train", "--batch-size", "0", "--out", tmp / "o"],
      "--batch-size must be a positive integer"),
+    ("train --replay 0", lambda tmp, mf: ["train", "--replay", "0", "--out", tmp / "o"], "--replay must be a positive number"),
     ("network /dev/zero", lambda tmp, mf: ["network", "/dev/zero", "--out", tmp / "n"], "larger than"),
     ("network --scan /dev/zero", lambda tmp, mf: ["network", Path(__file__).resolve().parents[1] / "cases" / "seed_network.toml",
                                                   "--scan", "/dev/zero", "--out", tmp / "n"], "scan file /dev/zero is larger than"),

@@ -1,8 +1,8 @@
 """``roa train``: the stability surrogate of a case by active learning.
 
     roa train --case seed|CASE.toml [--system pre-fault|post-fault] [--budget N] [--batch-size B] [--baseline]
-              [--along auto|none|T1,T2,...] [--executor local|processes[=N]|dask[=ADDRESS]] [--store STORE]
-              [--run NAME] --out DIR
+              [--along auto|none|T1,T2,...] [--replay R] [--executor local|processes[=N]|dask[=ADDRESS]]
+              [--store STORE] [--run NAME] --out DIR
 
 ``--system post-fault`` trains the surrogate of the case's post-fault plant
 (:func:`sampling.systems.system_for_case`: t = 0 at clearing, the domain of
@@ -60,6 +60,8 @@ def run(args) -> int:
         if (args.kind or DEFAULT_KIND[args.system]) != "roa":
             raise CLIError("--roa-horizon is the label horizon of --kind roa; --kind tlroa labels within --horizon")
     along = _along(args.along)
+    if args.replay is not None and not 0 < args.replay < float("inf"):
+        raise CLIError(f"--replay must be a positive number, got {args.replay}")
     out = output_dir(args.out)
     spec = args.case if args.case == "seed" else str(Path(args.case).resolve())
     with open_executor(executor_spec(args)) as ex:
@@ -70,6 +72,7 @@ def run(args) -> int:
             final_epochs=args.final_epochs, round_epochs=args.round_epochs, max_false_stable=args.max_false_stable,
             confidence=args.confidence, verify_max_error=args.verify_max_error, test_points=args.test_points,
             executor=ex, store=args.store, run_name=args.run, engine=args.engine, along=along,
+            replay=args.replay,
         )
     metrics, history, tm = res.metrics, res.history, res.metrics["test"]
     cal_threshold, margin = metrics["threshold"]["threshold"], metrics["verify_margin"]
@@ -158,6 +161,8 @@ def add_parser(subparsers):
     tr.add_argument("--along", default="auto", metavar="TIMES",
                     help="also label the states each run passes at these times [s] (comma-separated; 'none'; "
                          f"default 'auto': six over the first 0.15 s at dimensions {HIGH_DIM} to {ALONG_MAX_DIM})")
+    tr.add_argument("--replay", type=float, default=None, metavar="R",
+                    help="fit each round on its new points and at most R times as many earlier ones (default: all)")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
     tr.add_argument("--engine", choices=ENGINES, default=None,
                     help="the plant's engine (the same labels; default WPP_ROA_RHS, else fused; compiled pays off "

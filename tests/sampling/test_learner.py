@@ -167,6 +167,8 @@ def test_patience_stops(system, template):
     (dict(acquisition="random"), "acquisition"),
     (dict(round_epochs=0), "round_epochs"),
     (dict(seed_every=0), "seed_every"),
+    (dict(replay=0.0), "replay must be positive"),
+    (dict(replay="2"), "replay must be a number"),
     (dict(reverse_options={"rtol": 1e-8, "n_samples": 5}), "reverse_options takes method, rtol and atol, got 'n_samples'"),
 ])
 def test_bad_constructor_arguments(system, template, kwargs, match):
@@ -220,3 +222,30 @@ def test_labels_modulo_the_period_give_a_model_periodic_in_the_angle(wrapped):
     model, _ = learner.run(label_budget=120, batch_size=60, max_rounds=1)
     assert model.periodic_ == ({0: 2 * math.pi} if wrapped else {})
     assert template.periodic is None  # the user's template is left as it was
+
+
+def test_replay_fits_the_rounds_on_new_points_and_a_sample_of_the_old(system, template, monkeypatch):
+    """With replay = 1 the warm fit of round k sees the round's new points and as many earlier ones
+    (all of them while there are fewer); round 0 and the last fit see all; the same seed, the same run."""
+    seen = []
+    real_fit = ActiveLearner._fit
+
+    def recording(self, model, z, y, warm, **options):
+        seen.append(len(z))
+        return real_fit(self, model, z, y, warm, **options)
+
+    monkeypatch.setattr(ActiveLearner, "_fit", recording)
+    runs = []
+    for _ in range(2):
+        seen.clear()
+        learner = ActiveLearner(system, template, kind="roa", seed=0, replay=1.0, final_epochs=3, **KW)
+        _, history = learner.run(label_budget=BUDGET, batch_size=BATCH)
+        runs.append((list(seen), learner.data_["z"].copy()))
+    n = [r["n_points"] for r in history.rounds]     # after each round (and the last fit's entry)
+    fits = runs[0][0]
+    assert fits[0] == n[0] and fits[-1] == n[-1] == len(runs[0][1])
+    for k in range(1, len(fits) - 1):
+        new = n[k] - n[k - 1]
+        assert fits[k] == new + min(n[k - 1], new), (k, fits, n)
+    assert any(fits[k] < n[k] for k in range(1, len(fits) - 1))
+    assert runs[0][0] == runs[1][0] and np.array_equal(runs[0][1], runs[1][1])
