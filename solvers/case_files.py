@@ -7,14 +7,12 @@ them here (:mod:`solvers.network.reduction`), so nothing below needs to know whi
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 from .network.reduction import case_dict_from_description, read_case_dict
 from .network.scan import Scan
-from .ode.checks import read_text
 from .plant.case import PlantCase, seed_case
-from .plant.parts import MAX_CASE_BYTES, CaseError, is_description
+from .plant.parts import CaseError, is_description
 
 __all__ = ["case_from_dict", "load_case", "load_network_case", "resolve_case"]
 
@@ -49,13 +47,7 @@ def load_case(path) -> PlantCase:
     CaseError
         If the file is missing, is not TOML, or a field is missing or invalid (named).
     """
-    p = Path(path)
-    text = read_text(p, "case file", CaseError, max_bytes=MAX_CASE_BYTES)  # /dev/zero is a "file" too
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise CaseError(f"{p} is not valid TOML: {exc}") from None
-    return case_from_dict(d, source=p.name)
+    return case_from_dict(read_case_dict(path), source=Path(path).name)
 
 
 

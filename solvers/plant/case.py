@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .parts import (  # the parts, re-exported: a case's fields are read from here
-    CONVERTER_KINDS, DEFAULT_FRT_GAIN, MAX_CASE_BYTES, CaseError, Converter, Fault, Network, _array, _check_current,
+    CONVERTER_KINDS, DEFAULT_FRT_GAIN, CaseError, Converter, Fault, Network, _array, _check_current,
     _check_partial, _finite, _positive, _unknown, fault_on_network, is_description, partial_fault,
 )
 
