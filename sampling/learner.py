@@ -232,23 +232,22 @@ class ActiveLearner:
                 known = found
                 if not times:
                     todo = np.nonzero(~found)[0]
-        passed = []
 
         def keep(lo, hi, r):
-            rows_ = todo[lo:hi]
-            passed.append(self._in_domain(r.along, rows_))
             if st is None:
                 return
+            rows_ = todo[lo:hi]
             new = ~known[rows_]
             if new.any():
                 st.append(z[rows_][new], r.labels[new], kind=self.kind, horizon=r.horizon, source=source,
                           round=self._round_now, time_to_region=r.time_to_region[new], status=r.status[new])
-            a = passed[-1]
+            a = self._in_domain(r.along)
             if a is not None and len(a[1]):
                 fresh = ~st.lookup(a[0], kind=self.kind, horizon=r.horizon)[0]
                 st.append(a[0][fresh], a[1][fresh], kind=self.kind, horizon=r.horizon, source="along",
                           round=self._round_now, time_to_region=a[2][fresh])
 
+        r = None
         with _progress(self.progress if show is None else show, n, desc) as bar:
             bar.update(n - len(todo))
             if len(todo):
@@ -258,20 +257,18 @@ class ActiveLearner:
                 y[todo], s[todo] = r.labels, r.time_to_region
         if not times:
             return y, s, None
-        # in the order of the points whatever order the batches finished in (an executor's)
-        parts = sorted((p for p in passed if p is not None), key=lambda p: p[3])
-        dim = self.system.dim
-        return (y, s, (np.concatenate([p[0] for p in parts]) if parts else np.zeros((0, dim)),
-                       np.concatenate([p[1] for p in parts]) if parts else np.zeros(0, bool)))
+        if r is None:  # no points
+            return y, s, (np.zeros((0, self.system.dim)), np.zeros(0, bool))
+        # the whole call's states, in the order of the points whatever order the batches finished in
+        a = self._in_domain(r.along)
+        return y, s, (a[0], a[1])
 
-    def _in_domain(self, along, rows: np.ndarray):
-        """``(z, y, time_to_region, first row)`` of the passed states inside the domain, in the order of ``rows``."""
+    def _in_domain(self, along):
+        """``(z, y, time_to_region)`` of the passed states inside the domain (None for None)."""
         if along is None:
             return None
         inside = self.system.in_domain(torch.as_tensor(along.z)).numpy() if len(along.z) else np.zeros(0, bool)
-        order = np.argsort(rows[along.origin[inside]], kind="stable")
-        return (along.z[inside][order], along.labels[inside][order], along.time_to_region[inside][order],
-                int(rows.min()) if len(rows) else 0)
+        return along.z[inside], along.labels[inside], along.time_to_region[inside]
 
     @property
     def label_horizon(self) -> float:
