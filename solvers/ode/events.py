@@ -28,11 +28,17 @@ class Event:
         The compiled engine fuses this form into its loop (:mod:`solvers.plant.compiled`); with an
         event that has none, it steps in the eager loop.  Given with ``condition``, both must
         agree.
+    indexed : bool
+        The condition keeps memory per sample (:class:`solvers.ode.orbits.OrbitWatch`): it is called
+        ``condition(t, z, stage, idx)`` with ``idx`` each row's index in the batch; such an event
+        has no rows form (the eager loop runs).  A row whose step was rejected shows its last
+        point again.
     """
 
     name: str
-    condition: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor] | None = None
+    condition: Callable[..., torch.Tensor] | None = None
     rows: tuple[Callable[..., torch.Tensor], tuple] | None = None
+    indexed: bool = False
 
     def __post_init__(self) -> None:
         if self.rows is not None:
@@ -44,3 +50,9 @@ class Event:
                 object.__setattr__(self, "condition", lambda t, z, stage: fn(t, z.unbind(1), stage, *args))
         if not callable(self.condition):
             raise ValueError(f"event {self.name!r} needs a condition or its rows form")
+        if self.indexed and self.rows is not None:
+            raise ValueError(f"event {self.name!r}: an indexed condition has no rows form")
+
+    def check(self, t: torch.Tensor, z: torch.Tensor, stage: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """The condition at the rows' points (``idx``: their indices in the batch)."""
+        return self.condition(t, z, stage, idx) if self.indexed else self.condition(t, z, stage)

@@ -323,12 +323,12 @@ def integrate(
     esc_hi = torch.as_tensor(system.escape_upper, dtype=DTYPE)
     check_escape = escape and bool(torch.isfinite(torch.cat([esc_lo, esc_hi])).any())
 
-    def check(tau, x, st):
+    def check(tau, x, st, idx):
         """Status codes from escape, events and non-finite states at the current points; and z."""
         t = tau * d
         z = system.to_z(x, t, st)
         escaped = ((z < esc_lo) | (z > esc_hi)).any(1) if check_escape else None
-        code, ev = point_status(escaped, [e.condition(t, z, st) for e in events], torch.isfinite(z).all(1))
+        code, ev = point_status(escaped, [e.check(t, z, st, idx) for e in events], torch.isfinite(z).all(1))
         return code, ev, z
 
     out = _Outputs(B, dim)
@@ -395,7 +395,7 @@ def _initial_batch(system, z0, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt
     n_rhs += 1
     w = _WorkingBatch(idx=torch.arange(B), tau=tau, tau_end=d * t1, x=x, k1=k1, stage=stage, z=z0.clone(),
                       steps=torch.zeros(B, dtype=torch.long), accepted=torch.zeros(B, dtype=torch.long))
-    code, ev, _ = check(tau, x, stage)
+    code, ev, _ = check(tau, x, stage, w.idx)
     code[~torch.isfinite(k1).all(1) & (code == RUN)] = int(Status.NONFINITE)
     code[(tau >= w.tau_end) & (code == RUN)] = int(Status.FINISHED)
     w.code, w.ev = code, ev
@@ -499,7 +499,7 @@ class _EagerStep:
         # status: events / escape first, then the final time.  A rejected row still holds its
         # last accepted point, which was checked already and gives the same answer again, so all
         # rows are checked at once; frozen rows keep the status they stopped with.
-        code, ev, w.z = self.check(w.tau, w.x, w.stage)
+        code, ev, w.z = self.check(w.tau, w.x, w.stage, w.idx)
         w.code, w.ev = step_status(code, ev, frozen, w.code, w.ev, reached_end, h_next, w.tau, nonfinite, w.steps,
                                    self.max_steps, tab.adaptive)
         w.h = h_next

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from .checks import positive_int
+from .events import Event
 
 DTYPE = torch.float64
 
@@ -241,6 +242,9 @@ class ODESystem:
 
     #: Periodic coordinates and their periods (``{index: period}``); none unless declared.
     periodic: dict = {}
+    #: Whether labels stop a run that has converged onto a periodic orbit, as not settling, by
+    #: default (:class:`solvers.ode.orbits.OrbitWatch`; only where ``f`` does not depend on time).
+    watch_orbits: bool = True
 
     def __init__(
         self,
@@ -429,10 +433,25 @@ class ODESystem:
     def label_events(self, ellipsoid, horizon: float) -> tuple:
         """Terminal events that prove a trajectory will *not* enter ``ellipsoid`` by ``horizon``.
 
-        None for a general system (divergence is caught by the escape box); a system that knows
-        more about its dynamics (periodic angles, bounded speeds) returns early exits here.
+        For a general system, where it declares periodic coordinates, one: the point lies in a
+        copy of the ellipsoid shifted by whole periods (``m != 0``).  The dynamics are periodic
+        in those coordinates and the ellipsoid (a sublevel set of a Lyapunov function) is
+        positively invariant, so the trajectory stays in that copy and settles at the shifted
+        equilibrium, never at this one.  Otherwise none (divergence is caught by the escape box);
+        a system that knows more about its dynamics (bounded speeds) returns more early exits here.
         """
-        return ()
+        if not self.periodic:
+            return ()
+        per = torch.zeros(self.dim, dtype=DTYPE)
+        for k, p in self.periodic.items():
+            per[k] = p
+        z0, last, on = torch.as_tensor(self.z0, dtype=DTYPE), self.n_stages - 1, per > 0
+
+        def copy(t, z, stage):
+            m = torch.where(on, torch.round((z - z0) / torch.where(on, per, 1.0)), 0.0)
+            return (m != 0).any(1) & ellipsoid.contains(z - per * m) & (stage == last)
+
+        return (Event("settled at a periodic copy of the equilibrium", copy),)
 
     def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
         """Map the integration state across a switch from stage ``old`` to ``new`` (identity here)."""
@@ -452,6 +471,8 @@ class ODESystem:
         st = torch.full((z.shape[0],), self.n_stages - 1, dtype=torch.long)
         x = self.to_state(z, tt, st)
         dx = self.rhs(tt, x, st)
+        if type(self).to_z is ODESystem.to_z:  # analysis coordinates are the state
+            return dx
         return torch.func.jvp(lambda xx: self.to_z(xx, tt, st), (x,), (dx,))[1]
 
     def jacobian(self, z=None) -> np.ndarray:

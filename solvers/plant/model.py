@@ -120,6 +120,10 @@ class PlantSystem(ODESystem):
         ``"fused"``.  Not part of the fingerprint.
     """
 
+    #: A plant's labels need no orbit watch: its own events prove pole slips exactly, and its
+    #: compiled loop takes only events with a rows form.
+    watch_orbits = False
+
     def __init__(self, case: PlantCase, stages: Sequence[Stage] | None = None, *, engine: str | None = None) -> None:
         if engine is not None and engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES} (or None: WPP_ROA_RHS, else 'fused'), got {engine!r}")

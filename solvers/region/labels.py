@@ -20,6 +20,7 @@ from ..ode.checks import positive_int, positive_number
 from .ellipsoid import Ellipsoid, lyapunov_ellipsoid, quadratic_rows
 from ..ode.events import Event
 from ..ode.integrator import integrate
+from ..ode.orbits import OrbitWatch, autonomous
 from ..ode.parallel import DEFAULT_RETRIES, run_batches
 from ..ode.status import Status
 from ..ode.system import ODESystem
@@ -34,6 +35,8 @@ ROA_HORIZON = 10.0
 DEFAULT_HORIZON = 2.25
 LABEL_RTOL = 1e-5
 LABEL_ATOL = 1e-5
+#: A run's horizon over this is the first window in which the orbit watch waits for returns.
+ORBIT_WINDOWS = 64
 
 
 def region_event(system: ODESystem, ellipsoid: Ellipsoid, modulo_period: bool = False) -> Event:
@@ -197,6 +200,7 @@ class _LabelWork:
     chunk: int
     modulo_period: bool = False
     along: tuple[float, ...] = ()
+    orbits: bool = False
 
     def __call__(self, zz) -> tuple:
         zz = torch.as_tensor(zz, dtype=torch.float64)
@@ -213,8 +217,10 @@ class _LabelWork:
         passed = []
         for s in range(0, n, self.chunk):
             part = zz[s : s + self.chunk]
+            # the orbit watch keeps memory per sample of this run: a new one per chunk
+            watch = (OrbitWatch(self.system, part.shape[0], window=t_end / ORBIT_WINDOWS).event(),) if self.orbits else ()
             sol = integrate(self.system, part, 0.0, t_end, method=self.method, rtol=self.rtol, atol=self.atol,
-                            dt=self.dt, events=events, t_eval=self.along or None)
+                            dt=self.dt, events=(*events, *watch), t_eval=self.along or None)
             entry = np.where(((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy(), sol.t.numpy(), np.inf)
             hit = entry <= self.T * (1 + 1e-12)
             labels[s : s + self.chunk] = hit
@@ -259,6 +265,7 @@ def label_details(
     worker_threads: int | None = 1,
     modulo_period: bool = False,
     along: Sequence[float] | None = None,
+    orbit_exit: bool | None = None,
 ) -> LabelResult:
     """Stability labels from forward runs with early exit, with times-to-region and statuses.
 
@@ -314,6 +321,12 @@ def label_details(
         running every run up to ``horizon + max(along)`` instead of ``horizon``.  For systems
         with one stage, whose flow does not depend on the time (what reverse-time runs assume
         too).
+    orbit_exit : bool, optional
+        Stop a run that has converged onto a periodic orbit (a rotation, a limit cycle) as not
+        settling, rather than run it to the horizon (:class:`~solvers.ode.orbits.OrbitWatch`:
+        its returns to a section of its own agree to 1e-3 of the box).  Default
+        :attr:`ODESystem.watch_orbits` (True for a general system; a plant proves its pole slips
+        by its own events), and only where ``f`` does not depend on time (True is refused there).
 
     Raises
     ------
@@ -333,7 +346,8 @@ def label_details(
         raise ValueError(f"modulo_period=True needs periodic coordinates, and system {system.name!r} declares none "
                          "(ODESystem(..., periodic={index: period}))")
     times = along_times(system, along)
-    work = _LabelWork(system, ell, T, method, float(rtol), float(atol), dt, int(chunk), bool(modulo_period), times)
+    work = _LabelWork(system, ell, T, method, float(rtol), float(atol), dt, int(chunk), bool(modulo_period), times,
+                      _orbit_exit(system, orbit_exit))
     n = zz.shape[0]
     labels = np.zeros(n, dtype=bool)
     ttr = np.full(n, np.inf)
@@ -355,6 +369,22 @@ def label_details(
                 threads=worker_threads)
     res = Along.concat(sorted(passed, key=lambda p: p[0]), system.dim) if times else None
     return LabelResult(labels, ttr, status, kind, T, system.fingerprint, ell.level, res)
+
+
+def _orbit_exit(system: ODESystem, orbit_exit: bool | None) -> bool:
+    """Whether runs stop on periodic orbits: the system's default (:attr:`ODESystem.watch_orbits`) where
+    ``orbit_exit`` is None, and only for dynamics that do not depend on time."""
+    if orbit_exit is not None and not isinstance(orbit_exit, (bool, np.bool_)):
+        raise ValueError(f"orbit_exit must be True, False or None (the system's default), got {orbit_exit!r}")
+    want = bool(getattr(system, "watch_orbits", False)) if orbit_exit is None else bool(orbit_exit)
+    if not want:
+        return False
+    if autonomous(system):
+        return True
+    if orbit_exit:
+        raise ValueError(f"orbit_exit=True needs dynamics that do not depend on time, and f of system {system.name!r} "
+                         "does: a return to the same state need not repeat")
+    return False
 
 
 def along_times(system: ODESystem, along) -> tuple[float, ...]:

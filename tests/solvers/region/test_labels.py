@@ -145,6 +145,40 @@ def test_wrapped_labels_of_a_damped_driven_pendulum_agree_with_scipy():
     assert (wrapped | ~strict).all()             # strict-stable points stay stable
 
 
+def test_wrapped_and_strict_labels_with_a_rotating_orbit_agree_with_scipy():
+    """The basin-stability literature's pendulum (damping 0.1, torque 0.5): most runs end on a rotating
+    orbit, which the orbit watch stops early; strict runs that settle a period away stop at the copy.
+    Both kinds of label by the scipy reference (200 s) on every point."""
+    import math
+
+    from scipy.integrate import solve_ivp
+
+    import solvers
+
+    s = _pendulum(alpha=0.1, torque=0.5)
+    ell = solvers.lyapunov_ellipsoid(s)
+    z = np.random.default_rng(11).uniform(s.lower, s.upper, (30, 2))
+    T = 200.0
+    strict = solvers.label_details(s, z, horizon=T, kind="roa", ellipsoid=ell)
+    wrapped = solvers.label_details(s, z, horizon=T, kind="roa", ellipsoid=ell, modulo_period=True)
+
+    def rhs(t, y):
+        return [y[1], -0.1 * y[1] + 0.5 - math.sin(y[0])]
+
+    want_wrapped, want_strict = [], []
+    for z0 in z:
+        d = solve_ivp(rhs, (0.0, T), z0, method="DOP853", rtol=1e-10, atol=1e-10).y[:, -1] - s.z0
+        dw = d.copy()
+        dw[0] = (d[0] + math.pi) % (2 * math.pi) - math.pi
+        want_wrapped.append(dw @ ell.P @ dw <= ell.level)
+        want_strict.append(d @ ell.P @ d <= ell.level)
+    np.testing.assert_array_equal(wrapped.labels, want_wrapped)
+    np.testing.assert_array_equal(strict.labels, want_strict)
+    assert 0 < strict.labels.sum() < wrapped.labels.sum() < len(z) / 2  # rotating orbits are the rule
+    # no run went to the horizon: each stopped settled, at a copy, or on the rotating orbit
+    assert (strict.status == int(solvers.Status.EVENT)).all() and (wrapped.status == int(solvers.Status.EVENT)).all()
+
+
 @pytest.mark.slow
 def test_labels_of_a_stick_slip_friction_oscillator_agree_with_scipy():
     """The basin-stability literature's friction oscillator (belt speed 1.5, damping ratio 0.05, static /
