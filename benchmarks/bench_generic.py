@@ -1,30 +1,32 @@
 """Generic ODEs as their users pose them: a driven pendulum (strict and wrapped labels, learned), a friction oscillator.
 
-    python benchmarks/bench_generic.py [--points 2000] [--budget 5000] [--test 5000] [--horizon 1000]
-        [--friction-points 2000] [--skip-learn] [--json out.json]
+    python benchmarks/bench_generic.py [--points 4000] [--budget 5000] [--test 5000] [--horizon 1000]
+        [--friction-points 4000] [--skip-learn] [--json out.json]
 
 The basin-stability literature's damped driven pendulum (damping 0.1, torque 0.5, K = 1; box
 theta in theta* +- pi, omega in [-10, 10] rad/s; horizon 1000 s), declared with a periodic angle
 (``ODESystem(..., periodic={0: 2 pi})``), on one core, side by side in one run:
 
 * labels/s of ``solvers.label`` strict (settles at theta* itself) and wrapped
-  (``modulo_period=True``: at theta* + 2 pi m), at the default tolerances (1e-5) and at
-  rtol 1e-8 / atol 1e-6, with the stable share and the agreement of the two tolerances;
+  (``modulo_period=True``: at theta* + 2 pi m), at the default tolerances (1e-5) and at the
+  peer's rtol 1e-8 / atol 1e-6, each with the orbit watch off and on (``orbit_exit``: a run that
+  has converged onto the rotating orbit stops), with the settled share and the labels the watch
+  changed (and how many of those the tolerance decides: without the watch, 1e-5 and 1e-8 give
+  them different labels);
 * ``sampling.ActiveLearner`` on wrapped labels with ``--budget`` labels, the model's periodic
   angle as sine and cosine (what the learner gives it) against the same model with a linear
   angle (``periodic={}``), scored on ``--test`` fresh uniform points.
 
 The stick-slip friction oscillator of the same literature (belt speed 1.5, damping ratio 0.05,
 static / dynamic friction 2, dynamic 0.5, v0 = 0.5; disp in [0.5, 2.5], vel in [-2, 0]; 500 s;
-steady sliding or a stick-slip limit cycle): labels/s and the settled share at the same two
-tolerances, ``--friction-points`` points.
+steady sliding or a stick-slip limit cycle): the same rows, ``--friction-points`` points.
 
-For the pendulum a peer package (pybasin 0.2.0, JAX, float32; it needs Python >= 3.12 and is
-not installed here) was measured on this machine, one core, at its tolerances (1e-8 / 1e-6):
-1.5x faster than this project's wrapped labels at those tolerances before early exits and the
-periodic inputs existed, with basin share 0.152 (bSTAB 0.152); on the friction oscillator (4,000
-points) 587 points/s at its tolerances, against this project's 385 at the same tolerances and 469
-at its own 1e-5 (basin share 0.3165, bSTAB 0.312).
+The peer package (pybasin 0.2.0, JAX, float32) needs Python >= 3.12 and its case-study scripts,
+which this machine does not have, so it is not run here; its figures were measured on this
+machine, one core, at its tolerances (1e-8 / 1e-6): on the friction oscillator 587 points/s on
+4,000 points (:data:`PEER_FRICTION_RATE`, basin share 0.3165, bSTAB 0.312); on the pendulum 1.5x
+faster than this project's wrapped labels were then, when every rotating run went to the
+horizon (basin share 0.152, bSTAB 0.152): the rows with the watch off.
 """
 
 from __future__ import annotations
@@ -72,45 +74,65 @@ def friction_oscillator(vd: float = 1.5, xi: float = 0.05, musd: float = 2.0, mu
     return solvers.ODESystem(f, 2, [x0, 0.0], [0.0, -2.5], [3.0, 0.5], name="friction oscillator")
 
 
+#: The peer's rate measured on this machine (issue record; pybasin 0.2.0, JAX, float32, one core) on
+#: the friction oscillator, 4,000 points at rtol 1e-8 / atol 1e-6 [points/s].
+PEER_FRICTION_RATE = 587.0
+
+
+def _rates(system, z, horizon, rows, *, wrapped=None, tolerances=None) -> dict:
+    """Labels/s of ``solvers.label`` with the orbit watch off and on, at each tolerance pair."""
+    out, labels = [], {}
+    for rtol, atol in tolerances:
+        for watch in (False, True):
+            opts = {} if wrapped is None else {"modulo_period": wrapped}
+            t = time.perf_counter()
+            y = solvers.label(system, z, horizon=horizon, kind="roa", rtol=rtol, atol=atol, orbit_exit=watch, **opts)
+            s = time.perf_counter() - t
+            labels[(rtol, watch)] = y
+            out.append({"case": system.name, "labels": rows, "rtol": rtol, "atol": atol, "orbit_exit": watch,
+                        "points_per_s": round(len(z) / s, 1), "seconds": round(s, 2), "settled_share": float(y.mean())})
+        out[-1]["labels_changed"] = int((labels[(rtol, True)] != labels[(rtol, False)]).sum())
+    # of those, the ones whose label the tolerance decides (without the watch, 1e-5 and 1e-8 disagree)
+    loose, tight = (labels[(r, False)] for r, _ in tolerances)
+    for r in out:
+        if "labels_changed" in r:
+            changed = labels[(r["rtol"], True)] != labels[(r["rtol"], False)]
+            r["changed_and_tolerance_decided"] = int((changed & (loose != tight)).sum())
+    return {"rows": out, "labels": labels}
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--points", type=int, default=2000)
+    ap.add_argument("--points", type=int, default=4000)
     ap.add_argument("--budget", type=int, default=5000)
     ap.add_argument("--test", type=int, default=5000)
     ap.add_argument("--horizon", type=float, default=1000.0)
-    ap.add_argument("--friction-points", type=int, default=2000)
+    ap.add_argument("--friction-points", type=int, default=4000)
     ap.add_argument("--skip-learn", action="store_true")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
+    tolerances = ((solvers.region.labels.LABEL_RTOL, solvers.region.labels.LABEL_ATOL), (1e-8, 1e-6))
     pend = pendulum()
     z = np.random.default_rng(0).uniform(pend.lower, pend.upper, (a.points, 2))
-    rows, labels = [], {}
+    rows = []
     for wrapped in (False, True):
-        for rtol, atol in ((solvers.region.labels.LABEL_RTOL, solvers.region.labels.LABEL_ATOL), (1e-8, 1e-6)):
-            t = time.perf_counter()
-            y = solvers.label(pend, z, horizon=a.horizon, kind="roa", modulo_period=wrapped, rtol=rtol, atol=atol)
-            s = time.perf_counter() - t
-            labels[(wrapped, rtol)] = y
-            rows.append({"labels": "wrapped" if wrapped else "strict", "rtol": rtol, "atol": atol,
-                         "points_per_s": round(len(z) / s, 1), "stable_share": float(y.mean())})
-    out = {"case": pend.name, "horizon_s": a.horizon, "points": a.points, "labelling": rows,
-           "tolerance_agreement": {w: float((labels[(w == "wrapped", solvers.region.labels.LABEL_RTOL)]
-                                             == labels[(w == "wrapped", 1e-8)]).mean()) for w in ("strict", "wrapped")}}
-    print(f"{'labels':8} {'rtol':>7} {'atol':>7} {'points/s':>9} {'stable':>7}")
-    for r in rows:
-        print(f"{r['labels']:8} {r['rtol']:7.0e} {r['atol']:7.0e} {r['points_per_s']:9.1f} {r['stable_share']:7.3f}")
+        rows += _rates(pend, z, a.horizon, "wrapped" if wrapped else "strict", wrapped=wrapped,
+                       tolerances=tolerances)["rows"]
     fr = friction_oscillator()
     zf = np.random.default_rng(42).uniform([0.5, -2.0], [2.5, 0.0], (a.friction_points, 2))
-    out["friction"] = []
-    for rtol, atol in ((solvers.region.labels.LABEL_RTOL, solvers.region.labels.LABEL_ATOL), (1e-8, 1e-6)):
-        t = time.perf_counter()
-        y = solvers.label(fr, zf, horizon=500.0, kind="roa", rtol=rtol, atol=atol)
-        s = time.perf_counter() - t
-        out["friction"].append({"rtol": rtol, "atol": atol, "points_per_s": round(len(zf) / s, 1),
-                                "settled_share": float(y.mean())})
-        print(f"friction oscillator, rtol {rtol:.0e} / atol {atol:.0e}: {len(zf) / s:.1f} points/s, "
-              f"settled share {y.mean():.4f}")
+    rows += _rates(fr, zf, 500.0, "strict", tolerances=tolerances)["rows"]
+    out = {"horizon_s": a.horizon, "points": a.points, "friction_points": a.friction_points, "labelling": rows,
+           "peer_friction_points_per_s": PEER_FRICTION_RATE}
+    print(f"{'case':24} {'labels':8} {'rtol':>7} {'atol':>7} {'watch':>5} {'points/s':>9} {'settled':>8}  "
+          "changed by the watch (of them, tolerance-decided)")
+    for r in rows:
+        same = f"{r['labels_changed']} ({r['changed_and_tolerance_decided']})" if "labels_changed" in r else ""
+        print(f"{r['case']:24} {r['labels']:8} {r['rtol']:7.0e} {r['atol']:7.0e} {'on' if r['orbit_exit'] else 'off':>5} "
+              f"{r['points_per_s']:9.1f} {r['settled_share']:8.4f}  {same}")
+    peer = [r for r in rows if r["case"] == fr.name and r["rtol"] == 1e-8 and r["orbit_exit"]][0]
+    print(f"friction oscillator at 1e-8 / 1e-6 with the watch: {peer['points_per_s'] / PEER_FRICTION_RATE:.2f}x the "
+          f"peer's {PEER_FRICTION_RATE:.0f} points/s (recorded, not side by side)")
     if not a.skip_learn:
         zt = np.random.default_rng(1).uniform(pend.lower, pend.upper, (a.test, 2))
         yt = solvers.label(pend, zt, horizon=a.horizon, kind="roa", modulo_period=True)

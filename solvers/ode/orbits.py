@@ -8,22 +8,27 @@ crossing in the flow's direction is a return ``c_1, c_2, ...`` of the section's 
 by cubic Hermite interpolation of the step that crosses).  With ``delta_k = |c_k - c_(k-1)|`` and
 ``q = delta_k / delta_(k-1)``, returns that contract (``q < 1``) lie about
 ``delta_k q / (1 - q)`` from the map's fixed point, the orbit's crossing.  ``returns`` consecutive
-returns with ``delta_k <= tol`` and that estimate ``<= tol`` (or, where they stop contracting, as
-numerical noise does on the orbit itself, ``delta_k <= floor``) stop the sample with the event.
+returns with ``delta_k <= tol`` and that estimate ``<= tol`` (or ``delta_k <= floor``, the noise of
+the crossings on the orbit itself), converging elsewhere than onto the equilibrium (``gap``) and
+not each farther from the last than that one was from its own (``q > 1`` ``returns`` times in a
+row, above ``floor / 100``: a run leaving an unstable orbit), stop the sample with the event.
 
-Why this cannot take a settling run for an orbit: the returns of a trajectory spiralling into an
-equilibrium contract towards the equilibrium's side of the section, so the estimate is its
-distance from there, not small; a run that has not yet reached an attracting orbit gives returns
-that still move.  Distances are measured in units of the domain box's widths, periodic
-coordinates to the nearest copy.  What it assumes: the dynamics do not depend on time (checked
-on a few points by :func:`autonomous`; a time-dependent system is not watched), and an orbit
-whose returns converge is attracting there (a run that shadows a *saddle* orbit to within ``tol``
-for ``returns`` revolutions, which only points within about ``tol`` of a basin boundary do, is
-called not settling).
+Why a settling run is not taken for an orbit: the returns of a trajectory spiralling into an
+equilibrium contract towards the equilibrium, so the estimate is its distance from there and the
+limit the equilibrium itself; returns near an *unstable* orbit (in the plane, a basin's boundary)
+grow, ``q > 1`` at every return, however small they are (only a run within about ``floor`` of such
+an orbit, whose label the integrator's tolerance decides too, can pass for one on it); a run that has not yet reached an attracting orbit gives
+returns that still move.  Distances are measured in units of the domain box's widths, periodic
+coordinates to the nearest copy.  What it assumes: the dynamics do not depend on time (checked on
+a few points by :func:`autonomous`; a time-dependent system is not watched), and returns that
+contract for ``returns`` revolutions keep contracting (in more than two dimensions a run that
+shadows a *saddle* orbit to within ``tol`` for that long, which only points within about ``tol``
+of a basin boundary do, is called not settling).
 
 The anchor is the sample's first point in the last stage; where no ``returns`` returns have
-come within ``window`` [s] of it the anchor moves to the current point, and the window doubles,
-so an orbit of any period is found once the anchor sits close to it.
+come within ``window`` [s] of it, and the last return did not agree, the anchor moves to the
+current point and the window doubles, so an orbit of any period is found once the anchor sits
+close to it.
 """
 
 from __future__ import annotations
@@ -40,7 +45,8 @@ __all__ = ["OrbitWatch", "autonomous"]
 ORBIT_RETURNS = 3
 #: Agreement of the returns, in units of the domain box's widths.
 ORBIT_TOL = 1e-3
-#: Where the returns no longer contract, their spread that counts as numerical noise (box widths).
+#: Returns that agree this well (box widths) count also where they do not contract: the noise of
+#: the crossings (interpolation, the integrator's error) on the orbit itself, ~1e-5 at 1e-8 / 1e-6.
 ORBIT_FLOOR = 1e-4
 #: How near the anchor a crossing of its section counts (box widths).
 ORBIT_RADIUS = 0.1
@@ -84,9 +90,10 @@ class OrbitWatch:
 
     #: The per-sample memory: the last point seen (its time, offset from the anchor in box widths,
     #: side of the section), the anchor (time, point, unit normal, window [s]) and the returns
-    #: (the last one from the anchor, its distance from the one before, the run of agreeing ones).
+    #: (the last one from the anchor, its distance from the one before, the runs of agreeing ones and
+    #: of ones farther from their predecessor than it was from its own).
     FIELDS = ("t_last", "u_last", "s_last", "t_anchor", "anchor", "normal", "window", "c_last", "delta_last",
-              "hits")
+              "hits", "rises")
 
     def __init__(self, system: ODESystem, batch: int, window: float, *, tol: float = ORBIT_TOL,
                  floor: float = ORBIT_FLOOR, radius: float = ORBIT_RADIUS, returns: int = ORBIT_RETURNS,
@@ -106,7 +113,8 @@ class OrbitWatch:
         vec, mat = (lambda v: torch.full((batch,), v, dtype=DTYPE)), (lambda: torch.zeros((batch, d), dtype=DTYPE))
         self._full = {"t_last": vec(nan), "u_last": mat(), "s_last": vec(0.0), "t_anchor": vec(nan),
                       "anchor": mat(), "normal": mat(), "window": vec(float(window)), "c_last": mat(),
-                      "delta_last": vec(float("inf")), "hits": torch.zeros(batch, dtype=torch.long)}
+                      "delta_last": vec(float("inf")), "hits": torch.zeros(batch, dtype=torch.long),
+                      "rises": torch.zeros(batch, dtype=torch.long)}
         self._idx = None
         self.m: dict[str, torch.Tensor] = {}
 
@@ -136,7 +144,8 @@ class OrbitWatch:
         m = self.m
         # a rejected or frozen row shows its last point again: only new points move the watch
         new = (t != m["t_last"]) & (stage == self.last) & torch.isfinite((z * 0) @ self.one)
-        fresh = new & (torch.isnan(m["t_anchor"]) | (t - m["t_anchor"] > m["window"]))
+        # an anchor moves once its window is over, unless its returns are agreeing now
+        fresh = new & (torch.isnan(m["t_anchor"]) | ((t - m["t_anchor"] > m["window"]) & (m["hits"] == 0)))
         u = self._wrapped(z / self.width - m["anchor"])
         s = (u * m["normal"]) @ self.one
         cross = new & ~fresh & (m["s_last"] < 0) & (s >= 0)
@@ -160,11 +169,12 @@ class OrbitWatch:
             m["c_last"][f] = 0.0
             m["delta_last"][f] = float("inf")
             m["hits"][f] = 0
+            m["rises"][f] = 0
             u[f], s[f] = 0.0, 0.0
         m["u_last"] = torch.where(new.unsqueeze(1), u, m["u_last"])
         m["s_last"] = torch.where(new, s, m["s_last"])
         m["t_last"] = torch.where(new, t, m["t_last"])
-        return m["hits"] >= self.returns
+        return (m["hits"] >= self.returns) & (m["rises"] < self.returns)
 
     def _returns(self, c: torch.Tensor, t, z, u, s) -> None:
         """Place the crossings of rows ``c`` on the section and score them as returns."""
@@ -190,11 +200,15 @@ class OrbitWatch:
         delta = (point - m["c_last"][c]).norm(dim=1)
         q = delta / m["delta_last"][c]
         contracting = q < 1
-        est = torch.where(contracting, delta * q / torch.where(contracting, 1 - q, 1.0), delta)
+        est = delta * q / torch.where(contracting, 1 - q, 1.0)
+        first = torch.isinf(m["delta_last"][c])  # the first return after an anchor has no ratio yet
+        # growth counts above the integrator's own drift (a steady 1e-11 a turn on an exact orbit)
+        rise = ~first & (q > 1) & (delta > 1e-2 * self.floor)
+        m["rises"][c] = torch.where(rise, m["rises"][c] + 1, torch.zeros_like(m["rises"][c]))
         # where the returns converge: not onto the equilibrium (a spiral into it), which is no orbit
         limit = point + (point - m["c_last"][c]) * torch.where(contracting, q / torch.where(contracting, 1 - q, 1.0),
                                                                 0.0).unsqueeze(1)
         off = self._wrapped(limit + m["anchor"][c] - self.z0).norm(dim=1) > self.gap
-        ok = off & (delta <= self.tol) & torch.where(contracting, est <= self.tol, delta <= self.floor)
+        ok = ~first & off & (delta <= self.tol) & ((contracting & (est <= self.tol)) | (delta <= self.floor))
         m["hits"][c] = torch.where(ok, m["hits"][c] + 1, torch.zeros_like(m["hits"][c]))
         m["c_last"][c], m["delta_last"][c] = point, delta
