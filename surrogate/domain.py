@@ -4,7 +4,7 @@ The box type itself is :class:`solvers.Box`; the surrogate imports no solver, so
 object with ``.lower`` and ``.upper`` (a ``Box``, an ``ODESystem``, a fitted model) or plain
 arrays, here, once, for the estimator and the slices alike.  :func:`network_inputs` maps points onto
 what the networks read: the box onto ``[-1, 1]``, a periodic coordinate onto the sine and cosine
-of its phase.
+of its phase, and, where asked, Fourier features of those.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 __all__ = ["as_vector", "as_box", "domain_of", "as_periodic", "points_in_box", "to_unit_box", "network_inputs",
-           "OUT_OF_DOMAIN", "FAR"]
+           "n_network_inputs", "OUT_OF_DOMAIN", "FAR"]
 
 #: What to do with points outside the box: warn with the count, raise ``ValueError``, nothing.
 OUT_OF_DOMAIN = ("warn", "raise", "ignore")
@@ -208,12 +208,22 @@ def as_periodic(periodic, dim: int) -> dict[int, float]:
 
 
 def network_inputs(t: torch.Tensor, center: torch.Tensor, inv_half: torch.Tensor, periodic_index: torch.Tensor,
-                   frequency: torch.Tensor) -> torch.Tensor:
+                   frequency: torch.Tensor, octaves: int = 0) -> torch.Tensor:
     """The networks' float32 inputs: :func:`to_unit_box`, with each periodic coordinate as the sine of its
-    phase (``frequency`` [rad per coordinate unit] times it) in its own column and the cosine appended."""
+    phase (``frequency`` [rad per coordinate unit] times it) in its own column and the cosine appended;
+    with ``octaves`` K, every one of those columns ``x`` also as ``sin(2^k pi x)`` and ``cos(2^k pi x)``,
+    ``k < K`` (Fourier features), appended in that order (:func:`n_network_inputs` columns in all)."""
     x = to_unit_box(t, center, inv_half)
-    if not len(periodic_index):
-        return x
-    phase = t[:, periodic_index].to(torch.float64) * frequency
-    x[:, periodic_index] = torch.sin(phase).to(x.dtype)
-    return torch.cat([x, torch.cos(phase).to(x.dtype)], dim=1)
+    if len(periodic_index):
+        phase = t[:, periodic_index].to(torch.float64) * frequency
+        x[:, periodic_index] = torch.sin(phase).to(x.dtype)
+        x = torch.cat([x, torch.cos(phase).to(x.dtype)], dim=1)
+    if octaves:
+        xw = (x.unsqueeze(2) * (math.pi * 2.0 ** torch.arange(int(octaves), dtype=x.dtype))).flatten(1)
+        x = torch.cat([x, torch.sin(xw), torch.cos(xw)], dim=1)
+    return x
+
+
+def n_network_inputs(dim: int, n_periodic: int, octaves: int = 0) -> int:
+    """Columns of :func:`network_inputs` for ``dim`` coordinates, ``n_periodic`` of them periodic."""
+    return (int(dim) + int(n_periodic)) * (1 + 2 * int(octaves))

@@ -28,7 +28,7 @@ import sklearn.exceptions
 import torch
 from sklearn.base import BaseEstimator
 
-from .domain import OUT_OF_DOMAIN, as_periodic, domain_of, network_inputs, points_in_box
+from .domain import OUT_OF_DOMAIN, as_periodic, domain_of, n_network_inputs, network_inputs, points_in_box
 from .ensemble import ACTIVATIONS, DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
 from .model_file import FILE_FORMAT, describe_model, load_model, save_model
 from .threshold import ThresholdResult, as_labels, check_threshold, conservative_threshold
@@ -91,6 +91,11 @@ class StabilitySurrogate(BaseEstimator):
         for labels modulo the period).  Each reaches the networks as the sine and cosine of its phase,
         so the learned set is periodic in it.  Default none: the plant's strict labels tell theta0
         from theta0 + 2 pi, so its angles stay linear.
+    fourier : int
+        Octaves of Fourier features (default 0: none): each network input ``x`` (the box mapped to
+        ``[-1, 1]``, a periodic coordinate's sine and cosine) is also read as ``sin(2^k pi x)`` and
+        ``cos(2^k pi x)``, ``k < fourier``, so that the networks resolve thin or striped sets they
+        would smooth over (Tancik et al., 2020); 4 for the driven pendulum's striped basin.
     out_of_domain : {"warn", "raise", "ignore"}
         What to do with points outside the domain box, in :meth:`fit` and in queries (overridable
         per call): warn with the count (:class:`OutOfDomainWarning`), raise ``ValueError``, or
@@ -153,31 +158,19 @@ class StabilitySurrogate(BaseEstimator):
         batch_size: int = 128, bootstrap: bool = True, patience: int = 20,
         seed: int = 0,
         periodic: dict | None = None,
+        fourier: int = 0,
         out_of_domain: str = "warn",
         chunk_size: int = DEFAULT_CHUNK,
         train_threads: int | None = 1,
     ) -> None:
-        self.system = system
-        self.lower = lower
-        self.upper = upper
-        self.names = names
-        self.units = units
-        self.horizon = horizon
-        self.kind = kind
-        self.n_members = n_members
-        self.hidden = hidden
-        self.activation = activation
-        self.epochs = epochs
-        self.lr = lr
-        self.weight_decay = weight_decay
-        self.batch_size = batch_size
-        self.bootstrap = bootstrap
-        self.patience = patience
-        self.seed = seed
-        self.out_of_domain = out_of_domain
-        self.chunk_size = chunk_size
-        self.train_threads = train_threads
-        self.periodic = periodic
+        # every parameter kept as given (scikit-learn's get_params / set_params read them back)
+        self.system, self.lower, self.upper, self.names, self.units = system, lower, upper, names, units
+        self.horizon, self.kind = horizon, kind
+        self.n_members, self.hidden, self.activation = n_members, hidden, activation
+        self.epochs, self.lr, self.weight_decay = epochs, lr, weight_decay
+        self.batch_size, self.bootstrap, self.patience, self.seed = batch_size, bootstrap, patience, seed
+        self.periodic, self.fourier = periodic, fourier
+        self.out_of_domain, self.chunk_size, self.train_threads = out_of_domain, chunk_size, train_threads
 
     # ------------------------------------------------------------------ set-up
     def _resolve_domain(self) -> None:
@@ -205,14 +198,14 @@ class StabilitySurrogate(BaseEstimator):
             raise ValueError(f"out_of_domain must be one of {OUT_OF_DOMAIN}, got {self.out_of_domain!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
-        for name in ("n_members", "epochs", "batch_size", "chunk_size"):
+        for name in ("n_members", "epochs", "batch_size", "chunk_size", "patience"):
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
         if self.train_threads is not None and (int(self.train_threads) != self.train_threads or self.train_threads < 1):
             raise ValueError(f"train_threads must be a positive integer or None, got {self.train_threads!r}")
-        if int(self.patience) != self.patience or self.patience < 1:
-            raise ValueError(f"patience must be a positive integer, got {self.patience!r}")
+        if isinstance(self.fourier, bool) or not isinstance(self.fourier, (int, np.integer)) or self.fourier < 0:
+            raise ValueError(f"fourier must be a whole number of octaves >= 0, got {self.fourier!r}")
         hidden = tuple(self.hidden)
         if not hidden or any(int(h) != h or h < 1 for h in hidden):
             raise ValueError(f"hidden must be a non-empty tuple of positive widths, got {self.hidden!r}")
@@ -240,7 +233,7 @@ class StabilitySurrogate(BaseEstimator):
 
     def _scale(self, t: torch.Tensor) -> torch.Tensor:
         """The networks' float32 inputs (:func:`surrogate.domain.network_inputs`)."""
-        return network_inputs(t, self._center_t, self._inv_half_t, self._per_idx, self._per_freq)
+        return network_inputs(t, self._center_t, self._inv_half_t, self._per_idx, self._per_freq, int(self.fourier))
 
     # ------------------------------------------------------------------ training
     def fit(
@@ -312,7 +305,8 @@ class StabilitySurrogate(BaseEstimator):
         n_fits = getattr(self, "n_fits_", 0) if warm else 0
         if not warm:
             self.members_ = MLPEnsemble(
-                self.n_features_in_ + len(self.periodic_), tuple(self.hidden), int(self.n_members), self.activation,
+                n_network_inputs(self.n_features_in_, len(self.periodic_), int(self.fourier)), tuple(self.hidden),
+                int(self.n_members), self.activation,
                 seed=int(self.seed),
             )
         history = train_ensemble(
@@ -363,11 +357,12 @@ class StabilitySurrogate(BaseEstimator):
 
     def _check_warm_compatible(self) -> None:
         ens = self.members_
-        arch = (tuple(int(h) for h in self.hidden), int(self.n_members), self.activation)
-        if arch != (ens.hidden, ens.n_members, ens.activation):
+        n_in = n_network_inputs(self.n_features_in_, len(self.periodic_), int(self.fourier))
+        arch = (n_in, tuple(int(h) for h in self.hidden), int(self.n_members), self.activation)
+        if arch != (ens.n_in, ens.hidden, ens.n_members, ens.activation):
             raise ValueError(
-                f"warm_start needs the fitted architecture (hidden, n_members, activation) = "
-                f"{(ens.hidden, ens.n_members, ens.activation)}, but the parameters now say {arch}"
+                f"warm_start needs the fitted architecture (inputs, hidden, n_members, activation) = "
+                f"{(ens.n_in, ens.hidden, ens.n_members, ens.activation)}, but the parameters now say {arch}"
             )
 
     def _describe(self) -> dict:

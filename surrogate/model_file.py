@@ -243,7 +243,8 @@ def describe_model(est) -> dict:
             "n_parameters": sum(p.numel() for p in ens.parameters()),
             "input_scaling": "affine, domain box -> [-1, 1]" + (
                 f"; periodic coordinates {sorted(est.periodic_)} as sine and cosine of their phase"
-                if getattr(est, "periodic_", None) else ""),
+                if getattr(est, "periodic_", None) else "") + (
+                f"; Fourier features, {est.fourier} octaves" if getattr(est, "fourier", 0) else ""),
         },
     }
 

@@ -241,7 +241,12 @@ class _LabelWork:
         rows, cols = np.nonzero(ok)
         own = entry[rows] - te[cols]
         y = own <= self.T * (1 + 1e-12)
-        return Along(ze[rows, cols], y, rows.astype(np.int64), te[cols], np.where(y, own, np.inf))
+        z = ze[rows, cols]
+        if self.modulo_period:  # a wrapped label is the same on every copy: the one nearest the box's centre
+            centre = 0.5 * (self.system.lower + self.system.upper)
+            for k, p in self.system.periodic.items():
+                z[:, k] -= p * np.round((z[:, k] - centre[k]) / p)
+        return Along(z, y, rows.astype(np.int64), te[cols], np.where(y, own, np.inf))
 
 
 def label_details(
@@ -320,7 +325,8 @@ def label_details(
         times, with their own exact labels (:class:`Along`, ``result.along``), at the cost of
         running every run up to ``horizon + max(along)`` instead of ``horizon``.  For systems
         with one stage, whose flow does not depend on the time (what reverse-time runs assume
-        too).
+        too).  With ``modulo_period`` the states' periodic coordinates are moved by whole periods
+        to the copy nearest the box's centre (the same wrapped label).
     orbit_exit : bool, optional
         Stop a run that has converged onto a periodic orbit (a rotation, a limit cycle) as not
         settling, rather than run it to the horizon (:class:`~solvers.ode.orbits.OrbitWatch`:

@@ -179,6 +179,22 @@ def test_wrapped_and_strict_labels_with_a_rotating_orbit_agree_with_scipy():
     assert (strict.status == int(solvers.Status.EVENT)).all() and (wrapped.status == int(solvers.Status.EVENT)).all()
 
 
+def test_wrapped_labels_along_runs_lie_in_the_box_and_match_runs_of_their_own():
+    """With modulo_period the states passed come back with the angle on the box's copy, labelled as
+    runs started there label them (the orbit watch stops the rotating runs on the way)."""
+    import solvers
+
+    s = _pendulum(alpha=0.1, torque=0.5)
+    z = np.random.default_rng(2).uniform(s.lower, s.upper, (40, 2))
+    r = solvers.label_details(s, z, horizon=150.0, kind="roa", modulo_period=True, along=(1.0, 2.5, 4.0), rtol=1e-8,
+                              atol=1e-8)
+    a = r.along
+    assert len(a.z) > 60 and a.labels.any() and not a.labels.all()
+    assert ((a.z[:, 0] >= s.lower[0]) & (a.z[:, 0] <= s.upper[0])).all()
+    own = solvers.label_details(s, a.z, horizon=150.0, kind="roa", modulo_period=True, rtol=1e-8, atol=1e-8)
+    np.testing.assert_array_equal(own.labels, a.labels)
+
+
 @pytest.mark.slow
 def test_labels_of_a_stick_slip_friction_oscillator_agree_with_scipy():
     """The basin-stability literature's friction oscillator (belt speed 1.5, damping ratio 0.05, static /
