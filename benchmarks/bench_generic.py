@@ -1,7 +1,7 @@
 """Generic ODEs as their users pose them: a driven pendulum (strict and wrapped labels, learned), a friction oscillator.
 
-    python benchmarks/bench_generic.py [--points 4000] [--budget 5000] [--test 5000] [--horizon 1000]
-        [--friction-points 4000] [--skip-learn] [--json out.json]
+    python benchmarks/bench_generic.py [--points 4000] [--budget 5000] [--test 5000] [--uniform 20000]
+        [--horizon 1000] [--friction-points 4000] [--skip-learn] [--json out.json]
 
 The basin-stability literature's damped driven pendulum (damping 0.1, torque 0.5, K = 1; box
 theta in theta* +- pi, omega in [-10, 10] rad/s; horizon 1000 s), declared with a periodic angle
@@ -13,9 +13,13 @@ theta in theta* +- pi, omega in [-10, 10] rad/s; horizon 1000 s), declared with 
   has converged onto the rotating orbit stops), with the settled share and the labels the watch
   changed (and how many of those the tolerance decides: without the watch, 1e-5 and 1e-8 give
   them different labels);
+* what limits the surrogate on this striped basin: one fit on ``--uniform`` uniform wrapped
+  labels, its accuracy on its own training points and on the test points (equal: the network
+  cannot fit the stripes), without and with Fourier features of its inputs (``fourier=5``);
 * ``sampling.ActiveLearner`` on wrapped labels with ``--budget`` labels, the model's periodic
-  angle as sine and cosine (what the learner gives it) against the same model with a linear
-  angle (``periodic={}``), scored on ``--test`` fresh uniform points.
+  angle as sine and cosine (what the learner gives it) with 5 octaves of Fourier features (also
+  with the states along each run as training data, :data:`ALONG`), without them, and as a
+  linear angle (``periodic={}``), scored on ``--test`` fresh uniform points.
 
 The stick-slip friction oscillator of the same literature (belt speed 1.5, damping ratio 0.05,
 static / dynamic friction 2, dynamic 0.5, v0 = 0.5; disp in [0.5, 2.5], vel in [-2, 0]; 500 s;
@@ -77,6 +81,8 @@ def friction_oscillator(vd: float = 1.5, xi: float = 0.05, musd: float = 2.0, mu
 #: The peer's rate measured on this machine (issue record; pybasin 0.2.0, JAX, float32, one core) on
 #: the friction oscillator, 4,000 points at rtol 1e-8 / atol 1e-6 [points/s].
 PEER_FRICTION_RATE = 587.0
+#: Octaves of Fourier features of the pendulum's model (``StabilitySurrogate(fourier=...)``).
+FOURIER = 5
 
 
 def _rates(system, z, horizon, rows, *, wrapped=None, tolerances=None) -> dict:
@@ -101,11 +107,61 @@ def _rates(system, z, horizon, rows, *, wrapped=None, tolerances=None) -> dict:
     return {"rows": out, "labels": labels}
 
 
+#: The surrogates compared, as (name, StabilitySurrogate options): the learner's model of wrapped
+#: labels (periodic angle as sine and cosine) with and without Fourier features, and a linear angle.
+INPUTS = ((f"sine and cosine, {FOURIER} octaves", {"fourier": FOURIER}), ("sine and cosine", {}),
+          ("linear", {"periodic": {}}))
+#: States along each run that join the training data at no simulation (``ActiveLearner(along=...)``) [s].
+ALONG = (1.0, 2.0, 3.0, 4.0, 6.0, 8.0)
+
+
+def _template(pend, **options) -> StabilitySurrogate:
+    return StabilitySurrogate(pend, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, out_of_domain="ignore",
+                              **options)
+
+
+def _uniform_fits(pend, a, zt, yt) -> list:
+    """What limits the model: one fit on ``--uniform`` uniform wrapped labels, its accuracy on them
+    (train) and on the test points; a network that cannot fit the stripes scores the same on both."""
+    z = np.random.default_rng(7).uniform(pend.lower, pend.upper, (a.uniform, 2))
+    y = solvers.label(pend, z, horizon=a.horizon, kind="roa", modulo_period=True)
+    rows = []
+    for name, options in INPUTS[:2]:
+        t = time.perf_counter()
+        m = _template(pend, periodic={0: 2 * math.pi}, **options).fit(z, y)
+        rows.append({"inputs": name, "labels": a.uniform, "train_accuracy": float((m.predict(z) == y).mean()),
+                     "test_accuracy": float((m.predict(zt) == yt).mean()), "fit_s": round(time.perf_counter() - t, 1)})
+        print(f"one fit on {a.uniform} uniform labels, angle as {name}: train {rows[-1]['train_accuracy']:.2%}, "
+              f"test {rows[-1]['test_accuracy']:.2%} ({rows[-1]['fit_s']} s)")
+    return rows
+
+
+def _learned(pend, a, zt, yt) -> list:
+    """``ActiveLearner`` on wrapped labels with ``--budget`` labels, per model input, on the test points."""
+    rows = []
+    for name, options, along in ((*INPUTS[0], ALONG), *((*i, None) for i in INPUTS)):
+        learner = ActiveLearner(pend, _template(pend, **options), horizon=10.0, kind="roa", roa_horizon=a.horizon,
+                                n_val=1000, n_val_band=500, final_epochs=100, round_epochs=25,
+                                label_options={"modulo_period": True}, along=along)
+        name = name + (", along" if along else "")
+        t = time.perf_counter()
+        model, hist = learner.run(label_budget=a.budget, batch_size=500)
+        acc = float((model.predict(zt, threshold=0.5) == yt).mean())
+        rows.append({"angle_input": name, "labels_used": hist.rounds[-1]["labels_used"],
+                     "training_points": len(learner.data_["z"]), "test_accuracy": acc,
+                     "seconds": round(time.perf_counter() - t, 1)})
+        print(f"learned, angle as {name}: {acc:.2%} on {a.test} test points with "
+              f"{hist.rounds[-1]['labels_used']} labels, {rows[-1]['training_points']} training points "
+              f"({rows[-1]['seconds']} s)")
+    return rows
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=4000)
     ap.add_argument("--budget", type=int, default=5000)
     ap.add_argument("--test", type=int, default=5000)
+    ap.add_argument("--uniform", type=int, default=20000)
     ap.add_argument("--horizon", type=float, default=1000.0)
     ap.add_argument("--friction-points", type=int, default=4000)
     ap.add_argument("--skip-learn", action="store_true")
@@ -128,7 +184,8 @@ def main(argv=None) -> dict:
           "changed by the watch (of them, tolerance-decided)")
     for r in rows:
         same = f"{r['labels_changed']} ({r['changed_and_tolerance_decided']})" if "labels_changed" in r else ""
-        print(f"{r['case']:24} {r['labels']:8} {r['rtol']:7.0e} {r['atol']:7.0e} {'on' if r['orbit_exit'] else 'off':>5} "
+        watch = "on" if r["orbit_exit"] else "off"
+        print(f"{r['case']:24} {r['labels']:8} {r['rtol']:7.0e} {r['atol']:7.0e} {watch:>5} "
               f"{r['points_per_s']:9.1f} {r['settled_share']:8.4f}  {same}")
     peer = [r for r in rows if r["case"] == fr.name and r["rtol"] == 1e-8 and r["orbit_exit"]][0]
     print(f"friction oscillator at 1e-8 / 1e-6 with the watch: {peer['points_per_s'] / PEER_FRICTION_RATE:.2f}x the "
@@ -136,21 +193,8 @@ def main(argv=None) -> dict:
     if not a.skip_learn:
         zt = np.random.default_rng(1).uniform(pend.lower, pend.upper, (a.test, 2))
         yt = solvers.label(pend, zt, horizon=a.horizon, kind="roa", modulo_period=True)
-        learned = []
-        for name, per in (("sine and cosine", None), ("linear", {})):
-            tmpl = StabilitySurrogate(pend, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, periodic=per,
-                                      out_of_domain="ignore")
-            learner = ActiveLearner(pend, tmpl, horizon=10.0, kind="roa", roa_horizon=a.horizon, n_val=1000,
-                                    n_val_band=500, final_epochs=100, round_epochs=25,
-                                    label_options={"modulo_period": True})
-            t = time.perf_counter()
-            model, hist = learner.run(label_budget=a.budget, batch_size=500)
-            acc = float((model.predict(zt, threshold=0.5) == yt).mean())
-            learned.append({"angle_input": name, "labels_used": hist.rounds[-1]["labels_used"],
-                            "test_accuracy": acc, "seconds": round(time.perf_counter() - t, 1)})
-            print(f"learned, angle as {name}: {acc:.2%} on {a.test} test points with "
-                  f"{hist.rounds[-1]['labels_used']} labels ({learned[-1]['seconds']} s)")
-        out["learned"] = learned
+        out["uniform_fits"] = _uniform_fits(pend, a, zt, yt)
+        out["learned"] = _learned(pend, a, zt, yt)
     if a.json:
         Path(a.json).write_text(json.dumps(out, indent=1))
     return out

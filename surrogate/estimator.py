@@ -95,7 +95,7 @@ class StabilitySurrogate(BaseEstimator):
         Octaves of Fourier features (default 0: none): each network input ``x`` (the box mapped to
         ``[-1, 1]``, a periodic coordinate's sine and cosine) is also read as ``sin(2^k pi x)`` and
         ``cos(2^k pi x)``, ``k < fourier``, so that the networks resolve thin or striped sets they
-        would smooth over (Tancik et al., 2020); 4 for the driven pendulum's striped basin.
+        would smooth over (Tancik et al., 2020); 5 for the driven pendulum's striped basin.
     out_of_domain : {"warn", "raise", "ignore"}
         What to do with points outside the domain box, in :meth:`fit` and in queries (overridable
         per call): warn with the count (:class:`OutOfDomainWarning`), raise ``ValueError``, or

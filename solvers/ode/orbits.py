@@ -17,9 +17,9 @@ Why a settling run is not taken for an orbit: the returns of a trajectory spiral
 equilibrium contract towards the equilibrium, so the estimate is its distance from there and the
 limit the equilibrium itself; returns near an *unstable* orbit (in the plane, a basin's boundary)
 grow, ``q > 1`` at every return, however small they are (only a run within about ``floor`` of such
-an orbit, whose label the integrator's tolerance decides too, can pass for one on it); a run that has not yet reached an attracting orbit gives
-returns that still move.  Distances are measured in units of the domain box's widths, periodic
-coordinates to the nearest copy.  What it assumes: the dynamics do not depend on time (checked on
+an orbit, whose label the integrator's tolerance decides too, can pass for one on it); a run that
+has not yet reached an attracting orbit gives returns that still move.  Distances are measured in
+units of the domain box's widths, periodic coordinates to the nearest copy.  What it assumes: the dynamics do not depend on time (checked on
 a few points by :func:`autonomous`; a time-dependent system is not watched), and returns that
 contract for ``returns`` revolutions keep contracting (in more than two dimensions a run that
 shadows a *saddle* orbit to within ``tol`` for that long, which only points within about ``tol``

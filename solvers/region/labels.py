@@ -218,7 +218,7 @@ class _LabelWork:
         for s in range(0, n, self.chunk):
             part = zz[s : s + self.chunk]
             # the orbit watch keeps memory per sample of this run: a new one per chunk
-            watch = (OrbitWatch(self.system, part.shape[0], window=t_end / ORBIT_WINDOWS).event(),) if self.orbits else ()
+            watch = (OrbitWatch(self.system, len(part), window=t_end / ORBIT_WINDOWS).event(),) if self.orbits else ()
             sol = integrate(self.system, part, 0.0, t_end, method=self.method, rtol=self.rtol, atol=self.atol,
                             dt=self.dt, events=(*events, *watch), t_eval=self.along or None)
             entry = np.where(((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy(), sol.t.numpy(), np.inf)
