@@ -16,8 +16,10 @@ import numpy as np
 import torch
 
 __all__ = ["as_vector", "as_box", "domain_of", "as_periodic", "points_in_box", "to_unit_box", "network_inputs",
-           "n_network_inputs", "OUT_OF_DOMAIN", "FAR"]
+           "n_network_inputs", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR"]
 
+#: The most octaves of Fourier features (:func:`network_inputs`): 2^16 pi x keeps 7 bits of a float32 x.
+MAX_OCTAVES = 16
 #: What to do with points outside the box: warn with the count, raise ``ValueError``, nothing.
 OUT_OF_DOMAIN = ("warn", "raise", "ignore")
 

@@ -28,7 +28,7 @@ import sklearn.exceptions
 import torch
 from sklearn.base import BaseEstimator
 
-from .domain import OUT_OF_DOMAIN, as_periodic, domain_of, n_network_inputs, network_inputs, points_in_box
+from .domain import MAX_OCTAVES, OUT_OF_DOMAIN, as_periodic, domain_of, n_network_inputs, network_inputs, points_in_box
 from .ensemble import ACTIVATIONS, DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
 from .model_file import FILE_FORMAT, describe_model, load_model, save_model
 from .threshold import ThresholdResult, as_labels, check_threshold, conservative_threshold
@@ -182,6 +182,7 @@ class StabilitySurrogate(BaseEstimator):
         self.n_features_in_ = dim
         self.fingerprint_ = getattr(sys_, "fingerprint", None) if sys_ is not None else None
         self.periodic_ = as_periodic(self.periodic, dim)
+        self.fourier_ = int(self.fourier)  # the octaves the networks are built for, fixed with them
         self._set_scaling()
 
     def _set_scaling(self) -> None:
@@ -204,8 +205,9 @@ class StabilitySurrogate(BaseEstimator):
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
         if self.train_threads is not None and (int(self.train_threads) != self.train_threads or self.train_threads < 1):
             raise ValueError(f"train_threads must be a positive integer or None, got {self.train_threads!r}")
-        if isinstance(self.fourier, bool) or not isinstance(self.fourier, (int, np.integer)) or self.fourier < 0:
-            raise ValueError(f"fourier must be a whole number of octaves >= 0, got {self.fourier!r}")
+        if isinstance(self.fourier, bool) or not isinstance(self.fourier, (int, np.integer)) or not (
+                0 <= self.fourier <= MAX_OCTAVES):  # beyond, 2^k pi x has no float32 digits left
+            raise ValueError(f"fourier must be a whole number of octaves in 0..{MAX_OCTAVES}, got {self.fourier!r}")
         hidden = tuple(self.hidden)
         if not hidden or any(int(h) != h or h < 1 for h in hidden):
             raise ValueError(f"hidden must be a non-empty tuple of positive widths, got {self.hidden!r}")
@@ -233,7 +235,7 @@ class StabilitySurrogate(BaseEstimator):
 
     def _scale(self, t: torch.Tensor) -> torch.Tensor:
         """The networks' float32 inputs (:func:`surrogate.domain.network_inputs`)."""
-        return network_inputs(t, self._center_t, self._inv_half_t, self._per_idx, self._per_freq, int(self.fourier))
+        return network_inputs(t, self._center_t, self._inv_half_t, self._per_idx, self._per_freq, self.fourier_)
 
     # ------------------------------------------------------------------ training
     def fit(
@@ -305,7 +307,7 @@ class StabilitySurrogate(BaseEstimator):
         n_fits = getattr(self, "n_fits_", 0) if warm else 0
         if not warm:
             self.members_ = MLPEnsemble(
-                n_network_inputs(self.n_features_in_, len(self.periodic_), int(self.fourier)), tuple(self.hidden),
+                n_network_inputs(self.n_features_in_, len(self.periodic_), self.fourier_), tuple(self.hidden),
                 int(self.n_members), self.activation,
                 seed=int(self.seed),
             )

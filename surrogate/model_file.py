@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .domain import n_network_inputs
 from .ensemble import MLPEnsemble
 from .files import atomic_write
 from .threshold import ThresholdResult, check_threshold
@@ -155,12 +156,17 @@ def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "
             if params.get(k) is not None:
                 params[k] = tuple(params[k])
         est = cls(system=system, **params)
+        est._check_params()
         est._resolve_domain()
         if saved_fp is not None and system is None:
             est.fingerprint_ = saved_fp
         if est.lower_.tolist() != meta["domain"]["lower"] or est.upper_.tolist() != meta["domain"]["upper"]:
             raise ValueError(f"{path}: the domain box of the given system differs from the saved one")
         est.members_ = MLPEnsemble.from_tensors(tensors, meta["architecture"]["activation"])
+        n_in = n_network_inputs(est.n_features_in_, len(est.periodic_), est.fourier_)
+        if est.members_.n_in != n_in:  # files without "fourier" have none, as their networks
+            raise ValueError(f"{path}: the networks take {est.members_.n_in} inputs, but the domain, periodic "
+                             f"coordinates and Fourier octaves ({est.fourier_}) make {n_in}")
         est.history_ = history
         est.metadata_ = meta
         est.n_fits_ = int(meta.get("training", {}).get("n_fits", 1))
@@ -222,6 +228,7 @@ def describe_model(est) -> dict:
             params[k] = list(params[k])
     if params.get("periodic") is not None:  # JSON keys are strings: the checked form, {"index": period}
         params["periodic"] = {str(k): v for k, v in est.periodic_.items()}
+    params["fourier"] = int(getattr(est, "fourier_", 0))  # what the networks were built for
     ens = est.members_
     return {
         "package_version": package_version(),
@@ -244,7 +251,7 @@ def describe_model(est) -> dict:
             "input_scaling": "affine, domain box -> [-1, 1]" + (
                 f"; periodic coordinates {sorted(est.periodic_)} as sine and cosine of their phase"
                 if getattr(est, "periodic_", None) else "") + (
-                f"; Fourier features, {est.fourier} octaves" if getattr(est, "fourier", 0) else ""),
+                f"; Fourier features, {est.fourier_} octaves" if getattr(est, "fourier_", 0) else ""),
         },
     }
 

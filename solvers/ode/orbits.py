@@ -9,21 +9,25 @@ by cubic Hermite interpolation of the step that crosses).  With ``delta_k = |c_k
 ``q = delta_k / delta_(k-1)``, returns that contract (``q < 1``) lie about
 ``delta_k q / (1 - q)`` from the map's fixed point, the orbit's crossing.  ``returns`` consecutive
 returns with ``delta_k <= tol`` and that estimate ``<= tol`` (or ``delta_k <= floor``, the noise of
-the crossings on the orbit itself), converging elsewhere than onto the equilibrium (``gap``) and
+the crossings on the orbit itself), where a move of ``delta_k`` (``floor``) at every turn up to the
+run's end (``t_end``) could not reach the initial region (``reach``), converging elsewhere than onto the equilibrium (``gap``) and
 not each farther from the last than that one was from its own (``q > 1`` ``returns`` times in a
 row, above ``floor / 100``: a run leaving an unstable orbit), stop the sample with the event.
 
 Why a settling run is not taken for an orbit: the returns of a trajectory spiralling into an
 equilibrium contract towards the equilibrium, so the estimate is its distance from there and the
-limit the equilibrium itself; returns near an *unstable* orbit (in the plane, a basin's boundary)
-grow, ``q > 1`` at every return, however small they are (only a run within about ``floor`` of such
-an orbit, whose label the integrator's tolerance decides too, can pass for one on it); a run that
-has not yet reached an attracting orbit gives returns that still move.  Distances are measured in
-units of the domain box's widths, periodic coordinates to the nearest copy.  What it assumes: the dynamics do not depend on time (checked on
-a few points by :func:`autonomous`; a time-dependent system is not watched), and returns that
-contract for ``returns`` revolutions keep contracting (in more than two dimensions a run that
-shadows a *saddle* orbit to within ``tol`` for that long, which only points within about ``tol``
-of a basin boundary do, is called not settling).
+limit the equilibrium itself; where the spiral is so slow that the crossings' noise gives chance
+ratios ``q < 1``, the run is still stopped only if moving by its last return's step at every turn
+until ``t_end`` could not bring it into the initial region (a spiral's steps shrink as it closes in);
+returns near an *unstable* orbit (in the plane, a basin's boundary) grow, ``q > 1`` at every
+return, however small they are (only a run within about ``floor`` of such an orbit, whose label
+the integrator's tolerance decides too, can pass for one on it); a run that has not yet reached
+an attracting orbit gives returns that still move.  Distances are measured in units of the domain
+box's widths, periodic coordinates to the nearest copy.  What it assumes: the dynamics do not
+depend on time (checked on a few points by :func:`autonomous`; a time-dependent system is not
+watched), and returns that contract for ``returns`` revolutions keep contracting (in more than
+two dimensions a run that shadows a *saddle* orbit to within ``tol`` for that long, which only
+points within about ``tol`` of a basin boundary do, is called not settling).
 
 The anchor is the sample's first point in the last stage; where no ``returns`` returns have
 come within ``window`` [s] of it, and the last return did not agree, the anchor moves to the
@@ -80,24 +84,29 @@ class OrbitWatch:
         :data:`ORBIT_TOL`, :data:`ORBIT_FLOOR`, :data:`ORBIT_RADIUS`, :data:`ORBIT_GAP`, in box widths.
     returns : int
         :data:`ORBIT_RETURNS`.
+    t_end : float
+        Time the run ends [s] (default: never, so that no run is stopped on ``floor`` alone).
+    reach : float
+        How far the initial region reaches from the equilibrium [box widths] (default 0).
 
     Notes
     -----
     The memory of each sample is held in the order of the integrator's working set and moved
     back to the full batch only when that set is compacted (a new ``idx``), so that a step costs
-    a few element-wise passes, not a gather and scatter of every array.
+    a few element-wise passes, not a gather and scatter of every array.  One watch serves one
+    :func:`~solvers.ode.integrator.integrate` call.
     """
 
     #: The per-sample memory: the last point seen (its time, offset from the anchor in box widths,
     #: side of the section), the anchor (time, point, unit normal, window [s]) and the returns
     #: (the last one from the anchor, its distance from the one before, the runs of agreeing ones and
     #: of ones farther from their predecessor than it was from its own).
-    FIELDS = ("t_last", "u_last", "s_last", "t_anchor", "anchor", "normal", "window", "c_last", "delta_last",
-              "hits", "rises")
+    FIELDS = ("t_last", "u_last", "s_last", "t_anchor", "anchor", "normal", "window", "c_last", "t_return",
+              "delta_last", "hits", "rises")
 
     def __init__(self, system: ODESystem, batch: int, window: float, *, tol: float = ORBIT_TOL,
                  floor: float = ORBIT_FLOOR, radius: float = ORBIT_RADIUS, returns: int = ORBIT_RETURNS,
-                 gap: float = ORBIT_GAP) -> None:
+                 gap: float = ORBIT_GAP, t_end: float = float("inf"), reach: float = 0.0) -> None:
         d, nan = system.dim, float("nan")
         self.system, self.last = system, system.n_stages - 1
         self.width = torch.as_tensor(system.upper - system.lower, dtype=DTYPE)
@@ -108,11 +117,11 @@ class OrbitWatch:
         self.one = torch.ones(d, dtype=DTYPE)  # row sums as products with it: over a few columns, a
         # reduction along dim 1 costs several times a matrix-vector product
         self.z0 = torch.as_tensor(system.equilibrium, dtype=DTYPE) / self.width
-        self.gap = float(gap)
+        self.gap, self.t_end, self.reach = float(gap), float(t_end), float(reach)
         self.tol, self.floor, self.radius, self.returns = float(tol), float(floor), float(radius), int(returns)
         vec, mat = (lambda v: torch.full((batch,), v, dtype=DTYPE)), (lambda: torch.zeros((batch, d), dtype=DTYPE))
         self._full = {"t_last": vec(nan), "u_last": mat(), "s_last": vec(0.0), "t_anchor": vec(nan),
-                      "anchor": mat(), "normal": mat(), "window": vec(float(window)), "c_last": mat(),
+                      "anchor": mat(), "normal": mat(), "window": vec(float(window)), "c_last": mat(), "t_return": vec(nan),
                       "delta_last": vec(float("inf")), "hits": torch.zeros(batch, dtype=torch.long),
                       "rises": torch.zeros(batch, dtype=torch.long)}
         self._idx = None
@@ -167,6 +176,7 @@ class OrbitWatch:
             g = self._flow(z[f])
             m["normal"][f] = g / g.norm(dim=1, keepdim=True).clamp_min(1e-300)
             m["c_last"][f] = 0.0
+            m["t_return"][f] = float("nan")
             m["delta_last"][f] = float("inf")
             m["hits"][f] = 0
             m["rises"][f] = 0
@@ -209,6 +219,14 @@ class OrbitWatch:
         limit = point + (point - m["c_last"][c]) * torch.where(contracting, q / torch.where(contracting, 1 - q, 1.0),
                                                                 0.0).unsqueeze(1)
         off = self._wrapped(limit + m["anchor"][c] - self.z0).norm(dim=1) > self.gap
-        ok = ~first & off & (delta <= self.tol) & ((contracting & (est <= self.tol)) | (delta <= self.floor))
+        # and only where even the return's own move (``floor`` where the returns merely agree to it), kept
+        # up at every turn to the end of the run, could not bring the run to the initial region: a spiral
+        # into the equilibrium slower than the crossings' noise gives chance ratios q < 1, no orbit
+        t_cross = m["t_last"][c] + x.squeeze(1) * h.squeeze(1)
+        turns = (self.t_end - t_cross) / (t_cross - m["t_return"][c])  # NaN without a return before: no
+        away = self._wrapped(point + m["anchor"][c] - self.z0).norm(dim=1) - self.reach
+        converged = contracting & (est <= self.tol) & (away > delta * turns)
+        still = (delta <= self.floor) & (away > self.floor * turns)
+        ok = ~first & off & (delta <= self.tol) & (converged | still)
         m["hits"][c] = torch.where(ok, m["hits"][c] + 1, torch.zeros_like(m["hits"][c]))
-        m["c_last"][c], m["delta_last"][c] = point, delta
+        m["c_last"][c], m["delta_last"][c], m["t_return"][c] = point, delta, t_cross

@@ -445,10 +445,10 @@ class ODESystem:
         per = torch.zeros(self.dim, dtype=DTYPE)
         for k, p in self.periodic.items():
             per[k] = p
-        z0, last, on = torch.as_tensor(self.z0, dtype=DTYPE), self.n_stages - 1, per > 0
+        centre, last, on = torch.as_tensor(ellipsoid.center, dtype=DTYPE), self.n_stages - 1, per > 0
 
-        def copy(t, z, stage):
-            m = torch.where(on, torch.round((z - z0) / torch.where(on, per, 1.0)), 0.0)
+        def copy(t, z, stage):  # the copy nearest the point, as the wrapped region event takes it
+            m = torch.where(on, torch.round((z - centre) / torch.where(on, per, 1.0)), 0.0)
             return (m != 0).any(1) & ellipsoid.contains(z - per * m) & (stage == last)
 
         return (Event("settled at a periodic copy of the equilibrium", copy),)

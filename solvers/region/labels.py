@@ -218,7 +218,8 @@ class _LabelWork:
         for s in range(0, n, self.chunk):
             part = zz[s : s + self.chunk]
             # the orbit watch keeps memory per sample of this run: a new one per chunk
-            watch = (OrbitWatch(self.system, len(part), window=t_end / ORBIT_WINDOWS).event(),) if self.orbits else ()
+            watch = (OrbitWatch(self.system, len(part), window=t_end / ORBIT_WINDOWS, t_end=t_end,
+                                reach=_reach(self.system, self.ellipsoid)).event(),) if self.orbits else ()
             sol = integrate(self.system, part, 0.0, t_end, method=self.method, rtol=self.rtol, atol=self.atol,
                             dt=self.dt, events=(*events, *watch), t_eval=self.along or None)
             entry = np.where(((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy(), sol.t.numpy(), np.inf)
@@ -319,7 +320,8 @@ def label_details(
         Count settling at the equilibrium plus whole periods of the system's periodic coordinates
         (:attr:`ODESystem.periodic`) as entering A_ini (default False: strict, a pole slip is a
         loss of synchronism, as the plant's labels are).  The system's own early exits are then
-        not used.
+        not used; strict labels use them (for a general system with periodic coordinates: a run
+        that settles at a copy of the equilibrium a whole period away stops there, not settled).
     along : sequence of float, optional
         Times after the start [s], each > 0 (none: as None): also return the states each run passes at these
         times, with their own exact labels (:class:`Along`, ``result.along``), at the cost of
@@ -375,6 +377,15 @@ def label_details(
                 threads=worker_threads)
     res = Along.concat(sorted(passed, key=lambda p: p[0]), system.dim) if times else None
     return LabelResult(labels, ttr, status, kind, T, system.fingerprint, ell.level, res)
+
+
+def _reach(system: ODESystem, ellipsoid: Ellipsoid) -> float:
+    """How far the ellipsoid reaches from the equilibrium, in widths of the domain box (an upper bound:
+    its centre's offset plus its largest semi-axis in those units)."""
+    D = np.diag(system.upper - system.lower)
+    S = np.linalg.inv(D @ ellipsoid.P @ D)  # the ellipsoid's shape in box widths
+    offset = np.linalg.norm((ellipsoid.center - system.equilibrium) / np.diag(D))
+    return float(offset + np.sqrt(ellipsoid.level * np.linalg.eigvalsh(0.5 * (S + S.T)).max()))
 
 
 def _orbit_exit(system: ODESystem, orbit_exit: bool | None) -> bool:

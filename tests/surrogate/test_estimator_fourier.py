@@ -61,10 +61,36 @@ def test_save_and_load_keep_the_features(data, tmp_path):
     assert "Fourier features, 3 octaves" in back.metadata_["architecture"]["input_scaling"]
 
 
-@pytest.mark.parametrize("bad", [-1, 2.5, True, "4"])
+@pytest.mark.parametrize("bad", [-1, 2.5, True, "4", 17])
 def test_a_bad_number_of_octaves_is_refused(bad, data):
-    with pytest.raises(ValueError, match="fourier must be a whole number of octaves >= 0, got"):
+    with pytest.raises(ValueError, match=r"fourier must be a whole number of octaves in 0\.\.16, got"):
         _fit(bad, data[0][:100], data[1][:100])
+
+
+def test_the_octaves_are_those_of_the_fit_not_a_later_parameter(data, tmp_path):
+    """set_params(fourier=...) after a fit changes nothing until the next cold fit; the file keeps
+    the fitted octaves, and a file whose octaves do not match its networks is refused."""
+    import torch as _t
+
+    m = _fit(2, data[0][:300], data[1][:300])
+    p = m.predict_proba(data[2][:50])
+    m.set_params(fourier=np.int64(3))
+    np.testing.assert_array_equal(m.predict_proba(data[2][:50]), p)
+    path = m.save(tmp_path / "m.pt")
+    assert StabilitySurrogate.load(path, out_of_domain="ignore").fourier == 2
+    blob = _t.load(path, weights_only=True)
+    import json
+
+    from surrogate.model_file import _checksum
+
+    meta = json.loads(blob["metadata"])
+    meta["params"]["fourier"] = 1
+    blob["metadata"] = json.dumps(meta)
+    blob["checksum"] = _checksum(blob["tensors"], blob["metadata"], blob["history"])
+    _t.save(blob, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="the networks take 10 inputs, but the domain, periodic coordinates and "
+                                         r"Fourier octaves \(1\) make 6"):
+        StabilitySurrogate.load(tmp_path / "bad.pt")
 
 
 def test_a_warm_fit_with_other_features_is_refused(data):

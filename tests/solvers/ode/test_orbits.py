@@ -37,7 +37,7 @@ def test_runs_onto_a_limit_cycle_stop_early_with_the_closed_form_labels(tol):
     s = _ring()
     z, r = _ring_points()
     T = 200.0
-    watch = OrbitWatch(s, len(z), window=T / 64)
+    watch = OrbitWatch(s, len(z), window=T / 64, t_end=T)
     ell = solvers.lyapunov_ellipsoid(s)
     events = [solvers.region.labels.region_event(s, ell), watch.event()]
     sol = solvers.integrate(s, z, 0.0, T, rtol=tol, atol=tol, events=events)
@@ -116,3 +116,50 @@ def test_indexed_events_see_each_samples_own_index_through_compaction():
     assert any(len(i) < n for i in seen)                             # compacted on the way
     with pytest.raises(ValueError, match="an indexed condition has no rows form"):
         Event("bad", due, rows=(lambda *a: None, ()), indexed=True)
+
+
+def test_a_spiral_slower_than_the_crossings_noise_that_settles_in_time_is_no_orbit():
+    """zeta = 5e-5: the returns move about 1e-5 box widths a turn, below the floor of agreement; a run
+    just outside an initial region of radius 0.3 still enters it (at about 86 s, horizon 200 s)."""
+    import dataclasses
+
+    zeta = 5e-5
+    s = solvers.ODESystem(lambda t, z: torch.stack([z[:, 1], -z[:, 0] - 2 * zeta * z[:, 1]], 1), 2, [0.0, 0.0],
+                          [-1.0, -1.0], [1.0, 1.0], name="very light damping")
+    ell = solvers.lyapunov_ellipsoid(s)
+    ell = dataclasses.replace(ell, level=float(ell.P[0, 0]) * 0.3**2)
+    z = [[0.3015, 0.0], [0.0, -0.3015]]
+    full = solvers.label_details(s, z, horizon=200.0, kind="roa", ellipsoid=ell, orbit_exit=False)
+    assert full.labels.all() and (full.time_to_region > 20).all()
+    watched = solvers.label_details(s, z, horizon=200.0, kind="roa", ellipsoid=ell, orbit_exit=True)
+    np.testing.assert_array_equal(watched.labels, full.labels)
+
+
+def test_each_run_is_watched_on_its_own_orbit_through_compaction():
+    """Rows with orbits of their own (the cycle's radius a is a conserved third coordinate) and rows that
+    stop early (so the working set is compacted): each cycle row stops on its own cycle."""
+    c = 0.3
+
+    def f(t, z):
+        x, y, a = z[:, 0], z[:, 1], z[:, 2]
+        r2 = x * x + y * y
+        g = c * (r2 - 0.25) * (a * a - r2)
+        return torch.stack([-y + x * g, x + y * g, torch.zeros_like(a)], 1)
+
+    s = solvers.ODESystem(f, 3, [0.0, 0.0, 2.0], [-3.0, -3.0, 1.0], [3.0, 3.0, 3.0], name="rings",
+                          fixed_point=False)
+    rng = np.random.default_rng(4)
+    n = 48
+    a = rng.uniform(1.0, 2.5, n)
+    r = np.where(np.arange(n) % 3 == 0, 0.3, rng.uniform(0.6, 2.9, n))  # a third start at 0.3: they go to 0
+    phi = rng.uniform(0, 2 * np.pi, n)
+    z = np.stack([r * np.cos(phi), r * np.sin(phi), a], 1)
+    inward = r < 0.5
+    near_zero = Event("near 0", lambda t, zz, st: zz[:, 0] ** 2 + zz[:, 1] ** 2 < 0.05**2)
+    T = 300.0
+    sol = solvers.integrate(s, z, 0.0, T, rtol=1e-7, atol=1e-7,
+                            events=[near_zero, OrbitWatch(s, n, window=T / 64, t_end=T).event()])
+    np.testing.assert_array_equal(sol.event.numpy(), np.where(inward, 0, 1))
+    end = sol.z.numpy()
+    np.testing.assert_allclose(np.hypot(end[~inward, 0], end[~inward, 1]), a[~inward], atol=2e-3)
+    assert float(sol.t[torch.as_tensor(~inward)].max()) < T / 2
