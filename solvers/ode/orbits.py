@@ -10,9 +10,10 @@ by cubic Hermite interpolation of the step that crosses).  With ``delta_k = |c_k
 ``delta_k q / (1 - q)`` from the map's fixed point, the orbit's crossing.  ``returns`` consecutive
 returns with ``delta_k <= tol`` and that estimate ``<= tol`` (or ``delta_k <= floor``, the noise of
 the crossings on the orbit itself), where a move of ``delta_k`` (``floor``) at every turn up to the
-run's end (``t_end``) could not reach the initial region (``reach``), converging elsewhere than onto the equilibrium (``gap``) and
-not each farther from the last than that one was from its own (``q > 1`` ``returns`` times in a
-row, above ``floor / 100``: a run leaving an unstable orbit), stop the sample with the event.
+run's end (``t_end``) could not reach the initial region (``reach``), converging elsewhere than
+onto the equilibrium (``gap``) and not each farther from the last than that one was from its own
+(``q > 1`` ``returns`` times in a row, above ``floor / 100``: a run leaving an unstable orbit),
+stop the sample with the event.
 
 Why a settling run is not taken for an orbit: the returns of a trajectory spiralling into an
 equilibrium contract towards the equilibrium, so the estimate is its distance from there and the
@@ -121,7 +122,8 @@ class OrbitWatch:
         self.tol, self.floor, self.radius, self.returns = float(tol), float(floor), float(radius), int(returns)
         vec, mat = (lambda v: torch.full((batch,), v, dtype=DTYPE)), (lambda: torch.zeros((batch, d), dtype=DTYPE))
         self._full = {"t_last": vec(nan), "u_last": mat(), "s_last": vec(0.0), "t_anchor": vec(nan),
-                      "anchor": mat(), "normal": mat(), "window": vec(float(window)), "c_last": mat(), "t_return": vec(nan),
+                      "anchor": mat(), "normal": mat(), "window": vec(float(window)), "c_last": mat(),
+                      "t_return": vec(nan),
                       "delta_last": vec(float("inf")), "hits": torch.zeros(batch, dtype=torch.long),
                       "rises": torch.zeros(batch, dtype=torch.long)}
         self._idx = None
