@@ -42,7 +42,7 @@ import numpy as np
 import torch
 
 from .events import Event
-from .system import DTYPE, ODESystem
+from .system import DTYPE, ODESystem, period_vector
 
 __all__ = ["OrbitWatch", "autonomous"]
 
@@ -111,9 +111,7 @@ class OrbitWatch:
         d, nan = system.dim, float("nan")
         self.system, self.last = system, system.n_stages - 1
         self.width = torch.as_tensor(system.upper - system.lower, dtype=DTYPE)
-        self.per = torch.zeros(d, dtype=DTYPE)
-        for k, p in getattr(system, "periodic", {}).items():
-            self.per[k] = p / float(self.width[k])  # the period in box widths
+        self.per = period_vector(system) / self.width  # the periods in box widths (0: not periodic)
         self.wrap = self.per > 0
         self.one = torch.ones(d, dtype=DTYPE)  # row sums as products with it: over a few columns, a
         # reduction along dim 1 costs several times a matrix-vector product

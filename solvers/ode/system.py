@@ -27,7 +27,7 @@ from .events import Event
 
 DTYPE = torch.float64
 
-__all__ = ["ODESystem", "Box", "as_batch", "hurwitz_eigenvalues", "DTYPE"]
+__all__ = ["ODESystem", "Box", "as_batch", "hurwitz_eigenvalues", "period_vector", "DTYPE"]
 
 
 def _periods(periodic, dim: int) -> dict[int, float]:
@@ -47,6 +47,15 @@ def _periods(periodic, dim: int) -> dict[int, float]:
             raise ValueError(f"periodic: the period of coordinate {k} must be a positive number, got {p!r}")
         out[int(k)] = float(p)
     return out
+
+
+def period_vector(system) -> torch.Tensor:
+    """The periods of ``system``'s coordinates (:attr:`ODESystem.periodic`) as a ``(dim,)`` tensor, 0 where
+    a coordinate is not periodic."""
+    per = torch.zeros(system.dim, dtype=DTYPE)
+    for k, p in getattr(system, "periodic", {}).items():
+        per[k] = p
+    return per
 
 
 def as_batch(z, dim: int, name: str = "z") -> torch.Tensor:
@@ -442,9 +451,7 @@ class ODESystem:
         """
         if not self.periodic:
             return ()
-        per = torch.zeros(self.dim, dtype=DTYPE)
-        for k, p in self.periodic.items():
-            per[k] = p
+        per = period_vector(self)
         centre, last, on = torch.as_tensor(ellipsoid.center, dtype=DTYPE), self.n_stages - 1, per > 0
 
         def copy(t, z, stage):  # the copy nearest the point, as the wrapped region event takes it

@@ -23,7 +23,7 @@ from ..ode.integrator import integrate
 from ..ode.orbits import OrbitWatch, autonomous
 from ..ode.parallel import DEFAULT_RETRIES, run_batches
 from ..ode.status import Status
-from ..ode.system import ODESystem
+from ..ode.system import ODESystem, period_vector
 
 __all__ = ["LabelResult", "Along", "along_times", "Labeller", "label", "label_details", "labeller", "region_event",
            "KINDS", "ROA_HORIZON", "LABEL_RTOL", "LABEL_ATOL"]
@@ -50,9 +50,7 @@ def region_event(system: ODESystem, ellipsoid: Ellipsoid, modulo_period: bool = 
     if not modulo_period:
         return Event("entered initial region", lambda t, z, stage: ellipsoid.contains(z) & (stage == last),
                      rows=(_inside_rows, (*ellipsoid.tensors(), last)))
-    per = torch.zeros(system.dim, dtype=torch.float64)
-    for k, p in system.periodic.items():
-        per[k] = p
+    per = period_vector(system)
     P, center, level = ellipsoid.tensors()
 
     def inside(t, z, stage):
@@ -215,11 +213,12 @@ class _LabelWork:
         ttr = np.full(n, np.inf)
         status = np.zeros(n, dtype=np.int8)
         passed = []
+        reach = _reach(self.system, self.ellipsoid) if self.orbits else 0.0
         for s in range(0, n, self.chunk):
             part = zz[s : s + self.chunk]
             # the orbit watch keeps memory per sample of this run: a new one per chunk
             watch = (OrbitWatch(self.system, len(part), window=t_end / ORBIT_WINDOWS, t_end=t_end,
-                                reach=_reach(self.system, self.ellipsoid)).event(),) if self.orbits else ()
+                                reach=reach).event(),) if self.orbits else ()
             sol = integrate(self.system, part, 0.0, t_end, method=self.method, rtol=self.rtol, atol=self.atol,
                             dt=self.dt, events=(*events, *watch), t_eval=self.along or None)
             entry = np.where(((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy(), sol.t.numpy(), np.inf)
