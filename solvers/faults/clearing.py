@@ -29,6 +29,7 @@ import torch
 from ..plant.case import PlantCase
 from ..ode.checks import positive_int
 from ..ode.parallel import check_executor
+from .edges import refine_edges
 from .scenario import FaultScenario, fault_scenario
 from ..ode.integrator import hermite, integrate
 from ..region.labels import label_details
@@ -449,47 +450,6 @@ def cct_lines(cct: float | None, windows, t_max: float) -> list[str]:
     return lines
 
 
-def refine_edges(evaluate, t: np.ndarray, y: np.ndarray, tol: float, points_per_pass: int = 9,
-                 max_passes: int = 30) -> tuple[np.ndarray, np.ndarray, int, int]:
-    """Batched bracketing of every change of outcome in a sorted sequence of clearing times.
-
-    Parameters
-    ----------
-    evaluate : callable
-        ``evaluate(tc array) -> bool array``, called once per pass with all new clearing times.
-    t, y : ndarray
-        Sorted clearing times [s] and their outcomes.
-    tol : float
-        Width below which a bracket is done [s].
-    points_per_pass : int
-        New points per bracket and pass.
-
-    Returns
-    -------
-    t, y : ndarray
-        All evaluated points, sorted.
-    n_points, n_passes : int
-        Points evaluated here, passes made.
-    """
-    points_per_pass = positive_int("points_per_pass", points_per_pass)
-    t, y = np.asarray(t, float), np.asarray(y, bool)
-    n_points = n_passes = 0
-    for _ in range(max_passes):
-        change = np.nonzero((y[1:] != y[:-1]) & (np.diff(t) > tol * (1 + 1e-9)))[0]
-        if len(change) == 0:
-            break
-        frac = np.arange(1, points_per_pass + 1) / (points_per_pass + 1)
-        new = (t[change, None] + (t[change + 1] - t[change])[:, None] * frac[None, :]).reshape(-1)
-        yn = np.asarray(evaluate(new), bool)
-        n_points += len(new)
-        n_passes += 1
-        t = np.concatenate([t, new])
-        y = np.concatenate([y, yn])
-        o = np.argsort(t, kind="stable")
-        t, y = t[o], y[o]
-    return t, y, n_points, n_passes
-
-
 def clearing_windows(
     case_or_scenario,
     t_max: float,
@@ -548,14 +508,7 @@ def clearing_windows(
     points_per_pass = positive_int("points_per_pass", points_per_pass)
     check_executor(executor)
     sc = _as_scenario(case_or_scenario)
-    n = int(math.floor(t_max / resolution + 1e-9)) + 1
-    if n > MAX_CLEARING_TIMES:
-        raise ValueError(f"a {resolution * 1e3:g} ms grid up to {t_max:g} s is {n:,} post-fault simulations, more "
-                         f"than {MAX_CLEARING_TIMES:,}: take a coarser resolution (the edges are refined to tol "
-                         "anyway)")
-    grid = np.arange(n) * resolution
-    if t_max - grid[-1] > 1e-12 * t_max:
-        grid = np.append(grid, t_max)
+    grid = clearing_grid(t_max, resolution)
     runs = 0
     if samples is None:
         samples = fault_on_samples(sc, t_max, rtol=rtol, atol=atol, transfer=False)
@@ -564,7 +517,26 @@ def clearing_windows(
     out = clearing_outcomes(sc, grid, **kw)
     t, y, n_ref, passes = refine_edges(lambda tc: clearing_outcomes(sc, tc, **kw).stable, grid, out.stable, tol,
                                        points_per_pass)
-    windows = windows_from(t, y)
+    return clearing_result(grid, out, t, y, n_ref, t_max=t_max, resolution=resolution, tol=tol, horizon=horizon,
+                           n_fault_on_runs=runs, name=sc.name)
+
+
+def clearing_grid(t_max: float, resolution: float) -> np.ndarray:
+    """The clearing times of a ground-truth scan: ``0, resolution, ...`` and ``t_max`` [s], checked."""
+    n = int(math.floor(t_max / resolution + 1e-9)) + 1
+    if n > MAX_CLEARING_TIMES:
+        raise ValueError(f"a {resolution * 1e3:g} ms grid up to {t_max:g} s is {n:,} post-fault simulations, more "
+                         f"than {MAX_CLEARING_TIMES:,}: take a coarser resolution (the edges are refined to tol "
+                         "anyway)")
+    grid = np.arange(n) * resolution
+    if t_max - grid[-1] > 1e-12 * t_max:
+        grid = np.append(grid, t_max)
+    return grid
+
+
+def clearing_result(grid, out: Outcomes, t, y, n_ref: int, *, t_max: float, resolution: float, tol: float,
+                    horizon: float, n_fault_on_runs: int, name: str) -> ClearingResult:
+    """A :class:`ClearingResult` from the grid's outcomes and every evaluated clearing time (sorted)."""
     brackets = []
     for k in np.nonzero(y[1:] != y[:-1])[0]:
         if y[k]:
@@ -573,8 +545,7 @@ def clearing_windows(
             brackets.append((float(t[k + 1]), float(t[k]), "entry"))
     return ClearingResult(
         t_clear=grid, stable=out.stable, status=out.status, time_to_region=out.time_to_region,
-        windows=windows, brackets=brackets, cct=critical_clearing_time(t, y), t_max=t_max, resolution=resolution,
-        tol=tol,
-        horizon=float(horizon), n_simulations=len(grid) + n_ref, n_fault_on_runs=runs,
-        evaluated_t=t, evaluated_stable=y, name=sc.name,
+        windows=windows_from(t, y), brackets=brackets, cct=critical_clearing_time(t, y), t_max=t_max,
+        resolution=resolution, tol=tol, horizon=float(horizon), n_simulations=len(grid) + n_ref,
+        n_fault_on_runs=n_fault_on_runs, evaluated_t=t, evaluated_stable=y, name=name,
     )

@@ -403,7 +403,14 @@ def _initial_batch(system, z0, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt
         hm = (w.tau_end - tau).abs().clamp_min(1e-300)
         if h_max is not None:
             hm = hm.clamp_max(float(h_max))
-        w.h = initial_step(lambda tt, xx: F(tt, xx, stage), tau, x, k1, tab.order, ctrl.rtol, ctrl.atol, hm)
+        nd = x.shape[1] - system.n_parameters  # constant parameter columns take no part in the step size
+        if nd == x.shape[1]:
+            def f(tt, xx):
+                return F(tt, xx, stage)
+        else:
+            def f(tt, xx):
+                return F(tt, torch.cat([xx, x[:, nd:]], 1), stage)[:, :nd]
+        w.h = initial_step(f, tau, x[:, :nd], k1[:, :nd], tab.order, ctrl.rtol, ctrl.atol, hm)
         n_rhs += 1
     else:
         w.h = torch.full((B,), float(dt), dtype=DTYPE)
@@ -468,7 +475,8 @@ class _EagerStep:
         else:
             x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage), w.tau, w.x, h_try, w.k1)
             if tab.adaptive:
-                en = error_norm(err, w.x, x_new, ctrl.rtol, ctrl.atol)
+                nd = err.shape[1] - self.system.n_parameters
+                en = error_norm(err[:, :nd], w.x[:, :nd], x_new[:, :nd], ctrl.rtol, ctrl.atol)
         if tab.adaptive:
             accept, h_next, w.eprev, nonfinite = control(ctrl, w.h, h_try, lands, en, w.eprev, self.h_cap)
         else:

@@ -379,6 +379,9 @@ class ODESystem:
     # ------------------------------------------------------------------ integration interface
     # These four are the integrator's view; users work with z.
     n_stages: int = 1
+    #: Trailing columns of the integration state that are constants of each sample (a member index,
+    #: a parameter): their derivative is zero, and the step size control leaves them out.
+    n_parameters: int = 0
     _f_checked: bool = False  # set by the first call of rhs
     switch_times: tuple[float, ...] = ()
 

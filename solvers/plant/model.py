@@ -76,7 +76,7 @@ class Stage:
         }
 
 
-_KEYS = ("Er", "Ei", "R", "L", "Ir", "Ii", "dIr", "dIi")
+_KEYS = ("Er", "Ei", "R", "L", "Ir", "Ii", "dIr", "dIi", "kp", "ki")
 
 
 _TWO_PI = 2 * math.pi
@@ -214,6 +214,8 @@ class PlantSystem(ODESystem):
             "Ii": [float(v) for v in s.iq],
             "dIr": [float(v) for v in s.did],
             "dIi": [float(v) for v in s.diq],
+            "kp": [float(v) for v in self.kp],
+            "ki": [float(v) for v in self.ki],
             "t_ref": float(start),
         }
 
@@ -229,7 +231,10 @@ class PlantSystem(ODESystem):
         """Stage inputs: Python floats for a single stage, else per-sample (batch,) rows."""
         if self.n_stages == 1 or stage is None:
             return self._tables[-1 if stage is None else 0]
-        rows = self._table.index_select(1, stage)
+        return self._unflatten(self._table.index_select(1, stage))
+
+    def _unflatten(self, rows: torch.Tensor) -> dict:
+        """Columns of a table of flattened stage inputs (:meth:`_flatten`) as per-sample rows, ``(batch,)`` each."""
         n = self.n
         it = iter(range(rows.shape[0]))
         out = {}
@@ -290,11 +295,11 @@ class PlantSystem(ODESystem):
     def _vq(self, a, B, w):
         return [_s(a[k], *[_m(B[k][j], w[j]) for j in range(self.n)]) for k in range(self.n)]
 
-    def _loop_matrix(self, B, w):
+    def _loop_matrix(self, B, w, kp):
         """``I - kp B S`` with ``S = diag(1 - (w / wmax)^2)``: the Jacobian of the algebraic loop in u."""
         n = self.n
         S = [1.0 - (w[j] / self.wmax[j]) ** 2 for j in range(n)]
-        return [[_s(1.0 if k == j else 0.0, -_m(self.kp[k], B[k][j], S[j])) for j in range(n)] for k in range(n)]
+        return [[_s(1.0 if k == j else 0.0, -_m(kp[k], B[k][j], S[j])) for j in range(n)] for k in range(n)]
 
     def _w(self, u):
         return [self.wmax[k] * torch.tanh(u[k] / self.wmax[k]) for k in range(self.n)]
@@ -353,8 +358,8 @@ class PlantSystem(ODESystem):
                     terms.append(_m(hr, sy[k][j]))
                     terms.append(_m(hi, cy[k][j]))
             D = _s(*terms)
-            rhs_u.append(_s(_m(self.kp[k], D), _m(self.ki[k], vq[k])))
-        du = _solve(self._loop_matrix(B, w), rhs_u)
+            rhs_u.append(_s(_m(p["kp"][k], D), _m(p["ki"][k], vq[k])))
+        du = _solve(self._loop_matrix(B, w, p["kp"]), rhs_u)
         return torch.stack(w + du, dim=1)
 
     # ------------------------------------------------------------------ coordinates
@@ -416,7 +421,8 @@ class PlantSystem(ODESystem):
     def _zeta_cols(self, th, u, t, stage):
         """zeta_k = u_k - kp_k vq_k on per-sample columns (docs/model.md: the PI integrator)."""
         vq = self._vq_cols(th, self._w(u), t, stage)
-        return [u[k] - self.kp[k] * vq[k] for k in range(self.n)]
+        kp = self._params(stage)["kp"]
+        return [u[k] - kp[k] * vq[k] for k in range(self.n)]
 
     def _u_of_zeta(self, th, zeta, t, stage, u=None):
         """Newton on the algebraic loop ``u = kp (a + B w(u)) + zeta`` on per-sample columns.
@@ -434,8 +440,8 @@ class PlantSystem(ODESystem):
         for _ in range(30):
             w = self._w(u)
             vq = self._vq(a, B, w)
-            g = [u[k] - self.kp[k] * vq[k] - zeta[k] for k in range(n)]
-            du = _solve(self._loop_matrix(B, w), g)
+            g = [u[k] - p["kp"][k] * vq[k] - zeta[k] for k in range(n)]
+            du = _solve(self._loop_matrix(B, w, p["kp"]), g)
             u = [u[k] - du[k] for k in range(n)]
             step = max(float(d.abs().max()) for d in du) if du[0].numel() else 0.0
             if not step > 1e-12 * max(1.0, max(float(v.abs().max()) for v in u)):

@@ -20,7 +20,7 @@ from scipy.stats import qmc
 from ..ode.checks import positive_int, positive_number
 from ..ode.system import DTYPE, ODESystem, hurwitz_eigenvalues
 
-__all__ = ["Ellipsoid", "lyapunov_ellipsoid", "quadratic_rows", "sphere_points"]
+__all__ = ["Ellipsoid", "EllipsoidFamily", "lyapunov_ellipsoid", "quadratic_rows", "sphere_points"]
 
 
 def sphere_points(n: int, dim: int, seed: int = 0) -> np.ndarray:
@@ -189,3 +189,63 @@ def lyapunov_ellipsoid(
             return ell
         ell = Ellipsoid(center=ell.center, P=P, level=ell.level * shrink, A=A, Q=Qm)
     raise ValueError(f"dV/dt < 0 fails on the ellipsoid surface even at level {ell.level:.3g}")
+
+
+class EllipsoidFamily:
+    """One :class:`Ellipsoid` per member of a system family, chosen by each point's member index.
+
+    The points of a family (:class:`solvers.plant.family.PlantFamily`) end in a column holding the
+    index of the member they belong to; a point is inside when it lies in its own member's
+    ellipsoid (in the other coordinates).
+
+    Parameters
+    ----------
+    members : sequence of Ellipsoid
+        Every member's initial region, all of one dimension.
+    """
+
+    def __init__(self, members) -> None:
+        members = tuple(members)
+        if not members or not all(isinstance(e, Ellipsoid) for e in members):
+            raise ValueError("an ellipsoid family needs one Ellipsoid per member (at least one)")
+        if len({e.dim for e in members}) != 1:
+            raise ValueError(f"the members' ellipsoids have dimensions {sorted({e.dim for e in members})}, not one")
+        self.members = members
+        self.P_all = torch.as_tensor(np.stack([e.P for e in members], axis=2), dtype=DTYPE)          # (d, d, V)
+        self.center_all = torch.as_tensor(np.stack([e.center for e in members], axis=1), dtype=DTYPE)  # (d, V)
+        self.level_all = torch.as_tensor([float(e.level) for e in members], dtype=DTYPE)               # (V,)
+
+    @property
+    def dim(self) -> int:
+        """Dimension of a family point: the members' dimension plus the member column."""
+        return self.members[0].dim + 1
+
+    @property
+    def level(self) -> float:
+        """The members' common level, NaN where they differ (a member's check shrank its own)."""
+        levels = {float(e.level) for e in self.members}
+        return levels.pop() if len(levels) == 1 else float("nan")
+
+    def tensors(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(P, center, level)`` of every member, shapes ``(d, d, V)``, ``(d, V)``, ``(V,)``: gathered per row
+        by :meth:`rows`."""
+        return self.P_all, self.center_all, self.level_all
+
+    @staticmethod
+    def rows(z, P_all, center_all, level_all):
+        """Each row's own ``(P, center, level)`` as per-row tensors, and its coordinates without the member column."""
+        v = torch.round(z[-1]).long()
+        return z[:-1], P_all.index_select(2, v), center_all.index_select(1, v), level_all.index_select(0, v)
+
+    def value(self, z) -> torch.Tensor:
+        """Each point's ``V(z)`` in its own member's ellipsoid, shape (batch,)."""
+        zz = torch.as_tensor(z, dtype=DTYPE).reshape(-1, self.dim)
+        zr, P, c, _ = self.rows(list(zz.T), *self.tensors())
+        return quadratic_rows([zi - c[i] for i, zi in enumerate(zr)], P)
+
+    def contains(self, z) -> np.ndarray | torch.Tensor:
+        """Boolean per point: inside its own member's ellipsoid."""
+        zz = torch.as_tensor(z, dtype=DTYPE).reshape(-1, self.dim)
+        zr, P, c, lev = self.rows(list(zz.T), *self.tensors())
+        inside = quadratic_rows([zi - c[i] for i, zi in enumerate(zr)], P) <= lev
+        return inside if isinstance(z, torch.Tensor) else inside.numpy()

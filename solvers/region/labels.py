@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from ..ode.checks import positive_int, positive_number
-from .ellipsoid import Ellipsoid, lyapunov_ellipsoid, quadratic_rows
+from .ellipsoid import Ellipsoid, EllipsoidFamily, lyapunov_ellipsoid, quadratic_rows
 from ..ode.events import Event
 from ..ode.integrator import integrate
 from ..ode.orbits import OrbitWatch, autonomous
@@ -47,6 +47,10 @@ def region_event(system: ODESystem, ellipsoid: Ellipsoid, modulo_period: bool = 
     the equilibrium plus a whole number of periods counts as entering it.
     """
     last = system.n_stages - 1
+    if isinstance(ellipsoid, EllipsoidFamily):
+        if modulo_period:
+            raise ValueError("modulo_period is not available for a system family's labels")
+        return Event("entered initial region", rows=(_inside_family_rows, (*ellipsoid.tensors(), last)))
     if not modulo_period:
         return Event("entered initial region", lambda t, z, stage: ellipsoid.contains(z) & (stage == last),
                      rows=(_inside_rows, (*ellipsoid.tensors(), last)))
@@ -63,6 +67,12 @@ def region_event(system: ODESystem, ellipsoid: Ellipsoid, modulo_period: bool = 
 def _inside_rows(t, z, stage, P, center, level, last):
     """:func:`region_event`'s condition on rows."""
     return (quadratic_rows([zi - center[i] for i, zi in enumerate(z)], P) <= level) & (stage == last)
+
+
+def _inside_family_rows(t, z, stage, P_all, center_all, level_all, last):
+    """:func:`region_event`'s condition on the rows of a family's points: each row in its own member's ellipsoid."""
+    zr, P, center, level = EllipsoidFamily.rows(z, P_all, center_all, level_all)
+    return _inside_rows(t, zr, stage, P, center, level, last)
 
 
 def _inside_rows_wrapped(t, z, stage, P, center, level, last, per):

@@ -1,0 +1,309 @@
+"""Many plants of one structure as one system: per-sample parameters in one batched run.
+
+A study asks the same question of many operating points and controller settings (PLL gains,
+currents, grid strength, fault data).  Each is a :class:`~solvers.plant.model.PlantSystem` of its
+own; :class:`PlantFamily` runs them together.  Its points carry, after the member's own
+coordinates, the index of the member they belong to::
+
+    z = [theta_1, w_1, ..., theta_n, w_n, member]
+
+The member column is a constant of each run (its derivative is zero, and the step size control
+leaves it out: :attr:`~solvers.ode.system.ODESystem.n_parameters`), so the integrator's working
+set, its compaction, events and dense output carry every sample's parameters with it, and a
+sample of member ``v`` takes the same steps as a run of member ``v`` alone.  Each right-hand
+side gathers its rows' coefficients of the fused form (:mod:`solvers.plant.fused`, built once
+per member); switches and the label events gather their per-member numbers the same way.
+
+The members share what the integrator shares across a batch: the number of converters, the grid
+frequency, the PLL limits ``wmax``, and the stages' switching instants.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from ..ode.events import Event
+from ..ode.system import DTYPE, as_batch
+from ..region.ellipsoid import EllipsoidFamily
+from .fused import FusedPlantRHS
+from .model import PlantSystem, _slipped_rows, _unreachable_rows
+
+__all__ = ["PlantFamily"]
+
+
+class _FamilyRHS(FusedPlantRHS):
+    """The fused right-hand side with every row's coefficients those of its member.
+
+    Stage ``k`` of member ``v`` is block ``v K + k`` of the stacked coefficients (and of their
+    ramp rates).  Varying a few of a plant's numbers moves these blocks within a space of low
+    rank R (varying the PLL gains of every converter together: R = 4), so they are written as
+    ``C_code = sum_r alpha[code, r] B_r`` (a singular value decomposition of the blocks, columns
+    scaled to their largest entry, terms down to 1e-14 of the largest kept): one matrix product of
+    the R bases with the features, then R scaled sums per row.  Where R is large, each row's block
+    is gathered and multiplied on its own (``bmm``).
+    """
+
+    #: Relative size below which a singular value of the scaled blocks counts as zero.
+    RANK_TOL = 1e-14
+
+    def __init__(self, family: "PlantFamily") -> None:
+        parts = [FusedPlantRHS(m) for m in family.members]
+        base = parts[0]
+        self.__dict__.update(base.__dict__)
+        K, p, m1 = base.K, base.p, base.C0T.shape[1]
+        self.ramps = any(q.ramps for q in parts)
+        blocks = np.concatenate([np.stack([q.C0T.numpy().reshape(K, p * m1) for q in parts]),
+                                 np.stack([q.C1T.numpy().reshape(K, p * m1) for q in parts])], axis=2)
+        blocks = blocks.reshape(len(parts) * K, 2 * p * m1)                       # (V K, both blocks)
+        self.t_refs = torch.cat([q.t_ref for q in parts])                         # (V K,)
+        scale = np.abs(blocks).max(axis=0)
+        scale[scale == 0] = 1.0
+        U, S, Vt = np.linalg.svd(blocks / scale, full_matrices=False)
+        R = int((S > S[0] * self.RANK_TOL).sum()) if S.size and S[0] > 0 else 0
+        self.rank = R
+        if 0 < R <= m1:
+            basis = (Vt[:R] * S[:R, None]) * scale                                 # (R, 2 p m1)
+            self.alpha = torch.as_tensor(U[:, :R].T.copy(), dtype=DTYPE)          # (R, V K)
+            self.B0 = torch.as_tensor(basis[:, : p * m1].reshape(R * p, m1), dtype=DTYPE)
+            self.B1 = torch.as_tensor(basis[:, p * m1:].reshape(R * p, m1), dtype=DTYPE)
+        else:
+            self.alpha = None
+            self.C0 = torch.as_tensor(blocks[:, : p * m1].reshape(-1, p, m1), dtype=DTYPE)
+            self.C1 = torch.as_tensor(blocks[:, p * m1:].reshape(-1, p, m1), dtype=DTYPE)
+
+    def __call__(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        code = torch.round(x[:, -1].detach()).long() * self.K + stage
+        out = super().__call__(t, x[:, :-1], code)
+        return torch.cat([out, torch.zeros_like(x[:, -1:])], dim=1)
+
+    def _combinations(self, t, F, code) -> torch.Tensor:
+        dt = (t - self.t_refs.index_select(0, code)) if self.ramps else None
+        if self.alpha is None:
+            Ft = F.T.unsqueeze(2)                                       # (batch, m + 1, 1)
+            G = torch.bmm(self.C0.index_select(0, code), Ft).squeeze(2)  # (batch, p)
+            if dt is not None:
+                G = G + dt.reshape(-1, 1) * torch.bmm(self.C1.index_select(0, code), Ft).squeeze(2)
+            return G.T.contiguous()
+        p = self.p
+        H = torch.mm(self.B0, F)                                        # (R p, batch)
+        if dt is not None:
+            H = H.addcmul_(dt, torch.mm(self.B1, F))
+        a = self.alpha.index_select(1, code)                            # (R, batch)
+        G = H[:p] * a[0]
+        for r in range(1, self.rank):
+            G.addcmul_(H[r * p:(r + 1) * p], a[r])
+        return G
+
+
+def _family_unreachable(t, z, stage, th0_all, r_all, wmax, T):
+    """The *unreachable* label event on a family's rows: each row with its member's angles and reach."""
+    v = torch.round(z[-1]).long()
+    return _unreachable_rows(t, z[:-1], stage, th0_all.index_select(1, v), r_all.index_select(1, v), wmax, T)
+
+
+def _family_slipped(t, z, stage, th0_all, P_all, center_all, level_all, last):
+    """The *pole slip* label event on a family's rows: each row in its member's shifted ellipsoid."""
+    v = torch.round(z[-1]).long()
+    zr, P, center, level = EllipsoidFamily.rows(z, P_all, center_all, level_all)
+    return _slipped_rows(t, zr, stage, th0_all.index_select(1, v), P, center, level, last)
+
+
+class PlantFamily(PlantSystem):
+    """Plant systems of one structure as one :class:`~solvers.ode.system.ODESystem` (module docstring).
+
+    Parameters
+    ----------
+    members : sequence of PlantSystem
+        The plants, each built as usual (its own case, stages, equilibrium).  They must share the
+        number of converters, the frequency, every converter's ``wmax`` and the switching instants.
+
+    Attributes
+    ----------
+    members : tuple of PlantSystem
+    n_members : int
+
+    Notes
+    -----
+    A family has no single equilibrium: :attr:`z0` is member 0's (with member index 0), and the
+    domain box spans every member's.  Its initial region is an
+    :class:`~solvers.region.ellipsoid.EllipsoidFamily` (:meth:`ellipsoid`), which
+    :func:`~solvers.region.labels.label_details` takes as it takes one ellipsoid.  It always runs
+    the fused right-hand side, eagerly.
+    """
+
+    watch_orbits = False
+    n_parameters = 1
+
+    def __init__(self, members: Sequence[PlantSystem]) -> None:
+        members = tuple(members)
+        if not members:
+            raise ValueError("a plant family needs at least one member")
+        for k, m in enumerate(members):
+            if not isinstance(m, PlantSystem) or isinstance(m, PlantFamily):
+                raise TypeError(f"member {k}: a family's members are PlantSystems, got {type(m).__name__}")
+        m0 = members[0]
+        for k, m in enumerate(members[1:], 1):
+            self._check_member(k, m, m0)
+        V = len(members)
+        self.members, self.n_members = members, V
+        self.engine, self.case, self.stages = None, None, None
+        self.n, self.w0, self.wmax, self._wmax_t = m0.n, m0.w0, list(m0.wmax), m0._wmax_t
+        self.kp = self.ki = None  # per member: rows of the table below
+        self.n_stages, self.switch_times, self._starts = m0.n_stages, m0.switch_times, m0._starts
+        self._ramps = any(m._ramps for m in members)
+        cols = [np.array([m._flatten(tb) for tb in m._tables]).T for m in members]
+        self._table = torch.tensor(np.concatenate(cols, axis=1), dtype=DTYPE)  # member v, stage k: column v K + k
+        # the member column's box: half an index either side, so that a family of one has a box of full dimension
+        lower = np.append(np.min([m.lower for m in members], axis=0), -0.5)
+        upper = np.append(np.max([m.upper for m in members], axis=0), V - 0.5)
+        esc = (np.append(np.min([m.escape_lower for m in members], axis=0), -np.inf),
+               np.append(np.max([m.escape_upper for m in members], axis=0), np.inf))
+        self.name = f"{V} members like {m0.name}"
+        self.periodic = dict(m0.periodic)
+        self.eigenvalues = None
+        self._f = None
+        self._rhs_fn = None
+        self._describe = None
+        self._set_geometry(2 * m0.n + 1, np.append(m0.z0, 0.0), lower, upper, m0.names + ("member",),
+                           m0.units + ("1",), esc)
+
+    @staticmethod
+    def _check_member(k: int, m: PlantSystem, m0: PlantSystem) -> None:
+        if m.n != m0.n:
+            raise ValueError(f"member {k} has {m.n} converters, member 0 has {m0.n}: a family shares its structure")
+        if m.w0 != m0.w0:
+            raise ValueError(f"member {k} runs at {m.w0 / (2 * math.pi):g} Hz, member 0 at "
+                             f"{m0.w0 / (2 * math.pi):g} Hz: a family shares its frequency")
+        if list(m.wmax) != list(m0.wmax):
+            raise ValueError(f"member {k} has wmax = {list(m.wmax)} rad/s, member 0 {list(m0.wmax)}: a family shares "
+                             "its PLL limits")
+        if m.n_stages != m0.n_stages or not np.array_equal(m.switch_times, m0.switch_times):
+            raise ValueError(f"member {k} switches at {list(m.switch_times)} s, member 0 at {list(m0.switch_times)} "
+                             "s: a family's members share their switching instants (group members by their ramps)")
+
+    # ------------------------------------------------------------------ points
+    def points(self, z, member) -> torch.Tensor:
+        """Family points from members' points ``z`` ``(batch, 2n)`` and member indices (an int or ``(batch,)``)."""
+        zz = torch.as_tensor(z, dtype=DTYPE).reshape(-1, self.dim - 1)
+        v = torch.as_tensor(member, dtype=DTYPE).reshape(-1).expand(zz.shape[0])
+        return torch.cat([zz, v.unsqueeze(1)], dim=1)
+
+    def member_of(self, z: torch.Tensor) -> torch.Tensor:
+        """The member index of each point, ``(batch,)`` int64."""
+        return torch.round(z[:, -1]).long()
+
+    def check_z(self, z, name: str = "z") -> torch.Tensor:
+        zz = as_batch(z, self.dim, name)
+        v = zz[:, -1]
+        bad = (v != torch.round(v)) | (v < 0) | (v > self.n_members - 1)
+        if bool(bad.any()):
+            i = int(torch.nonzero(bad)[0])
+            raise ValueError(f"{name}[{i}]: member {float(v[i]):g} is not an index 0..{self.n_members - 1} of this "
+                             "family")
+        self.members[0].check_z(zz[:, :-1], name)
+        return zz
+
+    def is_state(self, z: torch.Tensor) -> torch.Tensor:
+        v = z[:, -1]
+        ok = (v == torch.round(v)) & (v >= 0) & (v <= self.n_members - 1)
+        return ok & self.members[0].is_state(z[:, :-1])
+
+    @property
+    def state_dim(self) -> int:
+        return self.dim
+
+    def to_state(self, z: torch.Tensor, t=None, stage=None) -> torch.Tensor:
+        return torch.cat([self.members[0].to_state(z[:, :-1]), z[:, -1:]], dim=1)
+
+    def to_z(self, x: torch.Tensor, t=None, stage=None) -> torch.Tensor:
+        # dense output interpolates the member column too, to within round-off of its index: round it back
+        return torch.cat([self.members[0].to_z(x[:, :-1]), torch.round(x[:, -1:])], dim=1)
+
+    def _code(self, z: torch.Tensor, stage) -> torch.Tensor:
+        """Column of the stacked table for each row: its member times the number of stages plus its stage."""
+        return self.member_of(z) * self.n_stages + torch.as_tensor(stage, dtype=torch.long).expand(z.shape[0])
+
+    def _params(self, stage: torch.Tensor | None) -> dict:
+        if stage is None:
+            raise ValueError("a plant family's inputs are per member: give each row's table column")
+        return self._unflatten(self._table.index_select(1, stage))
+
+    # ------------------------------------------------------------------ the integrator's view
+    def _engine(self):
+        if self._rhs_fn is None:
+            self._rhs_fn = _FamilyRHS(self)
+        return self._rhs_fn
+
+    def rk_kernel(self, tab):
+        return None
+
+    def rk_loop(self, tab):
+        return None
+
+    def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
+        """Across a switch, each row with its member's inputs: theta and zeta = u - kp vq are continuous."""
+        inner = PlantSystem.jump(self, x[:, :-1], t, self._code(x, old), self._code(x, new))
+        return torch.cat([inner, x[:, -1:]], dim=1)
+
+    # ------------------------------------------------------------------ switch maps
+    def zeta(self, z, t=0.0, stage=None) -> torch.Tensor:
+        """Each point's PI integrator states with its member's inputs [rad/s], ``(batch, n)``."""
+        zz = self.check_z(z)
+        tt, st = self._stage_rows(zz.shape[0], t, stage)
+        cols = self.to_state(zz)[:, :-1].T.contiguous()
+        n = self.n
+        return torch.stack(self._zeta_cols(cols[:n], list(cols[n:]), tt, self._code(zz, st)), dim=1)
+
+    def z_from_zeta(self, theta, zeta, t=0.0, stage=None, *, member=0) -> torch.Tensor:
+        """Family points with angles ``theta`` [rad] and PI integrators ``zeta`` [rad/s] of members ``member``."""
+        th = torch.as_tensor(theta, dtype=DTYPE).reshape(-1, self.n)
+        ze = torch.as_tensor(zeta, dtype=DTYPE).reshape(-1, self.n)
+        if th.shape != ze.shape:
+            raise ValueError(f"theta has shape {tuple(th.shape)}, zeta {tuple(ze.shape)}")
+        tt, st = self._stage_rows(th.shape[0], t, stage)
+        v = torch.as_tensor(member, dtype=torch.long).reshape(-1).expand(th.shape[0])
+        thc = th.T.contiguous()
+        u = self._u_of_zeta(thc, list(ze.T.contiguous()), tt, v * self.n_stages + st)
+        return self.points(self.members[0].to_z(torch.stack(list(thc) + u, dim=1)), v)
+
+    def vq(self, z, t=0.0, stage=None):
+        raise NotImplementedError("vq of a family: ask its member (PlantFamily.members[k].vq)")
+
+    # ------------------------------------------------------------------ labels
+    def ellipsoid(self, ellipsoids=None) -> EllipsoidFamily:
+        """The family's initial region: every member's ellipsoid (default: each member's own Lyapunov ellipsoid
+        at its case's level)."""
+        if ellipsoids is None:
+            from ..region.ellipsoid import lyapunov_ellipsoid
+
+            ellipsoids = [lyapunov_ellipsoid(m, level=m.case.level) for m in self.members]
+        return EllipsoidFamily(ellipsoids)
+
+    def label_events(self, ellipsoid, horizon: float) -> tuple:
+        """The members' two exact early exits (:meth:`PlantSystem.label_events`), each row with its own member's
+        numbers."""
+        if not isinstance(ellipsoid, EllipsoidFamily) or len(ellipsoid.members) != self.n_members:
+            raise ValueError(f"a family of {self.n_members} members labels with an EllipsoidFamily of as many "
+                             "ellipsoids (PlantFamily.ellipsoid)")
+        T = torch.tensor(float(horizon), dtype=DTYPE)
+        th0 = torch.as_tensor(np.stack([m.z0[0::2] for m in self.members], axis=1), dtype=DTYPE)  # (n, V)
+        r = np.stack([np.sqrt(e.level * np.diag(np.linalg.inv(e.P)))[0::2] for e in ellipsoid.members], axis=1)
+        last = self.n_stages - 1
+        return (
+            Event("cannot reach the initial region within the horizon",
+                  rows=(_family_unreachable, (th0, torch.as_tensor(r, dtype=DTYPE), self._wmax_t, T))),
+            Event("settled at another pole (pole slip)",
+                  rows=(_family_slipped, (th0, *ellipsoid.tensors(), last))),
+        )
+
+    def describe(self) -> dict:
+        if self._describe is None:
+            self._describe = {"kind": "PlantFamily", "members": [m.describe() for m in self.members]}
+        return self._describe
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_rhs_fn": None}

@@ -1,0 +1,61 @@
+"""Clearing windows of many plant faults in one batched run equal those of one call per fault."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from solvers.faults.batch import clearing_windows_many, family_groups
+from solvers.faults.clearing import clearing_windows
+from solvers.faults.edges import refine_edges, refine_edges_many
+from solvers.faults.scenario import fault_scenario, seed_fault_case
+from tests.solvers.faults.test_clearing import disc_scenario
+
+
+def _gains(case, kp, ki):
+    return case.with_(converters=tuple(replace(c, kp=kp, ki=ki) for c in case.converters))
+
+
+def test_many_equals_one_call_each():
+    """Two PLL gain pairs and one slower id ramp (its own family: other switching instants)."""
+    c = seed_fault_case()
+    slow = c.with_(fault=replace(c.fault, ramp_rate=0.5 * np.asarray(c.fault.ramp_rate)))
+    cases = [_gains(c, 0.02, 1.0), slow, c]
+    scs = [fault_scenario(cc) for cc in cases]
+    assert family_groups(scs) == [[0, 2], [1]]
+    many = clearing_windows_many(scs, 1.2, 0.05)
+    for sc, got in zip(scs, many):
+        want = clearing_windows(sc, 1.2, 0.05)
+        assert got.cct == want.cct
+        assert got.windows == want.windows
+        assert got.n_simulations == want.n_simulations
+        np.testing.assert_array_equal(got.stable, want.stable)
+        np.testing.assert_array_equal(got.evaluated_t, want.evaluated_t)
+    assert len({r.cct for r in many}) == 3
+
+
+def test_refuses_other_systems():
+    with pytest.raises(TypeError, match="scenario 0: clearing_windows_many takes plant fault scenarios"):
+        clearing_windows_many([disc_scenario()], 1.0, 0.1)
+
+
+def test_many_sequences_refine_as_alone():
+    def ev(edge):
+        return lambda t: np.asarray(t) <= edge
+
+    edges = (0.1234, 0.5, 0.77777)
+    grid = np.linspace(0.0, 1.0, 11)
+    calls = []
+
+    def evaluate(news):
+        calls.append([len(n) for n in news])
+        return [ev(e)(n) for e, n in zip(edges, news)]
+
+    got, passes = refine_edges_many(evaluate, [grid] * 3, [ev(e)(grid) for e in edges], 1e-4, 9)
+    for e, (t, y, n) in zip(edges, got):
+        t1, y1, n1, p1 = refine_edges(ev(e), grid, ev(e)(grid), 1e-4, 9)
+        np.testing.assert_array_equal(t, t1)
+        np.testing.assert_array_equal(y, y1)
+        assert n == n1 and p1 <= passes
+    assert len(calls) == passes
+    assert calls[0] == [9, 9, 9]
