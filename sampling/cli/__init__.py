@@ -6,6 +6,7 @@
     roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy]
     roa slice MODEL --normal 1,1,1,1 --intercept 30 [--resolution N] --out FIG.png
     roa cct --case seed|CASE.toml --model MODEL [--verify] [--t-max S] [--executor SPEC] [--out DIR]
+    roa study STUDY.toml --out DIR [--executor SPEC]
     roa network CASE.toml [--scan SCAN.csv] [--equivalents each|one|K] --out DIR
 
 ``roa --version`` prints the installed package version (``pyproject.toml``'s).  Bad paths, files and options end with a one-line ``roa: error: ...`` and exit status 2, never a
@@ -25,7 +26,7 @@ from .common import CLIError, OneLineParser
 __all__ = ["main", "build_parser", "CLIError", "COMMANDS"]
 
 #: The sub-commands, each a module of this package, in the order ``roa --help`` lists them.
-COMMANDS = ("tlroa", "train", "fit", "query", "slice", "cct", "network")
+COMMANDS = ("tlroa", "train", "fit", "query", "slice", "cct", "study", "network")
 
 
 def build_parser() -> argparse.ArgumentParser:

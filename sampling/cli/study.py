@@ -1,0 +1,82 @@
+"""``roa study``: clearing times and stability across a plant's operating range, in one batched run.
+
+    roa study STUDY.toml --out DIR [--executor local|processes[=N]|dask[=N|ADDRESS]]
+
+Reads the study file (:mod:`solvers.study`: the case, the fields that vary, the design and the
+clearing-time settings), simulates every point's stable clearing windows and CCT together, and
+writes ``study.csv`` (one row per point, units in the header), ``cct.png`` (the CCT against one
+field, or a map over two) and ``study.txt`` (a summary).  ``--executor`` says where the
+post-fault simulations run.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from .common import add_executor_option, executor_spec, output_dir
+
+__all__ = ["add_parser", "run"]
+
+
+def summary(table) -> str:
+    """Plain-text summary of a study table: settings, CCT range, points without an equilibrium, time."""
+    import numpy as np
+
+    s = table.study
+    cct = np.asarray(table.columns["cct"], float)
+    ok = np.isfinite(cct)
+    beyond = int(np.sum(table.columns["stable_up_to_t_max"]))
+    none = int(np.sum(table.columns["status"] != "ok"))
+    lines = [f"study {s.name}: {len(table)} points ({s.design}), varying {', '.join(v.field for v in s.vary)}",
+             f"clearing times 0 .. {s.t_max * 1e3:g} ms, grid {s.resolution * 1e3:g} ms, edges to {s.tol * 1e3:g} ms"]
+    if ok.any():
+        lines.append(f"CCT {cct[ok].min():.1f} .. {cct[ok].max():.1f} ms (median {np.median(cct[ok]):.1f} ms)")
+    lines.append(f"stable up to t_max: {beyond} points; no equilibrium: {none} points")
+    lines.append(f"{int(np.sum(table.columns['n_simulations'])):,} post-fault simulations in {table.seconds:.1f} s")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    """Run ``roa study``; returns the exit status 0.
+
+    Raises
+    ------
+    ValueError (CaseError among them), OSError
+        For a bad study file, a field that does not exist, a value the model does not allow, a
+        study too large: the ``roa`` entry point reports them in one line with exit status 2.
+    """
+    from solvers.study import load_study, study
+    from solvers.study_plot import plot_cct
+
+    from ..cct import _LazyBar
+    from ..executors import open_executor
+
+    spec = load_study(args.study)
+    out = output_dir(args.out)
+    bar = _LazyBar("post-fault runs", "run")
+    try:
+        with open_executor(executor_spec(args)) as ex:
+            table = study(spec, executor=ex, progress=bar)
+    finally:
+        bar.close()
+    files = [table.to_csv(out / "study.csv"), out / "cct.png", out / "study.txt"]
+    plot_cct(table, out / "cct.png")
+    text = summary(table)
+    (out / "study.txt").write_text(text + "\n")
+    print(text)
+    print(f"wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``study`` on the ``roa`` sub-command set."""
+    p = subparsers.add_parser(
+        "study", help="clearing windows and CCT across an operating range (a study file), in one batched run",
+        description="Vary fields of a case over a grid or a Sobol design, simulate every point's stable clearing "
+        "windows and CCT together, write the table (CSV) and a chart.",
+    )
+    p.add_argument("study", help="study TOML file (solvers.study)")
+    p.add_argument("--out", required=True, help="directory for study.csv, cct.png and study.txt")
+    add_executor_option(p)
+    p.set_defaults(func=run)
+    return p

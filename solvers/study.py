@@ -1,0 +1,435 @@
+"""Studies: clearing times and stability across a plant's operating range, in one batched run.
+
+A study varies fields of a case over a design (a full grid, or a scrambled Sobol sequence of
+``n`` points) and asks, of every point, what :func:`~solvers.faults.clearing.clearing_windows` asks
+of one: the stable clearing windows and the CCT (bracketed to ``tol``), with the post-fault
+equilibrium and its eigenvalues, or "no equilibrium" where the operating point has none.  All
+points are simulated together (:func:`~solvers.faults.batch.clearing_windows_many`).
+
+A study file is TOML beside its case::
+
+    name = "pll-gains"
+    case = "seed"                      # or a case file, relative to the study file
+
+    [clearing]                         # as clearing_windows [s]; these are the defaults
+    t_max = 1.2
+    resolution = 0.01
+    tol = 1e-4
+    horizon = 10.0
+
+    [design]
+    kind = "grid"                      # every combination; "sobol": n points, seed
+
+    [[vary]]
+    field = "converter.kp"             # every converter's kp; "converter.WT.kp": one converter's
+    from = 0.0125
+    to = 0.05
+    n = 20                             # or: values = [...]; spacing = "log"
+
+A field is a path into the case file's own layout (:meth:`~solvers.plant.case.PlantCase.to_dict`
+for ``"seed"``, the file's tables otherwise): table keys, converters by name, list entries by
+converter name or index (``fault.ramp_rate.WT``, ``network.branch.0.R``), and a path through
+the converter list without a name sets every converter.  Each point's case is built and checked
+as any case is: a value the model does not allow is refused, naming the point and the field.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import math
+import numbers
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .case_files import case_from_dict
+from .faults.batch import clearing_windows_many
+from .faults.clearing import ClearingResult, check_resolution, check_seconds, clearing_grid
+from .faults.scenario import fault_scenario
+from .network.reduction import read_case_dict
+from .ode.checks import positive_int, read_text
+from .plant.case import PlantCase, seed_case
+from .plant.model import EquilibriumError
+from .plant.parts import CaseError
+
+__all__ = ["Study", "Vary", "StudyTable", "load_study", "study", "MAX_STUDY_POINTS", "MAX_STUDY_BYTES"]
+
+#: Most points of one study.
+MAX_STUDY_POINTS = 100_000
+#: Most memory a study's fault-on samples and post-fault batch may take [bytes] (a rough bound).
+MAX_STUDY_BYTES = 4 * 2**30
+#: Largest study file read [bytes].
+MAX_STUDY_FILE_BYTES = 256 * 1024
+
+#: Units of the case fields a study may vary, by the field's last key.
+UNITS = {"kp": "rad/(V s)", "ki": "rad/(V s^2)", "wmax": "rad/s", "imax": "A", "id": "A", "iq": "A",
+         "iq_post": "A", "ramp_rate": "A/s", "retained_voltage": "-", "frt_gain": "-", "frequency": "Hz",
+         "R": "Ohm", "L": "H", "C": "F", "G": "S", "E_d": "V", "E_q": "V", "v": "pu", "level": "-"}
+
+_TOP = {"name", "case", "clearing", "design", "vary"}
+_CLEARING = {"t_max", "resolution", "tol", "horizon"}
+_DESIGN = {"kind", "n", "seed"}
+_VARY = {"field", "values", "from", "to", "n", "spacing", "unit"}
+
+
+class StudyError(CaseError):
+    """A study description that cannot be run (named field, one line)."""
+
+
+@dataclass(frozen=True)
+class Vary:
+    """One varied field: its values on a grid, or its range for a Sobol design.
+
+    Attributes
+    ----------
+    field : str
+        Path into the case's layout (module docstring).
+    values : ndarray
+        The grid values (for a Sobol design: the two ends of the range).
+    unit : str
+    spacing : {"linear", "log"}
+    """
+
+    field: str
+    values: np.ndarray
+    unit: str = ""
+    spacing: str = "linear"
+
+
+@dataclass(frozen=True)
+class Study:
+    """A study: the case, the varied fields, the design and the clearing-time settings [s]."""
+
+    base: dict
+    vary: tuple[Vary, ...]
+    design: str = "grid"
+    n: int | None = None
+    seed: int = 0
+    t_max: float = 1.2
+    resolution: float = 0.01
+    tol: float = 1e-4
+    horizon: float = 10.0
+    name: str = "study"
+
+    def __post_init__(self) -> None:
+        if not self.vary:
+            raise StudyError(f"study {self.name!r}: nothing varies (give at least one [[vary]] table)")
+        names = [v.field for v in self.vary]
+        if len(set(names)) != len(names):
+            raise StudyError(f"study {self.name!r}: a field varies twice ({sorted(f for f in names if names.count(f) > 1)[0]})")
+        check_seconds(t_max=self.t_max, resolution=self.resolution, tol=self.tol, horizon=self.horizon)
+        check_resolution(self.t_max, self.resolution)
+        if self.design not in ("grid", "sobol"):
+            raise StudyError(f"design.kind must be 'grid' or 'sobol', got {self.design!r}")
+        n = self.n_points
+        if n > MAX_STUDY_POINTS:
+            raise StudyError(f"study {self.name!r} has {n:,} points, more than {MAX_STUDY_POINTS:,}: split it")
+
+    @property
+    def n_points(self) -> int:
+        """Number of operating points."""
+        if self.design == "sobol":
+            return int(self.n)
+        return int(np.prod([len(v.values) for v in self.vary]))
+
+    def points(self) -> np.ndarray:
+        """The design, ``(n_points, n_fields)``, in the fields' units (a grid varies the last field fastest)."""
+        if self.design == "grid":
+            mesh = np.meshgrid(*[v.values for v in self.vary], indexing="ij")
+            return np.stack([m.reshape(-1) for m in mesh], axis=1)
+        from scipy.stats import qmc
+
+        u = qmc.Sobol(d=len(self.vary), scramble=True, seed=self.seed).random(int(self.n))
+        cols = []
+        for k, v in enumerate(self.vary):
+            lo, hi = float(v.values[0]), float(v.values[-1])
+            cols.append(np.exp(np.log(lo) + u[:, k] * (np.log(hi) - np.log(lo))) if v.spacing == "log"
+                        else lo + u[:, k] * (hi - lo))
+        return np.stack(cols, axis=1)
+
+    def cases(self, points: np.ndarray | None = None) -> list[PlantCase]:
+        """One checked case per point; a point the model does not allow is refused, naming it and its fields."""
+        pts = self.points() if points is None else points
+        out = []
+        for i, row in enumerate(pts):
+            d = copy.deepcopy(self.base)
+            where = ", ".join(f"{v.field} = {x:g}" for v, x in zip(self.vary, row))
+            for v, x in zip(self.vary, row):
+                set_field(d, v.field, float(x))
+            try:
+                out.append(case_from_dict(d, source=f"study {self.name!r} point {i} ({where})"))
+            except CaseError as exc:
+                raise StudyError(str(exc)) from None
+        return out
+
+    def check_memory(self, n_states: int) -> None:
+        """Refuse a study whose fault-on samples and first post-fault batch would not fit in :data:`MAX_STUDY_BYTES`."""
+        n_t = int(math.ceil(self.t_max / 1e-3)) + 1
+        n_grid = len(clearing_grid(self.t_max, self.resolution))
+        dim = n_states + 1
+        need = self.n_points * dim * 8 * (3 * n_t + 12 * n_grid)
+        if need > MAX_STUDY_BYTES:
+            raise StudyError(
+                f"study {self.name!r} needs about {need / 2**30:.1f} GiB ({self.n_points:,} points x {n_grid} clearing "
+                f"times on the grid, {n_t:,} fault-on samples each), more than {MAX_STUDY_BYTES / 2**30:.0f} GiB: "
+                "take fewer points or a coarser resolution")
+
+
+def set_field(d: dict, path: str, value: float) -> None:
+    """Set the number at ``path`` in a case's nested dict (module docstring), in place; one-line errors."""
+    names = [c.get("name") for c in d.get("converter", []) if isinstance(c, dict)]
+    _set(d, path.split("."), value, path, names)
+
+
+def _set(node, parts: list[str], value: float, path: str, names: list) -> None:
+    key, rest = parts[0], parts[1:]
+    if isinstance(node, list):
+        if key in names and len(node) == len(names):
+            idx = names.index(key)
+        elif key.isdigit() and int(key) < len(node):
+            idx = int(key)
+        elif node and all(isinstance(x, dict) for x in node):  # through the list: every entry
+            for x in node:
+                _set(x, parts, value, path, names)
+            return
+        else:
+            raise StudyError(f"field {path!r}: {key!r} is neither a converter ({', '.join(map(str, names))}) nor an "
+                             f"index 0..{len(node) - 1}")
+        if not rest:
+            if not isinstance(node[idx], numbers.Real) or isinstance(node[idx], bool):
+                raise StudyError(f"field {path!r} is not a number in the case")
+            node[idx] = value
+            return
+        return _set(node[idx], rest, value, path, names)
+    if not isinstance(node, dict) or key not in node:
+        known = ", ".join(sorted(node)) if isinstance(node, dict) else "none"
+        raise StudyError(f"field {path!r}: the case has no {key!r} here (it has: {known})")
+    if not rest:
+        if isinstance(node[key], list):
+            raise StudyError(f"field {path!r} holds {len(node[key])} values: name one ({path}.{names[0] if names else 0})")
+        if not isinstance(node[key], numbers.Real) or isinstance(node[key], bool):
+            raise StudyError(f"field {path!r} is not a number in the case")
+        node[key] = value
+        return
+    _set(node[key], rest, value, path, names)
+
+
+def _vary(k: int, t, design: str) -> Vary:
+    where = f"vary[{k}]"
+    if not isinstance(t, dict):
+        raise StudyError(f"{where} must be a table with field = ...")
+    extra = set(t) - _VARY
+    if extra:
+        raise StudyError(f"{where}: unknown key {sorted(extra)[0]!r} (known: {', '.join(sorted(_VARY))})")
+    if not isinstance(t.get("field"), str) or not t["field"]:
+        raise StudyError(f"{where}: field must name a case field, e.g. field = \"converter.kp\"")
+    name = t["field"]
+    spacing = t.get("spacing", "linear")
+    if spacing not in ("linear", "log"):
+        raise StudyError(f"{where} ({name}): spacing must be 'linear' or 'log', got {spacing!r}")
+    if "values" in t:
+        if {"from", "to", "n"} & set(t):
+            raise StudyError(f"{where} ({name}): give values or from/to/n, not both")
+        if design == "sobol":
+            raise StudyError(f"{where} ({name}): a Sobol design takes a range (from, to), not values")
+        vals = t["values"]
+        if not isinstance(vals, list) or not vals or not all(
+                isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x) for x in vals):
+            raise StudyError(f"{where} ({name}): values must be a non-empty list of finite numbers")
+        values = np.asarray(vals, dtype=np.float64)
+    else:
+        for key in ("from", "to"):
+            x = t.get(key)
+            if not isinstance(x, numbers.Real) or isinstance(x, bool) or not math.isfinite(x):
+                raise StudyError(f"{where} ({name}): {key} must be a finite number, got {x!r}")
+        lo, hi = float(t["from"]), float(t["to"])
+        if spacing == "log" and (lo <= 0 or hi <= 0):
+            raise StudyError(f"{where} ({name}): a log spacing needs from and to > 0")
+        if design == "sobol":
+            if "n" in t:
+                raise StudyError(f"{where} ({name}): a Sobol design takes its n from [design]")
+            values = np.array([lo, hi])
+        else:
+            n = positive_int(f"{where} ({name}): n", t.get("n"), StudyError)
+            values = np.geomspace(lo, hi, n) if spacing == "log" else np.linspace(lo, hi, n)
+    unit = t.get("unit", UNITS.get(name.split(".")[-1], ""))
+    return Vary(name, values, str(unit), spacing)
+
+
+def load_study(path) -> Study:
+    """Read and check a study file (module docstring); one-line errors naming the key."""
+    p = Path(path)
+    text = read_text(p, "study file", StudyError, max_bytes=MAX_STUDY_FILE_BYTES)
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"{p} is not valid TOML: {exc}") from None
+    return study_from_dict(d, base_dir=p.parent, name=p.stem)
+
+
+def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
+    """A :class:`Study` from the nested dict of a study file; ``case`` paths are taken relative to ``base_dir``."""
+    extra = set(d) - _TOP
+    if extra:
+        raise StudyError(f"study: unknown key {sorted(extra)[0]!r} (known: {', '.join(sorted(_TOP))})")
+    spec = d.get("case", "seed")
+    if not isinstance(spec, str):
+        raise StudyError(f"case must be 'seed' or a case file, got {spec!r}")
+    if spec == "seed":
+        base = seed_case().to_dict()
+    else:
+        cp = Path(spec) if Path(spec).is_absolute() else Path(base_dir) / spec
+        if not cp.exists():
+            raise StudyError(f"case {spec!r}: no such file (beside the study: {cp})")
+        base = read_case_dict(cp)
+    clearing = d.get("clearing", {})
+    design = d.get("design", {})
+    for nm, t, keys in (("clearing", clearing, _CLEARING), ("design", design, _DESIGN)):
+        if not isinstance(t, dict):
+            raise StudyError(f"[{nm}] must be a table")
+        bad = set(t) - keys
+        if bad:
+            raise StudyError(f"[{nm}]: unknown key {sorted(bad)[0]!r} (known: {', '.join(sorted(keys))})")
+    kind = design.get("kind", "grid")
+    if kind not in ("grid", "sobol"):
+        raise StudyError(f"design.kind must be 'grid' or 'sobol', got {kind!r}")
+    n = positive_int("design.n", design.get("n"), StudyError) if kind == "sobol" else None
+    if kind == "grid" and "n" in design:
+        raise StudyError("design.n belongs to a Sobol design; a grid's size is the product of the fields' n")
+    vary = d.get("vary", [])
+    if not isinstance(vary, list):
+        raise StudyError("vary must be an array of tables ([[vary]])")
+    try:
+        times = {k: float(clearing[k]) for k in _CLEARING if k in clearing}
+    except (TypeError, ValueError):
+        raise StudyError("[clearing]: times must be numbers [s]") from None
+    try:
+        return Study(base, tuple(_vary(k, t, kind) for k, t in enumerate(vary)), kind, n,
+                     int(design.get("seed", 0)), name=str(d.get("name", name)), **times)
+    except ValueError as exc:
+        if isinstance(exc, StudyError):
+            raise
+        raise StudyError(f"[clearing]: {exc}") from None
+
+
+@dataclass
+class StudyTable:
+    """The answer of a study: one row per operating point.
+
+    Attributes
+    ----------
+    columns : dict of str to ndarray
+        Column name to values: the varied fields, ``status`` ("ok" or "no equilibrium"), ``cct``
+        [ms] (NaN where none: no equilibrium, or stable up to t_max, see ``stable_up_to_t_max``),
+        ``windows`` [ms], ``n_windows``, ``n_simulations``, ``eig_max_real`` [1/s] (the post-fault
+        equilibrium's slowest eigenvalue) and the post-fault equilibrium angles [rad].
+    units : dict of str to str
+    results : list of ClearingResult or None
+        Each point's full result (None without an equilibrium).
+    messages : list of str
+        Why a point has no equilibrium ("" otherwise).
+    """
+
+    study: Study
+    columns: dict[str, np.ndarray]
+    units: dict[str, str]
+    results: list = field(repr=False)
+    messages: list = field(repr=False)
+    seconds: float = 0.0
+
+    def __len__(self) -> int:
+        return len(self.results)
+
+    def header(self) -> list[str]:
+        """Column names with units, ``"cct [ms]"``, as the CSV writes them."""
+        return [f"{k} [{self.units[k]}]" if self.units.get(k) else k for k in self.columns]
+
+    def to_csv(self, path) -> Path:
+        """Write the table as CSV (pandas: ``read_csv``; polars: ``read_csv``); returns the path."""
+        p = Path(path)
+        with p.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(self.header())
+            for i in range(len(self)):
+                w.writerow([_cell(self.columns[k][i]) for k in self.columns])
+        return p
+
+    def to_pandas(self):
+        """The table as a pandas DataFrame (pandas is not a dependency of the project: install it to use this)."""
+        import pandas as pd
+
+        return pd.DataFrame({h: self.columns[k] for h, k in zip(self.header(), self.columns)})
+
+
+def _cell(x):
+    if isinstance(x, (float, np.floating)):
+        return "" if not np.isfinite(x) else format(float(x), ".12g")
+    return x.item() if isinstance(x, np.generic) else x
+
+
+def study(spec, *, executor=None, progress=None) -> StudyTable:
+    """Run a study: every point's clearing windows and CCT, batched across points.
+
+    Parameters
+    ----------
+    spec : Study or path
+        A :class:`Study`, or a study file (:func:`load_study`).
+    executor : object, optional
+        Where the post-fault labelling batches run (:func:`~solvers.label_details`; ``None``: here).
+    progress : callable, optional
+        ``progress(n)`` as post-fault runs finish.
+
+    Returns
+    -------
+    StudyTable
+    """
+    import time
+
+    s = spec if isinstance(spec, Study) else load_study(spec)
+    t0 = time.perf_counter()
+    pts = s.points()
+    cases = s.cases(pts)
+    s.check_memory(2 * cases[0].n)
+    scenarios, messages = [], []
+    for c in cases:
+        try:
+            scenarios.append(fault_scenario(c))
+            messages.append("")
+        except EquilibriumError as exc:
+            scenarios.append(None)
+            messages.append(str(exc))
+    run = [sc for sc in scenarios if sc is not None]
+    got = iter(clearing_windows_many(run, s.t_max, s.resolution, tol=s.tol, horizon=s.horizon, executor=executor,
+                                     progress=progress) if run else [])
+    results = [None if sc is None else next(got) for sc in scenarios]
+    return _table(s, pts, scenarios, results, messages, time.perf_counter() - t0)
+
+
+def _table(s: Study, pts, scenarios, results, messages, seconds: float) -> StudyTable:
+    cols: dict[str, np.ndarray] = {}
+    units: dict[str, str] = {}
+    for k, v in enumerate(s.vary):
+        cols[v.field], units[v.field] = pts[:, k], v.unit
+    ok = [r is not None for r in results]
+    cols["status"] = np.array(["ok" if o else "no equilibrium" for o in ok], dtype=object)
+    cols["cct"] = np.array([np.nan if r is None or r.cct is None else 1e3 * r.cct for r in results])
+    units["cct"] = "ms"
+    cols["stable_up_to_t_max"] = np.array([bool(r is not None and r.cct is None) for r in results])
+    cols["windows"] = np.array([" ".join(f"{1e3 * a:.6g}-{1e3 * b:.6g}" for a, b in r.windows) if r else ""
+                                for r in results], dtype=object)
+    units["windows"] = "ms"
+    cols["n_windows"] = np.array([len(r.windows) if r else 0 for r in results])
+    cols["n_simulations"] = np.array([r.n_simulations if r else 0 for r in results])
+    cols["eig_max_real"] = np.array([float(np.max(sc.post_fault.eigenvalues.real)) if sc is not None else np.nan
+                                     for sc in scenarios])
+    units["eig_max_real"] = "1/s"
+    first = next((sc for sc in scenarios if sc is not None), None)
+    if first is not None:
+        for k, cv in enumerate(first.post_fault.case.converters):
+            key = f"theta_{cv.name}"
+            cols[key] = np.array([sc.post_fault.z0[2 * k] if sc is not None else np.nan for sc in scenarios])
+            units[key] = "rad"
+    return StudyTable(s, cols, units, list(results), list(messages), seconds)
