@@ -127,6 +127,7 @@ class Study:
         n = self.n_points
         if n > MAX_STUDY_POINTS:
             raise StudyError(f"study {self.name!r} has {n:,} points, more than {MAX_STUDY_POINTS:,}: split it")
+        self.check_memory(2 * len(self.base.get("converter", [])))
 
     @property
     def n_points(self) -> int:
@@ -162,7 +163,7 @@ class Study:
             try:
                 out.append(case_from_dict(d, source=f"study {self.name!r} point {i} ({where})"))
             except CaseError as exc:
-                raise StudyError(str(exc)) from None
+                raise StudyError(f"study {self.name!r}, point {i} ({where}): {exc}") from None
         return out
 
     def check_memory(self, n_states: int) -> None:
@@ -255,7 +256,8 @@ def _vary(k: int, t, design: str) -> Vary:
         else:
             n = positive_int(f"{where} ({name}): n", t.get("n"), StudyError)
             values = np.geomspace(lo, hi, n) if spacing == "log" else np.linspace(lo, hi, n)
-    unit = t.get("unit", UNITS.get(name.split(".")[-1], ""))
+    # the unit of the last key that names a quantity ("fault.ramp_rate.WT", "network.E_d.0")
+    unit = t.get("unit", next((UNITS[k] for k in reversed(name.split(".")) if k in UNITS), ""))
     return Vary(name, values, str(unit), spacing)
 
 
@@ -392,7 +394,7 @@ def study(spec, *, executor=None, progress=None) -> StudyTable:
     t0 = time.perf_counter()
     pts = s.points()
     cases = s.cases(pts)
-    s.check_memory(2 * cases[0].n)
+    s.check_memory(2 * cases[0].n)  # the early check counts a case file's top-level converters only
     scenarios, messages = [], []
     for c in cases:
         try:

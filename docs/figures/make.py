@@ -60,6 +60,8 @@ STEPS = (
     Step(("cct", "--case", "seed", "--model", f"{RUNS}/post/model.pt", "--verify", "--out", f"{RUNS}/cct"),
          ((f"{RUNS}/cct/fault_trajectory.png", "fault_trajectory.png"),
           (f"{RUNS}/cct/clearing_traces.png", "clearing_traces.png"))),
+    Step(("study", "cases/study_pll_gains.toml", "--out", f"{RUNS}/study"),
+         ((f"{RUNS}/study/cct.png", "study_cct.png"),)),
 )
 
 
