@@ -5,7 +5,7 @@
 
 Side by side in one run, on the study file's points (default 20 x 20 kp x ki, 400 points):
 
-* the study (:func:`solvers.study.study`): every point's clearing windows and CCT, all points
+* the study (:func:`solvers.studies.study`): every point's clearing windows and CCT, all points
   simulated together, case building included;
 * one-point calls, ``fault_scenario(case)`` then ``clearing_windows`` as a user writes them in a
   loop, on ``--loop`` points spread over the design (every point with ``--check-all``); the
@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from solvers.faults.clearing import clearing_windows  # noqa: E402
 from solvers.faults.scenario import fault_scenario  # noqa: E402
-from solvers.study import load_study, study  # noqa: E402
+from solvers.studies import load_study, study  # noqa: E402
 
 
 def _cct_ms(r) -> float:

@@ -13,6 +13,9 @@ from .faults.scenario import (
 )
 from .region.reverse_time import TLRoAResult, reverse_time_tlroa
 from .faults.clearing import ClearingResult, clearing_windows
+from .faults.batch import clearing_windows_many
+from .plant.family import PlantFamily
+from .studies import Study, StudyTable, load_study, study
 from .ode.status import Status
 from .ode.system import Box, ODESystem
 
@@ -23,7 +26,8 @@ __all__ = [
     "Ellipsoid", "lyapunov_ellipsoid", "TLRoAResult", "reverse_time_tlroa",
     "LabelResult", "Labeller", "label", "label_details", "labeller", "seed_system",
     "FaultOnSystem", "FaultScenario", "fault_on_system", "fault_scenario", "seed_fault_case", "with_partial_fault",
-    "ClearingResult", "clearing_windows",
+    "ClearingResult", "clearing_windows", "clearing_windows_many", "PlantFamily",
+    "Study", "StudyTable", "load_study", "study",
 ]
 
 

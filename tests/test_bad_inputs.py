@@ -211,7 +211,25 @@ API = [
     ("conservative_threshold p > 1", lambda tmp, mf: conservative_threshold([0.2, 1.5], [0, 1]), ValueError, "p must hold finite probabilities"),
     ("conservative_threshold no unstable", lambda tmp, mf: conservative_threshold([0.2, 0.9], [1, 1]), ValueError, "y has no unstable point"),
     ("conservative_threshold target", lambda tmp, mf: conservative_threshold([0.2, 0.9], [0, 1], 2.0), ValueError, "max_false_stable must lie in [0, 1]"),
+    ("PlantFamily empty", lambda tmp, mf: solvers.PlantFamily([]), ValueError, "a plant family needs at least one member"),
+    ("PlantFamily other system", lambda tmp, mf: solvers.PlantFamily([_toy()]), TypeError,
+     "member 0: a family's members are PlantSystems, got ODESystem"),
+    ("clearing_windows_many other system", lambda tmp, mf: solvers.clearing_windows_many([seed_case()], 1.2, 0.01),
+     TypeError, "scenario 0: clearing_windows_many takes plant fault scenarios"),
+    ("clearing_windows_many step", lambda tmp, mf: solvers.clearing_windows_many([], 1.2, 0.01, step=0), ValueError,
+     "step must be positive"),
+    ("study unknown field", lambda tmp, mf: solvers.study(_study(tmp, "converter.gain")),
+     ValueError, "the case has no 'gain' here"),
+    ("study negative gain", lambda tmp, mf: solvers.study(_study(tmp, "converter.kp", "-1.0")), ValueError,
+     "point 0 (converter.kp = -1): converter 'WT'.kp must be positive"),
+    ("study file /dev/zero", lambda tmp, mf: solvers.load_study("/dev/zero"), ValueError, "larger than"),
 ]
+
+
+def _study(tmp, field, values="0.02"):
+    p = tmp / "study.toml"
+    p.write_text(f'[[vary]]\nfield = "{field}"\nvalues = [{values}]\n')
+    return p
 
 
 @pytest.mark.parametrize("name, call, exc, fragment", API, ids=[r[0] for r in API])
@@ -298,6 +316,9 @@ CLI = [
     ("slice --normal", lambda tmp, mf: ["slice", mf, "--normal", "a,b", "--intercept", "0", "--out", tmp / "s.png"], "--normal must be comma-separated"),
     ("slice --n-verify 0", lambda tmp, mf: ["slice", mf, "--normal", "1,1", "--intercept", "0", "--n-verify", "0", "--out", tmp / "s.png"],
      "--n-verify must be positive"),
+    ("study missing file", lambda tmp, mf: ["study", tmp / "none.toml", "--out", tmp / "o"], "cannot read study file"),
+    ("study unknown field", lambda tmp, mf: ["study", _study(tmp, "fault.ramp_rate"), "--out", tmp / "o"],
+     "field 'fault.ramp_rate' holds 2 values: name one (fault.ramp_rate.WT)"),
 ]
 
 

@@ -19,8 +19,9 @@ PACKAGES = ("solvers", "surrogate", "sampling")
 ALLOWED = {"solvers": {"solvers"}, "surrogate": {"surrogate"}, "sampling": {"solvers", "surrogate", "sampling"}}
 #: The layers inside ``solvers``, lowest first: a module imports its own subpackage and those of lower
 #: rank only (network and faults share a rank and import neither each other); the modules directly in
-#: ``solvers`` (case files, the package's re-exports) sit above them all.
-SOLVER_LAYERS = {"solvers.ode": 0, "solvers.region": 1, "solvers.plant": 2, "solvers.network": 3, "solvers.faults": 3}
+#: ``solvers`` (case files, the package's re-exports) sit above them all but the studies, which read case files.
+SOLVER_LAYERS = {"solvers.ode": 0, "solvers.region": 1, "solvers.plant": 2, "solvers.network": 3, "solvers.faults": 3,
+                 "solvers.studies": 5}
 SOLVER_TOP = 4
 MAX_LINES = 600
 MAX_FUNCTION_LINES = 150

@@ -2,7 +2,7 @@
 
     roa study STUDY.toml --out DIR [--executor local|processes[=N]|dask[=N|ADDRESS]]
 
-Reads the study file (:mod:`solvers.study`: the case, the fields that vary, the design and the
+Reads the study file (:mod:`solvers.studies`: the case, the fields that vary, the design and the
 clearing-time settings), simulates every point's stable clearing windows and CCT together, and
 writes ``study.csv`` (one row per point, units in the header), ``cct.png`` (the CCT against one
 field, or a map over two) and ``study.txt`` (a summary).  ``--executor`` says where the
@@ -45,8 +45,8 @@ def run(args) -> int:
         For a bad study file, a field that does not exist, a value the model does not allow, a
         study too large: the ``roa`` entry point reports them in one line with exit status 2.
     """
-    from solvers.study import load_study, study
-    from solvers.study_plot import plot_cct
+    from solvers.studies import load_study, study
+    from solvers.studies import plot_cct
 
     from ..cct import _LazyBar
     from ..executors import open_executor
@@ -75,7 +75,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Vary fields of a case over a grid or a Sobol design, simulate every point's stable clearing "
         "windows and CCT together, write the table (CSV) and a chart.",
     )
-    p.add_argument("study", help="study TOML file (solvers.study)")
+    p.add_argument("study", help="study TOML file (solvers.studies)")
     p.add_argument("--out", required=True, help="directory for study.csv, cct.png and study.txt")
     add_executor_option(p)
     p.set_defaults(func=run)

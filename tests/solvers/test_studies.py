@@ -10,8 +10,8 @@ from roa_cli import assert_one_line_error, run_main
 from solvers.faults.clearing import clearing_windows
 from solvers.faults.scenario import fault_scenario
 from solvers.plant.case import seed_case
-from solvers.study import (MAX_STUDY_POINTS, Study, StudyError, load_study, set_field, study, study_from_dict)
-from solvers.study_plot import plot_cct
+from solvers.studies import (MAX_STUDY_POINTS, Study, StudyError, load_study, set_field, study, study_from_dict)
+from solvers.studies import plot_cct
 
 
 def _write(tmp_path, text, name="s.toml"):

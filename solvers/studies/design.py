@@ -45,15 +45,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .case_files import case_from_dict
-from .faults.batch import clearing_windows_many
-from .faults.clearing import ClearingResult, check_resolution, check_seconds, clearing_grid
-from .faults.scenario import fault_scenario
-from .network.reduction import read_case_dict
-from .ode.checks import positive_int, read_text
-from .plant.case import PlantCase, seed_case
-from .plant.model import EquilibriumError
-from .plant.parts import CaseError
+from ..case_files import case_from_dict
+from ..faults.batch import clearing_windows_many
+from ..faults.clearing import ClearingResult, check_resolution, check_seconds, clearing_grid
+from ..faults.scenario import fault_scenario
+from ..network.reduction import read_case_dict
+from ..ode.checks import positive_int, read_text
+from ..plant.case import PlantCase, seed_case
+from ..plant.model import EquilibriumError
+from ..plant.parts import CaseError
 
 __all__ = ["Study", "Vary", "StudyTable", "load_study", "study", "MAX_STUDY_POINTS", "MAX_STUDY_BYTES"]
 

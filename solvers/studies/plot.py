@@ -1,4 +1,4 @@
-"""Charts of a study (:mod:`solvers.study`): the CCT against one field, a CCT map over two.
+"""Charts of a study (:mod:`solvers.studies.design`): the CCT against one field, a CCT map over two.
 
 matplotlib is imported inside the function (the solvers import without it) and only a
 :class:`matplotlib.figure.Figure` is made, so no backend is chosen or switched here.
@@ -25,7 +25,7 @@ def plot_cct(table, path=None, *, fields=None, title: str | None = None):
 
     Parameters
     ----------
-    table : solvers.study.StudyTable
+    table : solvers.studies.StudyTable
     path : path, optional
         Also save the figure there.
     fields : sequence of str, optional
