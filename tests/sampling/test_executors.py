@@ -158,3 +158,17 @@ def test_process_pool_and_reverse_runs(system, points, client):
     np.testing.assert_array_equal(here.status, there.status)
     # batches of other sizes step the integrator through other kernels: rounding-level differences
     np.testing.assert_allclose(here.interior, there.interior, rtol=0, atol=1e-8)
+
+
+def test_study_on_a_local_cluster_gives_the_same_table(client, tmp_path):
+    """A plant family (its coefficients, its per-member ellipsoids) travels to the workers and back."""
+    p = tmp_path / "s.toml"
+    p.write_text('[clearing]\nt_max = 1.2\nresolution = 0.1\n[[vary]]\nfield = "converter.kp"\nvalues = [0.02, 0.03]\n')
+    here = solvers.study(p)
+    there = solvers.study(p, executor=client)
+    for k, col in here.columns.items():
+        if col.dtype == object:
+            assert list(col) == list(there.columns[k]), k
+        else:
+            np.testing.assert_array_equal(col, there.columns[k], err_msg=k)
+    assert np.all(np.isfinite(here.columns["cct"]))
