@@ -32,6 +32,10 @@ def summary(table) -> str:
     if ok.any():
         lines.append(f"CCT {cct[ok].min():.1f} .. {cct[ok].max():.1f} ms (median {np.median(cct[ok]):.1f} ms)")
     lines.append(f"stable up to t_max: {beyond} points; no equilibrium: {none} points")
+    if "stable_share" in table.columns and ok.any():
+        sh = np.asarray(table.columns["stable_share"], float)[ok]
+        lines.append(f"stable share of the domain ({s.share_kind}, {s.share_n} points each): {sh.min():.3f} .. "
+                     f"{sh.max():.3f}")
     lines.append(f"{int(np.sum(table.columns['n_simulations'])):,} post-fault simulations in {table.seconds:.1f} s")
     return "\n".join(lines)
 

@@ -20,6 +20,10 @@ A study file is TOML beside its case::
     [design]
     kind = "grid"                      # every combination; "sobol": n points, seed
 
+    [stable_share]                     # optional: the stable share of each point's domain box
+    n = 2000                           # Monte-Carlo points per operating point
+    kind = "tlroa"                     # or "roa"; seed = 0
+
     [[vary]]
     field = "converter.kp"             # every converter's kp; "converter.WT.kp": one converter's
     from = 0.0125
@@ -52,7 +56,8 @@ from ..faults.scenario import fault_scenario
 from ..network.reduction import read_case_dict
 from ..ode.checks import positive_int, read_text
 from ..plant.case import PlantCase, seed_case
-from ..plant.model import EquilibriumError
+from ..plant.model import EquilibriumError, PlantSystem
+from .share import stable_shares
 from ..plant.parts import CaseError
 
 __all__ = ["Study", "Vary", "StudyTable", "load_study", "study", "MAX_STUDY_POINTS", "MAX_STUDY_BYTES"]
@@ -69,7 +74,8 @@ UNITS = {"kp": "rad/(V s)", "ki": "rad/(V s^2)", "wmax": "rad/s", "imax": "A", "
          "iq_post": "A", "ramp_rate": "A/s", "retained_voltage": "-", "frt_gain": "-", "frequency": "Hz",
          "R": "Ohm", "L": "H", "C": "F", "G": "S", "E_d": "V", "E_q": "V", "v": "pu", "level": "-"}
 
-_TOP = {"name", "case", "clearing", "design", "vary"}
+_TOP = {"name", "case", "clearing", "design", "vary", "stable_share"}
+_SHARE = {"n", "kind", "seed"}
 _CLEARING = {"t_max", "resolution", "tol", "horizon"}
 _DESIGN = {"kind", "n", "seed"}
 _VARY = {"field", "values", "from", "to", "n", "spacing", "unit"}
@@ -113,6 +119,9 @@ class Study:
     tol: float = 1e-4
     horizon: float = 10.0
     name: str = "study"
+    share_n: int | None = None
+    share_kind: str = "tlroa"
+    share_seed: int = 0
 
     def __post_init__(self) -> None:
         if not self.vary:
@@ -289,7 +298,8 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
         base = read_case_dict(cp)
     clearing = d.get("clearing", {})
     design = d.get("design", {})
-    for nm, t, keys in (("clearing", clearing, _CLEARING), ("design", design, _DESIGN)):
+    share = d.get("stable_share", {})
+    for nm, t, keys in (("clearing", clearing, _CLEARING), ("design", design, _DESIGN), ("stable_share", share, _SHARE)):
         if not isinstance(t, dict):
             raise StudyError(f"[{nm}] must be a table")
         bad = set(t) - keys
@@ -308,9 +318,13 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
         times = {k: float(clearing[k]) for k in _CLEARING if k in clearing}
     except (TypeError, ValueError):
         raise StudyError("[clearing]: times must be numbers [s]") from None
+    if share and share.get("kind", "tlroa") not in ("tlroa", "roa"):
+        raise StudyError(f"stable_share.kind must be 'tlroa' or 'roa', got {share['kind']!r}")
+    shares = dict(share_n=positive_int("stable_share.n", share.get("n"), StudyError), share_kind=share.get("kind", "tlroa"),
+                  share_seed=int(share.get("seed", 0))) if share else {}
     try:
         return Study(base, tuple(_vary(k, t, kind) for k, t in enumerate(vary)), kind, n,
-                     int(design.get("seed", 0)), name=str(d.get("name", name)), **times)
+                     int(design.get("seed", 0)), name=str(d.get("name", name)), **times, **shares)
     except ValueError as exc:
         if isinstance(exc, StudyError):
             raise
@@ -327,7 +341,9 @@ class StudyTable:
         Column name to values: the varied fields, ``status`` ("ok" or "no equilibrium"), ``cct``
         [ms] (NaN where none: no equilibrium, or stable up to t_max, see ``stable_up_to_t_max``),
         ``windows`` [ms], ``n_windows``, ``n_simulations``, ``eig_max_real`` [1/s] (the post-fault
-        equilibrium's slowest eigenvalue) and the post-fault equilibrium angles [rad].
+        equilibrium's slowest eigenvalue), the post-fault equilibrium angles [rad] and, where the
+        study asks for it, ``stable_share`` and ``stable_share_se`` (the stable fraction of the
+        point's pre-fault domain box by Monte-Carlo labels, and its standard error).
     units : dict of str to str
     results : list of ClearingResult or None
         Each point's full result (None without an equilibrium).
@@ -407,7 +423,15 @@ def study(spec, *, executor=None, progress=None) -> StudyTable:
     got = iter(clearing_windows_many(run, s.t_max, s.resolution, tol=s.tol, horizon=s.horizon, executor=executor,
                                      progress=progress) if run else [])
     results = [None if sc is None else next(got) for sc in scenarios]
-    return _table(s, pts, scenarios, results, messages, time.perf_counter() - t0)
+    table = _table(s, pts, scenarios, results, messages, 0.0)
+    if s.share_n:
+        ok = [k for k, sc in enumerate(scenarios) if sc is not None]
+        share, se = np.full(len(cases), np.nan), np.full(len(cases), np.nan)
+        share[ok], se[ok] = stable_shares([PlantSystem(cases[k]) for k in ok], s.share_n, kind=s.share_kind,
+                                          seed=s.share_seed, executor=executor, progress=progress)
+        table.columns["stable_share"], table.columns["stable_share_se"] = share, se
+    table.seconds = time.perf_counter() - t0
+    return table
 
 
 def _table(s: Study, pts, scenarios, results, messages, seconds: float) -> StudyTable:

@@ -12,6 +12,10 @@ from solvers.faults.scenario import fault_scenario
 from solvers.plant.case import seed_case
 from solvers.studies import (MAX_STUDY_POINTS, Study, StudyError, load_study, set_field, study, study_from_dict)
 from solvers.studies import plot_cct
+from solvers.studies.share import stable_shares
+from solvers.plant.model import PlantSystem
+from solvers.region.ellipsoid import lyapunov_ellipsoid
+from solvers.region.labels import label_details
 
 
 def _write(tmp_path, text, name="s.toml"):
@@ -32,6 +36,8 @@ values = [0.02, 0.035]
 [[vary]]
 field = "network.E_d.0"
 values = [563.382640840131, 60.0]
+[stable_share]
+n = 300
 """
 
 
@@ -57,6 +63,22 @@ def test_rows_equal_one_call_per_point(small):
         assert table.results[i].windows == want.windows
         assert case.converters[0].kp == case.converters[1].kp == spec.points()[i, 0]
     assert table.columns["cct"][0] != table.columns["cct"][2]
+
+
+def test_stable_share_is_monte_carlo_labels_of_each_point(small):
+    """The share column against each point's own labels of the same points; NaN without an equilibrium."""
+    path, table = small
+    cases = load_study(path).cases()
+    share, se = table.columns["stable_share"], table.columns["stable_share_se"]
+    assert np.isnan(share[[1, 3]]).all() and np.isnan(se[[1, 3]]).all()
+    for k in (0, 2):
+        m = PlantSystem(cases[k])
+        z = np.random.default_rng([0, (0, 2).index(k)]).uniform(m.lower, m.upper, (300, m.dim))
+        own = label_details(m, z, cases[k].horizon, "tlroa", ellipsoid=lyapunov_ellipsoid(m, level=cases[k].level))
+        assert share[k] == own.labels.mean() and 0 < share[k] < 1
+        assert se[k] == pytest.approx(np.sqrt(share[k] * (1 - share[k]) / 300))
+    with pytest.raises(ValueError, match="more than 20,000,000"):
+        stable_shares([PlantSystem(cases[0])] * 3, 10_000_000)
 
 
 def test_csv_and_chart(small, tmp_path):
@@ -124,6 +146,9 @@ def test_sobol_design():
     ('[clearing]\nt_max = 20\n[[vary]]\nfield = "converter.kp"\nfrom = 0.01\nto = 0.05\nn = 300\n[[vary]]\n'
      'field = "converter.ki"\nfrom = 1\nto = 2\nn = 300', "GiB"),
     ('[[vary]]\nfield = "converter.kp"\nvalues = [0.01', "is not valid TOML"),
+    ('[stable_share]\nn = 0\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]', "stable_share.n must be a positive"),
+    ('[stable_share]\nn = 10\nkind = "x"\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]',
+     "stable_share.kind must be 'tlroa' or 'roa'"),
 ])
 def test_bad_studies_are_one_line(tmp_path, text, msg):
     p = _write(tmp_path, text)

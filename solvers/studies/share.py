@@ -1,0 +1,72 @@
+"""The stable share of each plant's domain: Monte-Carlo labels of many plants in one batched run.
+
+For each plant, ``n`` points drawn uniformly from its domain box are labelled by forward
+simulation (:func:`~solvers.region.labels.label_details`, ``tlroa`` within the case's horizon, or
+``roa``); the share of stable points estimates the fraction of the box inside the (time-limited)
+region of attraction, with the binomial standard error ``sqrt(p (1 - p) / n)``.  Plants of one
+structure are labelled together as one :class:`~solvers.plant.family.PlantFamily`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from ..ode.checks import positive_int
+from ..plant.family import PlantFamily
+from ..plant.model import PlantSystem
+from ..region.ellipsoid import lyapunov_ellipsoid
+from ..region.labels import KINDS, ROA_HORIZON, label_details
+
+__all__ = ["stable_shares", "MAX_SHARE_LABELS"]
+
+#: Most labels of one call (points per plant times plants).
+MAX_SHARE_LABELS = 20_000_000
+
+
+def stable_shares(systems: Sequence[PlantSystem], n: int, *, kind: str = "tlroa", seed: int = 0, executor=None,
+                  progress=None) -> tuple[np.ndarray, np.ndarray]:
+    """Stable share of every plant's domain box and its standard error (Monte-Carlo, ``n`` points each).
+
+    Parameters
+    ----------
+    systems : sequence of PlantSystem
+    n : int
+        Uniform points per plant.
+    kind : {"tlroa", "roa"}
+        The label: enters the initial region within the case's horizon (``tlroa``) or within 10 s
+        (``roa``).
+    seed : int
+        Seed of the points (plant ``k`` draws from ``default_rng([seed, k])``).
+    executor, progress
+        As :func:`~solvers.region.labels.label_details`.
+
+    Returns
+    -------
+    share, standard_error : ndarray, shape (len(systems),)
+    """
+    n = positive_int("n", n)
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    systems = list(systems)
+    if n * len(systems) > MAX_SHARE_LABELS:
+        raise ValueError(f"{n:,} points for each of {len(systems):,} plants is {n * len(systems):,} labels, more than "
+                         f"{MAX_SHARE_LABELS:,}: take fewer points")
+    share = np.full(len(systems), np.nan)
+    groups: dict[tuple, list[int]] = {}
+    for k, m in enumerate(systems):
+        T = float(m.case.horizon) if kind == "tlroa" else ROA_HORIZON
+        key = (m.n, m.w0, tuple(m.wmax), m.n_stages, tuple(m.switch_times), T)
+        groups.setdefault(key, []).append(k)
+    for key, idx in groups.items():
+        members = [systems[k] for k in idx]
+        fam = PlantFamily(members)
+        ell = fam.ellipsoid([lyapunov_ellipsoid(m, level=m.case.level) for m in members])
+        z = np.concatenate([np.random.default_rng([seed, k]).uniform(m.lower, m.upper, (n, m.dim))
+                            for k, m in zip(idx, members)])
+        pts = fam.points(torch.as_tensor(z), torch.arange(len(members)).repeat_interleave(n))
+        r = label_details(fam, pts, key[-1], kind, ellipsoid=ell, executor=executor, progress=progress)
+        share[idx] = r.labels.reshape(len(members), n).mean(axis=1)
+    return share, np.sqrt(share * (1 - share) / n)
