@@ -14,6 +14,7 @@ from .faults.scenario import (
 from .region.reverse_time import TLRoAResult, reverse_time_tlroa
 from .faults.clearing import ClearingResult, clearing_windows
 from .faults.batch import clearing_windows_many
+from .faults.ride_through import RideThroughProfile, RideThroughResult, ride_through
 from .plant.family import PlantFamily
 from .studies import Study, StudyTable, load_study, study
 from .ode.status import Status
@@ -27,7 +28,7 @@ __all__ = [
     "LabelResult", "Labeller", "label", "label_details", "labeller", "seed_system",
     "FaultOnSystem", "FaultScenario", "fault_on_system", "fault_scenario", "seed_fault_case", "with_partial_fault",
     "ClearingResult", "clearing_windows", "clearing_windows_many", "PlantFamily",
-    "Study", "StudyTable", "load_study", "study",
+    "Study", "StudyTable", "load_study", "study", "RideThroughProfile", "RideThroughResult", "ride_through",
 ]
 
 

@@ -223,6 +223,10 @@ API = [
     ("study negative gain", lambda tmp, mf: solvers.study(_study(tmp, "converter.kp", "-1.0")), ValueError,
      "point 0 (converter.kp = -1): converter 'WT'.kp must be positive"),
     ("study file /dev/zero", lambda tmp, mf: solvers.load_study("/dev/zero"), ValueError, "larger than"),
+    ("RideThroughProfile voltage 1", lambda tmp, mf: solvers.RideThroughProfile(1.0, 0.1), ValueError,
+     "retained_voltage must be a number in [0, 1)"),
+    ("ride_through max_scale", lambda tmp, mf: solvers.ride_through(seed_case(), solvers.RideThroughProfile(0.0, 0.1),
+                                                                   max_scale=-1), ValueError, "max_scale must be positive"),
 ]
 
 

@@ -77,14 +77,18 @@ class FaultOnSystem(PlantSystem):
         A case with a fault; the fault-on inputs are constant (one stage).
     engine : str, optional
         :class:`~solvers.plant.model.PlantSystem`'s ``engine``.
+    stages : sequence of Stage, optional
+        Fault-on inputs that change during the fault (a ride-through profile's recovery,
+        :mod:`solvers.faults.ride_through`) instead of ``case.fault``'s constant ones.
     """
 
-    def __init__(self, case: PlantCase, *, engine: str | None = None) -> None:
+    def __init__(self, case: PlantCase, *, engine: str | None = None, stages=None) -> None:
         f = _require_fault(case)
         self._start_theta = PlantSystem(case).z0[0::2].copy()
         n = case.n
-        stage = Stage(f.network, f.id.astype(np.float64), f.iq.astype(np.float64), np.zeros(n), np.zeros(n))
-        super().__init__(case, [stage], engine=engine)
+        if stages is None:
+            stages = [Stage(f.network, f.id.astype(np.float64), f.iq.astype(np.float64), np.zeros(n), np.zeros(n))]
+        super().__init__(case, stages, engine=engine)
         self.name = f"{case.name} (fault-on)"
         self.pre_fault_z0 = self.z0.copy()
         th = torch.as_tensor(self._start_theta, dtype=DTYPE).reshape(1, n)
@@ -291,7 +295,7 @@ def _plant_transfer(fault_on: FaultOnSystem, post: PlantSystem, impulse: np.ndar
         out = torch.full_like(z, float("nan"))
         if bool(ok.any()):
             zo = z[ok]
-            zeta = fault_on.zeta(zo, t=tc[ok], stage=0)
+            zeta = fault_on.zeta(zo, t=tc[ok], stage=fault_on.n_stages - 1)  # cleared in the fault's last stage
             th = zo[:, 0::2]
             for k, j, c in jumps:
                 zeta[:, k] += c * torch.sin(th[:, j] - th[:, k])

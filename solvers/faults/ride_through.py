@@ -1,0 +1,206 @@
+"""Ride-through profiles: does the plant stay in synchronism through a grid code's voltage-against-time curve?
+
+A grid code states a fault as the retained POC voltage against time: the dip to ``v0`` at
+t = 0, held for ``duration``, then a linear recovery to the pre-fault voltage over ``recovery``
+(the shape of the codes' fault-ride-through curves).  Here the plant goes through it as a
+sequence of partial faults (:func:`~solvers.plant.parts.partial_fault`: the fault-on network of
+the retained voltage, the WT converters' FRT currents ``iq = min(1 pu, K (1 - v))`` with
+reactive priority, the STATCOMs at 1 pu): the dip, then the recovery as ``steps`` equal steps,
+each at the voltage of its midpoint (theta and zeta continuous at every step, as at any
+switch).  When the recovery ends the fault is cleared: the pre-fault network is back, iq steps
+to ``iq_post`` and id ramps back from its last fault value (the post-fault plant of the case).
+
+The answer is "rides through" when the post-fault trajectory settles (the ``roa`` label, within
+``horizon``), and the margin is the largest scaling of the profile's times (dip and recovery
+together) up to which it still rides through: the end of the window of ride-through scales that
+starts at the smallest scale, the CCT rule (:func:`~solvers.faults.clearing.critical_clearing_time`)
+on scales.  Every scale of a pass is one fault-on batch (per-sample switching instants) and one
+post-fault batch.  A profile with no recovery is the partial fault at ``v0`` cleared after
+``duration``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..ode.checks import positive_int
+from ..ode.integrator import integrate
+from ..ode.status import Status
+from ..ode.system import DTYPE
+from ..plant.case import PlantCase
+from ..plant.model import Stage
+from ..region.ellipsoid import lyapunov_ellipsoid
+from ..region.labels import label_details
+from .clearing import CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, check_seconds, critical_clearing_time
+from .edges import refine_edges
+from .scenario import (POST_FAULT_THETA_HALFWIDTH, FaultOnSystem, _plant_transfer, _require_fault, post_fault_system,
+                       ramp_plan, with_partial_fault)
+
+__all__ = ["RideThroughProfile", "RideThroughResult", "ride_through"]
+
+
+@dataclass(frozen=True)
+class RideThroughProfile:
+    """The retained POC voltage against time through a fault.
+
+    Attributes
+    ----------
+    retained_voltage : float
+        v0 [-], in [0, 1): the voltage of the dip as a fraction of the pre-fault one.
+    duration : float
+        How long the dip is held [s], > 0.
+    recovery : float
+        Length of the linear recovery to the pre-fault voltage [s], >= 0 (0: the voltage steps
+        back, a fault cleared after ``duration``).
+    frt_gain : float, optional
+        K [-] of the WT converters' ``iq = min(1 pu, K (1 - v))`` (default: the project's
+        :data:`~solvers.plant.case.DEFAULT_FRT_GAIN`).
+    steps : int
+        Steps of the recovery (each at its midpoint's voltage).
+    """
+
+    retained_voltage: float
+    duration: float
+    recovery: float = 0.0
+    frt_gain: float | None = None
+    steps: int = 20
+
+    def __post_init__(self) -> None:
+        v = self.retained_voltage
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not 0 <= v < 1:
+            raise ValueError(f"retained_voltage must be a number in [0, 1), got {v!r}")
+        check_seconds(duration=self.duration)
+        r = self.recovery
+        if isinstance(r, bool) or not isinstance(r, (int, float, np.floating)) or not (math.isfinite(r) and r >= 0):
+            raise ValueError(f"recovery must be a number >= 0 [s], got {r!r}")
+        positive_int("steps", self.steps)
+
+    @property
+    def end(self) -> float:
+        """When the profile ends and the fault is cleared [s]."""
+        return self.duration + self.recovery
+
+    def voltages(self) -> np.ndarray:
+        """The retained voltage of each fault-on stage [-]: the dip, then each recovery step's midpoint."""
+        if self.recovery == 0:
+            return np.array([float(self.retained_voltage)])
+        v0 = float(self.retained_voltage)
+        mid = (np.arange(self.steps) + 0.5) / self.steps
+        return np.concatenate([[v0], v0 + (1.0 - v0) * mid])
+
+    def switch_times(self) -> np.ndarray:
+        """The start of every fault-on stage after the first [s]."""
+        if self.recovery == 0:
+            return np.zeros(0)
+        return self.duration + self.recovery * np.arange(self.steps) / self.steps
+
+
+@dataclass(frozen=True)
+class RideThroughResult:
+    """Whether a plant rides through a profile, and by how much.
+
+    Attributes
+    ----------
+    profile : RideThroughProfile
+    rides_through : bool
+        At the profile as given (scale 1).
+    margin : float or None
+        The largest scale of the profile's times up to which every scale rides through (to
+        ``tol``); 0.0 when even the smallest scale does not; None when every scale up to
+        ``max_scale`` does.
+    scales, stable : ndarray
+        Every scale simulated, sorted, and its outcome.
+    status : Status
+        The post-fault run's status at scale 1.
+    n_simulations : int
+        Fault-on and post-fault runs (one each per scale).
+    """
+
+    profile: RideThroughProfile
+    rides_through: bool
+    margin: float | None
+    scales: np.ndarray
+    stable: np.ndarray
+    status: int
+    n_simulations: int
+
+    def summary(self) -> str:
+        """One line: the answer and the margin."""
+        p = self.profile
+        what = "rides through" if self.rides_through else "loses synchronism"
+        m = ("beyond the largest scale tried" if self.margin is None else f"{self.margin:.4g} x the profile's times")
+        return (f"dip to {p.retained_voltage:g} for {p.duration * 1e3:g} ms, recovery over {p.recovery * 1e3:g} ms: "
+                f"{what}; margin {m}")
+
+
+def _plants(case: PlantCase, profile: RideThroughProfile, engine=None):
+    """The staged fault-on plant, the post-fault plant, its A_ini and the clearing switch of a profile."""
+    _require_fault(case)
+    n = case.n
+    stages = []
+    starts = np.concatenate([[0.0], profile.switch_times(), [math.inf]])
+    for k, v in enumerate(profile.voltages()):
+        f = with_partial_fault(case, float(v), profile.frt_gain).fault
+        duration = starts[k + 1] - starts[k]
+        stages.append(Stage(f.network, f.id.astype(np.float64), f.iq.astype(np.float64), np.zeros(n), np.zeros(n),
+                            duration))
+    last = with_partial_fault(case, float(profile.voltages()[-1]), profile.frt_gain)  # id ramps back from here
+    fo = FaultOnSystem(last, engine=engine, stages=stages)
+    post = post_fault_system(last, theta_halfwidth=POST_FAULT_THETA_HALFWIDTH, engine=engine)
+    ell = lyapunov_ellipsoid(post, level=case.level)
+    return fo, post, ell, _plant_transfer(fo, post, ramp_plan(last).impulse)
+
+
+def ride_through(case: PlantCase, profile: RideThroughProfile, *, max_scale: float = 4.0, n_scales: int = 16,
+                 tol: float = 1e-4, horizon: float = 10.0, rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL,
+                 executor=None) -> RideThroughResult:
+    """Does the plant of ``case`` ride through ``profile``, and up to which scale of its times?
+
+    Parameters
+    ----------
+    case : PlantCase
+        A case with a fault (its ``iq_post`` and ramp rates are used after clearing).
+    profile : RideThroughProfile
+    max_scale : float
+        Largest scale of the profile's times tried [-].
+    n_scales : int
+        Scales of the first pass, ``max_scale / n_scales`` apart; every change of outcome is then
+        bracketed to ``tol`` [-].
+    horizon, rtol, atol, executor
+        As :func:`~solvers.faults.clearing.clearing_windows`.
+    """
+    if not isinstance(profile, RideThroughProfile):
+        raise TypeError(f"profile must be a RideThroughProfile, got {type(profile).__name__}")
+    max_scale, tol, horizon = check_seconds(max_scale=max_scale, tol=tol, horizon=horizon)
+    n_scales = positive_int("n_scales", n_scales)
+    fo, post, ell, transfer = _plants(case, profile)
+
+    def outcomes(scales):
+        s = torch.as_tensor(np.asarray(scales, dtype=np.float64).reshape(-1), dtype=DTYPE)
+        t_clear = s * profile.end
+        sw = s.unsqueeze(1) * torch.as_tensor(profile.switch_times(), dtype=DTYPE).unsqueeze(0)
+        z0 = torch.as_tensor(fo.z0, dtype=DTYPE).expand(len(s), fo.dim)
+        sol = integrate(fo, z0, 0.0, t_clear, rtol=rtol, atol=atol, h_max=FAULT_ON_H_MAX, switch_times=sw,
+                        escape=False)
+        done = (sol.status == int(Status.FINISHED)).numpy()
+        zp = transfer(torch.where(torch.as_tensor(done).unsqueeze(1), sol.z, torch.nan), t_clear)
+        ok = done & post.is_state(torch.nan_to_num(zp, nan=0.0)).numpy() & np.isfinite(zp.numpy()).all(1)
+        stable = np.zeros(len(s), bool)
+        status = np.full(len(s), int(Status.NONFINITE), np.int8)
+        if ok.any():
+            r = label_details(post, zp[torch.as_tensor(ok)], kind="roa", roa_horizon=horizon, ellipsoid=ell,
+                              rtol=rtol, atol=atol, executor=executor)
+            stable[ok], status[ok] = r.labels, r.status
+        return stable, status
+
+    grid = max_scale * np.arange(1, n_scales + 1) / n_scales
+    grid = np.unique(np.concatenate([grid, [1.0]]))
+    first, status = outcomes(grid)
+    t, y, n_ref, _ = refine_edges(lambda sc: outcomes(sc)[0], grid, first, tol)
+    at_one = int(np.searchsorted(grid, 1.0))
+    return RideThroughResult(profile, bool(first[at_one]), critical_clearing_time(t, y), t, y, int(status[at_one]),
+                             len(grid) + n_ref)

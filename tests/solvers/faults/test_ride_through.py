@@ -1,0 +1,54 @@
+"""Ride-through profiles: the answer, the margin, and a profile without recovery as a cleared fault."""
+
+import numpy as np
+import pytest
+
+from solvers.faults.clearing import clearing_outcomes
+from solvers.faults.ride_through import RideThroughProfile, ride_through
+from solvers.faults.scenario import fault_scenario
+from solvers.ode.status import Status
+from solvers.plant.case import CaseError, seed_case
+
+
+@pytest.fixture(scope="module")
+def seed():
+    return seed_case()
+
+
+def test_no_recovery_is_the_bolted_fault_cleared_then(seed):
+    """v0 = 0 held for tc, then back at once: the seed fault cleared at tc (CCT 738.2 ms)."""
+    tcs = [0.70, 0.78]
+    want = clearing_outcomes(fault_scenario(seed), tcs).stable
+    got = [ride_through(seed, RideThroughProfile(0.0, tc), max_scale=1.0, n_scales=1).rides_through for tc in tcs]
+    assert list(want) == [True, False] and got == list(want)
+
+
+def test_margin_of_a_bolted_dip_is_the_cct(seed):
+    r = ride_through(seed, RideThroughProfile(0.0, 0.5))
+    assert r.rides_through and r.status == int(Status.EVENT)  # entered the initial region
+    assert r.margin * 0.5 == pytest.approx(0.7382, abs=0.5 * 1e-4 + 1e-4)
+    assert "rides through; margin 1.476" in r.summary()
+
+
+def test_recovery_and_shallower_dips_ride_further(seed):
+    """A linear recovery after the dip is more fault time than the dip alone (a smaller margin of the dip's
+    length), and a shallower dip rides through longer."""
+    alone = ride_through(seed, RideThroughProfile(0.0, 0.3), n_scales=8, tol=1e-3)
+    ramp = ride_through(seed, RideThroughProfile(0.0, 0.3, recovery=0.3, steps=10), n_scales=8, tol=1e-3)
+    shallow = ride_through(seed, RideThroughProfile(0.004, 0.3), n_scales=8, max_scale=8.0, tol=1e-3)
+    assert ramp.margin * 0.6 > alone.margin * 0.3 > ramp.margin * 0.3
+    assert shallow.margin is None or shallow.margin > alone.margin
+    assert np.all(np.diff(ramp.scales) > 0) and ramp.n_simulations == len(ramp.scales)
+
+
+def test_bad_profiles(seed):
+    for kw, msg in ((dict(retained_voltage=1.0, duration=0.1), "retained_voltage must be a number in [0, 1)"),
+                    (dict(retained_voltage=0.1, duration=0.0), "duration must be positive"),
+                    (dict(retained_voltage=0.1, duration=0.1, recovery=-1), "recovery must be a number >= 0"),
+                    (dict(retained_voltage=0.1, duration=0.1, recovery=0.1, steps=0), "steps must be a positive")):
+        with pytest.raises(ValueError, match=msg.replace("[", r"\[").replace("(", r"\(").replace(")", r"\)")):
+            RideThroughProfile(**kw)
+    with pytest.raises(TypeError, match="profile must be a RideThroughProfile"):
+        ride_through(seed, (0.0, 0.5))
+    with pytest.raises(CaseError, match="has no \\[fault\\] table"):
+        ride_through(seed.with_(fault=None), RideThroughProfile(0.0, 0.5))
