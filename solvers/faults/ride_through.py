@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..ode.checks import positive_int
+from ..ode.checks import positive_int, positive_number
 from ..ode.integrator import integrate
 from ..ode.status import Status
 from ..ode.system import DTYPE
@@ -175,7 +175,9 @@ def ride_through(case: PlantCase, profile: RideThroughProfile, *, max_scale: flo
     """
     if not isinstance(profile, RideThroughProfile):
         raise TypeError(f"profile must be a RideThroughProfile, got {type(profile).__name__}")
-    max_scale, tol, horizon = check_seconds(max_scale=max_scale, tol=tol, horizon=horizon)
+    max_scale = positive_number("max_scale [-]", max_scale)
+    tol = positive_number("tol [-]", tol)
+    (horizon,) = check_seconds(horizon=horizon)
     n_scales = positive_int("n_scales", n_scales)
     fo, post, ell, transfer = _plants(case, profile)
 
