@@ -6,7 +6,8 @@ Reads the study file (:mod:`solvers.studies`: the case, the fields that vary, th
 clearing-time settings), simulates every point's stable clearing windows and CCT together, and
 writes ``study.csv`` (one row per point, units in the header), ``cct.png`` (the CCT against one
 field, or a map over two) and ``study.txt`` (a summary).  ``--executor`` says where the
-post-fault simulations run.
+post-fault simulations run.  Every finished pass of the scan is kept in ``DIR/passes/``: the
+same command after a kill resumes there (a directory of another study's passes is refused).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def run(args) -> int:
     bar = _LazyBar("post-fault runs", "run")
     try:
         with open_executor(executor_spec(args)) as ex:
-            table = study(spec, executor=ex, progress=bar)
+            table = study(spec, executor=ex, progress=bar, checkpoint=out / "passes")
     finally:
         bar.close()
     files = [table.to_csv(out / "study.csv"), out / "cct.png", out / "study.txt"]

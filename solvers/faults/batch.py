@@ -35,6 +35,7 @@ from ..region.labels import label_details
 from .clearing import (CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, MAX_FAULT_ON_SAMPLES, ClearingResult,
                        FaultOnSamples, Outcomes, check_resolution, check_seconds, clearing_grid, clearing_result)
 from .edges import refine_edges_many
+from .passes import PassStore
 from .scenario import FaultOnSystem, FaultScenario
 
 __all__ = ["clearing_windows_many", "family_groups"]
@@ -90,6 +91,7 @@ def clearing_windows_many(
     step: float = 1e-3,
     executor=None,
     progress=None,
+    checkpoint=None,
 ) -> list[ClearingResult]:
     """:func:`~solvers.faults.clearing.clearing_windows` of every scenario, batched across scenarios.
 
@@ -105,6 +107,9 @@ def clearing_windows_many(
         Where the post-fault labelling batches run (:func:`~solvers.label_details`).
     progress : callable, optional
         ``progress(n)`` as post-fault runs finish.
+    checkpoint : path, optional
+        A directory where every finished pass is written (:class:`~solvers.faults.passes.PassStore`);
+        a run started again over it resumes where the last one stopped, with the same result.
 
     Returns
     -------
@@ -122,17 +127,26 @@ def clearing_windows_many(
         raise ValueError(f"t_max = {t_max:g} s needs {n:,} fault-on samples at {step * 1e3:g} ms, more than "
                          f"{MAX_FAULT_ON_SAMPLES:,}: ask for a shorter t_max or a coarser step")
     t = np.arange(n) * step
+    store = None if checkpoint is None else PassStore(checkpoint, PassStore.key_of(
+        scs, t_max=t_max, resolution=resolution, tol=tol, points_per_pass=points_per_pass, horizon=horizon, rtol=rtol,
+        atol=atol, step=step))
     results: list[ClearingResult | None] = [None] * len(scs)
-    for idx in family_groups(scs):
+    for g, idx in enumerate(family_groups(scs)):
         group = [scs[k] for k in idx]
-        fo = PlantFamily([sc.fault_on for sc in group])
-        post = PlantFamily([sc.post_fault for sc in group])
-        ell = post.ellipsoid([sc.ellipsoid for sc in group])
-        samples = _fault_on_samples(group, fo, t, rtol, atol)
+        passes = iter(range(10**6))
+        family: dict = {}
 
-        def outcomes(tcs) -> list[Outcomes]:
-            return _outcomes(group, samples, post, ell, tcs, horizon=horizon, rtol=rtol, atol=atol,
-                             executor=executor, progress=progress)
+        def simulate(tcs) -> list[Outcomes]:
+            if not family:  # the family and its fault-on run, once a pass needs simulating
+                family["post"] = PlantFamily([sc.post_fault for sc in group])
+                family["ell"] = family["post"].ellipsoid([sc.ellipsoid for sc in group])
+                family["samples"] = _fault_on_samples(group, PlantFamily([sc.fault_on for sc in group]), t, rtol,
+                                                      atol)
+            return _outcomes(group, family["samples"], family["post"], family["ell"], tcs, horizon=horizon, rtol=rtol,
+                             atol=atol, executor=executor, progress=progress)
+
+        def outcomes(tcs, g=g, passes=passes, simulate=simulate) -> list[Outcomes]:
+            return _checkpointed(store, f"family{g:04d}-pass{next(passes):03d}", tcs, simulate)
 
         first = outcomes([grid] * len(group))
         refined, _ = refine_edges_many(lambda tcs: [o.stable for o in outcomes(tcs)], [grid] * len(group),
@@ -141,6 +155,26 @@ def clearing_windows_many(
             results[k] = clearing_result(grid, out, tt, yy, n_ref, t_max=t_max, resolution=resolution, tol=tol,
                                          horizon=horizon, n_fault_on_runs=1, name=sc.name)
     return results
+
+
+def _checkpointed(store, name: str, tcs, simulate) -> list[Outcomes]:
+    """A pass's outcomes: read back from ``store`` where it was finished, else simulated (and written)."""
+    sizes = [len(np.asarray(tc).reshape(-1)) for tc in tcs]
+    flat = np.concatenate([np.asarray(tc, dtype=np.float64).reshape(-1) for tc in tcs]) if tcs else np.zeros(0)
+    got = None if store is None else store.load(name, flat)
+    if got is None:
+        out = simulate(tcs)
+        if store is not None:
+            store.save(name, t_clear=flat, **{f: np.concatenate([getattr(o, f) for o in out])
+                                              for f in ("stable", "status", "time_to_region", "z_post")})
+        return out
+    res, lo = [], 0
+    for tc, size in zip(tcs, sizes):
+        sl = slice(lo, lo + size)
+        res.append(Outcomes(got["t_clear"][sl], got["stable"][sl], got["status"][sl], got["time_to_region"][sl],
+                            got["z_post"][sl]))
+        lo += size
+    return res
 
 
 def _outcomes(group, samples, post: PlantFamily, ell, tcs, *, horizon, rtol, atol, executor,

@@ -388,7 +388,7 @@ def _cell(x):
     return x.item() if isinstance(x, np.generic) else x
 
 
-def study(spec, *, executor=None, progress=None) -> StudyTable:
+def study(spec, *, executor=None, progress=None, checkpoint=None) -> StudyTable:
     """Run a study: every point's clearing windows and CCT, batched across points.
 
     Parameters
@@ -399,6 +399,9 @@ def study(spec, *, executor=None, progress=None) -> StudyTable:
         Where the post-fault labelling batches run (:func:`~solvers.label_details`; ``None``: here).
     progress : callable, optional
         ``progress(n)`` as post-fault runs finish.
+    checkpoint : path, optional
+        A directory for every finished pass of the scan (:class:`~solvers.faults.passes.PassStore`):
+        a study killed and started again over it resumes and gives the same table.
 
     Returns
     -------
@@ -421,7 +424,7 @@ def study(spec, *, executor=None, progress=None) -> StudyTable:
             messages.append(str(exc))
     run = [sc for sc in scenarios if sc is not None]
     got = iter(clearing_windows_many(run, s.t_max, s.resolution, tol=s.tol, horizon=s.horizon, executor=executor,
-                                     progress=progress) if run else [])
+                                     progress=progress, checkpoint=checkpoint) if run else [])
     results = [None if sc is None else next(got) for sc in scenarios]
     table = _table(s, pts, scenarios, results, messages, 0.0)
     if s.share_n:

@@ -59,3 +59,39 @@ def test_many_sequences_refine_as_alone():
         assert n == n1 and p1 <= passes
     assert len(calls) == passes
     assert calls[0] == [9, 9, 9]
+
+
+def test_a_killed_run_resumes_from_its_passes(tmp_path, monkeypatch):
+    """The run dies in its second pass; started again over the same directory it reads the first pass back,
+    simulates the rest, and gives what an uninterrupted run gives."""
+    import solvers.faults.batch as batch
+
+    c = seed_fault_case()
+    scs = [fault_scenario(c), fault_scenario(_gains(c, 0.03, 2.0))]
+    want = clearing_windows_many(scs, 1.2, 0.1)
+    real = batch._outcomes
+    calls = []
+
+    def dies_in_pass_two(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt("killed")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(batch, "_outcomes", dies_in_pass_two)
+    with pytest.raises(KeyboardInterrupt):
+        clearing_windows_many(scs, 1.2, 0.1, checkpoint=tmp_path / "passes")
+    assert sorted(p.name for p in (tmp_path / "passes").iterdir()) == ["family0000-pass000.npz"]
+    calls.clear()
+    monkeypatch.setattr(batch, "_outcomes", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
+    got = clearing_windows_many(scs, 1.2, 0.1, checkpoint=tmp_path / "passes")
+    assert len(calls) == 3  # the refinement passes (0.1 s to 0.1 ms: three); the grid was read back
+    for a, b in zip(got, want):
+        assert a.cct == b.cct and a.windows == b.windows and a.n_simulations == b.n_simulations
+        np.testing.assert_array_equal(a.evaluated_t, b.evaluated_t)
+        np.testing.assert_array_equal(a.time_to_region, b.time_to_region)
+    calls.clear()
+    again = clearing_windows_many(scs, 1.2, 0.1, checkpoint=tmp_path / "passes")
+    assert not calls and [r.cct for r in again] == [r.cct for r in want]
+    with pytest.raises(ValueError, match="holds the passes of another scan"):
+        clearing_windows_many(scs, 1.2, 0.05, checkpoint=tmp_path / "passes")

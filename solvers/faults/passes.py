@@ -1,0 +1,94 @@
+"""Checkpoints of a batched clearing-time scan: each pass's outcomes on disk, so that a killed run resumes.
+
+:func:`~solvers.faults.batch.clearing_windows_many` is a sequence of passes (the grid, then each
+refinement pass), and each pass's clearing times follow from the outcomes of the passes before
+it.  With a :class:`PassStore` every pass's outcomes are written (atomically: a temporary file,
+then a rename) once the pass is done, and a run started again over the same store reads them
+back instead of simulating: it takes the same passes and gives the same result, simulating only
+what the killed run had not finished.  The store is keyed by everything the outcomes depend on
+(the plants, their start points, the scan's settings); a store written for another scan is
+refused, not mixed in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["PassStore"]
+
+_FIELDS = ("t_clear", "stable", "status", "time_to_region", "z_post")
+
+
+class PassStore:
+    """A directory of finished passes (``NAME.npz``), all of one scan.
+
+    Parameters
+    ----------
+    directory : path
+        Created if missing.
+    key : str
+        What the outcomes depend on (:meth:`key_of`); every pass file records it.
+    """
+
+    def __init__(self, directory, key: str) -> None:
+        self.directory = Path(directory)
+        if self.directory.exists() and not self.directory.is_dir():
+            raise ValueError(f"checkpoint {self.directory} is a file, not a directory of passes")
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.key = str(key)
+        self.loaded = 0
+        self.saved = 0
+
+    @staticmethod
+    def key_of(scenarios, **settings) -> str:
+        """A digest of the scenarios' plants and start points and of the scan's settings."""
+        h = hashlib.sha256()
+        for sc in scenarios:
+            h.update(sc.fault_on.fingerprint.encode())
+            h.update(sc.post_fault.fingerprint.encode())
+            h.update(np.asarray(sc.start, dtype=np.float64).tobytes())
+        h.update(json.dumps(settings, sort_keys=True).encode())
+        return h.hexdigest()[:24]
+
+    def load(self, name: str, t_clear: np.ndarray) -> dict | None:
+        """The outcomes of pass ``name`` if it was finished, else None.
+
+        Raises
+        ------
+        ValueError
+            When the file belongs to another scan, or holds other clearing times than this pass
+            asks for.
+        """
+        p = self.directory / f"{name}.npz"
+        if not p.exists():
+            return None
+        try:
+            with np.load(p, allow_pickle=False) as f:
+                got = {k: f[k] for k in ("key", *_FIELDS)}
+        except (OSError, ValueError, KeyError) as exc:
+            raise ValueError(f"checkpoint {p} cannot be read ({exc}): remove it to simulate that pass again") from None
+        if str(got["key"]) != self.key:
+            raise ValueError(f"checkpoint {self.directory} holds the passes of another scan (other plants or "
+                             "settings): remove it or write this one elsewhere")
+        if not np.array_equal(got["t_clear"], np.asarray(t_clear, dtype=np.float64)):
+            raise ValueError(f"checkpoint {p} holds other clearing times than this pass: remove the directory")
+        self.loaded += 1
+        return got
+
+    def save(self, name: str, **arrays) -> None:
+        """Write pass ``name``'s outcomes (``t_clear``, ``stable``, ``status``, ``time_to_region``, ``z_post``)."""
+        fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=f".{name}.", suffix=".npz")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, key=np.array(self.key), **{k: np.asarray(arrays[k]) for k in _FIELDS})
+            os.replace(tmp, self.directory / f"{name}.npz")
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        self.saved += 1
