@@ -270,8 +270,12 @@ class PlantFamily(PlantSystem):
         u = self._u_of_zeta(thc, list(ze.T.contiguous()), tt, v * self.n_stages + st)
         return self.points(self.members[0].to_z(torch.stack(list(thc) + u, dim=1)), v)
 
-    def vq(self, z, t=0.0, stage=None):
-        raise NotImplementedError("vq of a family: ask its member (PlantFamily.members[k].vq)")
+    def vq(self, z, t=0.0, stage: int | None = None) -> torch.Tensor:
+        """Each point's q-axis voltages with its member's inputs [V peak], ``(batch, n)`` (stage default: the last)."""
+        zz = self.check_z(z)
+        tt, st = self._stage_rows(zz.shape[0], t, self.n_stages - 1 if stage is None else stage)
+        cols = self._vq_cols(zz[:, 0:-1:2].T.contiguous(), list(zz[:, 1:-1:2].T.contiguous()), tt, self._code(zz, st))
+        return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(tt, c) for c in cols], 1)
 
     # ------------------------------------------------------------------ labels
     def ellipsoid(self, ellipsoids=None) -> EllipsoidFamily:

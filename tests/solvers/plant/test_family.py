@@ -75,7 +75,7 @@ def test_labels_are_the_members_labels(members):
 
 
 def test_switch_maps_per_member(members):
-    """zeta and its inverse with each row's own gains, as each member computes them."""
+    """zeta, its inverse and vq with each row's own inputs, as each member computes them."""
     fam = PlantFamily(members)
     z, v = _starts(members, seed=2)
     pts = fam.points(torch.as_tensor(z), torch.as_tensor(v))
@@ -86,6 +86,10 @@ def test_switch_maps_per_member(members):
         own = m.zeta(z[sel], t=0.0, stage=0)
         assert torch.allclose(zeta[torch.as_tensor(sel)], own, rtol=0, atol=1e-12)
     assert torch.allclose(back, pts, rtol=0, atol=1e-9)
+    vq = fam.vq(pts, t=0.1, stage=0)
+    for k, m in enumerate(members):
+        sel = torch.as_tensor(v == k)
+        assert torch.allclose(vq[sel], m.vq(z[v == k], t=0.1, stage=0), rtol=1e-13, atol=1e-9)
 
 
 def test_bad_members_and_points(members):
