@@ -4,7 +4,8 @@
 
 Reads the study file (:mod:`solvers.studies`: the case, the fields that vary, the design and the
 clearing-time settings), simulates every point's stable clearing windows and CCT together, and
-writes ``study.csv`` (one row per point, units in the header), ``cct.png`` (the CCT against one
+writes ``study.csv`` (one row per point, units in the header; ``study.parquet`` beside it where
+pyarrow is installed), ``cct.png`` (the CCT against one
 field, or a map over two) and ``study.txt`` (a summary).  ``--executor`` says where the
 post-fault simulations run.  Every finished pass of the scan is kept in ``DIR/passes/``: the
 same command after a kill resumes there (a directory of another study's passes is refused).
@@ -67,6 +68,10 @@ def run(args) -> int:
     files = [table.to_csv(out / "study.csv"), out / "cct.png", out / "study.txt"]
     plot_cct(table, out / "cct.png")
     text = summary(table)
+    try:
+        files.insert(1, table.to_parquet(out / "study.parquet"))
+    except ImportError as exc:
+        text += f"\nstudy.parquet not written: {exc}"
     (out / "study.txt").write_text(text + "\n")
     print(text)
     print(f"wrote {', '.join(str(f) for f in files)}")

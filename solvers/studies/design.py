@@ -375,6 +375,25 @@ class StudyTable:
                 w.writerow([_cell(self.columns[k][i]) for k in self.columns])
         return p
 
+    def to_parquet(self, path) -> Path:
+        """Write the table as Parquet, columns named as in the CSV (needs pyarrow: ``pip install wpp-roa[parquet]``).
+
+        Raises
+        ------
+        ImportError
+            Where pyarrow is not installed (the message says how to install it).
+        """
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise ImportError("writing Parquet needs pyarrow: pip install pyarrow (or wpp-roa[parquet])") from None
+        cols = {h: (list(map(str, self.columns[k])) if self.columns[k].dtype == object else self.columns[k])
+                for h, k in zip(self.header(), self.columns)}
+        p = Path(path)
+        pq.write_table(pa.table(cols), p)
+        return p
+
     def to_pandas(self):
         """The table as a pandas DataFrame (pandas is not a dependency of the project: install it to use this)."""
         import pandas as pd

@@ -4,6 +4,7 @@ import csv
 import math
 
 import numpy as np
+import pyarrow.parquet as pq  # a test extra (pyproject.toml): a broken install fails, not skips
 import pytest
 from roa_cli import assert_one_line_error, run_main
 
@@ -87,6 +88,9 @@ def test_csv_and_chart(small, tmp_path):
     rows = list(csv.reader(p.open()))
     assert rows[0][:4] == ["converter.kp [rad/(V s)]", "network.E_d.0 [V]", "status", "cct [ms]"]
     assert len(rows) == 5 and rows[2][3] == "" and float(rows[1][3]) == pytest.approx(table.columns["cct"][0])
+    back = pq.read_table(table.to_parquet(tmp_path / "t.parquet")).to_pydict()
+    assert list(back) == table.header() and back["status"] == list(table.columns["status"])
+    np.testing.assert_array_equal(back["cct [ms]"], table.columns["cct"])
     fig = plot_cct(table, tmp_path / "cct.png")
     assert (tmp_path / "cct.png").stat().st_size > 0 and fig.axes
     fig = plot_cct(table, fields=["converter.kp"])
@@ -175,4 +179,5 @@ values = [0.025]
     rows = list(csv.reader((tmp_path / "out" / "study.csv").open()))
     assert rows[1][rows[0].index("stable_up_to_t_max")] == "True"
     assert (tmp_path / "out" / "cct.png").stat().st_size > 0 and (tmp_path / "out" / "study.txt").exists()
+    assert (tmp_path / "out" / "study.parquet").stat().st_size > 0
     assert math.isclose(float(rows[1][0]), 0.025)
