@@ -32,15 +32,16 @@ from ..ode.integrator import integrate
 from ..ode.status import Status
 from ..ode.system import DTYPE
 from ..plant.case import PlantCase
+from ..plant.family import PlantFamily
 from ..plant.model import Stage
 from ..region.ellipsoid import lyapunov_ellipsoid
 from ..region.labels import label_details
 from .clearing import CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, check_seconds, critical_clearing_time
-from .edges import refine_edges
+from .edges import refine_edges_many
 from .scenario import (POST_FAULT_THETA_HALFWIDTH, FaultOnSystem, _plant_transfer, _require_fault, post_fault_system,
                        ramp_plan, with_partial_fault)
 
-__all__ = ["RideThroughProfile", "RideThroughResult", "ride_through"]
+__all__ = ["RideThroughProfile", "RideThroughResult", "ride_through", "ride_through_many"]
 
 
 @dataclass(frozen=True)
@@ -155,15 +156,27 @@ def _plants(case: PlantCase, profile: RideThroughProfile, engine=None):
     return fo, post, ell, _plant_transfer(fo, post, ramp_plan(last).impulse)
 
 
-def ride_through(case: PlantCase, profile: RideThroughProfile, *, max_scale: float = 4.0, n_scales: int = 16,
-                 tol: float = 1e-4, horizon: float = 10.0, rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL,
-                 executor=None) -> RideThroughResult:
+def ride_through(case: PlantCase, profile: RideThroughProfile, **options) -> RideThroughResult:
     """Does the plant of ``case`` ride through ``profile``, and up to which scale of its times?
+
+    :func:`ride_through_many` of one case; ``options`` as there.
+    """
+    return ride_through_many([case], profile, **options)[0]
+
+
+def ride_through_many(cases, profile: RideThroughProfile, *, max_scale: float = 4.0, n_scales: int = 16,
+                      tol: float = 1e-4, horizon: float = 10.0, rtol: float = CLEARING_RTOL,
+                      atol: float = CLEARING_ATOL, executor=None) -> list[RideThroughResult]:
+    """The ride-through answer and margin of every case's plant, batched across cases and scales.
+
+    Plants that share their structure are one :class:`~solvers.plant.family.PlantFamily` (fault-on
+    and post-fault); each pass of the margin's bracketing is one fault-on batch over every case
+    and scale (per-sample switching instants) and one post-fault batch.
 
     Parameters
     ----------
-    case : PlantCase
-        A case with a fault (its ``iq_post`` and ramp rates are used after clearing).
+    cases : sequence of PlantCase
+        Cases with a fault (their ``iq_post`` and ramp rates are used after clearing).
     profile : RideThroughProfile
     max_scale : float
         Largest scale of the profile's times tried [-].
@@ -172,6 +185,11 @@ def ride_through(case: PlantCase, profile: RideThroughProfile, *, max_scale: flo
         bracketed to ``tol`` [-].
     horizon, rtol, atol, executor
         As :func:`~solvers.faults.clearing.clearing_windows`.
+
+    Returns
+    -------
+    list of RideThroughResult
+        In the order of ``cases``.
     """
     if not isinstance(profile, RideThroughProfile):
         raise TypeError(f"profile must be a RideThroughProfile, got {type(profile).__name__}")
@@ -179,30 +197,57 @@ def ride_through(case: PlantCase, profile: RideThroughProfile, *, max_scale: flo
     tol = positive_number("tol [-]", tol)
     (horizon,) = check_seconds(horizon=horizon)
     n_scales = positive_int("n_scales", n_scales)
-    fo, post, ell, transfer = _plants(case, profile)
-
-    def outcomes(scales):
-        s = torch.as_tensor(np.asarray(scales, dtype=np.float64).reshape(-1), dtype=DTYPE)
-        t_clear = s * profile.end
-        sw = s.unsqueeze(1) * torch.as_tensor(profile.switch_times(), dtype=DTYPE).unsqueeze(0)
-        z0 = torch.as_tensor(fo.z0, dtype=DTYPE).expand(len(s), fo.dim)
-        sol = integrate(fo, z0, 0.0, t_clear, rtol=rtol, atol=atol, h_max=FAULT_ON_H_MAX, switch_times=sw,
-                        escape=False)
-        done = (sol.status == int(Status.FINISHED)).numpy()
-        zp = transfer(torch.where(torch.as_tensor(done).unsqueeze(1), sol.z, torch.nan), t_clear)
-        ok = done & post.is_state(torch.nan_to_num(zp, nan=0.0)).numpy() & np.isfinite(zp.numpy()).all(1)
-        stable = np.zeros(len(s), bool)
-        status = np.full(len(s), int(Status.NONFINITE), np.int8)
-        if ok.any():
-            r = label_details(post, zp[torch.as_tensor(ok)], kind="roa", roa_horizon=horizon, ellipsoid=ell,
-                              rtol=rtol, atol=atol, executor=executor)
-            stable[ok], status[ok] = r.labels, r.status
-        return stable, status
-
-    grid = max_scale * np.arange(1, n_scales + 1) / n_scales
-    grid = np.unique(np.concatenate([grid, [1.0]]))
-    first, status = outcomes(grid)
-    t, y, n_ref, _ = refine_edges(lambda sc: outcomes(sc)[0], grid, first, tol)
+    plants = [_plants(c, profile) for c in cases]
+    grid = np.unique(np.concatenate([max_scale * np.arange(1, n_scales + 1) / n_scales, [1.0]]))
     at_one = int(np.searchsorted(grid, 1.0))
-    return RideThroughResult(profile, bool(first[at_one]), critical_clearing_time(t, y), t, y, int(status[at_one]),
-                             len(grid) + n_ref)
+    results: list[RideThroughResult | None] = [None] * len(plants)
+    groups: dict[tuple, list[int]] = {}
+    for k, (fo, post, _, _) in enumerate(plants):
+        groups.setdefault((post.n, post.w0, tuple(post.wmax), post.n_stages, tuple(post.switch_times)), []).append(k)
+    for idx in groups.values():
+        group = [plants[k] for k in idx]
+        fam = (PlantFamily([g[0] for g in group]), PlantFamily([g[1] for g in group]))
+        ell = fam[1].ellipsoid([g[2] for g in group])
+
+        def outcomes(scales, group=group, fam=fam, ell=ell):
+            return _outcomes(group, fam, ell, profile, scales, horizon=horizon, rtol=rtol, atol=atol,
+                             executor=executor)
+
+        first = outcomes([grid] * len(group))
+        refined, _ = refine_edges_many(lambda sc: [o[0] for o in outcomes(sc)], [grid] * len(group),
+                                       [o[0] for o in first], tol)
+        for k, (stable, status), (t, y, n_ref) in zip(idx, first, refined):
+            results[k] = RideThroughResult(profile, bool(stable[at_one]), critical_clearing_time(t, y), t, y,
+                                           int(status[at_one]), len(grid) + n_ref)
+    return results
+
+
+def _outcomes(group, fam, ell, profile, scales, *, horizon, rtol, atol, executor):
+    """``(stable, status)`` of every member at its own scales: one fault-on batch, one post-fault batch."""
+    fo, post = fam
+    sizes = [len(np.asarray(sc).reshape(-1)) for sc in scales]
+    s = torch.as_tensor(np.concatenate([np.asarray(sc, dtype=np.float64).reshape(-1) for sc in scales]), dtype=DTYPE)
+    member = torch.cat([torch.full((n,), v) for v, n in enumerate(sizes)])
+    t_clear = s * profile.end
+    sw = s.unsqueeze(1) * torch.as_tensor(profile.switch_times(), dtype=DTYPE).unsqueeze(0)
+    z0 = fo.points(torch.as_tensor(np.stack([g[0].z0 for g in group]), dtype=DTYPE)[member], member)
+    sol = integrate(fo, z0, 0.0, t_clear, rtol=rtol, atol=atol, h_max=FAULT_ON_H_MAX, switch_times=sw, escape=False)
+    done = sol.status == int(Status.FINISHED)
+    zp = torch.full((len(s), post.dim - 1), float("nan"), dtype=DTYPE)
+    for v, (_, _, _, transfer) in enumerate(group):  # each member's own clearing switch
+        rows = (member == v) & done
+        if bool(rows.any()):
+            zp[rows] = transfer(sol.z[rows, :-1], t_clear[rows])
+    pts = post.points(torch.nan_to_num(zp, nan=0.0), member)
+    ok = (torch.isfinite(zp).all(1) & post.is_state(pts)).numpy()
+    stable = np.zeros(len(s), bool)
+    status = np.full(len(s), int(Status.NONFINITE), np.int8)
+    if ok.any():
+        r = label_details(post, pts[torch.as_tensor(ok)], kind="roa", roa_horizon=horizon, ellipsoid=ell,
+                          rtol=rtol, atol=atol, executor=executor)
+        stable[ok], status[ok] = r.labels, r.status
+    out, lo = [], 0
+    for n in sizes:
+        out.append((stable[lo:lo + n], status[lo:lo + n]))
+        lo += n
+    return out

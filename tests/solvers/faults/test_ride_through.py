@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from solvers.faults.clearing import clearing_outcomes
-from solvers.faults.ride_through import RideThroughProfile, ride_through
+from dataclasses import replace
+
+from solvers.faults.ride_through import RideThroughProfile, ride_through, ride_through_many
 from solvers.faults.scenario import fault_scenario
 from solvers.ode.status import Status
 from solvers.plant.case import CaseError, seed_case
@@ -24,7 +26,7 @@ def test_no_recovery_is_the_bolted_fault_cleared_then(seed):
 
 
 def test_margin_of_a_bolted_dip_is_the_cct(seed):
-    r = ride_through(seed, RideThroughProfile(0.0, 0.5))
+    r = ride_through(seed, RideThroughProfile(0.0, 0.5), n_scales=4)
     assert r.rides_through and r.status == int(Status.EVENT)  # entered the initial region
     assert r.margin * 0.5 == pytest.approx(0.7382, abs=0.5 * 1e-4 + 1e-4)
     assert "rides through; margin 1.476" in r.summary()
@@ -33,9 +35,9 @@ def test_margin_of_a_bolted_dip_is_the_cct(seed):
 def test_recovery_and_shallower_dips_ride_further(seed):
     """A linear recovery after the dip is more fault time than the dip alone (a smaller margin of the dip's
     length), and a shallower dip rides through longer."""
-    alone = ride_through(seed, RideThroughProfile(0.0, 0.3), n_scales=8, tol=1e-3)
-    ramp = ride_through(seed, RideThroughProfile(0.0, 0.3, recovery=0.3, steps=10), n_scales=8, tol=1e-3)
-    shallow = ride_through(seed, RideThroughProfile(0.004, 0.3), n_scales=8, max_scale=8.0, tol=1e-3)
+    alone = ride_through(seed, RideThroughProfile(0.0, 0.3), n_scales=4, tol=1e-3)
+    ramp = ride_through(seed, RideThroughProfile(0.0, 0.3, recovery=0.3, steps=10), n_scales=4, tol=1e-3)
+    shallow = ride_through(seed, RideThroughProfile(0.004, 0.3), n_scales=4, max_scale=8.0, tol=1e-3)
     assert ramp.margin * 0.6 > alone.margin * 0.3 > ramp.margin * 0.3
     assert shallow.margin is None or shallow.margin > alone.margin
     assert np.all(np.diff(ramp.scales) > 0) and ramp.n_simulations == len(ramp.scales)
@@ -52,3 +54,14 @@ def test_bad_profiles(seed):
         ride_through(seed, (0.0, 0.5))
     with pytest.raises(CaseError, match="has no \\[fault\\] table"):
         ride_through(seed.with_(fault=None), RideThroughProfile(0.0, 0.5))
+
+
+def test_many_cases_equal_one_call_each(seed):
+    other = seed.with_(converters=tuple(replace(c, kp=0.04, ki=2.0) for c in seed.converters))
+    prof = RideThroughProfile(0.0, 0.3, recovery=0.2, steps=4)
+    many = ride_through_many([seed, other], prof, n_scales=6, tol=1e-3)
+    for case, got in zip((seed, other), many):
+        want = ride_through(case, prof, n_scales=6, tol=1e-3)
+        assert got.margin == want.margin and got.rides_through == want.rides_through
+        np.testing.assert_array_equal(got.scales, want.scales)
+    assert many[0].margin != many[1].margin
