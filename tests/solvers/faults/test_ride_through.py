@@ -37,7 +37,7 @@ def test_recovery_and_shallower_dips_ride_further(seed):
     length), and a shallower dip rides through longer."""
     alone = ride_through(seed, RideThroughProfile(0.0, 0.3), n_scales=4, tol=1e-3)
     ramp = ride_through(seed, RideThroughProfile(0.0, 0.3, recovery=0.3, steps=10), n_scales=4, tol=1e-3)
-    shallow = ride_through(seed, RideThroughProfile(0.004, 0.3), n_scales=4, max_scale=8.0, tol=1e-3)
+    shallow = ride_through(seed, RideThroughProfile(0.004, 0.3), n_scales=4, tol=1e-3)
     assert ramp.margin * 0.6 > alone.margin * 0.3 > ramp.margin * 0.3
     assert shallow.margin is None or shallow.margin > alone.margin
     assert np.all(np.diff(ramp.scales) > 0) and ramp.n_simulations == len(ramp.scales)
