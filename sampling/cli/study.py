@@ -38,6 +38,11 @@ def summary(table) -> str:
         sh = np.asarray(table.columns["stable_share"], float)[ok]
         lines.append(f"stable share of the domain ({s.share_kind}, {s.share_n} points each): {sh.min():.3f} .. "
                      f"{sh.max():.3f}")
+    if s.profile is not None and ok.any():
+        p, m = s.profile, np.asarray(table.columns["ride_through_margin"], float)[ok]
+        lines.append(f"ride-through (dip to {p.retained_voltage:g} for {p.duration * 1e3:g} ms, recovery "
+                     f"{p.recovery * 1e3:g} ms): {int(np.sum(table.columns['rides_through']))} of {int(ok.sum())} "
+                     f"points ride through; margin {m.min():.4g} .. {m.max():.4g} x its times")
     lines.append(f"{int(np.sum(table.columns['n_simulations'])):,} post-fault simulations in {table.seconds:.1f} s")
     return "\n".join(lines)
 

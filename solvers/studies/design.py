@@ -24,6 +24,11 @@ A study file is TOML beside its case::
     n = 2000                           # Monte-Carlo points per operating point
     kind = "tlroa"                     # or "roa"; seed = 0
 
+    [ride_through]                     # optional: a grid code's profile (solvers.faults.ride_through)
+    retained_voltage = 0.0             # the dip [-]
+    duration = 0.15                    # held for [s]
+    recovery = 1.35                    # linear recovery to 1 over [s]; frt_gain, steps, max_scale
+
     [[vary]]
     field = "converter.kp"             # every converter's kp; "converter.WT.kp": one converter's
     from = 0.0125
@@ -54,7 +59,8 @@ from ..faults.batch import clearing_windows_many
 from ..faults.clearing import ClearingResult, check_resolution, check_seconds, clearing_grid
 from ..faults.scenario import fault_scenario
 from ..network.reduction import read_case_dict
-from ..ode.checks import positive_int, read_text
+from ..faults.ride_through import RideThroughProfile, ride_through_many
+from ..ode.checks import positive_int, positive_number, read_text
 from ..plant.case import PlantCase, seed_case
 from ..plant.model import EquilibriumError, PlantSystem
 from .share import stable_shares
@@ -74,7 +80,8 @@ UNITS = {"kp": "rad/(V s)", "ki": "rad/(V s^2)", "wmax": "rad/s", "imax": "A", "
          "iq_post": "A", "ramp_rate": "A/s", "retained_voltage": "-", "frt_gain": "-", "frequency": "Hz",
          "R": "Ohm", "L": "H", "C": "F", "G": "S", "E_d": "V", "E_q": "V", "v": "pu", "level": "-"}
 
-_TOP = {"name", "case", "clearing", "design", "vary", "stable_share"}
+_TOP = {"name", "case", "clearing", "design", "vary", "stable_share", "ride_through"}
+_RIDE = {"retained_voltage", "duration", "recovery", "frt_gain", "steps", "max_scale"}
 _SHARE = {"n", "kind", "seed"}
 _CLEARING = {"t_max", "resolution", "tol", "horizon"}
 _DESIGN = {"kind", "n", "seed"}
@@ -122,6 +129,8 @@ class Study:
     share_n: int | None = None
     share_kind: str = "tlroa"
     share_seed: int = 0
+    profile: RideThroughProfile | None = None
+    max_scale: float = 4.0
 
     def __post_init__(self) -> None:
         if not self.vary:
@@ -299,7 +308,9 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
     clearing = d.get("clearing", {})
     design = d.get("design", {})
     share = d.get("stable_share", {})
-    for nm, t, keys in (("clearing", clearing, _CLEARING), ("design", design, _DESIGN), ("stable_share", share, _SHARE)):
+    ride = d.get("ride_through", {})
+    for nm, t, keys in (("clearing", clearing, _CLEARING), ("design", design, _DESIGN), ("stable_share", share, _SHARE),
+                        ("ride_through", ride, _RIDE)):
         if not isinstance(t, dict):
             raise StudyError(f"[{nm}] must be a table")
         bad = set(t) - keys
@@ -322,6 +333,14 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
         raise StudyError(f"stable_share.kind must be 'tlroa' or 'roa', got {share['kind']!r}")
     shares = dict(share_n=positive_int("stable_share.n", share.get("n"), StudyError), share_kind=share.get("kind", "tlroa"),
                   share_seed=int(share.get("seed", 0))) if share else {}
+    if ride:
+        try:
+            shares["profile"] = RideThroughProfile(**{k: v for k, v in ride.items() if k != "max_scale"})
+            shares["max_scale"] = positive_number("ride_through.max_scale [-]", ride.get("max_scale", 4.0), StudyError)
+        except TypeError as exc:  # a missing key
+            raise StudyError(f"[ride_through]: {exc}".replace("RideThroughProfile.__init__() ", "")) from None
+        except ValueError as exc:
+            raise StudyError(f"[ride_through]: {exc}") from None
     try:
         return Study(base, tuple(_vary(k, t, kind) for k, t in enumerate(vary)), kind, n,
                      int(design.get("seed", 0)), name=str(d.get("name", name)), **times, **shares)
@@ -343,7 +362,9 @@ class StudyTable:
         ``windows`` [ms], ``n_windows``, ``n_simulations``, ``eig_max_real`` [1/s] (the post-fault
         equilibrium's slowest eigenvalue), the post-fault equilibrium angles [rad] and, where the
         study asks for it, ``stable_share`` and ``stable_share_se`` (the stable fraction of the
-        point's pre-fault domain box by Monte-Carlo labels, and its standard error).
+        point's pre-fault domain box by Monte-Carlo labels, and its standard error), and
+        ``rides_through`` and ``ride_through_margin`` [-] (inf: beyond ``max_scale``) of a
+        ``[ride_through]`` profile.
     units : dict of str to str
     results : list of ClearingResult or None
         Each point's full result (None without an equilibrium).
@@ -452,6 +473,14 @@ def study(spec, *, executor=None, progress=None, checkpoint=None) -> StudyTable:
         share[ok], se[ok] = stable_shares([PlantSystem(cases[k]) for k in ok], s.share_n, kind=s.share_kind,
                                           seed=s.share_seed, executor=executor, progress=progress)
         table.columns["stable_share"], table.columns["stable_share_se"] = share, se
+    if s.profile is not None:
+        ok = [k for k, sc in enumerate(scenarios) if sc is not None]
+        rides, margin = np.zeros(len(cases), bool), np.full(len(cases), np.nan)
+        for k, r in zip(ok, ride_through_many([cases[k] for k in ok], s.profile, max_scale=s.max_scale,
+                                              horizon=s.horizon, executor=executor)):
+            rides[k], margin[k] = r.rides_through, np.inf if r.margin is None else r.margin
+        table.columns["rides_through"], table.columns["ride_through_margin"] = rides, margin
+        table.units["ride_through_margin"] = "-"
     table.seconds = time.perf_counter() - t0
     return table
 

@@ -150,6 +150,12 @@ def test_sobol_design():
     ('[clearing]\nt_max = 20\n[[vary]]\nfield = "converter.kp"\nfrom = 0.01\nto = 0.05\nn = 300\n[[vary]]\n'
      'field = "converter.ki"\nfrom = 1\nto = 2\nn = 300', "GiB"),
     ('[[vary]]\nfield = "converter.kp"\nvalues = [0.01', "is not valid TOML"),
+    ('[ride_through]\nretained_voltage = 0.1\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]',
+     "[ride_through]: missing 1 required positional argument: 'duration'"),
+    ('[ride_through]\nretained_voltage = 1.5\nduration = 0.1\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]',
+     "[ride_through]: retained_voltage must be a number in [0, 1)"),
+    ('[ride_through]\nduration = 0.1\nretained_voltage = 0\nramp = 2\n[[vary]]\nfield = "converter.kp"\n'
+     'values = [0.01]', "[ride_through]: unknown key 'ramp'"),
     ('[stable_share]\nn = 0\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]', "stable_share.n must be a positive"),
     ('[stable_share]\nn = 10\nkind = "x"\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]',
      "stable_share.kind must be 'tlroa' or 'roa'"),
@@ -172,6 +178,9 @@ resolution = 0.25
 [[vary]]
 field = "converter.STATCOM.kp"
 values = [0.025]
+[ride_through]
+retained_voltage = 0.0
+duration = 0.5
 """)
     rc, out, err = run_main(["study", p, "--out", tmp_path / "out"])
     assert rc == 0, err
@@ -180,4 +189,6 @@ values = [0.025]
     assert rows[1][rows[0].index("stable_up_to_t_max")] == "True"
     assert (tmp_path / "out" / "cct.png").stat().st_size > 0 and (tmp_path / "out" / "study.txt").exists()
     assert (tmp_path / "out" / "study.parquet").stat().st_size > 0
+    margin = float(rows[1][rows[0].index("ride_through_margin [-]")])
+    assert rows[1][rows[0].index("rides_through")] == "True" and margin * 0.5 == pytest.approx(0.7382, abs=1e-4)
     assert math.isclose(float(rows[1][0]), 0.025)
