@@ -12,7 +12,10 @@ Side by side in one run, on the study file's points (default 20 x 20 kp x ki, 40
   loop's time for all points is extrapolated from them, and their CCTs are compared with the
   study's;
 * with ``--dask``: the same study on a 2-worker Dask LocalCluster, its table compared with the
-  one of the first run.
+  one of the first run;
+* what a row of a plant family costs: the post-fault states of the seed fault's 1 ms samples
+  labelled by the plant alone, by a family of 20 members (the same plant), and by that family
+  with its coefficients gathered per row (``bmm``) instead of the low-rank form.
 """
 
 from __future__ import annotations
@@ -36,6 +39,37 @@ def _cct_ms(r) -> float:
     return np.nan if r.cct is None else 1e3 * r.cct
 
 
+def family_cost() -> None:
+    """Labels/s of one plant against a 20-member family of it, low-rank and gathered, side by side."""
+    from solvers.faults.clearing import fault_on_samples
+    from solvers.faults.scenario import seed_fault_case
+    from solvers.plant import family as family_module
+    from solvers.plant.family import PlantFamily
+    from solvers.region.labels import label_details
+
+    sc = fault_scenario(seed_fault_case())
+    s = fault_on_samples(sc, 1.2, transfer=True)
+    z = s.z_post[sc.post_fault.is_state(s.z_post)].repeat(3, 1)
+    kw = dict(kind="roa", rtol=1e-8, atol=1e-8)
+    times = {}
+    t0 = time.perf_counter()
+    alone = label_details(sc.post_fault, z, ellipsoid=sc.ellipsoid, **kw)
+    times["one plant"] = time.perf_counter() - t0
+    for name, tol in (("family of 20, low-rank", None), ("family of 20, gathered (bmm)", -1.0)):
+        if tol is not None:
+            family_module._FamilyRHS.RANK_TOL = tol
+        fam = PlantFamily([sc.post_fault] * 20)
+        pts = fam.points(z, torch.arange(len(z)) % 20)
+        t0 = time.perf_counter()
+        got = label_details(fam, pts, ellipsoid=fam.ellipsoid([sc.ellipsoid] * 20), **kw)
+        times[name] = time.perf_counter() - t0
+        assert np.array_equal(got.labels, alone.labels)
+    family_module._FamilyRHS.RANK_TOL = 1e-14
+    print(f"a row's cost ({len(z):,} post-fault states at 1e-8, the same labels in each):")
+    for name, t in times.items():
+        print(f"  {name:30s} {len(z) / t:7.0f} labels/s   {t / times['one plant']:.2f} x the plant's time")
+
+
 def main() -> None:
     root = Path(__file__).resolve().parents[1]
     ap = argparse.ArgumentParser()
@@ -45,6 +79,7 @@ def main() -> None:
     ap.add_argument("--dask", action="store_true", help="also the study on a 2-worker Dask LocalCluster")
     a = ap.parse_args()
     torch.set_num_threads(1)
+    family_cost()
     spec = load_study(a.study)
     n = spec.n_points
     print(f"study {spec.name}: {n} points, clearing times 0 .. {spec.t_max * 1e3:g} ms, grid "

@@ -56,7 +56,7 @@ import numpy as np
 
 from ..case_files import case_from_dict
 from ..faults.batch import clearing_windows_many
-from ..faults.clearing import ClearingResult, check_resolution, check_seconds, clearing_grid
+from ..faults.clearing import check_resolution, check_seconds, clearing_grid
 from ..faults.scenario import fault_scenario
 from ..network.reduction import read_case_dict
 from ..faults.ride_through import RideThroughProfile, ride_through_many

@@ -11,7 +11,7 @@ from roa_cli import assert_one_line_error, run_main
 from solvers.faults.clearing import clearing_windows
 from solvers.faults.scenario import fault_scenario
 from solvers.plant.case import seed_case
-from solvers.studies import (MAX_STUDY_POINTS, Study, StudyError, load_study, set_field, study, study_from_dict)
+from solvers.studies import MAX_STUDY_POINTS, StudyError, load_study, set_field, study, study_from_dict
 from solvers.studies import plot_cct
 from solvers.studies.share import stable_shares
 from solvers.plant.model import PlantSystem
