@@ -114,3 +114,24 @@ def test_bad_members_and_points(members):
         fam.check_z(z)
     with pytest.raises(ValueError, match="EllipsoidFamily"):
         fam.label_events(fault_scenario(members[0].case).ellipsoid, 10.0)
+
+
+def test_a_family_of_multi_string_plants():
+    """Four converters on a network description (d = 8): other gains and currents, each row as its member alone."""
+    from pathlib import Path
+
+    from solvers import resolve_case
+
+    c = resolve_case(str(Path(__file__).resolve().parents[3] / "cases" / "three_strings.toml"))
+    other = c.with_(converters=tuple(replace(x, kp=1.5 * x.kp, id=0.8 * x.id) for x in c.converters))
+    members = [PlantSystem(c), PlantSystem(other)]
+    fam = PlantFamily(members)
+    rng = np.random.default_rng(4)
+    z = np.stack([m.z0 for m in members])
+    z[:, 1::2] = rng.normal(0.0, 3.0, (2, 4))
+    te = np.linspace(0.0, 2.0, 5)
+    sol = integrate(fam, fam.points(torch.as_tensor(z), torch.arange(2)), 0.0, 2.0, rtol=1e-8, atol=1e-8, t_eval=te)
+    for k, m in enumerate(members):
+        alone = integrate(m, torch.as_tensor(z[k:k + 1]), 0.0, 2.0, rtol=1e-8, atol=1e-8, t_eval=te)
+        assert torch.allclose(sol.z_eval[k, :, :-1], alone.z_eval[0], rtol=0, atol=1e-10)
+        assert int(sol.n_steps[k]) == int(alone.n_steps[0])
