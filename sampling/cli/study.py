@@ -34,14 +34,16 @@ def summary(table) -> str:
     if ok.any():
         lines.append(f"CCT {cct[ok].min():.1f} .. {cct[ok].max():.1f} ms (median {np.median(cct[ok]):.1f} ms)")
     lines.append(f"stable up to t_max: {beyond} points; no equilibrium: {none} points")
-    if "stable_share" in table.columns and ok.any():
-        sh = np.asarray(table.columns["stable_share"], float)[ok]
+    run = np.asarray(table.columns["status"]) == "ok"  # the points simulated
+    if "stable_share" in table.columns and run.any():
+        sh = np.asarray(table.columns["stable_share"], float)[run]
         lines.append(f"stable share of the domain ({s.share_kind}, {s.share_n} points each): {sh.min():.3f} .. "
                      f"{sh.max():.3f}")
-    if s.profile is not None and ok.any():
-        p, m = s.profile, np.asarray(table.columns["ride_through_margin"], float)[ok]
+    if s.profile is not None and run.any():
+        p, m = s.profile, np.asarray(table.columns["ride_through_margin"], float)[run]
+        rides = int(sum(table.columns["rides_through"][k] is True for k in np.nonzero(run)[0]))
         lines.append(f"ride-through (dip to {p.retained_voltage:g} for {p.duration * 1e3:g} ms, recovery "
-                     f"{p.recovery * 1e3:g} ms): {int(np.sum(table.columns['rides_through']))} of {int(ok.sum())} "
+                     f"{p.recovery * 1e3:g} ms): {rides} of {int(run.sum())} "
                      f"points ride through; margin {m.min():.4g} .. {m.max():.4g} x its times")
     lines.append(f"{int(np.sum(table.columns['n_simulations'])):,} post-fault simulations in {table.seconds:.1f} s")
     return "\n".join(lines)

@@ -12,8 +12,9 @@ their switching instants), and for each group
   (:func:`~solvers.faults.edges.refine_edges_many`).
 
 Each member's samples, clearing times, switch map and labels are those a call of
-:func:`clearing_windows` on it alone makes: its rows take the same steps (the member column is
-left out of the step size control), so its result is the same up to round-off.
+:func:`clearing_windows` on it alone makes, and its rows take the steps that call takes (the
+member column is left out of the step size control), so its result is the same up to round-off
+(tests/solvers/faults/test_batch.py: the same CCTs, windows and evaluated clearing times).
 """
 
 from __future__ import annotations
@@ -53,11 +54,12 @@ def _check_plant_scenarios(scenarios) -> list[FaultScenario]:
 
 def family_groups(scenarios: Sequence[FaultScenario]) -> list[list[int]]:
     """Indices of ``scenarios`` grouped so that each group's plants make one family (the same number of
-    converters, frequency, PLL limits and post-fault switching instants), in first-seen order."""
+    converters, frequency, PLL limits and fault-on and post-fault switching instants), in first-seen order."""
     groups: dict[tuple, list[int]] = {}
     for k, sc in enumerate(scenarios):
-        post = sc.post_fault
-        key = (post.n, post.w0, tuple(post.wmax), post.n_stages, tuple(post.switch_times))
+        post, fo = sc.post_fault, sc.fault_on
+        key = (post.n, post.w0, tuple(post.wmax), post.n_stages, tuple(post.switch_times), fo.n_stages,
+               tuple(fo.switch_times))
         groups.setdefault(key, []).append(k)
     return list(groups.values())
 

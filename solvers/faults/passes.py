@@ -47,12 +47,18 @@ class PassStore:
 
     @staticmethod
     def key_of(scenarios, **settings) -> str:
-        """A digest of the scenarios' plants and start points and of the scan's settings."""
+        """A digest of the scenarios' plants, start points, initial regions and clearing switches and of the
+        scan's settings."""
         h = hashlib.sha256()
         for sc in scenarios:
             h.update(sc.fault_on.fingerprint.encode())
             h.update(sc.post_fault.fingerprint.encode())
             h.update(np.asarray(sc.start, dtype=np.float64).tobytes())
+            e = sc.ellipsoid  # the initial region the labels enter
+            for a in (e.center, e.P, [e.level]):
+                h.update(np.asarray(a, dtype=np.float64).tobytes())
+            tr = sc.transfer  # the clearing switch (a plant scenario's is the case's: in the fingerprints)
+            h.update(f"{getattr(tr, '__module__', '')}.{getattr(tr, '__qualname__', type(tr).__name__)}".encode())
         h.update(json.dumps(settings, sort_keys=True).encode())
         return h.hexdigest()[:24]
 

@@ -111,14 +111,14 @@ class RideThroughResult:
         At the profile as given (scale 1).
     margin : float or None
         The largest scale of the profile's times up to which every scale rides through (to
-        ``tol``); 0.0 when even the smallest scale does not; None when every scale up to
-        ``max_scale`` does.
+        ``tol``); 0.0 when even the smallest scale tried (``max_scale / n_scales``) does not
+        (smaller ones are not tried); None when every scale up to ``max_scale`` does.
     scales, stable : ndarray
         Every scale simulated, sorted, and its outcome.
     status : Status
         The post-fault run's status at scale 1.
     n_simulations : int
-        Fault-on and post-fault runs (one each per scale).
+        Scales simulated (each one fault-on and one post-fault run).
     """
 
     profile: RideThroughProfile

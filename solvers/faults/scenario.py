@@ -74,7 +74,7 @@ class FaultOnSystem(PlantSystem):
     Parameters
     ----------
     case : PlantCase
-        A case with a fault; the fault-on inputs are constant (one stage).
+        A case with a fault; by default the fault-on inputs are its fault's, constant (one stage).
     engine : str, optional
         :class:`~solvers.plant.model.PlantSystem`'s ``engine``.
     stages : sequence of Stage, optional

@@ -10,9 +10,10 @@ coordinates, the index of the member they belong to::
 The member column is a constant of each run (its derivative is zero, and the step size control
 leaves it out: :attr:`~solvers.ode.system.ODESystem.n_parameters`), so the integrator's working
 set, its compaction, events and dense output carry every sample's parameters with it, and a
-sample of member ``v`` takes the same steps as a run of member ``v`` alone.  Each right-hand
-side gathers its rows' coefficients of the fused form (:mod:`solvers.plant.fused`, built once
-per member); switches and the label events gather their per-member numbers the same way.
+sample of member ``v`` takes the steps a run of member ``v`` alone takes, up to round-off in its
+coefficients (tests/solvers/plant/test_family.py: the same step counts, states within 1e-10).
+Each right-hand side gathers its rows' coefficients of the fused form (:mod:`solvers.plant.fused`,
+built once per member); switches and the label events gather their per-member numbers the same way.
 
 The members share what the integrator shares across a batch: the number of converters, the grid
 frequency, the PLL limits ``wmax``, and the stages' switching instants.
@@ -60,14 +61,19 @@ class _FamilyRHS(FusedPlantRHS):
                                  np.stack([q.C1T.numpy().reshape(K, p * m1) for q in parts])], axis=2)
         blocks = blocks.reshape(len(parts) * K, 2 * p * m1)                       # (V K, both blocks)
         self.t_refs = torch.cat([q.t_ref for q in parts])                         # (V K,)
+        # a stage without ramps has exactly none: its time since the stage's start is masked out, so that the
+        # reconstruction's round-off in the ramp coefficients cannot grow with time
+        self.ramp_mask = torch.as_tensor((blocks[:, p * m1:] != 0).any(axis=1), dtype=DTYPE)  # (V K,)
         scale = np.abs(blocks).max(axis=0)
         scale[scale == 0] = 1.0
-        U, S, Vt = np.linalg.svd(blocks / scale, full_matrices=False)
+        rows = np.abs(blocks / scale).max(axis=1)  # each block to its own size: its error is relative to itself
+        rows[rows == 0] = 1.0
+        U, S, Vt = np.linalg.svd(blocks / scale / rows[:, None], full_matrices=False)
         R = int((S > S[0] * self.RANK_TOL).sum()) if S.size and S[0] > 0 else 0
         self.rank = R
         if 0 < R <= m1:
             basis = (Vt[:R] * S[:R, None]) * scale                                 # (R, 2 p m1)
-            self.alpha = torch.as_tensor(U[:, :R].T.copy(), dtype=DTYPE)          # (R, V K)
+            self.alpha = torch.as_tensor((U[:, :R] * rows[:, None]).T.copy(), dtype=DTYPE)  # (R, V K)
             self.B0 = torch.as_tensor(basis[:, : p * m1].reshape(R * p, m1), dtype=DTYPE)
             self.B1 = torch.as_tensor(basis[:, p * m1:].reshape(R * p, m1), dtype=DTYPE)
         else:
@@ -81,7 +87,7 @@ class _FamilyRHS(FusedPlantRHS):
         return torch.cat([out, torch.zeros_like(x[:, -1:])], dim=1)
 
     def _combinations(self, t, F, code) -> torch.Tensor:
-        dt = (t - self.t_refs.index_select(0, code)) if self.ramps else None
+        dt = (t - self.t_refs.index_select(0, code)) * self.ramp_mask.index_select(0, code) if self.ramps else None
         if self.alpha is None:
             Ft = F.T.unsqueeze(2)                                       # (batch, m + 1, 1)
             G = torch.bmm(self.C0.index_select(0, code), Ft).squeeze(2)  # (batch, p)
@@ -227,6 +233,13 @@ class PlantFamily(PlantSystem):
         """Column of the stacked table for each row: its member times the number of stages plus its stage."""
         return self.member_of(z) * self.n_stages + torch.as_tensor(stage, dtype=torch.long).expand(z.shape[0])
 
+    def _check_stage(self, stage):
+        """A stage argument of the public maps, refused outside ``0 .. n_stages - 1`` (another member's inputs)."""
+        st = torch.as_tensor(stage, dtype=torch.long)
+        if bool(((st < 0) | (st >= self.n_stages)).any()):
+            raise ValueError(f"stage must lie in 0..{self.n_stages - 1}, got {stage!r}")
+        return stage
+
     def _params(self, stage: torch.Tensor | None) -> dict:
         if stage is None:
             raise ValueError("a plant family's inputs are per member: give each row's table column")
@@ -253,7 +266,7 @@ class PlantFamily(PlantSystem):
     def zeta(self, z, t=0.0, stage=None) -> torch.Tensor:
         """Each point's PI integrator states with its member's inputs [rad/s], ``(batch, n)``."""
         zz = self.check_z(z)
-        tt, st = self._stage_rows(zz.shape[0], t, stage)
+        tt, st = self._stage_rows(zz.shape[0], t, None if stage is None else self._check_stage(stage))
         cols = self.to_state(zz)[:, :-1].T.contiguous()
         n = self.n
         return torch.stack(self._zeta_cols(cols[:n], list(cols[n:]), tt, self._code(zz, st)), dim=1)
@@ -264,8 +277,10 @@ class PlantFamily(PlantSystem):
         ze = torch.as_tensor(zeta, dtype=DTYPE).reshape(-1, self.n)
         if th.shape != ze.shape:
             raise ValueError(f"theta has shape {tuple(th.shape)}, zeta {tuple(ze.shape)}")
-        tt, st = self._stage_rows(th.shape[0], t, stage)
+        tt, st = self._stage_rows(th.shape[0], t, None if stage is None else self._check_stage(stage))
         v = torch.as_tensor(member, dtype=torch.long).reshape(-1).expand(th.shape[0])
+        if bool(((v < 0) | (v >= self.n_members)).any()):
+            raise ValueError(f"member must lie in 0..{self.n_members - 1}, got {member!r}")
         thc = th.T.contiguous()
         u = self._u_of_zeta(thc, list(ze.T.contiguous()), tt, v * self.n_stages + st)
         return self.points(self.members[0].to_z(torch.stack(list(thc) + u, dim=1)), v)
@@ -273,11 +288,17 @@ class PlantFamily(PlantSystem):
     def vq(self, z, t=0.0, stage: int | None = None) -> torch.Tensor:
         """Each point's q-axis voltages with its member's inputs [V peak], ``(batch, n)`` (stage default: the last)."""
         zz = self.check_z(z)
-        tt, st = self._stage_rows(zz.shape[0], t, self.n_stages - 1 if stage is None else stage)
+        tt, st = self._stage_rows(zz.shape[0], t, self.n_stages - 1 if stage is None else self._check_stage(stage))
         cols = self._vq_cols(zz[:, 0:-1:2].T.contiguous(), list(zz[:, 1:-1:2].T.contiguous()), tt, self._code(zz, st))
         return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(tt, c) for c in cols], 1)
 
     # ------------------------------------------------------------------ labels
+    def jacobian(self, z=None) -> np.ndarray:
+        """Refused: a family has no single equilibrium (its member column would add a zero eigenvalue)."""
+        raise ValueError(f"{self.name}: a plant family has no single equilibrium or Jacobian; its initial region is "
+                         "PlantFamily.ellipsoid() (give it to label_details as ellipsoid=...), a member's Jacobian "
+                         "is PlantFamily.members[k].jacobian()")
+
     def ellipsoid(self, ellipsoids=None) -> EllipsoidFamily:
         """The family's initial region: every member's ellipsoid (default: each member's own Lyapunov ellipsoid
         at its case's level)."""

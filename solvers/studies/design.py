@@ -57,7 +57,7 @@ import numpy as np
 from ..case_files import case_from_dict
 from ..faults.batch import clearing_windows_many
 from ..faults.clearing import check_resolution, check_seconds, clearing_grid
-from ..faults.scenario import fault_scenario
+from ..faults.scenario import fault_scenario, settle_time
 from ..network.reduction import read_case_dict
 from ..faults.ride_through import RideThroughProfile, ride_through_many
 from ..ode.checks import positive_int, positive_number, read_text
@@ -175,7 +175,7 @@ class Study:
         out = []
         for i, row in enumerate(pts):
             d = copy.deepcopy(self.base)
-            where = ", ".join(f"{v.field} = {x:g}" for v, x in zip(self.vary, row))
+            where = self.where(row)
             for v, x in zip(self.vary, row):
                 set_field(d, v.field, float(x))
             try:
@@ -183,6 +183,10 @@ class Study:
             except CaseError as exc:
                 raise StudyError(f"study {self.name!r}, point {i} ({where}): {exc}") from None
         return out
+
+    def where(self, row) -> str:
+        """A point's fields as text, ``"converter.kp = 0.02, converter.ki = 1.5"``."""
+        return ", ".join(f"{v.field} = {x:g}" for v, x in zip(self.vary, row))
 
     def check_memory(self, n_states: int) -> None:
         """Refuse a study whose fault-on samples and first post-fault batch would not fit in :data:`MAX_STUDY_BYTES`."""
@@ -320,6 +324,9 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
     if kind not in ("grid", "sobol"):
         raise StudyError(f"design.kind must be 'grid' or 'sobol', got {kind!r}")
     n = positive_int("design.n", design.get("n"), StudyError) if kind == "sobol" else None
+    for nm, t in (("design.seed", design), ("stable_share.seed", share)):
+        if "seed" in t and (isinstance(t["seed"], bool) or not isinstance(t["seed"], int) or t["seed"] < 0):
+            raise StudyError(f"{nm} must be a non-negative integer, got {t['seed']!r}")
     if kind == "grid" and "n" in design:
         raise StudyError("design.n belongs to a Sobol design; a grid's size is the product of the fields' n")
     vary = d.get("vary", [])
@@ -329,11 +336,11 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
         times = {k: float(clearing[k]) for k in _CLEARING if k in clearing}
     except (TypeError, ValueError):
         raise StudyError("[clearing]: times must be numbers [s]") from None
-    if share and share.get("kind", "tlroa") not in ("tlroa", "roa"):
+    if share.get("kind", "tlroa") not in ("tlroa", "roa"):
         raise StudyError(f"stable_share.kind must be 'tlroa' or 'roa', got {share['kind']!r}")
     shares = dict(share_n=positive_int("stable_share.n", share.get("n"), StudyError), share_kind=share.get("kind", "tlroa"),
-                  share_seed=int(share.get("seed", 0))) if share else {}
-    if ride:
+                  share_seed=int(share.get("seed", 0))) if "stable_share" in d else {}
+    if "ride_through" in d:  # an empty table is refused for its missing keys, not ignored
         try:
             shares["profile"] = RideThroughProfile(**{k: v for k, v in ride.items() if k != "max_scale"})
             shares["max_scale"] = positive_number("ride_through.max_scale [-]", ride.get("max_scale", 4.0), StudyError)
@@ -409,7 +416,7 @@ class StudyTable:
             import pyarrow.parquet as pq
         except ImportError:
             raise ImportError("writing Parquet needs pyarrow: pip install pyarrow (or wpp-roa[parquet])") from None
-        cols = {h: (list(map(str, self.columns[k])) if self.columns[k].dtype == object else self.columns[k])
+        cols = {h: (_objects(self.columns[k]) if self.columns[k].dtype == object else self.columns[k])
                 for h, k in zip(self.header(), self.columns)}
         p = Path(path)
         pq.write_table(pa.table(cols), p)
@@ -420,6 +427,14 @@ class StudyTable:
         import pandas as pd
 
         return pd.DataFrame({h: self.columns[k] for h, k in zip(self.header(), self.columns)})
+
+
+def _objects(col) -> list:
+    """An object column for Parquet: booleans with gaps stay booleans (nulls), anything else text."""
+    vals = list(col)
+    if all(x is None or isinstance(x, (bool, np.bool_)) for x in vals):
+        return [None if x is None else bool(x) for x in vals]
+    return [None if x is None else str(x) for x in vals]
 
 
 def _cell(x):
@@ -440,8 +455,10 @@ def study(spec, *, executor=None, progress=None, checkpoint=None) -> StudyTable:
     progress : callable, optional
         ``progress(n)`` as post-fault runs finish.
     checkpoint : path, optional
-        A directory for every finished pass of the scan (:class:`~solvers.faults.passes.PassStore`):
-        a study killed and started again over it resumes and gives the same table.
+        A directory for every finished pass of the clearing-time scan
+        (:class:`~solvers.faults.passes.PassStore`): a study killed and started again over it
+        resumes the scan and gives the same table (stable shares and ride-through margins, where
+        asked, are simulated again: deterministic, and no scan).
 
     Returns
     -------
@@ -455,13 +472,21 @@ def study(spec, *, executor=None, progress=None, checkpoint=None) -> StudyTable:
     cases = s.cases(pts)
     s.check_memory(2 * cases[0].n)  # the early check counts a case file's top-level converters only
     scenarios, messages = [], []
-    for c in cases:
+    for i, c in enumerate(cases):
         try:
-            scenarios.append(fault_scenario(c))
-            messages.append("")
-        except EquilibriumError as exc:
+            sc = fault_scenario(c)
+        except EquilibriumError as exc:  # an outcome of the operating point, not bad input
             scenarios.append(None)
             messages.append(str(exc))
+            continue
+        except ValueError as exc:
+            raise StudyError(f"study {s.name!r}, point {i} ({s.where(pts[i])}): {exc}") from None
+        if settle_time(sc.post_fault) >= s.horizon:
+            raise StudyError(f"study {s.name!r}, point {i} ({s.where(pts[i])}): its post-fault inputs become constant "
+                             f"{settle_time(sc.post_fault):.6g} s after clearing, not before the horizon of "
+                             f"{s.horizon:g} s: shorten the ramp or lengthen [clearing] horizon")
+        scenarios.append(sc)
+        messages.append("")
     run = [sc for sc in scenarios if sc is not None]
     got = iter(clearing_windows_many(run, s.t_max, s.resolution, tol=s.tol, horizon=s.horizon, executor=executor,
                                      progress=progress, checkpoint=checkpoint) if run else [])
@@ -475,7 +500,7 @@ def study(spec, *, executor=None, progress=None, checkpoint=None) -> StudyTable:
         table.columns["stable_share"], table.columns["stable_share_se"] = share, se
     if s.profile is not None:
         ok = [k for k, sc in enumerate(scenarios) if sc is not None]
-        rides, margin = np.zeros(len(cases), bool), np.full(len(cases), np.nan)
+        rides, margin = np.full(len(cases), None, dtype=object), np.full(len(cases), np.nan)  # None: not simulated
         for k, r in zip(ok, ride_through_many([cases[k] for k in ok], s.profile, max_scale=s.max_scale,
                                               horizon=s.horizon, executor=executor)):
             rides[k], margin[k] = r.rides_through, np.inf if r.margin is None else r.margin

@@ -20,7 +20,8 @@ def plot_cct(table, path=None, *, fields=None, title: str | None = None):
     """The CCT of every point of a study [ms].
 
     One varied field: the CCT against it.  Two fields on a grid: a heat map over both, points
-    stable up to t_max hatched and points without an equilibrium in grey.  Otherwise (more
+    stable up to t_max coloured at t_max and marked with white triangles, points without an
+    equilibrium in grey.  Otherwise (more
     fields, a Sobol design): the CCT against each field, one panel per field.
 
     Parameters

@@ -114,6 +114,13 @@ def test_bad_members_and_points(members):
         fam.check_z(z)
     with pytest.raises(ValueError, match="EllipsoidFamily"):
         fam.label_events(fault_scenario(members[0].case).ellipsoid, 10.0)
+    ok = fam.points(torch.as_tensor(members[0].z0[None]), 0)
+    with pytest.raises(ValueError, match=r"stage must lie in 0..1, got 2"):  # would read member 1's stage 0
+        fam.vq(ok, stage=2)
+    with pytest.raises(ValueError, match=r"member must lie in 0..3"):
+        fam.z_from_zeta(ok[:, 0:-1:2], torch.zeros(1, 2), member=7)
+    with pytest.raises(ValueError, match="no single equilibrium or Jacobian; its initial region is PlantFamily.ellipsoid"):
+        label_details(fam, ok, kind="roa")
 
 
 def test_a_family_of_multi_string_plants():

@@ -150,6 +150,10 @@ def test_sobol_design():
     ('[clearing]\nt_max = 20\n[[vary]]\nfield = "converter.kp"\nfrom = 0.01\nto = 0.05\nn = 300\n[[vary]]\n'
      'field = "converter.ki"\nfrom = 1\nto = 2\nn = 300', "GiB"),
     ('[[vary]]\nfield = "converter.kp"\nvalues = [0.01', "is not valid TOML"),
+    ('[stable_share]\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]', "stable_share.n must be a positive integer"),
+    ('[design]\nseed = 1.5\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]', "design.seed must be a non-negative"),
+    ('[clearing]\nhorizon = 0.2\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]',
+     "point 0 (converter.kp = 0.01): its post-fault inputs become constant 0.5 s after clearing"),
     ('[ride_through]\nretained_voltage = 0.1\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]',
      "[ride_through]: missing 1 required positional argument: 'duration'"),
     ('[ride_through]\nretained_voltage = 1.5\nduration = 0.1\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]',
@@ -163,7 +167,10 @@ def test_sobol_design():
 def test_bad_studies_are_one_line(tmp_path, text, msg):
     p = _write(tmp_path, text)
     with pytest.raises(StudyError) as info:
-        load_study(p).cases()
+        s = load_study(p)
+        s.cases()
+        if "horizon" in text:  # found where each point's plant is built
+            study(s)
     assert msg in str(info.value) and "\n" not in str(info.value)
     rc, _, err = run_main(["study", p, "--out", tmp_path / "out"])
     assert_one_line_error(rc, err, msg)
