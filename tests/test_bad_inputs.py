@@ -226,7 +226,7 @@ API = [
     ("RideThroughProfile voltage 1", lambda tmp, mf: solvers.RideThroughProfile(1.0, 0.1), ValueError,
      "retained_voltage must be a number in [0, 1)"),
     ("ride_through max_scale", lambda tmp, mf: solvers.ride_through(seed_case(), solvers.RideThroughProfile(0.0, 0.1),
-                                                                   max_scale=-1), ValueError, "max_scale must be positive"),
+                                                                   max_scale=-1), ValueError, "max_scale [-] must be positive"),
 ]
 
 
