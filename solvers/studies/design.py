@@ -189,11 +189,15 @@ class Study:
         return ", ".join(f"{v.field} = {x:g}" for v, x in zip(self.vary, row))
 
     def check_memory(self, n_states: int) -> None:
-        """Refuse a study whose fault-on samples and first post-fault batch would not fit in :data:`MAX_STUDY_BYTES`."""
+        """Refuse a study whose fault-on samples, first post-fault batch and plant families' coefficients (two
+        stages of fused blocks per point, three copies while they are decomposed) would not fit in
+        :data:`MAX_STUDY_BYTES`."""
         n_t = int(math.ceil(self.t_max / 1e-3)) + 1
         n_grid = len(clearing_grid(self.t_max, self.resolution))
         dim = n_states + 1
-        need = self.n_points * dim * 8 * (3 * n_t + 12 * n_grid)
+        n = max(n_states // 2, 1)
+        block = (n + 4 * n * n + n) * (2 * (n + n * (n - 1) // 2) + 1)  # fused combinations x features, one stage
+        need = self.n_points * (dim * 8 * (3 * n_t + 12 * n_grid) + 2 * 2 * block * 8 * 3)
         if need > MAX_STUDY_BYTES:
             raise StudyError(
                 f"study {self.name!r} needs about {need / 2**30:.1f} GiB ({self.n_points:,} points x {n_grid} clearing "
