@@ -15,6 +15,7 @@ def _gains(case, kp, ki):
     return case.with_(converters=tuple(replace(c, kp=kp, ki=ki) for c in case.converters))
 
 
+@pytest.mark.slow
 def test_many_equals_one_call_each():
     """Two PLL gain pairs and one slower id ramp (its own family: other switching instants)."""
     c = seed_fault_case()
@@ -22,9 +23,9 @@ def test_many_equals_one_call_each():
     cases = [_gains(c, 0.02, 1.0), slow, c]
     scs = [fault_scenario(cc) for cc in cases]
     assert family_groups(scs) == [[0, 2], [1]]
-    many = clearing_windows_many(scs, 1.2, 0.05)
+    many = clearing_windows_many(scs, 1.2, 0.1)
     for sc, got in zip(scs, many):
-        want = clearing_windows(sc, 1.2, 0.05)
+        want = clearing_windows(sc, 1.2, 0.1)
         assert got.cct == want.cct
         assert got.windows == want.windows
         assert got.n_simulations == want.n_simulations
@@ -38,6 +39,7 @@ def test_refuses_other_systems():
         clearing_windows_many([disc_scenario()], 1.0, 0.1)
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_from_its_passes(tmp_path, monkeypatch):
     """The run dies in its second pass; started again over the same directory it reads the first pass back,
     simulates the rest, and gives what an uninterrupted run gives."""

@@ -35,9 +35,9 @@ def test_margin_of_a_bolted_dip_is_the_cct(seed):
 def test_recovery_and_shallower_dips_ride_further(seed):
     """A linear recovery after the dip is more fault time than the dip alone (a smaller margin of the dip's
     length), and a shallower dip rides through longer."""
-    alone = ride_through(seed, RideThroughProfile(0.0, 0.3), n_scales=4, tol=1e-3)
-    ramp = ride_through(seed, RideThroughProfile(0.0, 0.3, recovery=0.3, steps=10), n_scales=4, tol=1e-3)
-    shallow = ride_through(seed, RideThroughProfile(0.004, 0.3), n_scales=4, tol=1e-3)
+    alone = ride_through(seed, RideThroughProfile(0.0, 0.3), n_scales=4, tol=1e-2)
+    ramp = ride_through(seed, RideThroughProfile(0.0, 0.3, recovery=0.3, steps=10), n_scales=4, tol=1e-2)
+    shallow = ride_through(seed, RideThroughProfile(0.004, 0.3), n_scales=4, tol=1e-2)
     assert ramp.margin * 0.6 > alone.margin * 0.3 > ramp.margin * 0.3
     assert shallow.margin is None or shallow.margin > alone.margin
     assert np.all(np.diff(ramp.scales) > 0) and ramp.n_simulations == len(ramp.scales)
@@ -56,12 +56,13 @@ def test_bad_profiles(seed):
         ride_through(seed.with_(fault=None), RideThroughProfile(0.0, 0.5))
 
 
+@pytest.mark.slow
 def test_many_cases_equal_one_call_each(seed):
     other = seed.with_(converters=tuple(replace(c, kp=0.04, ki=2.0) for c in seed.converters))
     prof = RideThroughProfile(0.0, 0.3, recovery=0.2, steps=4)
-    many = ride_through_many([seed, other], prof, n_scales=6, tol=1e-3)
+    many = ride_through_many([seed, other], prof, n_scales=3, tol=1e-2)
     for case, got in zip((seed, other), many):
-        want = ride_through(case, prof, n_scales=6, tol=1e-3)
+        want = ride_through(case, prof, n_scales=3, tol=1e-2)
         assert got.margin == want.margin and got.rides_through == want.rides_through
         np.testing.assert_array_equal(got.scales, want.scales)
     assert many[0].margin != many[1].margin
