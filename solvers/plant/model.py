@@ -412,7 +412,10 @@ class PlantSystem(ODESystem):
         return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(tt, c) for c in cols], 1)
 
     def _vq_cols(self, th, w, t, stage):
-        p = self._params(stage)
+        return self._vq_of(th, w, t, self._params(stage))
+
+    def _vq_of(self, th, w, t, p):
+        """vq on per-sample columns with the stage inputs ``p`` (:meth:`_params`)."""
         Ir, Ii = self._currents(t, p)
         c, s, cy, sy = self._geometry(th)
         a, B, _, _ = self._aB(c, s, cy, sy, p, Ir, Ii)
@@ -420,9 +423,9 @@ class PlantSystem(ODESystem):
 
     def _zeta_cols(self, th, u, t, stage):
         """zeta_k = u_k - kp_k vq_k on per-sample columns (docs/model.md: the PI integrator)."""
-        vq = self._vq_cols(th, self._w(u), t, stage)
-        kp = self._params(stage)["kp"]
-        return [u[k] - kp[k] * vq[k] for k in range(self.n)]
+        p = self._params(stage)
+        vq = self._vq_of(th, self._w(u), t, p)
+        return [u[k] - p["kp"][k] * vq[k] for k in range(self.n)]
 
     def _u_of_zeta(self, th, zeta, t, stage, u=None):
         """Newton on the algebraic loop ``u = kp (a + B w(u)) + zeta`` on per-sample columns.

@@ -237,15 +237,17 @@ class EllipsoidFamily:
         v = torch.round(z[-1]).long()
         return z[:-1], P_all.index_select(2, v), center_all.index_select(1, v), level_all.index_select(0, v)
 
+    def _value_level(self, z) -> tuple[torch.Tensor, torch.Tensor]:
+        zz = torch.as_tensor(z, dtype=DTYPE).reshape(-1, self.dim)
+        zr, P, c, lev = self.rows(list(zz.T), *self.tensors())
+        return quadratic_rows([zi - c[i] for i, zi in enumerate(zr)], P), lev
+
     def value(self, z) -> torch.Tensor:
         """Each point's ``V(z)`` in its own member's ellipsoid, shape (batch,)."""
-        zz = torch.as_tensor(z, dtype=DTYPE).reshape(-1, self.dim)
-        zr, P, c, _ = self.rows(list(zz.T), *self.tensors())
-        return quadratic_rows([zi - c[i] for i, zi in enumerate(zr)], P)
+        return self._value_level(z)[0]
 
     def contains(self, z) -> np.ndarray | torch.Tensor:
         """Boolean per point: inside its own member's ellipsoid."""
-        zz = torch.as_tensor(z, dtype=DTYPE).reshape(-1, self.dim)
-        zr, P, c, lev = self.rows(list(zz.T), *self.tensors())
-        inside = quadratic_rows([zi - c[i] for i, zi in enumerate(zr)], P) <= lev
+        v, lev = self._value_level(z)
+        inside = v <= lev
         return inside if isinstance(z, torch.Tensor) else inside.numpy()
