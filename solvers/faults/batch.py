@@ -19,7 +19,6 @@ member column is left out of the step size control), so its result is the same u
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -30,11 +29,12 @@ from ..ode.integrator import integrate
 from ..ode.parallel import check_executor
 from ..ode.status import Status
 from ..ode.system import DTYPE
-from ..plant.family import PlantFamily
+from ..plant.family import PlantFamily, family_key, group_by_family
 from ..plant.model import PlantSystem
 from ..region.labels import label_details
-from .clearing import (CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, MAX_FAULT_ON_SAMPLES, ClearingResult,
-                       FaultOnSamples, Outcomes, check_resolution, check_seconds, clearing_grid, clearing_result)
+from .clearing import (CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, ClearingResult,
+                       FaultOnSamples, Outcomes, check_resolution, check_seconds, clearing_grid, clearing_result,
+                       sample_times)
 from .edges import refine_edges_many
 from .passes import PassStore
 from .scenario import FaultOnSystem, FaultScenario
@@ -55,13 +55,7 @@ def _check_plant_scenarios(scenarios) -> list[FaultScenario]:
 def family_groups(scenarios: Sequence[FaultScenario]) -> list[list[int]]:
     """Indices of ``scenarios`` grouped so that each group's plants make one family (the same number of
     converters, frequency, PLL limits and fault-on and post-fault switching instants), in first-seen order."""
-    groups: dict[tuple, list[int]] = {}
-    for k, sc in enumerate(scenarios):
-        post, fo = sc.post_fault, sc.fault_on
-        key = (post.n, post.w0, tuple(post.wmax), post.n_stages, tuple(post.switch_times), fo.n_stages,
-               tuple(fo.switch_times))
-        groups.setdefault(key, []).append(k)
-    return list(groups.values())
+    return group_by_family((family_key(sc.post_fault), family_key(sc.fault_on)) for sc in scenarios)
 
 
 def _fault_on_samples(group: list[FaultScenario], fo: PlantFamily, t: np.ndarray, rtol: float,
@@ -124,11 +118,7 @@ def clearing_windows_many(
     check_executor(executor)
     scs = _check_plant_scenarios(scenarios)
     grid = clearing_grid(t_max, resolution)
-    n = int(math.ceil(t_max / step - 1e-9)) + 1
-    if n > MAX_FAULT_ON_SAMPLES:
-        raise ValueError(f"t_max = {t_max:g} s needs {n:,} fault-on samples at {step * 1e3:g} ms, more than "
-                         f"{MAX_FAULT_ON_SAMPLES:,}: ask for a shorter t_max or a coarser step")
-    t = np.arange(n) * step
+    t = sample_times(t_max, step, max((sc.fault_on.dim for sc in scs), default=1))
     store = None if checkpoint is None else PassStore(checkpoint, PassStore.key_of(
         scs, t_max=t_max, resolution=resolution, tol=tol, points_per_pass=points_per_pass, horizon=horizon, rtol=rtol,
         atol=atol, step=step))
@@ -161,7 +151,6 @@ def clearing_windows_many(
 
 def _checkpointed(store, name: str, tcs, simulate) -> list[Outcomes]:
     """A pass's outcomes: read back from ``store`` where it was finished, else simulated (and written)."""
-    sizes = [len(np.asarray(tc).reshape(-1)) for tc in tcs]
     flat = np.concatenate([np.asarray(tc, dtype=np.float64).reshape(-1) for tc in tcs]) if tcs else np.zeros(0)
     got = None if store is None else store.load(name, flat)
     if got is None:
@@ -170,44 +159,54 @@ def _checkpointed(store, name: str, tcs, simulate) -> list[Outcomes]:
             store.save(name, t_clear=flat, **{f: np.concatenate([getattr(o, f) for o in out])
                                               for f in ("stable", "status", "time_to_region", "z_post")})
         return out
-    res, lo = [], 0
-    for tc, size in zip(tcs, sizes):
-        sl = slice(lo, lo + size)
-        res.append(Outcomes(got["t_clear"][sl], got["stable"][sl], got["status"][sl], got["time_to_region"][sl],
-                            got["z_post"][sl]))
-        lo += size
-    return res
+    return [Outcomes(*part) for part in split_rows(tcs, got["t_clear"], got["stable"], got["status"],
+                                                   got["time_to_region"], got["z_post"])]
 
 
-def _outcomes(group, samples, post: PlantFamily, ell, tcs, *, horizon, rtol, atol, executor,
-              progress) -> list[Outcomes]:
-    """:func:`~solvers.faults.clearing.clearing_outcomes` of every member at its own clearing times, one batch."""
-    parts, members = [], []
-    for v, (sc, s, tc) in enumerate(zip(group, samples, tcs)):
-        tc = np.asarray(tc, dtype=np.float64).reshape(-1)
-        if len(tc):
-            parts.append(sc.to_post_fault(s.at(tc), torch.as_tensor(tc, dtype=DTYPE)))
-            members.append(torch.full((len(tc),), v))
-    sizes = [len(np.asarray(tc).reshape(-1)) for tc in tcs]
-    m = sum(sizes)
-    dim = post.dim - 1
+def split_rows(parts, *arrays) -> list[tuple]:
+    """Rows of ``arrays`` (one batch) back into the ``parts`` they came from: per part, each array's slice."""
+    out, lo = [], 0
+    for part in parts:
+        n = len(np.asarray(part).reshape(-1))
+        out.append(tuple(a[lo:lo + n] for a in arrays))
+        lo += n
+    return out
+
+
+def label_post_fault(post: PlantFamily, ell, z: torch.Tensor, member: torch.Tensor, *, horizon, rtol, atol, executor,
+                     progress=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``roa`` labels of post-fault states ``z`` ``(batch, 2n)`` of the family's members ``member``, one batch.
+
+    Returns ``(stable, status, time_to_region)``; a row that is no state (NaN, ``|w| >= wmax``) is
+    not stable, with status ``NONFINITE``.
+    """
+    m = z.shape[0]
     stable = np.zeros(m, bool)
     status = np.full(m, int(Status.NONFINITE), np.int8)
     ttr = np.full(m, np.inf)
-    zp = np.full((m, dim), np.nan)
     if m:
-        z = torch.cat(parts)
-        pts = post.points(torch.nan_to_num(z, nan=0.0), torch.cat(members))
+        pts = post.points(torch.nan_to_num(z, nan=0.0), member)
         ok = (torch.isfinite(z).all(1) & post.is_state(pts)).numpy()
-        zp[:] = z.numpy()
         if ok.any():
             r = label_details(post, pts[torch.as_tensor(ok)], kind="roa", roa_horizon=horizon, ellipsoid=ell,
                               rtol=rtol, atol=atol, executor=executor, progress=progress,
                               batch_size=None if executor is not None or progress is None else 20_000)
             stable[ok], status[ok], ttr[ok] = r.labels, r.status, r.time_to_region
-    out, lo = [], 0
-    for tc, size in zip(tcs, sizes):
-        sl = slice(lo, lo + size)
-        out.append(Outcomes(np.asarray(tc, dtype=np.float64).reshape(-1), stable[sl], status[sl], ttr[sl], zp[sl]))
-        lo += size
-    return out
+    return stable, status, ttr
+
+
+def _outcomes(group, samples, post: PlantFamily, ell, tcs, *, horizon, rtol, atol, executor,
+              progress) -> list[Outcomes]:
+    """:func:`~solvers.faults.clearing.clearing_outcomes` of every member at its own clearing times, one batch."""
+    tcs = [np.asarray(tc, dtype=np.float64).reshape(-1) for tc in tcs]
+    parts, members = [], []
+    for v, (sc, s, tc) in enumerate(zip(group, samples, tcs)):
+        if len(tc):
+            parts.append(sc.to_post_fault(s.at(tc), torch.as_tensor(tc, dtype=DTYPE)))
+            members.append(torch.full((len(tc),), v))
+    z = torch.cat(parts) if parts else torch.zeros((0, post.dim - 1), dtype=DTYPE)
+    member = torch.cat(members) if members else torch.zeros(0, dtype=torch.long)
+    stable, status, ttr = label_post_fault(post, ell, z, member, horizon=horizon, rtol=rtol, atol=atol,
+                                           executor=executor, progress=progress)
+    return [Outcomes(*part) for part in split_rows(tcs, np.concatenate(tcs) if tcs else np.zeros(0), stable, status,
+                                                   ttr, z.numpy())]

@@ -187,6 +187,29 @@ def _derivative(z: torch.Tensor, h: float) -> torch.Tensor:
     return d
 
 
+def sample_times(t_max: float, step: float, dim: int) -> np.ndarray:
+    """The fault-on sample times ``0, step, ...`` reaching ``t_max`` [s], checked (states of ``dim`` coordinates).
+
+    Raises
+    ------
+    ValueError
+        For a ``step`` or ``t_max`` that is not a positive finite number, ``t_max < step``, or more
+        than :data:`MAX_FAULT_ON_SAMPLES` samples (the message says how many).
+    """
+    (step,) = check_seconds(step=step)
+    (t_max,) = check_seconds(t_max=t_max)
+    if t_max < step:
+        raise ValueError(f"t_max ({t_max:g} s) must be at least step ({step:g} s)")
+    n = int(math.ceil(t_max / step - 1e-9)) + 1
+    if n > MAX_FAULT_ON_SAMPLES:
+        raise ValueError(
+            f"t_max = {t_max:g} s needs {n:,} fault-on samples at {step * 1e3:g} ms "
+            f"({n * dim * 16 / 1e9:.1f} GB), "
+            f"more than {MAX_FAULT_ON_SAMPLES:,}: ask for a shorter t_max or a coarser step"
+        )
+    return np.arange(n) * step
+
+
 def fault_on_samples(scenario, t_max: float, step: float = 1e-3, *, rtol: float = CLEARING_RTOL,
                      atol: float = CLEARING_ATOL, transfer: bool = True) -> FaultOnSamples:
     """One fault-on run sampled every ``step`` up to (at least) ``t_max`` [s].
@@ -214,19 +237,8 @@ def fault_on_samples(scenario, t_max: float, step: float = 1e-3, *, rtol: float 
     import time
 
     sc = _as_scenario(scenario)
-    (step,) = check_seconds(step=step)
-    (t_max,) = check_seconds(t_max=t_max)
-    if t_max < step:
-        raise ValueError(f"t_max ({t_max:g} s) must be at least step ({step:g} s)")
-    n = int(math.ceil(t_max / step - 1e-9)) + 1
-    if n > MAX_FAULT_ON_SAMPLES:
-        raise ValueError(
-            f"t_max = {t_max:g} s needs {n:,} fault-on samples at {step * 1e3:g} ms "
-            f"({n * sc.fault_on.dim * 16 / 1e9:.1f} GB), "
-            f"more than {MAX_FAULT_ON_SAMPLES:,}: ask for a shorter t_max or a coarser step"
-        )
+    t = sample_times(t_max, step, sc.fault_on.dim)
     t0 = time.perf_counter()
-    t = np.arange(n) * step
     z, _ = fault_on_trajectory(sc, t, rtol=rtol, atol=atol)
     ok = sc.fault_on.is_state(z)
     dz = torch.full_like(z, float("nan"))

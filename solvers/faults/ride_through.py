@@ -32,11 +32,11 @@ from ..ode.integrator import integrate
 from ..ode.status import Status
 from ..ode.system import DTYPE
 from ..plant.case import PlantCase
-from ..plant.family import PlantFamily
+from ..plant.family import PlantFamily, family_key, group_by_family
 from ..plant.model import Stage
 from ..region.ellipsoid import lyapunov_ellipsoid
-from ..region.labels import label_details
 from .clearing import CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, check_seconds, critical_clearing_time
+from .batch import label_post_fault, split_rows
 from .edges import refine_edges_many
 from .scenario import (POST_FAULT_THETA_HALFWIDTH, FaultOnSystem, _plant_transfer, _require_fault, post_fault_system,
                        ramp_plan, with_partial_fault)
@@ -201,10 +201,7 @@ def ride_through_many(cases, profile: RideThroughProfile, *, max_scale: float = 
     grid = np.unique(np.concatenate([max_scale * np.arange(1, n_scales + 1) / n_scales, [1.0]]))
     at_one = int(np.searchsorted(grid, 1.0))
     results: list[RideThroughResult | None] = [None] * len(plants)
-    groups: dict[tuple, list[int]] = {}
-    for k, (fo, post, _, _) in enumerate(plants):
-        groups.setdefault((post.n, post.w0, tuple(post.wmax), post.n_stages, tuple(post.switch_times)), []).append(k)
-    for idx in groups.values():
+    for idx in group_by_family((family_key(post), family_key(fo)) for fo, post, _, _ in plants):
         group = [plants[k] for k in idx]
         fam = (PlantFamily([g[0] for g in group]), PlantFamily([g[1] for g in group]))
         ell = fam[1].ellipsoid([g[2] for g in group])
@@ -225,9 +222,8 @@ def ride_through_many(cases, profile: RideThroughProfile, *, max_scale: float = 
 def _outcomes(group, fam, ell, profile, scales, *, horizon, rtol, atol, executor):
     """``(stable, status)`` of every member at its own scales: one fault-on batch, one post-fault batch."""
     fo, post = fam
-    sizes = [len(np.asarray(sc).reshape(-1)) for sc in scales]
     s = torch.as_tensor(np.concatenate([np.asarray(sc, dtype=np.float64).reshape(-1) for sc in scales]), dtype=DTYPE)
-    member = torch.cat([torch.full((n,), v) for v, n in enumerate(sizes)])
+    member = torch.cat([torch.full((len(np.asarray(sc).reshape(-1)),), v) for v, sc in enumerate(scales)])
     t_clear = s * profile.end
     sw = s.unsqueeze(1) * torch.as_tensor(profile.switch_times(), dtype=DTYPE).unsqueeze(0)
     z0 = fo.points(torch.as_tensor(np.stack([g[0].z0 for g in group]), dtype=DTYPE)[member], member)
@@ -238,16 +234,6 @@ def _outcomes(group, fam, ell, profile, scales, *, horizon, rtol, atol, executor
         rows = (member == v) & done
         if bool(rows.any()):
             zp[rows] = transfer(sol.z[rows, :-1], t_clear[rows])
-    pts = post.points(torch.nan_to_num(zp, nan=0.0), member)
-    ok = (torch.isfinite(zp).all(1) & post.is_state(pts)).numpy()
-    stable = np.zeros(len(s), bool)
-    status = np.full(len(s), int(Status.NONFINITE), np.int8)
-    if ok.any():
-        r = label_details(post, pts[torch.as_tensor(ok)], kind="roa", roa_horizon=horizon, ellipsoid=ell,
-                          rtol=rtol, atol=atol, executor=executor)
-        stable[ok], status[ok] = r.labels, r.status
-    out, lo = [], 0
-    for n in sizes:
-        out.append((stable[lo:lo + n], status[lo:lo + n]))
-        lo += n
-    return out
+    stable, status, _ = label_post_fault(post, ell, zp, member, horizon=horizon, rtol=rtol, atol=atol,
+                                         executor=executor)
+    return split_rows(scales, stable, status)

@@ -33,7 +33,22 @@ from ..region.ellipsoid import EllipsoidFamily
 from .fused import FusedPlantRHS
 from .model import PlantSystem, _slipped_rows, _unreachable_rows
 
-__all__ = ["PlantFamily"]
+__all__ = ["PlantFamily", "family_key", "group_by_family"]
+
+
+def family_key(system: PlantSystem) -> tuple:
+    """What members of one family share (:meth:`PlantFamily._check_member`): converters, frequency, PLL
+    limits and switching instants."""
+    return (system.n, system.w0, tuple(system.wmax), system.n_stages, tuple(system.switch_times))
+
+
+def group_by_family(keys) -> list[list[int]]:
+    """Indices grouped by equal keys (each a tuple of :func:`family_key` s and anything else that must
+    agree), in first-seen order."""
+    groups: dict[tuple, list[int]] = {}
+    for k, key in enumerate(keys):
+        groups.setdefault(key, []).append(k)
+    return list(groups.values())
 
 
 class _FamilyRHS(FusedPlantRHS):

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from ..ode.checks import positive_int
-from ..plant.family import PlantFamily
+from ..plant.family import PlantFamily, family_key, group_by_family
 from ..plant.model import PlantSystem
 from ..region.ellipsoid import lyapunov_ellipsoid
 from ..region.labels import KINDS, ROA_HORIZON, label_details
@@ -55,18 +55,14 @@ def stable_shares(systems: Sequence[PlantSystem], n: int, *, kind: str = "tlroa"
         raise ValueError(f"{n:,} points for each of {len(systems):,} plants is {n * len(systems):,} labels, more than "
                          f"{MAX_SHARE_LABELS:,}: take fewer points")
     share = np.full(len(systems), np.nan)
-    groups: dict[tuple, list[int]] = {}
-    for k, m in enumerate(systems):
-        T = float(m.case.horizon) if kind == "tlroa" else ROA_HORIZON
-        key = (m.n, m.w0, tuple(m.wmax), m.n_stages, tuple(m.switch_times), T)
-        groups.setdefault(key, []).append(k)
-    for key, idx in groups.items():
+    horizons = [float(m.case.horizon) if kind == "tlroa" else ROA_HORIZON for m in systems]
+    for idx in group_by_family((family_key(m), T) for m, T in zip(systems, horizons)):
         members = [systems[k] for k in idx]
         fam = PlantFamily(members)
         ell = fam.ellipsoid([lyapunov_ellipsoid(m, level=m.case.level) for m in members])
         z = np.concatenate([np.random.default_rng([seed, k]).uniform(m.lower, m.upper, (n, m.dim))
                             for k, m in zip(idx, members)])
         pts = fam.points(torch.as_tensor(z), torch.arange(len(members)).repeat_interleave(n))
-        r = label_details(fam, pts, key[-1], kind, ellipsoid=ell, executor=executor, progress=progress)
+        r = label_details(fam, pts, horizons[idx[0]], kind, ellipsoid=ell, executor=executor, progress=progress)
         share[idx] = r.labels.reshape(len(members), n).mean(axis=1)
     return share, np.sqrt(share * (1 - share) / n)
