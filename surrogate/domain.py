@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 __all__ = ["as_vector", "as_box", "domain_of", "as_periodic", "points_in_box", "to_unit_box", "network_inputs",
-           "n_network_inputs", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR"]
+           "n_network_inputs", "check_lookahead", "look_ahead", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR", "FAR_STATE"]
 
 #: The most octaves of Fourier features (:func:`network_inputs`): 2^16 pi x keeps 7 bits of a float32 x.
 MAX_OCTAVES = 16
@@ -224,6 +224,39 @@ def network_inputs(t: torch.Tensor, center: torch.Tensor, inv_half: torch.Tensor
         xw = (x.unsqueeze(2) * (math.pi * 2.0 ** torch.arange(int(octaves), dtype=x.dtype))).flatten(1)
         x = torch.cat([x, torch.sin(xw), torch.cos(xw)], dim=1)
     return x
+
+
+#: Where a look ahead whose flow overflowed puts the state: far outside any box (then clamped).
+FAR_STATE = 1e300
+
+
+def check_lookahead(lookahead, steps, system) -> None:
+    """A model's ``lookahead`` [s] (None or > 0) and ``lookahead_steps`` (>= 1), and a system that has one."""
+    if lookahead is None:
+        return
+    if isinstance(lookahead, bool) or not isinstance(lookahead, (int, float, np.number)) or not (
+            math.isfinite(lookahead) and lookahead > 0):
+        raise ValueError(f"lookahead must be a duration [s] > 0 or None, got {lookahead!r}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"lookahead_steps must be a positive integer, got {steps!r}")
+    if system is not None and not hasattr(system, "lookahead_state"):
+        raise ValueError(f"lookahead needs a system with lookahead_state (an ODESystem); {type(system).__name__} "
+                         "has none")
+
+
+def look_ahead(system, t: torch.Tensor, lookahead: tuple[float, int], n_inputs: int, chunk: int) -> torch.Tensor:
+    """The integration states ``system.lookahead_state`` gives after ``lookahead = (duration [s], steps)``
+    from the rows of ``t``, ``chunk`` rows at a time; a flow that overflowed comes back as
+    :data:`FAR_STATE` (far outside any box) instead of inf or NaN."""
+    if system is None:
+        raise ValueError(f"this model reads the state after {lookahead[0]:g} s of its system's flow "
+                         "(lookahead): give the system, StabilitySurrogate.load(path, system=...)")
+    duration, steps = lookahead
+    out = torch.empty((t.shape[0], n_inputs), dtype=torch.float64)
+    step = max(1, int(chunk))
+    for i in range(0, t.shape[0], step):
+        out[i:i + step] = system.lookahead_state(t[i:i + step], duration, steps)
+    return torch.nan_to_num(out, nan=FAR_STATE, posinf=FAR_STATE, neginf=-FAR_STATE)
 
 
 def n_network_inputs(dim: int, n_periodic: int, octaves: int = 0) -> int:

@@ -28,9 +28,10 @@ import sklearn.exceptions
 import torch
 from sklearn.base import BaseEstimator
 
-from .domain import MAX_OCTAVES, OUT_OF_DOMAIN, as_periodic, domain_of, n_network_inputs, network_inputs, points_in_box
-from .ensemble import ACTIVATIONS, DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
+from .domain import OUT_OF_DOMAIN, as_periodic, domain_of, look_ahead, n_network_inputs, network_inputs, points_in_box
+from .ensemble import DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
 from .model_file import FILE_FORMAT, describe_model, load_model, save_model
+from .params import as_weights, check_params
 from .threshold import ThresholdResult, as_labels, check_threshold, conservative_threshold
 from .verify import as_margin, resolve_verifier, verification_margin, verified_labels
 
@@ -96,6 +97,12 @@ class StabilitySurrogate(BaseEstimator):
         ``[-1, 1]``, a periodic coordinate's sine and cosine) is also read as ``sin(2^k pi x)`` and
         ``cos(2^k pi x)``, ``k < fourier``, so that the networks resolve thin or striped sets they
         would smooth over (Tancik et al., 2020); 5 for the driven pendulum's striped basin.
+    lookahead, lookahead_steps : float, int
+        Read each point as the system's integration state a flow of ``lookahead`` [s] after it
+        (``system.lookahead_state``: ``lookahead_steps`` fixed RK4 steps, no events).  The region's
+        boundary is invariant under the flow and states on its two sides draw apart, so a short look
+        ahead widens a thin, curved boundary (d = 8: benchmarks/README.md).  Needs the system (also to
+        load the model: ``load(path, system=...)``), one stage, no ``periodic``.  None: the point.
     out_of_domain : {"warn", "raise", "ignore"}
         What to do with points outside the domain box, in :meth:`fit` and in queries (overridable
         per call): warn with the count (:class:`OutOfDomainWarning`), raise ``ValueError``, or
@@ -159,6 +166,8 @@ class StabilitySurrogate(BaseEstimator):
         seed: int = 0,
         periodic: dict | None = None,
         fourier: int = 0,
+        lookahead: float | None = None,
+        lookahead_steps: int = 20,
         out_of_domain: str = "warn",
         chunk_size: int = DEFAULT_CHUNK,
         train_threads: int | None = 1,
@@ -170,6 +179,7 @@ class StabilitySurrogate(BaseEstimator):
         self.epochs, self.lr, self.weight_decay = epochs, lr, weight_decay
         self.batch_size, self.bootstrap, self.patience, self.seed = batch_size, bootstrap, patience, seed
         self.periodic, self.fourier = periodic, fourier
+        self.lookahead, self.lookahead_steps = lookahead, lookahead_steps
         self.out_of_domain, self.chunk_size, self.train_threads = out_of_domain, chunk_size, train_threads
 
     # ------------------------------------------------------------------ set-up
@@ -183,38 +193,29 @@ class StabilitySurrogate(BaseEstimator):
         self.fingerprint_ = getattr(sys_, "fingerprint", None) if sys_ is not None else None
         self.periodic_ = as_periodic(self.periodic, dim)
         self.fourier_ = int(self.fourier)  # the octaves the networks are built for, fixed with them
+        self.lookahead_ = None if self.lookahead is None else (float(self.lookahead), int(self.lookahead_steps))
+        if self.lookahead_ is not None and self.periodic_:
+            raise ValueError("lookahead reads the integration state, whose coordinates are not the points' own: "
+                             "it does not take periodic coordinates")
+        self.n_inputs_ = dim if self.lookahead_ is None or sys_ is None else int(getattr(sys_, "state_dim", dim))
         self._set_scaling()
 
     def _set_scaling(self) -> None:
         self._lo_t = torch.as_tensor(self.lower_, dtype=torch.float64)
         self._hi_t = torch.as_tensor(self.upper_, dtype=torch.float64)
-        self._center_t = (self._hi_t + self._lo_t) / 2
-        self._inv_half_t = 2.0 / (self._hi_t - self._lo_t)
+        lo, hi = self._lo_t, self._hi_t
+        if self.lookahead_ is not None and self.system is not None:  # the box as integration states
+            zero, st = torch.zeros(2, dtype=torch.float64), torch.zeros(2, dtype=torch.long)
+            corners = self.system.to_state(torch.stack([lo, hi]), zero, st).to(torch.float64)
+            lo, hi = corners.min(0).values, corners.max(0).values
+        self._center_t = (hi + lo) / 2
+        self._inv_half_t = 2.0 / (hi - lo)
         per = self.periodic_
         self._per_idx = torch.tensor(sorted(per), dtype=torch.long)
         self._per_freq = torch.tensor([2 * math.pi / per[k] for k in sorted(per)], dtype=torch.float64)
 
     def _check_params(self) -> None:
-        if self.out_of_domain not in OUT_OF_DOMAIN:
-            raise ValueError(f"out_of_domain must be one of {OUT_OF_DOMAIN}, got {self.out_of_domain!r}")
-        if self.activation not in ACTIVATIONS:
-            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
-        for name in ("n_members", "epochs", "batch_size", "chunk_size", "patience"):
-            v = getattr(self, name)
-            if int(v) != v or v < 1:
-                raise ValueError(f"{name} must be a positive integer, got {v!r}")
-        if self.train_threads is not None and (int(self.train_threads) != self.train_threads or self.train_threads < 1):
-            raise ValueError(f"train_threads must be a positive integer or None, got {self.train_threads!r}")
-        if isinstance(self.fourier, bool) or not isinstance(self.fourier, (int, np.integer)) or not (
-                0 <= self.fourier <= MAX_OCTAVES):  # beyond, 2^k pi x has no float32 digits left
-            raise ValueError(f"fourier must be a whole number of octaves in 0..{MAX_OCTAVES}, got {self.fourier!r}")
-        hidden = tuple(self.hidden)
-        if not hidden or any(int(h) != h or h < 1 for h in hidden):
-            raise ValueError(f"hidden must be a non-empty tuple of positive widths, got {self.hidden!r}")
-        if not (self.lr > 0 and math.isfinite(self.lr)):
-            raise ValueError(f"lr must be positive, got {self.lr!r}")
-        if not (self.weight_decay >= 0 and math.isfinite(self.weight_decay)):
-            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay!r}")
+        check_params(self)
 
     def __sklearn_is_fitted__(self) -> bool:
         return hasattr(self, "members_")
@@ -234,7 +235,10 @@ class StabilitySurrogate(BaseEstimator):
         return points_in_box(z, name, self._lo_t, self._hi_t, mode, OutOfDomainWarning, stacklevel=4)
 
     def _scale(self, t: torch.Tensor) -> torch.Tensor:
-        """The networks' float32 inputs (:func:`surrogate.domain.network_inputs`)."""
+        """The networks' float32 inputs (:func:`surrogate.domain.network_inputs`), of the state after the
+        look ahead where the model has one."""
+        if self.lookahead_ is not None:
+            t = look_ahead(self.system, t, self.lookahead_, self.n_inputs_, int(self.chunk_size))
         return network_inputs(t, self._center_t, self._inv_half_t, self._per_idx, self._per_freq, self.fourier_)
 
     # ------------------------------------------------------------------ training
@@ -273,6 +277,8 @@ class StabilitySurrogate(BaseEstimator):
             changed, so recalibrate.
         """
         self._check_params()
+        if self.lookahead is not None and self.system is None:
+            raise ValueError("lookahead needs the system whose flow it follows: StabilitySurrogate(system, lookahead=...)")
         warm = bool(warm_start) and hasattr(self, "members_")
         if warm:
             self._check_warm_compatible()
@@ -287,15 +293,7 @@ class StabilitySurrogate(BaseEstimator):
         if n_stable in (0, n):
             which = "stable" if n_stable == n else "unstable"
             raise ValueError(f"y holds only {which} points: a stability classifier needs both classes")
-        w = None
-        if sample_weight is not None:
-            w_np = np.asarray(sample_weight, dtype=np.float64).reshape(-1) if not isinstance(
-                sample_weight, torch.Tensor) else sample_weight.detach().double().cpu().numpy().reshape(-1)
-            if w_np.shape != (n,):
-                raise ValueError(f"sample_weight has {w_np.size} entries but there are {n} points")
-            if not np.all(np.isfinite(w_np)) or np.any(w_np < 0) or w_np.sum() <= 0:
-                raise ValueError("sample_weight must be finite, non-negative and not all zero")
-            w = torch.from_numpy(w_np)
+        w = as_weights(sample_weight, n)
         if (z_val is None) != (y_val is None):
             raise ValueError("give both z_val and y_val, or neither")
         x_val = yv = None
@@ -307,7 +305,7 @@ class StabilitySurrogate(BaseEstimator):
         n_fits = getattr(self, "n_fits_", 0) if warm else 0
         if not warm:
             self.members_ = MLPEnsemble(
-                n_network_inputs(self.n_features_in_, len(self.periodic_), self.fourier_), tuple(self.hidden),
+                n_network_inputs(self.n_inputs_, len(self.periodic_), self.fourier_), tuple(self.hidden),
                 int(self.n_members), self.activation,
                 seed=int(self.seed),
             )
@@ -359,8 +357,11 @@ class StabilitySurrogate(BaseEstimator):
 
     def _check_warm_compatible(self) -> None:
         ens = self.members_
-        n_in = n_network_inputs(self.n_features_in_, len(self.periodic_), int(self.fourier))
+        n_in = n_network_inputs(self.n_inputs_, len(self.periodic_), int(self.fourier))
         arch = (n_in, tuple(int(h) for h in self.hidden), int(self.n_members), self.activation)
+        now = None if self.lookahead is None else (float(self.lookahead), int(self.lookahead_steps))
+        if now != self.lookahead_:
+            raise ValueError(f"warm_start needs the fitted lookahead {self.lookahead_}, but the parameters now say {now}")
         if arch != (ens.n_in, ens.hidden, ens.n_members, ens.activation):
             raise ValueError(
                 f"warm_start needs the fitted architecture (inputs, hidden, n_members, activation) = "

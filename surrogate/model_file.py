@@ -163,7 +163,7 @@ def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "
         if est.lower_.tolist() != meta["domain"]["lower"] or est.upper_.tolist() != meta["domain"]["upper"]:
             raise ValueError(f"{path}: the domain box of the given system differs from the saved one")
         est.members_ = MLPEnsemble.from_tensors(tensors, meta["architecture"]["activation"])
-        n_in = n_network_inputs(est.n_features_in_, len(est.periodic_), est.fourier_)
+        n_in = n_network_inputs(est.n_inputs_, len(est.periodic_), est.fourier_)
         if est.members_.n_in != n_in:  # files without "fourier" have none, as their networks
             raise ValueError(f"{path}: the networks take {est.members_.n_in} inputs, but the domain, periodic "
                              f"coordinates and Fourier octaves ({est.fourier_}) make {n_in}")
@@ -251,6 +251,8 @@ def describe_model(est) -> dict:
             "input_scaling": "affine, domain box -> [-1, 1]" + (
                 f"; periodic coordinates {sorted(est.periodic_)} as sine and cosine of their phase"
                 if getattr(est, "periodic_", None) else "") + (
+                f"; the system's integration state after a {est.lookahead_[0]:g} s look ahead "
+                f"({est.lookahead_[1]} RK4 steps) in place of the point" if getattr(est, "lookahead_", None) else "") + (
                 f"; Fourier features, {est.fourier_} octaves" if getattr(est, "fourier_", 0) else ""),
         },
     }

@@ -117,6 +117,13 @@ API = [
     ("label chunk 0", lambda tmp, mf: solvers.label_details(_toy(), np.zeros((3, 2)), chunk=0), ValueError, "chunk"),
     ("label along text", lambda tmp, mf: solvers.label_details(_toy(), np.zeros((3, 2)), along="0.1"), ValueError,
      "along must be a sequence of times [s], got '0.1'"),
+    ("surrogate lookahead 0", lambda tmp, mf: StabilitySurrogate(solvers.seed_system(), lookahead=0.0).fit(
+        np.zeros((2, 4)), [True, False]), ValueError, "lookahead must be a duration [s] > 0 or None, got 0.0"),
+    ("surrogate lookahead without system", lambda tmp, mf: StabilitySurrogate(
+        lower=[-1, -1], upper=[1, 1], lookahead=0.3).fit(np.zeros((2, 2)), [True, False]), ValueError,
+     "lookahead needs the system whose flow it follows"),
+    ("lookahead of a staged system", lambda tmp, mf: solvers.fault_scenario(solvers.seed_fault_case()).post_fault
+     .lookahead_state(np.zeros((1, 4)), 0.3, 20), ValueError, "a lookahead needs a system of one stage"),
     ("learner along negative", lambda tmp, mf: __import__("sampling").ActiveLearner(_toy(), along=(0.1, -1.0)),
      ValueError, "along times [s] must be positive, got -1.0"),
     ("learner horizon text", lambda tmp, mf: __import__("sampling").ActiveLearner(_toy(), horizon="2"),

@@ -485,6 +485,48 @@ class ODESystem:
             return dx
         return torch.func.jvp(lambda xx: self.to_z(xx, tt, st), (x,), (dx,))[1]
 
+    def lookahead_state(self, z: torch.Tensor, duration: float, steps: int) -> torch.Tensor:
+        """The integration state after ``duration`` [s] of the flow from each row of ``z``.
+
+        ``steps`` classical RK4 steps of equal size from t = 0, with no error control, events,
+        escape box or switches: a fixed, smooth map of the point, cheap enough to be a
+        surrogate's input features (``surrogate.StabilitySurrogate``'s ``lookahead``), not a
+        simulation (:func:`~solvers.ode.integrator.integrate` is that).  A row whose flow overflows
+        comes back non-finite; a system of several stages is refused.
+
+        Parameters
+        ----------
+        z : torch.Tensor, shape (batch, dim)
+            Points in analysis coordinates.
+        duration : float
+            How far to look ahead [s], > 0.
+        steps : int
+            RK4 steps, >= 1.
+
+        Returns
+        -------
+        torch.Tensor, shape (batch, state_dim), float64
+        """
+        if int(self.n_stages) != 1:
+            raise ValueError(f"a lookahead needs a system of one stage; {self.name!r} has {self.n_stages}")
+        if not (float(duration) > 0 and math.isfinite(float(duration))):
+            raise ValueError(f"lookahead duration [s] must be positive, got {duration!r}")
+        if int(steps) != steps or steps < 1:
+            raise ValueError(f"lookahead steps must be a positive integer, got {steps!r}")
+        z = torch.as_tensor(z, dtype=DTYPE)
+        st = torch.zeros(z.shape[0], dtype=torch.long)
+        t = torch.zeros(z.shape[0], dtype=DTYPE)
+        h = float(duration) / int(steps)
+        x = self.to_state(z, t, st)
+        for _ in range(int(steps)):
+            k1 = self.rhs(t, x, st)
+            k2 = self.rhs(t + h / 2, x + (h / 2) * k1, st)
+            k3 = self.rhs(t + h / 2, x + (h / 2) * k2, st)
+            k4 = self.rhs(t + h, x + h * k3, st)
+            x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+            t = t + h
+        return x
+
     def jacobian(self, z=None) -> np.ndarray:
         """Jacobian d(dz/dt)/dz at ``z`` (default: the equilibrium), by automatic differentiation."""
         zz = torch.as_tensor(self.z0 if z is None else np.asarray(z, dtype=np.float64), dtype=DTYPE)

@@ -1,0 +1,51 @@
+"""The estimator's hyperparameters and fit arguments, checked where they enter (one-line errors)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from .domain import MAX_OCTAVES, OUT_OF_DOMAIN, check_lookahead
+from .ensemble import ACTIVATIONS
+
+__all__ = ["check_params", "as_weights"]
+
+
+def check_params(est) -> None:
+    """Every hyperparameter of the :class:`~surrogate.estimator.StabilitySurrogate` ``est``, checked."""
+    if est.out_of_domain not in OUT_OF_DOMAIN:
+        raise ValueError(f"out_of_domain must be one of {OUT_OF_DOMAIN}, got {est.out_of_domain!r}")
+    if est.activation not in ACTIVATIONS:
+        raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {est.activation!r}")
+    for name in ("n_members", "epochs", "batch_size", "chunk_size", "patience"):
+        v = getattr(est, name)
+        if int(v) != v or v < 1:
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    if est.train_threads is not None and (int(est.train_threads) != est.train_threads or est.train_threads < 1):
+        raise ValueError(f"train_threads must be a positive integer or None, got {est.train_threads!r}")
+    if isinstance(est.fourier, bool) or not isinstance(est.fourier, (int, np.integer)) or not (
+            0 <= est.fourier <= MAX_OCTAVES):  # beyond, 2^k pi x has no float32 digits left
+        raise ValueError(f"fourier must be a whole number of octaves in 0..{MAX_OCTAVES}, got {est.fourier!r}")
+    check_lookahead(est.lookahead, est.lookahead_steps, est.system)
+    hidden = tuple(est.hidden)
+    if not hidden or any(int(h) != h or h < 1 for h in hidden):
+        raise ValueError(f"hidden must be a non-empty tuple of positive widths, got {est.hidden!r}")
+    if not (est.lr > 0 and math.isfinite(est.lr)):
+        raise ValueError(f"lr must be positive, got {est.lr!r}")
+    if not (est.weight_decay >= 0 and math.isfinite(est.weight_decay)):
+        raise ValueError(f"weight_decay must be >= 0, got {est.weight_decay!r}")
+
+
+def as_weights(sample_weight, n: int) -> torch.Tensor | None:
+    """``sample_weight`` of ``n`` training points as a float64 tensor (None: none), checked."""
+    if sample_weight is None:
+        return None
+    w_np = np.asarray(sample_weight, dtype=np.float64).reshape(-1) if not isinstance(
+        sample_weight, torch.Tensor) else sample_weight.detach().double().cpu().numpy().reshape(-1)
+    if w_np.shape != (n,):
+        raise ValueError(f"sample_weight has {w_np.size} entries but there are {n} points")
+    if not np.all(np.isfinite(w_np)) or np.any(w_np < 0) or w_np.sum() <= 0:
+        raise ValueError("sample_weight must be finite, non-negative and not all zero")
+    return torch.from_numpy(w_np)
