@@ -2,7 +2,7 @@
 
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "TRAIN_BATCH_SIZE", "ROUND_EPOCHS", "FINAL_EPOCHS",
            "SYSTEMS", "DEFAULT_KIND", "MAX_FALSE_STABLE", "CONFIDENCE", "ALONG_TIMES", "HIGH_DIM", "ALONG_MAX_DIM",
-           "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "defaults_for"]
+           "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "LOOKAHEAD", "VAL_BAND", "HIGH_DIM_VAL_BAND", "defaults_for"]
 
 #: Training labels of ``roa train`` (forward runs + reverse runs).
 DEFAULT_BUDGET = 20000
@@ -54,8 +54,20 @@ HIGH_DIM_BATCH = 2000
 HIGH_DIM_FINAL_EPOCHS = 40
 
 
+#: From :data:`HIGH_DIM` on, the surrogate reads each point as the plant's state after this look
+#: ahead [s] (``StabilitySurrogate``'s ``lookahead``, 20 RK4 steps), where the system has one stage.
+LOOKAHEAD = 0.3
+#: Band validation points of the learner (patience, threshold and verification margin).
+VAL_BAND = 1000
+#: The same from :data:`HIGH_DIM` on: a surrogate right on 99.6 % of band points errs on too few of 1,000
+#: to place the verification margin (at most 0.05 % wrong: none of 1,000, two of 4,000); at d = 8
+#: 1,000 left every verified query to the solver, 4,000 about half of the band's and 2 % of uniform.
+HIGH_DIM_VAL_BAND = 4000
+
+
 def defaults_for(system) -> dict:
-    """``roa train``'s settings that depend on the system: ``batch_size``, ``final_epochs``, ``along``.
+    """``roa train``'s settings that depend on the system: ``batch_size``, ``final_epochs``, ``along``,
+    ``lookahead``, ``n_val_band``.
 
     Below dimension :data:`HIGH_DIM`: :data:`DEFAULT_BATCH`, :data:`FINAL_EPOCHS` and no along
     labels (the seed case's figures).  From it on: :data:`HIGH_DIM_BATCH` and
@@ -63,7 +75,10 @@ def defaults_for(system) -> dict:
     system has one stage (the states passed in a later stage are no starts of the same system).
     """
     if system.dim < HIGH_DIM:
-        return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": ()}
-    along = int(getattr(system, "n_stages", 1)) == 1 and system.dim <= ALONG_MAX_DIM
+        return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": None,
+                "n_val_band": VAL_BAND}
+    one_stage = int(getattr(system, "n_stages", 1)) == 1
+    along = one_stage and system.dim <= ALONG_MAX_DIM
     return {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS,
-            "along": ALONG_TIMES if along else ()}
+            "along": ALONG_TIMES if along else (), "lookahead": LOOKAHEAD if one_stage else None,
+            "n_val_band": HIGH_DIM_VAL_BAND}

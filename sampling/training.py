@@ -63,7 +63,8 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
                  confidence: float = CONFIDENCE, verify_max_error: float = VERIFY_MAX_ERROR,
                  test_points: int = TEST_POINTS, executor=None, store=None, store_attrs: dict | None = None,
                  run_name: str | None = None, name: str | None = None,
-                 extra_metrics: dict | None = None, along="auto", replay: float | None = None) -> TrainResult:
+                 extra_metrics: dict | None = None, along="auto", replay: float | None = None,
+                 lookahead="auto") -> TrainResult:
     """Train, calibrate and test the stability surrogate of ``system`` (the pipeline of ``roa train``).
 
     Parameters
@@ -111,12 +112,14 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
     extra_metrics : dict, optional
         More fields of ``metrics.json`` (e.g. which system of a case).
     along : sequence of float, "auto" or None
-        Times [s] at which the states the runs pass are labelled too
-        (:class:`~sampling.learner.ActiveLearner`'s ``along``); ``"auto"``:
-        :func:`sampling.defaults.defaults_for` the system; None: none.
+        Times [s] at which the states the runs pass are labelled too (:class:`~sampling.learner.ActiveLearner`'s
+        ``along``); ``"auto"``: :func:`sampling.defaults.defaults_for` the system; None: none.
     replay : float, optional
         Warm fits of the rounds on the new points and at most this many times as many earlier
         ones (:class:`~sampling.learner.ActiveLearner`'s ``replay``); None: on all points.
+    lookahead : float, "auto" or None
+        The surrogate reads each point as the system's state this long after it [s]
+        (``StabilitySurrogate``'s ``lookahead``); ``"auto"`` and None as for ``along``.
 
     Returns
     -------
@@ -143,23 +146,24 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         before = RoundStore(out / "checkpoints").seconds_done()
     with guard:
         t0 = time.perf_counter()
+        auto = defaults_for(system)
+        along, lookahead = (auto[k] if isinstance(v, str) and v == "auto" else v
+                            for k, v in (("along", along), ("lookahead", lookahead)))
         template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, seed=seed,
-                                      out_of_domain="ignore")
+                                      out_of_domain="ignore", lookahead=lookahead)
         run_name = f"{kind}-T{horizon:g}-seed{seed}" if run_name is None else run_name  # '' is refused by the store
         store_path = store if store is not None else (None if out is None else out / "labels.zarr")
         opened = nullcontext(None) if store_path is None else LabelStore(
             store_path, run_name, fingerprint=system.fingerprint, dim=system.dim,
             attrs={**(store_attrs or {}), "kind": kind, "horizon": horizon, "seed": seed, "names": list(system.names)})
         with opened as st:
-            auto = defaults_for(system)
-            along = auto["along"] if isinstance(along, str) and along == "auto" else along
             batch_size = auto["batch_size"] if batch_size is None else batch_size
             final_epochs = auto["final_epochs"] if final_epochs is None else final_epochs
             learner = ActiveLearner(
                 system, template, horizon=horizon, kind=kind, roa_horizon=roa_horizon, seed=seed,
                 workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
                 progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
-                along=along, replay=replay,
+                along=along, replay=replay, n_val_band=auto["n_val_band"],
             )
             model, history = learner.run(label_budget=budget, batch_size=batch_size)
             t_learn = time.perf_counter()
@@ -179,7 +183,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             "horizon_s": horizon, "label_horizon_s": learner.label_horizon, "seed": seed, "label_budget": budget,
             "batch_size": batch_size, "final_epochs": final_epochs,
             "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
-            "along_s": list(learner.along), "training_points": int(history.rounds[-1]["n_points"]),
+            "along_s": list(learner.along), "lookahead_s": lookahead, "training_points": int(history.rounds[-1]["n_points"]),
             "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
             "history": history.to_dict(),
         }
@@ -193,15 +197,18 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         t_end = time.perf_counter()
         rounds = history.rounds
         metrics["seconds"] = round(t_end - t0 + before, 1)  # a resumed run counts the rounds earlier processes finished
-        metrics["phase_seconds"] = {  # where the time went (this process only: a resumed run counts its part)
-            "active_learning": round(t_learn - t0, 1),
-            "labelling_in_rounds": round(sum(r["label_seconds"] for r in rounds), 1),
-            "training_in_rounds": round(sum(r["train_seconds"] for r in rounds), 1),
-            "calibration_and_test_sets": round(t_test - t_learn, 1), "save_and_figures": round(t_end - t_test, 1),
-        }
+        metrics["phase_seconds"] = _phases(rounds, t0, t_learn, t_test, t_end)
         if out is not None:
             atomic_write_json(out / "metrics.json", metrics)
         return TrainResult(model, history, metrics, system, ellipsoid, files)
+
+
+def _phases(rounds, t0, t_learn, t_test, t_end) -> dict:
+    """Where a run's time went [s] (this process only: a resumed run counts its part)."""
+    return {"active_learning": round(t_learn - t0, 1),
+            "labelling_in_rounds": round(sum(r["label_seconds"] for r in rounds), 1),
+            "training_in_rounds": round(sum(r["train_seconds"] for r in rounds), 1),
+            "calibration_and_test_sets": round(t_test - t_learn, 1), "save_and_figures": round(t_end - t_test, 1)}
 
 
 def _out_lock(out: Path):

@@ -121,6 +121,14 @@ def run(args) -> int:
                            "pass --margin")
     else:
         model = StabilitySurrogate.load(mp)
+        if model.lookahead_ is not None:  # it reads states a flow ahead: its system answers too
+            from ..systems import system_for_model
+
+            system = system_for_model(model.metadata_, args.case)
+            if system is None:
+                raise CLIError(f"model {args.model!r} reads the state after {model.lookahead_[0]:g} s of its system's "
+                               "flow but records no plant case; pass --case")
+            model = StabilitySurrogate.load(mp, system=system)
     z = read_points(Path(args.points), model.names_)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -1,7 +1,7 @@
 """``roa train``: the stability surrogate of a case by active learning.
 
     roa train --case seed|CASE.toml [--system pre-fault|post-fault] [--budget N] [--batch-size B] [--baseline]
-              [--along auto|none|T1,T2,...] [--replay R] [--executor local|processes[=N]|dask[=ADDRESS]]
+              [--along auto|none|T1,T2,...] [--lookahead auto|none|S] [--replay R] [--executor local|processes[=N]|dask[=ADDRESS]]
               [--store STORE] [--run NAME] --out DIR
 
 ``--system post-fault`` trains the surrogate of the case's post-fault plant
@@ -22,7 +22,7 @@ from solvers.region.labels import KINDS
 
 from ..defaults import (
     ALONG_MAX_DIM, CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, HIGH_DIM, HIGH_DIM_BATCH,
-    HIGH_DIM_FINAL_EPOCHS, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS,
+    HIGH_DIM_FINAL_EPOCHS, LOOKAHEAD, MAX_FALSE_STABLE, ROUND_EPOCHS, SYSTEMS,
 )
 from ..training import TEST_POINTS, VERIFY_MAX_ERROR
 from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
@@ -60,6 +60,7 @@ def run(args) -> int:
         if (args.kind or DEFAULT_KIND[args.system]) != "roa":
             raise CLIError("--roa-horizon is the label horizon of --kind roa; --kind tlroa labels within --horizon")
     along = _along(args.along)
+    lookahead = _lookahead(args.lookahead)
     if args.replay is not None and not 0 < args.replay < float("inf"):
         raise CLIError(f"--replay must be a positive number, got {args.replay}")
     out = output_dir(args.out)
@@ -72,7 +73,7 @@ def run(args) -> int:
             final_epochs=args.final_epochs, round_epochs=args.round_epochs, max_false_stable=args.max_false_stable,
             confidence=args.confidence, verify_max_error=args.verify_max_error, test_points=args.test_points,
             executor=ex, store=args.store, run_name=args.run, engine=args.engine, along=along,
-            replay=args.replay,
+            replay=args.replay, lookahead=lookahead,
         )
     metrics, history, tm = res.metrics, res.history, res.metrics["test"]
     cal_threshold, margin = metrics["threshold"]["threshold"], metrics["verify_margin"]
@@ -111,6 +112,21 @@ def run(args) -> int:
               f"{100 * bl['val_band']['accuracy']:.2f} %  (active learning {100 * history.rounds[-1]['val_band']['accuracy']:.2f} %)")
     print(f"{elapsed:.0f} s; wrote {out / 'model.pt'}, metrics.json, learning_curve.png, labelled_points.png")
     return 0
+
+
+def _lookahead(text):
+    """``--lookahead``: "auto" (the default), "none", or a positive duration [s]."""
+    if text is None or text == "auto":
+        return "auto"
+    if text == "none":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise CLIError(f"--lookahead must be 'auto', 'none' or a duration in seconds, got {text!r}") from None
+    if not 0 < v < float("inf"):
+        raise CLIError(f"--lookahead must be a positive, finite duration in seconds, got {text!r}")
+    return v
 
 
 def _along(text):
@@ -161,6 +177,9 @@ def add_parser(subparsers):
     tr.add_argument("--along", default="auto", metavar="TIMES",
                     help="also label the states each run passes at these times [s] (comma-separated; 'none'; "
                          f"default 'auto': six over the first 0.15 s at dimensions {HIGH_DIM} to {ALONG_MAX_DIM})")
+    tr.add_argument("--lookahead", default="auto", metavar="S",
+                    help="the surrogate reads each point as the plant's state S seconds after it ('none': the point; "
+                         f"default 'auto': {LOOKAHEAD} s from dimension {HIGH_DIM} on)")
     tr.add_argument("--replay", type=float, default=None, metavar="R",
                     help="fit each round on its new points and at most R times as many earlier ones (default: all)")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -197,6 +197,20 @@ def test_query_tiny_model_works(tiny_model, good_points):
     assert rc == 0 and len(stdout.strip().splitlines()) == 2
 
 
+def test_query_a_lookahead_model_rebuilds_its_system(seed_system, tmp_path):
+    """A model that reads states a flow ahead answers `roa query` through the plant case it records."""
+    rng = np.random.default_rng(0)
+    z = rng.uniform(seed_system.lower, seed_system.upper, (64, seed_system.dim))
+    m = StabilitySurrogate(seed_system, lookahead=0.3, hidden=(4,), n_members=2, epochs=1).fit(z, np.arange(64) % 2 == 0)
+    path = m.save(tmp_path / "look.pt")
+    csv = tmp_path / "pts.csv"
+    np.savetxt(csv, z[:5], delimiter=",")
+    rc, stdout, err = run_main(["query", path, csv])
+    assert rc == 0, err
+    _, table = parse_table(stdout)
+    np.testing.assert_allclose(table[:, -3], m.predict_proba(z[:5]), atol=1e-5)
+
+
 def test_query_missing_model(tmp_path, good_points):
     assert_one_line_error(*run_main(["query", tmp_path / "nope.pt", good_points])[::2], "nope.pt", "does not exist")
 
@@ -282,6 +296,9 @@ def test_case_file_not_toml(case_file, tmp_path):
     (["--max-false-stable", "1.5"], "--max-false-stable"),
     (["--budget", "many"], "--budget"),
     (["--engine", "gpu"], "--engine"),
+    (["--lookahead", "soon"], "--lookahead must be 'auto', 'none' or a duration in seconds, got 'soon'"),
+    (["--lookahead", "-0.1"], "--lookahead must be a positive, finite duration in seconds, got '-0.1'"),
+    (["--lookahead", "inf"], "--lookahead must be a positive, finite duration in seconds, got 'inf'"),
 ])
 def test_train_bad_options(tmp_path, args, fragment):
     rc, _, err = run_main(["train", "--case", "seed", *args, "--out", tmp_path / "o", "--quiet"])

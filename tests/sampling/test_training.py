@@ -27,19 +27,22 @@ def test_an_out_in_use_is_refused(tmp_path):
 
 
 def test_settings_that_depend_on_the_dimension():
-    """Below dimension 6 the seed case's settings; from 6 on fewer, larger rounds, a shorter last fit and,
-    up to 10, the along labels, which a system of several stages does not get (its later states are no
-    starts)."""
+    """Below dimension 6 the seed case's settings; from 6 on fewer, larger rounds, a shorter last fit, the
+    look ahead and, up to 10, the along labels, which a system of several stages does not get (its later
+    states are no starts), nor the look ahead."""
     import math
 
     from sampling.defaults import (
-        ALONG_TIMES, DEFAULT_BATCH, FINAL_EPOCHS, HIGH_DIM_BATCH, HIGH_DIM_FINAL_EPOCHS, defaults_for,
+        ALONG_TIMES, DEFAULT_BATCH, FINAL_EPOCHS, HIGH_DIM_BATCH, HIGH_DIM_FINAL_EPOCHS, HIGH_DIM_VAL_BAND, LOOKAHEAD,
+        VAL_BAND, defaults_for,
     )
 
     seed = defaults_for(solvers.seed_system())
-    assert seed == {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": ()}
+    assert seed == {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": None,
+                    "n_val_band": VAL_BAND}
     six = solvers.ODESystem(lambda t, x: -x, 6, [0.0] * 6, [-1.0] * 6, [1.0] * 6)
-    high = {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS, "along": ALONG_TIMES}
+    high = {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS, "along": ALONG_TIMES,
+            "lookahead": LOOKAHEAD, "n_val_band": HIGH_DIM_VAL_BAND}
     assert defaults_for(six) == high
     eight = solvers.PlantSystem(solvers.resolve_case(str(ROOT / "cases" / "three_strings.toml")))
     assert eight.dim == 8 and defaults_for(eight)["along"] == ALONG_TIMES
@@ -47,4 +50,5 @@ def test_settings_that_depend_on_the_dimension():
     assert defaults_for(twelve) == {**high, "along": ()}
     staged = SimpleNamespace(dim=8, n_stages=2)
     assert defaults_for(staged)["along"] == () and defaults_for(staged)["batch_size"] == HIGH_DIM_BATCH
+    assert defaults_for(staged)["lookahead"] is None
     assert all(0 < a <= 0.15 and math.isfinite(a) for a in ALONG_TIMES)
