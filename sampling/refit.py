@@ -7,7 +7,7 @@ import numpy as np
 from solvers.region.labels import ROA_HORIZON
 from surrogate import StabilitySurrogate
 
-from .defaults import CONFIDENCE, MAX_FALSE_STABLE
+from .defaults import CONFIDENCE, MAX_FALSE_STABLE, defaults_for
 from .evaluation import error_rates
 from .state import SOURCES
 from .store import StoredLabels, StoreError, answers
@@ -33,7 +33,7 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
                    seed: int = 0,
                    hidden: tuple[int, ...] = (48, 48, 48), epochs: int = 150,
                    max_false_stable: float = MAX_FALSE_STABLE,
-                   confidence: float | None = CONFIDENCE) -> tuple[StabilitySurrogate, dict]:
+                   confidence: float | None = CONFIDENCE, lookahead="auto") -> tuple[StabilitySurrogate, dict]:
     """Train a surrogate on a run's training rows; calibrate and score it on its validation rows.
 
     Parameters
@@ -60,6 +60,9 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
         Target false-stable rate of the conservative threshold [-].
     confidence : float or None
         Probability that the target holds on fresh points (None: on the validation rows).
+    lookahead : float, "auto" or None
+        The model's look ahead [s] (``StabilitySurrogate``'s ``lookahead``); ``"auto"``: what
+        ``roa train`` uses for the system (:func:`sampling.defaults.defaults_for`); None: none.
 
     Returns
     -------
@@ -74,8 +77,10 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
     if len(train) < 10 or train.label.all() or not train.label.any():
         raise StoreError(f"the store holds {len(train)} training labels of kind {kind} at horizon {label_horizon:g} s "
                          f"({int(train.label.sum())} stable): too few, or of one class only, to fit a model")
+    if isinstance(lookahead, str) and lookahead == "auto":
+        lookahead = defaults_for(system)["lookahead"]
     model = StabilitySurrogate(system, hidden=tuple(hidden), seed=seed, epochs=int(epochs), horizon=horizon,
-                               kind=kind, out_of_domain="ignore")
+                               kind=kind, out_of_domain="ignore", lookahead=lookahead)
     model.fit(train.z, train.label)
     summary = {"training_rows": len(train), "stable": int(train.label.sum()), "seed": seed, "epochs": int(epochs)}
     val = mine.select("validation")

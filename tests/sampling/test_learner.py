@@ -249,3 +249,16 @@ def test_replay_fits_the_rounds_on_new_points_and_a_sample_of_the_old(system, te
         assert fits[k] == new + min(n[k - 1], new), (k, fits, n)
     assert any(fits[k] < n[k] for k in range(1, len(fits) - 1))
     assert runs[0][0] == runs[1][0] and np.array_equal(runs[0][1], runs[1][1])
+
+
+def test_a_look_ahead_surrogate_learns_the_region_even_where_flows_blow_up(system, tmp_path):
+    """The template's look ahead reaches every fit and query of the loop; outside the unit circle the
+    flow blows up within the look ahead (r' = r (r^2 - 1)), which the model reads as far away."""
+    template = StabilitySurrogate(system, lookahead=0.3, hidden=(16, 16), n_members=3, epochs=30, seed=0)
+    learner = ActiveLearner(system, template, seed=0, workdir=tmp_path / "look", **KW)
+    model, _ = learner.run(label_budget=BUDGET, batch_size=BATCH)
+    assert model.lookahead_ == (0.3, 20)
+    assert accuracy(model, tlroa_r2(HORIZON)) > 0.97
+    again, _ = ActiveLearner(system, template, seed=0, workdir=tmp_path / "look", **KW).run(
+        label_budget=BUDGET, batch_size=BATCH)  # resumed from its checkpoint, the look ahead with it
+    np.testing.assert_array_equal(again.predict_proba(fresh_points(200)), model.predict_proba(fresh_points(200)))
