@@ -3,6 +3,18 @@
     python benchmarks/bench_dimension.py [--case cases/five_strings.toml] [--dims 4,6,8,12]
         [--budget 3000] [--batch-size 300] [--label-points 1000] [--reverse-rtol 1e-10]
         [--uniform-max 24000] [--islands] [--json out.json]
+    python benchmarks/bench_dimension.py --roa-train [--dims 4,6,8,12] [--compare REV] [--train-args ARGS]
+        [--json out.json]
+
+``--roa-train`` runs the README's command, ``roa train --case CASE --out DIR`` with its defaults,
+once per dimension: the seed case (d = 4), ``cases/three_strings.toml`` as two equivalents (d = 6)
+and as it is (d = 8), ``cases/five_strings.toml`` (d = 12), and reads each run's ``metrics.json``
+(its own test sets): band and uniform accuracy, stable points recognised as stable (band and
+uniform), verified queries sent to the solver (band and uniform), threshold, the false-stable
+bound, wall time, simulations, training points and the saved model's query rate (``predict_proba`` of
+100,000 uniform points on one thread, the model loaded with its system).  ``--compare REV`` runs the same commands
+from a git worktree of commit ``REV``, one after the other on the same machine, and prints both
+side by side; ``--train-args`` adds ``roa train`` options to this tree's runs only.
 
 The plant of ``--case`` (a network description with strings) is reduced to ``k`` equivalents
 (``d = 2 (k + 1)`` with the STATCOM); for each dimension, side by side:
@@ -159,6 +171,111 @@ def run_dimension(case_path, k: int, n_strings: int, args) -> dict:
     return out
 
 
+#: The case of each dimension for ``--roa-train``: (case argument, equivalents to set or None).
+TRAIN_CASES = {4: ("seed", None), 6: ("cases/three_strings.toml", 2), 8: ("cases/three_strings.toml", None),
+               12: ("cases/five_strings.toml", None)}
+
+
+def _train_case(tree: Path, dim: int, work: Path) -> str:
+    case, eq = TRAIN_CASES[dim]
+    if eq is None:
+        return case
+    text = (tree / case).read_text()
+    if 'equivalents = "each"' not in text:
+        raise SystemExit(f"{case} has no 'equivalents = \"each\"' line to set {eq} equivalents in")
+    p = work / f"d{dim}.toml"
+    p.write_text(text.replace('equivalents = "each"', f"equivalents = {eq}"))
+    return str(p)
+
+
+def roa_train_run(tree: Path, dim: int, work: Path, extra: tuple[str, ...] = ()) -> dict:
+    """``roa train`` of dimension ``dim`` with the code of ``tree`` (and the options ``extra``); the
+    figures of its metrics.json."""
+    import os
+    import subprocess
+    import sys
+
+    out = work / f"run-d{dim}"
+    cmd = [sys.executable, "-m", "sampling.cli", "train", "--case", _train_case(tree, dim, work), "--out", str(out),
+           "--quiet", *extra]
+    env = dict(os.environ, PYTHONPATH=str(tree), OMP_NUM_THREADS="1")
+    t = time.perf_counter()
+    res = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    if res.returncode:
+        raise SystemExit(f"roa train at d = {dim} in {tree} failed:\n{res.stderr[-2000:]}")
+    m = json.loads((out / "metrics.json").read_text())
+    query = ("import sys, time, numpy as np, torch; torch.set_num_threads(1); "
+             "from sampling.systems import load_with_labeller; m = load_with_labeller(sys.argv[1]); s = m.system; "
+             "z = np.random.default_rng(0).uniform(s.lower, s.upper, (100000, s.dim)); m.predict_proba(z[:1000]); "
+             "t = time.perf_counter(); m.predict_proba(z); print(len(z) / (time.perf_counter() - t))")
+    q = subprocess.run([sys.executable, "-c", query, str(out / "model.pt")], cwd=tree, env=env, capture_output=True,
+                       text=True, check=True)
+    band, uni = m["test"]["band"], m["test"]["uniform"]
+    return {"dimension": dim, "wall_s": wall, "band": band["at_0.5"]["accuracy"],
+            "uniform": uni["at_0.5"]["accuracy"],
+            "band_stable_recall": 1 - band["at_0.5"]["false_unstable_rate"],
+            "uniform_stable_recall": 1 - uni["at_0.5"]["false_unstable_rate"],
+            "verified_band": band["verified"]["fraction_verified"],
+            "verified_uniform": uni["verified"]["fraction_verified"],
+            "threshold": m["threshold"]["threshold"] if isinstance(m["threshold"], dict) else m["threshold"],
+            "band_false_stable_bound": band["at_threshold"]["false_stable_upper_95"],
+            "simulations": m["labels_used"], "training_points": m.get("training_points", m["labels_used"]),
+            "rounds": m.get("rounds"), "stopped": m.get("stopped"),
+            "queries_per_s": float(q.stdout.strip().splitlines()[-1])}
+
+
+def roa_train_table(args) -> None:
+    """``--roa-train``: the README's command per dimension, this tree and ``--compare REV`` side by side."""
+    import subprocess
+    import tempfile
+
+    dims = [int(v) for v in args.dims.split(",")]
+    bad = sorted(set(dims) - set(TRAIN_CASES))
+    if bad:
+        raise SystemExit(f"--roa-train knows dimensions {sorted(TRAIN_CASES)}, not {bad}")
+    with tempfile.TemporaryDirectory(prefix="bench-dim-") as tmp:
+        trees = [("this tree", ROOT)]
+        if args.compare:
+            rev = subprocess.run(["git", "rev-parse", "--short", args.compare], cwd=ROOT, capture_output=True,
+                                 text=True, check=True).stdout.strip()
+            wt = Path(tmp) / "compare"
+            subprocess.run(["git", "worktree", "add", "--detach", str(wt), rev], cwd=ROOT, capture_output=True,
+                           check=True)
+            trees.append((rev, wt))
+        results = {}
+        try:
+            for name, tree in trees:
+                for dim in dims:
+                    work = Path(tmp) / name.replace(" ", "-")
+                    work.mkdir(exist_ok=True)
+                    r = roa_train_run(tree, dim, work, tuple(args.train_args.split()) if name == "this tree" else ())
+                    results[(name, dim)] = r
+                    print(f"  {name}, d = {dim}: band {100 * r['band']:.2f} % in {r['wall_s']:.0f} s", flush=True)
+        finally:
+            if args.compare:
+                subprocess.run(["git", "worktree", "remove", "--force", str(wt)], cwd=ROOT, capture_output=True)
+    pct = lambda v: f"{100 * v:.2f} %"  # noqa: E731
+    rows = [("band accuracy (+-2 % of the domain)", "band", pct), ("uniform accuracy", "uniform", pct),
+            ("band stable points called stable", "band_stable_recall", pct),
+            ("uniform stable points called stable", "uniform_stable_recall", pct),
+            ("verified: band sent to the solver", "verified_band", pct),
+            ("verified: uniform sent to the solver", "verified_uniform", pct),
+            ("conservative threshold", "threshold", lambda v: f"{v:.3f}"),
+            ("band false-stable bound at it (95 %)", "band_false_stable_bound", pct),
+            ("wall time of roa train [s]", "wall_s", lambda v: f"{v:.0f}"),
+            ("simulations (labels budget)", "simulations", str), ("training points", "training_points", str),
+            ("queries/s, one thread (predict_proba)", "queries_per_s", lambda v: f"{v:,.0f}")]
+    cols = [(name, d) for d in dims for name, _ in trees]
+    w = 40
+    print(f"\nroa train --case CASE --out DIR (defaults), {', '.join(f'd = {d}: {TRAIN_CASES[d][0]}' for d in dims)}")
+    print(f"{'':{w}s}" + "".join(f"{f'd={d} {n}':>22s}" for n, d in cols))
+    for label, key, fmt in rows:
+        print(f"{label:{w}s}" + "".join(f"{fmt(results[c][key]):>22s}" for c in cols))
+    if args.json:
+        Path(args.json).write_text(json.dumps([{"tree": n, **results[(n, d)]} for n, d in cols], indent=2))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", default=str(ROOT / "cases" / "five_strings.toml"))
@@ -172,9 +289,16 @@ def main() -> None:
     ap.add_argument("--reverse-rtol", type=float, default=None, help="rtol = atol of the reverse-time runs")
     ap.add_argument("--uniform-max", type=int, default=24000, help="largest uniform sample (doubling from the budget)")
     ap.add_argument("--islands", action="store_true", help="islands on 2-D/3-D slices at dimension 8")
+    ap.add_argument("--roa-train", action="store_true", help="the README's roa train per dimension (see above)")
+    ap.add_argument("--compare", default=None, metavar="REV", help="with --roa-train: also run commit REV's code")
+    ap.add_argument("--train-args", default="", metavar="ARGS",
+                    help="with --roa-train: more roa train options for this tree's runs (e.g. '--lookahead 0.3')")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     torch.set_num_threads(1)
+    if args.roa_train:
+        roa_train_table(args)
+        return
 
     d = read_case_dict(args.case)
     desc = parse_description(d, Path(args.case).name)

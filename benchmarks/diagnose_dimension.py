@@ -17,7 +17,8 @@ solver labels (``solvers.label_details``, the defaults of ``roa train``):
 * band accuracy of the surrogate as ``roa train`` configures it (one cold fit of 60 epochs, 5
   members of 48x48x48) on uniform data alone and on uniform + band data, with its accuracy on
   its own band training points (the generalisation gap), and of k-nearest-neighbour classifiers
-  (k = 1, 5) on the same data;
+  (k = 1, 5) on the same data; on uniform + band data also with the networks reading each point
+  as the plant's state after ``sampling.defaults.LOOKAHEAD`` (``StabilitySurrogate``'s ``lookahead``);
 * when stable trajectories enter the initial region: if none enters late in the horizon (after
   0.75 T), the time limit binds nowhere and the time-limited region is the region of attraction
   inside the domain (a time-to-region target then says little about the boundary);
@@ -36,7 +37,7 @@ import numpy as np
 import torch
 
 from sampling import band_test_set, uniform_points
-from sampling.defaults import TRAIN_BATCH_SIZE, TRAIN_HIDDEN
+from sampling.defaults import LOOKAHEAD, TRAIN_BATCH_SIZE, TRAIN_HIDDEN
 from solvers import PlantSystem, label_details, lyapunov_ellipsoid, resolve_case
 from surrogate import StabilitySurrogate
 
@@ -107,8 +108,11 @@ def main(argv=None) -> dict:
                            "p95": float(np.percentile(entry, 95)), "max": float(entry.max()),
                            "share_after_0.75T": float((entry > 0.75 * T).mean())}
     fits = {}
-    for name, z, y in (("uniform", zu, yu), ("uniform+band", np.vstack([zu, band.z]), np.r_[yu, band.y])):
-        m = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, out_of_domain="ignore")
+    zb, yb = np.vstack([zu, band.z]), np.r_[yu, band.y]
+    for name, z, y, look in (("uniform", zu, yu, None), ("uniform+band", zb, yb, None),
+                             (f"uniform+band, lookahead {LOOKAHEAD} s", zb, yb, LOOKAHEAD)):
+        m = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, out_of_domain="ignore",
+                               lookahead=look)
         t = time.perf_counter()
         m.fit(z, y)
         row = {"fit_s": round(time.perf_counter() - t, 1),
