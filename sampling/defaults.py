@@ -59,9 +59,9 @@ HIGH_DIM_FINAL_EPOCHS = 40
 LOOKAHEAD = 0.3
 #: Band validation points of the learner (patience, threshold and verification margin).
 VAL_BAND = 1000
-#: The same from :data:`HIGH_DIM` on: a surrogate right on 99.6 % of band points errs on too few of 1,000
-#: to place the verification margin (at most 0.05 % wrong: none of 1,000, two of 4,000); at d = 8
-#: 1,000 left every verified query to the solver, 4,000 about half of the band's and 2 % of uniform.
+#: The same from :data:`HIGH_DIM` on: the verification margin may leave at most 0.05 % of answers wrong,
+#: none of 1,000 points and two of 4,000, and a surrogate right on 99.6 % of band points errs on few
+#: (d = 8 with 4,000: about half of the band's and 2 % of uniform verified queries go to the solver).
 HIGH_DIM_VAL_BAND = 4000
 
 

@@ -183,7 +183,8 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             "horizon_s": horizon, "label_horizon_s": learner.label_horizon, "seed": seed, "label_budget": budget,
             "batch_size": batch_size, "final_epochs": final_epochs,
             "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
-            "along_s": list(learner.along), "lookahead_s": lookahead, "training_points": int(history.rounds[-1]["n_points"]),
+            "along_s": list(learner.along), "lookahead_s": lookahead,
+            "training_points": int(history.rounds[-1]["n_points"]),
             "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
             "history": history.to_dict(),
         }

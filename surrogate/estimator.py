@@ -278,7 +278,8 @@ class StabilitySurrogate(BaseEstimator):
         """
         self._check_params()
         if self.lookahead is not None and self.system is None:
-            raise ValueError("lookahead needs the system whose flow it follows: StabilitySurrogate(system, lookahead=...)")
+            raise ValueError("lookahead needs the system whose flow it follows: "
+                             "StabilitySurrogate(system, lookahead=...)")
         warm = bool(warm_start) and hasattr(self, "members_")
         if warm:
             self._check_warm_compatible()
@@ -361,7 +362,8 @@ class StabilitySurrogate(BaseEstimator):
         arch = (n_in, tuple(int(h) for h in self.hidden), int(self.n_members), self.activation)
         now = None if self.lookahead is None else (float(self.lookahead), int(self.lookahead_steps))
         if now != self.lookahead_:
-            raise ValueError(f"warm_start needs the fitted lookahead {self.lookahead_}, but the parameters now say {now}")
+            raise ValueError(f"warm_start needs the fitted lookahead {self.lookahead_}, "
+                             f"but the parameters now say {now}")
         if arch != (ens.n_in, ens.hidden, ens.n_members, ens.activation):
             raise ValueError(
                 f"warm_start needs the fitted architecture (inputs, hidden, n_members, activation) = "

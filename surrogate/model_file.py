@@ -252,7 +252,8 @@ def describe_model(est) -> dict:
                 f"; periodic coordinates {sorted(est.periodic_)} as sine and cosine of their phase"
                 if getattr(est, "periodic_", None) else "") + (
                 f"; the system's integration state after a {est.lookahead_[0]:g} s look ahead "
-                f"({est.lookahead_[1]} RK4 steps) in place of the point" if getattr(est, "lookahead_", None) else "") + (
+                f"({est.lookahead_[1]} RK4 steps) in place of the point"
+                if getattr(est, "lookahead_", None) else "") + (
                 f"; Fourier features, {est.fourier_} octaves" if getattr(est, "fourier_", 0) else ""),
         },
     }

@@ -1,7 +1,8 @@
 """``roa train``: the stability surrogate of a case by active learning.
 
     roa train --case seed|CASE.toml [--system pre-fault|post-fault] [--budget N] [--batch-size B] [--baseline]
-              [--along auto|none|T1,T2,...] [--lookahead auto|none|S] [--replay R] [--executor local|processes[=N]|dask[=ADDRESS]]
+              [--along auto|none|T1,T2,...] [--lookahead auto|none|S] [--replay R]
+              [--executor local|processes[=N]|dask[=ADDRESS]]
               [--store STORE] [--run NAME] --out DIR
 
 ``--system post-fault`` trains the surrogate of the case's post-fault plant
@@ -116,32 +117,29 @@ def run(args) -> int:
 
 def _lookahead(text):
     """``--lookahead``: "auto" (the default), "none", or a positive duration [s]."""
-    if text is None or text == "auto":
-        return "auto"
-    if text == "none":
-        return None
-    try:
-        v = float(text)
-    except ValueError:
-        raise CLIError(f"--lookahead must be 'auto', 'none' or a duration in seconds, got {text!r}") from None
-    if not 0 < v < float("inf"):
-        raise CLIError(f"--lookahead must be a positive, finite duration in seconds, got {text!r}")
-    return v
+    return _seconds("--lookahead", text, many=False)
 
 
 def _along(text):
     """``--along``: "auto" (the default), "none", or comma-separated positive times [s]."""
+    return _seconds("--along", text, many=True)
+
+
+def _seconds(option: str, text, *, many: bool):
+    """An option that takes "auto", "none", or positive times [s]: one, or comma-separated where ``many``."""
     if text is None or text == "auto":
         return "auto"
     if text == "none":
         return None
+    what = "comma-separated times in seconds" if many else "a duration in seconds"
     try:
-        times = [float(v) for v in text.split(",")]
+        times = [float(v) for v in (text.split(",") if many else [text])]
     except ValueError:
-        raise CLIError(f"--along must be 'auto', 'none' or comma-separated times in seconds, got {text!r}") from None
+        raise CLIError(f"{option} must be 'auto', 'none' or {what}, got {text!r}") from None
     if not all(0 < v < float("inf") for v in times):
-        raise CLIError(f"--along times must be positive and finite seconds, got {text!r}")
-    return times
+        raise CLIError(f"{option} times must be positive and finite seconds, got {text!r}" if many else
+                       f"{option} must be a positive, finite duration in seconds, got {text!r}")
+    return times if many else times[0]
 
 
 def add_parser(subparsers):

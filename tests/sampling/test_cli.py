@@ -201,7 +201,8 @@ def test_query_a_lookahead_model_rebuilds_its_system(seed_system, tmp_path):
     """A model that reads states a flow ahead answers `roa query` through the plant case it records."""
     rng = np.random.default_rng(0)
     z = rng.uniform(seed_system.lower, seed_system.upper, (64, seed_system.dim))
-    m = StabilitySurrogate(seed_system, lookahead=0.3, hidden=(4,), n_members=2, epochs=1).fit(z, np.arange(64) % 2 == 0)
+    m = StabilitySurrogate(seed_system, lookahead=0.3, hidden=(4,), n_members=2, epochs=1)
+    m.fit(z, np.arange(64) % 2 == 0)
     path = m.save(tmp_path / "look.pt")
     csv = tmp_path / "pts.csv"
     np.savetxt(csv, z[:5], delimiter=",")
