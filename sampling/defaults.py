@@ -72,7 +72,10 @@ def defaults_for(system) -> dict:
     Below dimension :data:`HIGH_DIM`: :data:`DEFAULT_BATCH`, :data:`FINAL_EPOCHS` and no along
     labels (the seed case's figures).  From it on: :data:`HIGH_DIM_BATCH` and
     :data:`HIGH_DIM_FINAL_EPOCHS`, and up to :data:`ALONG_MAX_DIM` :data:`ALONG_TIMES` where the
-    system has one stage (the states passed in a later stage are no starts of the same system).
+    system has one stage (the states passed in a later stage are no starts of the same system);
+    from it on also :data:`LOOKAHEAD` where the system has one stage, and :data:`HIGH_DIM_VAL_BAND`
+    band validation points (below: none and :data:`VAL_BAND`).  Measured side by side with the
+    settings before the look ahead: ``benchmarks/bench_dimension.py --roa-train``.
     """
     if system.dim < HIGH_DIM:
         return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": None,
