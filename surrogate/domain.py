@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 __all__ = ["as_vector", "as_box", "domain_of", "as_periodic", "points_in_box", "to_unit_box", "network_inputs",
-           "n_network_inputs", "check_lookahead", "look_ahead", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR", "FAR_STATE"]
+           "n_network_inputs", "look_ahead", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR", "FAR_STATE"]
 
 #: The most octaves of Fourier features (:func:`network_inputs`): 2^16 pi x keeps 7 bits of a float32 x.
 MAX_OCTAVES = 16
@@ -228,20 +228,6 @@ def network_inputs(t: torch.Tensor, center: torch.Tensor, inv_half: torch.Tensor
 
 #: Where a look ahead whose flow overflowed puts the state: far outside any box (then clamped).
 FAR_STATE = 1e300
-
-
-def check_lookahead(lookahead, steps, system) -> None:
-    """A model's ``lookahead`` [s] (None or > 0) and ``lookahead_steps`` (>= 1), and a system that has one."""
-    if lookahead is None:
-        return
-    if isinstance(lookahead, bool) or not isinstance(lookahead, (int, float, np.number)) or not (
-            math.isfinite(lookahead) and lookahead > 0):
-        raise ValueError(f"lookahead must be a duration [s] > 0 or None, got {lookahead!r}")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise ValueError(f"lookahead_steps must be a positive integer, got {steps!r}")
-    if system is not None and not hasattr(system, "lookahead_state"):
-        raise ValueError(f"lookahead needs a system with lookahead_state (an ODESystem); {type(system).__name__} "
-                         "has none")
 
 
 def look_ahead(system, t: torch.Tensor, lookahead: tuple[float, int], n_inputs: int, chunk: int) -> torch.Tensor:

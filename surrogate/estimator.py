@@ -31,7 +31,7 @@ from sklearn.base import BaseEstimator
 from .domain import OUT_OF_DOMAIN, as_periodic, domain_of, look_ahead, n_network_inputs, network_inputs, points_in_box
 from .ensemble import DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
 from .model_file import FILE_FORMAT, describe_model, load_model, save_model
-from .params import as_weights, check_params
+from .params import as_weights, check_params, lookahead_of
 from .threshold import ThresholdResult, as_labels, check_threshold, conservative_threshold
 from .verify import as_margin, resolve_verifier, verification_margin, verified_labels
 
@@ -193,7 +193,7 @@ class StabilitySurrogate(BaseEstimator):
         self.fingerprint_ = getattr(sys_, "fingerprint", None) if sys_ is not None else None
         self.periodic_ = as_periodic(self.periodic, dim)
         self.fourier_ = int(self.fourier)  # the octaves the networks are built for, fixed with them
-        self.lookahead_ = None if self.lookahead is None else (float(self.lookahead), int(self.lookahead_steps))
+        self.lookahead_ = lookahead_of(self)
         if self.lookahead_ is not None and self.periodic_:
             raise ValueError("lookahead reads the integration state, whose coordinates are not the points' own: "
                              "it does not take periodic coordinates")
@@ -276,10 +276,7 @@ class StabilitySurrogate(BaseEstimator):
             ``self``.  Any earlier calibration is dropped (``threshold_ = None``): the model
             changed, so recalibrate.
         """
-        self._check_params()
-        if self.lookahead is not None and self.system is None:
-            raise ValueError("lookahead needs the system whose flow it follows: "
-                             "StabilitySurrogate(system, lookahead=...)")
+        check_params(self, fit=True)
         warm = bool(warm_start) and hasattr(self, "members_")
         if warm:
             self._check_warm_compatible()
@@ -305,14 +302,12 @@ class StabilitySurrogate(BaseEstimator):
 
         n_fits = getattr(self, "n_fits_", 0) if warm else 0
         if not warm:
-            self.members_ = MLPEnsemble(
-                n_network_inputs(self.n_inputs_, len(self.periodic_), self.fourier_), tuple(self.hidden),
-                int(self.n_members), self.activation,
-                seed=int(self.seed),
-            )
+            self.members_ = MLPEnsemble(n_network_inputs(self.n_inputs_, len(self.periodic_), self.fourier_),
+                                        tuple(self.hidden), int(self.n_members), self.activation, seed=int(self.seed))
+        x = self._scale(zt)  # the networks' inputs, once (a look ahead is a flow of every point)
         history = train_ensemble(
             self.members_,
-            self._scale(zt),
+            x,
             torch.from_numpy(stable.astype(np.float32)),
             sample_weight=w,
             x_val=x_val,
@@ -340,13 +335,13 @@ class StabilitySurrogate(BaseEstimator):
             "epochs_run": history["epochs"],
             "seconds": round(history["seconds"], 4),
             "final_train_loss": history["train_loss"][-1],
-            "train_accuracy": self.score(zt, stable, out_of_domain="ignore"),
+            "train_accuracy": self._accuracy(x, stable),
         }
         if x_val is not None:
             training["n_val"] = int(yv.numel())
             training["best_val_loss"] = history["best_val_loss"]
             training["best_epoch"] = history["best_epoch"]
-            training["val_accuracy"] = self.score(zv, yv_np, out_of_domain="ignore")
+            training["val_accuracy"] = self._accuracy(x_val, yv_np)
         meta = dict(getattr(self, "metadata_", {})) if warm else {}
         meta.update(self._describe())
         meta["training"] = training
@@ -356,14 +351,17 @@ class StabilitySurrogate(BaseEstimator):
         self.metadata_ = meta
         return self
 
+    def _accuracy(self, x: torch.Tensor, y: np.ndarray) -> float:
+        """:meth:`score` at 0.5 on the networks' inputs ``x`` (what :meth:`fit` already made of its points)."""
+        return float(np.mean((self.members_.mean_proba(x, int(self.chunk_size)).numpy() >= 0.5) == y))
+
     def _check_warm_compatible(self) -> None:
         ens = self.members_
         n_in = n_network_inputs(self.n_inputs_, len(self.periodic_), int(self.fourier))
         arch = (n_in, tuple(int(h) for h in self.hidden), int(self.n_members), self.activation)
-        now = None if self.lookahead is None else (float(self.lookahead), int(self.lookahead_steps))
-        if now != self.lookahead_:
-            raise ValueError(f"warm_start needs the fitted lookahead {self.lookahead_}, "
-                             f"but the parameters now say {now}")
+        if lookahead_of(self) != self.lookahead_:
+            raise ValueError(f"warm_start needs the fitted lookahead {self.lookahead_}, but the parameters now say "
+                             f"{lookahead_of(self)}")
         if arch != (ens.n_in, ens.hidden, ens.n_members, ens.activation):
             raise ValueError(
                 f"warm_start needs the fitted architecture (inputs, hidden, n_members, activation) = "

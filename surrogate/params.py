@@ -7,14 +7,15 @@ import math
 import numpy as np
 import torch
 
-from .domain import MAX_OCTAVES, OUT_OF_DOMAIN, check_lookahead
+from .domain import MAX_OCTAVES, OUT_OF_DOMAIN
 from .ensemble import ACTIVATIONS
 
-__all__ = ["check_params", "as_weights"]
+__all__ = ["check_params", "check_lookahead", "lookahead_of", "as_weights"]
 
 
-def check_params(est) -> None:
-    """Every hyperparameter of the :class:`~surrogate.estimator.StabilitySurrogate` ``est``, checked."""
+def check_params(est, *, fit: bool = False) -> None:
+    """Every hyperparameter of the :class:`~surrogate.estimator.StabilitySurrogate` ``est``, checked; with
+    ``fit``, also what fitting needs beyond them (a look ahead's system; a loaded model may lack it)."""
     if est.out_of_domain not in OUT_OF_DOMAIN:
         raise ValueError(f"out_of_domain must be one of {OUT_OF_DOMAIN}, got {est.out_of_domain!r}")
     if est.activation not in ACTIVATIONS:
@@ -29,6 +30,8 @@ def check_params(est) -> None:
             0 <= est.fourier <= MAX_OCTAVES):  # beyond, 2^k pi x has no float32 digits left
         raise ValueError(f"fourier must be a whole number of octaves in 0..{MAX_OCTAVES}, got {est.fourier!r}")
     check_lookahead(est.lookahead, est.lookahead_steps, est.system)
+    if fit and est.lookahead is not None and est.system is None:
+        raise ValueError("lookahead needs the system whose flow it follows: StabilitySurrogate(system, lookahead=...)")
     hidden = tuple(est.hidden)
     if not hidden or any(int(h) != h or h < 1 for h in hidden):
         raise ValueError(f"hidden must be a non-empty tuple of positive widths, got {est.hidden!r}")
@@ -36,6 +39,25 @@ def check_params(est) -> None:
         raise ValueError(f"lr must be positive, got {est.lr!r}")
     if not (est.weight_decay >= 0 and math.isfinite(est.weight_decay)):
         raise ValueError(f"weight_decay must be >= 0, got {est.weight_decay!r}")
+
+
+def check_lookahead(lookahead, steps, system) -> None:
+    """A model's ``lookahead`` [s] (None or > 0) and ``lookahead_steps`` (>= 1), and a system that has one."""
+    if lookahead is None:
+        return
+    if isinstance(lookahead, bool) or not isinstance(lookahead, (int, float, np.number)) or not (
+            math.isfinite(lookahead) and lookahead > 0):
+        raise ValueError(f"lookahead must be a duration [s] > 0 or None, got {lookahead!r}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"lookahead_steps must be a positive integer, got {steps!r}")
+    if system is not None and not hasattr(system, "lookahead_state"):
+        raise ValueError(f"lookahead needs a system with lookahead_state (an ODESystem); {type(system).__name__} "
+                         "has none")
+
+
+def lookahead_of(est) -> tuple[float, int] | None:
+    """``est``'s look ahead as ``(duration [s], RK4 steps)``, None without one."""
+    return None if est.lookahead is None else (float(est.lookahead), int(est.lookahead_steps))
 
 
 def as_weights(sample_weight, n: int) -> torch.Tensor | None:
