@@ -249,7 +249,10 @@ class PlantFamily(PlantSystem):
         return self.member_of(z) * self.n_stages + torch.as_tensor(stage, dtype=torch.long).expand(z.shape[0])
 
     def _check_stage(self, stage):
-        """A stage argument of the public maps, refused outside ``0 .. n_stages - 1`` (another member's inputs)."""
+        """A stage argument of the public maps, refused outside ``0 .. n_stages - 1`` (another member's inputs);
+        None passes (the map's default)."""
+        if stage is None:
+            return None
         st = torch.as_tensor(stage, dtype=torch.long)
         if bool(((st < 0) | (st >= self.n_stages)).any()):
             raise ValueError(f"stage must lie in 0..{self.n_stages - 1}, got {stage!r}")
@@ -281,7 +284,7 @@ class PlantFamily(PlantSystem):
     def zeta(self, z, t=0.0, stage=None) -> torch.Tensor:
         """Each point's PI integrator states with its member's inputs [rad/s], ``(batch, n)``."""
         zz = self.check_z(z)
-        tt, st = self._stage_rows(zz.shape[0], t, None if stage is None else self._check_stage(stage))
+        tt, st = self._stage_rows(zz.shape[0], t, self._check_stage(stage))
         cols = self.to_state(zz)[:, :-1].T.contiguous()
         n = self.n
         return torch.stack(self._zeta_cols(cols[:n], list(cols[n:]), tt, self._code(zz, st)), dim=1)
@@ -292,7 +295,7 @@ class PlantFamily(PlantSystem):
         ze = torch.as_tensor(zeta, dtype=DTYPE).reshape(-1, self.n)
         if th.shape != ze.shape:
             raise ValueError(f"theta has shape {tuple(th.shape)}, zeta {tuple(ze.shape)}")
-        tt, st = self._stage_rows(th.shape[0], t, None if stage is None else self._check_stage(stage))
+        tt, st = self._stage_rows(th.shape[0], t, self._check_stage(stage))
         v = torch.as_tensor(member, dtype=torch.long).reshape(-1).expand(th.shape[0])
         if bool(((v < 0) | (v >= self.n_members)).any()):
             raise ValueError(f"member must lie in 0..{self.n_members - 1}, got {member!r}")

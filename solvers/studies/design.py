@@ -485,9 +485,10 @@ def study(spec, *, executor=None, progress=None, checkpoint=None) -> StudyTable:
             continue
         except ValueError as exc:
             raise StudyError(f"study {s.name!r}, point {i} ({s.where(pts[i])}): {exc}") from None
-        if settle_time(sc.post_fault) >= s.horizon:
+        settle = settle_time(sc.post_fault)
+        if settle >= s.horizon:
             raise StudyError(f"study {s.name!r}, point {i} ({s.where(pts[i])}): its post-fault inputs become constant "
-                             f"{settle_time(sc.post_fault):.6g} s after clearing, not before the horizon of "
+                             f"{settle:.6g} s after clearing, not before the horizon of "
                              f"{s.horizon:g} s: shorten the ramp or lengthen [clearing] horizon")
         scenarios.append(sc)
         messages.append("")
