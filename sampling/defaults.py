@@ -2,7 +2,7 @@
 
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "TRAIN_BATCH_SIZE", "ROUND_EPOCHS", "FINAL_EPOCHS",
            "SYSTEMS", "DEFAULT_KIND", "MAX_FALSE_STABLE", "CONFIDENCE", "ALONG_TIMES", "HIGH_DIM", "ALONG_MAX_DIM",
-           "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "LOOKAHEAD", "VAL_BAND", "HIGH_DIM_VAL_BAND", "defaults_for"]
+           "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "LOOKAHEAD", "VAL_BAND", "HIGH_DIM_VAL_BAND", "defaults_for", "resolve_auto"]
 
 #: Training labels of ``roa train`` (forward runs + reverse runs).
 DEFAULT_BUDGET = 20000
@@ -85,3 +85,8 @@ def defaults_for(system) -> dict:
     return {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS,
             "along": ALONG_TIMES if along else (), "lookahead": LOOKAHEAD if one_stage else None,
             "n_val_band": HIGH_DIM_VAL_BAND}
+
+
+def resolve_auto(value, default):
+    """``default`` where ``value`` is the string ``"auto"`` (an option left to :func:`defaults_for`), else ``value``."""
+    return default if isinstance(value, str) and value == "auto" else value

@@ -7,7 +7,7 @@ import numpy as np
 from solvers.region.labels import ROA_HORIZON
 from surrogate import StabilitySurrogate
 
-from .defaults import CONFIDENCE, MAX_FALSE_STABLE, defaults_for
+from .defaults import CONFIDENCE, MAX_FALSE_STABLE, defaults_for, resolve_auto
 from .evaluation import error_rates
 from .state import SOURCES
 from .store import StoredLabels, StoreError, answers
@@ -77,8 +77,7 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
     if len(train) < 10 or train.label.all() or not train.label.any():
         raise StoreError(f"the store holds {len(train)} training labels of kind {kind} at horizon {label_horizon:g} s "
                          f"({int(train.label.sum())} stable): too few, or of one class only, to fit a model")
-    if isinstance(lookahead, str) and lookahead == "auto":
-        lookahead = defaults_for(system)["lookahead"]
+    lookahead = resolve_auto(lookahead, defaults_for(system)["lookahead"])
     model = StabilitySurrogate(system, hidden=tuple(hidden), seed=seed, epochs=int(epochs), horizon=horizon,
                                kind=kind, out_of_domain="ignore", lookahead=lookahead)
     model.fit(train.z, train.label)

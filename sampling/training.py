@@ -19,7 +19,7 @@ import numpy as np
 
 from .defaults import (
     CONFIDENCE, DEFAULT_BUDGET, DEFAULT_KIND, MAX_FALSE_STABLE, ROUND_EPOCHS,
-    TRAIN_BATCH_SIZE, TRAIN_HIDDEN, defaults_for,
+    TRAIN_BATCH_SIZE, TRAIN_HIDDEN, defaults_for, resolve_auto,
 )
 
 __all__ = ["TrainResult", "train_system", "train_case", "VERIFY_MAX_ERROR", "TEST_POINTS"]
@@ -147,8 +147,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
     with guard:
         t0 = time.perf_counter()
         auto = defaults_for(system)
-        along, lookahead = (auto[k] if isinstance(v, str) and v == "auto" else v
-                            for k, v in (("along", along), ("lookahead", lookahead)))
+        along, lookahead = resolve_auto(along, auto["along"]), resolve_auto(lookahead, auto["lookahead"])
         template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, seed=seed,
                                       out_of_domain="ignore", lookahead=lookahead)
         run_name = f"{kind}-T{horizon:g}-seed{seed}" if run_name is None else run_name  # '' is refused by the store
