@@ -12,7 +12,14 @@ plain ensemble at its threshold and for ``predict(z, verify=True)`` with the mod
 * the label noise near the boundary: band points relabelled at a tight tolerance (1e-9), and the
   plain ensemble's band accuracy against those labels (what limits band accuracy, issue 10).
 
-Run: ``python benchmarks/bench_verify.py [--model runs/seed/model.pt] [--queries 200000]``.
+With ``--slack-sweep N``, it instead chooses the margin afresh on the first N band points (as
+``roa train`` does on its band validation points, :func:`surrogate.verify.verification_margin`)
+and prints, for each slack (in log-odds, and as the former fixed share of p), the unsure interval
+of p and, on the other band points and on the uniform ones, the share sent to the solver and the
+verified accuracy.
+
+Run: ``python benchmarks/bench_verify.py [--model runs/seed/model.pt] [--queries 200000]``, or
+``python benchmarks/bench_verify.py --model runs/d8/model.pt --band 20000 --slack-sweep 4000``.
 """
 
 from __future__ import annotations
@@ -31,7 +38,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout thi
 from sampling.evaluation import band_test_set, uniform_test_set  # noqa: E402
 from sampling.systems import labeller_for_model, load_with_labeller  # noqa: E402
 from sampling.metrics import false_stable_bound  # noqa: E402
-from surrogate.verify import as_margin  # noqa: E402
+from surrogate.verify import as_margin, unsure, verification_margin  # noqa: E402
+
+LOG_ODDS_SLACKS = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0)
+P_SLACKS = (0.05, 0.1, 0.15)  # the margin's former slack, a share of p added to each side
 
 
 def main() -> None:
@@ -43,6 +53,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=123)
     ap.add_argument("--margin", type=float, nargs="+", default=None,
                     help="verification margin, one number or below and above the threshold (default: the model's)")
+    ap.add_argument("--slack-sweep", type=int, default=None, metavar="N",
+                    help="choose the margin on the first N band points for several slacks; score on the rest")
+    ap.add_argument("--max-error", type=float, default=0.0005,
+                    help="with --slack-sweep: allowed share of wrong answers on the N points")
     args = ap.parse_args()
     torch.set_num_threads(1)
 
@@ -55,6 +69,8 @@ def main() -> None:
     sets = {"uniform": uniform_test_set(label_fn, system.lower, system.upper, args.uniform, rng),
             "band": band_test_set(label_fn, system.lower, system.upper, args.band, rng)}
 
+    if args.slack_sweep is not None:
+        return _slack_sweep(model, sets, thr, args.slack_sweep, args.max_error)
     below, above = model.verify_margin_
     print(f"model {args.model}: threshold {thr:.4g}, verified where {thr - below:.4g} < p < {thr + above:.4g}; "
           f"{torch.get_num_threads()} thread, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}\n")
@@ -98,6 +114,33 @@ def main() -> None:
     print(f"  plain ensemble band accuracy at 0.5: {100 * (p05 == band.y).mean():.2f} % against the default labels, "
           f"{100 * (p05 == y_tight).mean():.2f} % against the tight ones (at the threshold: "
           f"{100 * (plain == band.y).mean():.2f} / {100 * (plain == y_tight).mean():.2f} %)")
+
+
+def _slack_sweep(model, sets, thr: float, n_val: int, max_error: float) -> None:
+    """Margins chosen on ``n_val`` band points with each slack, scored on the remaining band and uniform points."""
+    band, uni = sets["band"], sets["uniform"]
+    if not 0 < n_val < len(band.y):
+        raise SystemExit(f"--slack-sweep takes 0 < N < --band ({len(band.y)}), got {n_val}")
+    pb = model.predict_proba(band.z, out_of_domain="ignore")
+    pu = model.predict_proba(uni.z, out_of_domain="ignore")
+    pv, yv, pt, yt = pb[:n_val], band.y[:n_val], pb[n_val:], band.y[n_val:]
+    raw = verification_margin(pv, yv, thr, max_error)
+    print(f"threshold {thr:.4g}; margin chosen on {n_val} band points (at most {100 * max_error:g} % wrong), "
+          f"scored on {len(yt)} other band points and {len(uni.y)} uniform points\n")
+    head = f"{'slack':>18}{'p from':>10}{'p to':>10}{'band to solver':>16}{'band acc. [%]':>15}" \
+           f"{'wrong':>7}{'uniform to solver':>19}{'uniform acc. [%]':>18}"
+    print(head)
+    print("-" * len(head))
+    rows = [(f"{s:g} log-odds", verification_margin(pv, yv, thr, max_error, s)) for s in LOG_ODDS_SLACKS]
+    rows += [(f"{s:g} of p", raw if raw == (0.0, 0.0) else (raw[0] + s, raw[1] + s)) for s in P_SLACKS]
+    for name, m in rows:
+        cells = []
+        for p, y in ((pt, yt), (pu, uni.y)):
+            sent = unsure(p, thr, m)
+            pred = np.where(sent, y, p >= thr)
+            cells.append((100 * sent.mean(), 100 * (pred == y).mean(), int((pred != y).sum())))
+        (sb, ab, wb), (su, au, _) = cells
+        print(f"{name:>18}{thr - m[0]:>10.4g}{thr + m[1]:>10.6g}{sb:>15.2f}%{ab:>15.3f}{wb:>7}{su:>18.2f}%{au:>18.3f}")
 
 
 if __name__ == "__main__":

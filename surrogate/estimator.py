@@ -520,7 +520,7 @@ class StabilitySurrogate(BaseEstimator):
         return result
 
     def calibrate_verification(self, z_val, y_val, max_error: float = 0.0005,
-                               slack: float = 0.15) -> tuple[float, float]:
+                               slack: float = 3.0) -> tuple[float, float]:
         """Set ``verify_margin_`` from held-out labelled points (:func:`surrogate.verify.verification_margin`).
 
         Parameters
@@ -532,9 +532,11 @@ class StabilitySurrogate(BaseEstimator):
         max_error : float
             Allowed share of wrong verified answers on these points [-].
         slack : float
-            Added to both sides of the narrowest such margin [-].  On the seed case (1,000 band
-            validation points) 0.1 left 99.875 % band accuracy on 4,000 fresh band points and
-            0.15 99.925 %, sending 11.3 % of band and 0.71 % of uniform points to the solver.
+            Widening of both edges of the narrowest such margin, in log-odds [-] (3: a factor of 20 in
+            the odds).  Chosen on 4,000 band points of ``roa train``'s models, scored on 16,000 fresh
+            ones (``benchmarks/bench_verify.py --band 20000 --slack-sweep 4000``): 99.987 % right with
+            26.2 % sent to the solver at d = 4, 99.925 % with 1.8 % at d = 8, 99.925 % with 11.4 % at
+            d = 12; 0.15 added to p, the former slack, sent 63 %, 50 % and 100 %.
 
         Returns
         -------

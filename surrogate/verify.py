@@ -14,8 +14,10 @@ solver: the caller hands the callable in (:meth:`StabilitySurrogate.predict` wit
 
 :func:`verification_margin` chooses the margin on held-out labelled points: the narrowest
 interval that leaves at most ``max_error`` of them wrong among the points answered by the
-ensemble.  A margin of 0 verifies nothing; one above ``(threshold, 1 - threshold)`` verifies
-everything.  A single number is the same margin on both sides.
+ensemble, then widened by a slack in log-odds: a sharp ensemble's rare errors sit at p = 0.9999 or
+1e-4, where a slack of a fixed share of p would reach across a whole side.  A margin of 0 verifies
+nothing; one above ``(threshold, 1 - threshold)`` verifies everything.  A single number is the
+same margin on both sides.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.special import expit, logit
 
 from .threshold import as_labels
 
@@ -86,9 +89,11 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
     max_error : float
         Allowed share of wrong answers among all ``n`` points, in ``[0, 1)`` [-].
     slack : float
-        Added to both sides when anything is verified [-]: a thousand held-out points do not show
-        errors rarer than about one in a thousand, and fresh points have such errors a little
-        further from the threshold, on either side.
+        Widening of both sides when anything is verified, in log-odds [-]: each edge
+        ``threshold -+ side`` moves by ``slack`` in ``log(p / (1 - p))`` away from the threshold
+        (so by a factor ``exp(slack)`` in the odds).  A thousand held-out points do not show errors
+        rarer than about one in a thousand, and fresh points have such errors a little further
+        from the threshold, on either side.
 
     Returns
     -------
@@ -101,8 +106,8 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
     stable = as_labels(y, p.size)
     if not 0.0 <= float(max_error) < 1.0:
         raise ValueError(f"max_error must lie in [0, 1), got {max_error}")
-    if not 0.0 <= float(slack) < 1.0:
-        raise ValueError(f"slack must lie in [0, 1), got {slack}")
+    if not (0.0 <= float(slack) and math.isfinite(float(slack))):
+        raise ValueError(f"slack must be a finite number >= 0 (log-odds), got {slack}")
     thr = float(threshold)
     called = p >= thr
     low = np.sort(thr - p[~called & stable])[::-1]  # false unstables' distances, surest first
@@ -120,8 +125,18 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
         key = (int(unsure(p, thr, m).sum()), m[0] + m[1])
         if best is None or key < best[0]:
             best = (key, m)
-    below, above = best[1]
-    return below + float(slack), above + float(slack)
+    return _widen(thr, *best[1], float(slack))
+
+
+def _widen(thr: float, below: float, above: float, slack: float) -> tuple[float, float]:
+    """The margin whose edges lie ``slack`` further from the threshold in log-odds [-].
+
+    An edge at or beyond 0 or 1 stays where it is (log-odds cannot move it); a side never shrinks.
+    """
+    lo, hi = thr - below, thr + above
+    new_lo = float(expit(logit(lo) - slack)) if 0.0 < lo < 1.0 else lo
+    new_hi = float(expit(logit(hi) + slack)) if 0.0 < hi < 1.0 else hi
+    return max(below, thr - new_lo), max(above, new_hi - thr)
 
 
 def verified_labels(p: np.ndarray, z: np.ndarray, threshold: float, margin: float, label_fn) -> tuple[np.ndarray, np.ndarray]:

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.special import expit, logit
 from scipy.stats import binomtest
 
 from solvers.ode.system import ODESystem
@@ -94,14 +95,32 @@ def test_each_side_follows_its_own_errors():
     assert list(unsure(p, 0.6, (below, above))) == [True, True, True, True, False, False]
     # a symmetric margin reaching the false unstable at 0.10 would also verify 0.70 and 0.95
     assert unsure(p, 0.6, max(below, above)).sum() == 6
-    sb, sa = verification_margin(p, y, 0.6, 0.0, slack=0.05)
-    assert (sb, sa) == pytest.approx((below + 0.05, above + 0.05))
+    sb, sa = verification_margin(p, y, 0.6, 0.0, slack=0.5)  # each edge 0.5 further in log-odds
+    assert 0.6 - sb == pytest.approx(expit(logit(0.1) - 0.5)) and 0.6 + sa == pytest.approx(expit(logit(0.62) + 0.5))
     # one allowed error: the far false unstable is left, which verifies the fewest points
     assert verification_margin(p, y, 0.6, 1 / 6)[0] == pytest.approx(0.05)
     assert verification_margin(np.array([0.9, 0.1]), np.array([True, False])) == (0.0, 0.0)
     assert verification_margin(np.array([0.9, 0.1]), np.array([True, False]), slack=0.1) == (0.0, 0.0)
-    with pytest.raises(ValueError, match="slack"):
-        verification_margin(p, y, 0.5, 0.001, slack=-0.1)
+    for bad in (-0.1, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="slack must be a finite number >= 0"):
+            verification_margin(p, y, 0.5, 0.001, slack=bad)
+
+
+def test_the_slack_of_a_sharp_ensemble_stays_short_of_the_sides_ends():
+    # a sharp ensemble: its errors sit at 1e-4 and 0.9999, every other point at 1e-6 or 1 - 1e-6
+    rng = np.random.default_rng(4)
+    y = rng.random(4000) < 0.5
+    p = np.where(y, 1 - 1e-6, 1e-6)
+    p[:2], y[:2] = 0.9999, False  # two false stables
+    p[2:4], y[2:4] = 1e-4, True  # two false unstables
+    below, above = verification_margin(p, y, 0.9, 0.0, slack=3.0)
+    assert 0.9 + above == pytest.approx(expit(logit(0.9999) + 3.0)) and 0.9 + above < 1 - 1e-6
+    assert 0.9 - below == pytest.approx(expit(logit(1e-4) - 3.0)) and 0.9 - below > 1e-6
+    assert unsure(p, 0.9, (below, above)).sum() == 4  # the errors alone, not the whole of either side
+    # an edge at 0 or 1 cannot move in log-odds: a false stable at p = 1 verifies the whole upper side
+    p[0] = 1.0
+    below, above = verification_margin(p, y, 0.9, 0.0, slack=3.0)
+    assert unsure(np.array([1.0]), 0.9, (below, above))[0] and 0.9 + above < 1 + 1e-9
 
 
 @pytest.mark.parametrize("bad", [-0.1, float("nan"), True, "0.1", (0.1, 0.2, 0.3), (0.1, -1.0), ()])
