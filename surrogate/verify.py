@@ -89,7 +89,7 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
     max_error : float
         Allowed share of wrong answers among all ``n`` points, in ``[0, 1)`` [-].
     slack : float
-        Widening of both sides when anything is verified, in log-odds [-]: each edge
+        Widening of both sides, in log-odds [-]: each edge
         ``threshold -+ side`` moves by ``slack`` in ``log(p / (1 - p))`` away from the threshold
         (so by a factor ``exp(slack)`` in the odds).  A thousand held-out points do not show errors
         rarer than about one in a thousand, and fresh points have such errors a little further
@@ -98,7 +98,9 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
     Returns
     -------
     (float, float)
-        ``(below, above)`` [-]; ``(0.0, 0.0)`` when the ensemble already meets the target.
+        ``(below, above)`` [-]; with no slack, ``(0.0, 0.0)`` when the ensemble already meets the
+        target (a held-out set without errors does not show that fresh points have none: the
+        slack then still verifies the points next to the threshold).
     """
     p = np.asarray(p, dtype=np.float64).reshape(-1)
     if p.size == 0 or not np.all(np.isfinite(p)):
@@ -113,8 +115,8 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
     low = np.sort(thr - p[~called & stable])[::-1]  # false unstables' distances, surest first
     high = np.sort(p[called & ~stable] - thr)[::-1]  # false stables' distances (>= 0), surest first
     allowed = int(np.floor(float(max_error) * p.size))
-    if low.size + high.size <= allowed:
-        return 0.0, 0.0
+    if low.size + high.size <= allowed:  # none needs verifying; fresh points may still err next to the threshold
+        return _widen(thr, 0.0, 0.0, float(slack))
 
     def side(d: np.ndarray, left: int) -> float:  # just beyond the surest error not left wrong
         return float(np.nextafter(d[left], np.inf)) if d.size > left else 0.0

@@ -100,7 +100,9 @@ def test_each_side_follows_its_own_errors():
     # one allowed error: the far false unstable is left, which verifies the fewest points
     assert verification_margin(p, y, 0.6, 1 / 6)[0] == pytest.approx(0.05)
     assert verification_margin(np.array([0.9, 0.1]), np.array([True, False])) == (0.0, 0.0)
-    assert verification_margin(np.array([0.9, 0.1]), np.array([True, False]), slack=0.1) == (0.0, 0.0)
+    # no error to verify: the slack alone, around the threshold
+    assert verification_margin(np.array([0.9, 0.1]), np.array([True, False]), slack=1.0) == pytest.approx(
+        (0.5 - expit(-1.0), expit(1.0) - 0.5))
     for bad in (-0.1, float("inf"), float("nan")):
         with pytest.raises(ValueError, match="slack must be a finite number >= 0"):
             verification_margin(p, y, 0.5, 0.001, slack=bad)
