@@ -54,14 +54,16 @@ HIGH_DIM_BATCH = 2000
 HIGH_DIM_FINAL_EPOCHS = 40
 
 
-#: From :data:`HIGH_DIM` on, the surrogate reads each point as the plant's state after this look
-#: ahead [s] (``StabilitySurrogate``'s ``lookahead``, 20 RK4 steps), where the system has one stage.
+#: The surrogate reads each point as the system's state after this look ahead [s]
+#: (``StabilitySurrogate``'s ``lookahead``, 20 RK4 steps), where the system has one stage.
+#: Seed case (``roa train --case seed``): band accuracy 97.75 % without it in 100 s, 99.95 % with
+#: it in 46 s (patience stops the run at 7,580 labels).
 LOOKAHEAD = 0.3
 #: Band validation points of the learner (patience, threshold and verification margin).
 VAL_BAND = 1000
 #: The same from :data:`HIGH_DIM` on: the verification margin may leave at most 0.05 % of answers wrong,
 #: none of 1,000 points and two of 4,000, and a surrogate right on 99.6 % of band points errs on few
-#: (d = 8 with 4,000: about half of the band's and 2 % of uniform verified queries go to the solver).
+#: (d = 8 with 4,000, ``benchmarks/bench_verify.py --slack-sweep``: 1.8 % of band points to the solver).
 HIGH_DIM_VAL_BAND = 4000
 
 
@@ -69,22 +71,23 @@ def defaults_for(system) -> dict:
     """``roa train``'s settings that depend on the system: ``batch_size``, ``final_epochs``, ``along``,
     ``lookahead``, ``n_val_band``.
 
-    Below dimension :data:`HIGH_DIM`: :data:`DEFAULT_BATCH`, :data:`FINAL_EPOCHS` and no along
-    labels (the seed case's figures).  From it on: :data:`HIGH_DIM_BATCH` and
-    :data:`HIGH_DIM_FINAL_EPOCHS`, and up to :data:`ALONG_MAX_DIM` :data:`ALONG_TIMES` where the
-    system has one stage (the states passed in a later stage are no starts of the same system);
-    from it on also :data:`LOOKAHEAD` where the system has one stage, and :data:`HIGH_DIM_VAL_BAND`
-    band validation points (below: none and :data:`VAL_BAND`).  Measured side by side with the
-    settings before the look ahead: ``benchmarks/bench_dimension.py --roa-train``.
+    :data:`LOOKAHEAD` where the system has one stage (the look ahead follows one smooth flow), else
+    none.
+    Below dimension :data:`HIGH_DIM`: :data:`DEFAULT_BATCH`, :data:`FINAL_EPOCHS`, no along labels
+    and :data:`VAL_BAND` band validation points (the seed case's figures).  From it on:
+    :data:`HIGH_DIM_BATCH`, :data:`HIGH_DIM_FINAL_EPOCHS`, :data:`HIGH_DIM_VAL_BAND`, and up to
+    :data:`ALONG_MAX_DIM` :data:`ALONG_TIMES` where the system has one stage (the states passed in a
+    later stage are no starts of the same system).  Measured side by side with the settings before
+    the look ahead: ``benchmarks/bench_dimension.py --roa-train``.
     """
-    if system.dim < HIGH_DIM:
-        return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": None,
-                "n_val_band": VAL_BAND}
     one_stage = int(getattr(system, "n_stages", 1)) == 1
+    lookahead = LOOKAHEAD if one_stage else None
+    if system.dim < HIGH_DIM:
+        return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": lookahead,
+                "n_val_band": VAL_BAND}
     along = one_stage and system.dim <= ALONG_MAX_DIM
     return {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS,
-            "along": ALONG_TIMES if along else (), "lookahead": LOOKAHEAD if one_stage else None,
-            "n_val_band": HIGH_DIM_VAL_BAND}
+            "along": ALONG_TIMES if along else (), "lookahead": lookahead, "n_val_band": HIGH_DIM_VAL_BAND}
 
 
 def resolve_auto(value, default):

@@ -118,9 +118,9 @@ def parse_table(text):
     return lines[0].split(","), np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
 
 
-def test_query_csv_prints_header_and_rows(trained, points, tmp_path):
+def test_query_csv_prints_header_and_rows(trained, points, tmp_path, seed_system):
     out = trained[0]
-    model = StabilitySurrogate.load(out / "model.pt")
+    model = StabilitySurrogate.load(out / "model.pt", system=seed_system)  # a look-ahead model queries with it
     csv = tmp_path / "pts.csv"
     np.savetxt(csv, points, delimiter=",", header=",".join(model.names_), comments="")
     rc, stdout, stderr = run_main(["query", out / "model.pt", csv])
