@@ -33,6 +33,10 @@ class TestSet:
         Solver labels spent to build it.
     width : float
         Band half-width as a fraction of the scaled domain (0 for uniform) [-].
+    crossings : int
+        Bisected stable-unstable pairs the band's points spread around (0 for uniform): where the
+        stable set is a small share of the box, few uniform seeds are stable and the band sees few
+        places of the boundary.
     """
 
     z: np.ndarray
@@ -40,6 +44,7 @@ class TestSet:
     kind: str
     labels_used: int
     width: float = 0.0
+    crossings: int = 0
 
 
 def uniform_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator) -> TestSet:
@@ -82,7 +87,7 @@ def band_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator, *, w
     z = np.clip(mid[which] + t[:, None] * direc[which] * scale, lo, hi)
     y = np.asarray(label_fn(z), dtype=bool)
     used += n
-    return TestSet(z, y, "band", used, width)
+    return TestSet(z, y, "band", used, width, pairs)
 
 
 def error_rates(pred: np.ndarray, y: np.ndarray) -> dict:

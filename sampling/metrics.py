@@ -31,7 +31,8 @@ def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_u
     out = {"band_width": band_width}
     for name, ts in sets.items():
         p = model.predict_proba(ts.z, out_of_domain="ignore")
-        out[name] = {"at_0.5": false_stable_bound(p >= 0.5, ts.y), "labels_used": ts.labels_used}
+        out[name] = {"at_0.5": false_stable_bound(p >= 0.5, ts.y), "labels_used": ts.labels_used,
+                     "crossings": ts.crossings}
         if getattr(model, "threshold_", None) is not None:
             out[name]["at_threshold"] = false_stable_bound(p >= model.threshold_, ts.y)
             out[name]["threshold"] = float(model.threshold_)

@@ -273,6 +273,10 @@ def test_band_test_set_lies_near_the_boundary():
     assert 0.3 < ts.y.mean() < 0.7
     assert ts.labels_used == sum(calls)  # every solver label is counted
     assert len(calls) == steps + 2
+    assert ts.crossings == 100  # n // 4 bisected pairs: the first call's 2,000 seeds have enough stable ones
+    few = band_test_set(label_fn, BLO, BHI, 400, np.random.default_rng(0), width=width, steps=steps, n_seed=60)
+    n_stable_seeds = int(ellipse_label(uniform_points(BLO, BHI, 60, np.random.default_rng(0))).sum())
+    assert few.crossings == n_stable_seeds < 100  # as many as the seeds hold stable points
 
 
 def test_band_test_set_needs_both_classes():
