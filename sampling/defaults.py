@@ -56,8 +56,8 @@ HIGH_DIM_FINAL_EPOCHS = 40
 
 #: The surrogate reads each point as the system's state after this look ahead [s]
 #: (``StabilitySurrogate``'s ``lookahead``, 20 RK4 steps), where the system has one stage.
-#: Seed case (``roa train --case seed``): band accuracy 97.75 % without it in 100 s, 99.95 % with
-#: it in 46 s (patience stops the run at 7,580 labels).
+#: Seed case (``benchmarks/bench_dimension.py --roa-train --dims 4``): band accuracy 97.75 % in 98 s
+#: without it, 99.95 % in 46 s with it (patience stops the run at 7,580 labels).
 LOOKAHEAD = 0.3
 #: Band validation points of the learner (patience, threshold and verification margin).
 VAL_BAND = 1000

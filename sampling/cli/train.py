@@ -177,7 +177,7 @@ def add_parser(subparsers):
                          f"default 'auto': six over the first 0.15 s at dimensions {HIGH_DIM} to {ALONG_MAX_DIM})")
     tr.add_argument("--lookahead", default="auto", metavar="S",
                     help="the surrogate reads each point as the plant's state S seconds after it ('none': the point; "
-                         f"default 'auto': {LOOKAHEAD} s from dimension {HIGH_DIM} on)")
+                         f"default 'auto': {LOOKAHEAD} s where the system has one stage)")
     tr.add_argument("--replay", type=float, default=None, metavar="R",
                     help="fit each round on its new points and at most R times as many earlier ones (default: all)")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
