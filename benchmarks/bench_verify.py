@@ -125,7 +125,11 @@ def _slack_sweep(model, sets, thr: float, n_val: int, max_error: float) -> None:
     pu = model.predict_proba(uni.z, out_of_domain="ignore")
     pv, yv, pt, yt = pb[:n_val], band.y[:n_val], pb[n_val:], band.y[n_val:]
     raw = verification_margin(pv, yv, thr, max_error)
-    print(f"threshold {thr:.4g}; margin chosen on {n_val} band points (at most {100 * max_error:g} % wrong), "
+    print(f"threshold {thr:.4g}; the ensemble alone is right on {100 * ((pb >= thr) == band.y).mean():.2f} % of "
+          f"{len(band.y)} band points (around {band.crossings} crossings) and {100 * ((pu >= thr) == uni.y).mean():.3f} % "
+          f"of {len(uni.y)} uniform points; {100 * ((pb > 0.01) & (pb < 0.99)).mean():.1f} % of the band points have "
+          f"0.01 < p < 0.99")
+    print(f"margin chosen on {n_val} band points (at most {100 * max_error:g} % wrong), "
           f"scored on {len(yt)} other band points and {len(uni.y)} uniform points\n")
     head = f"{'slack':>18}{'p from':>10}{'p to':>10}{'band to solver':>16}{'band acc. [%]':>15}" \
            f"{'wrong':>7}{'uniform to solver':>19}{'uniform acc. [%]':>18}"
