@@ -129,6 +129,9 @@ def _slack_sweep(model, sets, thr: float, n_val: int, max_error: float) -> None:
           f"{len(band.y)} band points (around {band.crossings} crossings) and {100 * ((pu >= thr) == uni.y).mean():.3f} % "
           f"of {len(uni.y)} uniform points; {100 * ((pb > 0.01) & (pb < 0.99)).mean():.1f} % of the band points have "
           f"0.01 < p < 0.99")
+    sure_wrong = ((pb < 0.001) & band.y) | ((pb > 0.999) & ~band.y)
+    print(f"sure and wrong: {int(sure_wrong.sum())} band points ({100 * sure_wrong.mean():.2f} %) have p < 0.001 "
+          f"though stable or p > 0.999 though unstable")
     print(f"margin chosen on {n_val} band points (at most {100 * max_error:g} % wrong), "
           f"scored on {len(yt)} other band points and {len(uni.y)} uniform points\n")
     head = f"{'slack':>18}{'p from':>10}{'p to':>10}{'band to solver':>16}{'band acc. [%]':>15}" \
