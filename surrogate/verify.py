@@ -135,6 +135,8 @@ def _widen(thr: float, below: float, above: float, slack: float) -> tuple[float,
 
     An edge at or beyond 0 or 1 stays where it is (log-odds cannot move it); a side never shrinks.
     """
+    if slack == 0.0:
+        return below, above
     lo, hi = thr - below, thr + above
     new_lo = float(expit(logit(lo) - slack)) if 0.0 < lo < 1.0 else lo
     new_hi = float(expit(logit(hi) + slack)) if 0.0 < hi < 1.0 else hi
