@@ -2,7 +2,7 @@
 
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "TRAIN_BATCH_SIZE", "ROUND_EPOCHS", "FINAL_EPOCHS",
            "SYSTEMS", "DEFAULT_KIND", "MAX_FALSE_STABLE", "CONFIDENCE", "ALONG_TIMES", "HIGH_DIM", "ALONG_MAX_DIM",
-           "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "LOOKAHEAD", "VAL_BAND", "HIGH_DIM_VAL_BAND", "defaults_for", "resolve_auto"]
+           "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "LOOKAHEAD", "PATIENCE", "VAL_BAND", "HIGH_DIM_VAL_BAND", "defaults_for", "resolve_auto"]
 
 #: Training labels of ``roa train`` (forward runs + reverse runs).
 DEFAULT_BUDGET = 20000
@@ -59,6 +59,13 @@ HIGH_DIM_FINAL_EPOCHS = 40
 #: Seed case (``benchmarks/bench_dimension.py --roa-train --dims 4``): band accuracy 97.75 % in 98 s
 #: without it, 99.95 % in 46 s with it (patience stops the run at 7,580 labels).
 LOOKAHEAD = 0.3
+#: Rounds without a better band validation accuracy before ``roa train`` stops early, below
+#: :data:`HIGH_DIM`; from it on the label budget alone ends a run.  At d = 12 a band of 4,000
+#: validation points spreads around few crossings of a boundary whose stable side is 0.4 % of the
+#: box, and stalls while the model still improves elsewhere: patience stopped at 9,792 of 20,000
+#: labels (131 s), verified queries then sent 58 % of band and 99.6 % of uniform points to the
+#: solver; the whole budget (214 s) sent 5.0 % and 0.06 % (``roa train --case cases/five_strings.toml``).
+PATIENCE = 3
 #: Band validation points of the learner (patience, threshold and verification margin).
 VAL_BAND = 1000
 #: The same from :data:`HIGH_DIM` on: the verification margin may leave at most 0.05 % of answers wrong,
@@ -69,13 +76,14 @@ HIGH_DIM_VAL_BAND = 4000
 
 def defaults_for(system) -> dict:
     """``roa train``'s settings that depend on the system: ``batch_size``, ``final_epochs``, ``along``,
-    ``lookahead``, ``n_val_band``.
+    ``lookahead``, ``n_val_band``, ``patience``.
 
     :data:`LOOKAHEAD` where the system has one stage (the look ahead follows one smooth flow), else
     none.
-    Below dimension :data:`HIGH_DIM`: :data:`DEFAULT_BATCH`, :data:`FINAL_EPOCHS`, no along labels
-    and :data:`VAL_BAND` band validation points (the seed case's figures).  From it on:
-    :data:`HIGH_DIM_BATCH`, :data:`HIGH_DIM_FINAL_EPOCHS`, :data:`HIGH_DIM_VAL_BAND`, and up to
+    Below dimension :data:`HIGH_DIM`: :data:`DEFAULT_BATCH`, :data:`FINAL_EPOCHS`, no along labels,
+    :data:`VAL_BAND` band validation points and :data:`PATIENCE` (the seed case's figures).  From it
+    on: :data:`HIGH_DIM_BATCH`, :data:`HIGH_DIM_FINAL_EPOCHS`, :data:`HIGH_DIM_VAL_BAND`, no
+    patience (the budget ends the run), and up to
     :data:`ALONG_MAX_DIM` :data:`ALONG_TIMES` where the system has one stage (the states passed in a
     later stage are no starts of the same system).  Measured side by side with the settings before
     the look ahead: ``benchmarks/bench_dimension.py --roa-train``.
@@ -84,10 +92,11 @@ def defaults_for(system) -> dict:
     lookahead = LOOKAHEAD if one_stage else None
     if system.dim < HIGH_DIM:
         return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": lookahead,
-                "n_val_band": VAL_BAND}
+                "n_val_band": VAL_BAND, "patience": PATIENCE}
     along = one_stage and system.dim <= ALONG_MAX_DIM
     return {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS,
-            "along": ALONG_TIMES if along else (), "lookahead": lookahead, "n_val_band": HIGH_DIM_VAL_BAND}
+            "along": ALONG_TIMES if along else (), "lookahead": lookahead, "n_val_band": HIGH_DIM_VAL_BAND,
+            "patience": None}
 
 
 def resolve_auto(value, default):

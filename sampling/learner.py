@@ -78,8 +78,9 @@ class ActiveLearner:
         runs: a batch of backward runs costs about as much as a single run (the tight
         tolerance makes it overhead-bound), so fewer, larger batches save most of the time.
     acquisition : {"entropy", "mutual_information", "std"}
-    patience : int
-        Rounds without improvement of the band validation accuracy before stopping.
+    patience : int >= 0 or None
+        Rounds without improvement of the band validation accuracy before stopping; None: the
+        label budget alone ends the run.
     min_improvement : float
         Smallest accuracy gain that counts as improvement [-].
     baseline : bool
@@ -176,7 +177,10 @@ class ActiveLearner:
         self.reverse_fraction = float(reverse_fraction)
         self.seed_every = positive_int("seed_every", seed_every)
         self.acquisition = acquisition
-        self.patience = int(patience)
+        if patience is not None and (isinstance(patience, (bool, np.bool_)) or not isinstance(
+                patience, (int, np.integer)) or patience < 0):
+            raise ValueError(f"patience must be an integer >= 0 or None, got {patience!r}")
+        self.patience = None if patience is None else int(patience)
         self.min_improvement = float(min_improvement)
         self.baseline = bool(baseline)
         self.baseline_every = positive_int("baseline_every", baseline_every)
@@ -437,13 +441,17 @@ class ActiveLearner:
             self._baseline_step(state)
         return state
 
+    def _stale(self, state: LearnerState) -> bool:
+        """Whether the band validation accuracy has not improved for ``patience`` rounds (never without one)."""
+        return self.patience is not None and state.stale >= self.patience
+
     def _stop(self, state: LearnerState, max_rounds: int) -> bool:
         """Whether the run is done; if so, say why in ``state.history.stopped``."""
         used, label_budget, why = state.labels_used, state.label_budget, ""
         if used >= label_budget:
             why = (f"label budget of {label_budget} spent" if used == label_budget else
                    f"the checkpoint had already used {used} labels, more than the budget of {label_budget}")
-        elif state.stale >= self.patience:
+        elif self._stale(state):
             why = f"band validation accuracy did not improve for {self.patience} rounds"
         elif state.round >= max_rounds:
             why = f"max_rounds = {max_rounds} reached"
@@ -507,7 +515,7 @@ class ActiveLearner:
             state.best, state.stale = acc, 0
         else:
             state.stale += 1
-        last = state.labels_used >= state.label_budget or state.stale >= self.patience or rnd >= max_rounds
+        last = state.labels_used >= state.label_budget or self._stale(state) or rnd >= max_rounds
         if self.baseline and (rnd % self.baseline_every == 0 or last):
             self._baseline_step(state)
 

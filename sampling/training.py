@@ -162,7 +162,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
                 system, template, horizon=horizon, kind=kind, roa_horizon=roa_horizon, seed=seed,
                 workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
                 progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
-                along=along, replay=replay, n_val_band=auto["n_val_band"],
+                along=along, replay=replay, n_val_band=auto["n_val_band"], patience=auto["patience"],
             )
             model, history = learner.run(label_budget=budget, batch_size=batch_size)
             t_learn = time.perf_counter()

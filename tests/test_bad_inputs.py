@@ -126,6 +126,8 @@ API = [
      .lookahead_state(np.zeros((1, 4)), 0.3, 20), ValueError, "a lookahead needs a system of one stage"),
     ("learner along negative", lambda tmp, mf: __import__("sampling").ActiveLearner(_toy(), along=(0.1, -1.0)),
      ValueError, "along times [s] must be positive, got -1.0"),
+    ("learner patience negative", lambda tmp, mf: __import__("sampling").ActiveLearner(_toy(), patience=-1),
+     ValueError, "patience must be an integer >= 0 or None"),
     ("learner horizon text", lambda tmp, mf: __import__("sampling").ActiveLearner(_toy(), horizon="2"),
      ValueError, "horizon [s] must be a number, got '2'"),
     ("learner batch 2.5", lambda tmp, mf: __import__("sampling").ActiveLearner(_toy(), kind="roa").run(

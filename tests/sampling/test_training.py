@@ -29,21 +29,22 @@ def test_an_out_in_use_is_refused(tmp_path):
 def test_settings_that_depend_on_the_dimension():
     """Below dimension 6 the seed case's settings; from 6 on fewer, larger rounds, a shorter last fit and,
     up to 10, the along labels, which a system of several stages does not get (its later states are no
-    starts).  The look ahead at every dimension, but not for several stages."""
+    starts), and no patience: the budget ends the run.  The look ahead at every dimension, but not for
+    several stages."""
     import math
 
     from sampling.defaults import (
         ALONG_TIMES, DEFAULT_BATCH, FINAL_EPOCHS, HIGH_DIM_BATCH, HIGH_DIM_FINAL_EPOCHS, HIGH_DIM_VAL_BAND, LOOKAHEAD,
-        VAL_BAND, defaults_for,
+        PATIENCE, VAL_BAND, defaults_for,
     )
 
     seed = defaults_for(solvers.seed_system())
     assert seed == {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": LOOKAHEAD,
-                    "n_val_band": VAL_BAND}
+                    "n_val_band": VAL_BAND, "patience": PATIENCE}
     assert defaults_for(SimpleNamespace(dim=2, n_stages=3))["lookahead"] is None
     six = solvers.ODESystem(lambda t, x: -x, 6, [0.0] * 6, [-1.0] * 6, [1.0] * 6)
     high = {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS, "along": ALONG_TIMES,
-            "lookahead": LOOKAHEAD, "n_val_band": HIGH_DIM_VAL_BAND}
+            "lookahead": LOOKAHEAD, "n_val_band": HIGH_DIM_VAL_BAND, "patience": None}
     assert defaults_for(six) == high
     eight = solvers.PlantSystem(solvers.resolve_case(str(ROOT / "cases" / "three_strings.toml")))
     assert eight.dim == 8 and defaults_for(eight)["along"] == ALONG_TIMES
