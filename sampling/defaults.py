@@ -63,8 +63,9 @@ LOOKAHEAD = 0.3
 #: :data:`HIGH_DIM`; from it on the label budget alone ends a run.  At d = 12 a band of 4,000
 #: validation points spreads around few crossings of a boundary whose stable side is 0.4 % of the
 #: box, and stalls while the model still improves elsewhere: patience stopped at 9,792 of 20,000
-#: labels (131 s), verified queries then sent 58 % of band and 99.6 % of uniform points to the
-#: solver; the whole budget (214 s) sent 5.0 % and 0.06 % (``roa train --case cases/five_strings.toml``).
+#: labels (132 s), and verified queries then sent 58 % of band and 99.6 % of uniform points to the
+#: solver; the whole budget (220 s) sent 4.95 % and 0.06 %
+#: (``benchmarks/bench_dimension.py --roa-train --compare 095af7d --dims 6,8,12``).
 PATIENCE = 3
 #: Band validation points of the learner (patience, threshold and verification margin).
 VAL_BAND = 1000
