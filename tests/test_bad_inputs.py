@@ -124,6 +124,10 @@ API = [
      "lookahead needs the system whose flow it follows"),
     ("lookahead of a staged system", lambda tmp, mf: solvers.fault_scenario(solvers.seed_fault_case()).post_fault
      .lookahead_state(np.zeros((1, 4)), 0.3, 20), ValueError, "a lookahead needs a system of one stage"),
+    ("lookahead duration negative", lambda tmp, mf: solvers.seed_system().lookahead_state(np.zeros((1, 4)), -0.3, 20),
+     ValueError, "lookahead duration [s] must be positive, got -0.3"),
+    ("lookahead steps 2.5", lambda tmp, mf: solvers.seed_system().lookahead_state(np.zeros((1, 4)), 0.3, 2.5),
+     ValueError, "lookahead steps must be a positive integer, got 2.5"),
     ("learner along negative", lambda tmp, mf: __import__("sampling").ActiveLearner(_toy(), along=(0.1, -1.0)),
      ValueError, "along times [s] must be positive, got -1.0"),
     ("learner patience negative", lambda tmp, mf: __import__("sampling").ActiveLearner(_toy(), patience=-1),

@@ -22,7 +22,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
-from .checks import positive_int
+from .checks import positive_int, positive_number
 from .events import Event
 
 DTYPE = torch.float64
@@ -509,16 +509,14 @@ class ODESystem:
         """
         if int(self.n_stages) != 1:
             raise ValueError(f"a lookahead needs a system of one stage; {self.name!r} has {self.n_stages}")
-        if not (float(duration) > 0 and math.isfinite(float(duration))):
-            raise ValueError(f"lookahead duration [s] must be positive, got {duration!r}")
-        if int(steps) != steps or steps < 1:
-            raise ValueError(f"lookahead steps must be a positive integer, got {steps!r}")
+        duration = positive_number("lookahead duration [s]", duration)
+        steps = positive_int("lookahead steps", steps)
         z = torch.as_tensor(z, dtype=DTYPE)
         st = torch.zeros(z.shape[0], dtype=torch.long)
         t = torch.zeros(z.shape[0], dtype=DTYPE)
-        h = float(duration) / int(steps)
+        h = duration / steps
         x = self.to_state(z, t, st)
-        for _ in range(int(steps)):
+        for _ in range(steps):
             k1 = self.rhs(t, x, st)
             k2 = self.rhs(t + h / 2, x + (h / 2) * k1, st)
             k3 = self.rhs(t + h / 2, x + (h / 2) * k2, st)
