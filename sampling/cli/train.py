@@ -10,6 +10,9 @@
 :func:`solvers.fault_scenario`), by default with the ``roa`` label (settles after clearing); its
 ``model.pt`` is what ``roa cct`` classifies the fault-on trajectory with.
 
+``--along`` times and ``--lookahead`` may not exceed the label horizon (``--horizon``, or
+``--roa-horizon`` for roa labels), ``--replay`` not ``--budget`` (:func:`_within_the_run`).
+
 Every labelled point goes to the store as its batch finishes; a killed run started again resumes
 from the round checkpoint and reads back the labels the store holds instead of simulating them.
 """
@@ -19,7 +22,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from solvers.plant.engines import ENGINES
-from solvers.region.labels import KINDS
+from solvers.region.labels import KINDS, ROA_HORIZON
 
 from ..defaults import (
     ALONG_MAX_DIM, CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, HIGH_DIM, HIGH_DIM_BATCH,
@@ -64,6 +67,7 @@ def run(args) -> int:
     lookahead = _lookahead(args.lookahead)
     if args.replay is not None and not 0 < args.replay < float("inf"):
         raise CLIError(f"--replay must be a positive number, got {args.replay}")
+    _within_the_run(args, case, budget, along, lookahead)
     out = output_dir(args.out)
     spec = args.case if args.case == "seed" else str(Path(args.case).resolve())
     with open_executor(executor_spec(args)) as ex:
@@ -83,6 +87,9 @@ def run(args) -> int:
     print(f"case {case.name}: {metrics['labels_used']} labels in {metrics['rounds']} rounds ({history.stopped})"
           + (f"; {metrics['training_points']} training points with the states the runs passed at "
              f"{', '.join(f'{1e3 * a:g}' for a in metrics['along_s'])} ms" if metrics["along_s"] else ""))
+    if metrics["undecided_labels"]:
+        print(f"{metrics['undecided_labels']} labels not decided (their runs ended for a numerical reason: the step "
+              "limit, a failed step) were left out of training")
     print(f"test accuracy  uniform {100 * u['accuracy']:.2f} %  (n = {u['n']}),  "
           f"band {100 * b['accuracy']:.2f} %  (n = {b['n']}, half-width {tm['band_width']:g} of the domain)")
     print(f"false-stable / false-unstable at 0.5: uniform {u['false_stable_rate']:.4f} / {u['false_unstable_rate']:.4f}, "
@@ -113,6 +120,34 @@ def run(args) -> int:
               f"{100 * bl['val_band']['accuracy']:.2f} %  (active learning {100 * history.rounds[-1]['val_band']['accuracy']:.2f} %)")
     print(f"{elapsed:.0f} s; wrote {out / 'model.pt'}, metrics.json, learning_curve.png, labelled_points.png")
     return 0
+
+
+def _within_the_run(args, case, budget: int, along, lookahead) -> None:
+    """Refuse times and ratios past what the run can use (``"auto"`` values are :func:`defaults_for`'s, not checked).
+
+    ``--along`` times and ``--lookahead`` at most the label horizon T (``--horizon``, default the
+    case's, for tlroa labels; ``--roa-horizon``, default 10 s, for roa labels): a stable run is in
+    A_ini by T, so a state passed later tells nothing of the boundary, and every run would go on to
+    T plus the latest along time; the labels follow the flow up to T only, so a look ahead past it
+    reads each point where no label looks.  ``--replay`` at most ``--budget``: R counts earlier
+    points per new one, a round has at least one new point, so a ratio past the run's labels asks
+    for every earlier point, which is what leaving ``--replay`` out does.
+    """
+    kind = args.kind or DEFAULT_KIND[args.system]
+    if kind == "roa":
+        t, src = (ROA_HORIZON if args.roa_horizon is None else args.roa_horizon), "--roa-horizon"
+    else:
+        t, src = (case.horizon if args.horizon is None else args.horizon), "--horizon"
+    bound = f"the label horizon ({t:g} s, {src})"
+    if isinstance(along, list) and max(along) > t:
+        raise CLIError(f"--along times must not exceed {bound}, got {max(along):g} s: a stable run is in A_ini by "
+                       f"then, and every run would go on to the horizon plus the latest time")
+    if isinstance(lookahead, float) and lookahead > t:
+        raise CLIError(f"--lookahead must not exceed {bound}, got {lookahead:g} s: the labels follow the flow up to "
+                       "the horizon only")
+    if args.replay is not None and args.replay > budget:
+        raise CLIError(f"--replay must not exceed --budget ({budget}), got {args.replay:g}: that many earlier points "
+                       "per new one replays them all; leave --replay out to fit every round on all points")
 
 
 def _lookahead(text):
@@ -173,13 +208,16 @@ def add_parser(subparsers):
     tr.add_argument("--verify-max-error", type=float, default=VERIFY_MAX_ERROR,
                     help="share of band validation points allowed wrong when choosing the verification margin")
     tr.add_argument("--along", default="auto", metavar="TIMES",
-                    help="also label the states each run passes at these times [s] (comma-separated; 'none'; "
+                    help="also label the states each run passes at these times [s], at most the label horizon "
+                         "(comma-separated; 'none'; "
                          f"default 'auto': six over the first 0.15 s at dimensions {HIGH_DIM} to {ALONG_MAX_DIM})")
     tr.add_argument("--lookahead", default="auto", metavar="S",
-                    help="the surrogate reads each point as the plant's state S seconds after it ('none': the point; "
+                    help="the surrogate reads each point as the plant's state S seconds after it, S at most the label "
+                         "horizon ('none': the point; "
                          f"default 'auto': {LOOKAHEAD} s where the system has one stage)")
     tr.add_argument("--replay", type=float, default=None, metavar="R",
-                    help="fit each round on its new points and at most R times as many earlier ones (default: all)")
+                    help="fit each round on its new points and at most R times as many earlier ones, R at most "
+                         "--budget (default: all)")
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
     tr.add_argument("--engine", choices=ENGINES, default=None,
                     help="the plant's engine (the same labels; default WPP_ROA_RHS, else fused; compiled pays off "
