@@ -240,6 +240,9 @@ API = [
      "retained_voltage must be a number in [0, 1)"),
     ("ride_through max_scale", lambda tmp, mf: solvers.ride_through(seed_case(), solvers.RideThroughProfile(0.0, 0.1),
                                                                    max_scale=-1), ValueError, "max_scale [-] must be positive"),
+    ("lyapunov_ellipsoid NaN Jacobian", lambda tmp, mf: solvers.lyapunov_ellipsoid(solvers.ODESystem(
+        lambda t, x: torch.stack([torch.sqrt(x[:, 0] ** 2 + x[:, 1] ** 2) - x[:, 0], -x[:, 1]], 1), 2, [0, 0], [-1, -1],
+        [1, 1], name="cone")), ValueError, "cone: the Jacobian of f at the equilibrium is not finite ([0, 0] = nan"),
 ]
 
 

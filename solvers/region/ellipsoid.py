@@ -156,7 +156,8 @@ def lyapunov_ellipsoid(
     Raises
     ------
     ValueError
-        If ``level`` or ``Q`` is invalid, the Jacobian is not Hurwitz, or no level passes.
+        If ``level`` or ``Q`` is invalid, the Jacobian at the equilibrium has an entry that is not
+        finite (naming the system and the entries) or is not Hurwitz, or no level passes.
     """
     level = positive_number("level", level)
     dim = system.dim
@@ -167,6 +168,12 @@ def lyapunov_ellipsoid(
         raise ValueError("Q must be symmetric positive definite")
     z0 = torch.as_tensor(system.z0, dtype=DTYPE)
     A = system.jacobian()
+    bad = np.argwhere(~np.isfinite(A))
+    if len(bad):
+        where = ", ".join(f"[{i}, {j}] = {A[i, j]}" for i, j in bad[:6])
+        where += f" and {len(bad) - 6} more" if len(bad) > 6 else ""
+        raise ValueError(f"{system.name}: the Jacobian of f at the equilibrium is not finite ({where}): f is not "
+                         "differentiable there (e.g. sqrt(x^2 + y^2) at 0), so no Lyapunov initial region follows")
     hurwitz_eigenvalues(A)
     # scipy solves A X + X A^H = Q; with A -> A^T and Q -> -Q this is P A + A^T P + Q = 0
     P = scipy.linalg.solve_continuous_lyapunov(A.T, -Qm)
