@@ -240,6 +240,27 @@ API = [
      "retained_voltage must be a number in [0, 1)"),
     ("ride_through max_scale", lambda tmp, mf: solvers.ride_through(seed_case(), solvers.RideThroughProfile(0.0, 0.1),
                                                                    max_scale=-1), ValueError, "max_scale [-] must be positive"),
+    ("RideThroughProfile frt_gain -2", lambda tmp, mf: solvers.RideThroughProfile(0.0, 0.1, frt_gain=-2), ValueError,
+     "frt_gain [-] must not be negative (0: no reactive current), got -2"),
+    ("RideThroughProfile frt_gain NaN", lambda tmp, mf: solvers.RideThroughProfile(0.0, 0.1, frt_gain=float("nan")),
+     ValueError, "frt_gain [-] must be finite, got nan"),
+    ("RideThroughProfile frt_gain inf", lambda tmp, mf: solvers.RideThroughProfile(0.0, 0.1, frt_gain=float("inf")),
+     ValueError, "frt_gain [-] must be finite, got inf"),
+    ("RideThroughProfile frt_gain text", lambda tmp, mf: solvers.RideThroughProfile(0.0, 0.1, frt_gain="2"), ValueError,
+     "frt_gain [-] must be a number, got '2'"),
+    ("RideThroughProfile frt_gain bool", lambda tmp, mf: solvers.RideThroughProfile(0.0, 0.1, frt_gain=True), ValueError,
+     "frt_gain [-] must be a number, got True"),
+    ("RideThroughProfile steps 10**9", lambda tmp, mf: solvers.RideThroughProfile(0.0, 0.1, 0.1, steps=10**9), ValueError,
+     "steps must be at most 1,000 (voltage steps of 0.1 % of the pre-fault voltage at most), got 1,000,000,000"),
+    ("study ride_through frt_gain text", lambda tmp, mf: solvers.load_study(_study_text(
+        tmp, '[ride_through]\nretained_voltage = 0.0\nduration = 0.1\nfrt_gain = "2"\n')), ValueError,
+     "[ride_through]: frt_gain [-] must be a number, got '2'"),
+    ("study ride_through frt_gain -2", lambda tmp, mf: solvers.load_study(_study_text(
+        tmp, '[ride_through]\nretained_voltage = 0.0\nduration = 0.1\nfrt_gain = -2\n')), ValueError,
+     "[ride_through]: frt_gain [-] must not be negative"),
+    ("study ride_through steps 10**9", lambda tmp, mf: solvers.load_study(_study_text(
+        tmp, '[ride_through]\nretained_voltage = 0.0\nduration = 0.1\nrecovery = 0.1\nsteps = 1000000000\n')),
+     ValueError, "[ride_through]: steps must be at most 1,000"),
     ("lyapunov_ellipsoid NaN Jacobian", lambda tmp, mf: solvers.lyapunov_ellipsoid(solvers.ODESystem(
         lambda t, x: torch.stack([torch.sqrt(x[:, 0] ** 2 + x[:, 1] ** 2) - x[:, 0], -x[:, 1]], 1), 2, [0, 0], [-1, -1],
         [1, 1], name="cone")), ValueError, "cone: the Jacobian of f at the equilibrium is not finite ([0, 0] = nan"),
@@ -249,6 +270,13 @@ API = [
 def _study(tmp, field, values="0.02"):
     p = tmp / "study.toml"
     p.write_text(f'[[vary]]\nfield = "{field}"\nvalues = [{values}]\n')
+    return p
+
+
+def _study_text(tmp, head, vary='[[vary]]\nfield = "converter.kp"\nvalues = [0.02]\n', name="study.toml"):
+    """A study file of the top-level keys and tables ``head`` and the ``[[vary]]`` tables ``vary``."""
+    p = tmp / name
+    p.write_text(head + vary)
     return p
 
 

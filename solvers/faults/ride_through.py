@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..ode.checks import positive_int, positive_number
+from ..ode.checks import number, positive_int, positive_number
 from ..ode.integrator import integrate
 from ..ode.status import Status
 from ..ode.system import DTYPE
@@ -41,7 +41,11 @@ from .edges import refine_edges_many
 from .scenario import (POST_FAULT_THETA_HALFWIDTH, FaultOnSystem, _plant_transfer, _require_fault, post_fault_system,
                        ramp_plan, with_partial_fault)
 
-__all__ = ["RideThroughProfile", "RideThroughResult", "ride_through", "ride_through_many"]
+__all__ = ["RideThroughProfile", "RideThroughResult", "ride_through", "ride_through_many", "MAX_STEPS"]
+
+#: Most steps of a profile's recovery: each is a stage of the fault-on plant and a restart of the
+#: integrator, and at 1,000 the staircase's voltage steps are at most 0.1 % of the pre-fault voltage.
+MAX_STEPS = 1000
 
 
 @dataclass(frozen=True)
@@ -58,10 +62,11 @@ class RideThroughProfile:
         Length of the linear recovery to the pre-fault voltage [s], >= 0 (0: the voltage steps
         back, a fault cleared after ``duration``).
     frt_gain : float, optional
-        K [-] of the WT converters' ``iq = min(1 pu, K (1 - v))`` (default: the project's
-        :data:`~solvers.plant.case.DEFAULT_FRT_GAIN`).
+        K [-] of the WT converters' ``iq = min(1 pu, K (1 - v))``, a finite number >= 0 (0: no
+        reactive current, all of Imax active; a large K is 1 pu of reactive current, as at any K
+        >= 1 / (1 - v)); default the project's :data:`~solvers.plant.case.DEFAULT_FRT_GAIN`.
     steps : int
-        Steps of the recovery (each at its midpoint's voltage).
+        Steps of the recovery (each at its midpoint's voltage), 1 to :data:`MAX_STEPS`.
     """
 
     retained_voltage: float
@@ -78,7 +83,11 @@ class RideThroughProfile:
         r = self.recovery
         if isinstance(r, bool) or not isinstance(r, (int, float, np.floating)) or not (math.isfinite(r) and r >= 0):
             raise ValueError(f"recovery must be a number >= 0 [s], got {r!r}")
-        positive_int("steps", self.steps)
+        if self.frt_gain is not None and number("frt_gain [-]", self.frt_gain) < 0:
+            raise ValueError(f"frt_gain [-] must not be negative (0: no reactive current), got {self.frt_gain!r}")
+        if positive_int("steps", self.steps) > MAX_STEPS:
+            raise ValueError(f"steps must be at most {MAX_STEPS:,} (voltage steps of {100 / MAX_STEPS:g} % of the "
+                             f"pre-fault voltage at most), got {self.steps:,}")
 
     @property
     def end(self) -> float:
