@@ -261,6 +261,12 @@ API = [
     ("study ride_through steps 10**9", lambda tmp, mf: solvers.load_study(_study_text(
         tmp, '[ride_through]\nretained_voltage = 0.0\nduration = 0.1\nrecovery = 0.1\nsteps = 1000000000\n')),
      ValueError, "[ride_through]: steps must be at most 1,000"),
+    ("study t_max true", lambda tmp, mf: solvers.load_study(_study_text(tmp, "[clearing]\nt_max = true\n")), ValueError,
+     "[clearing]: t_max must be a number [s], got True"),
+    ("study t_max text", lambda tmp, mf: solvers.load_study(_study_text(tmp, '[clearing]\nt_max = "0.9"\n')), ValueError,
+     "[clearing]: t_max must be a number [s], got '0.9'"),
+    ("study horizon true", lambda tmp, mf: solvers.load_study(_study_text(tmp, "[clearing]\nhorizon = true\n")),
+     ValueError, "[clearing]: horizon must be a number [s], got True"),
     ("lyapunov_ellipsoid NaN Jacobian", lambda tmp, mf: solvers.lyapunov_ellipsoid(solvers.ODESystem(
         lambda t, x: torch.stack([torch.sqrt(x[:, 0] ** 2 + x[:, 1] ** 2) - x[:, 0], -x[:, 1]], 1), 2, [0, 0], [-1, -1],
         [1, 1], name="cone")), ValueError, "cone: the Jacobian of f at the equilibrium is not finite ([0, 0] = nan"),

@@ -336,10 +336,11 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
     vary = d.get("vary", [])
     if not isinstance(vary, list):
         raise StudyError("vary must be an array of tables ([[vary]])")
-    try:
-        times = {k: float(clearing[k]) for k in _CLEARING if k in clearing}
-    except (TypeError, ValueError):
-        raise StudyError("[clearing]: times must be numbers [s]") from None
+    given = [k for k in sorted(_CLEARING) if k in clearing]
+    try:  # numbers only: true is not 1 s and "0.9" is not 0.9 s, as everywhere else
+        times = dict(zip(given, check_seconds(**{k: clearing[k] for k in given})))
+    except ValueError as exc:
+        raise StudyError(f"[clearing]: {exc}") from None
     if share.get("kind", "tlroa") not in ("tlroa", "roa"):
         raise StudyError(f"stable_share.kind must be 'tlroa' or 'roa', got {share['kind']!r}")
     shares = dict(share_n=positive_int("stable_share.n", share.get("n"), StudyError), share_kind=share.get("kind", "tlroa"),
