@@ -267,6 +267,22 @@ API = [
      "[clearing]: t_max must be a number [s], got '0.9'"),
     ("study horizon true", lambda tmp, mf: solvers.load_study(_study_text(tmp, "[clearing]\nhorizon = true\n")),
      ValueError, "[clearing]: horizon must be a number [s], got True"),
+    ("study vary n = 1", lambda tmp, mf: solvers.load_study(_study_text(
+        tmp, "", '[[vary]]\nfield = "converter.kp"\nfrom = 0.01\nto = 0.05\nn = 1\n')), ValueError,
+     "vary[0] (converter.kp): n = 1 would keep from (0.01) alone; a range from..to needs n >= 2"),
+    ("study vary from = to", lambda tmp, mf: solvers.load_study(_study_text(
+        tmp, "", '[[vary]]\nfield = "converter.kp"\nfrom = 0.01\nto = 0.01\nn = 3\n')), ValueError,
+     "vary[0] (converter.kp): from and to are both 0.01, so its 3 values would be one value"),
+    ("study duplicate values", lambda tmp, mf: solvers.load_study(_study_text(
+        tmp, "", '[[vary]]\nfield = "converter.kp"\nvalues = [0.02, 0.03, 0.02, 0.03, 0.04]\n')), ValueError,
+     "vary[0] (converter.kp): values repeat (0.02, 0.03), which would give repeated rows"),
+    ("study sobol n = 7", lambda tmp, mf: solvers.load_study(_study_text(
+        tmp, '[design]\nkind = "sobol"\nn = 7\n', '[[vary]]\nfield = "converter.kp"\nfrom = 0.01\nto = 0.05\n')),
+     ValueError, "design.n = 7 is not a power of 2, where a scrambled Sobol design is balanced: take 8 (or 4)"),
+    ("study case is the study file", lambda tmp, mf: solvers.load_study(_study_text(tmp, 'case = "study.toml"\n')),
+     ValueError, "case 'study.toml' points at the study file itself"),
+    ("study case is another study", lambda tmp, mf: _study_text(tmp, "", name="other.toml") and solvers.load_study(
+        _study_text(tmp, 'case = "other.toml"\n')), ValueError, "case 'other.toml' is a study file (it has [[vary]])"),
     ("lyapunov_ellipsoid NaN Jacobian", lambda tmp, mf: solvers.lyapunov_ellipsoid(solvers.ODESystem(
         lambda t, x: torch.stack([torch.sqrt(x[:, 0] ** 2 + x[:, 1] ** 2) - x[:, 0], -x[:, 1]], 1), 2, [0, 0], [-1, -1],
         [1, 1], name="cone")), ValueError, "cone: the Jacobian of f at the equilibrium is not finite ([0, 0] = nan"),

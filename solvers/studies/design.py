@@ -18,7 +18,7 @@ A study file is TOML beside its case::
     horizon = 10.0
 
     [design]
-    kind = "grid"                      # every combination; "sobol": n points, seed
+    kind = "grid"                      # every combination; "sobol": n points (a power of 2), seed
 
     [stable_share]                     # optional: the stable share of each point's domain box
     n = 2000                           # Monte-Carlo points per operating point
@@ -33,7 +33,7 @@ A study file is TOML beside its case::
     field = "converter.kp"             # every converter's kp; "converter.WT.kp": one converter's
     from = 0.0125
     to = 0.05
-    n = 20                             # or: values = [...]; spacing = "log"
+    n = 20                             # n >= 2; or: values = [...], each once; spacing = "log"
 
 A field is a path into the case file's own layout (:meth:`~solvers.plant.case.PlantCase.to_dict`
 for ``"seed"``, the file's tables otherwise): table keys, converters by name, list entries by
@@ -267,6 +267,10 @@ def _vary(k: int, t, design: str) -> Vary:
                 isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x) for x in vals):
             raise StudyError(f"{where} ({name}): values must be a non-empty list of finite numbers")
         values = np.asarray(vals, dtype=np.float64)
+        u, count = np.unique(values, return_counts=True)
+        if (count > 1).any():
+            raise StudyError(f"{where} ({name}): values repeat ({', '.join(f'{x:g}' for x in u[count > 1])}), "
+                             "which would give repeated rows: give each once")
     else:
         for key in ("from", "to"):
             x = t.get(key)
@@ -281,6 +285,12 @@ def _vary(k: int, t, design: str) -> Vary:
             values = np.array([lo, hi])
         else:
             n = positive_int(f"{where} ({name}): n", t.get("n"), StudyError)
+            if n == 1:
+                raise StudyError(f"{where} ({name}): n = 1 would keep from ({lo:g}) alone; a range from..to needs "
+                                 f"n >= 2 (one value: values = [{lo:g}])")
+            if lo == hi:
+                raise StudyError(f"{where} ({name}): from and to are both {lo:g}, so its {n} values would be one value "
+                                 f"(one value: values = [{lo:g}])")
             values = np.geomspace(lo, hi, n) if spacing == "log" else np.linspace(lo, hi, n)
     # the unit of the last key that names a quantity ("fault.ramp_rate.WT", "network.E_d.0")
     unit = t.get("unit", next((UNITS[k] for k in reversed(name.split(".")) if k in UNITS), ""))
@@ -295,11 +305,15 @@ def load_study(path) -> Study:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise StudyError(f"{p} is not valid TOML: {exc}") from None
-    return study_from_dict(d, base_dir=p.parent, name=p.stem)
+    return study_from_dict(d, base_dir=p.parent, name=p.stem, path=p)
 
 
-def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
-    """A :class:`Study` from the nested dict of a study file; ``case`` paths are taken relative to ``base_dir``."""
+def study_from_dict(d: dict, base_dir=".", name: str = "study", *, path=None) -> Study:
+    """A :class:`Study` from the nested dict of a study file; ``case`` paths are taken relative to ``base_dir``.
+
+    ``path`` is the study file the dict was read from, if any: a ``case`` naming it, or naming any
+    other study file, is refused as such.
+    """
     extra = set(d) - _TOP
     if extra:
         raise StudyError(f"study: unknown key {sorted(extra)[0]!r} (known: {', '.join(sorted(_TOP))})")
@@ -312,7 +326,11 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
         cp = Path(spec) if Path(spec).is_absolute() else Path(base_dir) / spec
         if not cp.exists():
             raise StudyError(f"case {spec!r}: no such file (beside the study: {cp})")
+        if path is not None and cp.resolve() == Path(path).resolve():
+            raise StudyError(f"case {spec!r} points at the study file itself ({cp}): name a case file or 'seed'")
         base = read_case_dict(cp)
+        if "vary" in base:
+            raise StudyError(f"case {spec!r} is a study file (it has [[vary]]), not a case file ({cp})")
     clearing = d.get("clearing", {})
     design = d.get("design", {})
     share = d.get("stable_share", {})
@@ -328,6 +346,10 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study") -> Study:
     if kind not in ("grid", "sobol"):
         raise StudyError(f"design.kind must be 'grid' or 'sobol', got {kind!r}")
     n = positive_int("design.n", design.get("n"), StudyError) if kind == "sobol" else None
+    if n is not None and n & (n - 1):
+        up = 1 << n.bit_length()
+        raise StudyError(f"design.n = {n} is not a power of 2, where a scrambled Sobol design is balanced: take {up} "
+                         f"(or {up // 2})")
     for nm, t in (("design.seed", design), ("stable_share.seed", share)):
         if "seed" in t and (isinstance(t["seed"], bool) or not isinstance(t["seed"], int) or t["seed"] < 0):
             raise StudyError(f"{nm} must be a non-negative integer, got {t['seed']!r}")
