@@ -124,7 +124,7 @@ def _uniform_fits(pend, a, zt, yt) -> list:
     """What limits the model: one fit on ``--uniform`` uniform wrapped labels, its accuracy on them
     (train) and on the test points; a network that cannot fit the stripes scores the same on both."""
     z = np.random.default_rng(7).uniform(pend.lower, pend.upper, (a.uniform, 2))
-    y = solvers.label(pend, z, horizon=a.horizon, kind="roa", modulo_period=True)
+    y = solvers.label(pend, z, horizon=a.horizon, kind="roa", modulo_period=True, orbit_exit=True)
     rows = []
     for name, options in INPUTS[:2]:
         t = time.perf_counter()
@@ -142,7 +142,7 @@ def _learned(pend, a, zt, yt) -> list:
     for name, options, along in ((*INPUTS[0], ALONG), *((*i, None) for i in INPUTS)):
         learner = ActiveLearner(pend, _template(pend, **options), horizon=10.0, kind="roa", roa_horizon=a.horizon,
                                 n_val=1000, n_val_band=500, final_epochs=100, round_epochs=25,
-                                label_options={"modulo_period": True}, along=along)
+                                label_options={"modulo_period": True, "orbit_exit": True}, along=along)
         name = name + (", along" if along else "")
         t = time.perf_counter()
         model, hist = learner.run(label_budget=a.budget, batch_size=500)
@@ -192,7 +192,7 @@ def main(argv=None) -> dict:
           f"peer's {PEER_FRICTION_RATE:.0f} points/s (recorded, not side by side)")
     if not a.skip_learn:
         zt = np.random.default_rng(1).uniform(pend.lower, pend.upper, (a.test, 2))
-        yt = solvers.label(pend, zt, horizon=a.horizon, kind="roa", modulo_period=True)
+        yt = solvers.label(pend, zt, horizon=a.horizon, kind="roa", modulo_period=True, orbit_exit=True)
         out["uniform_fits"] = _uniform_fits(pend, a, zt, yt)
         out["learned"] = _learned(pend, a, zt, yt)
     if a.json:

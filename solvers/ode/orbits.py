@@ -27,8 +27,10 @@ an attracting orbit gives returns that still move.  Distances are measured in un
 box's widths, periodic coordinates to the nearest copy.  What it assumes: the dynamics do not
 depend on time (checked on a few points by :func:`autonomous`; a time-dependent system is not
 watched), and returns that contract for ``returns`` revolutions keep contracting (in more than
-two dimensions a run that shadows a *saddle* orbit to within ``tol`` for that long, which only
-points within about ``tol`` of a basin boundary do, is called not settling).
+two dimensions a run that shadows a *saddle* orbit to within ``tol`` for that long is called not
+settling: its returns contract along the orbit's stable directions while it drifts away along an
+unstable one too slowly to show, for hundreds of turns where the orbit repels weakly, so the watch
+is off by default, :attr:`ODESystem.watch_orbits`, and asked for only where the orbits attract).
 
 The anchor is the sample's first point in the last stage; where no ``returns`` returns have
 come within ``window`` [s] of it, and the last return did not agree, the anchor moves to the
@@ -41,6 +43,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from .checks import positive_number
 from .events import Event
 from .system import DTYPE, ODESystem, period_vector
 
@@ -86,7 +89,9 @@ class OrbitWatch:
     returns : int
         :data:`ORBIT_RETURNS`.
     t_end : float
-        Time the run ends [s] (default: never, so that no run is stopped on ``floor`` alone).
+        Time the run ends [s], positive and finite: every stop asks that the return's move, kept up
+        at every turn until ``t_end``, could not reach the initial region (with no end no run could
+        be stopped, so there is no default).
     reach : float
         How far the initial region reaches from the equilibrium [box widths] (default 0).
 
@@ -107,7 +112,7 @@ class OrbitWatch:
 
     def __init__(self, system: ODESystem, batch: int, window: float, *, tol: float = ORBIT_TOL,
                  floor: float = ORBIT_FLOOR, radius: float = ORBIT_RADIUS, returns: int = ORBIT_RETURNS,
-                 gap: float = ORBIT_GAP, t_end: float = float("inf"), reach: float = 0.0) -> None:
+                 gap: float = ORBIT_GAP, t_end: float, reach: float = 0.0) -> None:
         d, nan = system.dim, float("nan")
         self.system, self.last = system, system.n_stages - 1
         self.width = torch.as_tensor(system.upper - system.lower, dtype=DTYPE)
@@ -116,7 +121,7 @@ class OrbitWatch:
         self.one = torch.ones(d, dtype=DTYPE)  # row sums as products with it: over a few columns, a
         # reduction along dim 1 costs several times a matrix-vector product
         self.z0 = torch.as_tensor(system.equilibrium, dtype=DTYPE) / self.width
-        self.gap, self.t_end, self.reach = float(gap), float(t_end), float(reach)
+        self.gap, self.t_end, self.reach = float(gap), positive_number("t_end [s]", t_end), float(reach)
         self.tol, self.floor, self.radius, self.returns = float(tol), float(floor), float(radius), int(returns)
         vec, mat = (lambda v: torch.full((batch,), v, dtype=DTYPE)), (lambda: torch.zeros((batch, d), dtype=DTYPE))
         self._full = {"t_last": vec(nan), "u_last": mat(), "s_last": vec(0.0), "t_anchor": vec(nan),

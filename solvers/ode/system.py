@@ -253,7 +253,11 @@ class ODESystem:
     periodic: dict = {}
     #: Whether labels stop a run that has converged onto a periodic orbit, as not settling, by
     #: default (:class:`solvers.ode.orbits.OrbitWatch`; only where ``f`` does not depend on time).
-    watch_orbits: bool = True
+    #: Off: a run that shadows a *saddle* orbit (one that attracts in some directions and repels
+    #: in others, a basin boundary in three or more dimensions) looks converged for hundreds of
+    #: turns before it leaves, and the watch would stop it as not settling.  ``orbit_exit=True``
+    #: asks for the watch where every orbit the runs may meet attracts.
+    watch_orbits: bool = False
 
     def __init__(
         self,

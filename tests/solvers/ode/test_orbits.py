@@ -45,7 +45,7 @@ def test_runs_onto_a_limit_cycle_stop_early_with_the_closed_form_labels(tol):
     assert (sol.status == int(Status.EVENT)).all()
     np.testing.assert_array_equal(sol.event.numpy(), np.where(on_cycle, 1, 0))
     assert float(sol.t[torch.as_tensor(on_cycle)].max()) < 0.3 * T      # found within a few tens of seconds
-    got = solvers.label(s, z, horizon=T, kind="roa", rtol=tol, atol=tol)  # the watch is on by default
+    got = solvers.label(s, z, horizon=T, kind="roa", rtol=tol, atol=tol, orbit_exit=True)
     np.testing.assert_array_equal(got, r < 1)
     full = solvers.label_details(s, z, horizon=T, kind="roa", rtol=tol, atol=tol, orbit_exit=False)
     np.testing.assert_array_equal(full.labels, r < 1)
@@ -96,7 +96,7 @@ def test_time_dependent_dynamics_are_not_watched():
 
 def test_plants_are_not_watched():
     assert solvers.seed_system().watch_orbits is False
-    assert _ring().watch_orbits is True
+    assert _ring().watch_orbits is False  # off by default: a saddle orbit passes for an attracting one
 
 
 def test_indexed_events_see_each_samples_own_index_through_compaction():

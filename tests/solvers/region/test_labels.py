@@ -147,8 +147,9 @@ def test_wrapped_labels_of_a_damped_driven_pendulum_agree_with_scipy():
 
 def test_wrapped_and_strict_labels_with_a_rotating_orbit_agree_with_scipy():
     """The basin-stability literature's pendulum (damping 0.1, torque 0.5): most runs end on a rotating
-    orbit, which the orbit watch stops early; strict runs that settle a period away stop at the copy.
-    Both kinds of label by the scipy reference (200 s) on every point."""
+    orbit, which the orbit watch (asked for: the rotating orbit attracts) stops early; strict runs that
+    settle a period away stop at the copy.  Both kinds of label by the scipy reference (200 s) on every
+    point."""
     import math
 
     from scipy.integrate import solve_ivp
@@ -159,8 +160,8 @@ def test_wrapped_and_strict_labels_with_a_rotating_orbit_agree_with_scipy():
     ell = solvers.lyapunov_ellipsoid(s)
     z = np.random.default_rng(11).uniform(s.lower, s.upper, (30, 2))
     T = 200.0
-    strict = solvers.label_details(s, z, horizon=T, kind="roa", ellipsoid=ell)
-    wrapped = solvers.label_details(s, z, horizon=T, kind="roa", ellipsoid=ell, modulo_period=True)
+    strict = solvers.label_details(s, z, horizon=T, kind="roa", ellipsoid=ell, orbit_exit=True)
+    wrapped = solvers.label_details(s, z, horizon=T, kind="roa", ellipsoid=ell, modulo_period=True, orbit_exit=True)
 
     def rhs(t, y):
         return [y[1], -0.1 * y[1] + 0.5 - math.sin(y[0])]
@@ -187,7 +188,7 @@ def test_wrapped_labels_along_runs_lie_in_the_box_and_match_runs_of_their_own():
     s = _pendulum(alpha=0.1, torque=0.5)
     z = np.random.default_rng(2).uniform(s.lower, s.upper, (40, 2))
     r = solvers.label_details(s, z, horizon=150.0, kind="roa", modulo_period=True, along=(1.0, 2.5, 4.0), rtol=1e-8,
-                              atol=1e-8)
+                              atol=1e-8, orbit_exit=True)
     a = r.along
     assert len(a.z) > 60 and a.labels.any() and not a.labels.all()
     assert ((a.z[:, 0] >= s.lower[0]) & (a.z[:, 0] <= s.upper[0])).all()
