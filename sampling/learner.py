@@ -24,7 +24,8 @@ import torch
 
 from solvers import ODESystem, label_details, lyapunov_ellipsoid, reverse_time_tlroa
 from solvers.ode.checks import positive_int, positive_number
-from solvers.region.labels import KINDS, ROA_HORIZON, along_times
+from solvers.ode.status import numerical
+from solvers.region.labels import KINDS, ROA_HORIZON, along_times, label_horizon
 from surrogate import StabilitySurrogate
 
 from .acquisition import acquisition_scores, select_diverse
@@ -207,24 +208,29 @@ class ActiveLearner:
         if store is not None:  # the stored rows must answer this learner's question
             store.require_settings(modulo_period=bool(self.label_options.get("modulo_period", False)))
         self._round_now = 0
+        self._undecided = 0  # labels not decided since the last record (runs that ended numerically)
         self.lower, self.upper = system.lower, system.upper
         self.scale = self.upper - self.lower
 
     # ------------------------------------------------------------------ oracle
     def _label(self, z: np.ndarray, desc: str = "labelling", show: bool | None = None,
-               source: str = "acquired", along: bool = False) -> tuple[np.ndarray, np.ndarray, tuple | None]:
+               source: str = "acquired", along: bool = False
+               ) -> tuple[np.ndarray, np.ndarray, tuple | None, np.ndarray]:
         """Solver labels and times-to-region under a progress bar (counting labels).
 
         With a store, points it already holds are read back and each new batch is appended
         as it finishes (tagged with ``source`` and the current round).  With ``along`` (and
         the learner's :attr:`along` times) also ``(z, y)`` of the in-domain states the runs
         passed, else None; the store does not keep which run passed a state, so there every
-        point is run again and only what it lacks is appended.
+        point is run again and only what it lacks is appended.  Last, whether each label is
+        decided (:attr:`solvers.LabelResult.decided`): a run that ended for a numerical reason
+        is no evidence, and no caller trains on it.
         """
         times = self.along if along else ()
         n = len(z)
         y = np.zeros(n, dtype=bool)
         s = np.full(n, np.inf)
+        decided = np.ones(n, dtype=bool)
         todo = np.arange(n)
         known = np.zeros(n, bool)
         st = self.store
@@ -233,6 +239,7 @@ class ActiveLearner:
             if found.any():
                 old = st.read()
                 y[found], s[found] = old.label[rows[found]], old.time_to_region[rows[found]]
+                decided[found] = ~numerical(old.status[rows[found]])
                 known = found
                 if not times:
                     todo = np.nonzero(~found)[0]
@@ -258,14 +265,15 @@ class ActiveLearner:
                 r = label_details(self.system, z[todo], self.label_horizon, self.kind, ellipsoid=self.ellipsoid,
                                   executor=self.executor, batch_size=None if self.executor is not None else 5000,
                                   progress=bar.update, on_batch=keep, along=times or None, **self.label_options)
-                y[todo], s[todo] = r.labels, r.time_to_region
+                y[todo], s[todo], decided[todo] = r.labels, r.time_to_region, r.decided
+        self._undecided += int((~decided).sum())
         if not times:
-            return y, s, None
+            return y, s, None, decided
         if r is None:  # no points
-            return y, s, (np.zeros((0, self.system.dim)), np.zeros(0, bool))
+            return y, s, (np.zeros((0, self.system.dim)), np.zeros(0, bool)), decided
         # the whole call's states, in the order of the points whatever order the batches finished in
         a = self._in_domain(r.along)
-        return y, s, (a[0], a[1])
+        return y, s, (a[0], a[1]), decided
 
     def _in_domain(self, along):
         """``(z, y, time_to_region)`` of the passed states inside the domain (None for None)."""
@@ -277,7 +285,7 @@ class ActiveLearner:
     @property
     def label_horizon(self) -> float:
         """The horizon the forward labels answer [s]: T for ``tlroa``, the ``roa`` horizon for ``roa``."""
-        return self.horizon if self.kind == "tlroa" else self.roa_horizon
+        return label_horizon(self.kind, self.horizon, self.roa_horizon)
 
     def label_fn(self, z):
         """``z -> bool labels`` with this learner's settings (for test sets and bisection; no bar)."""
@@ -333,8 +341,9 @@ class ActiveLearner:
 
     def new_model(self) -> StabilitySurrogate:
         """An unfitted surrogate with this learner's settings (the template's hyperparameters, the system,
-        the horizon and kind, periodic inputs where the labels are wrapped): what each fit starts from."""
-        return StabilitySurrogate(**{**self._model_params(), "system": self.system, "horizon": self.horizon,
+        the horizon its labels answer and their kind, periodic inputs where the labels are wrapped): what
+        each fit starts from."""
+        return StabilitySurrogate(**{**self._model_params(), "system": self.system, "horizon": self.label_horizon,
                                      "kind": self.kind})
 
     def _fit(self, model: StabilitySurrogate, z, y, warm: bool, epochs: int | None = None) -> float:
@@ -421,7 +430,7 @@ class ActiveLearner:
         seeds.add(s_dirs, rend, rep=rep)
         uz = uniform_points(self.lower, self.upper, n_uni, rng)
         t = time.perf_counter()
-        uy, _, u_along = self._label(uz, "labelling (initial)", source="uniform", along=True)
+        uy, _, u_along, ok = self._label(uz, "labelling (initial)", source="uniform", along=True)
         label_s = time.perf_counter() - t
         state = LearnerState(
             round=0, labels_used=n_rev + n_uni, label_budget=label_budget, z=np.zeros((0, dim)),
@@ -430,7 +439,7 @@ class ActiveLearner:
             base_z=np.zeros((0, dim)), base_y=np.zeros(0, bool),
         )
         state.add(rz, np.ones(len(rz), bool), "reverse")
-        state.add(uz, uy, "uniform")
+        state.add(uz[ok], uy[ok], "uniform")
         if u_along is not None:
             state.add(*u_along, "along")
         train_s = self._fit(state.model, state.z, state.y, warm=False)
@@ -498,11 +507,11 @@ class ActiveLearner:
         radius = 0.5 / max(n_fwd, 1) ** (1.0 / max(dim - 1, 1))
         pick = top[select_diverse(zs, score[top], n_fwd, radius, avoid=avoid)]
         nz = pool[pick]
-        ny, _, n_along = self._label(nz, f"labelling (round {rnd})", along=True)
+        ny, _, n_along, ok = self._label(nz, f"labelling (round {rnd})", along=True)
         label_s = time.perf_counter() - t
         n_before = len(state.z)
         state.add(rz, np.ones(len(rz), bool), "reverse")
-        state.add(nz, ny, "acquired")
+        state.add(nz[ok], ny[ok], "acquired")
         if n_along is not None:
             state.add(*n_along, "along")
         state.labels_used = used + n_seed_runs + len(nz)
@@ -530,6 +539,7 @@ class ActiveLearner:
     # ------------------------------------------------------------------ pieces
     def _record(self, state: LearnerState, label_s, train_s, n_rev) -> dict:
         ev = evaluate(state.model, state.validation)
+        undecided, self._undecided = self._undecided, 0
         return {
             "round": state.round,
             "labels_used": int(state.labels_used),
@@ -540,6 +550,7 @@ class ActiveLearner:
             "label_seconds": round(label_s, 3),
             "train_seconds": round(train_s, 3),
             "reverse_runs": int(n_rev),
+            "undecided": int(undecided),  # labels whose runs ended numerically: not trained on
         }
 
     def _baseline_step(self, state: LearnerState) -> None:
@@ -548,8 +559,8 @@ class ActiveLearner:
         if need > 0:
             rng = np.random.default_rng([self.seed, state.round, 7])
             nz = uniform_points(self.lower, self.upper, need, rng)
-            ny, _, _ = self._label(nz, "labelling (baseline)", source="baseline")
-            state.base_z, state.base_y = np.vstack([state.base_z, nz]), np.concatenate([state.base_y, ny])
+            ny, _, _, ok = self._label(nz, "labelling (baseline)", source="baseline")
+            state.base_z, state.base_y = np.vstack([state.base_z, nz[ok]]), np.concatenate([state.base_y, ny[ok]])
         m = self.new_model()
         self._fit(m, state.base_z, state.base_y, warm=False)
         ev = evaluate(m, state.validation)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from solvers.region.labels import ROA_HORIZON
+from solvers.ode.status import numerical
+from solvers.region.labels import label_horizon as horizon_of
 from surrogate import StabilitySurrogate
 
 from .defaults import CONFIDENCE, MAX_FALSE_STABLE, defaults_for, resolve_auto
@@ -24,9 +25,11 @@ def label_rows(data: StoredLabels, kind: str, label_horizon: float) -> np.ndarra
     A run's rows carry the horizon each was labelled at (forward ``roa`` runs 10 s, reverse runs
     the TLRoA horizon).  Entering within h implies entering within any longer horizon, and not
     entering within h implies not entering within any shorter one, so a stable row counts where
-    its horizon is at most ``label_horizon`` and an unstable one where it is at least that.
+    its horizon is at most ``label_horizon`` and an unstable one where it is at least that.  A
+    row whose run ended for a numerical reason (:data:`solvers.ode.status.NUMERICAL`) answers
+    nothing.
     """
-    return answers(data.kind, data.horizon, data.label, kind, label_horizon)
+    return answers(data.kind, data.horizon, data.label, kind, label_horizon) & ~numerical(data.status)
 
 
 def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, label_horizon: float | None = None,
@@ -45,7 +48,7 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
     kind : {"tlroa", "roa"}
         The label kind to train on; rows of the other kind are left out.
     horizon : float
-        The TLRoA horizon the model records [s] (``roa train``'s ``--horizon``).
+        The TLRoA horizon [s] (``roa train``'s ``--horizon``): the label horizon of ``tlroa``.
     label_horizon : float, optional
         Horizon of the labels to train on [s] (default: ``horizon`` for ``tlroa``,
         :data:`solvers.region.labels.ROA_HORIZON` for ``roa``); rows that do not answer it are left out
@@ -70,7 +73,7 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
         The fitted model and a summary (rows used, validation rates).
     """
     if label_horizon is None:
-        label_horizon = horizon if kind == "tlroa" else ROA_HORIZON
+        label_horizon = horizon_of(kind, horizon)
     same = label_rows(data, kind, float(label_horizon))
     mine = StoredLabels(**{k: getattr(data, k)[same] for k in StoredLabels.__dataclass_fields__})
     train = mine.select(*TRAINING_SOURCES)
@@ -78,8 +81,8 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
         raise StoreError(f"the store holds {len(train)} training labels of kind {kind} at horizon {label_horizon:g} s "
                          f"({int(train.label.sum())} stable): too few, or of one class only, to fit a model")
     lookahead = resolve_auto(lookahead, defaults_for(system)["lookahead"])
-    model = StabilitySurrogate(system, hidden=tuple(hidden), seed=seed, epochs=int(epochs), horizon=horizon,
-                               kind=kind, out_of_domain="ignore", lookahead=lookahead)
+    model = StabilitySurrogate(system, hidden=tuple(hidden), seed=seed, epochs=int(epochs),
+                               horizon=float(label_horizon), kind=kind, out_of_domain="ignore", lookahead=lookahead)
     model.fit(train.z, train.label)
     summary = {"training_rows": len(train), "stable": int(train.label.sum()), "seed": seed, "epochs": int(epochs)}
     val = mine.select("validation")

@@ -184,6 +184,8 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             "labels_used": history.rounds[-1]["labels_used"], "rounds": len(history.rounds) - 1,
             "along_s": list(learner.along), "lookahead_s": lookahead,
             "training_points": int(history.rounds[-1]["n_points"]),
+            # labels whose runs ended for a numerical reason (step limit, failed step): not trained on
+            "undecided_labels": int(sum(r.get("undecided", 0) for r in history.rounds)),
             "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
             "history": history.to_dict(),
         }

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ["Status"]
+import numpy as np
+
+__all__ = ["Status", "NUMERICAL", "numerical"]
 
 
 class Status(enum.IntEnum):
@@ -17,10 +19,17 @@ class Status(enum.IntEnum):
     NONFINITE = 3
     MAX_STEPS = 4
     STEP_TOO_SMALL = 5
+    #: Set by the labels' tolerance audit, never by the integrator (:func:`solvers.label_details`).
+    TOLERANCE = 6
 
     @property
     def message(self) -> str:
         return _MESSAGES[self]
+
+    @property
+    def numerical(self) -> bool:
+        """Whether the run ended for a numerical reason, not by its dynamics: it decides no label."""
+        return self in NUMERICAL
 
 
 _MESSAGES = {
@@ -28,7 +37,16 @@ _MESSAGES = {
     Status.FINISHED: "reached the final time",
     Status.EVENT: "a terminal event fired (e.g. entered the initial region)",
     Status.ESCAPED: "left the escape box: counted as diverged",
-    Status.NONFINITE: "the state or its derivative became NaN or infinite",
+    Status.NONFINITE: "the state or its derivative became NaN or infinite (an escape box counts divergence)",
     Status.MAX_STEPS: "maximum number of steps reached; increase max_steps",
     Status.STEP_TOO_SMALL: "step size fell below the floor (stiff or singular dynamics)",
+    Status.TOLERANCE: "the label changed with the integrator's tolerance, down to the tightest one tried",
 }
+
+#: The outcomes that end a run for a numerical reason: a label from such a run is not decided.
+NUMERICAL = frozenset({Status.NONFINITE, Status.MAX_STEPS, Status.STEP_TOO_SMALL, Status.TOLERANCE})
+
+
+def numerical(codes) -> np.ndarray:
+    """Whether each status code in ``codes`` is one of :data:`NUMERICAL` (a bool array)."""
+    return np.isin(np.asarray(codes), [int(c) for c in NUMERICAL])

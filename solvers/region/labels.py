@@ -4,14 +4,27 @@
 ``roa``: enters it within a long horizon (default 10 s), i.e. settles at ``z0``.  Both are strict
 about pole slips: ``A_ini`` surrounds ``theta0`` itself, so a trajectory that settles at
 ``theta0 + 2 pi m`` never enters it.  Where inputs vary in time, entering counts only in the
-last stage (``A_ini`` belongs to the final system).  A trajectory that diverges, leaves the
-escape box or fails numerically is labelled False and counted in the status.
+last stage (``A_ini`` belongs to the final system).  A trajectory that diverges or leaves the
+escape box is labelled False.  One that ends for a numerical reason (the step limit, a step
+below the floor, a non-finite state: :data:`~solvers.ode.status.NUMERICAL`) decides no label:
+``LabelResult.decided`` is False there, its label is False only as a placeholder, and a
+:class:`UndecidedLabelWarning` counts them.
+
+The tolerance audit: a run that reaches the horizon without entering, escaping or being stopped
+by an event was decided by the horizon alone, and there the integrator's error can decide the
+label (a lightly damped system whose numerical error cancels its damping).  A sample of those
+runs is run again at tolerances 100 times tighter; where a label changes, all of them are, and
+the audit goes on one level tighter (at most :data:`AUDIT_LEVELS`).  Labels that still change at
+the tightest level get the status ``TOLERANCE`` (undecided), and a :class:`ToleranceWarning`
+says how many changed at which tolerance.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Callable, Sequence
+
+import warnings
 
 import numpy as np
 import torch
@@ -22,11 +35,12 @@ from ..ode.events import Event
 from ..ode.integrator import integrate
 from ..ode.orbits import OrbitWatch, autonomous
 from ..ode.parallel import DEFAULT_RETRIES, run_batches
-from ..ode.status import Status
+from ..ode.status import NUMERICAL, Status, numerical
 from ..ode.system import ODESystem, period_vector
 
 __all__ = ["LabelResult", "Along", "along_times", "Labeller", "label", "label_details", "labeller", "region_event",
-           "KINDS", "ROA_HORIZON", "LABEL_RTOL", "LABEL_ATOL"]
+           "KINDS", "ROA_HORIZON", "DEFAULT_HORIZON", "LABEL_RTOL", "LABEL_ATOL", "label_horizon",
+           "UndecidedLabelWarning", "ToleranceWarning", "AUDIT_RUNS", "AUDIT_LEVELS"]
 
 KINDS = ("tlroa", "roa")
 #: Default horizon of the ``roa`` label [s]: settles (enters A_ini) within 10 s.
@@ -37,6 +51,32 @@ LABEL_RTOL = 1e-5
 LABEL_ATOL = 1e-5
 #: A run's horizon over this is the first window in which the orbit watch waits for returns.
 ORBIT_WINDOWS = 64
+#: Runs that reached the horizon run again at tighter tolerances, per labelling batch (the audit).
+AUDIT_RUNS = 32
+#: Each audit level divides rtol and atol by this (dt of ``rk4`` by its fourth root, the same error).
+AUDIT_FACTOR = 100.0
+#: Audit levels at most: 1e-5 is checked against 1e-7, 1e-9 and 1e-11.
+AUDIT_LEVELS = 3
+#: Each audit level multiplies the step limit by this (the steps of a 5th-order pair grow as tol^(-1/5)).
+AUDIT_STEPS = 3
+
+
+class UndecidedLabelWarning(RuntimeWarning):
+    """Some runs ended for a numerical reason and decide no label (``LabelResult.decided``)."""
+
+
+class ToleranceWarning(RuntimeWarning):
+    """The integrator's tolerance changed labels: the audited runs were labelled again, tighter."""
+
+
+def label_horizon(kind: str, tlroa_horizon: float = DEFAULT_HORIZON, roa_horizon: float | None = None) -> float:
+    """The horizon a label of ``kind`` answers [s]: ``tlroa_horizon`` (the TLRoA's T) for ``tlroa``,
+    ``roa_horizon`` (default :data:`ROA_HORIZON`) for ``roa``: the one rule every caller uses."""
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    if kind == "tlroa":
+        return positive_number("horizon [s]", tlroa_horizon)
+    return positive_number("roa_horizon [s]", ROA_HORIZON if roa_horizon is None else roa_horizon)
 
 
 def region_event(system: ODESystem, ellipsoid: Ellipsoid, modulo_period: bool = False) -> Event:
@@ -106,6 +146,10 @@ class LabelResult:
     along : Along or None
         The states the runs passed at the ``along`` times, with their own exact labels (only when
         :func:`label_details` was asked for them).
+    audit : dict or None
+        The tolerance audit (:func:`label_details`): ``runs`` that reached the horizon, ``audited``
+        (run again), ``changed`` (labels the tighter runs changed), ``rtol`` (the tightest relative
+        tolerance the labels come from).
     """
 
     labels: np.ndarray
@@ -116,6 +160,13 @@ class LabelResult:
     fingerprint: str
     level: float
     along: "Along | None" = None
+    audit: "dict | None" = None
+
+    @property
+    def decided(self) -> np.ndarray:
+        """Whether each label is decided: False where the run ended for a numerical reason
+        (:data:`~solvers.ode.status.NUMERICAL`; its label is False only as a placeholder)."""
+        return ~numerical(self.status)
 
 
 @dataclass(frozen=True)
@@ -149,6 +200,10 @@ class Along:
     origin: np.ndarray
     t: np.ndarray
     time_to_region: np.ndarray
+
+    def take(self, rows: np.ndarray) -> "Along":
+        """The states at ``rows`` (an index or a boolean mask)."""
+        return Along(self.z[rows], self.labels[rows], self.origin[rows], self.t[rows], self.time_to_region[rows])
 
     @staticmethod
     def concat(parts: "list[tuple[int, Along]]", dim: int) -> "Along":
@@ -209,37 +264,86 @@ class _LabelWork:
     modulo_period: bool = False
     along: tuple[float, ...] = ()
     orbits: bool = False
+    max_steps: int = 100_000
+    audit: int = AUDIT_RUNS
 
     def __call__(self, zz) -> tuple:
         zz = torch.as_tensor(zz, dtype=torch.float64)
+        n = zz.shape[0]
+        labels = np.zeros(n, dtype=bool)
+        ttr = np.full(n, np.inf)
+        status = np.zeros(n, dtype=np.int8)
+        passed = []
+        for s in range(0, n, self.chunk):
+            got, sol = self._run(zz[s : s + self.chunk], 0, along=True)
+            labels[s : s + self.chunk], ttr[s : s + self.chunk], status[s : s + self.chunk] = got
+            if self.along:
+                passed.append((s, self._passed(sol, self._entry(sol))))
+        audit, redone = self._audit(zz, labels, ttr, status)
+        along = None
+        if self.along:
+            along = Along.concat(passed, self.system.dim)
+            if redone.any():  # a run labelled again is no evidence for the states its first run passed
+                along = along.take(~redone[along.origin])
+        return labels, ttr, status, along, audit
+
+    def _entry(self, sol) -> np.ndarray:
+        """Each run's time of entering the initial region [s] (``inf`` where it did not)."""
+        return np.where(((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy(), sol.t.numpy(), np.inf)
+
+    def _run(self, part: torch.Tensor, level: int, along: bool = False):
+        """``(labels, time_to_region, status)`` of the runs from ``part`` at audit ``level`` (0: as
+        asked; each level tighter by :data:`AUDIT_FACTOR`), and the solution."""
         # the runs go on past T by the latest along time: the label of z(t) asks for entry by t + T
         t_end = self.T + (max(self.along) if self.along else 0.0)
         # the system's own early exits (pole slips, unreachable angles) prove strict labels; modulo the
         # periods a slip is no failure, so they are left out
         own = () if self.modulo_period else self.system.label_events(self.ellipsoid, t_end)
         events = (region_event(self.system, self.ellipsoid, self.modulo_period), *own)
-        n = zz.shape[0]
-        labels = np.zeros(n, dtype=bool)
-        ttr = np.full(n, np.inf)
-        status = np.zeros(n, dtype=np.int8)
-        passed = []
-        reach = _reach(self.system, self.ellipsoid) if self.orbits else 0.0
-        for s in range(0, n, self.chunk):
-            part = zz[s : s + self.chunk]
-            # the orbit watch keeps memory per sample of this run: a new one per chunk
-            watch = (OrbitWatch(self.system, len(part), window=t_end / ORBIT_WINDOWS, t_end=t_end,
-                                reach=reach).event(),) if self.orbits else ()
-            sol = integrate(self.system, part, 0.0, t_end, method=self.method, rtol=self.rtol, atol=self.atol,
-                            dt=self.dt, events=(*events, *watch), t_eval=self.along or None)
-            entry = np.where(((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy(), sol.t.numpy(), np.inf)
-            hit = entry <= self.T * (1 + 1e-12)
-            labels[s : s + self.chunk] = hit
-            ttr[s : s + self.chunk] = np.where(hit, entry, np.inf)
-            status[s : s + self.chunk] = sol.status.numpy()
-            if self.along:
-                passed.append((s, self._passed(sol, entry)))
-        along = Along.concat(passed, self.system.dim) if self.along else None
-        return labels, ttr, status, along
+        # the orbit watch keeps memory per sample of this run: a new one per call
+        watch = (OrbitWatch(self.system, len(part), window=t_end / ORBIT_WINDOWS, t_end=t_end,
+                            reach=_reach(self.system, self.ellipsoid)).event(),) if self.orbits else ()
+        f = AUDIT_FACTOR ** level
+        sol = integrate(self.system, part, 0.0, t_end, method=self.method, rtol=self.rtol / f, atol=self.atol / f,
+                        dt=None if self.dt is None else self.dt / f ** 0.25, max_steps=self.max_steps * AUDIT_STEPS ** level,
+                        events=(*events, *watch), t_eval=(self.along or None) if along else None)
+        entry = self._entry(sol)
+        hit = entry <= self.T * (1 + 1e-12)
+        return (hit, np.where(hit, entry, np.inf), sol.status.numpy().astype(np.int8)), sol
+
+    def _audit(self, zz: torch.Tensor, labels, ttr, status) -> tuple[dict, np.ndarray]:
+        """The tolerance audit of the runs that reached the horizon (in place); its record and the
+        rows labelled again."""
+        runs = np.nonzero(status == int(Status.FINISHED))[0]
+        record = {"runs": int(len(runs)), "audited": 0, "changed": 0, "rtol": self.rtol}
+        redone = np.zeros(len(labels), bool)
+        if not self.audit or not len(runs):
+            return record, redone
+        for level in range(1, AUDIT_LEVELS + 1):
+            pick = runs if len(runs) <= self.audit else runs[np.unique(np.linspace(0, len(runs) - 1, self.audit).round()
+                                                                          .astype(int))]
+            got, _ = self._run(zz[pick], level)
+            record["audited"] += len(pick)
+            changed = self._changed(got, labels[pick])
+            if not changed.any():
+                break
+            if len(pick) < len(runs):  # the tolerance decides labels here: all of them again, tighter
+                got, _ = self._run(zz[runs], level)
+                pick, changed = runs, self._changed(got, labels[runs])
+            record["changed"] += int(changed.sum())
+            record["rtol"] = self.rtol / AUDIT_FACTOR ** level
+            labels[pick], ttr[pick], status[pick] = got
+            redone[pick] = True
+            if level == AUDIT_LEVELS:  # still changing at the tightest level: the tolerance decides them
+                status[pick[changed]] = int(Status.TOLERANCE)
+                labels[pick[changed]], ttr[pick[changed]] = False, np.inf
+            runs = pick  # the next level audits these labels in turn
+        return record, redone
+
+    @staticmethod
+    def _changed(got, labels) -> np.ndarray:
+        """Where a tighter run does not confirm ``labels``: another label, or a numerical end."""
+        return (got[0] != labels) | numerical(got[2])
 
     def _passed(self, sol, entry: np.ndarray) -> Along:
         """The states of ``sol`` at the along times, labelled by their own entry times."""
@@ -281,6 +385,8 @@ def label_details(
     modulo_period: bool = False,
     along: Sequence[float] | None = None,
     orbit_exit: bool | None = None,
+    max_steps: int = 100_000,
+    audit: int = AUDIT_RUNS,
 ) -> LabelResult:
     """Stability labels from forward runs with early exit, with times-to-region and statuses.
 
@@ -342,14 +448,33 @@ def label_details(
         Stop a run that has converged onto a periodic orbit (a rotation, a limit cycle) as not
         settling, rather than run it to the horizon (:class:`~solvers.ode.orbits.OrbitWatch`:
         its returns to a section of its own agree to 1e-3 of the box).  Default
-        :attr:`ODESystem.watch_orbits` (True for a general system; a plant proves its pole slips
-        by its own events), and only where ``f`` does not depend on time (True is refused there).
+        :attr:`ODESystem.watch_orbits` (False: the watch can stop a run that shadows a saddle
+        orbit and would still settle; a plant proves its pole slips by its own events).  Only
+        where ``f`` does not depend on time (True is refused there), and only where the orbits
+        the runs meet attract: it then gives the watch-off labels many times faster.
+    max_steps : int
+        Attempted steps per run before it stops with ``MAX_STEPS`` (undecided, not unstable).
+    audit : int
+        Runs per batch that reached the horizon to run again at tighter tolerances (the tolerance
+        audit, module docstring; 0: none).  A run that reaches the horizon without entering,
+        escaping or being stopped by an event is what the audit checks; a plant's runs all end
+        by an event (they settle, slip a pole or cannot reach the equilibrium's angle), so there
+        it costs nothing.
+
+    Warns
+    -----
+    UndecidedLabelWarning
+        Where runs ended for a numerical reason (their count by status): their labels are not
+        decided (``result.decided``), not unstable.
+    ToleranceWarning
+        Where the audit changed labels: how many, and the tolerance they come from now.
 
     Raises
     ------
     ValueError
         Naming the argument: an unknown ``kind``, a horizon that is not a positive finite
-        number (None included), a ``chunk`` that is not a positive integer, bad points.
+        number (None included), a ``chunk``, ``max_steps`` or ``audit`` that is not a positive
+        integer (``audit`` may be 0), bad points.
 
     Returns
     -------
@@ -357,6 +482,9 @@ def label_details(
     """
     T = _resolve(system, kind, horizon, roa_horizon)
     chunk = positive_int("chunk", chunk)
+    max_steps = positive_int("max_steps", max_steps)
+    if isinstance(audit, (bool, np.bool_)) or not isinstance(audit, (int, np.integer)) or audit < 0:
+        raise ValueError(f"audit must be a number of runs >= 0 (0: no tolerance audit), got {audit!r}")
     zz = system.check_z(z)
     ell = ellipsoid if ellipsoid is not None else lyapunov_ellipsoid(system)
     if modulo_period and not getattr(system, "periodic", None):
@@ -364,28 +492,59 @@ def label_details(
                          "(ODESystem(..., periodic={index: period}))")
     times = along_times(system, along)
     work = _LabelWork(system, ell, T, method, float(rtol), float(atol), dt, int(chunk), bool(modulo_period), times,
-                      _orbit_exit(system, orbit_exit))
+                      _orbit_exit(system, orbit_exit), max_steps, int(audit))
     n = zz.shape[0]
     labels = np.zeros(n, dtype=bool)
     ttr = np.full(n, np.inf)
     status = np.zeros(n, dtype=np.int8)
     passed = []
+    audits = []
     if batch_size is None:
         batch_size = int(chunk) if executor is None else int(min(5000, max(250, -(-n // 4))))
     batch_size = max(1, min(int(batch_size), max(n, 1)))
 
     def take(lo, hi, got):
-        labels[lo:hi], ttr[lo:hi], status[lo:hi], part = got
+        labels[lo:hi], ttr[lo:hi], status[lo:hi], part, record = got
         passed.append((lo, part))
+        audits.append(record)
         if on_batch is not None:
-            on_batch(lo, hi, LabelResult(*got[:3], kind, T, system.fingerprint, ell.level, part))
+            on_batch(lo, hi, LabelResult(*got[:3], kind, T, system.fingerprint, ell.level, part, record))
         if progress is not None:
             progress(hi - lo)
 
     run_batches(work, zz.numpy(), executor, batch_size=batch_size, on_result=take, retries=retries,
                 threads=worker_threads)
     res = Along.concat(sorted(passed, key=lambda p: p[0]), system.dim) if times else None
-    return LabelResult(labels, ttr, status, kind, T, system.fingerprint, ell.level, res)
+    out = LabelResult(labels, ttr, status, kind, T, system.fingerprint, ell.level, res, _merge_audits(audits, rtol))
+    _warn_undecided(out, system.name, rtol)
+    return out
+
+
+def _merge_audits(records: list[dict], rtol: float) -> dict:
+    """One audit record of a call's batches (the tightest tolerance any label comes from)."""
+    out = {"runs": 0, "audited": 0, "changed": 0, "rtol": float(rtol)}
+    for r in records:
+        for k in ("runs", "audited", "changed"):
+            out[k] += r[k]
+        out["rtol"] = min(out["rtol"], r["rtol"])
+    return out
+
+
+def _warn_undecided(result: LabelResult, name: str, rtol: float) -> None:
+    """The warnings of a labelling call: labels the tolerance changed, labels not decided."""
+    a = result.audit
+    if a["changed"]:
+        warnings.warn(f"{name}: the integrator's tolerance decides labels here: {a['changed']} of the {a['runs']} runs "
+                      f"that reached the horizon changed label when run again tighter (audited {a['audited']}); they "
+                      f"are labelled at rtol = {a['rtol']:.0e} (from {rtol:.0e}): pass a tighter rtol and atol",
+                      ToleranceWarning, stacklevel=3)
+    bad = ~result.decided
+    if bad.any():
+        counts = ", ".join(f"{int((result.status == int(c)).sum())} {c.name} ({c.message})" for c in sorted(NUMERICAL)
+                           if (result.status == int(c)).any())
+        warnings.warn(f"{name}: {int(bad.sum())} of {len(bad)} labels are not decided, their runs ended for a numerical "
+                      f"reason: {counts}; they are False only as a placeholder (LabelResult.decided)",
+                      UndecidedLabelWarning, stacklevel=3)
 
 
 def _reach(system: ODESystem, ellipsoid: Ellipsoid) -> float:

@@ -18,7 +18,7 @@ from ..ode.checks import positive_int
 from ..plant.family import PlantFamily, family_key, group_by_family
 from ..plant.model import PlantSystem
 from ..region.ellipsoid import lyapunov_ellipsoid
-from ..region.labels import KINDS, ROA_HORIZON, label_details
+from ..region.labels import KINDS, label_details, label_horizon
 
 __all__ = ["stable_shares", "MAX_SHARE_LABELS"]
 
@@ -55,7 +55,7 @@ def stable_shares(systems: Sequence[PlantSystem], n: int, *, kind: str = "tlroa"
         raise ValueError(f"{n:,} points for each of {len(systems):,} plants is {n * len(systems):,} labels, more than "
                          f"{MAX_SHARE_LABELS:,}: take fewer points")
     share = np.full(len(systems), np.nan)
-    horizons = [float(m.case.horizon) if kind == "tlroa" else ROA_HORIZON for m in systems]
+    horizons = [label_horizon(kind, float(m.case.horizon)) for m in systems]
     for idx in group_by_family((family_key(m), T) for m, T in zip(systems, horizons)):
         members = [systems[k] for k in idx]
         fam = PlantFamily(members)
@@ -64,5 +64,7 @@ def stable_shares(systems: Sequence[PlantSystem], n: int, *, kind: str = "tlroa"
                             for k, m in zip(idx, members)])
         pts = fam.points(torch.as_tensor(z), torch.arange(len(members)).repeat_interleave(n))
         r = label_details(fam, pts, horizons[idx[0]], kind, ellipsoid=ell, executor=executor, progress=progress)
-        share[idx] = r.labels.reshape(len(members), n).mean(axis=1)
+        # a label whose run ended numerically is no evidence either way: the share of the decided ones
+        y, ok = r.labels.reshape(len(members), n), r.decided.reshape(len(members), n)
+        share[idx] = (y & ok).sum(axis=1) / np.maximum(ok.sum(axis=1), 1)
     return share, np.sqrt(share * (1 - share) / n)

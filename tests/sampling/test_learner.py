@@ -16,6 +16,7 @@ import torch
 
 from sampling import ActiveLearner
 from solvers import ODESystem
+from solvers.region.labels import ROA_HORIZON
 from surrogate import StabilitySurrogate
 
 
@@ -106,7 +107,9 @@ def test_history_accounting(roa_run):
         assert r["val_uniform"]["n"] == KW["n_val"] and r["val_band"]["n"] == KW["n_val_band"]
     meta = model.metadata_["active_learning"]
     assert meta["labels_used"] == used[-1] and meta["rounds"] == len(rounds) - 1
-    assert model.kind == "roa" and model.horizon == HORIZON
+    # a fresh roa model records the horizon its labels answer, not the reverse runs' T
+    assert model.kind == "roa" and model.horizon == learner.label_horizon == ROA_HORIZON != HORIZON
+    assert learner.new_model().horizon == ROA_HORIZON
 
 
 def test_labelled_data_agree_with_closed_form(roa_run):
