@@ -8,14 +8,16 @@ writes ``study.csv`` (one row per point, units in the header; ``study.parquet`` 
 pyarrow is installed), ``cct.png`` (the CCT against one
 field, or a map over two) and ``study.txt`` (a summary).  ``--executor`` says where the
 post-fault simulations run.  Every finished pass of the scan is kept in ``DIR/passes/``: the
-same command after a kill resumes there (a directory of another study's passes is refused).
+same command after a kill resumes there (a directory of another study's passes is refused).  One
+run at a time per ``--out``: a second, while the first runs, is refused (``OUT/.lock``, as ``roa
+train``'s).
 """
 
 from __future__ import annotations
 
 import argparse
 
-from .common import add_executor_option, executor_spec, output_dir
+from .common import CLIError, add_executor_option, executor_spec, output_dir
 
 __all__ = ["add_parser", "run"]
 
@@ -58,14 +60,29 @@ def run(args) -> int:
         For a bad study file, a field that does not exist, a value the model does not allow, a
         study too large: the ``roa`` entry point reports them in one line with exit status 2.
     """
-    from solvers.studies import load_study, study
-    from solvers.studies import plot_cct
+    from solvers.studies import load_study
+
+    spec = load_study(args.study)
+    out = output_dir(args.out)
+    with _out_lock(out):  # one run per --out: a second would mix its passes and tables with the first's
+        return _run(args, spec, out)
+
+
+def _out_lock(out):
+    """The lock of ``--out``, ``OUT/.lock``: the file ``roa train`` locks too (:class:`sampling.locks.ExclusiveLock`)."""
+    from ..locks import ExclusiveLock
+
+    return ExclusiveLock(out / ".lock", lambda holder: CLIError(
+        f"--out {out} is in use by another run ({holder}); wait for it to finish or choose another --out"))
+
+
+def _run(args, spec, out) -> int:
+    """Run the study into ``out`` (its lock held): the table, the chart and the summary."""
+    from solvers.studies import plot_cct, study
 
     from ..cct import _LazyBar
     from ..executors import open_executor
 
-    spec = load_study(args.study)
-    out = output_dir(args.out)
     bar = _LazyBar("post-fault runs", "run")
     try:
         with open_executor(executor_spec(args)) as ex:

@@ -199,3 +199,15 @@ duration = 0.5
     margin = float(rows[1][rows[0].index("ride_through_margin [-]")])
     assert rows[1][rows[0].index("rides_through")] == "True" and margin * 0.5 == pytest.approx(0.7382, abs=1e-4)
     assert math.isclose(float(rows[1][0]), 0.025)
+
+
+def test_roa_study_refuses_an_out_in_use(tmp_path):
+    """A second run on an --out in use (its OUT/.lock held, as roa train's is) is refused before it simulates."""
+    from sampling.locks import ExclusiveLock
+
+    p = _write(tmp_path, '[[vary]]\nfield = "converter.kp"\nvalues = [0.02]\n')
+    (tmp_path / "out").mkdir()
+    with ExclusiveLock(tmp_path / "out" / ".lock", ValueError):
+        rc, _, err = run_main(["study", p, "--out", tmp_path / "out"])
+    assert_one_line_error(rc, err, f"--out {tmp_path / 'out'} is in use by another run (pid ", "choose another --out")
+    assert not (tmp_path / "out" / "passes").exists()
