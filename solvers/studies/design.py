@@ -421,7 +421,12 @@ class StudyTable:
         return [f"{k} [{self.units[k]}]" if self.units.get(k) else k for k in self.columns]
 
     def to_csv(self, path) -> Path:
-        """Write the table as CSV (pandas: ``read_csv``; polars: ``read_csv``); returns the path."""
+        """Write the table as CSV (pandas: ``read_csv``; polars: ``read_csv``); returns the path.
+
+        A NaN (no CCT, a point without an equilibrium) is an empty cell, an infinite
+        ``ride_through_margin`` (beyond ``max_scale``) is ``inf``, a float column's whole numbers
+        ``902.0`` (so that it reads back as floats), a boolean ``True``/``False``.
+        """
         p = Path(path)
         with p.open("w", newline="") as fh:
             w = csv.writer(fh)
@@ -465,8 +470,13 @@ def _objects(col) -> list:
 
 
 def _cell(x):
+    """A CSV cell: NaN (no value) empty, an infinite number ``inf`` or ``-inf``, a whole float ``902.0`` (a float
+    column reads back as floats, as pandas and polars infer them, whatever its values)."""
     if isinstance(x, (float, np.floating)):
-        return "" if not np.isfinite(x) else format(float(x), ".12g")
+        if np.isnan(x):
+            return ""
+        text = format(float(x), ".12g")  # 'inf', '-inf', '1e+20'
+        return text + ".0" if text.lstrip("-").isdigit() else text
     return x.item() if isinstance(x, np.generic) else x
 
 

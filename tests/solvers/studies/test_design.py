@@ -201,6 +201,29 @@ duration = 0.5
     assert math.isclose(float(rows[1][0]), 0.025)
 
 
+def test_csv_reads_back_with_its_dtypes_and_infinite_margins(tmp_path):
+    """Float columns stay floats whatever their values (902 ms is written 902.0), NaN is an empty cell and a margin
+    beyond max_scale is inf, not empty as a point that was not simulated; pyarrow infers as pandas does."""
+    import pyarrow.csv as pc
+
+    from solvers.studies import StudyTable
+
+    s = study_from_dict({"vary": [{"field": "converter.ki", "values": [1.0, 2.0, 3.0]}]})
+    cols = {"converter.ki": np.array([1.0, 2.0, 3.0]), "status": np.array(["ok", "ok", "no equilibrium"], object),
+            "cct": np.array([902.0, 638.0, np.nan]), "n_windows": np.array([1, 1, 0]),
+            "rides_through": np.array([True, True, None], object), "ride_through_margin": np.array([np.inf, 3.8, np.nan])}
+    table = StudyTable(s, cols, {"converter.ki": "rad/(V s^2)", "cct": "ms", "ride_through_margin": "-"},
+                       [None] * 3, [""] * 3)
+    p = table.to_csv(tmp_path / "t.csv")
+    rows = list(csv.reader(p.open()))
+    assert rows[1] == ["1.0", "ok", "902.0", "1", "True", "inf"] and rows[3][2] == rows[3][5] == ""
+    back = pc.read_csv(p)
+    assert {f.name: str(f.type) for f in back.schema} == {
+        "converter.ki [rad/(V s^2)]": "double", "status": "string", "cct [ms]": "double", "n_windows": "int64",
+        "rides_through": "bool", "ride_through_margin [-]": "double"}
+    assert back.column("ride_through_margin [-]").to_pylist() == [math.inf, 3.8, None]
+
+
 def test_roa_study_refuses_an_out_in_use(tmp_path):
     """A second run on an --out in use (its OUT/.lock held, as roa train's is) is refused before it simulates."""
     from sampling.locks import ExclusiveLock
