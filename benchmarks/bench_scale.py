@@ -61,7 +61,7 @@ def main() -> None:
     import cloudpickle
 
     from sampling.executors import open_executor
-    from solvers.region.labels import _LabelWork
+    from solvers.region.runs import LabelRuns
     from solvers.ode.parallel import run_batches
 
     torch.set_num_threads(1)
@@ -92,7 +92,7 @@ def main() -> None:
         t = time.perf_counter()
         run_batches(_Sum(), zt, client, batch_size=1, on_result=lambda *a: None)
         tiny = time.perf_counter() - t
-        work = _LabelWork(system, ell, 2.25, "dopri5", 1e-5, 1e-5, None, 200_000)
+        work = LabelRuns(system, ell, 2.25, "dopri5", 1e-5, 1e-5, None, 200_000)
         desc = len(cloudpickle.dumps(work))
         task_bytes = desc + z[: args.batch].nbytes
         print(f"seed case, {n} uniform points, {args.batch} points per task, {os.cpu_count()} cores, "

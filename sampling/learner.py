@@ -209,6 +209,7 @@ class ActiveLearner:
             store.require_settings(modulo_period=bool(self.label_options.get("modulo_period", False)))
         self._round_now = 0
         self._undecided = 0  # labels not decided since the last record (runs that ended numerically)
+        self._outcomes: dict[str, int] = {}  # the forward runs' outcomes since the last record, by name
         self.lower, self.upper = system.lower, system.upper
         self.scale = self.upper - self.lower
 
@@ -251,7 +252,8 @@ class ActiveLearner:
             new = ~known[rows_]
             if new.any():
                 st.append(z[rows_][new], r.labels[new], kind=self.kind, horizon=r.horizon, source=source,
-                          round=self._round_now, time_to_region=r.time_to_region[new], status=r.status[new])
+                          round=self._round_now, time_to_region=r.time_to_region[new], status=r.status[new],
+                          outcome=r.outcome[new])
             a = self._in_domain(r.along)
             if a is not None and len(a[1]):
                 fresh = ~st.lookup(a[0], kind=self.kind, horizon=r.horizon)[0]
@@ -266,6 +268,8 @@ class ActiveLearner:
                                   executor=self.executor, batch_size=None if self.executor is not None else 5000,
                                   progress=bar.update, on_batch=keep, along=times or None, **self.label_options)
                 y[todo], s[todo], decided[todo] = r.labels, r.time_to_region, r.decided
+                for name, k in r.outcome_counts().items():
+                    self._outcomes[name] = self._outcomes.get(name, 0) + k
         self._undecided += int((~decided).sum())
         if not times:
             return y, s, None, decided
@@ -540,6 +544,7 @@ class ActiveLearner:
     def _record(self, state: LearnerState, label_s, train_s, n_rev) -> dict:
         ev = evaluate(state.model, state.validation)
         undecided, self._undecided = self._undecided, 0
+        outcomes, self._outcomes = self._outcomes, {}
         return {
             "round": state.round,
             "labels_used": int(state.labels_used),
@@ -551,6 +556,7 @@ class ActiveLearner:
             "train_seconds": round(train_s, 3),
             "reverse_runs": int(n_rev),
             "undecided": int(undecided),  # labels whose runs ended numerically: not trained on
+            "outcomes": dict(sorted(outcomes.items())),  # why the round's forward runs stopped
         }
 
     def _baseline_step(self, state: LearnerState) -> None:

@@ -10,6 +10,8 @@ Layout (zarr format 3, readable with plain ``zarr.open_group(path, mode="r")``):
         horizon        (n,)     float64   horizon of the label [s]
         time_to_region (n,)     float64   [s], inf where not known or not entered
         status         (n,)     int8      solver status (solvers.Status; -1: none, a reverse run's sample)
+        outcome        (n,)     int8      why the run stopped (solvers.ode.status.Outcome: settled, pole slip,
+                                          ...; -1: no run of its own, or stored before outcomes were recorded)
         round          (n,)     int32     active-learning round (-1: outside the loop)
         source         (n,)     int8      SOURCES: uniform, acquired, reverse, validation, test, baseline, along
 
@@ -39,7 +41,9 @@ STORE_SOURCES = {"uniform": 0, "reverse": 1, "acquired": 2, "validation": 3, "te
 #: Codes of the ``kind`` array.
 KIND_CODES = {kind: code for code, kind in enumerate(KINDS)}  # the solvers' kinds, in their order: 0 tlroa, 1 roa
 _FIELDS = {"label": "bool", "kind": "int8", "horizon": "float64", "time_to_region": "float64",
-           "status": "int8", "round": "int32", "source": "int8"}
+           "status": "int8", "round": "int32", "source": "int8", "outcome": "int8"}
+#: Fields a run made before them lacks, with the value its rows read as (a writer adds the array).
+_LATER = {"outcome": -1}
 _CHUNK = 8192
 FORMAT = "wpp-roa labels"
 
@@ -72,6 +76,7 @@ class StoredLabels:
     status: np.ndarray
     round: np.ndarray
     source: np.ndarray
+    outcome: np.ndarray
 
     def select(self, *sources: str) -> "StoredLabels":
         """The rows made by any of ``sources`` (keys of :data:`STORE_SOURCES`)."""
@@ -148,6 +153,7 @@ class LabelStore:
                 self.group = self._create(root, fingerprint, dim, attrs)
             self._check(fingerprint, dim)
             if mode == "a":
+                self._add_later_fields()
                 self._cut()
             self._index = None
         except StoreError:
@@ -185,6 +191,25 @@ class LabelStore:
         g.attrs.update({**(attrs or {}), "fingerprint": fingerprint, "dim": dim, "all_chunks_written": True, "rows": 0})
         return g
 
+    def _add_later_fields(self) -> None:
+        """Give a run made before a field (:data:`_LATER`) its array, every row at the field's old value."""
+        missing = [name for name in _LATER if name not in self.group]
+        if not missing:
+            return
+        zarr = _zarr()
+        codecs = dict(compressors=[zarr.codecs.ZstdCodec(level=3), zarr.codecs.Crc32cCodec()])
+        n = self.rows
+        with zarr.config.set({"array.write_empty_chunks": True}):
+            for name in missing:
+                arr = self.group.create_array(name, shape=(n,), chunks=(_CHUNK,), dtype=_FIELDS[name], fill_value=0,
+                                              **codecs)
+                if n:
+                    arr[:] = np.full(n, _LATER[name], _FIELDS[name])
+
+    def _present(self) -> tuple[str, ...]:
+        """The row arrays this run has (a run read before a later field was added lacks it)."""
+        return tuple(name for name in ("z", *_FIELDS) if name not in _LATER or name in self.group)
+
     def _check_chunks(self, n: int) -> None:
         """Every chunk that holds one of the ``n`` rows is on disk; a one-line error naming the first missing one.
 
@@ -192,7 +217,7 @@ class LabelStore:
         "uniform").  Runs made before every chunk was written are checked where a fill value
         cannot be data (z NaN, horizon 0, time_to_region 0).
         """
-        names = ("z", *_FIELDS) if self.group.attrs.get("all_chunks_written") else ("z", "horizon", "time_to_region")
+        names = self._present() if self.group.attrs.get("all_chunks_written") else ("z", "horizon", "time_to_region")
         base = self.path / self.run
         for name in names:
             for c in range(-(-n // _CHUNK)):
@@ -220,6 +245,8 @@ class LabelStore:
         if dim is not None and a.get("dim") != int(dim):
             raise StoreError(f"store {self.path} run {self.run!r} has dim {a.get('dim')!r}, this system {dim}")
         for name in ("z", *_FIELDS):
+            if name in _LATER and name not in self.group:
+                continue  # a run made before the field: read as its old value, added by a writer
             if name not in self.group:
                 raise StoreError(f"store {self.path} run {self.run!r} lacks the array {name!r}")
             if self.group[name].shape[0] < rows:
@@ -231,7 +258,7 @@ class LabelStore:
     def _cut(self) -> None:
         """Drop rows past ``rows`` (an append killed before its commit)."""
         n = self.rows
-        for name in ("z", *_FIELDS):
+        for name in self._present():
             arr = self.group[name]
             if arr.shape[0] != n:
                 arr.resize((n, *arr.shape[1:]))
@@ -282,13 +309,14 @@ class LabelStore:
         n = self.rows
         self._check_chunks(n)
         try:
-            return StoredLabels(z=self.group["z"][:n], **{k: self.group[k][:n] for k in _FIELDS})
+            return StoredLabels(z=self.group["z"][:n], **{k: self.group[k][:n] if k in self.group
+                                                          else np.full(n, _LATER[k], _FIELDS[k]) for k in _FIELDS})
         except Exception as exc:  # a truncated or corrupt chunk
             raise StoreError(f"store {self.path} run {self.run!r} has a damaged chunk: {type(exc).__name__}: {exc}"
                              .splitlines()[0]) from None
 
     def append(self, z, label, *, kind: str, horizon: float, source: str, round: int = -1,
-               time_to_region=None, status=None) -> int:
+               time_to_region=None, status=None, outcome=None) -> int:
         """Append labelled points as one atomic step; returns the new row count.
 
         Parameters
@@ -307,6 +335,8 @@ class LabelStore:
             [s] (default inf).
         status : array_like of int, shape (k,), optional
             Solver statuses (default -1).
+        outcome : array_like of int, shape (k,), optional
+            Why each run stopped (:class:`solvers.ode.status.Outcome` codes; default -1, unknown).
         """
         if self.mode != "a":
             raise StoreError(f"store {self.path} is open for reading")
@@ -324,6 +354,7 @@ class LabelStore:
             "status": np.full(k, -1, np.int8) if status is None else np.asarray(status, np.int8),
             "round": np.full(k, int(round), np.int32),
             "source": np.full(k, STORE_SOURCES[source], np.int8),
+            "outcome": np.full(k, -1, np.int8) if outcome is None else np.asarray(outcome, np.int8),
         }
         for name, v in cols.items():
             if v.shape != (k,):

@@ -186,6 +186,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             "training_points": int(history.rounds[-1]["n_points"]),
             # labels whose runs ended for a numerical reason (step limit, failed step): not trained on
             "undecided_labels": int(sum(r.get("undecided", 0) for r in history.rounds)),
+            "label_outcomes": _outcome_totals(history.rounds),
             "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
             "history": history.to_dict(),
         }
@@ -203,6 +204,15 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         if out is not None:
             atomic_write_json(out / "metrics.json", metrics)
         return TrainResult(model, history, metrics, system, ellipsoid, files)
+
+
+def _outcome_totals(rounds) -> dict[str, int]:
+    """Why the run's forward labels stopped, summed over its rounds (``{"settled": ..., "pole slip": ...}``)."""
+    out: dict[str, int] = {}
+    for r in rounds:
+        for name, k in r.get("outcomes", {}).items():
+            out[name] = out.get(name, 0) + int(k)
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
 def _phases(rounds, t0, t_learn, t_test, t_end) -> dict:

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import torch
 
+from .status import Outcome
+
 __all__ = ["Event"]
 
 
@@ -33,14 +35,20 @@ class Event:
         ``condition(t, z, stage, idx)`` with ``idx`` each row's index in the batch; such an event
         has no rows form (the eager loop runs).  A row whose step was rejected shows its last
         point again.
+    outcome : Outcome
+        What a run stopped by this event is (:class:`~solvers.ode.status.Outcome`: settled, a pole
+        slip, a periodic orbit, ...), as labels report it; default ``OTHER_EVENT``.
     """
 
     name: str
     condition: Callable[..., torch.Tensor] | None = None
     rows: tuple[Callable[..., torch.Tensor], tuple] | None = None
     indexed: bool = False
+    outcome: Outcome = Outcome.OTHER_EVENT
 
     def __post_init__(self) -> None:
+        if not isinstance(self.outcome, Outcome):
+            raise ValueError(f"event {self.name!r}: outcome must be a solvers.ode.status.Outcome, got {self.outcome!r}")
         if self.rows is not None:
             if not (isinstance(self.rows, tuple) and len(self.rows) == 2 and callable(self.rows[0])
                     and isinstance(self.rows[1], tuple)):

@@ -45,6 +45,7 @@ import torch
 
 from .checks import positive_number
 from .events import Event
+from .status import Outcome
 from .system import DTYPE, ODESystem, period_vector
 
 __all__ = ["OrbitWatch", "autonomous"]
@@ -134,7 +135,7 @@ class OrbitWatch:
 
     def event(self) -> Event:
         """The terminal event (sample-indexed) for :func:`~solvers.ode.integrator.integrate`."""
-        return Event("converged to a periodic orbit", self, indexed=True)
+        return Event("converged to a periodic orbit", self, indexed=True, outcome=Outcome.PERIODIC_ORBIT)
 
     def _align(self, idx: torch.Tensor) -> None:
         """Hold the memory in the order of the working set ``idx`` (written back for the old one)."""

@@ -24,6 +24,7 @@ import torch
 
 from .checks import positive_int, positive_number
 from .events import Event
+from .status import Outcome
 
 DTYPE = torch.float64
 
@@ -465,7 +466,7 @@ class ODESystem:
             m = torch.where(on, torch.round((z - centre) / torch.where(on, per, 1.0)), 0.0)
             return (m != 0).any(1) & ellipsoid.contains(z - per * m) & (stage == last)
 
-        return (Event("settled at a periodic copy of the equilibrium", copy),)
+        return (Event("settled at a periodic copy of the equilibrium", copy, outcome=Outcome.SETTLED_ELSEWHERE),)
 
     def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
         """Map the integration state across a switch from stage ``old`` to ``new`` (identity here)."""

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from ..ode.events import Event
+from ..ode.status import Outcome
 from ..ode.system import DTYPE, as_batch
 from ..region.ellipsoid import EllipsoidFamily
 from .fused import FusedPlantRHS
@@ -338,9 +339,10 @@ class PlantFamily(PlantSystem):
         last = self.n_stages - 1
         return (
             Event("cannot reach the initial region within the horizon",
-                  rows=(_family_unreachable, (th0, torch.as_tensor(r, dtype=DTYPE), self._wmax_t, T))),
+                  rows=(_family_unreachable, (th0, torch.as_tensor(r, dtype=DTYPE), self._wmax_t, T)),
+                  outcome=Outcome.UNREACHABLE),
             Event("settled at another pole (pole slip)",
-                  rows=(_family_slipped, (th0, *ellipsoid.tensors(), last))),
+                  rows=(_family_slipped, (th0, *ellipsoid.tensors(), last)), outcome=Outcome.POLE_SLIP),
         )
 
     def describe(self) -> dict:

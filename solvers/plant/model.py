@@ -34,6 +34,7 @@ from ..region.ellipsoid import quadratic_rows
 from .engines import ENGINES, select_rhs
 from .algebra import _m, _s, _solve
 from ..ode.events import Event
+from ..ode.status import Outcome
 from ..ode.system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues
 
 __all__ = ["Stage", "PlantSystem", "EquilibriumError"]
@@ -577,9 +578,9 @@ class PlantSystem(ODESystem):
 
         return (
             Event("cannot reach the initial region within the horizon",
-                  rows=(_unreachable_rows, (th0, r, self._wmax_t, T))),
+                  rows=(_unreachable_rows, (th0, r, self._wmax_t, T)), outcome=Outcome.UNREACHABLE),
             Event("settled at another pole (pole slip)", slipped,
-                  rows=(_slipped_rows, (th0, *ellipsoid.tensors(), last))),
+                  rows=(_slipped_rows, (th0, *ellipsoid.tensors(), last)), outcome=Outcome.POLE_SLIP),
         )
 
     def describe(self) -> dict:

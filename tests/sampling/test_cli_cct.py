@@ -84,7 +84,7 @@ def test_label_rows_keep_what_answers_the_horizon():
     data = StoredLabels(z=np.zeros((n, 4)), label=np.array([True, False, True, False]),
                         kind=np.array([1, 1, 1, 1], np.int8), horizon=np.array([2.25, 2.25, 10.0, 10.0]),
                         time_to_region=np.full(n, np.inf), status=np.zeros(n, np.int8), round=np.zeros(n, np.int32),
-                        source=np.zeros(n, np.int8))
+                        source=np.zeros(n, np.int8), outcome=np.full(n, -1, np.int8))
     assert label_rows(data, "roa", 10.0).tolist() == [True, False, True, True]
     assert label_rows(data, "roa", 2.25).tolist() == [True, True, False, True]
     assert label_rows(data, "tlroa", 2.25).tolist() == [False] * 4

@@ -38,12 +38,13 @@ def store(tmp_path_factory):
 
 def test_fit_from_store_simulates_nothing(store, tmp_path, capsys, monkeypatch):
     import solvers.region.labels
+    import solvers.region.runs
 
     def no_simulation(*a, **k):
         raise AssertionError("roa fit simulated")
 
     monkeypatch.setattr(solvers.region.labels, "label_details", no_simulation)
-    monkeypatch.setattr(solvers.region.labels, "integrate", no_simulation)
+    monkeypatch.setattr(solvers.region.runs, "integrate", no_simulation)
     rc, out, err = _run(["fit", store, "--epochs", 5, "--out", tmp_path / "m"], capsys)
     assert rc == 0, err
     assert "fitted on 300 stored labels" in out

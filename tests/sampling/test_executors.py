@@ -83,10 +83,10 @@ class _KillOnce:
 
 
 def test_worker_killed_mid_batch_is_retried(system, points, client, tmp_path):
-    from solvers.region.labels import _LabelWork
+    from solvers.region.runs import LabelRuns
 
     ell = solvers.lyapunov_ellipsoid(system)
-    work = _LabelWork(system, ell, 2.25, "dopri5", 1e-5, 1e-5, None, 200_000)
+    work = LabelRuns(system, ell, 2.25, "dopri5", 1e-5, 1e-5, None, 200_000)
     fn = _KillOnce(work, str(tmp_path), float(points[300, 0]))
     got = {}
 
@@ -104,10 +104,10 @@ def test_worker_killed_mid_batch_is_retried(system, points, client, tmp_path):
 @pytest.mark.slow
 def test_process_pool_worker_killed_mid_batch_is_retried(system, points, tmp_path):
     """--executor processes=2: a killed worker breaks a plain pool for good; this one starts anew."""
-    from solvers.region.labels import _LabelWork
+    from solvers.region.runs import LabelRuns
 
     ell = solvers.lyapunov_ellipsoid(system)
-    work = _LabelWork(system, ell, 2.25, "dopri5", 1e-5, 1e-5, None, 200_000)
+    work = LabelRuns(system, ell, 2.25, "dopri5", 1e-5, 1e-5, None, 200_000)
     fn = _KillOnce(work, str(tmp_path), float(points[300, 0]))
     got = {}
     with open_executor("processes=2") as pool:

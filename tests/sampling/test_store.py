@@ -208,3 +208,29 @@ def test_rows_of_strict_labels_are_not_reused_for_wrapped_ones(tmp_path):
         st.require_settings(modulo_period=False)
         with pytest.raises(StoreError, match="holds labels made with modulo_period = False, this run asks for True"):
             st.require_settings(modulo_period=True)
+
+
+def test_outcomes_are_stored_and_a_run_made_before_them_reads_them_as_unknown(tmp_path):
+    """Each row keeps why its run stopped; a run written before the outcome column reads -1 there, and
+    its next writer adds the column without touching the rows it holds."""
+    import shutil
+
+    from solvers.ode.status import Outcome
+
+    path = tmp_path / "s.zarr"
+    codes = np.resize([int(Outcome.SETTLED), int(Outcome.POLE_SLIP), int(Outcome.STEP_LIMIT)], 64).astype(np.int8)
+    with LabelStore(path, "run", fingerprint=FP, dim=4) as st:
+        st.append(_rows(0), codes == int(Outcome.SETTLED), kind="roa", horizon=10.0, source="uniform", outcome=codes)
+        st.append(_rows(1), np.zeros(64, bool), kind="roa", horizon=10.0, source="uniform")
+    got = LabelStore(path, "run", mode="r").read()
+    np.testing.assert_array_equal(got.outcome, np.r_[codes, np.full(64, -1)])
+    # the same run as an older version wrote it: no outcome array
+    shutil.rmtree(path / "run" / "outcome")
+    old = LabelStore(path, "run", mode="r").read()
+    assert (old.outcome == -1).all() and len(old) == 128
+    np.testing.assert_array_equal(old.label, got.label)
+    with LabelStore(path, "run") as st:
+        st.append(_rows(2), np.ones(64, bool), kind="roa", horizon=10.0, source="uniform", outcome=codes)
+    new = LabelStore(path, "run", mode="r").read()
+    np.testing.assert_array_equal(new.outcome, np.r_[np.full(128, -1), codes])
+    np.testing.assert_array_equal(new.z[:128], got.z)

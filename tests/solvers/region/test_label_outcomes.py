@@ -216,3 +216,36 @@ def test_labels_of_random_weakly_damped_systems_are_scipys_or_undecided(case):
     # an entry within 1e-6 of the horizon is the horizon's own call, at any tolerance
     sharp = np.abs(te - T) > 1e-6 * T
     np.testing.assert_array_equal(got.labels[ok & sharp], want[ok & sharp])
+
+
+def test_every_run_names_why_it_stopped():
+    """Outcomes by cause: settled, not settled by the horizon, escaped, step limit; on the plant, pole slips
+    and unreachable angles; with the orbit watch, a periodic orbit; strict periodic labels, a copy."""
+    from solvers.ode.status import Outcome
+
+    # x' = -x + x^3, y' = -y: |x| < 1 settles, |x| > 1 escapes
+    s = ODESystem(lambda t, x: torch.stack([-x[..., 0] + x[..., 0] ** 3, -x[..., 1]], -1), 2, [0.0, 0.0],
+                  [-2.0, -1.0], [2.0, 1.0], name="cubic")
+    z = np.array([[0.5, 0.5], [1.5, 0.0], [0.999, 0.2], [-0.3, 0.1]])
+    r = label_details(s, z, 3.0, "roa")
+    want = [Outcome.SETTLED, Outcome.ESCAPED, Outcome.NOT_SETTLED, Outcome.SETTLED]
+    assert r.outcome.tolist() == [int(o) for o in want]
+    assert r.outcome_counts() == {"settled": 2, "escaped": 1, "not settled": 1}
+    assert ((r.outcome == int(Outcome.SETTLED)) == r.labels).all()
+    with pytest.warns(UndecidedLabelWarning):
+        lim = label_details(s, z, 30.0, "roa", max_steps=8)
+    assert set(lim.outcome[~lim.decided].tolist()) == {int(Outcome.STEP_LIMIT)}
+
+    plant = solvers.seed_system()
+    zp = np.random.default_rng(1).uniform(plant.lower, plant.upper, (300, 4))
+    rp = label_details(plant, zp, kind="roa")
+    names = rp.outcome_counts()
+    assert set(names) == {"settled", "pole slip", "unreachable"} and sum(names.values()) == 300
+    assert ((rp.outcome == int(Outcome.SETTLED)) == rp.labels).all()
+
+    th0 = math.asin(0.5)  # the driven pendulum, damping 0.1, torque 0.5: it rotates or settles a turn away
+    pend = ODESystem(lambda t, x: torch.stack([x[..., 1], -0.1 * x[..., 1] + 0.5 - torch.sin(x[..., 0])], -1), 2,
+                     [th0, 0.0], [th0 - math.pi, -10.0], [th0 + math.pi, 10.0], periodic={0: 2 * math.pi})
+    zz = np.random.default_rng(11).uniform(pend.lower, pend.upper, (30, 2))
+    rw = label_details(pend, zz, 200.0, "roa", orbit_exit=True)
+    assert {"periodic orbit", "settled elsewhere"} <= set(rw.outcome_counts())
