@@ -88,7 +88,8 @@ def run(args) -> int:
           + (f"; {metrics['training_points']} training points with the states the runs passed at "
              f"{', '.join(f'{1e3 * a:g}' for a in metrics['along_s'])} ms" if metrics["along_s"] else ""))
     if metrics["label_outcomes"]:
-        print("forward runs (training and validation): " + ", ".join(f"{k:,} {name}" for name, k in metrics["label_outcomes"].items()))
+        print("forward runs (training and validation): "
+              + ", ".join(f"{k:,} {name}" for name, k in metrics["label_outcomes"].items()))
     if metrics["undecided_labels"]:
         print(f"{metrics['undecided_labels']} labels not decided (their runs ended for a numerical reason: the step "
               "limit, a failed step) were left out of training")
