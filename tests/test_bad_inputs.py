@@ -329,6 +329,19 @@ def _npy(tmp, arr):
     return p
 
 
+def _store(tmp):
+    """A labelled-data store of one tlroa run (T = 2.25 s) of the seed case, as roa train writes it."""
+    from sampling.store import LabelStore
+    from sampling.systems import system_for_case
+
+    system, _ = system_for_case(seed_case(), "pre-fault")
+    rng = np.random.default_rng(0)
+    with LabelStore(tmp / "labels.zarr", "run", fingerprint=system.fingerprint, dim=4,
+                    attrs={"case": "seed", "system": "pre-fault", "kind": "tlroa", "horizon": 2.25}) as st:
+        st.append(rng.uniform(-1, 1, (20, 4)), np.arange(20) % 2 == 0, kind="tlroa", horizon=2.25, source="uniform")
+    return tmp / "labels.zarr"
+
+
 CLI = [
     ("tlroa /dev/zero", lambda tmp, mf: ["tlroa", "--case", "/dev/zero", "--out", tmp / "o"], "larger than"),
     ("tlroa binary case", lambda tmp, mf: (tmp / "b.toml").write_bytes(b"\x00\xff" * 8) and ["tlroa", "--case", tmp / "b.toml", "--out", tmp / "o"],
@@ -385,6 +398,12 @@ CLI = [
      "--lookahead must not exceed the label horizon (1 s, --horizon), got 1.5 s"),
     ("train --replay 1e9", lambda tmp, mf: ["train", "--replay", "1e9", "--out", tmp / "o"],
      "--replay must not exceed --budget (20000), got 1e+09"),
+    ("fit --lookahead soon", lambda tmp, mf: ["fit", tmp / "none.zarr", "--lookahead", "soon", "--out", tmp / "o"],
+     "--lookahead must be 'auto', 'none' or a duration in seconds, got 'soon'"),
+    ("fit --lookahead -1", lambda tmp, mf: ["fit", tmp / "none.zarr", "--lookahead=-1", "--out", tmp / "o"],
+     "--lookahead must be a positive, finite duration in seconds, got '-1'"),
+    ("fit --lookahead 1e9", lambda tmp, mf: ["fit", _store(tmp), "--lookahead", "1e9", "--out", tmp / "o"],
+     "--lookahead must not exceed the label horizon (2.25 s, the run's tlroa labels), got 1e+09 s"),
     ("network /dev/zero", lambda tmp, mf: ["network", "/dev/zero", "--out", tmp / "n"], "larger than"),
     ("network --scan /dev/zero", lambda tmp, mf: ["network", Path(__file__).resolve().parents[1] / "cases" / "seed_network.toml",
                                                   "--scan", "/dev/zero", "--out", tmp / "n"], "scan file /dev/zero is larger than"),
@@ -410,3 +429,13 @@ def test_cli_bad_input(name, argv, fragment, tmp_path, model_file):
     assert err.startswith("roa: error:") and err.strip().count("\n") == 0 and "Traceback" not in err, err
     assert fragment in err, err
     assert "\x1b" not in err
+
+
+@pytest.mark.parametrize("value, seconds", [("none", None), ("auto", 0.3), ("0.5", 0.5)])
+def test_fit_lookahead_values(tmp_path, value, seconds):
+    """``roa fit --lookahead``: none, auto (roa train's 0.3 s for a system of one stage) or a duration, recorded."""
+    rc, _, err = run_main(["fit", _store(tmp_path), "--lookahead", value, "--epochs", "1", "--out", tmp_path / "m"])
+    assert rc == 0, err
+    assert json.loads((tmp_path / "m" / "metrics.json").read_text())["lookahead_s"] == seconds
+    got = StabilitySurrogate.load(tmp_path / "m" / "model.pt", system=solvers.seed_system()).lookahead_
+    assert (got if got is None else got[0]) == seconds

@@ -1,12 +1,16 @@
 """``roa fit``: a new model from a labelled-data store, without simulating.
 
-    roa fit STORE [--run NAME] [--case seed|CASE.toml] [--seed S] [--epochs E] --out DIR
+    roa fit STORE [--run NAME] [--case seed|CASE.toml] [--seed S] [--epochs E] [--lookahead auto|none|S] --out DIR
+
+``--lookahead`` as ``roa train``'s: "auto" (the default) is what ``roa train`` uses for the
+system, "none" none, a duration S [s] at most the label horizon of the run's labels.
 """
 
 from __future__ import annotations
 
-from ..defaults import FINAL_EPOCHS
+from ..defaults import FINAL_EPOCHS, LOOKAHEAD
 from .common import CLIError, output_dir, positive_int
+from .train import _lookahead
 
 __all__ = ["add_parser", "run"]
 
@@ -14,7 +18,7 @@ __all__ = ["add_parser", "run"]
 def run(args) -> int:
     """Run ``roa fit``; returns the exit status 0."""
     from solvers import resolve_case
-    from solvers.region.labels import KINDS
+    from solvers.region.labels import KINDS, label_horizon
     from surrogate.files import atomic_write_json
 
     from ..defaults import SYSTEMS
@@ -23,6 +27,7 @@ def run(args) -> int:
     from ..store import LabelStore
 
     epochs = positive_int("--epochs", args.epochs)
+    lookahead = _lookahead(args.lookahead)
     root = LabelStore.runs(args.store)
     if args.run is None:
         if len(root) != 1:
@@ -45,12 +50,18 @@ def run(args) -> int:
     if kind not in KINDS:
         raise CLIError(f"store run {run_name!r} records label kind {kind!r}, not one of {KINDS}")
     horizon = float(attrs.get("horizon", case.horizon))
+    t = label_horizon(kind, horizon)
+    if isinstance(lookahead, float) and lookahead > t:
+        raise CLIError(f"--lookahead must not exceed the label horizon ({t:g} s, the run's {kind} labels), got "
+                       f"{lookahead:g} s: the labels follow the flow up to the horizon only")
     out = output_dir(args.out)
-    model, summary = fit_from_store(st.read(), system, kind=kind, horizon=horizon, seed=args.seed, epochs=epochs)
+    model, summary = fit_from_store(st.read(), system, kind=kind, horizon=horizon, seed=args.seed, epochs=epochs,
+                                    lookahead=lookahead)
     model.save(out / "model.pt")
     atomic_write_json(out / "metrics.json", {"store": str(args.store), "run": run_name, "case": case.name,
                                               "system": which, "fingerprint": system.fingerprint, "kind": kind,
-                                              "horizon_s": horizon, **summary})
+                                              "horizon_s": horizon, "lookahead_s": None if model.lookahead_ is None else model.lookahead_[0],
+                                              **summary})
     msg = f"fitted on {summary['training_rows']} stored labels ({summary['stable']} stable)"
     if "validation" in summary:
         msg += (f"; accuracy {100 * summary['validation']['accuracy']:.2f} % on the run's "
@@ -68,6 +79,9 @@ def add_parser(subparsers):
     f.add_argument("--case", default=None, help="'seed' or a case TOML (default: the one the run recorded)")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--epochs", type=int, default=FINAL_EPOCHS)
+    f.add_argument("--lookahead", default="auto", metavar="S",
+                   help="the model reads each point as the state S seconds after it, S at most the label horizon "
+                        f"('none': the point; default 'auto': {LOOKAHEAD} s where the system has one stage, as roa train)")
     f.add_argument("--out", required=True, help="output directory")
     f.set_defaults(func=run)
     return f
