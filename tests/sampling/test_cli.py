@@ -69,7 +69,9 @@ def test_train_writes_model_metrics_and_figures(trained, seed_system):
         assert 0 <= at["accuracy"] <= 1 and at["n"] > 0
         assert 0 <= m["test"][name]["at_threshold"]["accuracy"] <= 1
     assert m["test"]["uniform"]["at_0.5"]["n"] == 200
-    assert m["test"]["uniform"]["at_0.5"]["accuracy"] > 0.8  # a plant whose TLRoA is ~16 % of the box
+    # a plant whose TLRoA is ~16 % of the box: calling every point unstable scores 0.84 and misses all stable ones
+    u = m["test"]["uniform"]["at_0.5"]
+    assert u["accuracy"] > 0.9 and u["false_unstable_rate"] < 0.5
     model = StabilitySurrogate.load(out / "model.pt", system=seed_system)
     assert model.threshold_ == m["threshold"]["threshold"]
     assert model.horizon == HORIZON and model.kind == "tlroa"

@@ -162,8 +162,14 @@ def test_validation_data_early_stopping(system):
 
 
 def test_sample_weight(system):
-    z = uniform(200, 7)
-    StabilitySurrogate(system, **SMALL).fit(z, disc(z), sample_weight=np.linspace(0.1, 1, 200))
+    """Weights steer the fit: with the stable points weighted 1e-3, almost nothing is called stable."""
+    z = uniform(400, 7)
+    y = disc(z)
+    zt = uniform(2000, 8)
+    fit = dict(hidden=(16, 16), n_members=2, epochs=30)
+    plain = StabilitySurrogate(system, **fit).fit(z, y).predict(zt).mean()
+    light = StabilitySurrogate(system, **fit).fit(z, y, sample_weight=np.where(y, 1e-3, 1.0)).predict(zt).mean()
+    assert plain > 0.3 and light < 0.05
     with pytest.raises(ValueError, match="sample_weight"):
         StabilitySurrogate(system, **SMALL).fit(z, disc(z), sample_weight=-np.ones(200))
     with pytest.raises(ValueError, match="sample_weight has 3 entries"):

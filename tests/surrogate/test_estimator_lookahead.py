@@ -81,7 +81,9 @@ def test_the_lookahead_separates_the_seed_boundary_at_least_as_well(plant, data)
     yt = solvers.label(plant, zt, 2.25)
     fit = dict(hidden=(16, 16), n_members=2, epochs=30, out_of_domain="ignore")
     look = StabilitySurrogate(plant, lookahead=0.3, **fit).fit(z, y)
-    assert (look.predict(zt) == yt).mean() > 0.97
+    plain = StabilitySurrogate(plant, **fit).fit(z, y)  # the same networks and labels on the points themselves
+    acc_look, acc_plain = (look.predict(zt) == yt).mean(), (plain.predict(zt) == yt).mean()
+    assert acc_look > 0.99 and acc_look >= acc_plain + 0.02  # measured: 0.997 against 0.955-0.959
 
 
 @pytest.mark.parametrize("params, message", [
