@@ -9,7 +9,7 @@ DEFAULT_BUDGET = 20000
 #: Labels per active-learning round.
 DEFAULT_BATCH = 1000
 #: Hidden layers of each ensemble member trained by ``roa train``: wide enough for the seed case's
-#: boundary band (97.6 % vs 96.5 % with 32 units on the same 26k labels), still > 1.5 M queries/s.
+#: boundary band (the comparison with 32 units and the query rates: benchmarks/README.md).
 TRAIN_HIDDEN = (48, 48, 48)
 #: Points per member per optimisation step: from 256 on, an epoch costs about the same on one
 #: core (the step is compute-bound), 128 costs several times more.
@@ -27,9 +27,9 @@ SYSTEMS = ("pre-fault", "post-fault")
 #: settling after clearing (``roa``, 10 s) for the post-fault plant.
 DEFAULT_KIND = {"pre-fault": "tlroa", "post-fault": "roa"}
 #: Target false-stable rate of the conservative threshold, and the confidence it holds with on
-#: fresh points (:func:`surrogate.threshold.conservative_threshold`).  On the seed case (about 500
-#: unstable band validation points) the rate alone, 1 %, put the threshold at 0.599 and the test
-#: set's band bound at 2.5 %; with 95 % confidence the threshold is 0.667 and the bound 1.9 %.
+#: fresh points (:func:`surrogate.threshold.conservative_threshold`): the rate alone is met on the
+#: validation points, the confidence makes it hold on fresh ones (each case's threshold and test
+#: bound: README, benchmarks/README.md).
 MAX_FALSE_STABLE = 0.01
 CONFIDENCE = 0.95
 

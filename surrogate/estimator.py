@@ -533,10 +533,8 @@ class StabilitySurrogate(BaseEstimator):
             Allowed share of wrong verified answers on these points [-].
         slack : float
             Widening of both edges of the narrowest such margin, in log-odds [-] (3: a factor of 20 in
-            the odds).  Chosen on 4,000 band points of ``roa train``'s models, scored on 16,000 fresh
-            ones (``benchmarks/bench_verify.py --band 20000 --slack-sweep 4000``): 99.925 % right with
-            1.8 % sent to the solver at d = 8 and with 11.4 % at d = 12 (0.15 added to p, the former
-            slack, sent 50 % and 100 %); the seed case's (1,000 points): 99.984 % with 0.48 %.
+            the odds), chosen with ``benchmarks/bench_verify.py --slack-sweep`` (its figures:
+            benchmarks/README.md).
 
         Returns
         -------
