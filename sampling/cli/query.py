@@ -59,6 +59,9 @@ def _csv_rows(path: Path, names=None) -> np.ndarray:
 
 
 def _is_number(text: str) -> bool:
+    """A decimal number as a CSV writes it: Python's ``float`` also reads ``1_0`` as 10, which no CSV means."""
+    if "_" in text:
+        return False
     try:
         float(text)
     except ValueError:
@@ -130,6 +133,9 @@ def run(args) -> int:
                                "flow but records no plant case; pass --case")
             model = StabilitySurrogate.load(mp, system=system)
     z = read_points(Path(args.points), model.names_)
+    if z.shape[1] != len(model.names_):
+        raise CLIError(f"points file {args.points!r} has {z.shape[1]} columns (shape {z.shape}); the model's points "
+                       f"have {len(model.names_)} ({','.join(map(str, model.names_))})")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         p = model.predict_proba(z, out_of_domain=args.out_of_domain)
