@@ -228,7 +228,8 @@ def _out_lock(out: Path):
     from .locks import ExclusiveLock
 
     return ExclusiveLock(out / ".lock", lambda holder: ValueError(
-        f"--out {out} is in use by another training run ({holder}); wait for it to finish or choose another --out"))
+        f"--out {out} is in use by another training run or study ({holder}); wait for it to finish or choose "
+        "another --out"))
 
 
 def train_case(case, system: str = "pre-fault", *, kind: str | None = None, horizon: float | None = None,

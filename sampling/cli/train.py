@@ -22,7 +22,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from solvers.plant.engines import ENGINES
-from solvers.region.labels import KINDS, ROA_HORIZON
+from solvers.region.labels import KINDS, label_horizon
 
 from ..defaults import (
     ALONG_MAX_DIM, CONFIDENCE, DEFAULT_BATCH, DEFAULT_BUDGET, DEFAULT_KIND, FINAL_EPOCHS, HIGH_DIM, HIGH_DIM_BATCH,
@@ -137,10 +137,8 @@ def _within_the_run(args, case, budget: int, along, lookahead) -> None:
     for every earlier point, which is what leaving ``--replay`` out does.
     """
     kind = args.kind or DEFAULT_KIND[args.system]
-    if kind == "roa":
-        t, src = (ROA_HORIZON if args.roa_horizon is None else args.roa_horizon), "--roa-horizon"
-    else:
-        t, src = (case.horizon if args.horizon is None else args.horizon), "--horizon"
+    t = label_horizon(kind, case.horizon if args.horizon is None else args.horizon, args.roa_horizon)
+    src = "--roa-horizon" if kind == "roa" else "--horizon"
     bound = f"the label horizon ({t:g} s, {src})"
     if isinstance(along, list) and max(along) > t:
         raise CLIError(f"--along times must not exceed {bound}, got {max(along):g} s: a stable run is in A_ini by "

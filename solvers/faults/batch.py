@@ -31,7 +31,7 @@ from ..ode.status import Status
 from ..ode.system import DTYPE
 from ..plant.family import PlantFamily, family_key, group_by_family
 from ..plant.model import PlantSystem
-from ..region.labels import label_details
+from ..region.labels import ROA_HORIZON, label_details
 from .clearing import (CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, ClearingResult,
                        FaultOnSamples, Outcomes, check_resolution, check_seconds, clearing_grid, clearing_result,
                        sample_times)
@@ -81,7 +81,7 @@ def clearing_windows_many(
     *,
     tol: float = 1e-4,
     points_per_pass: int = 9,
-    horizon: float = 10.0,
+    horizon: float = ROA_HORIZON,
     rtol: float = CLEARING_RTOL,
     atol: float = CLEARING_ATOL,
     step: float = 1e-3,

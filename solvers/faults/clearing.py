@@ -32,7 +32,7 @@ from ..ode.parallel import check_executor
 from .edges import refine_edges
 from .scenario import FaultScenario, fault_scenario
 from ..ode.integrator import hermite, integrate
-from ..region.labels import label_details
+from ..region.labels import ROA_HORIZON, label_details
 from ..ode.status import Status
 from ..ode.system import DTYPE
 
@@ -274,7 +274,7 @@ class Outcomes:
     z_post: np.ndarray
 
 
-def clearing_outcomes(scenario, t_clear, *, horizon: float = 10.0, rtol: float = CLEARING_RTOL,
+def clearing_outcomes(scenario, t_clear, *, horizon: float = ROA_HORIZON, rtol: float = CLEARING_RTOL,
                       atol: float = CLEARING_ATOL, executor=None, samples: FaultOnSamples | None = None,
                       progress=None) -> Outcomes:
     """Simulate clearing at each of ``t_clear``: the fault-on states, then one post-fault batch.
@@ -452,7 +452,7 @@ def cct_lines(cct: float | None, windows, t_max: float) -> list[str]:
     elif not windows:
         lines = ["CCT: 0.0 ms: no clearing time is stable"]
     elif cct == 0.0:
-        lines = [f"CCT: 0.0 ms: clearing at once (tc = 0) is already unstable; the stable windows below "
+        lines = ["CCT: 0.0 ms: clearing at once (tc = 0) is already unstable; the stable windows below "
                  "open later"]
     else:
         lines = [f"CCT: {cct * ms:.1f} ms"]
@@ -469,7 +469,7 @@ def clearing_windows(
     *,
     tol: float = 1e-4,
     points_per_pass: int = 9,
-    horizon: float = 10.0,
+    horizon: float = ROA_HORIZON,
     rtol: float = CLEARING_RTOL,
     atol: float = CLEARING_ATOL,
     executor=None,

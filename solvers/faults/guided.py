@@ -16,6 +16,7 @@ from .clearing import (
     CLEARING_ATOL, CLEARING_RTOL, FaultOnSamples, clearing_outcomes, critical_clearing_time, windows_from,
 )
 from .scenario import FaultScenario
+from ..region.labels import ROA_HORIZON
 
 __all__ = ["GuidedResult", "confirm_edges"]
 
@@ -43,7 +44,7 @@ class GuidedResult:
 
 
 def confirm_edges(scenario: FaultScenario, edges, t_max: float, stable_first: bool, stable_last: bool, *,
-                  tol: float = 1e-4, horizon: float = 10.0, rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL,
+                  tol: float = 1e-4, horizon: float = ROA_HORIZON, rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL,
                   max_passes: int = 40, samples: FaultOnSamples | None = None) -> GuidedResult:
     """Confirm each estimated edge by simulation: a bracket of width ``tol`` around it, walked if needed.
 

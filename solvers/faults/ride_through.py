@@ -35,6 +35,7 @@ from ..plant.case import PlantCase
 from ..plant.family import PlantFamily, family_key, group_by_family
 from ..plant.model import Stage
 from ..region.ellipsoid import lyapunov_ellipsoid
+from ..region.labels import ROA_HORIZON
 from .clearing import CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, check_seconds, critical_clearing_time
 from .batch import label_post_fault, split_rows
 from .edges import refine_edges_many
@@ -174,7 +175,7 @@ def ride_through(case: PlantCase, profile: RideThroughProfile, **options) -> Rid
 
 
 def ride_through_many(cases, profile: RideThroughProfile, *, max_scale: float = 4.0, n_scales: int = 16,
-                      tol: float = 1e-4, horizon: float = 10.0, rtol: float = CLEARING_RTOL,
+                      tol: float = 1e-4, horizon: float = ROA_HORIZON, rtol: float = CLEARING_RTOL,
                       atol: float = CLEARING_ATOL, executor=None) -> list[RideThroughResult]:
     """The ride-through answer and margin of every case's plant, batched across cases and scales.
 

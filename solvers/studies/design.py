@@ -61,6 +61,7 @@ from ..faults.scenario import fault_scenario, settle_time
 from ..network.reduction import read_case_dict
 from ..faults.ride_through import RideThroughProfile, ride_through_many
 from ..ode.checks import positive_int, positive_number, read_text
+from ..region.labels import KINDS, ROA_HORIZON
 from ..plant.case import PlantCase, seed_case
 from ..plant.model import EquilibriumError, PlantSystem
 from .share import stable_shares
@@ -124,7 +125,7 @@ class Study:
     t_max: float = 1.2
     resolution: float = 0.01
     tol: float = 1e-4
-    horizon: float = 10.0
+    horizon: float = ROA_HORIZON
     name: str = "study"
     share_n: int | None = None
     share_kind: str = "tlroa"
@@ -363,8 +364,8 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study", *, path=None) ->
         times = dict(zip(given, check_seconds(**{k: clearing[k] for k in given})))
     except ValueError as exc:
         raise StudyError(f"[clearing]: {exc}") from None
-    if share.get("kind", "tlroa") not in ("tlroa", "roa"):
-        raise StudyError(f"stable_share.kind must be 'tlroa' or 'roa', got {share['kind']!r}")
+    if share.get("kind", "tlroa") not in KINDS:
+        raise StudyError(f"stable_share.kind must be one of {KINDS}, got {share['kind']!r}")
     shares = dict(share_n=positive_int("stable_share.n", share.get("n"), StudyError), share_kind=share.get("kind", "tlroa"),
                   share_seed=int(share.get("seed", 0))) if "stable_share" in d else {}
     if "ride_through" in d:  # an empty table is refused for its missing keys, not ignored

@@ -162,7 +162,7 @@ def test_sobol_design():
      'values = [0.01]', "[ride_through]: unknown key 'ramp'"),
     ('[stable_share]\nn = 0\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]', "stable_share.n must be a positive"),
     ('[stable_share]\nn = 10\nkind = "x"\n[[vary]]\nfield = "converter.kp"\nvalues = [0.01]',
-     "stable_share.kind must be 'tlroa' or 'roa'"),
+     "stable_share.kind must be one of ('tlroa', 'roa')"),
 ])
 def test_bad_studies_are_one_line(tmp_path, text, msg):
     p = _write(tmp_path, text)
