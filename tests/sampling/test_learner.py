@@ -221,7 +221,7 @@ def test_labels_modulo_the_period_give_a_model_periodic_in_the_angle(wrapped):
     pend = _pendulum()
     template = StabilitySurrogate(pend, hidden=(8, 8), n_members=2, epochs=3, out_of_domain="ignore")
     learner = ActiveLearner(pend, template, kind="roa", roa_horizon=60.0, horizon=1.0, seed=0, n_val=60,
-                            n_val_band=20, pool_size=256, label_options={"modulo_period": wrapped})
+                            n_val_band=20, pool_size=256, label_options={"modulo_period": wrapped, "orbit_exit": True})
     model, _ = learner.run(label_budget=120, batch_size=60, max_rounds=1)
     assert model.periodic_ == ({0: 2 * math.pi} if wrapped else {})
     assert template.periodic is None  # the user's template is left as it was

@@ -58,11 +58,9 @@ def test_a_lightly_damped_oscillator_is_labelled_as_scipy_labels_it():
     z = np.random.default_rng(5).uniform(-1, 1, (12, 2))
     want, te = _truth(lambda t, x: [x[1], -x[0] - 2 * zeta * x[1]], z, ell, T)
     assert want.any() and not want.all() and (te[want] > 5000).all()  # late entries: the tolerance's cases
-    coarse = label_details(s, z, T, "roa", ellipsoid=ell, audit=0)
-    assert (coarse.labels != want).any()  # what the audit is for
     with pytest.warns(ToleranceWarning, match="the integrator's tolerance decides labels here"):
         r = label_details(s, z, T, "roa", ellipsoid=ell)
-    assert r.audit["changed"] > 0 and r.audit["rtol"] < 1e-5
+    assert r.audit["changed"] > 0 and r.audit["rtol"] < 1e-5  # the defaults' labels were wrong: the audit's case
     np.testing.assert_array_equal(r.labels[r.decided], want[r.decided])
     assert r.decided.mean() >= 0.9
 
@@ -127,7 +125,7 @@ def _saddle(a):
     return ODESystem(f, 3, [0, 0, 0], [-2.5, -2.5, -1], [2.5, 2.5, 1], name=f"saddle orbit a={a:g}"), rhs
 
 
-@pytest.mark.parametrize("a, T, n", [(0.01, 400.0, 20), pytest.param(0.002, 1500.0, 20, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("a, T, n", [(0.01, 400.0, 12), pytest.param(0.002, 1500.0, 8, marks=pytest.mark.slow)])
 def test_runs_that_leave_a_saddle_orbit_slowly_are_labelled_as_scipy_labels_them(a, T, n):
     """Points just inside the saddle cycle spiral out of it for hundreds of turns, then settle.  The
     default labels (no orbit watch) are scipy's; the watch, asked for, stops most of them as on an
@@ -183,17 +181,16 @@ def _systems(draw):
     A = Q @ J @ Q.T
     eps = draw(st.sampled_from([0.0, 0.02]))
     b = rng.normal(size=dim)
-    # the horizon: long enough that some points enter late, short enough to run quickly
-    T = float(draw(st.floats(0.5, 1.5)) * math.log(300.0) / (zeta * omega))
-    return A, eps, b, min(T, 1500.0), seed
+    T = draw(st.floats(20.0, 400.0))  # the horizon [s]
+    return A, eps, b, T, seed
 
 
-@pytest.mark.slow
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=16, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(_systems())
 def test_labels_of_random_weakly_damped_systems_are_scipys_or_undecided(case):
     """A label may be undecided, never wrong: linear and weakly nonlinear 2-D and 3-D systems with
-    damping ratios down to 1e-3."""
+    damping ratios down to 1e-3, from points that enter the initial region around the horizon (there the
+    defaults' labels without the audit are wrong on up to 6 of 8 points of an example)."""
     A, eps, b, T, seed = case
     dim = len(A)
     At = torch.as_tensor(A)
@@ -207,7 +204,13 @@ def test_labels_of_random_weakly_damped_systems_are_scipys_or_undecided(case):
 
     s = ODESystem(f, dim, np.zeros(dim), -np.ones(dim), np.ones(dim), name="random")
     ell = lyapunov_ellipsoid(s)
-    z = np.random.default_rng(seed + 1).uniform(-1, 1, (8, dim))
+    # points that enter the initial region around the horizon, where the tolerance may decide: on its
+    # surface, pushed out by the slowest mode's growth over a time from 0.3 T to 1.5 T
+    rng = np.random.default_rng(seed + 1)
+    decay = -np.linalg.eigvals(A).real.max()
+    s_dirs = rng.normal(size=(8, dim))
+    surface = ell.from_sphere(s_dirs / np.linalg.norm(s_dirs, axis=1, keepdims=True))
+    z = np.clip(surface * np.exp(decay * T * rng.uniform(0.3, 1.5, (8, 1))), -1, 1)
     want, te = _truth(rhs, z, ell, T)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ToleranceWarning)

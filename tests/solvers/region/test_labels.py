@@ -228,7 +228,8 @@ def test_labels_of_a_stick_slip_friction_oscillator_agree_with_scipy():
     s = solvers.ODESystem(f, 2, [x0, 0.0], [0.0, -2.5], [3.0, 0.5], name="friction oscillator")
     ell = solvers.lyapunov_ellipsoid(s)
     z = np.random.default_rng(42).uniform([0.5, -2.0], [2.5, 0.0], (8, 2))
-    got = solvers.label(s, z, horizon=500.0, kind="roa", ellipsoid=ell, rtol=1e-7, atol=1e-7)
+    # the stick-slip cycle attracts: the orbit watch may stop runs on it
+    got = solvers.label(s, z, horizon=500.0, kind="roa", ellipsoid=ell, rtol=1e-7, atol=1e-7, orbit_exit=True)
     want = []
     for z0 in z:
         d = solve_ivp(rhs, (0.0, 500.0), z0, method="RK45", rtol=1e-9, atol=1e-9).y[:, -1] - s.z0
