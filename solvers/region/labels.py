@@ -30,7 +30,7 @@ from ..ode.orbits import autonomous
 from ..ode.parallel import DEFAULT_RETRIES, run_batches
 from ..ode.status import NUMERICAL, Outcome, numerical
 from ..ode.system import ODESystem
-from .runs import AUDIT_LEVELS, AUDIT_RUNS, Along, LabelRuns, region_event
+from .runs import AUDIT_LEVELS, AUDIT_RUNS, Along, LabelRuns, empty_results, region_event
 
 __all__ = ["LabelResult", "Along", "along_times", "Labeller", "label", "label_details", "labeller", "region_event",
            "KINDS", "ROA_HORIZON", "DEFAULT_HORIZON", "LABEL_RTOL", "LABEL_ATOL", "label_horizon",
@@ -272,10 +272,7 @@ def label_details(
                      positive_int("max_steps", max_steps), _audit_runs(audit))
     times = work.along
     n = zz.shape[0]
-    labels = np.zeros(n, dtype=bool)
-    ttr = np.full(n, np.inf)
-    status = np.zeros(n, dtype=np.int8)
-    outcome = np.zeros(n, dtype=np.int8)
+    labels, ttr, status, outcome = empty_results(n)
     passed = []
     audits = []
     if batch_size is None:

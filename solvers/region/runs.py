@@ -26,7 +26,7 @@ from ..ode.status import STATUS_OUTCOMES, Outcome, Status, numerical
 from ..ode.system import ODESystem, period_vector
 from .ellipsoid import Ellipsoid, EllipsoidFamily, quadratic_rows
 
-__all__ = ["LabelRuns", "Along", "region_event", "ORBIT_WINDOWS", "AUDIT_RUNS", "AUDIT_FACTOR", "AUDIT_LEVELS",
+__all__ = ["LabelRuns", "Along", "region_event", "empty_results", "ORBIT_WINDOWS", "AUDIT_RUNS", "AUDIT_FACTOR", "AUDIT_LEVELS",
            "AUDIT_STEPS"]
 
 #: A run's horizon over this is the first window in which the orbit watch waits for returns.
@@ -166,10 +166,7 @@ class LabelRuns:
     def __call__(self, zz) -> tuple:
         zz = torch.as_tensor(zz, dtype=torch.float64)
         n = zz.shape[0]
-        labels = np.zeros(n, dtype=bool)
-        ttr = np.full(n, np.inf)
-        status = np.zeros(n, dtype=np.int8)
-        outcome = np.zeros(n, dtype=np.int8)
+        labels, ttr, status, outcome = empty_results(n)
         passed = []
         for s in range(0, n, self.chunk):
             got, sol = self._run(zz[s : s + self.chunk], 0, along=True)
@@ -262,6 +259,11 @@ class LabelRuns:
                 z[:, k] -= p * np.round((z[:, k] - centre[k]) / p)
         return Along(z, y, rows.astype(np.int64), te[cols], np.where(y, own, np.inf))
 
+
+
+def empty_results(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(labels, time_to_region, status, outcome)`` arrays for ``n`` runs, to be filled."""
+    return np.zeros(n, bool), np.full(n, np.inf), np.zeros(n, np.int8), np.zeros(n, np.int8)
 
 
 def _outcomes(status: np.ndarray, event: np.ndarray, hit: np.ndarray, events: Sequence[Event]) -> np.ndarray:
