@@ -60,7 +60,8 @@ def run(args) -> int:
     model.save(out / "model.pt")
     atomic_write_json(out / "metrics.json", {"store": str(args.store), "run": run_name, "case": case.name,
                                               "system": which, "fingerprint": system.fingerprint, "kind": kind,
-                                              "horizon_s": horizon, "lookahead_s": None if model.lookahead_ is None else model.lookahead_[0],
+                                              "horizon_s": horizon,
+                                              "lookahead_s": None if model.lookahead_ is None else model.lookahead_[0],
                                               **summary})
     msg = f"fitted on {summary['training_rows']} stored labels ({summary['stable']} stable)"
     if "validation" in summary:

@@ -334,8 +334,8 @@ def _warn_undecided(result: LabelResult, name: str, rtol: float) -> None:
     if bad.any():
         counts = ", ".join(f"{int((result.status == int(c)).sum())} {c.name} ({c.message})" for c in sorted(NUMERICAL)
                            if (result.status == int(c)).any())
-        warnings.warn(f"{name}: {int(bad.sum())} of {len(bad)} labels are not decided, their runs ended for a numerical "
-                      f"reason: {counts}; they are False only as a placeholder (LabelResult.decided)",
+        warnings.warn(f"{name}: {int(bad.sum())} of {len(bad)} labels are not decided, their runs ended for a "
+                      f"numerical reason: {counts}; they are False only as a placeholder (LabelResult.decided)",
                       UndecidedLabelWarning, stacklevel=3)
 
 

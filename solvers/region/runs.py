@@ -26,8 +26,8 @@ from ..ode.status import STATUS_OUTCOMES, Outcome, Status, numerical
 from ..ode.system import ODESystem, period_vector
 from .ellipsoid import Ellipsoid, EllipsoidFamily, quadratic_rows
 
-__all__ = ["LabelRuns", "Along", "region_event", "empty_results", "ORBIT_WINDOWS", "AUDIT_RUNS", "AUDIT_FACTOR", "AUDIT_LEVELS",
-           "AUDIT_STEPS"]
+__all__ = ["LabelRuns", "Along", "region_event", "empty_results", "ORBIT_WINDOWS", "AUDIT_RUNS", "AUDIT_FACTOR",
+           "AUDIT_LEVELS", "AUDIT_STEPS"]
 
 #: A run's horizon over this is the first window in which the orbit watch waits for returns.
 ORBIT_WINDOWS = 64
@@ -200,7 +200,8 @@ class LabelRuns:
                             reach=_reach(self.system, self.ellipsoid)).event(),) if self.orbits else ()
         f = AUDIT_FACTOR ** level
         sol = integrate(self.system, part, 0.0, t_end, method=self.method, rtol=self.rtol / f, atol=self.atol / f,
-                        dt=None if self.dt is None else self.dt / f ** 0.25, max_steps=self.max_steps * AUDIT_STEPS ** level,
+                        dt=None if self.dt is None else self.dt / f ** 0.25,
+                        max_steps=self.max_steps * AUDIT_STEPS ** level,
                         events=(*events, *watch), t_eval=(self.along or None) if along else None)
         entry = self._entry(sol)
         hit = entry <= self.T * (1 + 1e-12)
@@ -258,7 +259,6 @@ class LabelRuns:
             for k, p in self.system.periodic.items():
                 z[:, k] -= p * np.round((z[:, k] - centre[k]) / p)
         return Along(z, y, rows.astype(np.int64), te[cols], np.where(y, own, np.inf))
-
 
 
 def empty_results(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
