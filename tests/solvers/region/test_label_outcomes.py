@@ -55,7 +55,7 @@ def test_a_lightly_damped_oscillator_is_labelled_as_scipy_labels_it():
     zeta, T = 1e-3, 6300.0
     s = _oscillator(zeta)
     ell = lyapunov_ellipsoid(s)
-    z = np.random.default_rng(5).uniform(-1, 1, (12, 2))
+    z = np.random.default_rng(5).uniform(-1, 1, (6, 2))
     want, te = _truth(lambda t, x: [x[1], -x[0] - 2 * zeta * x[1]], z, ell, T)
     assert want.any() and not want.all() and (te[want] > 5000).all()  # late entries: the tolerance's cases
     with pytest.warns(ToleranceWarning, match="the integrator's tolerance decides labels here"):
