@@ -26,11 +26,6 @@ class Status(enum.IntEnum):
     def message(self) -> str:
         return _MESSAGES[self]
 
-    @property
-    def numerical(self) -> bool:
-        """Whether the run ended for a numerical reason, not by its dynamics: it decides no label."""
-        return self in NUMERICAL
-
 
 _MESSAGES = {
     Status.RUNNING: "still running (internal state)",

@@ -41,7 +41,6 @@ AUDIT_LEVELS = 3
 AUDIT_STEPS = 3
 
 
-
 def region_event(system: ODESystem, ellipsoid: Ellipsoid, modulo_period: bool = False) -> Event:
     """Terminal event: inside ``ellipsoid`` while in the system's last stage.
 
@@ -87,7 +86,6 @@ def _inside_rows_wrapped(t, z, stage, P, center, level, last, per):
         safe = torch.where(per[i] > 0, per[i], torch.ones_like(per[i]))
         dz.append(torch.where(per[i] > 0, d - safe * torch.round(d / safe), d))
     return (quadratic_rows(dz, P) <= level) & (stage == last)
-
 
 
 @dataclass(frozen=True)
@@ -167,14 +165,15 @@ class LabelRuns:
         zz = torch.as_tensor(zz, dtype=torch.float64)
         n = zz.shape[0]
         labels, ttr, status, outcome = empty_results(n)
+        events = self._events()
         passed = []
         for s in range(0, n, self.chunk):
-            got, sol = self._run(zz[s : s + self.chunk], 0, along=True)
+            got, sol = self._run(zz[s : s + self.chunk], events, 0, along=True)
             labels[s : s + self.chunk], ttr[s : s + self.chunk], status[s : s + self.chunk], \
                 outcome[s : s + self.chunk] = got
             if self.along:
                 passed.append((s, self._passed(sol, self._entry(sol))))
-        audit, redone = self._audit(zz, labels, ttr, status, outcome)
+        audit, redone = self._audit(zz, events, labels, ttr, status, outcome)
         along = None
         if self.along:
             along = Along.concat(passed, self.system.dim)
@@ -186,15 +185,22 @@ class LabelRuns:
         """Each run's time of entering the initial region [s] (``inf`` where it did not)."""
         return np.where(((sol.status == int(Status.EVENT)) & (sol.event == 0)).numpy(), sol.t.numpy(), np.inf)
 
-    def _run(self, part: torch.Tensor, level: int, along: bool = False):
-        """``(labels, time_to_region, status, outcome)`` of the runs from ``part`` at audit ``level``
-        (0: as asked; each level tighter by :data:`AUDIT_FACTOR`), and the solution."""
-        # the runs go on past T by the latest along time: the label of z(t) asks for entry by t + T
-        t_end = self.T + (max(self.along) if self.along else 0.0)
-        # the system's own early exits (pole slips, unreachable angles) prove strict labels; modulo the
-        # periods a slip is no failure, so they are left out
-        own = () if self.modulo_period else self.system.label_events(self.ellipsoid, t_end)
-        events = (region_event(self.system, self.ellipsoid, self.modulo_period), *own)
+    @property
+    def t_end(self) -> float:
+        """Where the runs end [s]: past T by the latest along time (the label of z(t) asks for entry by t + T)."""
+        return self.T + (max(self.along) if self.along else 0.0)
+
+    def _events(self) -> tuple:
+        """The runs' events without the orbit watch: entering the initial region first, then the system's
+        own early exits (pole slips, unreachable angles), which prove strict labels; modulo the periods a
+        slip is no failure, so they are left out."""
+        own = () if self.modulo_period else self.system.label_events(self.ellipsoid, self.t_end)
+        return (region_event(self.system, self.ellipsoid, self.modulo_period), *own)
+
+    def _run(self, part: torch.Tensor, events: tuple, level: int, along: bool = False):
+        """``(labels, time_to_region, status, outcome)`` of the runs from ``part`` with ``events`` (:meth:`_events`)
+        at audit ``level`` (0: as asked; each level tighter by :data:`AUDIT_FACTOR`), and the solution."""
+        t_end = self.t_end
         # the orbit watch keeps memory per sample of this run: a new one per call
         watch = (OrbitWatch(self.system, len(part), window=t_end / ORBIT_WINDOWS, t_end=t_end,
                             reach=_reach(self.system, self.ellipsoid)).event(),) if self.orbits else ()
@@ -209,7 +215,7 @@ class LabelRuns:
         return (hit, np.where(hit, entry, np.inf), status, _outcomes(status, sol.event.numpy(), hit,
                                                                      (*events, *watch))), sol
 
-    def _audit(self, zz: torch.Tensor, labels, ttr, status, outcome) -> tuple[dict, np.ndarray]:
+    def _audit(self, zz: torch.Tensor, events: tuple, labels, ttr, status, outcome) -> tuple[dict, np.ndarray]:
         """The tolerance audit of the runs that reached the horizon (in place); its record and the
         rows labelled again."""
         runs = np.nonzero(status == int(Status.FINISHED))[0]
@@ -220,13 +226,13 @@ class LabelRuns:
         for level in range(1, AUDIT_LEVELS + 1):
             pick = runs if len(runs) <= self.audit else runs[np.unique(np.linspace(0, len(runs) - 1, self.audit).round()
                                                                           .astype(int))]
-            got, _ = self._run(zz[pick], level)
+            got, _ = self._run(zz[pick], events, level)
             record["audited"] += len(pick)
             changed = self._changed(got, labels[pick])
             if not changed.any():
                 break
             if len(pick) < len(runs):  # the tolerance decides labels here: all of them again, tighter
-                got, _ = self._run(zz[runs], level)
+                got, _ = self._run(zz[runs], events, level)
                 pick, changed = runs, self._changed(got, labels[runs])
             record["changed"] += int(changed.sum())
             record["rtol"] = self.rtol / AUDIT_FACTOR ** level
@@ -248,8 +254,7 @@ class LabelRuns:
         te = np.asarray(self.along)
         ze = sol.z_eval.numpy()                                    # (batch, m, dim), NaN once a run stopped
         # runs that failed numerically are no evidence for the states they passed
-        sound = np.isin(sol.status.numpy(), (int(Status.EVENT), int(Status.FINISHED), int(Status.ESCAPED)))
-        ok = np.isfinite(ze).all(2) & sound[:, None]
+        ok = np.isfinite(ze).all(2) & ~numerical(sol.status.numpy())[:, None]
         rows, cols = np.nonzero(ok)
         own = entry[rows] - te[cols]
         y = own <= self.T * (1 + 1e-12)
