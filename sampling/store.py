@@ -88,6 +88,13 @@ class StoredLabels:
         return len(self.label)
 
 
+def _codecs() -> dict:
+    """The codecs of every array: Zstandard, and a CRC32C per chunk, so that a flipped byte is a read
+    error, not a silently different label."""
+    zarr = _zarr()
+    return dict(compressors=[zarr.codecs.ZstdCodec(level=3), zarr.codecs.Crc32cCodec()])
+
+
 def _zarr():
     try:
         import zarr
@@ -179,12 +186,10 @@ class LabelStore:
     def _create(self, root, fingerprint, dim, attrs):
         if fingerprint is None or dim is None:
             raise StoreError(f"store {self.path} has no run {self.run!r}; creating one needs its fingerprint and dim")
-        zarr = _zarr()
         g = root.create_group(self.run)
         dim = int(dim)
-        # a CRC32C per chunk: a flipped byte is a read error, not a silently different label
         # append writes every chunk, even one that equals the fill value: a missing chunk is damage, never data
-        codecs = dict(compressors=[zarr.codecs.ZstdCodec(level=3), zarr.codecs.Crc32cCodec()])
+        codecs = _codecs()
         g.create_array("z", shape=(0, dim), chunks=(_CHUNK, dim), dtype="float64", fill_value=np.nan, **codecs)
         for name, dt in _FIELDS.items():
             g.create_array(name, shape=(0,), chunks=(_CHUNK,), dtype=dt, fill_value=0, **codecs)
@@ -196,13 +201,11 @@ class LabelStore:
         missing = [name for name in _LATER if name not in self.group]
         if not missing:
             return
-        zarr = _zarr()
-        codecs = dict(compressors=[zarr.codecs.ZstdCodec(level=3), zarr.codecs.Crc32cCodec()])
         n = self.rows
-        with zarr.config.set({"array.write_empty_chunks": True}):
+        with _zarr().config.set({"array.write_empty_chunks": True}):
             for name in missing:
                 arr = self.group.create_array(name, shape=(n,), chunks=(_CHUNK,), dtype=_FIELDS[name], fill_value=0,
-                                              **codecs)
+                                              **_codecs())
                 if n:
                     arr[:] = np.full(n, _LATER[name], _FIELDS[name])
 
@@ -244,9 +247,7 @@ class LabelStore:
                              f"not of this one ({fingerprint!r})")
         if dim is not None and a.get("dim") != int(dim):
             raise StoreError(f"store {self.path} run {self.run!r} has dim {a.get('dim')!r}, this system {dim}")
-        for name in ("z", *_FIELDS):
-            if name in _LATER and name not in self.group:
-                continue  # a run made before the field: read as its old value, added by a writer
+        for name in self._present():  # a run made before a later field reads it as its old value
             if name not in self.group:
                 raise StoreError(f"store {self.path} run {self.run!r} lacks the array {name!r}")
             if self.group[name].shape[0] < rows:
