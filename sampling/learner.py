@@ -17,6 +17,7 @@ per reverse-time run.  Validation labels are counted separately.
 from __future__ import annotations
 
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -209,7 +210,7 @@ class ActiveLearner:
             store.require_settings(modulo_period=bool(self.label_options.get("modulo_period", False)))
         self._round_now = 0
         self._undecided = 0  # labels not decided since the last record (runs that ended numerically)
-        self._outcomes: dict[str, int] = {}  # the forward runs' outcomes since the last record, by name
+        self._outcomes = Counter()  # the forward runs' outcomes since the last record, by name
         self.lower, self.upper = system.lower, system.upper
         self.scale = self.upper - self.lower
 
@@ -268,8 +269,7 @@ class ActiveLearner:
                                   executor=self.executor, batch_size=None if self.executor is not None else 5000,
                                   progress=bar.update, on_batch=keep, along=times or None, **self.label_options)
                 y[todo], s[todo], decided[todo] = r.labels, r.time_to_region, r.decided
-                for name, k in r.outcome_counts().items():
-                    self._outcomes[name] = self._outcomes.get(name, 0) + k
+                self._outcomes.update(r.outcome_counts())
         self._undecided += int((~decided).sum())
         if not times:
             return y, s, None, decided
@@ -544,7 +544,7 @@ class ActiveLearner:
     def _record(self, state: LearnerState, label_s, train_s, n_rev) -> dict:
         ev = evaluate(state.model, state.validation)
         undecided, self._undecided = self._undecided, 0
-        outcomes, self._outcomes = self._outcomes, {}
+        outcomes, self._outcomes = self._outcomes, Counter()
         return {
             "round": state.round,
             "labels_used": int(state.labels_used),

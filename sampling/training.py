@@ -12,6 +12,7 @@ points, and, with an output directory, ``model.pt``, ``metrics.json`` and the tw
 from __future__ import annotations
 
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -208,11 +209,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
 
 def _outcome_totals(rounds) -> dict[str, int]:
     """Why the run's forward labels stopped, summed over its rounds (``{"settled": ..., "pole slip": ...}``)."""
-    out: dict[str, int] = {}
-    for r in rounds:
-        for name, k in r.get("outcomes", {}).items():
-            out[name] = out.get(name, 0) + int(k)
-    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+    return dict(sum((Counter(r.get("outcomes", {})) for r in rounds), Counter()).most_common())
 
 
 def _phases(rounds, t0, t_learn, t_test, t_end) -> dict:
