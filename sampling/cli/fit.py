@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from ..defaults import FINAL_EPOCHS, LOOKAHEAD
 from .common import CLIError, output_dir, positive_int
-from .train import _lookahead
+from .train import lookahead_option, lookahead_within
 
 __all__ = ["add_parser", "run"]
 
@@ -27,7 +27,7 @@ def run(args) -> int:
     from ..store import LabelStore
 
     epochs = positive_int("--epochs", args.epochs)
-    lookahead = _lookahead(args.lookahead)
+    lookahead = lookahead_option(args.lookahead)
     root = LabelStore.runs(args.store)
     if args.run is None:
         if len(root) != 1:
@@ -51,9 +51,7 @@ def run(args) -> int:
         raise CLIError(f"store run {run_name!r} records label kind {kind!r}, not one of {KINDS}")
     horizon = float(attrs.get("horizon", case.horizon))
     t = label_horizon(kind, horizon)
-    if isinstance(lookahead, float) and lookahead > t:
-        raise CLIError(f"--lookahead must not exceed the label horizon ({t:g} s, the run's {kind} labels), got "
-                       f"{lookahead:g} s: the labels follow the flow up to the horizon only")
+    lookahead_within(lookahead, t, f"the label horizon ({t:g} s, the run's {kind} labels)")
     out = output_dir(args.out)
     model, summary = fit_from_store(st.read(), system, kind=kind, horizon=horizon, seed=args.seed, epochs=epochs,
                                     lookahead=lookahead)

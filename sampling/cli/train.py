@@ -32,7 +32,7 @@ from ..training import TEST_POINTS, VERIFY_MAX_ERROR
 from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
 from .common import horizon as check_horizon
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "run", "lookahead_option", "lookahead_within"]
 
 
 def run(args) -> int:
@@ -64,7 +64,7 @@ def run(args) -> int:
         if (args.kind or DEFAULT_KIND[args.system]) != "roa":
             raise CLIError("--roa-horizon is the label horizon of --kind roa; --kind tlroa labels within --horizon")
     along = _along(args.along)
-    lookahead = _lookahead(args.lookahead)
+    lookahead = lookahead_option(args.lookahead)
     if args.replay is not None and not 0 < args.replay < float("inf"):
         raise CLIError(f"--replay must be a positive number, got {args.replay}")
     _within_the_run(args, case, budget, along, lookahead)
@@ -143,17 +143,23 @@ def _within_the_run(args, case, budget: int, along, lookahead) -> None:
     if isinstance(along, list) and max(along) > t:
         raise CLIError(f"--along times must not exceed {bound}, got {max(along):g} s: a stable run is in A_ini by "
                        f"then, and every run would go on to the horizon plus the latest time")
-    if isinstance(lookahead, float) and lookahead > t:
-        raise CLIError(f"--lookahead must not exceed {bound}, got {lookahead:g} s: the labels follow the flow up to "
-                       "the horizon only")
+    lookahead_within(lookahead, t, bound)
     if args.replay is not None and args.replay > budget:
         raise CLIError(f"--replay must not exceed --budget ({budget}), got {args.replay:g}: that many earlier points "
                        "per new one replays them all; leave --replay out to fit every round on all points")
 
 
-def _lookahead(text):
-    """``--lookahead``: "auto" (the default), "none", or a positive duration [s]."""
+def lookahead_option(text):
+    """``--lookahead`` (of ``roa train`` and ``roa fit``): "auto" (the default), "none", or a positive duration [s]."""
     return _seconds("--lookahead", text, many=False)
+
+
+def lookahead_within(lookahead, t: float, bound: str) -> None:
+    """Refuse a ``--lookahead`` duration past the label horizon ``t`` [s] (``bound`` names it): the labels
+    follow the flow up to the horizon only ("auto" and "none" pass)."""
+    if isinstance(lookahead, float) and lookahead > t:
+        raise CLIError(f"--lookahead must not exceed {bound}, got {lookahead:g} s: the labels follow the flow up to "
+                       "the horizon only")
 
 
 def _along(text):

@@ -44,8 +44,8 @@ class GuidedResult:
 
 
 def confirm_edges(scenario: FaultScenario, edges, t_max: float, stable_first: bool, stable_last: bool, *,
-                  tol: float = 1e-4, horizon: float = ROA_HORIZON, rtol: float = CLEARING_RTOL, atol: float = CLEARING_ATOL,
-                  max_passes: int = 40, samples: FaultOnSamples | None = None) -> GuidedResult:
+                  tol: float = 1e-4, horizon: float = ROA_HORIZON, rtol: float = CLEARING_RTOL,
+                  atol: float = CLEARING_ATOL, max_passes: int = 40, samples: FaultOnSamples | None = None) -> GuidedResult:
     """Confirm each estimated edge by simulation: a bracket of width ``tol`` around it, walked if needed.
 
     ``edges`` are the estimated edges ``[(clearing time [s], "exit" | "entry"), ...]`` (an exit
