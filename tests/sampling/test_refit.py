@@ -1,7 +1,6 @@
 """``fit_from_store``: the horizon a refitted model records, and rows that decide no label."""
 
 import numpy as np
-import torch
 
 from sampling.refit import fit_from_store, label_rows
 from sampling.store import LabelStore
