@@ -53,31 +53,29 @@ def uniform_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator) -
 
 
 def band_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator, *, width: float = BAND_WIDTH,
-                  steps: int = 12, n_seed: int | None = None) -> TestSet:
+                  steps: int = 12, n_seed: int | None = None, seeds: np.ndarray | None = None) -> TestSet:
     """Points within ``width`` (fraction of each domain width) of the boundary.
 
-    Uniform points are labelled; each stable point is paired with its nearest unstable one (in
-    scaled coordinates) and the segment bisected ``steps`` times; ``n`` points are then spread
-    uniformly along the segments within ``+- width`` (scaled) of the bracketed crossing and
-    labelled.
+    Uniform points (or the given ``seeds``) are labelled; each stable point is paired with its
+    nearest unstable one (in scaled coordinates) and the segment bisected ``steps`` times; ``n``
+    points are then spread uniformly along the segments within ``+- width`` (scaled) of the
+    bracketed crossing and labelled.
     """
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     scale = hi - lo
-    n_seed = n_seed or max(4 * n, 2000)
-    zs = uniform_points(lo, hi, n_seed, rng)
+    if seeds is None:
+        n_seed = n_seed or max(4 * n, 2000)
+        zs = uniform_points(lo, hi, n_seed, rng)
+    else:
+        zs = np.asarray(seeds, dtype=np.float64)
     ys = np.asarray(label_fn(zs), dtype=bool)
-    used = n_seed
+    used = len(zs)
     if ys.all() or not ys.any():
         raise ValueError("the seed points are all of one class: no boundary to build a band on")
     st, un = zs[ys], zs[~ys]
-    sn, un_n = (st - lo) / scale, (un - lo) / scale
-    import torch
-
-    d = torch.cdist(torch.as_tensor(sn), torch.as_tensor(un_n))
-    j = d.argmin(1).numpy()
     pairs = min(len(st), max(n // 4, 50))
     pick = rng.choice(len(st), size=pairs, replace=len(st) < pairs)
-    a, b = bisect_boundary(label_fn, st[pick], un[j[pick]], steps=steps)
+    a, b = bisect_boundary(label_fn, st[pick], un[_nearest((st[pick] - lo) / scale, (un - lo) / scale)], steps=steps)
     used += steps * pairs
     mid = 0.5 * (a + b)
     direc = (b - a) / scale
@@ -88,6 +86,15 @@ def band_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator, *, w
     y = np.asarray(label_fn(z), dtype=bool)
     used += n
     return TestSet(z, y, "band", used, width, pairs)
+
+
+def _nearest(a: np.ndarray, b: np.ndarray, chunk: int = 1024) -> np.ndarray:
+    """Index into ``b`` of each row of ``a``'s nearest row (Euclidean), ``chunk`` rows of ``a`` at a time."""
+    import torch
+
+    bt = torch.as_tensor(b)
+    return np.concatenate([torch.cdist(torch.as_tensor(a[i:i + chunk]), bt).argmin(1).numpy()
+                           for i in range(0, len(a), chunk)])
 
 
 def error_rates(pred: np.ndarray, y: np.ndarray) -> dict:
