@@ -29,16 +29,18 @@ import torch
 from sklearn.base import BaseEstimator
 
 from .domain import OUT_OF_DOMAIN, as_periodic, domain_of, look_ahead, n_network_inputs, network_inputs, points_in_box
-from .ensemble import DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
+from .ensemble import DEFAULT_CHUNK, MLPEnsemble, train_ensemble
 from .model_file import FILE_FORMAT, describe_model, load_model, save_model
-from .params import as_weights, check_params, lookahead_of
-from .threshold import ThresholdResult, as_labels, check_threshold, conservative_threshold
-from .verify import as_margin, resolve_verifier, verification_margin, verified_labels
+from .params import as_weights, check_params, check_warm_compatible, lookahead_of
+from .answers import UNCERTAINTY_KINDS, Answers, uncertainty_of
+from .calibration import Calibration
+from .screen import split
+from .threshold import as_labels, check_threshold
+from .verify import as_margin, resolve_verifier, verified_labels
 
 __all__ = ["StabilitySurrogate", "NotFittedError", "OutOfDomainWarning", "FILE_FORMAT"]
 
-_FITTED = ("members_", "history_", "metadata_", "threshold_", "calibration_", "verify_margin_", "n_fits_")
-UNCERTAINTY_KINDS = ("mutual_information", "std", "entropy")
+_FITTED = ("members_", "history_", "metadata_", "threshold_", "calibration_", "verify_margin_", "n_fits_", "screen_")
 
 
 class NotFittedError(sklearn.exceptions.NotFittedError):
@@ -49,7 +51,7 @@ class OutOfDomainWarning(UserWarning):
     """Query points outside the domain box: the surrogate extrapolates there."""
 
 
-class StabilitySurrogate(BaseEstimator):
+class StabilitySurrogate(Answers, Calibration, BaseEstimator):
     """Deep-ensemble classifier of stability over a domain box, with a conservative threshold.
 
     Parameters
@@ -136,6 +138,10 @@ class StabilitySurrogate(BaseEstimator):
     verify_margin_ : (float, float) or None
         Unsure interval ``(below, above)`` the threshold of verified queries [-], set by
         :meth:`calibrate_verification` (:mod:`surrogate.verify`).
+    screen_ : Screen or None
+        The first stage of the answers, set by :meth:`fit_screen` (:mod:`surrogate.screen`): a small
+        network on the plain point that answers for the model wherever held-out points show it sure,
+        so that a query pays for the look ahead only near the boundary.
     label_fn_ : callable or None
         The labelling ``verify=True`` uses, as given to :meth:`load` (or set by the caller).
     history_ : dict
@@ -204,6 +210,7 @@ class StabilitySurrogate(BaseEstimator):
         self._lo_t = torch.as_tensor(self.lower_, dtype=torch.float64)
         self._hi_t = torch.as_tensor(self.upper_, dtype=torch.float64)
         lo, hi = self._lo_t, self._hi_t
+        self._point_center_t, self._point_inv_half_t = (hi + lo) / 2, 2.0 / (hi - lo)  # the screen's scaling
         if self.lookahead_ is not None and self.system is not None:  # the box as integration states
             zero, st = torch.zeros(2, dtype=torch.float64), torch.zeros(2, dtype=torch.long)
             corners = self.system.to_state(torch.stack([lo, hi]), zero, st).to(torch.float64)
@@ -240,6 +247,38 @@ class StabilitySurrogate(BaseEstimator):
         if self.lookahead_ is not None:
             t = look_ahead(self.system, t, self.lookahead_, self.n_inputs_, int(self.chunk_size))
         return network_inputs(t, self._center_t, self._inv_half_t, self._per_idx, self._per_freq, self.fourier_)
+
+    def _screen_inputs(self, t: torch.Tensor) -> torch.Tensor:
+        """The screen's float32 inputs: the plain point, its box mapped to ``[-1, 1]`` (periodic coordinates
+        as sine and cosine), no look ahead and no Fourier features."""
+        return network_inputs(t, self._point_center_t, self._point_inv_half_t, self._per_idx, self._per_freq, 0)
+
+    def _model_proba(self, t: torch.Tensor) -> np.ndarray:
+        """The model's own P(stable), float64, of validated points ``t`` (no screen)."""
+        return self.members_.mean_proba(self._scale(t), int(self.chunk_size)).numpy().astype(np.float64)
+
+    def _proba(self, t: torch.Tensor, view) -> tuple[np.ndarray, np.ndarray | None]:
+        """P(stable) of validated points ``t``: the screen's where ``view = (screen, interval)`` is sure, the
+        model's elsewhere; and the screen's mask (None without a view)."""
+        screen, interval = view or (None, None)
+        sure, s = split(screen, interval, t, self._screen_inputs, int(self.chunk_size))
+        if sure is None:
+            return self._model_proba(t), None
+        p = np.empty(t.shape[0], dtype=np.float64)
+        p[sure] = interval.proba(s, screen.threshold)
+        if not sure.all():
+            p[~sure] = self._model_proba(t[torch.from_numpy(~sure)])
+        return p, sure
+
+    def _screen_for(self, threshold: float | None = None, margin=(0.0, 0.0)):
+        """``(screen, interval)`` where the screen's answers are the model's at ``threshold`` (default the
+        model's) with the verification ``margin``; None where it has no interval for them."""
+        scr = getattr(self, "screen_", None)
+        if scr is None:
+            return None
+        thr = getattr(self, "threshold_", None) if threshold is None else threshold
+        interval = scr.interval(0.5 if thr is None else float(thr), as_margin(margin))
+        return None if interval is None else (scr, interval)
 
     # ------------------------------------------------------------------ training
     def fit(
@@ -279,7 +318,7 @@ class StabilitySurrogate(BaseEstimator):
         check_params(self, fit=True)
         warm = bool(warm_start) and hasattr(self, "members_")
         if warm:
-            self._check_warm_compatible()
+            check_warm_compatible(self)
         else:  # a cold fit that fails leaves the estimator unfitted, never half-updated
             for attr in _FITTED:
                 self.__dict__.pop(attr, None)
@@ -326,6 +365,7 @@ class StabilitySurrogate(BaseEstimator):
         self.threshold_ = None
         self.calibration_ = None
         self.verify_margin_ = None
+        self.screen_ = None
 
         training = {
             "n_train": n,
@@ -348,6 +388,7 @@ class StabilitySurrogate(BaseEstimator):
         meta["threshold"] = None
         meta["calibration"] = None
         meta["verify_margin"] = None
+        meta["screen"] = None
         self.metadata_ = meta
         return self
 
@@ -355,26 +396,13 @@ class StabilitySurrogate(BaseEstimator):
         """:meth:`score` at 0.5 on the networks' inputs ``x`` (what :meth:`fit` already made of its points)."""
         return float(np.mean((self.members_.mean_proba(x, int(self.chunk_size)).numpy() >= 0.5) == y))
 
-    def _check_warm_compatible(self) -> None:
-        ens = self.members_
-        n_in = n_network_inputs(self.n_inputs_, len(self.periodic_), int(self.fourier))
-        arch = (n_in, tuple(int(h) for h in self.hidden), int(self.n_members), self.activation)
-        if lookahead_of(self) != self.lookahead_:
-            raise ValueError(f"warm_start needs the fitted lookahead {self.lookahead_}, but the parameters now say "
-                             f"{lookahead_of(self)}")
-        if arch != (ens.n_in, ens.hidden, ens.n_members, ens.activation):
-            raise ValueError(
-                f"warm_start needs the fitted architecture (inputs, hidden, n_members, activation) = "
-                f"{(ens.n_in, ens.hidden, ens.n_members, ens.activation)}, but the parameters now say {arch}"
-            )
-
     def _describe(self) -> dict:
         """The metadata entries that describe the model (everything but training results)."""
         return describe_model(self)
 
     # ------------------------------------------------------------------ queries
-    def predict_proba(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
-        """P(stable), the ensemble mean of the members' probabilities.
+    def predict_proba(self, z, *, out_of_domain: str | None = None, screen: bool = True) -> np.ndarray:
+        """P(stable), the ensemble mean of the members' probabilities; the screen's where it answers.
 
         Parameters
         ----------
@@ -382,6 +410,10 @@ class StabilitySurrogate(BaseEstimator):
             Query points [coordinate units].
         out_of_domain : {"warn", "raise", "ignore"}, optional
             Overrides the constructor's policy for this call.
+        screen : bool
+            Let the screen (``screen_``, :meth:`fit_screen`) answer where it is sure: there its P lies on
+            the same side of the threshold and of the verification margin as the model's
+            (:mod:`surrogate.screen`), not at the same value.  False: the model's P everywhere.
 
         Returns
         -------
@@ -391,7 +423,14 @@ class StabilitySurrogate(BaseEstimator):
         """
         self._check_fitted()
         t = self._points(z, "z", out_of_domain)
-        return self.members_.mean_proba(self._scale(t), int(self.chunk_size)).numpy().astype(np.float64)
+        return self._proba(t, self._screen_for() if screen else None)[0]
+
+    def screened(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
+        """Bool ``(batch,)``: True where the screen answers :meth:`predict_proba` (all False without one)."""
+        self._check_fitted()
+        t = self._points(z, "z", out_of_domain)
+        sure, _ = split(*(self._screen_for() or (None, None)), t, self._screen_inputs, int(self.chunk_size))
+        return np.zeros(t.shape[0], bool) if sure is None else sure
 
     def member_proba(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
         """Each member's P(stable), shape ``(n_members, batch)`` float64."""
@@ -434,20 +473,22 @@ class StabilitySurrogate(BaseEstimator):
         else:
             threshold = check_threshold(threshold)
         label_fn = resolve_verifier(verify, getattr(self, "label_fn_", None))
+        self._check_fitted()
         if label_fn is None:
-            labels = self.predict_proba(z, out_of_domain=out_of_domain) >= float(threshold)
+            t = self._points(z, "z", out_of_domain)
+            labels = self._proba(t, self._screen_for(threshold))[0] >= float(threshold)
             return (labels, np.zeros(labels.shape, bool)) if return_verified else labels
         margin = getattr(self, "verify_margin_", None) if margin is None else margin
         if margin is None:
             raise ValueError("verify needs a margin: pass margin=... or call calibrate_verification")
         margin = as_margin(margin)
-        self._check_fitted()
         t = self._points(z, "z", out_of_domain)
-        p = self.members_.mean_proba(self._scale(t), int(self.chunk_size)).numpy().astype(np.float64)
+        p = self._proba(t, self._screen_for(threshold, margin))[0]
         labels, verified = verified_labels(p, t.numpy(), float(threshold), margin, label_fn)
         return (labels, verified) if return_verified else labels
 
-    def uncertainty(self, z, kind: str = "mutual_information", *, out_of_domain: str | None = None) -> np.ndarray:
+    def uncertainty(self, z, kind: str = "mutual_information", *, out_of_domain: str | None = None,
+                    screen: bool = False) -> np.ndarray:
         """Disagreement or uncertainty of the ensemble at ``z``.
 
         Parameters
@@ -461,6 +502,10 @@ class StabilitySurrogate(BaseEstimator):
             ``H(mean p)`` [nat] (total uncertainty, largest at p = 0.5).
         out_of_domain : {"warn", "raise", "ignore"}, optional
             Overrides the constructor's policy for this call.
+        screen : bool
+            Where the screen answers (:meth:`screened`), the screen's members' figure (the model's
+            members are not asked there; 0 for a one-member screen's disagreement).  Default
+            False: the model's members everywhere.
 
         Returns
         -------
@@ -470,12 +515,17 @@ class StabilitySurrogate(BaseEstimator):
             raise ValueError(f"kind must be one of {UNCERTAINTY_KINDS}, got {kind!r}")
         self._check_fitted()
         t = self._points(z, "z", out_of_domain)
-        p = self.members_.member_proba(self._scale(t), int(self.chunk_size))
-        if kind == "std":
-            return p.double().std(0, correction=0).numpy()
-        if kind == "entropy":
-            return entropy(p).numpy()
-        return mutual_information(p).numpy()
+        chunk = int(self.chunk_size)
+        scr, interval = (self._screen_for() if screen else None) or (None, None)
+        sure, _ = split(scr, interval, t, self._screen_inputs, chunk)
+        if sure is None:
+            return uncertainty_of(self.members_.member_proba(self._scale(t), chunk), kind)
+        out = np.empty(t.shape[0], dtype=np.float64)
+        rows = torch.from_numpy(sure)
+        out[sure] = uncertainty_of(scr.member_proba(self._screen_inputs(t[rows]), chunk), kind)
+        if not sure.all():
+            out[~sure] = uncertainty_of(self.members_.member_proba(self._scale(t[~rows]), chunk), kind)
+        return out
 
     def score(self, z, y, *, out_of_domain: str | None = None) -> float:
         """Accuracy of :meth:`predict` against labels ``y`` (1 / True = stable)."""
@@ -484,69 +534,6 @@ class StabilitySurrogate(BaseEstimator):
         if pred.shape[0] != stable.shape[0]:
             raise ValueError(f"y has {stable.shape[0]} entries but there are {pred.shape[0]} points")
         return float(np.mean(pred == stable))
-
-    # ------------------------------------------------------------------ calibration
-    def calibrate(self, z_val, y_val, max_false_stable: float = 0.01, groups=None,
-                  confidence: float | None = None) -> ThresholdResult:
-        """Set ``threshold_`` to the conservative threshold on held-out labelled points.
-
-        Parameters
-        ----------
-        z_val : array_like or torch.Tensor, shape (n, dim)
-            Validation points [coordinate units], not used in training.
-        y_val : array_like, shape (n,)
-            Their labels, 1 / True = stable.
-        max_false_stable : float
-            Target rate of unstable points called stable (see
-            :func:`surrogate.threshold.conservative_threshold`).
-        groups : array_like, shape (n,), optional
-            A group name per point: the target then holds within each group.
-        confidence : float, optional
-            The target then holds on fresh points with this probability (in ``(0, 1)``).
-
-        Returns
-        -------
-        ThresholdResult
-            Also stored as ``calibration_`` and in ``metadata_["calibration"]``.
-        """
-        p = self.predict_proba(z_val)
-        result = conservative_threshold(p, y_val, max_false_stable, groups=groups, confidence=confidence)
-        self.threshold_ = result.threshold
-        self.calibration_ = result
-        self.metadata_["threshold"] = result.threshold
-        self.metadata_["calibration"] = result.to_dict()
-        self.verify_margin_ = None  # chosen for the old threshold
-        self.metadata_["verify_margin"] = None
-        return result
-
-    def calibrate_verification(self, z_val, y_val, max_error: float = 0.0005,
-                               slack: float = 3.0) -> tuple[float, float]:
-        """Set ``verify_margin_`` from held-out labelled points (:func:`surrogate.verify.verification_margin`).
-
-        Parameters
-        ----------
-        z_val : array_like, shape (n, dim)
-            Held-out points [coordinate units] (e.g. boundary-band validation points).
-        y_val : array_like, shape (n,)
-            Their solver labels (True / 1 = stable).
-        max_error : float
-            Allowed share of wrong verified answers on these points [-].
-        slack : float
-            Widening of both edges of the narrowest such margin, in log-odds [-] (3: a factor of 20 in
-            the odds), chosen with ``benchmarks/bench_verify.py --slack-sweep`` (its figures:
-            benchmarks/README.md).
-
-        Returns
-        -------
-        (float, float)
-            The margin ``(below, above)`` [-], also in ``metadata_["verify_margin"]`` (saved with
-            the model).
-        """
-        p = self.predict_proba(z_val)
-        thr = 0.5 if getattr(self, "threshold_", None) is None else float(self.threshold_)
-        self.verify_margin_ = verification_margin(p, y_val, thr, max_error, slack)
-        self.metadata_["verify_margin"] = list(self.verify_margin_)
-        return self.verify_margin_
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike) -> Path:
@@ -595,4 +582,5 @@ class StabilitySurrogate(BaseEstimator):
         est = load_model(cls, path, system, out_of_domain)
         est.label_fn_ = label_fn
         return est
+
 

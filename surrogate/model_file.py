@@ -1,8 +1,9 @@
 """The surrogate's file: one ``torch.save`` dict of tensors and JSON strings, nothing pickled.
 
 Layout: ``format`` (:data:`FILE_FORMAT`), ``format_version``, ``metadata`` (JSON), ``history``
-(JSON), ``checksum`` (SHA-256 over the metadata and every tensor) and ``tensors`` (the
-ensemble's weights, :meth:`surrogate.ensemble.MLPEnsemble.tensors`).  Files are written
+(JSON), ``checksum`` (SHA-256 over the metadata and every tensor), ``tensors`` (the
+ensemble's weights, :meth:`surrogate.ensemble.MLPEnsemble.tensors`) and ``screen_tensors`` (the
+screen's, empty without one; described by ``metadata["screen"]``, :mod:`surrogate.screen`).  Files are written
 atomically (:func:`surrogate.files.atomic_write`) and read with ``torch.load(...,
 weights_only=True)``.  :meth:`StabilitySurrogate.save` and :meth:`StabilitySurrogate.load` are
 the public face of the two functions here.
@@ -27,6 +28,7 @@ import torch
 from .domain import n_network_inputs
 from .ensemble import MLPEnsemble
 from .files import atomic_write
+from .screen import Screen
 from .threshold import ThresholdResult, check_threshold
 from .verify import as_margin
 
@@ -35,8 +37,9 @@ __all__ = ["save_model", "load_model", "describe_model", "package_version", "Sys
 
 #: Value of the ``"format"`` entry that marks a saved surrogate.
 FILE_FORMAT = "wpp-roa-surrogate"
-#: Version 2 puts the training history inside the checksum; version 1 files are still read.
-FILE_FORMAT_VERSION = 2
+#: Version 2 puts the training history inside the checksum, version 3 adds the screen (inside it too);
+#: files of versions 1 and 2 are still read.
+FILE_FORMAT_VERSION = 3
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
@@ -64,6 +67,8 @@ def save_model(est, path: str | os.PathLike) -> Path:
     meta["threshold"] = getattr(est, "threshold_", None)
     margin = getattr(est, "verify_margin_", None)
     meta["verify_margin"] = None if margin is None else list(as_margin(margin, "verify_margin_"))
+    screen = getattr(est, "screen_", None)
+    meta["screen"] = None if screen is None else screen.to_dict()
     meta["package_version"] = package_version()
     meta["saved_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     try:
@@ -71,14 +76,16 @@ def save_model(est, path: str | os.PathLike) -> Path:
     except (TypeError, ValueError) as exc:
         raise ValueError(f"metadata_ must be JSON-able to save: {exc}") from None
     tensors = est.members_.tensors()
+    screen_tensors = {} if screen is None else screen.tensors()
     history_json = json.dumps(getattr(est, "history_", {}))
     blob = {
         "format": FILE_FORMAT,
         "format_version": FILE_FORMAT_VERSION,
         "metadata": meta_json,
         "history": history_json,
-        "checksum": _checksum(tensors, meta_json, history_json),
+        "checksum": _checksum(_all_tensors(tensors, screen_tensors), meta_json, history_json),
         "tensors": tensors,
+        "screen_tensors": screen_tensors,
     }
     buf = io.BytesIO()  # serialise first: a full disk then fails in a plain write, an OSError naming the file
     torch.save(blob, buf)
@@ -120,17 +127,19 @@ def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "
         )
     try:
         meta_json, tensors, history_json = blob["metadata"], blob["tensors"], blob.get("history", "{}")
-        if not isinstance(tensors, dict) or not all(isinstance(t, torch.Tensor) for t in tensors.values()):
-            raise TypeError("tensors must be a dict of tensors")
+        screen_tensors = blob["screen_tensors"] if version >= 3 else {}
+        for name, d in (("tensors", tensors), ("screen_tensors", screen_tensors)):
+            if not isinstance(d, dict) or not all(isinstance(t, torch.Tensor) for t in d.values()):
+                raise TypeError(f"{name} must be a dict of tensors")
         meta = json.loads(meta_json)
         history = json.loads(history_json)
-        ok = blob.get("checksum") == (_checksum(tensors, meta_json, history_json) if version >= 2
-                                      else _checksum(tensors, meta_json))
+        ok = blob.get("checksum") == (_checksum(_all_tensors(tensors, screen_tensors), meta_json, history_json)
+                                      if version >= 2 else _checksum(tensors, meta_json))
     except Exception as exc:
         raise ValueError(f"{bad} ({type(exc).__name__}: {exc})") from None
     if not ok:
         raise ValueError(f"{bad} (checksum mismatch: the content is corrupt)")
-    _check_fields(path, meta, tensors)
+    _check_fields(path, meta, _all_tensors(tensors, screen_tensors))
 
     saved_fp = (meta.get("system") or {}).get("fingerprint")
     if system is not None:
@@ -175,6 +184,8 @@ def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "
         est.verify_margin_ = None if margin is None else as_margin(margin)
         cal = meta.get("calibration")
         est.calibration_ = ThresholdResult(**cal) if cal else None
+        est.screen_ = _screen(path, meta.get("screen"), screen_tensors, n_network_inputs(est.n_features_in_,
+                                                                                          len(est.periodic_)))
     except (KeyError, TypeError) as exc:  # a field of the right checksum but the wrong shape
         raise ValueError(f"{path}: a model field is missing or malformed ({type(exc).__name__}: {exc})") from None
     return est
@@ -257,6 +268,26 @@ def describe_model(est) -> dict:
                 f"; Fourier features, {est.fourier_} octaves" if getattr(est, "fourier_", 0) else ""),
         },
     }
+
+
+def _all_tensors(tensors: dict, screen_tensors: dict) -> dict:
+    """The ensemble's and the screen's tensors under one set of names (the screen's prefixed)."""
+    return {**tensors, **{f"screen.{k}": v for k, v in screen_tensors.items()}}
+
+
+def _screen(path, meta, tensors: dict, n_in: int) -> Screen | None:
+    """The saved screen, None where the file has none; its inputs must be the plain point's ``n_in``."""
+    if meta is None:
+        if tensors:
+            raise ValueError(f"{path}: screen weights without a screen description")
+        return None
+    try:
+        screen = Screen.from_parts(meta, tensors)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: the screen is malformed ({type(exc).__name__}: {exc})") from None
+    if screen.members.n_in != n_in:
+        raise ValueError(f"{path}: the screen takes {screen.members.n_in} inputs, but the points give {n_in}")
+    return screen
 
 
 def _checksum(tensors: dict[str, torch.Tensor], meta_json: str, history_json: str | None = None) -> str:

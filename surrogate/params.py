@@ -7,10 +7,10 @@ import math
 import numpy as np
 import torch
 
-from .domain import MAX_OCTAVES, OUT_OF_DOMAIN
+from .domain import MAX_OCTAVES, OUT_OF_DOMAIN, n_network_inputs
 from .ensemble import ACTIVATIONS
 
-__all__ = ["check_params", "check_lookahead", "lookahead_of", "as_weights"]
+__all__ = ["check_params", "check_lookahead", "lookahead_of", "as_weights", "check_warm_compatible"]
 
 
 def check_params(est, *, fit: bool = False) -> None:
@@ -71,3 +71,18 @@ def as_weights(sample_weight, n: int) -> torch.Tensor | None:
     if not np.all(np.isfinite(w_np)) or np.any(w_np < 0) or w_np.sum() <= 0:
         raise ValueError("sample_weight must be finite, non-negative and not all zero")
     return torch.from_numpy(w_np)
+
+
+def check_warm_compatible(est) -> None:
+    """Refuse a warm start of ``est`` whose parameters no longer describe its fitted networks or look ahead."""
+    ens = est.members_
+    n_in = n_network_inputs(est.n_inputs_, len(est.periodic_), int(est.fourier))
+    arch = (n_in, tuple(int(h) for h in est.hidden), int(est.n_members), est.activation)
+    if lookahead_of(est) != est.lookahead_:
+        raise ValueError(f"warm_start needs the fitted lookahead {est.lookahead_}, but the parameters now say "
+                         f"{lookahead_of(est)}")
+    if arch != (ens.n_in, ens.hidden, ens.n_members, ens.activation):
+        raise ValueError(
+            f"warm_start needs the fitted architecture (inputs, hidden, n_members, activation) = "
+            f"{(ens.n_in, ens.hidden, ens.n_members, ens.activation)}, but the parameters now say {arch}"
+        )
