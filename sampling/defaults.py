@@ -75,9 +75,17 @@ VAL_BAND = 1000
 HIGH_DIM_VAL_BAND = 4000
 
 
+#: Training points per kind of a model's screen (:func:`sampling.screening.add_screen`) below
+#: :data:`HIGH_DIM`: a bounded cost of the main job (about 6 s of the seed case's run).
+SCREEN_FIT = 4000
+#: The same from :data:`HIGH_DIM` on, where the runs take minutes: the screen then answers 96.5 %
+#: rather than 94 % of uniform points at d = 8 and 95 % rather than 88 % at d = 12.
+HIGH_DIM_SCREEN_FIT = 10_000
+
+
 def defaults_for(system) -> dict:
     """``roa train``'s settings that depend on the system: ``batch_size``, ``final_epochs``, ``along``,
-    ``lookahead``, ``n_val_band``, ``patience``.
+    ``lookahead``, ``n_val_band``, ``patience``, ``screen_fit``.
 
     :data:`LOOKAHEAD` where the system has one stage (the look ahead follows one smooth flow), else
     none.
@@ -93,11 +101,11 @@ def defaults_for(system) -> dict:
     lookahead = LOOKAHEAD if one_stage else None
     if system.dim < HIGH_DIM:
         return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": lookahead,
-                "n_val_band": VAL_BAND, "patience": PATIENCE}
+                "n_val_band": VAL_BAND, "patience": PATIENCE, "screen_fit": SCREEN_FIT}
     along = one_stage and system.dim <= ALONG_MAX_DIM
     return {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS,
             "along": ALONG_TIMES if along else (), "lookahead": lookahead, "n_val_band": HIGH_DIM_VAL_BAND,
-            "patience": None}
+            "patience": None, "screen_fit": HIGH_DIM_SCREEN_FIT}
 
 
 def resolve_auto(value, default):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from surrogate.threshold import clopper_pearson_upper
-from surrogate.verify import as_margin, unsure
+from surrogate.verify import as_margin
 
 from .evaluation import BAND_WIDTH, band_test_set, error_rates, uniform_test_set
 
@@ -29,21 +29,28 @@ def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_u
         "band": band_test_set(label_fn, lower, upper, n_band, rng, width=band_width),
     }
     out = {"band_width": band_width}
+    screen = getattr(model, "screen_", None) is not None
     for name, ts in sets.items():
-        p = model.predict_proba(ts.z, out_of_domain="ignore")
+        p = model.predict_proba(ts.z, out_of_domain="ignore", screen=False)  # the model's own P everywhere
         out[name] = {"at_0.5": false_stable_bound(p >= 0.5, ts.y), "labels_used": ts.labels_used,
                      "crossings": ts.crossings}
-        if getattr(model, "threshold_", None) is not None:
-            out[name]["at_threshold"] = false_stable_bound(p >= model.threshold_, ts.y)
+        if getattr(model, "threshold_", None) is not None:  # the answers a query gets (the screen's where sure)
+            out[name]["at_threshold"] = false_stable_bound(model.predict(ts.z, out_of_domain="ignore"), ts.y)
             out[name]["threshold"] = float(model.threshold_)
+        if screen:
+            out[name]["screened"] = float(model.screened(ts.z, out_of_domain="ignore").mean())
         margin = getattr(model, "verify_margin_", None)
         if margin is not None:  # the verified answers: the solver's label (these labels) where unsure
-            thr = 0.5 if getattr(model, "threshold_", None) is None else float(model.threshold_)
-            pred, sent = p >= thr, unsure(p, thr, margin)
-            pred[sent] = ts.y[sent]
+            pred, sent = model.predict(ts.z, out_of_domain="ignore", verify=_known_labels(ts), return_verified=True)
             out[name]["verified"] = {**false_stable_bound(pred, ts.y), "fraction_verified": float(sent.mean()),
                                      "margin": list(as_margin(margin))}
     return out
+
+
+def _known_labels(ts):
+    """A labelling callable that answers the test set's own points with their solver labels (no new runs)."""
+    known = {row.tobytes(): bool(y) for row, y in zip(np.ascontiguousarray(ts.z, dtype=np.float64), ts.y)}
+    return lambda z: np.array([known[row.tobytes()] for row in np.ascontiguousarray(z, dtype=np.float64)], bool)
 
 
 def false_stable_bound(pred: np.ndarray, y: np.ndarray) -> dict:

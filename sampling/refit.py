@@ -10,6 +10,7 @@ from surrogate import StabilitySurrogate
 
 from .defaults import CONFIDENCE, MAX_FALSE_STABLE, defaults_for, resolve_auto
 from .evaluation import error_rates
+from .screening import add_screen
 from .state import SOURCES
 from .store import StoredLabels, StoreError, answers
 
@@ -37,7 +38,8 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
                    hidden: tuple[int, ...] = (48, 48, 48), epochs: int = 150,
                    max_false_stable: float = MAX_FALSE_STABLE,
                    confidence: float | None = CONFIDENCE, lookahead="auto") -> tuple[StabilitySurrogate, dict]:
-    """Train a surrogate on a run's training rows; calibrate and score it on its validation rows.
+    """Train a surrogate on a run's training rows; calibrate and score it on its validation rows; give a
+    look-ahead model its screen (:func:`sampling.screening.add_screen`).
 
     Parameters
     ----------
@@ -91,5 +93,7 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
         summary["threshold"] = cal.to_dict()
         summary["validation"] = error_rates(model.predict(val.z, threshold=0.5, out_of_domain="ignore"), val.label)
         summary["validation_rows"] = len(val)
+    if model.lookahead_ is not None:  # the first stage of its answers, as roa train gives its models
+        summary["screen"] = add_screen(model, train.z, seed, n_fit=defaults_for(system)["screen_fit"]).record
     model.metadata_["fit_from_store"] = summary
     return model, summary

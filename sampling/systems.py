@@ -61,27 +61,25 @@ def system_for_case(case: PlantCase, system: str = "pre-fault", *, engine: str |
     return plant, lyapunov_ellipsoid(plant, level=case.level)
 
 
-def _candidates(case) -> list:
-    """The systems a model of ``case`` can have been trained for: steady, then post-fault.
+def _candidates(case):
+    """The systems a model of ``case`` can have been trained for, built one at a time: steady, then post-fault.
 
     The post-fault plant comes in the case's own domain and in the wider one of
     :func:`solvers.fault_scenario` (``roa train --system post-fault``).
     """
-    systems = [PlantSystem(case)]
+    yield PlantSystem(case)
     if getattr(case, "fault", None) is not None:
-        systems.append(post_fault_system(case))
+        yield post_fault_system(case)
         if case.theta_halfwidth != POST_FAULT_THETA_HALFWIDTH:
-            systems.append(post_fault_system(case, theta_halfwidth=POST_FAULT_THETA_HALFWIDTH))
-    return systems
+            yield post_fault_system(case, theta_halfwidth=POST_FAULT_THETA_HALFWIDTH)
 
 
 def _match(case, saved_fp: str | None, source: str):
-    systems = _candidates(case)
-    if saved_fp is None:
-        return systems[0]
-    for s in systems:
-        if s.fingerprint == saved_fp:
+    systems = []
+    for s in _candidates(case):  # the first that matches: each costs an equilibrium solve
+        if saved_fp is None or s.fingerprint == saved_fp:
             return s
+        systems.append(s)
     got = ", ".join(s.fingerprint for s in systems)
     raise CaseError(
         f"the model was trained for system fingerprint {saved_fp}, but case {source} gives {got} "

@@ -65,7 +65,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
                  test_points: int = TEST_POINTS, executor=None, store=None, store_attrs: dict | None = None,
                  run_name: str | None = None, name: str | None = None,
                  extra_metrics: dict | None = None, along="auto", replay: float | None = None,
-                 lookahead="auto") -> TrainResult:
+                 lookahead="auto", screen: bool = True) -> TrainResult:
     """Train, calibrate and test the stability surrogate of ``system`` (the pipeline of ``roa train``).
 
     Parameters
@@ -121,6 +121,9 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
     lookahead : float, "auto" or None
         The surrogate reads each point as the system's state this long after it [s]
         (``StabilitySurrogate``'s ``lookahead``); ``"auto"`` and None as for ``along``.
+    screen : bool
+        Distil a screen, the first stage of the model's answers, where the model has a look ahead
+        (:func:`sampling.screening.add_screen`, after the threshold and the verification margin).
 
     Returns
     -------
@@ -167,13 +170,8 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             )
             model, history = learner.run(label_budget=budget, batch_size=batch_size)
             t_learn = time.perf_counter()
-            val = learner.validation_
-            zv = np.vstack([val["uniform"].z, val["band"].z])
-            yv = np.concatenate([val["uniform"].y, val["band"].y])
-            groups = np.repeat(["uniform", "band"], [len(val["uniform"].y), len(val["band"].y)])
-            cal = model.calibrate(zv, yv, max_false_stable=max_false_stable, groups=groups,
-                                  confidence=confidence or None)
-            margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=verify_max_error)
+            cal, margin, screen_s = _calibrate(model, learner, max_false_stable, confidence, verify_max_error,
+                                               auto["screen_fit"] if screen else 0, seed)
             rng = np.random.default_rng([seed, 10_000])
             tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
                               n_uniform=test_points, n_band=max(200, test_points // 10))
@@ -188,7 +186,8 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             # labels whose runs ended for a numerical reason (step limit, failed step): not trained on
             "undecided_labels": int(sum(r.get("undecided", 0) for r in history.rounds)),
             "label_outcomes": _outcome_totals(history.rounds),
-            "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin), "test": tm,
+            "stopped": history.stopped, "threshold": cal.to_dict(), "verify_margin": list(margin),
+            "screen": None if model.screen_ is None else model.screen_.to_dict(), "test": tm,
             "history": history.to_dict(),
         }
         model.metadata_["test_metrics"] = tm
@@ -201,10 +200,28 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         t_end = time.perf_counter()
         rounds = history.rounds
         metrics["seconds"] = round(t_end - t0 + before, 1)  # a resumed run counts the rounds earlier processes finished
-        metrics["phase_seconds"] = _phases(rounds, t0, t_learn, t_test, t_end)
+        metrics["phase_seconds"] = {**_phases(rounds, t0, t_learn, t_test, t_end), "screen": round(screen_s, 1)}
         if out is not None:
             atomic_write_json(out / "metrics.json", metrics)
         return TrainResult(model, history, metrics, system, ellipsoid, files)
+
+
+def _calibrate(model, learner, max_false_stable, confidence, verify_max_error, screen_fit: int, seed: int):
+    """The learned model's threshold and verification margin on the learner's validation points, then its
+    screen (``screen_fit`` training points per kind; 0: none) where it has a look ahead; returns
+    ``(ThresholdResult, margin, seconds of the screen)``."""
+    from .screening import add_screen
+
+    val = learner.validation_
+    zv = np.vstack([val["uniform"].z, val["band"].z])
+    yv = np.concatenate([val["uniform"].y, val["band"].y])
+    groups = np.repeat(["uniform", "band"], [len(val["uniform"].y), len(val["band"].y)])
+    cal = model.calibrate(zv, yv, max_false_stable=max_false_stable, groups=groups, confidence=confidence or None)
+    margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=verify_max_error)
+    t = time.perf_counter()
+    if screen_fit and model.lookahead_ is not None:  # the first stage of its answers, where a query pays a flow
+        add_screen(model, learner.data_["z"], seed, n_fit=screen_fit)
+    return cal, margin, time.perf_counter() - t
 
 
 def _outcome_totals(rounds) -> dict[str, int]:

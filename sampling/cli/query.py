@@ -2,6 +2,9 @@
 
     roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy] [--verify [--margin M [M]] [--case CASE]]
 
+Columns: the point, ``p_stable``, ``uncertainty``, ``stable`` and ``stage`` (who answered: 0 the
+model's screen, 1 the model, 2 the solver; :meth:`surrogate.StabilitySurrogate.answer`), one pass.
+
 With ``--verify`` the points where the ensemble is unsure (P(stable) within the model's
 verification margin below or above its threshold, :mod:`surrogate.verify`) are labelled by the solver, with
 the system and labelling the model was trained on (:func:`sampling.systems.load_with_labeller`);
@@ -138,17 +141,15 @@ def run(args) -> int:
                        f"have {len(model.names_)} ({','.join(map(str, model.names_))})")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        p = model.predict_proba(z, out_of_domain=args.out_of_domain)
-        u = model.uncertainty(z, out_of_domain="ignore")
-        stable, verified = model.predict(z, out_of_domain="ignore", verify=bool(args.verify), margin=args.margin,
-                                         return_verified=True)
+        got = model.answer(z, out_of_domain=args.out_of_domain, verify=bool(args.verify), margin=args.margin)
     for w in caught:
         print(f"roa: warning: {w.message}", file=sys.stderr)
-    cols, header = [z, p, u, stable.astype(float)], list(model.names_) + ["p_stable", "uncertainty", "stable"]
+    cols = [z, got.p_stable, got.uncertainty, got.stable.astype(float), got.stage.astype(float)]
+    header = list(model.names_) + ["p_stable", "uncertainty", "stable", "stage"]
     if args.verify:
-        cols.append(verified.astype(float))
+        cols.append(got.verified.astype(float))
         header.append("verified")
-        print(f"verified {int(verified.sum())} of {len(z)} points with the solver", file=sys.stderr)
+        print(f"verified {int(got.verified.sum())} of {len(z)} points with the solver", file=sys.stderr)
     table = np.column_stack(cols)
     if args.out:
         op = Path(args.out)

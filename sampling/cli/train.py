@@ -1,7 +1,7 @@
 """``roa train``: the stability surrogate of a case by active learning.
 
     roa train --case seed|CASE.toml [--system pre-fault|post-fault] [--budget N] [--batch-size B] [--baseline]
-              [--along auto|none|T1,T2,...] [--lookahead auto|none|S] [--replay R]
+              [--along auto|none|T1,T2,...] [--lookahead auto|none|S] [--replay R] [--no-screen]
               [--executor local|processes[=N]|dask[=ADDRESS]]
               [--store STORE] [--run NAME] --out DIR
 
@@ -78,7 +78,7 @@ def run(args) -> int:
             final_epochs=args.final_epochs, round_epochs=args.round_epochs, max_false_stable=args.max_false_stable,
             confidence=args.confidence, verify_max_error=args.verify_max_error, test_points=args.test_points,
             executor=ex, store=args.store, run_name=args.run, engine=args.engine, along=along,
-            replay=args.replay, lookahead=lookahead,
+            replay=args.replay, lookahead=lookahead, screen=not args.no_screen,
         )
     metrics, history, tm = res.metrics, res.history, res.metrics["test"]
     cal_threshold, margin = metrics["threshold"]["threshold"], metrics["verify_margin"]
@@ -117,6 +117,10 @@ def run(args) -> int:
               f"band accuracy {100 * bv['accuracy']:.2f} % with "
               f"{100 * bv['fraction_verified']:.1f} % sent to the solver, uniform {100 * uv['accuracy']:.2f} % "
               f"with {100 * uv['fraction_verified']:.2f} %")
+    if "screened" in tm["uniform"]:
+        print(f"screen (a network on the point itself, {metrics['phase_seconds']['screen']:.0f} s): answers for the "
+              f"model on {100 * tm['uniform']['screened']:.1f} % of uniform and {100 * tm['band']['screened']:.1f} % "
+              "of band test points")
     if history.baseline:
         bl = history.baseline[-1]
         print(f"uniform baseline at {bl['labels_used']} labels: validation band accuracy "
@@ -222,6 +226,9 @@ def add_parser(subparsers):
                     help="the surrogate reads each point as the plant's state S seconds after it, S at most the label "
                          "horizon ('none': the point; "
                          f"default 'auto': {LOOKAHEAD} s where the system has one stage)")
+    tr.add_argument("--no-screen", action="store_true",
+                    help="no screen: every query pays the look ahead (the screen, a network on the point itself "
+                         "distilled from the model, answers for it where it is sure; a few seconds to train)")
     tr.add_argument("--replay", type=float, default=None, metavar="R",
                     help="fit each round on its new points and at most R times as many earlier ones, R at most "
                          "--budget (default: all)")

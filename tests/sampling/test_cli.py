@@ -87,6 +87,11 @@ def test_train_writes_model_metrics_and_figures(trained, seed_system):
     assert list(model.verify_margin_) == m["verify_margin"] and min(m["verify_margin"]) >= 0
     assert set(m["phase_seconds"]) >= {"active_learning", "training_in_rounds", "calibration_and_test_sets"}
     assert m["history"]["baseline"] == []  # the baseline is trained only with --baseline
+    # the look-ahead model comes with its screen, saved, with its intervals and the test points it answered
+    assert model.screen_ is not None and m["screen"]["intervals"] == model.screen_.to_dict()["intervals"]
+    assert {tuple(iv["margin"]) for iv in m["screen"]["intervals"]} >= {(0.0, 0.0)}
+    assert all(0 <= m["test"][name]["screened"] <= 1 for name in ("uniform", "band"))
+    assert "screen (a network on the point itself" in stdout and m["phase_seconds"]["screen"] >= 0
 
 
 def test_query_verify_labels_the_unsure_points_with_the_solver(trained, points, tmp_path, seed_system):
@@ -99,9 +104,10 @@ def test_query_verify_labels_the_unsure_points_with_the_solver(trained, points, 
     assert rc == 0, stderr
     assert f"verified {len(points)} of {len(points)} points" in stderr
     header, table = parse_table(stdout)
-    assert header[-2:] == ["stable", "verified"] and np.all(table[:, -1] == 1.0)
+    assert header[-3:] == ["stable", "stage", "verified"] and np.all(table[:, -1] == 1.0)
+    assert np.all(table[:, -2] == 2.0)  # the stage: the solver's answer everywhere
     want = label(seed_system, points, horizon=HORIZON, kind="tlroa", ellipsoid=lyapunov_ellipsoid(seed_system))
-    np.testing.assert_array_equal(table[:, -2], want.astype(float))
+    np.testing.assert_array_equal(table[:, -3], want.astype(float))
     rc, stdout, _ = run_main(["query", out / "model.pt", npy, "--verify", "--margin", "0"])
     assert rc == 0 and np.all(parse_table(stdout)[1][:, -1] == 0.0)
     rc, _, err = run_main(["query", out / "model.pt", npy, "--margin", "0.1"])
@@ -128,13 +134,14 @@ def test_query_csv_prints_header_and_rows(trained, points, tmp_path, seed_system
     rc, stdout, stderr = run_main(["query", out / "model.pt", csv])
     assert rc == 0 and stderr == ""
     header, table = parse_table(stdout)
-    assert header == [*model.names_, "p_stable", "uncertainty", "stable"]
+    assert header == [*model.names_, "p_stable", "uncertainty", "stable", "stage"]
     assert table.shape == (len(points), len(header))
-    p = table[:, -3]
+    p = table[:, -4]
     assert np.all((p >= 0) & (p <= 1))
     np.testing.assert_allclose(p, model.predict_proba(points), atol=1e-5)
-    np.testing.assert_array_equal(table[:, -1], (model.predict_proba(points) >= model.threshold_).astype(float))
-    assert table[0, -1] == 1.0  # the equilibrium is stable
+    np.testing.assert_array_equal(table[:, -2], (model.predict_proba(points) >= model.threshold_).astype(float))
+    np.testing.assert_array_equal(table[:, -1], np.where(model.screened(points), 0.0, 1.0))
+    assert table[0, -2] == 1.0  # the equilibrium is stable
     # without a header line too
     np.savetxt(csv, points, delimiter=",")
     rc, stdout2, _ = run_main(["query", out / "model.pt", csv])
@@ -211,7 +218,7 @@ def test_query_a_lookahead_model_rebuilds_its_system(seed_system, tmp_path):
     rc, stdout, err = run_main(["query", path, csv])
     assert rc == 0, err
     _, table = parse_table(stdout)
-    np.testing.assert_allclose(table[:, -3], m.predict_proba(z[:5]), atol=1e-5)
+    np.testing.assert_allclose(table[:, -4], m.predict_proba(z[:5]), atol=1e-5)
 
 
 def test_query_missing_model(tmp_path, good_points):

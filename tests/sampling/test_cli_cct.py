@@ -113,7 +113,7 @@ def test_query_and_slice_take_the_post_fault_model(trained, post, tmp_path):
     np.save(pts, np.vstack([post.z0, post.z0 + 0.1]))
     rc, stdout, stderr = run_main(["query", out / "model.pt", pts])
     assert rc == 0, stderr
-    assert stdout.splitlines()[0].endswith("p_stable,uncertainty,stable") and len(stdout.splitlines()) == 3
+    assert stdout.splitlines()[0].endswith("p_stable,uncertainty,stable,stage") and len(stdout.splitlines()) == 3
     rc, stdout, stderr = run_main(["slice", out / "model.pt", "--normal", "1,0,1,0", "--intercept",
                                    float(post.z0[0] + post.z0[2]), "--resolution", 8, "--n-verify", 1,
                                    "--case", "seed", "--out", tmp_path / "s.png"])
