@@ -412,8 +412,9 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
             Overrides the constructor's policy for this call.
         screen : bool
             Let the screen (``screen_``, :meth:`fit_screen`) answer where it is sure: there its P lies on
-            the same side of the threshold and of the verification margin as the model's
-            (:mod:`surrogate.screen`), not at the same value.  False: the model's P everywhere.
+            the same side of the model's threshold as the model's (:mod:`surrogate.screen`), not at the
+            same value, so cut it at ``threshold_`` only (:meth:`predict` with another threshold asks
+            the model itself).  False: the model's P everywhere.
 
         Returns
         -------

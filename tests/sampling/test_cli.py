@@ -94,6 +94,22 @@ def test_train_writes_model_metrics_and_figures(trained, seed_system):
     assert "screen (a network on the point itself" in stdout and m["phase_seconds"]["screen"] >= 0
 
 
+@pytest.mark.parametrize("flag, want", [([], True), (["--no-screen"], False)])
+def test_train_screen_option_reaches_the_pipeline(flag, want, tmp_path, monkeypatch):
+    from sampling import training
+
+    seen = {}
+
+    def spy(system, ellipsoid, **kw):
+        seen.update(kw)
+        raise RuntimeError("stop")
+
+    monkeypatch.setattr(training, "train_system", spy)
+    with pytest.raises(RuntimeError, match="stop"):
+        main(["train", "--case", "seed", "--budget", "100", "--quiet", "--out", str(tmp_path / "o"), *flag])
+    assert seen["screen"] is want
+
+
 def test_query_verify_labels_the_unsure_points_with_the_solver(trained, points, tmp_path, seed_system):
     from solvers import label, lyapunov_ellipsoid
 
