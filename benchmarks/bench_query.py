@@ -1,53 +1,50 @@
-"""Query throughput of `StabilitySurrogate` against the loops a user would otherwise write.
+"""Query throughput of the models `roa train` writes, against the solver they replace, one torch thread.
 
-Fits a default surrogate on a synthetic 4-D problem (a smooth, non-convex stable set in the box
-[-1, 1]^4, labels from a formula) and prints, in one table:
+For each model given (default ``runs/seed``, ``runs/three_strings``, ``runs/five_strings``), in one
+run on one thread:
 
-* batch throughput of ``predict_proba`` on 1e6 points (the whole ensemble);
-* median latency of a single-point ``predict_proba``;
+* answers/s of ``predict`` (the answer at the model's threshold) on uniform points of the box and
+  on band points (within +-2 % of the domain of the boundary, found by the solver as the test sets'
+  band is), with the screen (this commit's path: the screen where it is sure, the look-ahead model
+  elsewhere) and without it (``screen=False``: the model alone, the path of the commits before the
+  screen, on the same model file);
+* each stage's share of those points: the screen, the model, and with ``--verify`` the solver;
+* whether the two paths give the same answers, and the accuracy of each on the band's solver labels;
+* the solver's labels/s on ``--labels`` uniform points with the default engine and, warm, the
+  compiled one (``--compiled``);
+* ``roa query`` end to end on ``--points`` uniform points (a fresh process: start, load, answer,
+  write the ``.npy``).
 
-each also on one thread (more robust when other processes share the cores), and next to the
-same query done by a naive per-member loop of ``torch.nn.Sequential`` members
-(float32, ``inference_mode``, one forward per member, then the mean) and by scikit-learn's
-``MLPClassifier.predict_proba`` with the same layer sizes, times the number of members.  The
-ratio column is how many times faster the surrogate is.  Numbers are printed, not asserted.
-
-Run: ``python benchmarks/bench_query.py [--points 1000000] [--train 5000]``.
+Run: ``python benchmarks/bench_query.py [--models runs/seed runs/three_strings ...] [--points 1000000]
+[--band 2000] [--labels 3000] [--compiled 2000]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
+import tempfile
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the checkout this script sits in
+ROOT = Path(__file__).resolve().parents[1]
+#: Points on which the two paths' answers are compared.
+CHECK = 100_000
+sys.path.insert(0, str(ROOT))  # the checkout this script sits in
 
+from sampling.evaluation import band_test_set  # noqa: E402
+from sampling.systems import labeller_for_model, load_with_labeller, system_for_model  # noqa: E402
 from surrogate import StabilitySurrogate  # noqa: E402
 
 
-def stable_set(z: np.ndarray) -> np.ndarray:
-    """A smooth, non-convex 4-D test region (about 43 % of the box)."""
-    q = (
-        (z[:, 0] - 0.2) ** 2
-        + z[:, 1] ** 2
-        + 0.5 * z[:, 2] ** 2
-        + 0.8 * z[:, 3] ** 2
-        + 0.4 * np.sin(2 * z[:, 0] + z[:, 1])
-        + 0.3 * z[:, 2] * z[:, 3]
-    )
-    return q < 1.0
-
-
-def rate(fn, z, repeat: int = 3) -> float:
-    """Best-of-``repeat`` throughput of ``fn(z)`` [points/s]."""
-    fn(z[:1000])
+def rate(fn, z, repeat: int = 2) -> float:
+    """Best-of-``repeat`` throughput of ``fn(z)`` [points/s] after one warm-up call on a slice."""
+    fn(z[: min(len(z), 2000)])
     best = np.inf
     for _ in range(repeat):
         t = time.perf_counter()
@@ -56,92 +53,106 @@ def rate(fn, z, repeat: int = 3) -> float:
     return len(z) / best
 
 
-def latency(fn, point, n: int = 2000) -> float:
-    """Median latency of ``fn(point)`` [s]."""
-    for _ in range(50):
-        fn(point)
-    times = np.empty(n)
-    for i in range(n):
+def solver_rate(model, system, z, engine: str | None) -> float:
+    """labels/s of the model's own labelling on ``z`` (warm: a first call on a few points first)."""
+    if engine is not None:  # the engine is the plant system's
+        from solvers import PlantSystem
+
+        system = PlantSystem(system.case, engine=engine)
+    fn = labeller_for_model(model, system)
+    fn(z[:64])
+    t = time.perf_counter()
+    fn(z)
+    return len(z) / (time.perf_counter() - t)
+
+
+def query_end_to_end(path: Path, z: np.ndarray) -> float:
+    """Seconds of ``roa query MODEL points.npy --out answers.npy`` in a fresh process, one torch thread."""
+    with tempfile.TemporaryDirectory() as tmp:
+        pts, out = Path(tmp) / "points.npy", Path(tmp) / "answers.npy"
+        np.save(pts, z)
+        env = {**os.environ, "OMP_NUM_THREADS": "1"}
         t = time.perf_counter()
-        fn(point)
-        times[i] = time.perf_counter() - t
-    return float(np.median(times))
+        subprocess.run([sys.executable, "-m", "sampling.cli", "query", str(path), str(pts), "--out", str(out)],
+                       check=True, cwd=ROOT, env=env, capture_output=True)
+        seconds = time.perf_counter() - t
+        if np.load(out).shape[0] != len(z):
+            raise RuntimeError("roa query wrote the wrong number of rows")
+    return seconds
+
+
+def bench(path: Path, args) -> dict:
+    meta = StabilitySurrogate.load(path).metadata_
+    system = system_for_model(meta)
+    model = load_with_labeller(path)
+    rng = np.random.default_rng(args.seed)
+    uni = rng.uniform(model.lower_, model.upper_, (args.points, model.n_features_in_))
+    band = band_test_set(model.label_fn_, model.lower_, model.upper_, args.band, rng)
+    zb = np.tile(band.z, (max(1, args.points // 10 // len(band.z)), 1))  # enough band points to time
+    row = {"case": system.name, "dim": system.dim, "screen": model.screen_ is not None}
+    for name, z in (("uniform", uni), ("band", zb)):
+        row[f"{name}_screen"] = rate(model.predict, z)
+        row[f"{name}_model"] = rate(lambda zz: model.predict_proba(zz, screen=False) >= model.threshold_,
+                                    z[: max(2000, len(z) // 10)])
+        got = model.answer(z[:200_000]).counts()
+        row[f"{name}_stages"] = {k: v / min(len(z), 200_000) for k, v in got.items()}
+        zc = uni[:CHECK] if name == "uniform" else band.z
+        row[f"{name}_same"] = int((model.predict(zc) != (model.predict_proba(zc, screen=False) >= model.threshold_)).sum())
+    v = model.answer(band.z, verify=True) if args.verify else None
+    row["band_verified_sent"] = None if v is None else v.counts()["solver"] / len(band.z)
+    row["band_acc_screen"] = float((model.predict(band.z) == band.y).mean())
+    row["band_acc_model"] = float(((model.predict_proba(band.z, screen=False) >= model.threshold_) == band.y).mean())
+    row["labels_default"] = solver_rate(model, system, uni[: args.labels], None)
+    row["labels_compiled"] = solver_rate(model, system, uni[: args.compiled], "compiled") if args.compiled else None
+    row["query_s"] = query_end_to_end(path, uni)
+    return row
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--points", type=int, default=1_000_000, help="batch size of the throughput test")
-    ap.add_argument("--train", type=int, default=5000, help="training labels")
+    ap.add_argument("--models", nargs="+", default=["runs/seed", "runs/three_strings", "runs/five_strings"],
+                    help="roa train output directories (or model files)")
+    ap.add_argument("--points", type=int, default=1_000_000, help="uniform query points (and a tenth as many band)")
+    ap.add_argument("--band", type=int, default=2000, help="distinct band points, labelled by the solver")
+    ap.add_argument("--labels", type=int, default=3000, help="points labelled by the default engine")
+    ap.add_argument("--compiled", type=int, default=0, help="points labelled by the compiled engine, warm (0: skip)")
+    ap.add_argument("--verify", action="store_true", help="also the share of band points verified answers send")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-
-    rng = np.random.default_rng(args.seed)
-    dim = 4
-    lower, upper = -np.ones(dim), np.ones(dim)
-    z_train = rng.uniform(lower, upper, (args.train, dim))
-    model = StabilitySurrogate(lower=lower, upper=upper, seed=args.seed)
-    t = time.perf_counter()
-    model.fit(z_train, stable_set(z_train))
-    fit_s = time.perf_counter() - t
-    z_test = rng.uniform(lower, upper, (200_000, dim))
-    acc = model.score(z_test, stable_set(z_test))
-    z = rng.uniform(lower, upper, (args.points, dim))
-    point = z[0].copy()
-
-    # Baseline 1: the same members as plain torch Sequentials, one forward each.
-    seqs = [model.members_.member(i).eval() for i in range(model.n_members)]
-    center = torch.as_tensor((upper + lower) / 2)
-    half = torch.as_tensor((upper - lower) / 2)
-
-    def loop_torch(zz):
-        x = ((torch.as_tensor(zz, dtype=torch.float64) - center) / half).to(torch.float32)
-        if x.ndim == 1:
-            x = x[None]
-        with torch.inference_mode():
-            return torch.stack([torch.sigmoid(s(x)[:, 0]) for s in seqs]).mean(0).numpy()
-
-    p_fast = model.predict_proba(z[:10_000])
-    p_loop = loop_torch(z[:10_000])
-    agree = float(np.max(np.abs(p_fast - p_loop)))
-
-    # Baseline 2: scikit-learn MLPClassifier of the same size, times n_members.
-    from sklearn.neural_network import MLPClassifier
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sk = MLPClassifier(hidden_layer_sizes=model.hidden, activation="relu", max_iter=5, random_state=0)
-        sk.fit(z_train, stable_set(z_train))
-
-    def loop_sklearn(zz):
-        zz = np.atleast_2d(zz)
-        return np.mean([sk.predict_proba(zz)[:, 1] for _ in range(model.n_members)], axis=0)
-
-    n_sk = min(args.points, 200_000)
-    threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    one_thread = ("  the same, 1 thread", rate(model.predict_proba, z), latency(model.predict_proba, point))
-    torch.set_num_threads(threads)
-    rows = [
-        ("StabilitySurrogate.predict_proba", rate(model.predict_proba, z), latency(model.predict_proba, point)),
-        one_thread,
-        ("per-member torch loop", rate(loop_torch, z), latency(loop_torch, point)),
-        (f"sklearn MLPClassifier x{model.n_members} (relu)", rate(loop_sklearn, z[:n_sk]), latency(loop_sklearn, point)),
-    ]
-    print(
-        f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs "
-        f"(load average {os.getloadavg()[0]:.1f}: other processes slow every row); "
-        f"ensemble {model.n_members} x {model.hidden} {model.activation}; "
-        f"fit {args.train} labels in {fit_s:.2f} s; accuracy {acc:.4f} on 200k fresh points; "
-        f"max |p_fast - p_loop| = {agree:.1e}"
-    )
-    print(f"batch of {args.points:,} points (sklearn on {n_sk:,}); single point: median of 2000 calls\n")
-    head = f"{'method':<42}{'points/s':>14}{'ratio':>8}{'1-point [us]':>15}{'ratio':>8}"
-    print(head)
-    print("-" * len(head))
-    base_rate, base_lat = rows[0][1], rows[0][2]
-    for name, r, lat in rows:
-        print(f"{name:<42}{r:>14,.0f}{base_rate / r:>8.1f}{lat * 1e6:>15.1f}{lat / base_lat:>8.1f}")
-    print("\nratio = how many times faster StabilitySurrogate is than that row")
+    rows = []
+    for m in args.models:
+        p = Path(m)
+        rows.append(bench(p / "model.pt" if p.is_dir() else p, args))
+        print(rows[-1], flush=True)
+    print(f"\ntorch {torch.__version__}, 1 thread, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}; "
+          f"{args.points:,} uniform points; band: {args.band} solver-found points, repeated")
+    cols = [r["case"] + f" (d = {r['dim']})" for r in rows]
+    print("| | " + " | ".join(cols) + " |\n|---|" + "---:|" * len(rows))
+
+    def line(label, fmt):
+        print(f"| {label} | " + " | ".join(fmt(r) for r in rows) + " |")
+
+    line("uniform answers/s, screen then model", lambda r: f"{r['uniform_screen']:,.0f}")
+    line("uniform answers/s, model alone (before)", lambda r: f"{r['uniform_model']:,.0f}")
+    line("band answers/s, screen then model", lambda r: f"{r['band_screen']:,.0f}")
+    line("band answers/s, model alone (before)", lambda r: f"{r['band_model']:,.0f}")
+    line("uniform: answered by the screen", lambda r: f"{100 * r['uniform_stages']['screen']:.2f} %")
+    line("band: answered by the screen", lambda r: f"{100 * r['band_stages']['screen']:.2f} %")
+    if args.verify:
+        line("band: sent to the solver (verified)", lambda r: f"{100 * r['band_verified_sent']:.2f} %")
+    line(f"answers unlike the model's, of {CHECK:,} uniform / {args.band:,} band",
+         lambda r: f"{r['uniform_same']} / {r['band_same']}")
+    line("band accuracy, screen then model / alone",
+         lambda r: f"{100 * r['band_acc_screen']:.2f} / {100 * r['band_acc_model']:.2f} %")
+    line("solver labels/s, default engine", lambda r: f"{r['labels_default']:,.0f}")
+    if args.compiled:
+        line("solver labels/s, compiled engine (warm)", lambda r: f"{r['labels_compiled']:,.0f}")
+    line("uniform answers / default engine's labels", lambda r: f"{r['uniform_screen'] / r['labels_default']:,.0f}x")
+    if args.compiled:
+        line("uniform answers / compiled engine's labels",
+             lambda r: f"{r['uniform_screen'] / r['labels_compiled']:,.0f}x")
+    line(f"roa query on {args.points:,} points, end to end", lambda r: f"{r['query_s']:.1f} s")
 
 
 if __name__ == "__main__":
