@@ -42,8 +42,8 @@ import torch
 
 from .ensemble import MLPEnsemble, train_ensemble
 
-__all__ = ["Screen", "Interval", "sure_interval", "train_screen", "split", "SCREEN_HIDDEN", "SCREEN_MEMBERS", "SCREEN_SLACK",
-           "SCREEN_MAX_DISAGREE"]
+__all__ = ["Screen", "Interval", "sure_interval", "train_screen", "split", "SCREEN_HIDDEN", "SCREEN_MEMBERS",
+           "SCREEN_EPOCHS", "SCREEN_SLACK", "SCREEN_MAX_DISAGREE"]
 
 #: Hidden widths of the screen's members (``benchmarks/bench_query.py``).
 SCREEN_HIDDEN = (64, 64)
