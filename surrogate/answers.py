@@ -17,7 +17,7 @@ import torch
 
 from .ensemble import entropy, mutual_information
 from .screen import split
-from .verify import as_margin, resolve_verifier, verified_labels
+from .verify import resolve_verifier, verified_labels
 
 __all__ = ["Answers", "QueryAnswers", "STAGES", "UNCERTAINTY_KINDS", "uncertainty_of"]
 
@@ -97,14 +97,9 @@ class Answers:
         if kind not in UNCERTAINTY_KINDS:
             raise ValueError(f"kind must be one of {UNCERTAINTY_KINDS}, got {kind!r}")
         self._check_fitted()
-        thr = 0.5 if getattr(self, "threshold_", None) is None else float(self.threshold_)
+        thr = self._threshold()
         label_fn = resolve_verifier(verify, getattr(self, "label_fn_", None))
-        m = (0.0, 0.0)
-        if label_fn is not None:
-            m = getattr(self, "verify_margin_", None) if margin is None else margin
-            if m is None:
-                raise ValueError("verify needs a margin: pass margin=... or call calibrate_verification")
-            m = as_margin(m)
+        m = (0.0, 0.0) if label_fn is None else self._verify_margin(margin)
         t = self._points(z, "z", out_of_domain)
         chunk = int(self.chunk_size)
         screen, interval = self._screen_for(thr, m) or (None, None)

@@ -83,8 +83,7 @@ class Calibration:
             the model).
         """
         p = self.predict_proba(z_val, screen=False)
-        thr = 0.5 if getattr(self, "threshold_", None) is None else float(self.threshold_)
-        self.verify_margin_ = verification_margin(p, y_val, thr, max_error, slack)
+        self.verify_margin_ = verification_margin(p, y_val, self._threshold(), max_error, slack)
         self.metadata_["verify_margin"] = list(self.verify_margin_)
         self._drop_screen()  # chosen for the old margin
         return self.verify_margin_
@@ -117,16 +116,15 @@ class Calibration:
         -------
         Screen
             Also ``screen_``, used by :meth:`predict_proba`, :meth:`predict`, :meth:`screened` and
-            ``uncertainty(..., screen=True)``, and saved with the model.
+            :meth:`answer`, and saved with the model.
         """
         self._check_fitted()
         t_fit = self._points(z_fit, "z_fit", "ignore")
         t_cal = self._points(z_cal, "z_cal", "ignore")
-        thr = 0.5 if getattr(self, "threshold_", None) is None else float(self.threshold_)
-        margin = getattr(self, "verify_margin_", None) or (0.0, 0.0)
+        margin = getattr(self, "verify_margin_", None) or (0.0, 0.0)  # (0, 0) is always calibrated too
         p_fit = torch.from_numpy(self._model_proba(t_fit).astype(np.float32))
         scr = train_screen(self._screen_inputs(t_fit), p_fit, self._screen_inputs(t_cal), self._model_proba(t_cal),
-                           thr, margin, hidden=hidden, n_members=n_members, epochs=epochs, slack=slack,
+                           self._threshold(), margin, hidden=hidden, n_members=n_members, epochs=epochs, slack=slack,
                            seed=int(self.seed if seed is None else seed), chunk=int(self.chunk_size),
                            threads=self.train_threads, cal_groups=groups)
         self.screen_ = scr

@@ -270,14 +270,25 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
             p[~sure] = self._model_proba(t[torch.from_numpy(~sure)])
         return p, sure
 
+    def _threshold(self) -> float:
+        """The decision threshold of answers that name none: ``threshold_``, else 0.5."""
+        thr = getattr(self, "threshold_", None)
+        return 0.5 if thr is None else float(thr)
+
+    def _verify_margin(self, margin) -> tuple[float, float]:
+        """The unsure interval of verified answers: ``margin``, else ``verify_margin_``, checked."""
+        margin = getattr(self, "verify_margin_", None) if margin is None else margin
+        if margin is None:
+            raise ValueError("verify needs a margin: pass margin=... or call calibrate_verification")
+        return as_margin(margin)
+
     def _screen_for(self, threshold: float | None = None, margin=(0.0, 0.0)):
         """``(screen, interval)`` where the screen's answers are the model's at ``threshold`` (default the
         model's) with the verification ``margin``; None where it has no interval for them."""
         scr = getattr(self, "screen_", None)
         if scr is None:
             return None
-        thr = getattr(self, "threshold_", None) if threshold is None else threshold
-        interval = scr.interval(0.5 if thr is None else float(thr), as_margin(margin))
+        interval = scr.interval(self._threshold() if threshold is None else float(threshold), as_margin(margin))
         return None if interval is None else (scr, interval)
 
     # ------------------------------------------------------------------ training
@@ -467,29 +478,20 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
         numpy.ndarray, shape (batch,), bool
             Or ``(labels, verified)``, two such arrays, with ``return_verified=True``.
         """
-        if threshold is None:
-            threshold = getattr(self, "threshold_", None)
-            if threshold is None:
-                threshold = 0.5
-        else:
-            threshold = check_threshold(threshold)
+        threshold = self._threshold() if threshold is None else check_threshold(threshold)
         label_fn = resolve_verifier(verify, getattr(self, "label_fn_", None))
         self._check_fitted()
         if label_fn is None:
             t = self._points(z, "z", out_of_domain)
             labels = self._proba(t, self._screen_for(threshold))[0] >= float(threshold)
             return (labels, np.zeros(labels.shape, bool)) if return_verified else labels
-        margin = getattr(self, "verify_margin_", None) if margin is None else margin
-        if margin is None:
-            raise ValueError("verify needs a margin: pass margin=... or call calibrate_verification")
-        margin = as_margin(margin)
+        margin = self._verify_margin(margin)
         t = self._points(z, "z", out_of_domain)
         p = self._proba(t, self._screen_for(threshold, margin))[0]
         labels, verified = verified_labels(p, t.numpy(), float(threshold), margin, label_fn)
         return (labels, verified) if return_verified else labels
 
-    def uncertainty(self, z, kind: str = "mutual_information", *, out_of_domain: str | None = None,
-                    screen: bool = False) -> np.ndarray:
+    def uncertainty(self, z, kind: str = "mutual_information", *, out_of_domain: str | None = None) -> np.ndarray:
         """Disagreement or uncertainty of the ensemble at ``z``.
 
         Parameters
@@ -503,10 +505,6 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
             ``H(mean p)`` [nat] (total uncertainty, largest at p = 0.5).
         out_of_domain : {"warn", "raise", "ignore"}, optional
             Overrides the constructor's policy for this call.
-        screen : bool
-            Where the screen answers (:meth:`screened`), the screen's members' figure (the model's
-            members are not asked there; 0 for a one-member screen's disagreement).  Default
-            False: the model's members everywhere.
 
         Returns
         -------
@@ -516,17 +514,7 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
             raise ValueError(f"kind must be one of {UNCERTAINTY_KINDS}, got {kind!r}")
         self._check_fitted()
         t = self._points(z, "z", out_of_domain)
-        chunk = int(self.chunk_size)
-        scr, interval = (self._screen_for() if screen else None) or (None, None)
-        sure, _ = split(scr, interval, t, self._screen_inputs, chunk)
-        if sure is None:
-            return uncertainty_of(self.members_.member_proba(self._scale(t), chunk), kind)
-        out = np.empty(t.shape[0], dtype=np.float64)
-        rows = torch.from_numpy(sure)
-        out[sure] = uncertainty_of(scr.member_proba(self._screen_inputs(t[rows]), chunk), kind)
-        if not sure.all():
-            out[~sure] = uncertainty_of(self.members_.member_proba(self._scale(t[~rows]), chunk), kind)
-        return out
+        return uncertainty_of(self.members_.member_proba(self._scale(t), int(self.chunk_size)), kind)
 
     def score(self, z, y, *, out_of_domain: str | None = None) -> float:
         """Accuracy of :meth:`predict` against labels ``y`` (1 / True = stable)."""
