@@ -35,7 +35,7 @@ and asks the model itself for other thresholds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -306,9 +306,8 @@ def train_screen(x_fit: torch.Tensor, p_fit: torch.Tensor, x_cal: torch.Tensor, 
     s = Screen(members, threshold, ()).scores(x_cal, chunk)
     intervals = []
     for m in dict.fromkeys([(0.0, 0.0), (float(margin[0]), float(margin[1]))]):
-        lo, hi = sure_interval(s.numpy(), p_cal, threshold, m, slack, max_disagree, unsure=margin)
-        iv = Interval(m, lo, hi)
-        intervals.append(Interval(m, lo, hi, float(iv.sure(s).float().mean())))
+        iv = Interval(m, *sure_interval(s.numpy(), p_cal, threshold, m, slack, max_disagree, unsure=margin))
+        intervals.append(replace(iv, answered=float(iv.sure(s).float().mean())))
     record = {"n_fit": int(x_fit.shape[0]), "n_calibration": int(x_cal.shape[0]), "slack": float(slack),
               "max_disagree": float(max_disagree), "epochs": int(history["epochs"]),
               "seconds": round(float(history["seconds"]), 3), "final_loss": float(history["train_loss"][-1])}
