@@ -78,8 +78,9 @@ HIGH_DIM_VAL_BAND = 4000
 #: Training points per kind of a model's screen (:func:`sampling.screening.add_screen`) below
 #: :data:`HIGH_DIM`: a bounded cost of the main job (about 6 s of the seed case's run).
 SCREEN_FIT = 4000
-#: The same from :data:`HIGH_DIM` on, where the runs take minutes: the screen then answers 96.5 %
-#: rather than 94 % of uniform points at d = 8 and 95 % rather than 88 % at d = 12.
+#: The same from :data:`HIGH_DIM` on, where the runs take minutes: the screen then answers 94.8 %
+#: rather than 94.1 % of the uniform test points at d = 8 and 90.5 % rather than 88.1 % at d = 12
+#: (``roa train`` with each).
 HIGH_DIM_SCREEN_FIT = 10_000
 
 

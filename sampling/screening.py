@@ -16,17 +16,15 @@ import numpy as np
 from surrogate import StabilitySurrogate
 from surrogate.screen import Screen
 
+from .defaults import SCREEN_FIT
 from .evaluation import BAND_WIDTH, band_test_set
 from .pools import uniform_points
 
-__all__ = ["add_screen", "screen_points", "SCREEN_POINTS", "SCREEN_FIT_POINTS"]
+__all__ = ["add_screen", "screen_points", "SCREEN_POINTS"]
 
 #: Held-out points that calibrate a screen, per kind (uniform, band from uniform seeds, band from
 #: training points): the screen answers nowhere a stable point of these lies beyond its edge.
 SCREEN_POINTS = 10_000
-#: Training points of a screen per kind (with the jittered training points as a fourth kind, and the
-#: training points themselves).
-SCREEN_FIT_POINTS = 4_000
 
 
 def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random.Generator,
@@ -63,7 +61,7 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
     return out
 
 
-def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_fit: int = SCREEN_FIT_POINTS,
+def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_fit: int = SCREEN_FIT,
                n_cal: int = SCREEN_POINTS) -> Screen:
     """Fit ``model``'s screen on :func:`screen_points` (``n_fit`` of each kind, with the training points) and
     calibrate it on another draw (``n_cal`` of each kind but the jittered training points); see
@@ -78,7 +76,8 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
     seed : int
         Seed of the points drawn and of the screen's weights.
     n_fit, n_cal : int
-        Training and held-out points of each kind.
+        Training points of each kind (with the jittered training points as a fourth kind, and the
+        training points themselves; default ``sampling.defaults.SCREEN_FIT``) and held-out ones.
     """
     z_train = np.asarray(z_train, dtype=np.float64)
     fit = screen_points(model, z_train, np.random.default_rng([seed, 20_000]), n_fit)
