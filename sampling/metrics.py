@@ -29,16 +29,16 @@ def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_u
         "band": band_test_set(label_fn, lower, upper, n_band, rng, width=band_width),
     }
     out = {"band_width": band_width}
-    screen = getattr(model, "screen_", None) is not None
     for name, ts in sets.items():
         p = model.predict_proba(ts.z, out_of_domain="ignore", screen=False)  # the model's own P everywhere
         out[name] = {"at_0.5": false_stable_bound(p >= 0.5, ts.y), "labels_used": ts.labels_used,
                      "crossings": ts.crossings}
-        if getattr(model, "threshold_", None) is not None:  # the answers a query gets (the screen's where sure)
-            out[name]["at_threshold"] = false_stable_bound(model.predict(ts.z, out_of_domain="ignore"), ts.y)
+        got = model.answer(ts.z, out_of_domain="ignore")  # the answers a query gets (the screen's where sure)
+        if getattr(model, "threshold_", None) is not None:
+            out[name]["at_threshold"] = false_stable_bound(got.stable, ts.y)
             out[name]["threshold"] = float(model.threshold_)
-        if screen:
-            out[name]["screened"] = float(model.screened(ts.z, out_of_domain="ignore").mean())
+        if getattr(model, "screen_", None) is not None:
+            out[name]["screened"] = float(got.counts()["screen"] / len(ts.y))
         margin = getattr(model, "verify_margin_", None)
         if margin is not None:  # the verified answers: the solver's label (these labels) where unsure
             pred, sent = model.predict(ts.z, out_of_domain="ignore", verify=_known_labels(ts), return_verified=True)
