@@ -88,16 +88,15 @@ class RowsPlantRHS:
     """The fused right-hand side of a single-stage plant, on rows: ``f(t, X) -> list of 2n rows`` (``t`` unused).
 
     The coefficient tables of :class:`~solvers.plant.fused.FusedPlantRHS` become Python numbers (zero
-    entries dropped); ``cos`` and ``sin`` are taken of each angle once, the pair features
-    ``cos(theta_j - theta_k)``, ``sin(theta_j - theta_k)`` by the addition theorems.
+    entries dropped) and the arithmetic is the same, written per row; the loop is solved with
+    per-sample pivoting (:func:`solve_rows`).
     """
 
     def __init__(self, fused: FusedPlantRHS) -> None:
         if fused.K != 1 or fused.ramps:
             raise ValueError("the row form handles single-stage systems (constant currents) only")
         self.n = fused.n
-        self.pairs = list(fused._fe.pairs)
-        self.C0 = fused.C0T.tolist()
+        self.C0, self.CK = ([row + [0.0] for row in C.tolist()] for C in fused.C0T)  # no constant: a zero one
         self.wmax = [float(v) for v in fused.wmax.reshape(-1)]
 
     def to_z(self, X: list[torch.Tensor]) -> list[torch.Tensor]:
@@ -112,44 +111,18 @@ class RowsPlantRHS:
         th, u = X[:n], X[n:]
         c = [torch.cos(v) for v in th]
         s = [torch.sin(v) for v in th]
-        F = (c + [c[j] * c[k] + s[j] * s[k] for k, j in self.pairs]
-             + s + [s[j] * c[k] - c[j] * s[k] for k, j in self.pairs])
-        G = [_lin(row, F) for row in self.C0]
         tw = [torch.tanh(v * (1.0 / wm)) for v, wm in zip(u, self.wmax)]
         w = [a * wm for a, wm in zip(tw, self.wmax)]
         S = [1.0 - a * a for a in tw]
-        du = self._two(G, w, S) if n == 2 else self._general(G, w, S)
-        return w + du
-
-    @staticmethod
-    def _two(G, w, S):
-        A0a, A0b, Xa, Xb, Boa, Bob, Pa, Pb, Qa, Qb, Kda, Kdb, Koa, Kob = G
-        w0, w1 = w
-        ra = A0a + w0 * Xa + w1 * Boa + (w1 - w0) * (Pa + w1 * Qa)
-        rb = A0b + w1 * Xb + w0 * Bob + (w0 - w1) * (Pb + w0 * Qb)
-        Mda, Mdb = 1.0 - Kda * S[1], 1.0 - Kdb * S[0]
-        Ka, Kb = Koa * S[1], Kob * S[0]
-        det = Mda * Mdb - Ka * Kb
-        return [(Mda * ra + Ka * rb) / det, (Mdb * rb + Kb * ra) / det]
-
-    def _general(self, G, w, S):
-        n = self.n
-        nn = n * n
-        A0, E = G[:n], G[n + 4 * nn:]
-
-        def block(i, k, j):
-            return G[n + i * nn + k * n + j]
-
-        r = []
-        for k in range(n):
-            acc = A0[k] - w[k] * E[k]
-            for j in range(n):
-                acc = acc + block(0, k, j) * w[j]
-                if j != k:
-                    acc = acc + (w[j] - w[k]) * (block(1, k, j) + w[j] * block(2, k, j))
-            r.append(acc)
-        M = [[(1.0 if j == k else 0.0) - block(3, k, j) * S[j] for j in range(n)] for k in range(n)]
-        return solve_rows(M, r)
+        w2 = [v * v for v in w]
+        # the fused form's features [c, s] x [S, 1, w, w^2]
+        F = [part[k] * mult[k] for mult in (S, [1.0] * n, w, w2) for part in (c, s) for k in range(n)]
+        G = [_lin(row, F[2 * n:]) for row in self.C0]
+        U1, V1, Uw, Vw, T = (G[i * n:(i + 1) * n] for i in range(5))
+        r = [c[k] * (U1[k] - w[k] * Uw[k]) + s[k] * (V1[k] - w[k] * Vw[k]) + T[k] for k in range(n)]
+        GK = [_lin(row, F[: 4 * n]) for row in self.CK]
+        M = [[c[k] * GK[k * n + j] + s[k] * GK[n * n + k * n + j] for j in range(n)] for k in range(n)]
+        return w + solve_rows(M, r)
 
 
 def _step_rows(rhs: RowsPlantRHS, tab: Tableau):

@@ -57,7 +57,8 @@ class _FamilyRHS(FusedPlantRHS):
 
     Stage ``k`` of member ``v`` is block ``v K + k`` of the stacked coefficients (and of their
     ramp rates).  Varying a few of a plant's numbers moves these blocks within a space of low
-    rank R (varying the PLL gains of every converter together: R = 4), so they are written as
+    rank R (varying the PLL gains of every converter together: R = 2 for the loop's right-hand side, 1
+    for its matrix), so they are written as
     ``C_code = sum_r alpha[code, r] B_r`` (a singular value decomposition of the blocks, columns
     scaled to their largest entry, terms down to 1e-14 of the largest kept): one matrix product of
     the R bases with the features, then R scaled sums per row.  Where R is large, each row's block
@@ -66,57 +67,68 @@ class _FamilyRHS(FusedPlantRHS):
 
     #: Relative size below which a singular value of the scaled blocks counts as zero.
     RANK_TOL = 1e-14
+    #: The low-rank form is used where the rank is at most this share of the product's features
+    #: (beyond, the R products cost more than gathering each row's block).
+    MAX_RANK_SHARE = 1.0
 
     def __init__(self, family: "PlantFamily") -> None:
         parts = [FusedPlantRHS(m) for m in family.members]
         base = parts[0]
         self.__dict__.update(base.__dict__)
-        K, p, m1 = base.K, base.p, base.C0T.shape[1]
         self.ramps = any(q.ramps for q in parts)
-        blocks = np.concatenate([np.stack([q.C0T.numpy().reshape(K, p * m1) for q in parts]),
-                                 np.stack([q.C1T.numpy().reshape(K, p * m1) for q in parts])], axis=2)
-        blocks = blocks.reshape(len(parts) * K, 2 * p * m1)                       # (V K, both blocks)
+        self.dominant = all(q.dominant for q in parts)
         self.t_refs = torch.cat([q.t_ref for q in parts])                         # (V K,)
+        self.products = [self._product(parts, i) for i in range(len(self.PRODUCTS))]
+
+    def _product(self, parts: list[FusedPlantRHS], i: int) -> dict:
+        """Product ``i``'s per-row coefficients: the low-rank form where it is exact, else the stacked blocks."""
+        K, p, m1 = self.K, self.p[i], self.C0T[i].shape[1]
+        blocks = np.concatenate([np.stack([q.C0T[i].numpy().reshape(K, p * m1) for q in parts]),
+                                 np.stack([q.C1T[i].numpy().reshape(K, p * m1) for q in parts])], axis=2)
+        blocks = blocks.reshape(len(parts) * K, 2 * p * m1)                       # (V K, both blocks)
         # a stage without ramps has exactly none: its time since the stage's start is masked out, so that the
         # reconstruction's round-off in the ramp coefficients cannot grow with time
-        self.ramp_mask = torch.as_tensor((blocks[:, p * m1:] != 0).any(axis=1), dtype=DTYPE)  # (V K,)
+        out = {"ramp_mask": torch.as_tensor((blocks[:, p * m1:] != 0).any(axis=1), dtype=DTYPE)}  # (V K,)
         scale = np.abs(blocks).max(axis=0)
         scale[scale == 0] = 1.0
         rows = np.abs(blocks / scale).max(axis=1)  # each block to its own size: its error is relative to itself
         rows[rows == 0] = 1.0
         U, S, Vt = np.linalg.svd(blocks / scale / rows[:, None], full_matrices=False)
         R = int((S > S[0] * self.RANK_TOL).sum()) if S.size and S[0] > 0 else 0
-        self.rank = R
-        if 0 < R <= m1:
+        out["rank"] = R
+        if 0 < R <= self.MAX_RANK_SHARE * m1:
             basis = (Vt[:R] * S[:R, None]) * scale                                 # (R, 2 p m1)
-            self.alpha = torch.as_tensor((U[:, :R] * rows[:, None]).T.copy(), dtype=DTYPE)  # (R, V K)
-            self.B0 = torch.as_tensor(basis[:, : p * m1].reshape(R * p, m1), dtype=DTYPE)
-            self.B1 = torch.as_tensor(basis[:, p * m1:].reshape(R * p, m1), dtype=DTYPE)
+            out["alpha"] = torch.as_tensor((U[:, :R] * rows[:, None]).T.copy(), dtype=DTYPE)  # (R, V K)
+            out["B0"] = torch.as_tensor(basis[:, : p * m1].reshape(R * p, m1), dtype=DTYPE)
+            out["B1"] = torch.as_tensor(basis[:, p * m1:].reshape(R * p, m1), dtype=DTYPE)
         else:
-            self.alpha = None
-            self.C0 = torch.as_tensor(blocks[:, : p * m1].reshape(-1, p, m1), dtype=DTYPE)
-            self.C1 = torch.as_tensor(blocks[:, p * m1:].reshape(-1, p, m1), dtype=DTYPE)
+            out["alpha"] = None
+            out["C0"] = torch.as_tensor(blocks[:, : p * m1].reshape(-1, p, m1), dtype=DTYPE)
+            out["C1"] = torch.as_tensor(blocks[:, p * m1:].reshape(-1, p, m1), dtype=DTYPE)
+        return out
 
     def __call__(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
         code = torch.round(x[:, -1].detach()).long() * self.K + stage
         out = super().__call__(t, x[:, :-1], code)
         return torch.cat([out, torch.zeros_like(x[:, -1:])], dim=1)
 
-    def _combinations(self, t, F, code) -> torch.Tensor:
-        dt = (t - self.t_refs.index_select(0, code)) * self.ramp_mask.index_select(0, code) if self.ramps else None
-        if self.alpha is None:
+    def _combinations(self, t, F, code, i: int) -> torch.Tensor:
+        pr, p = self.products[i], self.p[i]
+        dt = None
+        if self.ramps:
+            dt = (t - self.t_refs.index_select(0, code)) * pr["ramp_mask"].index_select(0, code)
+        if pr["alpha"] is None:
             Ft = F.T.unsqueeze(2)                                       # (batch, m + 1, 1)
-            G = torch.bmm(self.C0.index_select(0, code), Ft).squeeze(2)  # (batch, p)
+            G = torch.bmm(pr["C0"].index_select(0, code), Ft).squeeze(2)  # (batch, p)
             if dt is not None:
-                G = G + dt.reshape(-1, 1) * torch.bmm(self.C1.index_select(0, code), Ft).squeeze(2)
+                G = G + dt.reshape(-1, 1) * torch.bmm(pr["C1"].index_select(0, code), Ft).squeeze(2)
             return G.T.contiguous()
-        p = self.p
-        H = torch.mm(self.B0, F)                                        # (R p, batch)
+        H = torch.mm(pr["B0"], F)                                       # (R p, batch)
         if dt is not None:
-            H = H.addcmul_(dt, torch.mm(self.B1, F))
-        a = self.alpha.index_select(1, code)                            # (R, batch)
+            H = H.addcmul_(dt, torch.mm(pr["B1"], F))
+        a = pr["alpha"].index_select(1, code)                           # (R, batch)
         G = H[:p] * a[0]
-        for r in range(1, self.rank):
+        for r in range(1, pr["rank"]):
             G.addcmul_(H[r * p:(r + 1) * p], a[r])
         return G
 

@@ -1,26 +1,49 @@
 """The plant's right-hand side as a few large tensor operations (docs/model.md, :mod:`solvers.plant.model`).
 
-Everything in ``du/dt`` except the saturation and the loop solve is *linear* in the features
+Every coefficient of ``du/dt`` pairs the cosine and sine of an angle difference,
+``X_kj cos(theta_j - theta_k) + Y_kj sin(theta_j - theta_k)``, with numbers that depend only on the
+stage inputs (and, while currents ramp, affinely on the time since the stage started).  By the
+addition theorems, ``cos(theta_j - theta_k) = c_j c_k + s_j s_k`` and
+``sin(theta_j - theta_k) = s_j c_k - c_j s_k`` with ``c = cos theta``, ``s = sin theta``, so a sum
+over ``j`` of such terms times a function ``phi_j`` of converter ``j``'s state is
 
-    F = [cos(theta_k), cos(theta_j - theta_k), sin(theta_k), sin(theta_j - theta_k)]   (k < j)
+    c_k sum_j (X_kj c_j + Y_kj s_j) phi_j  +  s_k sum_j (X_kj s_j - Y_kj c_j) phi_j,
 
-with coefficients that depend only on the stage inputs (and, while currents ramp, affinely on the
-time since the stage started).  So one ``addmm`` of the ``(batch, m)`` features with a
-precomputed coefficient matrix gives, per sample, every combination the right-hand side needs:
+two rows of one matrix product of *constant* coefficients with the features
+``[c phi, s phi]``.  All features come from one broadcast product,
+
+    F = [c, s] x [S, 1, w, w^2]  =  [c S, s S, c, s, c w, s w, c w^2, s w^2]    (8n rows),
+
+with ``S = 1 - (w / wmax)^2``.  The loop's right-hand side ``r = kp D + ki vq`` needs ``phi`` in
+``{1, w, w^2}`` with the sums multiplied by ``w_k`` or not, and terms in converter ``k``'s own
+angle: one ``(5n, 6n)`` product of the last six blocks gives ``[U1, V1, Uw, Vw, T]`` and
+
+    r = c (U1 - w Uw) + s (V1 - w Vw) + T,
+
+where ``r_k = A0_k - w_k E_k + sum_j [Bt_kj w_j + (w_j - w_k)(P_kj + w_j Q_kj)]`` with
 
 * ``A0_k = ki_k a_k + kp_k H0_k``      (``H``: the ramp terms of ``D``, docs/model.md)
 * ``Bt_kj = ki_k B_kj + kp_k H1_kj``   (so ``ki vq + kp H = A0 + Bt w``)
-* ``E'_k = kp_k (cos theta_k Er_k + sin theta_k Ei_k)``
-* ``P'_kj, Q'_kj``: ``kp_k`` times the frozen-``w`` derivative terms of ``D``
-* ``K'_kj = kp_k B_kj`` (the loop matrix is ``I - K' S``)
+* ``E_k = kp_k (cos theta_k Er_k + sin theta_k Ei_k)``
+* ``P_kj, Q_kj``: ``kp_k`` times the frozen-``w`` derivative terms of ``D``.
 
-and the rest is a handful of element-wise operations and a closed-form solve for n <= 2.  It is
-the same arithmetic as :meth:`PlantSystem.rhs_elementwise` in another order, so the two agree to
-round-off.  Multi-stage systems gather their stage's block of a wider product.
+The loop matrix ``M = I - kp B S`` comes from a ``(2 n^2, 4n)`` product of the first two blocks in
+the same way, ``M_kj = c_k G_kj + s_k H_kj`` (the identity as ``delta_kj (c_k^2 + s_k^2)``).  Its
+rows are diagonally dominant for every state of a plant whose PLL gains and currents are of any
+practical size (``sum_j |kp_k L_kj I_j| <= 1/2``, checked once per stage): it is then solved by
+elimination without pivoting on contiguous ``(batch,)`` rows, which is stable for such matrices;
+other plants take LAPACK's pivoting solve.
+
+Nothing of size ``n^2`` is formed except the loop matrix, and everything runs on contiguous
+``(batch,)`` rows: element-wise torch operations on those run at memory speed, broadcasts over tiny
+trailing dimensions do not.  It is the same arithmetic as :meth:`PlantSystem.rhs_elementwise` in
+another order, so the two agree to round-off.  Multi-stage systems gather their stage's block of a
+wider product.
 """
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -30,55 +53,71 @@ from ..ode.system import DTYPE
 
 __all__ = ["FusedPlantRHS", "ENGINES"]
 
+#: The loop matrix is solved without pivoting where each row's off-identity part sums to at most
+#: this in absolute value, for every state of every stage (its pivots then stay >= 1/2).
+DOMINANCE = 0.5
 
-class _Features:
-    """Index of the features: cos block then sin block, each ``[theta_k, theta_j - theta_k]``."""
 
-    def __init__(self, n: int) -> None:
-        self.n = n
-        self.pairs = [(k, j) for k in range(n) for j in range(k + 1, n)]
-        self.na = n + len(self.pairs)
-        self.m = 2 * self.na
-        self._pair = {kj: n + i for i, kj in enumerate(self.pairs)}
+def _coefficients(tb: dict, kp: np.ndarray, ki: np.ndarray, w0: float, ramp_part: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The two coefficient matrices of one stage: ``r``'s over ``F[2n:]`` ``(5n, 6n)`` and the loop's over ``F[:4n]`` ``(2 n^2, 4n)``.
 
-    def zero(self) -> np.ndarray:
-        return np.zeros(self.m + 1)  # last entry: the constant
+    ``ramp_part=False``: the values at the stage's start (the time since the start is 0);
+    ``ramp_part=True``: their rate of change with that time (currents replaced by their rates,
+    which are constant within a stage; E and the dI-only ramp terms drop out).
+    """
+    R, L = np.asarray(tb["R"], dtype=np.float64), np.asarray(tb["L"], dtype=np.float64)
+    n = R.shape[0]
+    Ir, Ii, dIr, dIi, Er, Ei = (np.asarray(tb[k], dtype=np.float64) for k in ("Ir", "Ii", "dIr", "dIi", "Er", "Ei"))
+    if ramp_part:
+        Ir, Ii = dIr, dIi
+        dIr, dIi = np.zeros(n), np.zeros(n)
+        Er, Ei = np.zeros(n), np.zeros(n)
+    kp_, ki_ = kp[:, None], ki[:, None]
+    cr = R * Ir - w0 * L * Ii + L * dIr       # [k, j]: the sin(theta_j - theta_k) coefficient of a_k
+    ci = R * Ii + w0 * L * Ir + L * dIi       # its cos coefficient
+    off = 1.0 - np.eye(n)
+    # each term X cos(theta_j - theta_k) + Y sin(theta_j - theta_k); sin vanishes on the diagonal
+    A = (ki_ * ci + kp_ * (R * dIi + w0 * L * dIr), (ki_ * cr + kp_ * (R * dIr - w0 * L * dIi)) * off)
+    Bt = (ki_ * L * Ir + kp_ * L * dIr, -(ki_ * L * Ii + kp_ * L * dIi) * off)
+    P = (kp_ * cr * off, -kp_ * ci * off)
+    Q = (-kp_ * L * Ii * off, -kp_ * L * Ir * off)
+    K = (kp_ * L * Ir, -kp_ * L * Ii * off)
+    BP = (Bt[0] + P[0], Bt[1] + P[1])
 
-    def c(self, k):
-        v = self.zero()
-        v[k] = 1.0
-        return v
+    def sums(*terms):
+        """The U and V rows of ``sum_j (X cos + Y sin) phi_j`` over ``F[2n:]``'s blocks, one ``(X, Y)`` per block."""
+        U, V = np.zeros((n, 6 * n)), np.zeros((n, 6 * n))
+        for block, (X, Y) in terms:
+            U[:, 2 * block * n:(2 * block + 1) * n] += X          # times c_j phi_j
+            U[:, (2 * block + 1) * n:(2 * block + 2) * n] += Y    # times s_j phi_j
+            V[:, 2 * block * n:(2 * block + 1) * n] -= Y
+            V[:, (2 * block + 1) * n:(2 * block + 2) * n] += X
+        return U, V
 
-    def s(self, k):
-        v = self.zero()
-        v[self.na + k] = 1.0
-        return v
-
-    def cy(self, k, j):
-        """cos(theta_j - theta_k) as a linear form."""
-        v = self.zero()
-        if k == j:
-            v[-1] = 1.0
-        else:
-            v[self._pair[(min(k, j), max(k, j))]] = 1.0
-        return v
-
-    def sy(self, k, j):
-        """sin(theta_j - theta_k) as a linear form."""
-        v = self.zero()
-        if k != j:
-            v[self.na + self._pair[(min(k, j), max(k, j))]] = 1.0 if k < j else -1.0
-        return v
+    U1, V1 = sums((0, A), (1, BP), (2, Q))      # phi = 1, w, w^2, not multiplied by w_k
+    Uw, Vw = sums((0, P), (1, Q))               # multiplied by w_k
+    own = np.zeros((n, 6 * n))                  # ki_k a_k's own-angle terms Ei c_k - Er s_k, and -w_k E_k
+    k = np.arange(n)
+    own[k, k], own[k, n + k] = ki * Ei, -ki * Er
+    own[k, 2 * n + k], own[k, 3 * n + k] = -kp * Er, -kp * Ei
+    rhs = np.concatenate([U1, V1, Uw, Vw, own])
+    loop = np.zeros((2, n, n, 4 * n))  # M_kj = c_k G_kj + s_k H_kj = delta_kj - S_j (K cos + K' sin)
+    for k in range(n):
+        for j in range(n):
+            loop[0, k, j, j], loop[0, k, j, n + j] = -K[0][k, j], -K[1][k, j]
+            loop[1, k, j, j], loop[1, k, j, n + j] = K[1][k, j], -K[0][k, j]
+        if not ramp_part:
+            loop[0, k, k, 2 * n + k] = loop[1, k, k, 3 * n + k] = 1.0
+    return rhs, loop.reshape(2 * n * n, 4 * n)
 
 
 class FusedPlantRHS:
     """``rhs(t, x, stage)`` of a :class:`~solvers.plant.model.PlantSystem` in fused form.
 
-    The product is taken transposed, ``G^T = C^T F^T`` of shape ``(p, batch)``, so that every
-    combination is a contiguous ``(batch,)`` row: element-wise torch operations on contiguous rows
-    run at memory speed, while broadcasts over tiny trailing dimensions and reductions over them
-    do not.  For n = 2 the loop is solved in closed form on pairs of rows; other n use a batched
-    solve.
+    Two products of coefficient tables with features, each taken transposed, ``G^T = C^T F^T`` of
+    shape ``(p, batch)``, so that every combination is a contiguous ``(batch,)`` row:
+    :attr:`PRODUCTS` names them, ``C0T[i]`` holds product ``i``'s values at each stage's start
+    (stages stacked), ``C1T[i]`` their ramp rates and ``p[i]`` its rows per stage.
 
     Parameters
     ----------
@@ -86,167 +125,116 @@ class FusedPlantRHS:
         Read once (parameters, stage tables); the object keeps no reference to it.
     """
 
+    #: The products: ``r``'s over ``F[2n:]`` and the loop matrix's over ``F[:4n]``.
+    PRODUCTS = ("rhs", "loop")
+
     def __init__(self, system) -> None:
         n = system.n
         self.n = n
         self.K = system.n_stages
         self.ramps = bool(system._ramps)
-        fe = _Features(n)
-        self._fe = fe
         kp = np.asarray(system.kp, dtype=np.float64)
         ki = np.asarray(system.ki, dtype=np.float64)
         w0 = float(system.w0)
-        blocks0, blocks1 = [], []
-        for tb in system._tables:
-            for ramp_part, blocks in ((False, blocks0), (True, blocks1)):
-                forms = self._forms(fe, tb, kp, ki, w0, ramp_part)
-                blocks.append(self._two_rows(forms) if n == 2 else self._general_rows(forms))
-        self.p = blocks0[0].shape[1]
-        C0 = np.concatenate(blocks0, axis=1)  # (m + 1, K p)
-        C1 = np.concatenate(blocks1, axis=1)
-        # (K p, m + 1): the last feature row is the constant 1 (a bias row, not a broadcast bias,
+        durations = [s.duration for s in system.stages]
+        blocks = {part: ([], []) for part in self.PRODUCTS}
+        worst = 0.0
+        for tb, duration in zip(system._tables, durations):
+            at0, rate = _coefficients(tb, kp, ki, w0, False), _coefficients(tb, kp, ki, w0, True)
+            for i, part in enumerate(self.PRODUCTS):
+                blocks[part][0].append(at0[i])
+                blocks[part][1].append(rate[i])
+            worst = max(worst, _loop_bound(at0[1], rate[1], duration, n))
+        self.p = [blocks[part][0][0].shape[0] for part in self.PRODUCTS]
+        # (K p, m): the constant feature of Phi is a row of ones (a bias row, not a broadcast bias,
         # which addmm would first copy out to the full output)
-        self.C0T = torch.tensor(C0.T.copy(), dtype=DTYPE)
-        self.C1T = torch.tensor(C1.T.copy(), dtype=DTYPE)
+        self.C0T = [torch.tensor(np.concatenate(blocks[part][0]), dtype=DTYPE) for part in self.PRODUCTS]
+        self.C1T = [torch.tensor(np.concatenate(blocks[part][1]), dtype=DTYPE) for part in self.PRODUCTS]
         self.t_ref = torch.tensor([tb["t_ref"] for tb in system._tables], dtype=DTYPE)
         self.wmax = torch.tensor(system.wmax, dtype=DTYPE).unsqueeze(1)  # (n, 1)
-        sel = np.zeros((fe.na + n, 2 * n))
-        for k in range(n):
-            sel[k, k] = 1.0
-            sel[fe.na + k, n + k] = 1.0
-        for i, (k, j) in enumerate(fe.pairs):
-            sel[n + i, j], sel[n + i, k] = 1.0, -1.0
-        self._select = torch.tensor(sel, dtype=DTYPE)
-        self._eye = torch.eye(n, dtype=DTYPE)
+        #: Whether the loop matrix is solved without pivoting (:data:`DOMINANCE`).
+        self.dominant = worst <= DOMINANCE
         self._one = torch.ones((), dtype=DTYPE)
 
-    # ------------------------------------------------------------------ set-up
-    @staticmethod
-    def _forms(fe: _Features, tb: dict, kp, ki, w0: float, ramp_part: bool) -> dict:
-        """The combinations as linear forms in the features (the a, B, D of docs/model.md, with kp and ki folded in).
-
-        ``ramp_part=False``: the values at the stage's start (the time since the start is 0);
-        ``ramp_part=True``: their rate of change with that time (currents replaced by their
-        rates, which are constant within a stage; E and the dI-only ramp terms drop out).
-        """
-        n = fe.n
-        R, L = tb["R"], tb["L"]
-        if ramp_part:
-            Ir, Ii = tb["dIr"], tb["dIi"]
-            dIr, dIi = [0.0] * n, [0.0] * n
-            Er, Ei = [0.0] * n, [0.0] * n
-        else:
-            Ir, Ii, dIr, dIi = tb["Ir"], tb["Ii"], tb["dIr"], tb["dIi"]
-            Er, Ei = tb["Er"], tb["Ei"]
-        A0, E = [], []
-        Bt, P, Q, Kp = ({} for _ in range(4))
-        for k in range(n):
-            a = Ei[k] * fe.c(k) - Er[k] * fe.s(k)
-            H0 = fe.zero()
-            E.append(kp[k] * (Er[k] * fe.c(k) + Ei[k] * fe.s(k)))
-            for j in range(n):
-                cy, sy = fe.cy(k, j), fe.sy(k, j)
-                cr = R[k][j] * Ir[j] - w0 * L[k][j] * Ii[j] + L[k][j] * dIr[j]
-                ci = R[k][j] * Ii[j] + w0 * L[k][j] * Ir[j] + L[k][j] * dIi[j]
-                a = a + cr * sy + ci * cy
-                B = L[k][j] * (Ir[j] * cy - Ii[j] * sy)
-                H1 = L[k][j] * (dIr[j] * cy - dIi[j] * sy)
-                H0 = H0 + R[k][j] * dIr[j] * sy + R[k][j] * dIi[j] * cy + w0 * H1
-                Bt[k, j] = ki[k] * B + kp[k] * H1
-                Kp[k, j] = kp[k] * B
-                if j == k:
-                    P[k, j] = fe.zero()
-                    Q[k, j] = fe.zero()
-                else:
-                    P[k, j] = kp[k] * (cr * cy - ci * sy)
-                    Q[k, j] = kp[k] * L[k][j] * (-Ii[j] * cy - Ir[j] * sy)
-            A0.append(ki[k] * a + kp[k] * H0)
-        return {"A0": A0, "E": E, "Bt": Bt, "P": P, "Q": Q, "Kp": Kp, "n": n}
-
-    @staticmethod
-    def _general_rows(f: dict) -> np.ndarray:
-        n = f["n"]
-        cols = list(f["A0"])
-        for name in ("Bt", "P", "Q", "Kp"):
-            cols += [f[name][k, j] for k in range(n) for j in range(n)]
-        cols += list(f["E"])
-        return np.stack(cols, axis=1)
-
-    @staticmethod
-    def _two_rows(f: dict) -> np.ndarray:
-        """Rows for n = 2: pairs ``[., .]`` ordered so that each pair is one contiguous block."""
-        A0, E, Bt, P, Q, Kp = f["A0"], f["E"], f["Bt"], f["P"], f["Q"], f["Kp"]
-        cols = [
-            A0[0], A0[1],
-            Bt[0, 0] - E[0], Bt[1, 1] - E[1],   # multiplies w_k
-            Bt[0, 1], Bt[1, 0],                 # multiplies the other w
-            P[0, 1], P[1, 0],
-            Q[0, 1], Q[1, 0],
-            Kp[1, 1], Kp[0, 0],                 # loop diagonal, swapped: [k11, k00] (times [S1, S0])
-            Kp[0, 1], Kp[1, 0],                 # loop off-diagonal [k01, k10] (times [S1, S0])
-        ]
-        return np.stack(cols, axis=1)
-
     # ------------------------------------------------------------------ evaluation
-    def _rows(self, x: torch.Tensor) -> torch.Tensor:
-        """``[theta_k, theta_j - theta_k (k < j), u_k]`` as contiguous rows, ``(n_angles + n, batch)``.
-
-        One matrix product with a 0/+-1 selection matrix reads the ``(batch, 2n)`` state in place
-        (BLAS takes the transpose for free) and is exact: each row is one entry or one rounded
-        difference.
-        """
-        return torch.mm(self._select, x.T)
-
-    def _combinations(self, t, F, stage) -> torch.Tensor:
-        """``(p, batch)`` coefficient combinations at each sample's time and stage (``F``: features and a row of ones)."""
+    def _combinations(self, t, F, stage, i: int) -> torch.Tensor:
+        """Product ``i``'s ``(p[i], batch)`` combinations at each sample's time and stage (``F``: its features)."""
+        C0T, C1T, p = self.C0T[i], self.C1T[i], self.p[i]
         if self.K == 1:
-            G = torch.mm(self.C0T, F)
+            G = torch.mm(C0T, F)
             if self.ramps:
-                G = G.addcmul_(t - self.t_ref[0], torch.mm(self.C1T, F))
+                G = G.addcmul_(t - self.t_ref[0], torch.mm(C1T, F))
             return G
-        Bn, p = F.shape[1], self.p
-        G = torch.mm(self.C0T, F).view(self.K, p, Bn)
+        Bn = F.shape[1]
+        G = torch.mm(C0T, F).view(self.K, p, Bn)
         if self.ramps:
             dt = t - self.t_ref.index_select(0, stage)
-            G = G.addcmul_(dt, torch.mm(self.C1T, F).view(self.K, p, Bn))
+            G = G.addcmul_(dt, torch.mm(C1T, F).view(self.K, p, Bn))
         return G.gather(0, stage.view(1, 1, Bn).expand(1, p, Bn)).view(p, Bn)
 
     def __call__(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
-        n, na = self.n, self._fe.na
-        rows = self._rows(x)
-        ang, u = rows[:na], rows[na:]
-        F = torch.cat([torch.cos(ang), torch.sin(ang), self._one.expand(1, x.shape[0])], dim=0)
-        G = self._combinations(t, F, stage)
-        tw = torch.tanh(u / self.wmax)
+        n, Bn = self.n, x.shape[0]
+        X = x.T.contiguous()
+        cs = torch.cat([torch.cos(X[:n]), torch.sin(X[:n])])  # [c, s], (2n, batch)
+        c, s = cs[:n], cs[n:]
+        tw = torch.tanh(X[n:] / self.wmax)
         w = tw * self.wmax
         S = torch.addcmul(self._one, tw, tw, value=-1.0)
-        du = self._two(G, w, S) if n == 2 else self._general(G, w, S)
-        return torch.stack([*w.unbind(0), *du.unbind(0)], dim=1)
+        pairs = cs.view(2, n, Bn)
+        csw = pairs * w
+        F = torch.cat([pairs * S, pairs, csw, csw * w]).view(8 * n, Bn)
+        G = self._combinations(t, F[2 * n:], stage, 0)
+        Y = torch.addcmul(G[: 2 * n].view(2, n, Bn), w, G[2 * n: 4 * n].view(2, n, Bn), value=-1.0)  # U1 - w Uw, V1 - w Vw
+        r = torch.addcmul(G[4 * n:], c, Y[0]).addcmul_(s, Y[1])
+        GH = self._combinations(t, F[: 4 * n], stage, 1).view(2, n, n, Bn)
+        M = torch.addcmul(c.unsqueeze(1) * GH[0], s.unsqueeze(1), GH[1])  # I - kp B S
+        du = _eliminate(M, r) if self.dominant else _lapack(M, r).unbind(0)
+        return torch.stack([*w.unbind(0), *du], dim=1)
 
-    def _two(self, G, w, S):
-        A0, Xd, Bo, P, Q, Kd, Ko = (G[i : i + 2] for i in range(0, 14, 2))
-        ws = w.flip(0)  # [w1, w0]
-        # r_k = kp_k D_k + ki_k vq_k = A0 + w_k Xd + w_other Bo + (w_other - w_k)(P + w_other Q)
-        r = torch.addcmul(A0, w, Xd).addcmul_(ws, Bo).addcmul_(ws - w, torch.addcmul(P, ws, Q))
-        Ss = S.flip(0)  # [S1, S0]
-        Md = torch.addcmul(self._one, Kd, Ss, value=-1.0)  # [1 - k11, 1 - k00]
-        Ko = Ko * Ss                                       # [k01, k10]
-        det = Md[0] * Md[1] - Ko[0] * Ko[1]
-        return torch.addcmul(Md * r, Ko, r.flip(0)).div_(det)
 
-    def _general(self, G, w, S):
-        n, Bn = self.n, w.shape[1]
-        nn = n * n
-        A0 = G[:n].T
-        Bt, P, Q, Kp = (G[n + i * nn : n + (i + 1) * nn].T.reshape(Bn, n, n) for i in range(4))
-        E = G[n + 4 * nn :].T
-        wr, Sr = w.T, S.T
-        wj = wr.unsqueeze(1)
-        inner = torch.addcmul(Bt * wj, wj - wr.unsqueeze(2), torch.addcmul(P, wj, Q))
-        r = torch.addcmul(A0, wr, E, value=-1.0) + inner.sum(2)
-        Km = Kp * Sr.unsqueeze(1)  # kp B S; the loop matrix is I - Km
-        du = torch.linalg.solve(self._eye - Km, r.unsqueeze(2)).squeeze(2)
-        return du.T
+def _loop_bound(at0: np.ndarray, rate: np.ndarray, duration: float, n: int) -> float:
+    """The largest row sum of ``|Km_kj|`` over every state of a stage, from its loop coefficients.
+
+    ``|X cos + Y sin| <= hypot(X, Y)`` and ``S <= 1``; within the stage the coefficients are affine
+    in the time since its start, so their size is largest at one end.
+    """
+    ends = [at0] if not np.any(rate) else [at0, at0 + (duration if math.isfinite(duration) else 0.0) * rate]
+    worst = 0.0
+    for C in ends:
+        C = C.reshape(2, n, n, 4 * n)[0]  # the G rows: -X_kj at column j (c_j S_j), -Y_kj at column n + j
+        X = np.take_along_axis(C[:, :, :n], np.arange(n)[None, :, None], axis=2)[..., 0]
+        Y = np.take_along_axis(C[:, :, n:], np.arange(n)[None, :, None], axis=2)[..., 0]
+        worst = max(worst, float(np.hypot(X, Y).sum(axis=1).max()))
+    return worst
+
+
+def _eliminate(M: torch.Tensor, r: torch.Tensor) -> list[torch.Tensor]:
+    """``M^-1 r`` per sample by Gaussian elimination without pivoting, as a list of ``n`` rows; ``M`` ``(n, n, batch)``, ``r`` ``(n, batch)``.
+
+    Stable for matrices whose rows are diagonally dominant (:data:`DOMINANCE`), which need no row
+    swaps.  Each operation is on contiguous ``(batch,)`` rows (at the small ``n`` of a plant the
+    number of operations, not their size, is the cost, and rows need no views of blocks).
+    """
+    n = M.shape[0]
+    A = [list(row.unbind(0)) for row in M.unbind(0)]
+    b = list(r.unbind(0))
+    for k in range(n - 1):
+        for i in range(k + 1, n):
+            f = A[i][k] / A[k][k]
+            A[i] = A[i][: k + 1] + [torch.addcmul(A[i][j], f, A[k][j], value=-1.0) for j in range(k + 1, n)]
+            b[i] = torch.addcmul(b[i], f, b[k], value=-1.0)
+    x = [None] * n
+    for k in range(n - 1, -1, -1):
+        acc = b[k]
+        for j in range(k + 1, n):
+            acc = torch.addcmul(acc, A[k][j], x[j], value=-1.0)
+        x[k] = acc / A[k][k]
+    return x
+
+
+def _lapack(M: torch.Tensor, r: torch.Tensor) -> torch.Tensor:
+    """``M^-1 r`` per sample with LAPACK's pivoting solve (``M`` ``(n, n, batch)``, ``r`` ``(n, batch)``)."""
+    return torch.linalg.solve(M.permute(2, 0, 1), r.T.unsqueeze(2)).squeeze(2).T
 
 
 # ---------------------------------------------------------------------- engine choice

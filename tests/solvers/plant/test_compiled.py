@@ -174,7 +174,9 @@ def _assert_same_solution(ref, got):
     for field in ("n_steps", "n_rejected", "n_rhs"):
         np.testing.assert_array_equal(getattr(got, field).numpy(), getattr(ref, field).numpy(), err_msg=field)
     torch.testing.assert_close(got.t, ref.t, rtol=0, atol=1e-9)
-    torch.testing.assert_close(got.z, ref.z, rtol=1e-8, atol=1e-8)
+    # the two forms sum the coefficients' products in other orders (BLAS, and one by one): a difference
+    # of round-off per step, which a 2.25 s run through pole slips grows to about 1e-8
+    torch.testing.assert_close(got.z, ref.z, rtol=1e-7, atol=1e-8)
 
 
 @pytest.mark.parametrize("name", ["seed", "three-port"])

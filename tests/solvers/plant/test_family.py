@@ -42,14 +42,14 @@ def _starts(members, seed=0):
     return z, np.arange(len(members)).repeat(3)
 
 
-@pytest.mark.parametrize("rank_tol", [None, -1.0])
-def test_rows_take_their_members_trajectories(members, monkeypatch, rank_tol):
-    """Against each member integrated alone: the same states through the switch at the ramp's end, the same steps.
-    ``rank_tol=-1`` forces the gathered products instead of the low-rank form."""
-    if rank_tol is not None:
-        monkeypatch.setattr(family_module._FamilyRHS, "RANK_TOL", rank_tol)
+@pytest.mark.parametrize("gathered", [False, True])
+def test_rows_take_their_members_trajectories(members, monkeypatch, gathered):
+    """Against each member integrated alone: the same states through the switch at the ramp's end, the same steps,
+    with the low-rank form of the coefficients and with each row's block gathered."""
+    if gathered:
+        monkeypatch.setattr(family_module._FamilyRHS, "MAX_RANK_SHARE", 0.0)
     fam = PlantFamily(members)
-    assert (fam._engine().alpha is None) == (rank_tol is not None)
+    assert all((pr["alpha"] is None) == gathered for pr in fam._engine().products)
     z, v = _starts(members)
     te = np.linspace(0.0, 2.0, 9)
     sol = integrate(fam, fam.points(torch.as_tensor(z), torch.as_tensor(v)), 0.0, 2.0, rtol=1e-8, atol=1e-8,
