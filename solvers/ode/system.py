@@ -21,6 +21,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
+from torch.autograd import forward_ad
 
 from .checks import positive_int, positive_number
 from .events import Event
@@ -488,7 +489,17 @@ class ODESystem:
         dx = self.rhs(tt, x, st)
         if type(self).to_z is ODESystem.to_z:  # analysis coordinates are the state
             return dx
-        return torch.func.jvp(lambda xx: self.to_z(xx, tt, st), (x,), (dx,))[1]
+        return self.to_z_tangent(x, dx, tt, st)
+
+    def to_z_tangent(self, x: torch.Tensor, dx: torch.Tensor, t: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        """The derivative of :meth:`to_z` at ``x`` along ``dx`` (the chain rule of :meth:`vector_field`).
+
+        By forward-mode differentiation here; a system whose map has a closed-form derivative
+        gives it instead.
+        """
+        with forward_ad.dual_level():
+            out = self.to_z(forward_ad.make_dual(x, dx), t, stage)
+            return forward_ad.unpack_dual(out).tangent
 
     def lookahead_state(self, z: torch.Tensor, duration: float, steps: int) -> torch.Tensor:
         """The integration state after ``duration`` [s] of the flow from each row of ``z``.
@@ -533,7 +544,7 @@ class ODESystem:
     def jacobian(self, z=None) -> np.ndarray:
         """Jacobian d(dz/dt)/dz at ``z`` (default: the equilibrium), by automatic differentiation."""
         zz = torch.as_tensor(self.z0 if z is None else np.asarray(z, dtype=np.float64), dtype=DTYPE)
-        return torch.func.jacrev(lambda v: self.vector_field(v.unsqueeze(0))[0])(zz).numpy()
+        return torch.autograd.functional.jacobian(lambda v: self.vector_field(v.unsqueeze(0))[0], zz).numpy()
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, dim={self.dim}, fingerprint={self.fingerprint})"

@@ -257,6 +257,9 @@ class PlantFamily(PlantSystem):
         # dense output interpolates the member column too, to within round-off of its index: round it back
         return torch.cat([self.members[0].to_z(x[:, :-1]), torch.round(x[:, -1:])], dim=1)
 
+    def to_z_tangent(self, x: torch.Tensor, dx: torch.Tensor, t=None, stage=None) -> torch.Tensor:
+        return torch.cat([self.members[0].to_z_tangent(x[:, :-1], dx[:, :-1]), torch.zeros_like(dx[:, -1:])], dim=1)
+
     def _code(self, z: torch.Tensor, stage) -> torch.Tensor:
         """Column of the stacked table for each row: its member times the number of stages plus its stage."""
         return self.member_of(z) * self.n_stages + torch.as_tensor(stage, dtype=torch.long).expand(z.shape[0])

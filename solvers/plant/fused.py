@@ -10,7 +10,7 @@ over ``j`` of such terms times a function ``phi_j`` of converter ``j``'s state i
     c_k sum_j (X_kj c_j + Y_kj s_j) phi_j  +  s_k sum_j (X_kj s_j - Y_kj c_j) phi_j,
 
 two rows of one matrix product of *constant* coefficients with the features
-``[c phi, s phi]``.  All features come from one broadcast product,
+``[c phi, s phi]``.  The features are the rows
 
     F = [c, s] x [S, 1, w, w^2]  =  [c S, s S, c, s, c w, s w, c w^2, s w^2]    (8n rows),
 

@@ -180,8 +180,7 @@ class PlantSystem(ODESystem):
         self._check_hurwitz()
 
     def __getstate__(self) -> dict:
-        # the right-hand side is a cache built on first use (possibly inside a torch.func
-        # transform, whose wrapped tensors cannot be pickled): a copy sent to a worker rebuilds it
+        # the right-hand side is a cache built on first use: a copy sent to a worker rebuilds it
         return {**self.__dict__, "_rhs_fn": None}
 
     # ------------------------------------------------------------------ set-up
@@ -393,6 +392,13 @@ class PlantSystem(ODESystem):
         w = self._wmax_t * torch.tanh(x[:, n:] / self._wmax_t)
         return torch.stack([x[:, :n], w], dim=2).reshape(x.shape[0], 2 * n)
 
+    def to_z_tangent(self, x: torch.Tensor, dx: torch.Tensor, t=None, stage=None) -> torch.Tensor:
+        """:meth:`to_z`'s derivative along ``dx``: ``d theta`` and ``dw = (1 - (w / wmax)^2) du``."""
+        n = self.n
+        tw = torch.tanh(x[:, n:] / self._wmax_t)
+        dw = torch.addcmul(torch.ones((), dtype=DTYPE), tw, tw, value=-1.0) * dx[:, n:]
+        return torch.stack([dx[:, :n], dw], dim=2).reshape(x.shape[0], 2 * n)
+
     def vq(self, z, t=0.0, stage: int | None = None) -> torch.Tensor:
         """q-axis voltage seen by each PLL [V peak], shape ``(batch, n)``.
 
@@ -537,7 +543,7 @@ class PlantSystem(ODESystem):
             a = self._a_of_theta(th)
             if float(a.abs().max()) <= tol * scale:
                 return th.numpy().copy()
-            J = torch.func.jacrev(self._a_of_theta)(th)
+            J = torch.autograd.functional.jacobian(self._a_of_theta, th)
             if not torch.isfinite(J).all() or abs(float(torch.linalg.det(J))) < 1e-12 * scale**self.n:
                 raise EquilibriumError(f"singular Jacobian of a(theta) at Newton iterate {it} (theta = {th.tolist()})")
             th = th - torch.linalg.solve(J, a)

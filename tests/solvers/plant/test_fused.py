@@ -12,6 +12,7 @@ import torch
 from solvers import label_details, lyapunov_ellipsoid, seed_case
 from solvers.plant.case import Converter, Network, PlantCase
 from solvers.plant.engines import select_rhs
+from solvers.plant import fused as fused_module
 from solvers.plant.fused import FusedPlantRHS
 from solvers.faults.scenario import post_fault_system
 from solvers.plant.model import PlantSystem, Stage
@@ -84,6 +85,35 @@ def test_fused_rhs_agrees_with_elementwise_to_round_off(name):
     scale = ref.abs().amax(0)  # per component: du/dt of one converter spans orders of magnitude
     err = ((got - ref).abs() / scale).max().item()
     assert err < 1e-12, f"{name}: relative error {err:.3g}"
+
+
+@pytest.mark.parametrize("name", ["three-port", "seed post-fault (ramp stages)"])
+def test_loop_without_dominance_takes_the_pivoting_solve(name, monkeypatch):
+    """A plant whose loop matrix is not known to be diagonally dominant is solved with LAPACK's pivoting
+    solve; the answers are those of the elimination and of the term-by-term form."""
+    system = SYSTEMS[name]
+    t, x, stage = _random_inputs(system, 1000, seed=3)
+    mine = FusedPlantRHS(system)
+    assert mine.dominant  # sum |kp L I| is about 0.02 for these plants
+    monkeypatch.setattr(fused_module, "DOMINANCE", 0.0)
+    other = FusedPlantRHS(system)
+    assert not other.dominant
+    ref = system.rhs_elementwise(t, x, stage)
+    scale = ref.abs().amax(0)
+    for got in (mine(t, x, stage), other(t, x, stage)):
+        assert ((got - ref).abs() / scale).max().item() < 1e-12
+
+
+@pytest.mark.parametrize("n", [1, 2, 5])
+def test_elimination_solves_diagonally_dominant_systems(n):
+    rng = np.random.default_rng(n)
+    B = 400
+    M = rng.uniform(-0.5, 0.5, size=(B, n, n)) / n  # off the diagonal each row sums to < 0.5, on it 0.8-1.2
+    M[:, range(n), range(n)] = 1.0 + rng.uniform(-0.2, 0.2, size=(B, n))
+    r = rng.normal(size=(B, n))
+    want = np.linalg.solve(M, r[:, :, None])[:, :, 0]
+    got = torch.stack(fused_module._eliminate(torch.as_tensor(M.transpose(1, 2, 0).copy()), torch.as_tensor(r.T.copy())), 1)
+    np.testing.assert_allclose(got.numpy(), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
 
 
 def test_fused_rhs_small_and_empty_batches():

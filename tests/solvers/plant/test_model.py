@@ -96,6 +96,21 @@ def test_coordinates_round_trip(seed_system):
     torch.testing.assert_close(s.to_z(x), z, rtol=1e-13, atol=1e-13)
 
 
+def test_coordinates_tangent_is_the_derivative_of_to_z(seed_system):
+    """The closed-form derivative of to_z (vector_field's chain rule) against forward-mode differentiation of
+    to_z, at states deep in saturation too."""
+    from solvers.ode.system import ODESystem
+
+    s = seed_system
+    rng = np.random.default_rng(3)
+    x = torch.as_tensor(rng.normal(0.0, 1.0, (50, 4)) * [1.0, 1.0, 40.0, 40.0])
+    x[:5, 2:] *= 10.0
+    dx = torch.as_tensor(rng.normal(size=(50, 4)))
+    t, st = torch.zeros(50, dtype=F64), torch.zeros(50, dtype=torch.long)
+    torch.testing.assert_close(s.to_z_tangent(x, dx, t, st), ODESystem.to_z_tangent(s, x, dx, t, st),
+                               rtol=1e-14, atol=1e-15)
+
+
 def test_domain_matches_model_md(seed_system):
     s = seed_system
     th = s.z0[0::2]
