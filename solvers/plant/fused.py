@@ -155,6 +155,7 @@ class FusedPlantRHS:
         #: Whether the loop matrix is solved without pivoting (:data:`DOMINANCE`).
         self.dominant = worst <= DOMINANCE
         self._one = torch.ones((), dtype=DTYPE)
+        self._rows_of = torch.eye(2 * n, dtype=DTYPE)
 
     # ------------------------------------------------------------------ evaluation
     def _combinations(self, t, F, stage, i: int) -> torch.Tensor:
@@ -174,7 +175,7 @@ class FusedPlantRHS:
 
     def __call__(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
         n, Bn = self.n, x.shape[0]
-        X = x.T.contiguous()
+        X = torch.mm(self._rows_of, x.T)  # the state as contiguous rows: BLAS reads the transpose in place
         cs = torch.cat([torch.cos(X[:n]), torch.sin(X[:n])])  # [c, s], (2n, batch)
         c, s = cs[:n], cs[n:]
         tw = torch.tanh(X[n:] / self.wmax)
