@@ -146,8 +146,7 @@ class FusedPlantRHS:
                 blocks[part][1].append(rate[i])
             worst = max(worst, _loop_bound(at0[1], rate[1], duration, n))
         self.p = [blocks[part][0][0].shape[0] for part in self.PRODUCTS]
-        # (K p, m): the constant feature of Phi is a row of ones (a bias row, not a broadcast bias,
-        # which addmm would first copy out to the full output)
+        # each product (K p, m): the stages' blocks stacked
         self.C0T = [torch.tensor(np.concatenate(blocks[part][0]), dtype=DTYPE) for part in self.PRODUCTS]
         self.C1T = [torch.tensor(np.concatenate(blocks[part][1]), dtype=DTYPE) for part in self.PRODUCTS]
         self.t_ref = torch.tensor([tb["t_ref"] for tb in system._tables], dtype=DTYPE)
@@ -176,14 +175,12 @@ class FusedPlantRHS:
     def __call__(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
         n, Bn = self.n, x.shape[0]
         X = torch.mm(self._rows_of, x.T)  # the state as contiguous rows: BLAS reads the transpose in place
-        cs = torch.cat([torch.cos(X[:n]), torch.sin(X[:n])])  # [c, s], (2n, batch)
-        c, s = cs[:n], cs[n:]
+        c, s = torch.cos(X[:n]), torch.sin(X[:n])
         tw = torch.tanh(X[n:] / self.wmax)
         w = tw * self.wmax
         S = torch.addcmul(self._one, tw, tw, value=-1.0)
-        pairs = cs.view(2, n, Bn)
-        csw = pairs * w
-        F = torch.cat([pairs * S, pairs, csw, csw * w]).view(8 * n, Bn)
+        cw, sw = c * w, s * w
+        F = torch.cat([c * S, s * S, c, s, cw, sw, cw * w, sw * w])
         G = self._combinations(t, F[2 * n:], stage, 0)
         Y = torch.addcmul(G[: 2 * n].view(2, n, Bn), w, G[2 * n: 4 * n].view(2, n, Bn), value=-1.0)  # U1 - w Uw, V1 - w Vw
         r = torch.addcmul(G[4 * n:], c, Y[0]).addcmul_(s, Y[1])
