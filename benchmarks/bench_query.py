@@ -38,8 +38,7 @@ CHECK = 100_000
 sys.path.insert(0, str(ROOT))  # the checkout this script sits in
 
 from sampling.evaluation import band_test_set  # noqa: E402
-from sampling.systems import labeller_for_model, load_with_labeller, system_for_model  # noqa: E402
-from surrogate import StabilitySurrogate  # noqa: E402
+from sampling.systems import labeller_for_model, load_with_labeller  # noqa: E402
 
 
 def rate(fn, z, repeat: int = 2) -> float:
@@ -82,9 +81,8 @@ def query_end_to_end(path: Path, z: np.ndarray) -> float:
 
 
 def bench(path: Path, args) -> dict:
-    meta = StabilitySurrogate.load(path).metadata_
-    system = system_for_model(meta)
     model = load_with_labeller(path)
+    system = model.system
     rng = np.random.default_rng(args.seed)
     uni = rng.uniform(model.lower_, model.upper_, (args.points, model.n_features_in_))
     band = band_test_set(model.label_fn_, model.lower_, model.upper_, args.band, rng)

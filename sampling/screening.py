@@ -43,7 +43,7 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
         Points of each kind.
     """
     lo, hi = model.lower_, model.upper_
-    thr = 0.5 if model.threshold_ is None else float(model.threshold_)
+    thr = model._threshold()
 
     def answer(z):
         return model.predict_proba(z, screen=False, out_of_domain="ignore") >= thr
