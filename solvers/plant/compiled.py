@@ -29,7 +29,7 @@ import warnings
 import torch
 
 from ..ode.controller import StepController
-from .fused import FusedPlantRHS
+from .fused import FusedPlantRHS, solve_rows
 from ..ode.tableaux import Tableau
 from ..ode.step_rules import RUN, control, landing, point_status, step_status
 from ..ode.system import DTYPE
@@ -50,46 +50,12 @@ def _lin(row: list[float], F: list[torch.Tensor]) -> torch.Tensor | float:
     return acc + row[-1] if row[-1] != 0.0 else acc
 
 
-def solve_rows(M: list[list], r: list) -> list:
-    """Solve ``M x = r`` per sample; ``M[k][j]`` and ``r[k]`` are rows ``(batch,)``.
-
-    Gaussian elimination with partial pivoting, each sample with its own row swaps, made of
-    comparisons and selections only (no gather, nothing in place), so that autograd and the
-    compiler see plain element-wise operations.  Returns the list of ``n`` solution rows.
-    """
-    n = len(r)
-    rows = [list(M[k]) + [r[k]] for k in range(n)]
-    for k in range(n - 1):
-        best = rows[k][k].abs()
-        idx = torch.zeros_like(best, dtype=torch.long) + k
-        for i in range(k + 1, n):
-            a = rows[i][k].abs()
-            better = a > best  # ties keep the upper row, as LAPACK does
-            best = torch.where(better, a, best)
-            idx = torch.where(better, i, idx)
-        piv = rows[k]
-        for i in range(k + 1, n):
-            piv = [torch.where(idx == i, a, b) for a, b in zip(rows[i], piv)]
-        for i in range(k + 1, n):  # the row that gave the pivot takes row k's old entries
-            swapped = [torch.where(idx == i, a, b) for a, b in zip(rows[k], rows[i])]
-            f = swapped[k] / piv[k]
-            rows[i] = swapped[: k + 1] + [swapped[j] - f * piv[j] for j in range(k + 1, n + 1)]
-        rows[k] = piv
-    x = [None] * n
-    for k in range(n - 1, -1, -1):
-        acc = rows[k][n]
-        for j in range(k + 1, n):
-            acc = acc - rows[k][j] * x[j]
-        x[k] = acc / rows[k][k]
-    return x
-
-
 class RowsPlantRHS:
     """The fused right-hand side of a single-stage plant, on rows: ``f(t, X) -> list of 2n rows`` (``t`` unused).
 
     The coefficient tables of :class:`~solvers.plant.fused.FusedPlantRHS` become Python numbers (zero
-    entries dropped) and the arithmetic is the same, written per row; the loop is solved with
-    per-sample pivoting (:func:`solve_rows`).
+    entries dropped) and the arithmetic is the same, written per row, the loop solved as there
+    (:func:`solvers.plant.fused.solve_rows`).
     """
 
     def __init__(self, fused: FusedPlantRHS) -> None:
@@ -98,6 +64,7 @@ class RowsPlantRHS:
         self.n = fused.n
         self.C0, self.CK = ([row + [0.0] for row in C.tolist()] for C in fused.C0T)  # no constant: a zero one
         self.wmax = [float(v) for v in fused.wmax.reshape(-1)]
+        self.dominant = fused.dominant
 
     def to_z(self, X: list[torch.Tensor]) -> list[torch.Tensor]:
         """Analysis coordinates ``[theta_1, w_1, theta_2, w_2, ...]`` of state rows, as :meth:`PlantSystem.to_z`."""
@@ -122,7 +89,7 @@ class RowsPlantRHS:
         r = [c[k] * (U1[k] - w[k] * Uw[k]) + s[k] * (V1[k] - w[k] * Vw[k]) + T[k] for k in range(n)]
         GK = [_lin(row, F[: 4 * n]) for row in self.CK]
         M = [[c[k] * GK[k * n + j] + s[k] * GK[n * n + k * n + j] for j in range(n)] for k in range(n)]
-        return w + solve_rows(M, r)
+        return w + solve_rows(M, r, pivot=not self.dominant)
 
 
 def _step_rows(rhs: RowsPlantRHS, tab: Tableau):

@@ -32,7 +32,7 @@ the same way, ``M_kj = c_k G_kj + s_k H_kj`` (the identity as ``delta_kj (c_k^2 
 rows are diagonally dominant for every state of a plant whose PLL gains and currents are of any
 practical size (``sum_j |kp_k L_kj I_j| <= 1/2``, checked once per stage): it is then solved by
 elimination without pivoting on contiguous ``(batch,)`` rows, which is stable for such matrices;
-other plants take LAPACK's pivoting solve.
+other plants take the same elimination with row swaps per sample (:func:`solve_rows`).
 
 Nothing of size ``n^2`` is formed except the loop matrix, and everything runs on contiguous
 ``(batch,)`` rows: element-wise torch operations on those run at memory speed, broadcasts over tiny
@@ -51,7 +51,7 @@ import torch
 
 from ..ode.system import DTYPE
 
-__all__ = ["FusedPlantRHS", "ENGINES"]
+__all__ = ["FusedPlantRHS", "ENGINES", "solve_rows"]
 
 #: The loop matrix is solved without pivoting where each row's off-identity part sums to at most
 #: this in absolute value, for every state of every stage (its pivots then stay >= 1/2).
@@ -186,7 +186,7 @@ class FusedPlantRHS:
         r = torch.addcmul(G[4 * n:], c, Y[0]).addcmul_(s, Y[1])
         GH = self._combinations(t, F[: 4 * n], stage, 1).view(2, n, n, Bn)
         M = torch.addcmul(c.unsqueeze(1) * GH[0], s.unsqueeze(1), GH[1])  # I - kp B S
-        du = _eliminate(M, r) if self.dominant else _lapack(M, r).unbind(0)
+        du = solve_rows([list(row.unbind(0)) for row in M.unbind(0)], list(r.unbind(0)), pivot=not self.dominant)
         return torch.stack([*w.unbind(0), *du], dim=1)
 
 
@@ -206,33 +206,42 @@ def _loop_bound(at0: np.ndarray, rate: np.ndarray, duration: float, n: int) -> f
     return worst
 
 
-def _eliminate(M: torch.Tensor, r: torch.Tensor) -> list[torch.Tensor]:
-    """``M^-1 r`` per sample by Gaussian elimination without pivoting, as a list of ``n`` rows; ``M`` ``(n, n, batch)``, ``r`` ``(n, batch)``.
+def solve_rows(M: list[list], r: list, pivot: bool = True) -> list:
+    """Solve ``M x = r`` per sample; ``M[k][j]`` and ``r[k]`` are rows ``(batch,)``; the ``n`` solution rows.
 
-    Stable for matrices whose rows are diagonally dominant (:data:`DOMINANCE`), which need no row
-    swaps.  Each operation is on contiguous ``(batch,)`` rows (at the small ``n`` of a plant the
-    number of operations, not their size, is the cost, and rows need no views of blocks).
+    Gaussian elimination on contiguous rows (at the small ``n`` of a plant the number of
+    operations, not their size, is the cost).  With ``pivot``, partial pivoting, each sample with
+    its own row swaps, made of comparisons and selections only (no gather, nothing in place), so
+    that autograd and the compiler see plain element-wise operations; without, no swaps, which is
+    stable for matrices whose rows are diagonally dominant (:data:`DOMINANCE`).
     """
-    n = M.shape[0]
-    A = [list(row.unbind(0)) for row in M.unbind(0)]
-    b = list(r.unbind(0))
+    n = len(r)
+    rows = [list(M[k]) + [r[k]] for k in range(n)]
     for k in range(n - 1):
-        for i in range(k + 1, n):
-            f = A[i][k] / A[k][k]
-            A[i] = A[i][: k + 1] + [torch.addcmul(A[i][j], f, A[k][j], value=-1.0) for j in range(k + 1, n)]
-            b[i] = torch.addcmul(b[i], f, b[k], value=-1.0)
+        piv, below = rows[k], rows[k + 1:]
+        if pivot:
+            best = rows[k][k].abs()
+            idx = torch.zeros_like(best, dtype=torch.long) + k
+            for i in range(k + 1, n):
+                a = rows[i][k].abs()
+                better = a > best  # ties keep the upper row, as LAPACK does
+                best = torch.where(better, a, best)
+                idx = torch.where(better, i, idx)
+            for i in range(k + 1, n):
+                piv = [torch.where(idx == i, a, b) for a, b in zip(rows[i], piv)]
+            # the row that gave the pivot takes row k's old entries
+            below = [[torch.where(idx == i, a, b) for a, b in zip(rows[k], rows[i])] for i in range(k + 1, n)]
+        for i, row in enumerate(below, start=k + 1):
+            f = row[k] / piv[k]
+            rows[i] = row[: k + 1] + [torch.addcmul(row[j], f, piv[j], value=-1.0) for j in range(k + 1, n + 1)]
+        rows[k] = piv
     x = [None] * n
     for k in range(n - 1, -1, -1):
-        acc = b[k]
+        acc = rows[k][n]
         for j in range(k + 1, n):
-            acc = torch.addcmul(acc, A[k][j], x[j], value=-1.0)
-        x[k] = acc / A[k][k]
+            acc = torch.addcmul(acc, rows[k][j], x[j], value=-1.0)
+        x[k] = acc / rows[k][k]
     return x
-
-
-def _lapack(M: torch.Tensor, r: torch.Tensor) -> torch.Tensor:
-    """``M^-1 r`` per sample with LAPACK's pivoting solve (``M`` ``(n, n, batch)``, ``r`` ``(n, batch)``)."""
-    return torch.linalg.solve(M.permute(2, 0, 1), r.T.unsqueeze(2)).squeeze(2).T
 
 
 # ---------------------------------------------------------------------- engine choice

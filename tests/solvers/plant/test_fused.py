@@ -89,8 +89,8 @@ def test_fused_rhs_agrees_with_elementwise_to_round_off(name):
 
 @pytest.mark.parametrize("name", ["three-port", "seed post-fault (ramp stages)"])
 def test_loop_without_dominance_takes_the_pivoting_solve(name, monkeypatch):
-    """A plant whose loop matrix is not known to be diagonally dominant is solved with LAPACK's pivoting
-    solve; the answers are those of the elimination and of the term-by-term form."""
+    """A plant whose loop matrix is not known to be diagonally dominant is solved with row swaps; the
+    answers are those of the elimination without them and of the term-by-term form."""
     system = SYSTEMS[name]
     t, x, stage = _random_inputs(system, 1000, seed=3)
     mine = FusedPlantRHS(system)
@@ -112,7 +112,9 @@ def test_elimination_solves_diagonally_dominant_systems(n):
     M[:, range(n), range(n)] = 1.0 + rng.uniform(-0.2, 0.2, size=(B, n))
     r = rng.normal(size=(B, n))
     want = np.linalg.solve(M, r[:, :, None])[:, :, 0]
-    got = torch.stack(fused_module._eliminate(torch.as_tensor(M.transpose(1, 2, 0).copy()), torch.as_tensor(r.T.copy())), 1)
+    Mt, rt = torch.as_tensor(M), torch.as_tensor(r)
+    got = torch.stack(fused_module.solve_rows([[Mt[:, k, j] for j in range(n)] for k in range(n)],
+                                              list(rt.t().unbind(0)), pivot=False), 1)
     np.testing.assert_allclose(got.numpy(), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
 
 
