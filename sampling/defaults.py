@@ -1,5 +1,7 @@
 """Training defaults shared by the ``roa train`` command and the benchmarks."""
 
+from solvers.faults.scenario import SYSTEMS as _SYSTEMS
+
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "TRAIN_BATCH_SIZE", "ROUND_EPOCHS", "FINAL_EPOCHS",
            "SYSTEMS", "DEFAULT_KIND", "MAX_FALSE_STABLE", "CONFIDENCE", "ALONG_TIMES", "HIGH_DIM", "ALONG_MAX_DIM",
            "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "LOOKAHEAD", "PATIENCE", "VAL_BAND", "HIGH_DIM_VAL_BAND", "defaults_for", "resolve_auto"]
@@ -20,9 +22,9 @@ TRAIN_BATCH_SIZE = 256
 ROUND_EPOCHS = 25
 #: Epochs of the last, longer fit after the rounds.
 FINAL_EPOCHS = 100
-#: The systems of a case a command works on (``--system``), the first the default; see
-#: :func:`sampling.systems.system_for_case`.
-SYSTEMS = ("pre-fault", "post-fault")
+#: The systems of a case a command works on (``--system``), the first the default: the plant
+#: recipes' systems (:data:`solvers.SYSTEMS`); see :func:`sampling.systems.system_for_case`.
+SYSTEMS = _SYSTEMS
 #: The training label of each system: reaching A_ini within the horizon for the steady plant,
 #: settling after clearing (``roa``, 10 s) for the post-fault plant.
 DEFAULT_KIND = {"pre-fault": "tlroa", "post-fault": "roa"}

@@ -1,8 +1,8 @@
 """Saved surrogates and the solver: the system a model belongs to, and a labeller to check it.
 
 A model saved by :meth:`surrogate.StabilitySurrogate.save` records the system it was trained for
-(``metadata["system"] = {"fingerprint", "describe"}``; a plant's ``describe()`` holds its whole
-case) and how its labels were made (``metadata["kind"]``, ``metadata["horizon"]``).  These
+(``metadata["system"] = {"fingerprint", "describe", "recipe"}``; a plant's ``recipe`` says which
+system of which case it is) and how its labels were made (``metadata["kind"]``, ``metadata["horizon"]``).  These
 helpers rebuild the system from that record and make the matching solver labelling, so a caller
 (the ``roa slice`` command, a notebook) can check a learned set with
 :func:`surrogate.find_islands` without the surrogate knowing any solver.
@@ -14,7 +14,7 @@ import numpy as np
 
 from solvers import (
     CaseError, PlantCase, PlantSystem, fault_scenario, labeller, lyapunov_ellipsoid, post_fault_system, resolve_case,
-    seed_case,
+    system_from_recipe,
 )
 from solvers.faults.scenario import POST_FAULT_THETA_HALFWIDTH
 from solvers.region.labels import KINDS
@@ -64,14 +64,22 @@ def system_for_case(case: PlantCase, system: str = "pre-fault", *, engine: str |
 def _candidates(case):
     """The systems a model of ``case`` can have been trained for, built one at a time: steady, then post-fault.
 
-    The post-fault plant comes in the case's own domain and in the wider one of
-    :func:`solvers.fault_scenario` (``roa train --system post-fault``).
+    Only for model files that record no recipe (written before recipes were): the post-fault plant
+    comes in the case's own domain and in the wider one of :func:`solvers.fault_scenario`
+    (``roa train --system post-fault``).
     """
     yield PlantSystem(case)
     if getattr(case, "fault", None) is not None:
         yield post_fault_system(case)
         if case.theta_halfwidth != POST_FAULT_THETA_HALFWIDTH:
             yield post_fault_system(case, theta_halfwidth=POST_FAULT_THETA_HALFWIDTH)
+
+
+def _checked(system, saved_fp: str | None, source: str):
+    if saved_fp is not None and system.fingerprint != saved_fp:
+        raise CaseError(f"the model was trained for system fingerprint {saved_fp}, but {source} gives "
+                        f"{system.fingerprint}; pass the right --case")
+    return system
 
 
 def _match(case, saved_fp: str | None, source: str):
@@ -88,15 +96,18 @@ def _match(case, saved_fp: str | None, source: str):
 
 
 def system_for_model(metadata: dict, case: str | None = None):
-    """The plant system a saved model belongs to, or None when it records no plant case.
+    """The plant system a saved model belongs to, or None when it records no plant.
+
+    The model's recipe (``metadata["system"]["recipe"]``, :attr:`solvers.PlantSystem.recipe`:
+    which system of which case) builds it; its fingerprint must be the recorded one.
 
     Parameters
     ----------
     metadata : dict
-        The model's ``metadata_`` (``metadata["system"] = {"fingerprint", "describe"}``).
+        The model's ``metadata_`` (or a :class:`surrogate.ModelFile`'s ``metadata``).
     case : str, optional
-        ``"seed"`` or a case TOML path (:func:`solvers.resolve_case`); default the case recorded
-        in ``metadata`` (a ``PlantSystem``'s ``describe()["case"]``).
+        ``"seed"`` or a case TOML path (:func:`solvers.resolve_case`): the recipe's system of this
+        case instead of the recorded one.
 
     Raises
     ------
@@ -105,8 +116,16 @@ def system_for_model(metadata: dict, case: str | None = None):
     """
     recorded = (metadata or {}).get("system") or {}
     saved_fp = recorded.get("fingerprint")
-    if case is not None:
-        return _match(resolve_case(case), saved_fp, repr(case))
+    recipe = recorded.get("recipe")
+    given = None if case is None else resolve_case(case)
+    if recipe is not None:
+        try:
+            system = system_from_recipe(recipe, given)
+        except CaseError as exc:
+            raise CaseError(f"the model's recorded system cannot be built ({exc}); pass --case") from None
+        return _checked(system, saved_fp, repr(case) if case is not None else "its recorded recipe")
+    if given is not None:  # a file without a recipe: the systems of the given case, in turn
+        return _match(given, saved_fp, repr(case))
     desc = recorded.get("describe") or {}
     if desc.get("kind") != "PlantSystem" or "case" not in desc:
         return None
@@ -114,12 +133,7 @@ def system_for_model(metadata: dict, case: str | None = None):
         rebuilt = PlantCase.from_dict(desc["case"], source="the model's recorded case")
     except CaseError as exc:
         raise CaseError(f"the model's recorded case is invalid ({exc}); pass --case") from None
-    try:
-        return _match(rebuilt, saved_fp, "recorded in the model")
-    except CaseError:
-        if desc["case"].get("name") == "seed":
-            return _match(seed_case(), saved_fp, "'seed'")
-        raise
+    return _match(rebuilt, saved_fp, "recorded in the model")
 
 
 def label_setting(metadata: dict, kind: str | None = None, horizon: float | None = None) -> tuple[str, float | None]:
@@ -152,8 +166,9 @@ def labeller_for_model(model, system, kind: str | None = None, horizon: float | 
 
     Parameters
     ----------
-    model : StabilitySurrogate or alike
-        Its ``metadata_`` gives the defaults of ``kind`` and ``horizon`` (:func:`label_setting`).
+    model : StabilitySurrogate, ModelFile or alike
+        Its ``metadata_`` (a :class:`surrogate.ModelFile`: its ``metadata``) gives the defaults of
+        ``kind`` and ``horizon`` (:func:`label_setting`).
     system : ODESystem
         The system to label with.
     kind, horizon : optional
@@ -162,7 +177,7 @@ def labeller_for_model(model, system, kind: str | None = None, horizon: float | 
         Passed on to :func:`solvers.label` (``ellipsoid``, ``rtol``, ...).
     """
     recorded = {"kind": getattr(model, "kind", None), "horizon": getattr(model, "horizon", None)}
-    recorded.update(getattr(model, "metadata_", None) or {})
+    recorded.update(getattr(model, "metadata_", None) or getattr(model, "metadata", None) or {})
     k, h = label_setting(recorded, kind, horizon)
     return labeller(system, kind=k, horizon=h, **label_options)
 
@@ -170,14 +185,15 @@ def labeller_for_model(model, system, kind: str | None = None, horizon: float | 
 def load_with_labeller(path, case: str | None = None, **label_options):
     """A saved model loaded with its system and the labelling it was trained on (``label_fn_``).
 
+    The file is read once: its recipe builds the system (:func:`system_for_model`).
     ``model.predict(z, verify=True)`` then labels the unsure points with the solver.  The
     initial region is the case's (``lyapunov_ellipsoid(system, level=case.level)``, as
     ``roa train`` labels) unless ``label_options`` names an ``ellipsoid``.
 
     Parameters
     ----------
-    path : str or path-like
-        The model file.
+    path : str, path-like or ModelFile
+        The model file, or the file already read (:func:`surrogate.read_model_file`).
     case : str, optional
         ``"seed"`` or a case TOML path; default the case the model records
         (:func:`system_for_model`).
@@ -189,13 +205,13 @@ def load_with_labeller(path, case: str | None = None, **label_options):
     CaseError
         If the model records no plant case and none is given, or the case does not match.
     """
-    from surrogate import StabilitySurrogate
+    from surrogate import ModelFile, StabilitySurrogate, read_model_file
 
-    bare = StabilitySurrogate.load(path)
-    system = system_for_model(bare.metadata_, case)
+    file = path if isinstance(path, ModelFile) else read_model_file(path)
+    system = system_for_model(file.metadata, case)
     if system is None:
-        raise CaseError(f"the model in {path} records no plant case; pass the case it was trained for")
+        raise CaseError(f"the model in {file.path} records no plant case; pass the case it was trained for")
     if "ellipsoid" not in label_options:
         level = getattr(getattr(system, "case", None), "level", None)
         label_options["ellipsoid"] = lyapunov_ellipsoid(system, **({} if level is None else {"level": level}))
-    return StabilitySurrogate.load(path, system=system, label_fn=labeller_for_model(bare, system, **label_options))
+    return StabilitySurrogate.load(file, system=system, label_fn=labeller_for_model(file, system, **label_options))

@@ -8,8 +8,8 @@ from .ode.integrator import Solution, integrate
 from .region.labels import LabelResult, Labeller, label, label_details, labeller
 from .plant.model import EquilibriumError, PlantSystem, Stage
 from .faults.scenario import (
-    FaultOnSystem, FaultScenario, fault_on_system, fault_scenario, post_fault_system, seed_fault_case,
-    with_partial_fault,
+    SYSTEMS, FaultOnSystem, FaultScenario, fault_on_system, fault_scenario, post_fault_system, seed_fault_case,
+    system_from_recipe, with_partial_fault,
 )
 from .region.reverse_time import TLRoAResult, reverse_time_tlroa
 from .faults.clearing import ClearingResult, clearing_windows
@@ -27,6 +27,7 @@ __all__ = [
     "Ellipsoid", "lyapunov_ellipsoid", "TLRoAResult", "reverse_time_tlroa",
     "LabelResult", "Labeller", "label", "label_details", "labeller", "seed_system",
     "FaultOnSystem", "FaultScenario", "fault_on_system", "fault_scenario", "seed_fault_case", "with_partial_fault",
+    "SYSTEMS", "system_from_recipe",
     "ClearingResult", "clearing_windows", "clearing_windows_many", "PlantFamily",
     "Study", "StudyTable", "load_study", "study", "RideThroughProfile", "RideThroughResult", "ride_through",
 ]

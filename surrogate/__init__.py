@@ -8,6 +8,7 @@ from .ensemble import MLPEnsemble, entropy, mutual_information, train_ensemble
 from .estimator import NotFittedError, OutOfDomainWarning, StabilitySurrogate
 from .threshold import ThresholdResult, clopper_pearson_upper, conservative_threshold
 from .islands import Component, SliceReport, find_islands, find_islands_2d, find_islands_through
+from .model_file import ModelFile, read_model_file
 from .slices import SliceGrid, hyperplane_basis, plane_grid, plane_grid_2d, slice_grid
 
 _PLOTS = ("plot_slice", "plot_plane_cut_3d", "plot_slice_proba")
@@ -16,7 +17,7 @@ __all__ = [
     "MLPEnsemble", "entropy", "mutual_information", "train_ensemble",
     "NotFittedError", "OutOfDomainWarning", "StabilitySurrogate", "ThresholdResult", "conservative_threshold",
     "clopper_pearson_upper", "Component", "SliceReport", "find_islands", "find_islands_2d", "find_islands_through",
-    "SliceGrid", "hyperplane_basis", "plane_grid", "plane_grid_2d", "slice_grid", *_PLOTS,
+    "ModelFile", "read_model_file", "SliceGrid", "hyperplane_basis", "plane_grid", "plane_grid_2d", "slice_grid", *_PLOTS,
 ]
 
 

@@ -30,7 +30,7 @@ from sklearn.base import BaseEstimator
 
 from .domain import OUT_OF_DOMAIN, as_periodic, domain_of, look_ahead, n_network_inputs, network_inputs, points_in_box
 from .ensemble import DEFAULT_CHUNK, MLPEnsemble, train_ensemble
-from .model_file import FILE_FORMAT, describe_model, load_model, save_model
+from .model_file import FILE_FORMAT, ModelFile, describe_model, load_model, save_model
 from .params import as_weights, check_params, check_warm_compatible, lookahead_of
 from .answers import UNCERTAINTY_KINDS, Answers, uncertainty_of
 from .calibration import Calibration
@@ -542,13 +542,15 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
         return save_model(self, path)
 
     @classmethod
-    def load(cls, path: str | os.PathLike, system=None, label_fn=None, *, out_of_domain: str = "warn") -> "StabilitySurrogate":
+    def load(cls, path: "str | os.PathLike | ModelFile", system=None, label_fn=None, *,
+             out_of_domain: str = "warn") -> "StabilitySurrogate":
         """Read a model written by :meth:`save` (:func:`surrogate.model_file.load_model`).
 
         Parameters
         ----------
-        path : str or path-like
-            The file.
+        path : str, path-like or ModelFile
+            The file, or the file already read (:func:`surrogate.model_file.read_model_file`: its
+            metadata tell which system to give, without reading the file twice).
         system : ODESystem-like, optional
             The system the model will be used with; its ``fingerprint`` must equal the saved one.
         label_fn : callable, optional

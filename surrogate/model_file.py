@@ -11,6 +11,7 @@ the public face of the two functions here.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import importlib.metadata
 import io
@@ -20,6 +21,7 @@ import os
 import re
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +34,7 @@ from .screen import Screen
 from .threshold import ThresholdResult, check_threshold
 from .verify import as_margin
 
-__all__ = ["save_model", "load_model", "describe_model", "package_version", "SystemMismatch", "FILE_FORMAT",
+__all__ = ["save_model", "load_model", "read_model_file", "ModelFile", "describe_model", "package_version", "SystemMismatch", "FILE_FORMAT",
            "FILE_FORMAT_VERSION"]
 
 #: Value of the ``"format"`` entry that marks a saved surrogate.
@@ -94,15 +96,40 @@ def save_model(est, path: str | os.PathLike) -> Path:
     return path
 
 
-def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "warn"):
-    """Read a model written by :func:`save_model` as an instance of ``cls`` (see :meth:`StabilitySurrogate.load`).
+@dataclass(frozen=True)
+class ModelFile:
+    """A model file read and checked (:func:`read_model_file`), not yet made a model.
 
-    The saved ``out_of_domain`` setting is not restored: a loaded model uses ``out_of_domain``
-    (default the class default, "warn") unless the caller says otherwise.
+    Attributes
+    ----------
+    path : Path
+    metadata : dict
+        What the model records: its system (``metadata["system"]``: fingerprint, description,
+        recipe), domain, parameters, threshold, training results.
+    tensors, screen_tensors : dict of str to Tensor
+        The ensemble's and the screen's weights.
+    history : dict
+        The training history.
+    """
+
+    path: Path
+    metadata: dict
+    tensors: dict
+    screen_tensors: dict
+    history: dict
+
+
+def read_model_file(path: str | os.PathLike) -> ModelFile:
+    """Read and check a model file written by :func:`save_model`: header, version, checksum, fields.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` does not exist.
+    ValueError
+        If the file is truncated, corrupt, not a surrogate file or of a newer format.
     """
     path = Path(path)
-    if out_of_domain not in ("warn", "raise", "ignore"):
-        raise ValueError(f"out_of_domain must be one of ('warn', 'raise', 'ignore'), got {out_of_domain!r}")
     if not path.is_file():
         raise FileNotFoundError(f"no surrogate file at {path}")
     bad = f"{path} is truncated or not a surrogate file"
@@ -140,6 +167,21 @@ def load_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "
     if not ok:
         raise ValueError(f"{bad} (checksum mismatch: the content is corrupt)")
     _check_fields(path, meta, _all_tensors(tensors, screen_tensors))
+    return ModelFile(path, meta, tensors, screen_tensors, history)
+
+
+def load_model(cls, source: str | os.PathLike | ModelFile, system=None, out_of_domain: str = "warn"):
+    """A model of class ``cls`` from a file written by :func:`save_model`, or from one already read
+    (:func:`read_model_file`); see :meth:`StabilitySurrogate.load`.
+
+    The saved ``out_of_domain`` setting is not restored: a loaded model uses ``out_of_domain``
+    (default the class default, "warn") unless the caller says otherwise.
+    """
+    if out_of_domain not in ("warn", "raise", "ignore"):
+        raise ValueError(f"out_of_domain must be one of ('warn', 'raise', 'ignore'), got {out_of_domain!r}")
+    file = source if isinstance(source, ModelFile) else read_model_file(source)
+    path, tensors, screen_tensors = file.path, file.tensors, file.screen_tensors
+    meta, history = copy.deepcopy(file.metadata), copy.deepcopy(file.history)  # the record stays as read
 
     saved_fp = (meta.get("system") or {}).get("fingerprint")
     if system is not None:
@@ -227,7 +269,8 @@ def describe_model(est) -> dict:
     system = None
     if sys_ is not None:
         describe = sys_.describe() if hasattr(sys_, "describe") else None
-        system = {"fingerprint": getattr(sys_, "fingerprint", None), "describe": describe}
+        system = {"fingerprint": getattr(sys_, "fingerprint", None), "describe": describe,
+                  "recipe": getattr(sys_, "recipe", None)}
     elif getattr(est, "metadata_", {}).get("system") is not None:
         system = est.metadata_["system"]
     params = {k: v for k, v in est.get_params(deep=False).items() if k != "system"}

@@ -104,8 +104,10 @@ def read_points(path: Path, names=None) -> np.ndarray:
 
 def run(args) -> int:
     """Run ``roa query``; returns the exit status 0."""
-    from surrogate import StabilitySurrogate
+    from surrogate import StabilitySurrogate, read_model_file
     from surrogate.verify import as_margin
+
+    from ..systems import load_with_labeller, system_for_model
 
     mp = Path(args.model)
     if not mp.exists():
@@ -118,23 +120,21 @@ def run(args) -> int:
         except ValueError:
             raise CLIError(f"--margin takes one or two numbers >= 0 (below and above the threshold), "
                            f"got {' '.join(map(str, args.margin))}") from None
+    file = read_model_file(mp)  # read once: its metadata say which system it needs
     if args.verify:
-        from ..systems import load_with_labeller
-
-        model = load_with_labeller(mp, args.case)
+        model = load_with_labeller(file, args.case)
         if args.margin is None and model.verify_margin_ is None:
             raise CLIError(f"model {args.model!r} records no verification margin (trained before it was chosen); "
                            "pass --margin")
     else:
-        model = StabilitySurrogate.load(mp)
-        if model.lookahead_ is not None:  # it reads states a flow ahead: its system answers too
-            from ..systems import system_for_model
-
-            system = system_for_model(model.metadata_, args.case)
+        lookahead = (file.metadata.get("params") or {}).get("lookahead")
+        system = None
+        if lookahead is not None:  # it reads states a flow ahead: its system answers too
+            system = system_for_model(file.metadata, args.case)
             if system is None:
-                raise CLIError(f"model {args.model!r} reads the state after {model.lookahead_[0]:g} s of its system's "
+                raise CLIError(f"model {args.model!r} reads the state after {float(lookahead):g} s of its system's "
                                "flow but records no plant case; pass --case")
-            model = StabilitySurrogate.load(mp, system=system)
+        model = StabilitySurrogate.load(file, system=system)
     z = read_points(Path(args.points), model.names_)
     if z.shape[1] != len(model.names_):
         raise CLIError(f"points file {args.points!r} has {z.shape[1]} columns (shape {z.shape}); the model's points "

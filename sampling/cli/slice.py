@@ -56,7 +56,7 @@ def run(args) -> int:
     CLIError, ValueError (CaseError among them), OSError
         For bad input: the ``roa`` entry point reports them in one line with exit status 2.
     """
-    from surrogate import StabilitySurrogate, find_islands
+    from surrogate import StabilitySurrogate, find_islands, read_model_file
     from surrogate.islands import CONNECTIVITIES
     from surrogate.plots import plot_slice
 
@@ -75,7 +75,8 @@ def run(args) -> int:
     if not path.is_file():
         raise CLIError(f"model {args.model!r}: no such file")
     out = _out_path(args.out)
-    model = StabilitySurrogate.load(path)
+    file = read_model_file(path)  # read once: its metadata say which system to build
+    model = StabilitySurrogate.load(file)
     if len(normal) != model.n_features_in_:
         raise CLIError(
             f"--normal has {len(normal)} entries but the model has {model.n_features_in_} coordinates "
@@ -96,7 +97,7 @@ def run(args) -> int:
             "pass --case seed|CASE.toml or --no-verify"
         )
     if system is not None:
-        model = StabilitySurrogate.load(path, system=system)
+        model = StabilitySurrogate.load(file, system=system)
     label_fn = labeller_for_model(model, system) if verify else None
     report = find_islands(
         model, normal, args.intercept, resolution=args.resolution, verify=verify, label_fn=label_fn,

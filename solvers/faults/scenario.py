@@ -35,6 +35,8 @@ __all__ = [
     "FaultScenario",
     "fault_on_system",
     "post_fault_system",
+    "SYSTEMS",
+    "system_from_recipe",
     "fault_scenario",
     "seed_fault_case",
     "with_partial_fault",
@@ -222,7 +224,42 @@ def post_fault_system(case: PlantCase, *, theta_halfwidth: float | None = None,
         stages.append(Stage(case.network, id_now, f.iq_post.copy(), did, np.zeros(n), cut - t_prev))
         t_prev = cut
     stages.append(Stage(case.network, target.copy(), f.iq_post.copy(), np.zeros(n), np.zeros(n)))
-    return PlantSystem(case, stages, engine=engine)
+    plant = PlantSystem(case, stages, engine=engine)
+    plant.recipe = {"system": "post-fault", "case": case.to_dict()}
+    return plant
+
+
+#: The systems of a case a plant recipe names (:attr:`PlantSystem.recipe`, ``--system``), the first the default.
+SYSTEMS = ("pre-fault", "post-fault")
+
+
+def system_from_recipe(recipe: dict, case: PlantCase | None = None, *, engine: str | None = None) -> PlantSystem:
+    """The plant a recipe (:attr:`PlantSystem.recipe`, as a saved model records it) builds.
+
+    Parameters
+    ----------
+    recipe : dict
+        ``{"system": "pre-fault" | "post-fault", "case": dict}``: which system of which case
+        (:meth:`PlantCase.to_dict`, its analysis settings included).
+    case : PlantCase, optional
+        Build the recipe's system of this case instead of the recorded one, with the recorded
+        angle half-width of the post-fault domain [rad] (what ``--case`` does).
+    engine : str, optional
+        :class:`~solvers.plant.model.PlantSystem`'s ``engine``.
+
+    Raises
+    ------
+    CaseError
+        If the recipe is malformed, names another system, or its case is invalid.
+    """
+    if not isinstance(recipe, dict) or recipe.get("system") not in SYSTEMS or not isinstance(recipe.get("case"), dict):
+        raise CaseError(f"a plant recipe must be {{'system': one of {SYSTEMS}, 'case': a case table}}, got {recipe!r}")
+    recorded = PlantCase.from_dict(recipe["case"], source="the recipe's case")
+    if recipe["system"] == "pre-fault":
+        return PlantSystem(recorded if case is None else case, engine=engine)
+    if case is None:
+        return post_fault_system(recorded, engine=engine)
+    return post_fault_system(case, theta_halfwidth=recorded.theta_halfwidth, engine=engine)
 
 
 def settle_time(system: ODESystem) -> float:

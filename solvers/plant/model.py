@@ -124,6 +124,8 @@ class PlantSystem(ODESystem):
     #: A plant's labels need no orbit watch: its own events prove pole slips exactly, and its
     #: compiled loop takes only events with a rows form.
     watch_orbits = False
+    #: Which system of which case (:func:`solvers.system_from_recipe`); None for stages made by hand.
+    recipe: dict | None = None
 
     def __init__(self, case: PlantCase, stages: Sequence[Stage] | None = None, *, engine: str | None = None) -> None:
         if engine is not None and engine not in ENGINES:
@@ -142,6 +144,7 @@ class PlantSystem(ODESystem):
                 Stage(case.network, np.array([c.id for c in case.converters]),
                       np.array([c.iq for c in case.converters]), np.zeros(n), np.zeros(n))
             ]
+            self.recipe = {"system": "pre-fault", "case": case.to_dict()}
         stages = tuple(stages)
         self._check_stages(stages)
         self.stages = stages

@@ -311,3 +311,28 @@ def test_a_ramp_longer_than_the_horizon_is_refused_naming_both_times():
     assert "\n" not in str(exc.value)
     with pytest.raises(ValueError, match="tlroa horizon of 2.25 s"):
         solvers.label(sc.post_fault, sc.post_fault.z0, horizon=2.25, ellipsoid=sc.ellipsoid)
+
+
+def test_a_plant_is_built_again_from_its_recipe():
+    """Each of the case's systems records which system of which case it is, and its recipe builds
+    the same plant again (the same fingerprint), from the recorded case or from a given one."""
+    from solvers import PlantSystem, system_from_recipe
+    from solvers.faults.scenario import POST_FAULT_THETA_HALFWIDTH
+
+    case = seed_case().with_(name="renamed")  # no name is special
+    steady = PlantSystem(case)
+    wide = fault_scenario(case).post_fault  # the wide post-fault domain of roa train --system post-fault
+    own = post_fault_system(case)
+    assert steady.recipe["system"] == "pre-fault" and wide.recipe["system"] == "post-fault"
+    for plant in (steady, wide, own):
+        assert system_from_recipe(plant.recipe).fingerprint == plant.fingerprint
+    # --case: the recipe's system of the given case, with the recorded post-fault half-width
+    again = system_from_recipe(wide.recipe, seed_case())
+    assert again.case.theta_halfwidth == POST_FAULT_THETA_HALFWIDTH and again.n_stages == wide.n_stages
+    assert system_from_recipe(steady.recipe, seed_case()).fingerprint == PlantSystem(seed_case()).fingerprint
+    # a plant of hand-made stages has none; the fault-on plant neither
+    assert PlantSystem(case, steady.stages).recipe is None and fault_on_system(case).recipe is None
+    with pytest.raises(CaseError, match="a plant recipe must be"):
+        system_from_recipe({"system": "fault-on", "case": case.to_dict()})
+    with pytest.raises(CaseError, match="a plant recipe must be"):
+        system_from_recipe({"system": "pre-fault"})
