@@ -26,6 +26,7 @@ from torch.autograd import forward_ad
 from .checks import positive_int, positive_number
 from .events import Event
 from .status import Outcome
+from .tableaux import RK4, rk_step
 
 DTYPE = torch.float64
 
@@ -504,7 +505,7 @@ class ODESystem:
     def lookahead_state(self, z: torch.Tensor, duration: float, steps: int) -> torch.Tensor:
         """The integration state after ``duration`` [s] of the flow from each row of ``z``.
 
-        ``steps`` classical RK4 steps of equal size from t = 0, with no error control, events,
+        ``steps`` classical RK4 steps (:data:`~solvers.ode.tableaux.RK4`) of equal size from t = 0, with no error control, events,
         escape box or switches: a fixed, smooth map of the point, cheap enough to be a
         surrogate's input features (``surrogate.StabilitySurrogate``'s ``lookahead``), not a
         simulation (:func:`~solvers.ode.integrator.integrate` is that).  A row whose flow overflows
@@ -530,14 +531,14 @@ class ODESystem:
         z = torch.as_tensor(z, dtype=DTYPE)
         st = torch.zeros(z.shape[0], dtype=torch.long)
         t = torch.zeros(z.shape[0], dtype=DTYPE)
-        h = duration / steps
+        h = torch.full_like(t, duration / steps)
         x = self.to_state(z, t, st)
+
+        def f(tt, xx):
+            return self.rhs(tt, xx, st)
+
         for _ in range(steps):
-            k1 = self.rhs(t, x, st)
-            k2 = self.rhs(t + h / 2, x + (h / 2) * k1, st)
-            k3 = self.rhs(t + h / 2, x + (h / 2) * k2, st)
-            k4 = self.rhs(t + h, x + h * k3, st)
-            x = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+            x = rk_step(RK4, f, t, x, h, f(t, x))[0]
             t = t + h
         return x
 
