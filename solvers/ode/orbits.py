@@ -46,7 +46,7 @@ import torch
 from .checks import positive_number
 from .events import Event
 from .status import Outcome
-from .system import DTYPE, ODESystem, period_vector
+from .system import DTYPE, ODESystem, period_shift, period_vector
 
 __all__ = ["OrbitWatch", "autonomous"]
 
@@ -147,7 +147,7 @@ class OrbitWatch:
 
     def _wrapped(self, u: torch.Tensor) -> torch.Tensor:
         """Offsets ``u`` [box widths] with their periodic coordinates to the nearest copy."""
-        return torch.where(self.wrap, u - self.per * torch.round(u / torch.where(self.wrap, self.per, 1.0)), u)
+        return u - period_shift(u, self.per)
 
     def _flow(self, z: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():

@@ -30,7 +30,7 @@ from .tableaux import RK4, rk_step
 
 DTYPE = torch.float64
 
-__all__ = ["ODESystem", "Box", "as_batch", "hurwitz_eigenvalues", "period_vector", "DTYPE"]
+__all__ = ["ODESystem", "Box", "as_batch", "hurwitz_eigenvalues", "period_vector", "period_shift", "DTYPE"]
 
 
 def _periods(periodic, dim: int) -> dict[int, float]:
@@ -59,6 +59,20 @@ def period_vector(system) -> torch.Tensor:
     for k, p in getattr(system, "periodic", {}).items():
         per[k] = p
     return per
+
+
+def period_shift(d: torch.Tensor, per) -> torch.Tensor:
+    """The whole periods to take off offsets ``d`` so that each periodic coordinate lies on its copy nearest 0.
+
+    ``d - period_shift(d, per)`` is the wrapped offset: the one rule for wrapping periodic
+    coordinates (labels, events, the orbit watch).  ``per`` broadcasts against ``d`` (the
+    :func:`period_vector`, or one coordinate's period on rows); where it is 0 the coordinate is not
+    periodic and its shift is 0.
+    """
+    per = torch.as_tensor(per, dtype=d.dtype)
+    on = per > 0
+    safe = torch.where(on, per, torch.ones_like(per))
+    return torch.where(on, safe * torch.round(d / safe), 0.0)
 
 
 def as_batch(z, dim: int, name: str = "z") -> torch.Tensor:
@@ -462,11 +476,11 @@ class ODESystem:
         if not self.periodic:
             return ()
         per = period_vector(self)
-        centre, last, on = torch.as_tensor(ellipsoid.center, dtype=DTYPE), self.n_stages - 1, per > 0
+        centre, last = torch.as_tensor(ellipsoid.center, dtype=DTYPE), self.n_stages - 1
 
         def copy(t, z, stage):  # the copy nearest the point, as the wrapped region event takes it
-            m = torch.where(on, torch.round((z - centre) / torch.where(on, per, 1.0)), 0.0)
-            return (m != 0).any(1) & ellipsoid.contains(z - per * m) & (stage == last)
+            shift = period_shift(z - centre, per)
+            return (shift != 0).any(1) & ellipsoid.contains(z - shift) & (stage == last)
 
         return (Event("settled at a periodic copy of the equilibrium", copy, outcome=Outcome.SETTLED_ELSEWHERE),)
 

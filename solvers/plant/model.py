@@ -35,7 +35,7 @@ from .engines import ENGINES, select_rhs
 from .algebra import _m, _s, _solve
 from ..ode.events import Event
 from ..ode.status import Outcome
-from ..ode.system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues
+from ..ode.system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues, period_shift
 
 __all__ = ["Stage", "PlantSystem", "EquilibriumError"]
 
@@ -97,9 +97,9 @@ def _slipped_rows(t, z, stage, th0, P, center, level, last):
     dz, moved = [], None
     for i, zi in enumerate(z):
         if i % 2 == 0:
-            m = torch.round((zi - th0[i // 2]) / _TWO_PI)
-            zi = zi - _TWO_PI * m
-            moved = (m != 0) if moved is None else moved | (m != 0)
+            shift = period_shift(zi - th0[i // 2], _TWO_PI)
+            zi = zi - shift
+            moved = (shift != 0) if moved is None else moved | (shift != 0)
         dz.append(zi - center[i])
     return moved & (quadratic_rows(dz, P) <= level) & (stage == last)
 
@@ -577,12 +577,12 @@ class PlantSystem(ODESystem):
         last = self.n_stages - 1
 
         def slipped(t, z, stage):  # the rows form below, with an early exit while no angle has moved
-            m = torch.round((z[:, 0::2] - th0) / _TWO_PI)
-            moved = (m != 0).any(1)
+            shift = period_shift(z[:, 0::2] - th0, _TWO_PI)
+            moved = (shift != 0).any(1)
             if not bool(moved.any()):
                 return moved
             zs = z.clone()
-            zs[:, 0::2] -= _TWO_PI * m
+            zs[:, 0::2] -= shift
             return moved & ellipsoid.contains(zs) & (stage == last)
 
         return (

@@ -23,7 +23,7 @@ from ..ode.events import Event
 from ..ode.integrator import integrate
 from ..ode.orbits import OrbitWatch
 from ..ode.status import STATUS_OUTCOMES, Outcome, Status, numerical
-from ..ode.system import ODESystem, period_vector
+from ..ode.system import ODESystem, period_shift, period_vector
 from .ellipsoid import Ellipsoid, EllipsoidFamily, quadratic_rows
 
 __all__ = ["LabelRuns", "Along", "region_event", "empty_results", "ORBIT_WINDOWS", "AUDIT_RUNS", "AUDIT_FACTOR",
@@ -83,8 +83,7 @@ def _inside_rows_wrapped(t, z, stage, P, center, level, last, per):
     dz = []
     for i, zi in enumerate(z):
         d = zi - center[i]
-        safe = torch.where(per[i] > 0, per[i], torch.ones_like(per[i]))
-        dz.append(torch.where(per[i] > 0, d - safe * torch.round(d / safe), d))
+        dz.append(d - period_shift(d, per[i]))
     return (quadratic_rows(dz, P) <= level) & (stage == last)
 
 
@@ -260,9 +259,9 @@ class LabelRuns:
         y = own <= self.T * (1 + 1e-12)
         z = ze[rows, cols]
         if self.modulo_period:  # a wrapped label is the same on every copy: the one nearest the box's centre
-            centre = 0.5 * (self.system.lower + self.system.upper)
-            for k, p in self.system.periodic.items():
-                z[:, k] -= p * np.round((z[:, k] - centre[k]) / p)
+            zt = torch.from_numpy(z)  # in place, through the one wrap rule
+            zt -= period_shift(zt - torch.from_numpy(0.5 * (self.system.lower + self.system.upper)),
+                               period_vector(self.system))
         return Along(z, y, rows.astype(np.int64), te[cols], np.where(y, own, np.inf))
 
 
