@@ -35,8 +35,7 @@ from ..region.labels import ROA_HORIZON, label_details
 from .clearing import (CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, ClearingResult,
                        FaultOnSamples, Outcomes, check_resolution, check_seconds, clearing_grid, clearing_result,
                        sample_times)
-from .edges import refine_edges_many
-from .passes import PassStore
+from .passes import PassStore, scan_edges, split_rows
 from .scenario import FaultOnSystem, FaultScenario
 
 __all__ = ["clearing_windows_many", "family_groups"]
@@ -125,7 +124,6 @@ def clearing_windows_many(
     results: list[ClearingResult | None] = [None] * len(scs)
     for g, idx in enumerate(family_groups(scs)):
         group = [scs[k] for k in idx]
-        passes = iter(range(10**6))
         family: dict = {}
 
         def simulate(tcs) -> list[Outcomes]:
@@ -137,40 +135,12 @@ def clearing_windows_many(
             return _outcomes(group, family["samples"], family["post"], family["ell"], tcs, horizon=horizon, rtol=rtol,
                              atol=atol, executor=executor, progress=progress)
 
-        def outcomes(tcs, g=g, passes=passes, simulate=simulate) -> list[Outcomes]:
-            return _checkpointed(store, f"family{g:04d}-pass{next(passes):03d}", tcs, simulate)
-
-        first = outcomes([grid] * len(group))
-        refined, _ = refine_edges_many(lambda tcs: [o.stable for o in outcomes(tcs)], [grid] * len(group),
-                                       [o.stable for o in first], tol, points_per_pass)
+        first, refined = scan_edges(grid, len(group), simulate, tol, points_per_pass, store=store,
+                                    name=f"family{g:04d}")
         for k, sc, out, (tt, yy, n_ref) in zip(idx, group, first, refined):
             results[k] = clearing_result(grid, out, tt, yy, n_ref, t_max=t_max, resolution=resolution, tol=tol,
                                          horizon=horizon, n_fault_on_runs=1, name=sc.name)
     return results
-
-
-def _checkpointed(store, name: str, tcs, simulate) -> list[Outcomes]:
-    """A pass's outcomes: read back from ``store`` where it was finished, else simulated (and written)."""
-    flat = np.concatenate([np.asarray(tc, dtype=np.float64).reshape(-1) for tc in tcs]) if tcs else np.zeros(0)
-    got = None if store is None else store.load(name, flat)
-    if got is None:
-        out = simulate(tcs)
-        if store is not None:
-            store.save(name, t_clear=flat, **{f: np.concatenate([getattr(o, f) for o in out])
-                                              for f in ("stable", "status", "time_to_region", "z_post")})
-        return out
-    return [Outcomes(*part) for part in split_rows(tcs, got["t_clear"], got["stable"], got["status"],
-                                                   got["time_to_region"], got["z_post"])]
-
-
-def split_rows(parts, *arrays) -> list[tuple]:
-    """Rows of ``arrays`` (one batch) back into the ``parts`` they came from: per part, each array's slice."""
-    out, lo = [], 0
-    for part in parts:
-        n = len(np.asarray(part).reshape(-1))
-        out.append(tuple(a[lo:lo + n] for a in arrays))
-        lo += n
-    return out
 
 
 def label_post_fault(post: PlantFamily, ell, z: torch.Tensor, member: torch.Tensor, *, horizon, rtol, atol, executor,

@@ -22,13 +22,14 @@ post-fault batch.  A profile with no recovery is the partial fault at ``v0`` cle
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 
 from ..ode.checks import number, positive_int, positive_number
 from ..ode.integrator import integrate
+from ..ode.parallel import check_executor
 from ..ode.status import Status
 from ..ode.system import DTYPE
 from ..plant.case import PlantCase
@@ -36,11 +37,11 @@ from ..plant.family import PlantFamily, family_key, group_by_family
 from ..plant.model import Stage
 from ..region.ellipsoid import lyapunov_ellipsoid
 from ..region.labels import ROA_HORIZON
-from .clearing import CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, check_seconds, critical_clearing_time
-from .batch import label_post_fault, split_rows
-from .edges import refine_edges_many
-from .scenario import (POST_FAULT_THETA_HALFWIDTH, FaultOnSystem, _plant_transfer, _require_fault, post_fault_system,
-                       ramp_plan, with_partial_fault)
+from .clearing import CLEARING_ATOL, CLEARING_RTOL, FAULT_ON_H_MAX, Outcomes, check_seconds, critical_clearing_time
+from .batch import label_post_fault
+from .passes import PassStore, scan_edges, split_rows
+from .scenario import (POST_FAULT_THETA_HALFWIDTH, FaultOnSystem, FaultScenario, _plant_transfer, _require_fault,
+                       post_fault_system, ramp_plan, with_partial_fault)
 
 __all__ = ["RideThroughProfile", "RideThroughResult", "ride_through", "ride_through_many", "MAX_STEPS"]
 
@@ -148,8 +149,8 @@ class RideThroughResult:
                 f"{what}; margin {m}")
 
 
-def _plants(case: PlantCase, profile: RideThroughProfile, engine=None):
-    """The staged fault-on plant, the post-fault plant, its A_ini and the clearing switch of a profile."""
+def _plants(case: PlantCase, profile: RideThroughProfile, engine=None) -> FaultScenario:
+    """The fault scenario of a profile: the staged fault-on plant, the post-fault plant, its A_ini, the clearing switch."""
     _require_fault(case)
     n = case.n
     stages = []
@@ -163,7 +164,8 @@ def _plants(case: PlantCase, profile: RideThroughProfile, engine=None):
     fo = FaultOnSystem(last, engine=engine, stages=stages)
     post = post_fault_system(last, theta_halfwidth=POST_FAULT_THETA_HALFWIDTH, engine=engine)
     ell = lyapunov_ellipsoid(post, level=case.level)
-    return fo, post, ell, _plant_transfer(fo, post, ramp_plan(last).impulse)
+    return FaultScenario(fo, post, fo.z0, ell, _plant_transfer(fo, post, ramp_plan(last).impulse), name=case.name,
+                         case=last)
 
 
 def ride_through(case: PlantCase, profile: RideThroughProfile, **options) -> RideThroughResult:
@@ -176,7 +178,8 @@ def ride_through(case: PlantCase, profile: RideThroughProfile, **options) -> Rid
 
 def ride_through_many(cases, profile: RideThroughProfile, *, max_scale: float = 4.0, n_scales: int = 16,
                       tol: float = 1e-4, horizon: float = ROA_HORIZON, rtol: float = CLEARING_RTOL,
-                      atol: float = CLEARING_ATOL, executor=None) -> list[RideThroughResult]:
+                      atol: float = CLEARING_ATOL, executor=None, progress=None,
+                      checkpoint=None) -> list[RideThroughResult]:
     """The ride-through answer and margin of every case's plant, batched across cases and scales.
 
     Plants that share their structure are one :class:`~solvers.plant.family.PlantFamily` (fault-on
@@ -195,6 +198,12 @@ def ride_through_many(cases, profile: RideThroughProfile, *, max_scale: float = 
         bracketed to ``tol`` [-].
     horizon, rtol, atol, executor
         As :func:`~solvers.faults.clearing.clearing_windows`.
+    progress : callable, optional
+        ``progress(n)`` as post-fault runs finish.
+    checkpoint : path, optional
+        A directory where every finished pass is written (:class:`~solvers.faults.passes.PassStore`,
+        as :func:`~solvers.faults.batch.clearing_windows_many` does); a run started again over it
+        resumes where the last one stopped, with the same result.
 
     Returns
     -------
@@ -207,43 +216,46 @@ def ride_through_many(cases, profile: RideThroughProfile, *, max_scale: float = 
     tol = positive_number("tol [-]", tol)
     (horizon,) = check_seconds(horizon=horizon)
     n_scales = positive_int("n_scales", n_scales)
+    check_executor(executor)
     plants = [_plants(c, profile) for c in cases]
     grid = np.unique(np.concatenate([max_scale * np.arange(1, n_scales + 1) / n_scales, [1.0]]))
     at_one = int(np.searchsorted(grid, 1.0))
+    store = None if checkpoint is None else PassStore(checkpoint, PassStore.key_of(
+        plants, profile=asdict(profile), max_scale=max_scale, n_scales=n_scales, tol=tol, horizon=horizon, rtol=rtol,
+        atol=atol))
     results: list[RideThroughResult | None] = [None] * len(plants)
-    for idx in group_by_family((family_key(post), family_key(fo)) for fo, post, _, _ in plants):
+    for g, idx in enumerate(group_by_family((family_key(sc.post_fault), family_key(sc.fault_on)) for sc in plants)):
         group = [plants[k] for k in idx]
-        fam = (PlantFamily([g[0] for g in group]), PlantFamily([g[1] for g in group]))
-        ell = fam[1].ellipsoid([g[2] for g in group])
+        fam = (PlantFamily([sc.fault_on for sc in group]), PlantFamily([sc.post_fault for sc in group]))
+        ell = fam[1].ellipsoid([sc.ellipsoid for sc in group])
 
-        def outcomes(scales, group=group, fam=fam, ell=ell):
+        def simulate(scales, group=group, fam=fam, ell=ell) -> list[Outcomes]:
             return _outcomes(group, fam, ell, profile, scales, horizon=horizon, rtol=rtol, atol=atol,
-                             executor=executor)
+                             executor=executor, progress=progress)
 
-        first = outcomes([grid] * len(group))
-        refined, _ = refine_edges_many(lambda sc: [o[0] for o in outcomes(sc)], [grid] * len(group),
-                                       [o[0] for o in first], tol)
-        for k, (stable, status), (t, y, n_ref) in zip(idx, first, refined):
-            results[k] = RideThroughResult(profile, bool(stable[at_one]), critical_clearing_time(t, y), t, y,
-                                           int(status[at_one]), len(grid) + n_ref)
+        first, refined = scan_edges(grid, len(group), simulate, tol, store=store, name=f"family{g:04d}")
+        for k, out, (t, y, n_ref) in zip(idx, first, refined):
+            results[k] = RideThroughResult(profile, bool(out.stable[at_one]), critical_clearing_time(t, y), t, y,
+                                           int(out.status[at_one]), len(grid) + n_ref)
     return results
 
 
-def _outcomes(group, fam, ell, profile, scales, *, horizon, rtol, atol, executor):
-    """``(stable, status)`` of every member at its own scales: one fault-on batch, one post-fault batch."""
+def _outcomes(group, fam, ell, profile, scales, *, horizon, rtol, atol, executor, progress) -> list[Outcomes]:
+    """The outcomes of every member at its own scales (``Outcomes.t_clear``: the scales [-]): one fault-on
+    batch, one post-fault batch."""
     fo, post = fam
     s = torch.as_tensor(np.concatenate([np.asarray(sc, dtype=np.float64).reshape(-1) for sc in scales]), dtype=DTYPE)
     member = torch.cat([torch.full((len(np.asarray(sc).reshape(-1)),), v) for v, sc in enumerate(scales)])
     t_clear = s * profile.end
     sw = s.unsqueeze(1) * torch.as_tensor(profile.switch_times(), dtype=DTYPE).unsqueeze(0)
-    z0 = fo.points(torch.as_tensor(np.stack([g[0].z0 for g in group]), dtype=DTYPE)[member], member)
+    z0 = fo.points(torch.as_tensor(np.stack([sc.start for sc in group]), dtype=DTYPE)[member], member)
     sol = integrate(fo, z0, 0.0, t_clear, rtol=rtol, atol=atol, h_max=FAULT_ON_H_MAX, switch_times=sw, escape=False)
     done = sol.status == int(Status.FINISHED)
     zp = torch.full((len(s), post.dim - 1), float("nan"), dtype=DTYPE)
-    for v, (_, _, _, transfer) in enumerate(group):  # each member's own clearing switch
+    for v, sc in enumerate(group):  # each member's own clearing switch
         rows = (member == v) & done
         if bool(rows.any()):
-            zp[rows] = transfer(sol.z[rows, :-1], t_clear[rows])
-    stable, status, _ = label_post_fault(post, ell, zp, member, horizon=horizon, rtol=rtol, atol=atol,
-                                         executor=executor)
-    return split_rows(scales, stable, status)
+            zp[rows] = sc.to_post_fault(sol.z[rows, :-1], t_clear[rows])
+    stable, status, ttr = label_post_fault(post, ell, zp, member, horizon=horizon, rtol=rtol, atol=atol,
+                                           executor=executor, progress=progress)
+    return [Outcomes(*part) for part in split_rows(scales, s.numpy(), stable, status, ttr, zp.numpy())]

@@ -494,9 +494,10 @@ def study(spec, *, executor=None, progress=None, checkpoint=None) -> StudyTable:
         ``progress(n)`` as post-fault runs finish.
     checkpoint : path, optional
         A directory for every finished pass of the clearing-time scan
-        (:class:`~solvers.faults.passes.PassStore`): a study killed and started again over it
-        resumes the scan and gives the same table (stable shares and ride-through margins, where
-        asked, are simulated again: deterministic, and no scan).
+        (:class:`~solvers.faults.passes.PassStore`), and of the ride-through scan in its
+        ``ride-through`` folder: a study killed and started again over it resumes both scans and
+        gives the same table (stable shares, where asked, are drawn again: deterministic, and no
+        scan).
 
     Returns
     -------
@@ -540,8 +541,10 @@ def study(spec, *, executor=None, progress=None, checkpoint=None) -> StudyTable:
     if s.profile is not None:
         ok = [k for k, sc in enumerate(scenarios) if sc is not None]
         rides, margin = np.full(len(cases), None, dtype=object), np.full(len(cases), np.nan)  # None: not simulated
+        passes = None if checkpoint is None else Path(checkpoint) / "ride-through"
         for k, r in zip(ok, ride_through_many([cases[k] for k in ok], s.profile, max_scale=s.max_scale,
-                                              horizon=s.horizon, executor=executor)):
+                                              horizon=s.horizon, executor=executor, progress=progress,
+                                              checkpoint=passes)):
             rides[k], margin[k] = r.rides_through, np.inf if r.margin is None else r.margin
         table.columns["rides_through"], table.columns["ride_through_margin"] = rides, margin
         table.units["ride_through_margin"] = "-"

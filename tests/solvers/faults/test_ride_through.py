@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from anchors import SEED_CCT
 from solvers.faults.clearing import clearing_outcomes
 from dataclasses import replace
 
@@ -28,7 +29,7 @@ def test_no_recovery_is_the_bolted_fault_cleared_then(seed):
 def test_margin_of_a_bolted_dip_is_the_cct(seed):
     r = ride_through(seed, RideThroughProfile(0.0, 0.5), n_scales=4)
     assert r.rides_through and r.status == int(Status.EVENT)  # entered the initial region
-    assert r.margin * 0.5 == pytest.approx(0.7382, abs=0.5 * 1e-4 + 1e-4)
+    assert r.margin * 0.5 == pytest.approx(SEED_CCT, abs=0.5 * 1e-4 + 1e-4)
     assert "rides through; margin 1.476" in r.summary()
 
 
@@ -66,3 +67,34 @@ def test_many_cases_equal_one_call_each(seed):
         assert got.margin == want.margin and got.rides_through == want.rides_through
         np.testing.assert_array_equal(got.scales, want.scales)
     assert many[0].margin != many[1].margin
+
+
+def test_a_killed_scan_resumes_from_its_passes(seed, tmp_path, monkeypatch):
+    """As the clearing-time scan: every finished pass is on disk, a run started again reads them back and
+    simulates only the rest, with the answer of an uninterrupted run; progress counts the post-fault runs."""
+    import solvers.faults.ride_through as rt
+
+    prof = RideThroughProfile(0.0, 0.3)
+    counted = []
+    want = ride_through(seed, prof, n_scales=4, tol=1e-2, progress=counted.append)
+    assert sum(counted) == want.n_simulations
+    real, calls = rt._outcomes, []
+
+    def dies_in_pass_two(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt("killed")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rt, "_outcomes", dies_in_pass_two)
+    with pytest.raises(KeyboardInterrupt):
+        ride_through(seed, prof, n_scales=4, tol=1e-2, checkpoint=tmp_path / "passes")
+    assert sorted(p.name for p in (tmp_path / "passes").iterdir()) == ["family0000-pass000.npz"]
+    calls.clear()
+    monkeypatch.setattr(rt, "_outcomes", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
+    got = ride_through(seed, prof, n_scales=4, tol=1e-2, checkpoint=tmp_path / "passes")
+    assert len(calls) == len([p for p in (tmp_path / "passes").iterdir()]) - 1  # all but the grid simulated
+    assert got.margin == want.margin and got.n_simulations == want.n_simulations
+    np.testing.assert_array_equal(got.scales, want.scales)
+    with pytest.raises(ValueError, match="holds the passes of another scan"):
+        ride_through(seed, RideThroughProfile(0.0, 0.31), n_scales=4, tol=1e-2, checkpoint=tmp_path / "passes")

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pyarrow.parquet as pq  # a test extra (pyproject.toml): a broken install fails, not skips
 import pytest
+from anchors import SEED_CCT
 from roa_cli import assert_one_line_error, run_main
 
 from solvers.faults.clearing import clearing_windows
@@ -197,8 +198,9 @@ duration = 0.5
     assert (tmp_path / "out" / "cct.png").stat().st_size > 0 and (tmp_path / "out" / "study.txt").exists()
     assert (tmp_path / "out" / "study.parquet").stat().st_size > 0
     margin = float(rows[1][rows[0].index("ride_through_margin [-]")])
-    assert rows[1][rows[0].index("rides_through")] == "True" and margin * 0.5 == pytest.approx(0.7382, abs=1e-4)
+    assert rows[1][rows[0].index("rides_through")] == "True" and margin * 0.5 == pytest.approx(SEED_CCT, abs=1e-4)
     assert math.isclose(float(rows[1][0]), 0.025)
+    assert any((tmp_path / "out" / "passes" / "ride-through").glob("family0000-pass*.npz"))  # its scan's passes
 
 
 def test_csv_reads_back_with_its_dtypes_and_infinite_margins(tmp_path):
