@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from anchors import SEED_CCT
 from sampling.cct import estimate_cct, fault_on_samples, guided_clearing, run_cct
 from solvers import ODESystem
 from solvers.faults.scenario import FaultScenario
@@ -87,11 +88,6 @@ def test_samples_interpolate_between_grid_points():
     t = np.array([0.12345, 0.4321])
     want = np.stack([1 - np.cos(2 * np.pi * t), -np.sin(2 * np.pi * t)], 1)
     np.testing.assert_allclose(s.at(t).numpy(), want, atol=1e-8)
-
-
-#: The seed fault's CCT [s]: ``clearing_windows(fault_scenario(seed_fault_case()), 1.2, 0.01)``
-#: brackets it as (0.7382 stable, 0.7383 unstable) (benchmarks/bench_cct.py prints it).
-SEED_CCT = 0.7382
 
 
 @pytest.mark.slow

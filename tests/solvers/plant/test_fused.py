@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from anchors import SEED_CCT
 from solvers import label_details, lyapunov_ellipsoid, seed_case
 from solvers.plant.case import Converter, Network, PlantCase
 from solvers.plant.engines import select_rhs
@@ -194,7 +195,7 @@ def test_a_fault_scenario_passes_its_engine_to_both_plants(monkeypatch):
     assert sc.post_fault._engine() == sc.post_fault.rhs_elementwise
     default = fault_scenario(seed_fault_case())
     assert default.fault_on.engine is None and isinstance(default.post_fault._engine(), FusedPlantRHS)
-    tc = [0.7382, 0.7383]  # either side of the seed CCT: the same edge with either engine
+    tc = [SEED_CCT, SEED_CCT + 1e-4]  # either side of the seed CCT: the same edge with either engine
     assert clearing_outcomes(sc, tc).stable.tolist() == clearing_outcomes(default, tc).stable.tolist() == [True, False]
 
 
