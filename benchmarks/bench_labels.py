@@ -5,8 +5,8 @@
                                       [--compiled] [--cores 2] [--profile compiled]
 
 * batch-size scaling: labels/s and peak memory for each of ``--sizes`` points in one call, with
-  the term-by-term right-hand side (``WPP_ROA_RHS=elementwise``), the fused one (default) and,
-  with ``--compiled``, the compiled engine (``WPP_ROA_RHS=compiled``: the integrator's loop compiled;
+  the term-by-term right-hand side (``PlantSystem(case, engine="elementwise")``), the fused one
+  (default) and, with ``--compiled``, the compiled engine (``engine="compiled"``: the integrator's loop compiled;
   its first call, compilation included, and the warm second call are both reported) side by side,
   each in a fresh worker process (``--threads`` torch threads) so that the peak RSS of each is
   its own;
@@ -44,10 +44,10 @@ from solvers.plant.model import PlantSystem
 from solvers.plant.reference import ReferencePlant
 
 
-def seed_points(n: int, seed: int):
-    """The seed case, its plant, its initial region and ``n`` uniform points of its domain."""
+def seed_points(n: int, seed: int, engine: str | None = None):
+    """The seed case, its plant (with ``engine``), its initial region and ``n`` uniform points of its domain."""
     case = seed_case()
-    system = PlantSystem(case)
+    system = PlantSystem(case, engine=engine)
     return case, system, lyapunov_ellipsoid(system), np.random.default_rng(seed).uniform(
         system.lower, system.upper, size=(n, system.dim))
 
@@ -99,10 +99,8 @@ def torchode_labels(system, ell, z, T, rtol, atol):
 
 
 def _worker(engine, n, threads, seed, rtol, atol, repeat, q):
-    import os
-    os.environ["WPP_ROA_RHS"] = engine
     torch.set_num_threads(threads)
-    case, system, ell, z = seed_points(n, seed)
+    case, system, ell, z = seed_points(n, seed, engine)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     times = []
     for _ in range(repeat):
@@ -154,9 +152,7 @@ def scaling(args) -> None:
     print()
 
 
-def _pool_worker_init(engine):
-    import os
-    os.environ["WPP_ROA_RHS"] = engine
+def _pool_worker_init():
     torch.set_num_threads(1)
 
 
@@ -165,13 +161,12 @@ def cores(args) -> None:
     from concurrent.futures import ProcessPoolExecutor
     import multiprocessing as mp
 
-    case, system, ell, z = seed_points(args.n, args.seed)
     k = args.cores
     print(f"{args.n} points on {k} worker processes (one torch thread each), {k} tasks")
     print(f"{'engine':>12s} {'first call [s]':>15s} {'warm [s]':>9s} {'warm labels/s':>14s}")
     for eng in ("fused", "compiled"):
-        with ProcessPoolExecutor(k, mp_context=mp.get_context("spawn"), initializer=_pool_worker_init,
-                                 initargs=(eng,)) as pool:
+        case, system, ell, z = seed_points(args.n, args.seed, eng)  # the workers run the plant's engine
+        with ProcessPoolExecutor(k, mp_context=mp.get_context("spawn"), initializer=_pool_worker_init) as pool:
             times = []
             for _ in range(2):
                 t = time.perf_counter()
@@ -185,14 +180,11 @@ def cores(args) -> None:
 
 def profile(args) -> None:
     """Where a warm labelling call spends its time: the operators by self CPU time (one thread)."""
-    import os
-
     from torch.profiler import ProfilerActivity
     from torch.profiler import profile as torch_profile
 
-    os.environ["WPP_ROA_RHS"] = args.profile
     torch.set_num_threads(1)
-    case, system, ell, z = seed_points(args.n, args.seed)
+    case, system, ell, z = seed_points(args.n, args.seed, args.profile)
     label_details(system, z[: min(args.n, 20000)], case.horizon, "tlroa", ellipsoid=ell, rtol=args.rtol, atol=args.atol)
     with torch_profile(activities=[ProfilerActivity.CPU]) as prof:
         t = time.perf_counter()
@@ -212,7 +204,7 @@ def main() -> None:
     ap.add_argument("--sizes", default="1000,10000,100000,1000000", help="batch sizes for the scaling table")
     ap.add_argument("--no-1m", action="store_true", help="skip the 1,000,000-point case")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per scaling worker")
-    ap.add_argument("--compiled", action="store_true", help="also time the compiled engine (WPP_ROA_RHS=compiled)")
+    ap.add_argument("--compiled", action="store_true", help="also time the compiled engine (engine='compiled')")
     ap.add_argument("--cores", type=int, default=0, help="also label --n points on this many worker processes")
     ap.add_argument("--no-scaling", action="store_true")
     ap.add_argument("--profile", default=None, metavar="ENGINE",

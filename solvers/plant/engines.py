@@ -3,7 +3,9 @@
 ``fused`` (default): :class:`solvers.plant.fused.FusedPlantRHS`, a few large tensor operations, eager.
 ``elementwise``: :meth:`solvers.plant.model.PlantSystem.rhs_elementwise`, the term-by-term form.
 ``compiled``: the fused form, with :func:`solvers.ode.integrator.integrate`'s loop body compiled
-(:mod:`solvers.plant.compiled`).  The environment variable ``WPP_ROA_RHS`` gives the default.
+(:mod:`solvers.plant.compiled`).  The environment variable ``WPP_ROA_RHS`` gives the default, read
+once, when a plant is built (:func:`resolve_engine`): a plant then keeps its engine, in this
+process and in the workers it is sent to.
 This module sits above both :mod:`solvers.plant.fused` and :mod:`solvers.plant.compiled`, so neither
 imports the other back.
 """
@@ -15,7 +17,7 @@ import os
 from .fused import _ENV, ENGINES, FusedPlantRHS, _warn_once
 from .compiled import CompiledStep, RowsPlantRHS
 
-__all__ = ["select_rhs", "ENGINES"]
+__all__ = ["select_rhs", "resolve_engine", "ENGINES"]
 
 
 class _Compiled(FusedPlantRHS):
@@ -40,6 +42,25 @@ class _Compiled(FusedPlantRHS):
         return self._kernels[tab.name]
 
 
+def resolve_engine(engine: str | None = None) -> str:
+    """The engine's name: ``engine`` where given, else the environment variable ``WPP_ROA_RHS``, else ``"fused"``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``engine``.  An unknown ``WPP_ROA_RHS`` warns once and gives ``"fused"``.
+    """
+    if engine is not None:
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES} (or None: WPP_ROA_RHS, else 'fused'), got {engine!r}")
+        return engine
+    eng = (os.environ.get(_ENV, "") or "fused").strip().lower()
+    if eng not in ENGINES:
+        _warn_once(f"engine:{eng}", f"{_ENV}={eng!r} is not one of {ENGINES}; using 'fused'")
+        eng = "fused"
+    return eng
+
+
 def select_rhs(system, engine: str | None = None):
     """The right-hand side callable ``f(t, x, stage)`` of a plant system.
 
@@ -47,14 +68,11 @@ def select_rhs(system, engine: str | None = None):
     ----------
     system : PlantSystem
     engine : {"fused", "elementwise", "compiled"}, optional
-        Default: the environment variable ``WPP_ROA_RHS``, else ``"fused"`` (eager, never compiles).
+        Default: :func:`resolve_engine` (``WPP_ROA_RHS``, else ``"fused"``: eager, never compiles).
         ``"compiled"``: the fused form, with :func:`solvers.ode.integrator.integrate`'s loop compiled
         (:mod:`solvers.plant.compiled`; single-stage systems, others step eagerly).
     """
-    eng = (engine or os.environ.get(_ENV, "") or "fused").strip().lower()
-    if eng not in ENGINES:
-        _warn_once(f"engine:{eng}", f"{_ENV}={eng!r} is not one of {ENGINES}; using 'fused'")
-        eng = "fused"
+    eng = resolve_engine(engine)
     if eng == "elementwise":
         return system.rhs_elementwise
     return _Compiled(system) if eng == "compiled" else FusedPlantRHS(system)

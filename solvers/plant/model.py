@@ -31,7 +31,7 @@ import torch
 
 from .case import Network, PlantCase
 from ..region.ellipsoid import quadratic_rows
-from .engines import ENGINES, select_rhs
+from .engines import resolve_engine, select_rhs
 from .algebra import _m, _s, _solve
 from ..ode.events import Event
 from ..ode.status import Outcome
@@ -117,8 +117,8 @@ class PlantSystem(ODESystem):
         duration.  Default: one stage with the case's network and operating currents.
     engine : {"fused", "elementwise", "compiled"}, optional
         How the right-hand side and the integrator's loop run (:mod:`solvers.plant.engines`; the same
-        labels, not the same speed).  Default: the environment variable ``WPP_ROA_RHS``, else
-        ``"fused"``.  Not part of the fingerprint.
+        labels, not the same speed).  Default: the environment variable ``WPP_ROA_RHS`` as the plant
+        is built, else ``"fused"``; :attr:`engine` holds the name.  Not part of the fingerprint.
     """
 
     #: A plant's labels need no orbit watch: its own events prove pole slips exactly, and its
@@ -128,9 +128,7 @@ class PlantSystem(ODESystem):
     recipe: dict | None = None
 
     def __init__(self, case: PlantCase, stages: Sequence[Stage] | None = None, *, engine: str | None = None) -> None:
-        if engine is not None and engine not in ENGINES:
-            raise ValueError(f"engine must be one of {ENGINES} (or None: WPP_ROA_RHS, else 'fused'), got {engine!r}")
-        self.engine = engine
+        self.engine = resolve_engine(engine)  # the default read now, once: the plant keeps it
         self.case = case
         n = case.n
         self.n = n

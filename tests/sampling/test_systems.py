@@ -12,7 +12,7 @@ def test_system_for_case_passes_the_engine(which, monkeypatch):
     system, ell = system_for_case(seed_fault_case(), which, engine="elementwise")
     assert system.engine == "elementwise" and system._engine() == system.rhs_elementwise
     default, _ = system_for_case(seed_fault_case(), which)
-    assert default.engine is None and default.fingerprint == system.fingerprint
+    assert default.engine == "fused" and default.fingerprint == system.fingerprint
     assert ell.level == seed_fault_case().level
 
 

@@ -87,17 +87,15 @@ def test_row_step_is_the_eager_step(tab, d):
 
 
 @pytest.mark.slow
-def test_compiled_engine_gives_the_eager_labels(monkeypatch):
+def test_compiled_engine_gives_the_eager_labels():
     """Compiled for real: the labels and statuses of the eager engine, times to region to 1e-8 s; then
     a call with other settings and a lone point, neither compiled anew."""
     case = seed_case()
     z = np.random.default_rng(21).uniform(PlantSystem(case).lower, PlantSystem(case).upper, size=(3000, 4))
-    monkeypatch.setenv("WPP_ROA_RHS", "fused")
-    eager_system = PlantSystem(case)
+    eager_system = PlantSystem(case, engine="fused")
     ell = lyapunov_ellipsoid(eager_system)
     ref = label_details(eager_system, z, case.horizon, "tlroa", ellipsoid=ell)
-    monkeypatch.setenv("WPP_ROA_RHS", "compiled")
-    system = PlantSystem(case)
+    system = PlantSystem(case, engine="compiled")
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
         got = label_details(system, z, case.horizon, "tlroa", ellipsoid=ell)
@@ -119,8 +117,7 @@ def test_compiled_engine_gives_the_eager_labels(monkeypatch):
     lone = label_details(system, z[:1], case.horizon, "tlroa", ellipsoid=ell)
     assert counters["stats"]["unique_graphs"] == graphs and not compiled._failed
     assert calls and min(calls) == 1
-    monkeypatch.setenv("WPP_ROA_RHS", "fused")
-    eager_system = PlantSystem(case)
+    eager_system = PlantSystem(case, engine="fused")
     np.testing.assert_array_equal(again.labels, label_details(eager_system, z[:500], 10.0, "roa", ellipsoid=ell,
                                                               rtol=1e-6, atol=1e-6).labels)
     assert lone.labels[0] == ref.labels[0]
@@ -156,8 +153,7 @@ def _both_loops(monkeypatch, name, z, t1, **kw):
     out = {}
     box = kw.pop("escape_box", None)
     for engine in ("fused", "compiled"):
-        monkeypatch.setenv("WPP_ROA_RHS", engine)
-        system = PlantSystem(SYSTEMS[name].case)
+        system = PlantSystem(SYSTEMS[name].case, engine=engine)
         if box is not None:
             system.escape_lower, system.escape_upper = box
         ell = lyapunov_ellipsoid(system)

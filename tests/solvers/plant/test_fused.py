@@ -158,8 +158,9 @@ def test_engine_switch(monkeypatch):
 
 
 def test_engine_is_a_parameter_of_the_plant(monkeypatch):
-    """PlantSystem(case, engine=...) wins over WPP_ROA_RHS, which stays the default; the same labels,
-    the same fingerprint, kept through pickling; an unknown engine is refused by name."""
+    """PlantSystem(case, engine=...) wins over WPP_ROA_RHS, which stays the default, read once as the
+    plant is built; the same labels, the same fingerprint, kept through pickling (a worker with
+    another WPP_ROA_RHS runs the plant's engine); an unknown engine is refused by name."""
     import pickle
 
     from solvers.ode.tableaux import DOPRI5
@@ -167,8 +168,9 @@ def test_engine_is_a_parameter_of_the_plant(monkeypatch):
     monkeypatch.setenv("WPP_ROA_RHS", "elementwise")
     explicit = PlantSystem(seed_case(), engine="fused")
     default = PlantSystem(seed_case())
+    monkeypatch.setenv("WPP_ROA_RHS", "compiled")  # read as the plant is built, not later
     assert isinstance(explicit._engine(), FusedPlantRHS)
-    assert default._engine() == default.rhs_elementwise
+    assert default.engine == "elementwise" and default._engine() == default.rhs_elementwise
     assert explicit.fingerprint == default.fingerprint
     ell = lyapunov_ellipsoid(explicit)
     z = np.random.default_rng(11).uniform(explicit.lower, explicit.upper, size=(2000, 4))
@@ -177,6 +179,8 @@ def test_engine_is_a_parameter_of_the_plant(monkeypatch):
     np.testing.assert_array_equal(a.status, b.status)
     back = pickle.loads(pickle.dumps(explicit))
     assert back.engine == "fused" and isinstance(back._engine(), FusedPlantRHS)
+    sent = pickle.loads(pickle.dumps(default))  # as a worker whose WPP_ROA_RHS says otherwise gets it
+    assert sent._engine() == sent.rhs_elementwise
     assert PlantSystem(seed_case(), engine="compiled").rk_loop(DOPRI5) is not None  # built, not yet compiled
     assert explicit.rk_loop(DOPRI5) is None
     with pytest.raises(ValueError, match=r"engine must be one of \('fused', 'elementwise', 'compiled'\) "
@@ -194,7 +198,7 @@ def test_a_fault_scenario_passes_its_engine_to_both_plants(monkeypatch):
     assert sc.fault_on.engine == sc.post_fault.engine == "elementwise"
     assert sc.post_fault._engine() == sc.post_fault.rhs_elementwise
     default = fault_scenario(seed_fault_case())
-    assert default.fault_on.engine is None and isinstance(default.post_fault._engine(), FusedPlantRHS)
+    assert default.fault_on.engine == "fused" and isinstance(default.post_fault._engine(), FusedPlantRHS)
     tc = [SEED_CCT, SEED_CCT + 1e-4]  # either side of the seed CCT: the same edge with either engine
     assert clearing_outcomes(sc, tc).stable.tolist() == clearing_outcomes(default, tc).stable.tolist() == [True, False]
 
@@ -210,17 +214,15 @@ def test_compiled_engine_falls_back_once_when_compilation_fails(monkeypatch):
 
     monkeypatch.setattr(compiled.torch, "compile", broken)
     monkeypatch.setattr(compiled, "_failed", [])
-    monkeypatch.setenv("WPP_ROA_RHS", "compiled")
-    system = PlantSystem(seed_case())
+    system = PlantSystem(seed_case(), engine="compiled")
     ell = lyapunov_ellipsoid(system)
     z = np.random.default_rng(3).uniform(system.lower, system.upper, size=(300, system.dim))
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
         a = label_details(system, z, 2.25, "tlroa", ellipsoid=ell)
-        b = label_details(PlantSystem(seed_case()), z, 2.25, "tlroa", ellipsoid=ell)  # not tried again
+        b = label_details(PlantSystem(seed_case(), engine="compiled"), z, 2.25, "tlroa", ellipsoid=ell)  # not again
     assert sum("Runge-Kutta step failed" in str(w.message) for w in rec) == 1
-    monkeypatch.setenv("WPP_ROA_RHS", "fused")
-    ref = label_details(PlantSystem(seed_case()), z, 2.25, "tlroa", ellipsoid=ell)
+    ref = label_details(PlantSystem(seed_case(), engine="fused"), z, 2.25, "tlroa", ellipsoid=ell)
     for got in (a, b):
         np.testing.assert_array_equal(got.labels, ref.labels)
         np.testing.assert_array_equal(got.time_to_region, ref.time_to_region)
