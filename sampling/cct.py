@@ -31,6 +31,7 @@ from solvers.faults.clearing import (
 from solvers.faults.scenario import FaultScenario, fault_scenario
 from solvers.faults.guided import GuidedResult, confirm_edges
 from solvers.ode.system import DTYPE
+from solvers.region.labels import DEFAULT_HORIZON
 
 __all__ = [
     "FaultOnSamples", "CCTEstimate", "GuidedResult", "CCTVerification", "fault_on_samples", "estimate_cct",
@@ -288,7 +289,7 @@ def train_post_fault(case, out=None, **options):
     sc = _scenario(case)
     plant_case = sc.case
     options.setdefault("kind", "roa")
-    options.setdefault("horizon", getattr(plant_case, "horizon", 2.25))
+    options.setdefault("horizon", getattr(plant_case, "horizon", DEFAULT_HORIZON))
     attrs = {"system": "post-fault", "case_name": sc.name, "case": sc.name}
     res = train_system(sc.post_fault, sc.ellipsoid, out=out, name=sc.name, store_attrs=attrs,
                        extra_metrics={"system": "post-fault"}, **options)

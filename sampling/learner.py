@@ -26,7 +26,7 @@ import torch
 from solvers import ODESystem, label_details, lyapunov_ellipsoid, reverse_time_tlroa
 from solvers.ode.checks import positive_int, positive_number
 from solvers.ode.status import numerical
-from solvers.region.labels import KINDS, ROA_HORIZON, along_times, label_horizon
+from solvers.region.labels import DEFAULT_HORIZON, KINDS, ROA_HORIZON, along_times, label_horizon
 from surrogate import StabilitySurrogate
 
 from .acquisition import acquisition_scores, select_diverse
@@ -130,7 +130,7 @@ class ActiveLearner:
         self,
         system: ODESystem,
         surrogate: StabilitySurrogate | None = None,
-        horizon: float = 2.25,
+        horizon: float = DEFAULT_HORIZON,
         kind: str = "tlroa",
         roa_horizon: float | None = None,
         seed: int = 0,

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from solvers.region.labels import DEFAULT_HORIZON
+
 from .defaults import (
     CONFIDENCE, DEFAULT_BUDGET, DEFAULT_KIND, MAX_FALSE_STABLE, ROUND_EPOCHS,
     TRAIN_BATCH_SIZE, TRAIN_HIDDEN, defaults_for, resolve_auto,
@@ -56,7 +58,7 @@ class TrainResult:
     files: list = field(default_factory=list)
 
 
-def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: float = 2.25,
+def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: float = DEFAULT_HORIZON,
                  roa_horizon: float | None = None,
                  budget: int = DEFAULT_BUDGET, batch_size: int | None = None, seed: int = 0,
                  baseline: bool = False, progress: bool = False, final_epochs: int | None = None,

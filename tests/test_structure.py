@@ -169,3 +169,46 @@ def test_a_long_function_would_be_found():
     body = "\n".join(f"    x{i} = {i}" for i in range(MAX_FUNCTION_LINES))
     assert _long_functions(f"def f():\n{body}\n", MAX_FUNCTION_LINES) == [f"f ({MAX_FUNCTION_LINES + 1} lines)"]
     assert _long_functions("def g():\n    return 1\n", MAX_FUNCTION_LINES) == []
+
+
+#: The label horizons' values [s] and their one home (solvers.region.labels.DEFAULT_HORIZON, ROA_HORIZON).
+HORIZONS = (2.25, 10.0)
+
+
+def _literal_horizons(source: str) -> list[str]:
+    """``name = value`` of every parameter or field whose name holds "horizon" and whose default is a
+    literal horizon (:data:`HORIZONS`), instead of the constant that is its home."""
+    out = []
+    for n in ast.walk(ast.parse(source)):
+        pairs = []
+        if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            a = n.args
+            pos = a.posonlyargs + a.args
+            pairs += list(zip(pos[len(pos) - len(a.defaults):], a.defaults))
+            pairs += [(k, d) for k, d in zip(a.kwonlyargs, a.kw_defaults) if d is not None]
+            pairs = [(k.arg, d) for k, d in pairs]
+        elif isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name) and n.value is not None:
+            pairs = [(n.target.id, n.value)]
+        elif isinstance(n, ast.Call) and getattr(n.func, "attr", None) in ("get", "setdefault") and len(n.args) == 2:
+            key = n.args[0]
+            if isinstance(key, ast.Constant) and isinstance(key.value, str):
+                pairs = [(key.value, n.args[1])]
+        out += [f"{k} = {d.value}" for k, d in pairs
+                if "horizon" in k and isinstance(d, ast.Constant) and d.value in HORIZONS]
+    return out
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_horizon_defaults_come_from_their_home(module):
+    if module == "solvers.region.labels":  # the home itself
+        return
+    found = _literal_horizons(MODULES[module].read_text())
+    assert not found, f"{module}: {', '.join(found)}: use solvers.region.labels.DEFAULT_HORIZON / ROA_HORIZON"
+
+
+def test_a_literal_horizon_would_be_found():
+    src = ("def f(x, horizon=2.25, *, roa_horizon: float = 10.0):\n    pass\n"
+           "class C:\n    horizon: float = 2.25\n"
+           "h = d.get('horizon', 2.25)\n")
+    assert _literal_horizons(src) == ["horizon = 2.25", "roa_horizon = 10.0", "horizon = 2.25", "horizon = 2.25"]
+    assert _literal_horizons("def f(horizon=DEFAULT_HORIZON, t_max=10.0):\n    pass\n") == []

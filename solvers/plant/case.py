@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..region.labels import DEFAULT_HORIZON
 from .parts import (  # the parts, re-exported: a case's fields are read from here
     CONVERTER_KINDS, DEFAULT_FRT_GAIN, CaseError, Converter, Fault, Network, _array, _check_current,
     _check_partial, _finite, _positive, _unknown, fault_on_network, is_description, partial_fault,
@@ -68,7 +69,7 @@ class PlantCase:
     network: Network
     converters: tuple[Converter, ...]
     level: float = 1e-3
-    horizon: float = 2.25
+    horizon: float = DEFAULT_HORIZON
     theta_halfwidth: float = 2 * math.pi
     w_fraction: float = 0.95
     fault: Fault | None = None
@@ -232,7 +233,7 @@ class PlantCase:
             network=network,
             converters=tuple(converters),
             level=an.get("level", 1e-3),
-            horizon=an.get("horizon", 2.25),
+            horizon=an.get("horizon", DEFAULT_HORIZON),
             theta_halfwidth=an.get("theta_halfwidth", 2 * math.pi),
             w_fraction=an.get("w_fraction", 0.95),
             fault=fault,

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..ode.checks import positive_int, positive_number
 from .ellipsoid import Ellipsoid, lyapunov_ellipsoid
+from .labels import DEFAULT_HORIZON
 from ..ode.integrator import integrate
 from ..ode.parallel import DEFAULT_RETRIES, run_batches
 from ..ode.status import Status
@@ -83,7 +84,7 @@ class TLRoAResult:
 
 def reverse_time_tlroa(
     system: ODESystem,
-    horizon: float = 2.25,
+    horizon: float = DEFAULT_HORIZON,
     n_initial: int = 1000,
     *,
     initial=None,
