@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from solvers import resolve_case
 from solvers.ode.status import numerical
+from solvers.region.labels import KINDS
 from solvers.region.labels import label_horizon as horizon_of
 from surrogate import StabilitySurrogate
 
@@ -12,12 +16,80 @@ from .defaults import CONFIDENCE, MAX_FALSE_STABLE, defaults_for, resolve_auto
 from .evaluation import error_rates
 from .screening import add_screen
 from .state import SOURCES
-from .store import StoredLabels, StoreError, answers
+from .store import LabelStore, StoredLabels, StoreError, answers
+from .systems import SYSTEMS, system_for_case
 
-__all__ = ["TRAINING_SOURCES", "fit_from_store", "label_rows"]
+__all__ = ["TRAINING_SOURCES", "fit_from_store", "label_rows", "StoreRun", "open_store_run"]
 
 #: Sources whose rows are training data (validation, test and baseline rows are held out).
 TRAINING_SOURCES = tuple(SOURCES)  # the learner's training sources
+
+
+@dataclass(frozen=True)
+class StoreRun:
+    """A stored run with the system its rows were labelled with (rebuilt, its fingerprint checked).
+
+    Attributes
+    ----------
+    store : LabelStore
+        The run, open for reading.
+    name : str
+    case : PlantCase
+    system_name : str
+        Which system of the case (:data:`solvers.SYSTEMS`).
+    system : PlantSystem
+    kind : str
+        The run's label kind (:data:`solvers.region.labels.KINDS`).
+    horizon : float
+        Its TLRoA horizon [s].
+    """
+
+    store: LabelStore
+    name: str
+    case: object
+    system_name: str
+    system: object
+    kind: str
+    horizon: float
+
+
+def open_store_run(path, run: str | None = None, case: str | None = None) -> StoreRun:
+    """The run ``run`` of the store at ``path`` (default its only run) with its system.
+
+    Parameters
+    ----------
+    path : path
+        A labelled-data store (:class:`sampling.store.LabelStore`).
+    run : str, optional
+        The run's name; needed where the store holds several.
+    case : str, optional
+        ``"seed"`` or a case TOML (default the case the run records).
+
+    Raises
+    ------
+    ValueError
+        Where the run is not named but the store holds several (or none), where it records an
+        unknown system or label kind, or where the case gives another fingerprint than the run's.
+    """
+    runs = LabelStore.runs(path)
+    if run is None:
+        if len(runs) != 1:
+            raise ValueError(f"store {path} holds {len(runs)} runs ({', '.join(runs) or 'none'}); name one with --run")
+        run = runs[0]
+    st = LabelStore(path, run, mode="r")
+    attrs = st.attrs
+    plant_case = resolve_case(case if case is not None else attrs.get("case", "seed"))
+    which = attrs.get("system", "pre-fault")
+    if which not in SYSTEMS:
+        raise ValueError(f"store run {run!r} records system {which!r}, not one of {SYSTEMS}")
+    system, _ = system_for_case(plant_case, which)
+    if system.fingerprint != attrs.get("fingerprint"):
+        raise ValueError(f"case {plant_case.name!r} ({which}) has fingerprint {system.fingerprint}, the store's run "
+                         f"{run!r} {attrs.get('fingerprint')}: pass the case it was labelled with (--case)")
+    kind = attrs.get("kind", "tlroa")
+    if kind not in KINDS:
+        raise ValueError(f"store run {run!r} records label kind {kind!r}, not one of {KINDS}")
+    return StoreRun(st, run, plant_case, which, system, kind, float(attrs.get("horizon", plant_case.horizon)))
 
 
 def label_rows(data: StoredLabels, kind: str, label_horizon: float) -> np.ndarray:

@@ -24,6 +24,7 @@ from .defaults import (
     CONFIDENCE, DEFAULT_BUDGET, DEFAULT_KIND, MAX_FALSE_STABLE, ROUND_EPOCHS,
     TRAIN_BATCH_SIZE, TRAIN_HIDDEN, defaults_for, resolve_auto,
 )
+from .report import summary_lines
 
 __all__ = ["TrainResult", "train_system", "train_case", "VERIFY_MAX_ERROR", "TEST_POINTS"]
 
@@ -56,6 +57,10 @@ class TrainResult:
     system: object
     ellipsoid: object
     files: list = field(default_factory=list)
+
+    def summary(self) -> str:
+        """The run in a few lines, as ``roa train`` prints it (:func:`sampling.report.summary_lines`)."""
+        return "\n".join(summary_lines(self.metrics, self.history, self.files))
 
 
 def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: float = DEFAULT_HORIZON,

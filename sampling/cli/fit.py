@@ -9,7 +9,7 @@ system, "none" none, a duration S [s] at most the label horizon of the run's lab
 from __future__ import annotations
 
 from ..defaults import FINAL_EPOCHS, LOOKAHEAD
-from .common import CLIError, output_dir, positive_int
+from .common import output_dir, positive_int
 from .train import lookahead_option, lookahead_within
 
 __all__ = ["add_parser", "run"]
@@ -17,48 +17,24 @@ __all__ = ["add_parser", "run"]
 
 def run(args) -> int:
     """Run ``roa fit``; returns the exit status 0."""
-    from solvers import resolve_case
-    from solvers.region.labels import KINDS, label_horizon
+    from solvers.region.labels import label_horizon
     from surrogate.files import atomic_write_json
 
-    from ..defaults import SYSTEMS
-    from ..systems import system_for_case
-    from ..refit import fit_from_store
-    from ..store import LabelStore
+    from ..refit import fit_from_store, open_store_run
 
     epochs = positive_int("--epochs", args.epochs)
     lookahead = lookahead_option(args.lookahead)
-    root = LabelStore.runs(args.store)
-    if args.run is None:
-        if len(root) != 1:
-            raise CLIError(f"store {args.store} holds {len(root)} runs ({', '.join(root) or 'none'}); name one with --run")
-        run_name = root[0]
-    else:
-        run_name = args.run
-    st = LabelStore(args.store, run_name, mode="r")
-    attrs = st.attrs
-    case = resolve_case(args.case if args.case is not None else attrs.get("case", "seed"))
-    which = attrs.get("system", "pre-fault")
-    if which not in SYSTEMS:
-        raise CLIError(f"store run {run_name!r} records system {which!r}, not one of {SYSTEMS}")
-    system, _ = system_for_case(case, which)
-    if system.fingerprint != attrs.get("fingerprint"):
-        raise CLIError(f"case {case.name!r} ({which}) has fingerprint {system.fingerprint}, "
-                       f"the store's run {run_name!r} "
-                       f"{attrs.get('fingerprint')}: pass the case it was labelled with (--case)")
-    kind = attrs.get("kind", "tlroa")
-    if kind not in KINDS:
-        raise CLIError(f"store run {run_name!r} records label kind {kind!r}, not one of {KINDS}")
-    horizon = float(attrs.get("horizon", case.horizon))
+    r = open_store_run(args.store, args.run, args.case)
+    kind, horizon = r.kind, r.horizon
     t = label_horizon(kind, horizon)
     lookahead_within(lookahead, t, f"the label horizon ({t:g} s, the run's {kind} labels)")
     out = output_dir(args.out)
-    model, summary = fit_from_store(st.read(), system, kind=kind, horizon=horizon, seed=args.seed, epochs=epochs,
-                                    lookahead=lookahead)
+    model, summary = fit_from_store(r.store.read(), r.system, kind=kind, horizon=horizon, seed=args.seed,
+                                    epochs=epochs, lookahead=lookahead)
     model.save(out / "model.pt")
-    atomic_write_json(out / "metrics.json", {"store": str(args.store), "run": run_name, "case": case.name,
-                                              "system": which, "fingerprint": system.fingerprint, "kind": kind,
-                                              "horizon_s": horizon,
+    atomic_write_json(out / "metrics.json", {"store": str(args.store), "run": r.name, "case": r.case.name,
+                                              "system": r.system_name, "fingerprint": r.system.fingerprint,
+                                              "kind": kind, "horizon_s": horizon,
                                               "lookahead_s": None if model.lookahead_ is None else model.lookahead_[0],
                                               **summary})
     msg = f"fitted on {summary['training_rows']} stored labels ({summary['stable']} stable)"

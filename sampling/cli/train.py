@@ -80,52 +80,7 @@ def run(args) -> int:
             executor=ex, store=args.store, run_name=args.run, engine=args.engine, along=along,
             replay=args.replay, lookahead=lookahead, screen=not args.no_screen,
         )
-    metrics, history, tm = res.metrics, res.history, res.metrics["test"]
-    cal_threshold, margin = metrics["threshold"]["threshold"], metrics["verify_margin"]
-    elapsed = metrics["seconds"]
-    u, b = tm["uniform"]["at_0.5"], tm["band"]["at_0.5"]
-    print(f"case {case.name}: {metrics['labels_used']} labels in {metrics['rounds']} rounds ({history.stopped})"
-          + (f"; {metrics['training_points']} training points with the states the runs passed at "
-             f"{', '.join(f'{1e3 * a:g}' for a in metrics['along_s'])} ms" if metrics["along_s"] else ""))
-    if metrics["label_outcomes"]:
-        print("forward runs (training and validation): "
-              + ", ".join(f"{k:,} {name}" for name, k in metrics["label_outcomes"].items()))
-    if metrics["undecided_labels"]:
-        print(f"{metrics['undecided_labels']} labels not decided (their runs ended for a numerical reason: the step "
-              "limit, a failed step) were left out of training")
-    print(f"test accuracy  uniform {100 * u['accuracy']:.2f} %  (n = {u['n']}),  "
-          f"band {100 * b['accuracy']:.2f} %  (n = {b['n']}, half-width {tm['band_width']:g} of the domain)")
-    print(f"false-stable / false-unstable at 0.5: uniform {u['false_stable_rate']:.4f} / {u['false_unstable_rate']:.4f}, "
-          f"band {b['false_stable_rate']:.4f} / {b['false_unstable_rate']:.4f}")
-    if "at_threshold" in tm["uniform"]:
-        uc, bc = tm["uniform"]["at_threshold"], tm["band"]["at_threshold"]
-        held = f"with {100 * args.confidence:g} % confidence" if args.confidence else "on validation points"
-        if cal_threshold > 1:
-            print(f"no threshold in [0, 1] keeps the false-stable rate <= {args.max_false_stable:g} {held}: the model "
-                  "calls nothing stable (its threshold is stored just above 1); train longer or allow a larger "
-                  "--max-false-stable")
-        print(f"conservative threshold {cal_threshold:.3f} (false-stable <= {args.max_false_stable:g} {held}, "
-              f"on uniform and on band points): "
-              f"accuracy uniform {100 * uc['accuracy']:.2f} %, band {100 * bc['accuracy']:.2f} %; "
-              f"false-stable uniform {uc['false_stable_rate']:.4f}, band {bc['false_stable_rate']:.4f}")
-        print(f"false-stable rate at the threshold, 95 % upper bound (Clopper-Pearson): "
-              f"uniform {100 * uc['false_stable_upper_95']:.3f} % ({uc['n_false_stable']} of {uc['n_unstable']}), "
-              f"band {100 * bc['false_stable_upper_95']:.3f} % ({bc['n_false_stable']} of {bc['n_unstable']})")
-    if "verified" in tm["band"]:
-        uv, bv = tm["uniform"]["verified"], tm["band"]["verified"]
-        print(f"verified queries (solver where {cal_threshold - margin[0]:.3g} < p < {cal_threshold + margin[1]:.3g}): "
-              f"band accuracy {100 * bv['accuracy']:.2f} % with "
-              f"{100 * bv['fraction_verified']:.1f} % sent to the solver, uniform {100 * uv['accuracy']:.2f} % "
-              f"with {100 * uv['fraction_verified']:.2f} %")
-    if "screened" in tm["uniform"]:
-        print(f"screen (a network on the point itself, {metrics['phase_seconds']['screen']:.0f} s): answers for the "
-              f"model on {100 * tm['uniform']['screened']:.1f} % of uniform and {100 * tm['band']['screened']:.1f} % "
-              "of band test points")
-    if history.baseline:
-        bl = history.baseline[-1]
-        print(f"uniform baseline at {bl['labels_used']} labels: validation band accuracy "
-              f"{100 * bl['val_band']['accuracy']:.2f} %  (active learning {100 * history.rounds[-1]['val_band']['accuracy']:.2f} %)")
-    print(f"{elapsed:.0f} s; wrote {out / 'model.pt'}, metrics.json, learning_curve.png, labelled_points.png")
+    print(res.summary())
     return 0
 
 
