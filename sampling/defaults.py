@@ -57,7 +57,7 @@ HIGH_DIM_FINAL_EPOCHS = 40
 
 
 #: The surrogate reads each point as the system's state after this look ahead [s]
-#: (``StabilitySurrogate``'s ``lookahead``, 20 RK4 steps), where the system has one stage.
+#: (``StabilitySurrogate``'s ``lookahead``, 20 RK4 steps), through a staged system's switches too.
 #: Seed case (``benchmarks/bench_dimension.py --roa-train --dims 4``): band accuracy 97.75 % in 98 s
 #: without it, 99.95 % in 46 s with it (patience stops the run at 7,580 labels).
 LOOKAHEAD = 0.3
@@ -90,8 +90,8 @@ def defaults_for(system) -> dict:
     """``roa train``'s settings that depend on the system: ``batch_size``, ``final_epochs``, ``along``,
     ``lookahead``, ``n_val_band``, ``patience``, ``screen_fit``.
 
-    :data:`LOOKAHEAD` where the system has one stage (the look ahead follows one smooth flow), else
-    none.
+    :data:`LOOKAHEAD` for every system (a staged one's look ahead crosses its switches as the
+    integrator does: :meth:`solvers.ODESystem.lookahead_state`).
     Below dimension :data:`HIGH_DIM`: :data:`DEFAULT_BATCH`, :data:`FINAL_EPOCHS`, no along labels,
     :data:`VAL_BAND` band validation points and :data:`PATIENCE` (the seed case's figures).  From it
     on: :data:`HIGH_DIM_BATCH`, :data:`HIGH_DIM_FINAL_EPOCHS`, :data:`HIGH_DIM_VAL_BAND`, no
@@ -101,7 +101,7 @@ def defaults_for(system) -> dict:
     the look ahead: ``benchmarks/bench_dimension.py --roa-train``.
     """
     one_stage = int(getattr(system, "n_stages", 1)) == 1
-    lookahead = LOOKAHEAD if one_stage else None
+    lookahead = LOOKAHEAD
     if system.dim < HIGH_DIM:
         return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": lookahead,
                 "n_val_band": VAL_BAND, "patience": PATIENCE, "screen_fit": SCREEN_FIT}

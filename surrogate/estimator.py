@@ -104,7 +104,8 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
         (``system.lookahead_state``: ``lookahead_steps`` fixed RK4 steps, no events).  The region's
         boundary is invariant under the flow and states on its two sides draw apart, so a short look
         ahead widens a thin, curved boundary (d = 8: benchmarks/README.md).  Needs the system (also to
-        load the model: ``load(path, system=...)``), one stage, no ``periodic``.  None: the point.
+        load the model: ``load(path, system=...)``), no ``periodic``; a staged system's look ahead
+        crosses its switches.  None: the point.
     out_of_domain : {"warn", "raise", "ignore"}
         What to do with points outside the domain box, in :meth:`fit` and in queries (overridable
         per call): warn with the count (:class:`OutOfDomainWarning`), raise ``ValueError``, or

@@ -122,8 +122,6 @@ API = [
     ("surrogate lookahead without system", lambda tmp, mf: StabilitySurrogate(
         lower=[-1, -1], upper=[1, 1], lookahead=0.3).fit(np.zeros((2, 2)), [True, False]), ValueError,
      "lookahead needs the system whose flow it follows"),
-    ("lookahead of a staged system", lambda tmp, mf: solvers.fault_scenario(solvers.seed_fault_case()).post_fault
-     .lookahead_state(np.zeros((1, 4)), 0.3, 20), ValueError, "a lookahead needs a system of one stage"),
     ("lookahead duration negative", lambda tmp, mf: solvers.seed_system().lookahead_state(np.zeros((1, 4)), -0.3, 20),
      ValueError, "lookahead duration [s] must be positive, got -0.3"),
     ("lookahead steps 2.5", lambda tmp, mf: solvers.seed_system().lookahead_state(np.zeros((1, 4)), 0.3, 2.5),
@@ -436,7 +434,7 @@ def test_cli_bad_input(name, argv, fragment, tmp_path, model_file):
 
 @pytest.mark.parametrize("value, seconds", [("none", None), ("auto", 0.3), ("0.5", 0.5)])
 def test_fit_lookahead_values(tmp_path, value, seconds):
-    """``roa fit --lookahead``: none, auto (roa train's 0.3 s for a system of one stage) or a duration, recorded."""
+    """``roa fit --lookahead``: none, auto (roa train's 0.3 s) or a duration, recorded."""
     rc, _, err = run_main(["fit", _store(tmp_path), "--lookahead", value, "--epochs", "1", "--out", tmp_path / "m"])
     assert rc == 0, err
     assert json.loads((tmp_path / "m" / "metrics.json").read_text())["lookahead_s"] == seconds

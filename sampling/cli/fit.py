@@ -56,7 +56,7 @@ def add_parser(subparsers):
     f.add_argument("--epochs", type=int, default=FINAL_EPOCHS)
     f.add_argument("--lookahead", default="auto", metavar="S",
                    help="the model reads each point as the state S seconds after it, S at most the label horizon "
-                        f"('none': the point; default 'auto': {LOOKAHEAD} s where the system has one stage, as roa train)")
+                        f"('none': the point; default 'auto': {LOOKAHEAD} s, as roa train)")
     f.add_argument("--out", required=True, help="output directory")
     f.set_defaults(func=run)
     return f

@@ -180,7 +180,7 @@ def add_parser(subparsers):
     tr.add_argument("--lookahead", default="auto", metavar="S",
                     help="the surrogate reads each point as the plant's state S seconds after it, S at most the label "
                          "horizon ('none': the point; "
-                         f"default 'auto': {LOOKAHEAD} s where the system has one stage)")
+                         f"default 'auto': {LOOKAHEAD} s)")
     tr.add_argument("--no-screen", action="store_true",
                     help="no screen: every query pays the look ahead (the screen, a network on the point itself "
                          "distilled from the model, answers for it where it is sure; a few seconds to train)")

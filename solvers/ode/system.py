@@ -517,13 +517,16 @@ class ODESystem:
             return forward_ad.unpack_dual(out).tangent
 
     def lookahead_state(self, z: torch.Tensor, duration: float, steps: int) -> torch.Tensor:
-        """The integration state after ``duration`` [s] of the flow from each row of ``z``.
+        """The integration state after ``duration`` [s] of the flow from each row of ``z``, started at t = 0.
 
-        ``steps`` classical RK4 steps (:data:`~solvers.ode.tableaux.RK4`) of equal size from t = 0, with no error control, events,
-        escape box or switches: a fixed, smooth map of the point, cheap enough to be a
-        surrogate's input features (``surrogate.StabilitySurrogate``'s ``lookahead``), not a
-        simulation (:func:`~solvers.ode.integrator.integrate` is that).  A row whose flow overflows
-        comes back non-finite; a system of several stages is refused.
+        Classical RK4 steps (:data:`~solvers.ode.tableaux.RK4`) of equal size within each stage, with
+        no error control, events or escape box: a fixed, smooth map of the point within each stage,
+        cheap enough to be a surrogate's input features (``surrogate.StabilitySurrogate``'s
+        ``lookahead``), not a simulation (:func:`~solvers.ode.integrator.integrate` is that).  A
+        staged system's switch instants before ``duration`` cut the look ahead into segments: the
+        steps land on each switch, and the state crosses it through :meth:`jump`, as the
+        integrator's does (one at ``duration`` itself too).  A row whose flow overflows comes back
+        non-finite.
 
         Parameters
         ----------
@@ -532,28 +535,38 @@ class ODESystem:
         duration : float
             How far to look ahead [s], > 0.
         steps : int
-            RK4 steps, >= 1.
+            RK4 steps, >= 1: all of them in a system of one stage; a staged system's segments share
+            them by length, at least one each.
 
         Returns
         -------
         torch.Tensor, shape (batch, state_dim), float64
         """
-        if int(self.n_stages) != 1:
-            raise ValueError(f"a lookahead needs a system of one stage; {self.name!r} has {self.n_stages}")
         duration = positive_number("lookahead duration [s]", duration)
         steps = positive_int("lookahead steps", steps)
         z = torch.as_tensor(z, dtype=DTYPE)
+        ends = [float(s) for s in self.switch_times if s < duration] + [duration]
         st = torch.zeros(z.shape[0], dtype=torch.long)
         t = torch.zeros(z.shape[0], dtype=DTYPE)
-        h = torch.full_like(t, duration / steps)
         x = self.to_state(z, t, st)
+        start = 0.0
+        for k, end in enumerate(ends):
+            if k:
+                new = torch.full_like(st, k)
+                x, st = self.jump(x, t, st, new), new
+            m = max(1, round(steps * (end - start) / duration))
+            h = torch.full_like(t, (end - start) / m)
 
-        def f(tt, xx):
-            return self.rhs(tt, xx, st)
+            def f(tt, xx, st=st):
+                return self.rhs(tt, xx, st)
 
-        for _ in range(steps):
-            x = rk_step(RK4, f, t, x, h, f(t, x))[0]
-            t = t + h
+            for i in range(m):
+                x = rk_step(RK4, f, t, x, h, f(t, x))[0]
+                t = t + h
+            t = torch.full_like(t, end)  # on the switch, not a sum of steps away from it
+            start = end
+        if duration in self.switch_times:  # ends on a switch: the state after it, as the integrator's
+            x = self.jump(x, t, st, st + 1)
         return x
 
     def jacobian(self, z=None) -> np.ndarray:

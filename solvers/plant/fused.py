@@ -166,6 +166,12 @@ class FusedPlantRHS:
                 G = G.addcmul_(t - self.t_ref[0], torch.mm(C1T, F))
             return G
         Bn = F.shape[1]
+        k = int(stage[0]) if Bn else 0
+        if bool((stage == k).all()):  # every sample in one stage (a look ahead, most batches): its rows alone
+            G = torch.mm(C0T[k * p:(k + 1) * p], F)
+            if self.ramps:
+                G = G.addcmul_(t - self.t_ref[k], torch.mm(C1T[k * p:(k + 1) * p], F))
+            return G
         G = torch.mm(C0T, F).view(self.K, p, Bn)
         if self.ramps:
             dt = t - self.t_ref.index_select(0, stage)

@@ -29,8 +29,8 @@ def test_an_out_in_use_is_refused(tmp_path):
 def test_settings_that_depend_on_the_dimension():
     """Below dimension 6 the seed case's settings; from 6 on fewer, larger rounds, a shorter last fit and,
     up to 10, the along labels, which a system of several stages does not get (its later states are no
-    starts), and no patience: the budget ends the run.  The look ahead at every dimension, but not for
-    several stages."""
+    starts), and no patience: the budget ends the run.  The look ahead at every dimension, for several
+    stages too."""
     import math
 
     from sampling.defaults import (
@@ -41,7 +41,7 @@ def test_settings_that_depend_on_the_dimension():
     seed = defaults_for(solvers.seed_system())
     assert seed == {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": LOOKAHEAD,
                     "n_val_band": VAL_BAND, "patience": PATIENCE, "screen_fit": SCREEN_FIT}
-    assert defaults_for(SimpleNamespace(dim=2, n_stages=3))["lookahead"] is None
+    assert defaults_for(SimpleNamespace(dim=2, n_stages=3))["lookahead"] == LOOKAHEAD
     six = solvers.ODESystem(lambda t, x: -x, 6, [0.0] * 6, [-1.0] * 6, [1.0] * 6)
     high = {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS, "along": ALONG_TIMES,
             "lookahead": LOOKAHEAD, "n_val_band": HIGH_DIM_VAL_BAND, "patience": None, "screen_fit": HIGH_DIM_SCREEN_FIT}
@@ -52,5 +52,5 @@ def test_settings_that_depend_on_the_dimension():
     assert defaults_for(twelve) == {**high, "along": ()}
     staged = SimpleNamespace(dim=8, n_stages=2)
     assert defaults_for(staged)["along"] == () and defaults_for(staged)["batch_size"] == HIGH_DIM_BATCH
-    assert defaults_for(staged)["lookahead"] is None
+    assert defaults_for(staged)["lookahead"] == LOOKAHEAD
     assert all(0 < a <= 0.15 and math.isfinite(a) for a in ALONG_TIMES)

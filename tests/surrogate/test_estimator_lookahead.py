@@ -103,9 +103,16 @@ def test_a_lookahead_without_a_system_is_refused(plant, data):
         StabilitySurrogate(lower=plant.lower, upper=plant.upper, lookahead=0.3, epochs=1).fit(*data)
 
 
-def test_a_staged_system_has_no_lookahead():
+def test_a_staged_system_reads_its_points_through_its_switch(tmp_path):
+    """The post-fault plant (the ramp, then the constant stage at 0.5 s): a look ahead past the switch is
+    the model's input, saved and loaded with the plant."""
     post = solvers.fault_scenario(solvers.seed_fault_case()).post_fault
-    if post.n_stages == 1:
-        pytest.skip("the seed fault's post-fault plant has one stage")
-    with pytest.raises(ValueError, match="a lookahead needs a system of one stage"):
-        post.lookahead_state(torch.as_tensor(post.z0[None]), 0.3, 20)
+    assert post.n_stages == 2 and post.switch_times == (0.5,)
+    z = post.lower + (post.upper - post.lower) * np.random.default_rng(1).random((300, 4))
+    y = solvers.label(post, z, kind="roa")
+    m = StabilitySurrogate(post, kind="roa", lookahead=0.8, hidden=(8,), n_members=2, epochs=3,
+                           out_of_domain="ignore").fit(z, y)
+    assert m.lookahead_ == (0.8, m.lookahead_steps) and np.isfinite(m.predict_proba(z)).all()
+    m.save(tmp_path / "m.pt")
+    back = StabilitySurrogate.load(tmp_path / "m.pt", system=post)
+    np.testing.assert_array_equal(back.predict_proba(z), m.predict_proba(z))

@@ -336,3 +336,26 @@ def test_a_plant_is_built_again_from_its_recipe():
         system_from_recipe({"system": "fault-on", "case": case.to_dict()})
     with pytest.raises(CaseError, match="a plant recipe must be"):
         system_from_recipe({"system": "pre-fault"})
+
+
+def test_the_look_ahead_crosses_the_post_fault_switch_as_the_integrator_does():
+    """The post-fault plant's look ahead through its ramp and across the switch to the constant stage
+    (at 0.5 s) equals the tightly integrated state at that time, before, on and after the switch."""
+    post = post_fault_system(seed_case())
+    assert post.switch_times == (0.5,)
+    z0 = torch.as_tensor(post.z0)
+    z = z0 + torch.as_tensor(np.random.default_rng(5).uniform(-1, 1, (40, 4))) * torch.tensor([1.0, 5.0, 1.0, 5.0])
+    for d in (0.3, 0.5, 0.8):
+        ref = integrate(post, z, 0.0, d, rtol=1e-11, atol=1e-11, escape=False)
+        assert (ref.status == 0).all()
+        got = post.to_z(post.lookahead_state(z, d, 1600))
+        torch.testing.assert_close(got, ref.z, rtol=0, atol=1e-7)
+    # the steps are shared by the segments' lengths, at least one each; one stage takes them all
+    calls = []
+    real = post.rhs
+    post.rhs = lambda t, x, st: (calls.append(int(st[0])), real(t, x, st))[1]
+    try:
+        post.lookahead_state(z[:2], 0.8, 8)
+    finally:
+        del post.rhs
+    assert calls == [0] * 20 + [1] * 12  # 5 RK4 steps of the ramp, 3 after the switch
