@@ -2,6 +2,8 @@
 
 from solvers.faults.scenario import SYSTEMS as _SYSTEMS
 
+from .evaluation import BAND_CROSSINGS
+
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "TRAIN_BATCH_SIZE", "ROUND_EPOCHS", "FINAL_EPOCHS",
            "SYSTEMS", "DEFAULT_KIND", "MAX_FALSE_STABLE", "CONFIDENCE", "ALONG_TIMES", "HIGH_DIM", "ALONG_MAX_DIM",
            "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "LOOKAHEAD", "PATIENCE", "VAL_BAND", "HIGH_DIM_VAL_BAND", "defaults_for", "resolve_auto"]
@@ -86,9 +88,18 @@ SCREEN_FIT = 4000
 HIGH_DIM_SCREEN_FIT = 10_000
 
 
+#: Fresh reverse-time runs per round whose stable states join the acquisition pool from
+#: :data:`HIGH_DIM` on (``ActiveLearner``'s ``reverse_pool``): at d = 12 the stable set is 0.4 % of
+#: the box, and a uniform pool of 20,000 points holds about 80 stable ones.
+HIGH_DIM_REVERSE_POOL = 1000
+
+
 def defaults_for(system) -> dict:
     """``roa train``'s settings that depend on the system: ``batch_size``, ``final_epochs``, ``along``,
-    ``lookahead``, ``n_val_band``, ``patience``, ``screen_fit``.
+    ``lookahead``, ``n_val_band``, ``patience``, ``screen_fit``, ``band_crossings``.
+
+    :data:`~sampling.evaluation.BAND_CROSSINGS` crossings in the validation and test bands at
+    every dimension.
 
     :data:`LOOKAHEAD` for every system (a staged one's look ahead crosses its switches as the
     integrator does: :meth:`solvers.ODESystem.lookahead_state`).
@@ -104,11 +115,13 @@ def defaults_for(system) -> dict:
     lookahead = LOOKAHEAD
     if system.dim < HIGH_DIM:
         return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": lookahead,
-                "n_val_band": VAL_BAND, "patience": PATIENCE, "screen_fit": SCREEN_FIT}
+                "n_val_band": VAL_BAND, "patience": PATIENCE, "screen_fit": SCREEN_FIT, "band_crossings": BAND_CROSSINGS,
+                "reverse_pool": 0}
     along = one_stage and system.dim <= ALONG_MAX_DIM
     return {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS,
             "along": ALONG_TIMES if along else (), "lookahead": lookahead, "n_val_band": HIGH_DIM_VAL_BAND,
-            "patience": None, "screen_fit": HIGH_DIM_SCREEN_FIT}
+            "patience": None, "screen_fit": HIGH_DIM_SCREEN_FIT, "band_crossings": BAND_CROSSINGS,
+            "reverse_pool": HIGH_DIM_REVERSE_POOL}
 
 
 def resolve_auto(value, default):

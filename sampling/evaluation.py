@@ -2,7 +2,11 @@
 
 * uniform: fresh uniform points of the domain;
 * band: points within a thin band around the boundary, found by bisecting between nearby stable
-  and unstable points and spreading points along each bracketing segment.
+  and unstable points and spreading points along each bracketing segment.  Where the stable set is
+  a small share of the box (0.4 % at d = 12), uniform draws hold few stable points and a band on
+  them alone spreads around a few dozen places of the boundary: :func:`reverse_time_ends` gives
+  stable states from the whole stable set (fresh reverse-time runs), so that a band's crossings
+  cover the boundary (``roa train``: :data:`BAND_CROSSINGS` of them).
 """
 
 from __future__ import annotations
@@ -13,10 +17,14 @@ import numpy as np
 
 from .pools import bisect_boundary, uniform_points
 
-__all__ = ["TestSet", "uniform_test_set", "band_test_set", "error_rates", "evaluate", "BAND_WIDTH"]
+__all__ = ["TestSet", "uniform_test_set", "band_test_set", "reverse_time_ends", "error_rates", "evaluate",
+           "BAND_WIDTH", "BAND_CROSSINGS"]
 
 #: Half-width of the boundary band as a fraction of each domain width [-].
 BAND_WIDTH = 0.02
+#: Distinct crossings ``roa train``'s validation and test bands spread around, each from a stable
+#: state of its own (uniform draws and :func:`reverse_time_ends`).
+BAND_CROSSINGS = 1000
 
 
 @dataclass(frozen=True)
@@ -53,13 +61,23 @@ def uniform_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator) -
 
 
 def band_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator, *, width: float = BAND_WIDTH,
-                  steps: int = 12, n_seed: int | None = None, seeds: np.ndarray | None = None) -> TestSet:
+                  steps: int = 12, n_seed: int | None = None, seeds: np.ndarray | None = None,
+                  stable: np.ndarray | None = None, crossings: int | None = None) -> TestSet:
     """Points within ``width`` (fraction of each domain width) of the boundary.
 
-    Uniform points (or the given ``seeds``) are labelled; each stable point is paired with its
-    nearest unstable one (in scaled coordinates) and the segment bisected ``steps`` times; ``n``
-    points are then spread uniformly along the segments within ``+- width`` (scaled) of the
-    bracketed crossing and labelled.
+    Uniform points (or the given ``seeds``) are labelled; stable points, among them and among
+    ``stable`` (labelled too), are each paired with their nearest unstable seed (in scaled
+    coordinates) and the segment bisected ``steps`` times; ``n`` points are then spread uniformly
+    along the segments within ``+- width`` (scaled) of the bracketed crossing and labelled.
+
+    Parameters
+    ----------
+    stable : ndarray, shape (m, dim), optional
+        Candidate stable states beside the seeds' (:func:`reverse_time_ends`); those the label
+        calls unstable are left out.
+    crossings : int, optional
+        How many stable points to bisect from, each a distinct one (at most as many as there are);
+        default ``max(n // 4, 50)``.
     """
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     scale = hi - lo
@@ -70,11 +88,16 @@ def band_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator, *, w
         zs = np.asarray(seeds, dtype=np.float64)
     ys = np.asarray(label_fn(zs), dtype=bool)
     used = len(zs)
-    if ys.all() or not ys.any():
-        raise ValueError("the seed points are all of one class: no boundary to build a band on")
     st, un = zs[ys], zs[~ys]
-    pairs = min(len(st), max(n // 4, 50))
-    pick = rng.choice(len(st), size=pairs, replace=len(st) < pairs)
+    if stable is not None and len(stable):
+        sz = np.asarray(stable, dtype=np.float64)
+        sy = np.asarray(label_fn(sz), dtype=bool)
+        used += len(sz)
+        st = np.concatenate([st, sz[sy]])
+    if not len(st) or not len(un):
+        raise ValueError("the seed points are all of one class: no boundary to build a band on")
+    pairs = min(len(st), max(n // 4, 50) if crossings is None else int(crossings))
+    pick = rng.choice(len(st), size=pairs, replace=False)
     a, b = bisect_boundary(label_fn, st[pick], un[_nearest((st[pick] - lo) / scale, (un - lo) / scale)], steps=steps)
     used += steps * pairs
     mid = 0.5 * (a + b)
@@ -86,6 +109,35 @@ def band_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator, *, w
     y = np.asarray(label_fn(z), dtype=bool)
     used += n
     return TestSet(z, y, "band", used, width, pairs)
+
+
+def reverse_time_ends(system, ellipsoid, horizon: float, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Stable states from ``n`` fresh reverse-time runs of ``system``: of each run, its state in the domain box
+    farthest back in reverse time.
+
+    Each run starts on the surface of ``ellipsoid`` (points drawn with a seed from ``rng``, so no
+    run of the training's) and runs backward for ``horizon`` [s]
+    (:func:`solvers.reverse_time_tlroa`); every state it passes enters A_ini within the horizon, so
+    the states come from the whole stable set, and the last one inside the box lies near its
+    boundary (on it, where the run stays in the box).  At most ``n`` rows, one per run that has a
+    state in the box.
+    """
+    import torch
+
+    from solvers import reverse_time_tlroa
+
+    res = reverse_time_tlroa(system, horizon, n_initial=int(n), ellipsoid=ellipsoid, n_samples=10,
+                             seed=int(rng.integers(2**31 - 1)), rtol=1e-8, atol=1e-8)
+    pts = np.concatenate([res.interior, res.boundary])
+    run = np.concatenate([res.interior_index, res.boundary_index])
+    s = np.concatenate([res.interior_time, np.full(len(res.boundary), float(horizon))])
+    if not len(pts):
+        return np.zeros((0, system.dim))
+    inside = system.in_domain(torch.as_tensor(pts)).numpy()
+    pts, run, s = pts[inside], run[inside], s[inside]
+    o = np.lexsort((s, run))  # by run, then by reverse time: each run's last row is its farthest
+    last = np.r_[run[o][1:] != run[o][:-1], True] if len(o) else np.zeros(0, bool)
+    return pts[o][last]
 
 
 def _nearest(a: np.ndarray, b: np.ndarray, chunk: int = 1024) -> np.ndarray:

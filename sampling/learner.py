@@ -31,7 +31,7 @@ from surrogate import StabilitySurrogate
 
 from .acquisition import acquisition_scores, select_diverse
 from .checkpoint import RoundStore
-from .evaluation import band_test_set, evaluate, uniform_test_set
+from .evaluation import band_test_set, evaluate, reverse_time_ends, uniform_test_set
 from .pools import near_boundary, sobol_points, uniform_points
 from .seeding import SurfaceSeeds
 from .state import History, LearnerState
@@ -69,6 +69,17 @@ class ActiveLearner:
         Initial region (default ``lyapunov_ellipsoid(system)``).
     n_val, n_val_band : int
         Uniform and band validation points (labelled once, not counted in the budget).
+    band_crossings : int, optional
+        Distinct crossings the validation band spreads around, its stable ends from uniform draws
+        and from as many fresh reverse-time runs (:func:`sampling.evaluation.reverse_time_ends`),
+        so that the threshold and margin chosen on it see the whole boundary (``roa train``:
+        :data:`sampling.evaluation.BAND_CROSSINGS`).  Default: ``n_val_band // 4`` from uniform
+        draws alone.
+    reverse_pool : int
+        Stable states from this many fresh reverse-time runs per round join the acquisition pool
+        (:func:`sampling.evaluation.reverse_time_ends`), with their jittered copies where the model
+        is unsure: where the stable set is a small share of the box, a uniform pool holds few
+        points near most of its boundary (``roa train`` from dimension 6).  Default 0: none.
     pool_size : int
         Sobol candidates per round.
     initial_fraction : float
@@ -157,6 +168,8 @@ class ActiveLearner:
         store=None,
         along=None,
         replay: float | None = None,
+        band_crossings: int | None = None,
+        reverse_pool: int = 0,
     ) -> None:
         if kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
@@ -206,6 +219,8 @@ class ActiveLearner:
         self.executor, self.store = executor, store
         self.along = along_times(system, along)
         self.replay = None if replay is None else positive_number("replay", replay)
+        self.band_crossings = None if band_crossings is None else positive_int("band_crossings", band_crossings)
+        self.reverse_pool = 0 if not reverse_pool else positive_int("reverse_pool", reverse_pool)
         if store is not None:  # the stored rows must answer this learner's question
             store.require_settings(modulo_period=bool(self.label_options.get("modulo_period", False)))
         self._round_now = 0
@@ -424,7 +439,10 @@ class ActiveLearner:
         rng = np.random.default_rng([self.seed, 0])
         val = {  # labelled once
             "uniform": uniform_test_set(self.label_fn, self.lower, self.upper, self.n_val, rng),
-            "band": band_test_set(self.label_fn, self.lower, self.upper, self.n_val_band, rng),
+            "band": band_test_set(self.label_fn, self.lower, self.upper, self.n_val_band, rng,
+                                  stable=None if self.band_crossings is None else reverse_time_ends(
+                                      self.system, self.ellipsoid, self.horizon, self.band_crossings, rng),
+                                  crossings=self.band_crossings),
         }
         n_rev = max(8, int(self.reverse_fraction * label_budget / 2))
         n_uni = max(20, int(self.initial_fraction * label_budget))
@@ -503,6 +521,8 @@ class ActiveLearner:
             n_seed_runs = 0
         # acquisition over a fresh pool
         pool = sobol_points(self.lower, self.upper, self.pool_size, seed=int(rng.integers(2**31)))
+        if self.reverse_pool:
+            pool = np.vstack([pool, reverse_time_ends(self.system, self.ellipsoid, self.horizon, self.reverse_pool, rng)])
         pool = np.vstack([pool, near_boundary(model, pool, self.pool_size // 2, rng)])
         score = acquisition_scores(model, pool, self.acquisition)
         top = np.argsort(-score)[: max(10 * n_fwd, 1)]

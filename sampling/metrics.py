@@ -14,7 +14,8 @@ __all__ = ["test_metrics", "false_stable_bound"]
 
 
 def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_uniform: int = 20000,
-                 n_band: int = 2000, band_width: float = BAND_WIDTH) -> dict:
+                 n_band: int = 2000, band_width: float = BAND_WIDTH, stable: np.ndarray | None = None,
+                 crossings: int | None = None) -> dict:
     """Accuracy and both error kinds on fresh uniform and band points labelled by the solver.
 
     Reported at threshold 0.5 and, when the model is calibrated, at its conservative threshold;
@@ -22,11 +23,14 @@ def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_u
     bound of the false-stable rate from these held-out labels (:func:`false_stable_bound`).  With
     a verification margin (``model.verify_margin_``), ``verified`` gives the same figures for the
     verified answers (the solver's label where the ensemble is unsure; these points' labels come
-    from the same labelling) and the fraction sent to the solver.
+    from the same labelling) and the fraction sent to the solver.  ``stable`` and ``crossings``
+    build the band as :func:`sampling.evaluation.band_test_set` does (stable states beside the
+    uniform seeds', distinct crossings); each set records its ``crossings``.
     """
     sets = {
         "uniform": uniform_test_set(label_fn, lower, upper, n_uniform, rng),
-        "band": band_test_set(label_fn, lower, upper, n_band, rng, width=band_width),
+        "band": band_test_set(label_fn, lower, upper, n_band, rng, width=band_width, stable=stable,
+                              crossings=crossings),
     }
     out = {"band_width": band_width}
     for name, ts in sets.items():

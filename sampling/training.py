@@ -24,6 +24,7 @@ from .defaults import (
     CONFIDENCE, DEFAULT_BUDGET, DEFAULT_KIND, MAX_FALSE_STABLE, ROUND_EPOCHS,
     TRAIN_BATCH_SIZE, TRAIN_HIDDEN, defaults_for, resolve_auto,
 )
+from .evaluation import reverse_time_ends
 from .report import summary_lines
 
 __all__ = ["TrainResult", "train_system", "train_case", "VERIFY_MAX_ERROR", "TEST_POINTS"]
@@ -174,14 +175,17 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
                 workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
                 progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
                 along=along, replay=replay, n_val_band=auto["n_val_band"], patience=auto["patience"],
+                band_crossings=auto["band_crossings"], reverse_pool=auto["reverse_pool"],
             )
             model, history = learner.run(label_budget=budget, batch_size=batch_size)
             t_learn = time.perf_counter()
             cal, margin, screen_s = _calibrate(model, learner, max_false_stable, confidence, verify_max_error,
                                                auto["screen_fit"] if screen else 0, seed)
             rng = np.random.default_rng([seed, 10_000])
+            crossings = auto["band_crossings"]  # fresh reverse-time runs: no point or run of the training's
             tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
-                              n_uniform=test_points, n_band=max(200, test_points // 10))
+                              n_uniform=test_points, n_band=max(200, test_points // 10), crossings=crossings,
+                              stable=reverse_time_ends(system, learner.ellipsoid, horizon, crossings, rng))
             t_test = time.perf_counter()
         metrics = {
             "case": name or system.name, "fingerprint": system.fingerprint, **(extra_metrics or {}), "kind": kind,

@@ -29,8 +29,9 @@ def assert_one_line_error(rc, err, *fragments):
         assert f in err, (f, err)
 
 
-def small_training_run(argv, *, n_val, n_val_band, pool_size, n_seed, steps):
-    """``run_main(argv)`` of a ``roa train`` with small validation sets, pools and band test sets."""
+def small_training_run(argv, *, n_val, n_val_band, pool_size, n_seed, steps, crossings=20):
+    """``run_main(argv)`` of a ``roa train`` with small validation sets, pools and band test sets
+    (``crossings`` of them where roa train asks for more)."""
     import sampling.learner as learner_mod
     import sampling.metrics as metrics_mod
 
@@ -38,10 +39,12 @@ def small_training_run(argv, *, n_val, n_val_band, pool_size, n_seed, steps):
     band = learner_mod.band_test_set
 
     def small_init(self, *args, **kwargs):
-        init(self, *args, **{**kwargs, "n_val": n_val, "n_val_band": n_val_band, "pool_size": pool_size})
+        init(self, *args, **{**kwargs, "n_val": n_val, "n_val_band": n_val_band, "pool_size": pool_size,
+                              "band_crossings": min(crossings, kwargs.get("band_crossings") or crossings)})
 
     def small_band(*args, **kwargs):
-        return band(*args, **{**kwargs, "n_seed": n_seed, "steps": steps})
+        few = None if kwargs.get("crossings") is None else min(crossings, kwargs["crossings"])
+        return band(*args, **{**kwargs, "n_seed": n_seed, "steps": steps, "crossings": few})
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(learner_mod.ActiveLearner, "__init__", small_init)

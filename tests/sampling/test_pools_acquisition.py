@@ -279,6 +279,45 @@ def test_band_test_set_lies_near_the_boundary():
     assert few.crossings == n_stable_seeds < 100  # as many as the seeds hold stable points
 
 
+def test_a_band_spreads_around_as_many_distinct_crossings_as_asked_with_given_stable_states():
+    """Where uniform seeds hold few stable points, given stable states (as reverse-time runs give them)
+    make the crossings: each from a stable end of its own, the ends the label calls unstable left out,
+    every label counted."""
+    small = 0.05  # a small stable set: a disc of radius 0.05 (scaled) holds ~1 % of the box
+    centre = np.array([0.3, 0.6])
+
+    def label_fn(z):
+        return np.linalg.norm(scaled(z) - centre, axis=1) < small
+
+    rng = np.random.default_rng(3)
+    ang = rng.uniform(0, 2 * np.pi, 300)
+    inside = centre + 0.9 * small * np.sqrt(rng.uniform(0, 1, 300))[:, None] * np.c_[np.cos(ang), np.sin(ang)]
+    stable = BLO + inside * (BHI - BLO)
+    stable[:20] = BLO + (centre + 0.3) * (BHI - BLO)  # 20 of them unstable: left out
+    alone = band_test_set(label_fn, BLO, BHI, 400, np.random.default_rng(0), n_seed=2000, crossings=250)
+    got = band_test_set(label_fn, BLO, BHI, 400, np.random.default_rng(0), n_seed=2000, stable=stable, crossings=250)
+    assert alone.crossings < 50 and got.crossings == 250
+    assert got.labels_used == alone.labels_used + len(stable) + 12 * (got.crossings - alone.crossings)
+    dist = np.abs(np.linalg.norm(scaled(got.z) - centre, axis=1) - small)
+    assert dist.max() <= 0.02 + np.sqrt(2) * 2.0**-12 + 1e-12 and 0.3 < got.y.mean() < 0.7
+    every = band_test_set(label_fn, BLO, BHI, 400, np.random.default_rng(0), n_seed=2000, stable=stable,
+                          crossings=10_000)
+    assert every.crossings == alone.crossings + len(stable) - 20  # no stable end twice
+
+
+def test_reverse_time_ends_are_stable_states_in_the_box_one_per_run(seed_system):
+    from solvers import label, lyapunov_ellipsoid
+
+    ell = lyapunov_ellipsoid(seed_system)
+    ends = evaluation.reverse_time_ends(seed_system, ell, 2.25, 40, np.random.default_rng(0))
+    assert 30 <= len(ends) <= 40 and ends.shape[1] == 4
+    assert np.all(ends >= seed_system.lower) and np.all(ends <= seed_system.upper)
+    assert label(seed_system, ends, 2.25).all()
+    assert np.linalg.norm(ends - seed_system.z0, axis=1).min() > 0.1  # far back along each run, not at A_ini
+    again = evaluation.reverse_time_ends(seed_system, ell, 2.25, 40, np.random.default_rng(1))
+    assert not np.isin(ends, again).all(1).any()  # another stream: other runs
+
+
 def test_band_test_set_needs_both_classes():
     with pytest.raises(ValueError, match="all of one class"):
         band_test_set(lambda z: np.ones(len(z), bool), BLO, BHI, 10, np.random.default_rng(0), n_seed=50)
