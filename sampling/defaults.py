@@ -90,7 +90,8 @@ HIGH_DIM_SCREEN_FIT = 10_000
 
 #: Fresh reverse-time runs per round whose stable states join the acquisition pool from
 #: :data:`HIGH_DIM` on (``ActiveLearner``'s ``reverse_pool``): at d = 12 the stable set is 0.4 % of
-#: the box, and a uniform pool of 20,000 points holds about 80 stable ones.
+#: the box, and a uniform pool of 20,000 points holds about 80 stable ones.  At most a twentieth of
+#: a run's label budget (``train_system``), as the bands' crossings.
 HIGH_DIM_REVERSE_POOL = 1000
 
 

@@ -23,7 +23,8 @@ __all__ = ["TestSet", "uniform_test_set", "band_test_set", "reverse_time_ends", 
 #: Half-width of the boundary band as a fraction of each domain width [-].
 BAND_WIDTH = 0.02
 #: Distinct crossings ``roa train``'s validation and test bands spread around, each from a stable
-#: state of its own (uniform draws and :func:`reverse_time_ends`).
+#: state of its own (uniform draws and :func:`reverse_time_ends`); at most a twentieth of a run's
+#: label budget (:func:`sampling.training.band_crossings`).
 BAND_CROSSINGS = 1000
 
 

@@ -17,32 +17,25 @@ per reverse-time run.  Validation labels are counted separately.
 from __future__ import annotations
 
 import time
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from solvers import ODESystem, label_details, lyapunov_ellipsoid, reverse_time_tlroa
+from solvers import ODESystem, lyapunov_ellipsoid, reverse_time_tlroa
 from solvers.ode.checks import positive_int, positive_number
-from solvers.ode.status import numerical
 from solvers.region.labels import DEFAULT_HORIZON, KINDS, ROA_HORIZON, along_times, label_horizon
 from surrogate import StabilitySurrogate
 
 from .acquisition import acquisition_scores, select_diverse
 from .checkpoint import RoundStore
 from .evaluation import band_test_set, evaluate, reverse_time_ends, uniform_test_set
+from .oracle import Oracle, progress_bar
 from .pools import near_boundary, sobol_points, uniform_points
 from .seeding import SurfaceSeeds
 from .state import History, LearnerState
 
 __all__ = ["ActiveLearner", "History", "LearnerState"]
-
-
-def _progress(enabled: bool, total: int, desc: str, unit: str = "pt"):
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc=desc, disable=not enabled, leave=False, unit=unit, dynamic_ncols=True)
 
 
 class ActiveLearner:
@@ -223,84 +216,12 @@ class ActiveLearner:
         self.reverse_pool = 0 if not reverse_pool else positive_int("reverse_pool", reverse_pool)
         if store is not None:  # the stored rows must answer this learner's question
             store.require_settings(modulo_period=bool(self.label_options.get("modulo_period", False)))
-        self._round_now = 0
-        self._undecided = 0  # labels not decided since the last record (runs that ended numerically)
-        self._outcomes = Counter()  # the forward runs' outcomes since the last record, by name
+        self.oracle = Oracle(system, kind, self.label_horizon, self.ellipsoid, executor=executor, store=store,
+                             along=self.along, label_options=self.label_options, progress=self.progress)
         self.lower, self.upper = system.lower, system.upper
         self.scale = self.upper - self.lower
 
     # ------------------------------------------------------------------ oracle
-    def _label(self, z: np.ndarray, desc: str = "labelling", show: bool | None = None,
-               source: str = "acquired", along: bool = False
-               ) -> tuple[np.ndarray, np.ndarray, tuple | None, np.ndarray]:
-        """Solver labels and times-to-region under a progress bar (counting labels).
-
-        With a store, points it already holds are read back and each new batch is appended
-        as it finishes (tagged with ``source`` and the current round).  With ``along`` (and
-        the learner's :attr:`along` times) also ``(z, y)`` of the in-domain states the runs
-        passed, else None; the store does not keep which run passed a state, so there every
-        point is run again and only what it lacks is appended.  Last, whether each label is
-        decided (:attr:`solvers.LabelResult.decided`): a run that ended for a numerical reason
-        is no evidence, and no caller trains on it.
-        """
-        times = self.along if along else ()
-        n = len(z)
-        y = np.zeros(n, dtype=bool)
-        s = np.full(n, np.inf)
-        decided = np.ones(n, dtype=bool)
-        todo = np.arange(n)
-        known = np.zeros(n, bool)
-        st = self.store
-        if st is not None and n:
-            found, rows = st.lookup(z, kind=self.kind, horizon=self.label_horizon)
-            if found.any():
-                old = st.read()
-                y[found], s[found] = old.label[rows[found]], old.time_to_region[rows[found]]
-                decided[found] = ~numerical(old.status[rows[found]])
-                known = found
-                if not times:
-                    todo = np.nonzero(~found)[0]
-
-        def keep(lo, hi, r):
-            if st is None:
-                return
-            rows_ = todo[lo:hi]
-            new = ~known[rows_]
-            if new.any():
-                st.append(z[rows_][new], r.labels[new], kind=self.kind, horizon=r.horizon, source=source,
-                          round=self._round_now, time_to_region=r.time_to_region[new], status=r.status[new],
-                          outcome=r.outcome[new])
-            a = self._in_domain(r.along)
-            if a is not None and len(a[1]):
-                fresh = ~st.lookup(a[0], kind=self.kind, horizon=r.horizon)[0]
-                st.append(a[0][fresh], a[1][fresh], kind=self.kind, horizon=r.horizon, source="along",
-                          round=self._round_now, time_to_region=a[2][fresh])
-
-        r = None
-        with _progress(self.progress if show is None else show, n, desc) as bar:
-            bar.update(n - len(todo))
-            if len(todo):
-                r = label_details(self.system, z[todo], self.label_horizon, self.kind, ellipsoid=self.ellipsoid,
-                                  executor=self.executor, batch_size=None if self.executor is not None else 5000,
-                                  progress=bar.update, on_batch=keep, along=times or None, **self.label_options)
-                y[todo], s[todo], decided[todo] = r.labels, r.time_to_region, r.decided
-                self._outcomes.update(r.outcome_counts())
-        self._undecided += int((~decided).sum())
-        if not times:
-            return y, s, None, decided
-        if r is None:  # no points
-            return y, s, (np.zeros((0, self.system.dim)), np.zeros(0, bool)), decided
-        # the whole call's states, in the order of the points whatever order the batches finished in
-        a = self._in_domain(r.along)
-        return y, s, (a[0], a[1]), decided
-
-    def _in_domain(self, along):
-        """``(z, y, time_to_region)`` of the passed states inside the domain (None for None)."""
-        if along is None:
-            return None
-        inside = self.system.in_domain(torch.as_tensor(along.z)).numpy() if len(along.z) else np.zeros(0, bool)
-        return along.z[inside], along.labels[inside], along.time_to_region[inside]
-
     @property
     def label_horizon(self) -> float:
         """The horizon the forward labels answer [s]: T for ``tlroa``, the ``roa`` horizon for ``roa``."""
@@ -308,11 +229,11 @@ class ActiveLearner:
 
     def label_fn(self, z):
         """``z -> bool labels`` with this learner's settings (for test sets and bisection; no bar)."""
-        return self._label(np.asarray(z, dtype=np.float64), show=False, source="validation")[0]
+        return self.oracle(np.asarray(z, dtype=np.float64), show=False, source="validation")[0]
 
     def labeller_for(self, source: str):
         """Like :meth:`label_fn`, the points stored (with a store) as made by ``source``."""
-        return lambda z: self._label(np.asarray(z, dtype=np.float64), show=False, source=source)[0]
+        return lambda z: self.oracle(np.asarray(z, dtype=np.float64), show=False, source=source)[0]
 
     def _reverse(self, s_dirs: np.ndarray, n_samples: int = 10):
         """Reverse-time runs from sphere directions.
@@ -329,7 +250,7 @@ class ActiveLearner:
         if self.store is not None and inside.any():
             new = ~self.store.lookup(pts[inside], kind=self.kind, horizon=self.horizon)[0]
             self.store.append(pts[inside][new], np.ones(int(new.sum()), bool), kind=self.kind, horizon=self.horizon,
-                              source="reverse", round=self._round_now, time_to_region=res.interior_time[inside][new])
+                              source="reverse", round=self.oracle.round, time_to_region=res.interior_time[inside][new])
         dim = self.system.dim
         end = np.full((len(s_dirs), dim), np.nan)
         end[res.boundary_index] = res.boundary
@@ -372,7 +293,7 @@ class ActiveLearner:
         if epochs is not None:
             model.set_params(epochs=int(epochs))
         try:
-            with _progress(self.progress, 1, f"training ({len(z)} points)", unit="fit") as bar:
+            with progress_bar(self.progress, 1, f"training ({len(z)} points)", unit="fit") as bar:
                 model.fit(z, y, warm_start=warm)
                 bar.update(1)
         finally:
@@ -435,7 +356,7 @@ class ActiveLearner:
     def _start(self, label_budget: int) -> LearnerState:
         """Round 0: the validation sets, reverse-time runs and a uniform design, the first model."""
         dim = self.system.dim
-        self._round_now = 0
+        self.oracle.round = 0
         rng = np.random.default_rng([self.seed, 0])
         val = {  # labelled once
             "uniform": uniform_test_set(self.label_fn, self.lower, self.upper, self.n_val, rng),
@@ -452,7 +373,7 @@ class ActiveLearner:
         seeds.add(s_dirs, rend, rep=rep)
         uz = uniform_points(self.lower, self.upper, n_uni, rng)
         t = time.perf_counter()
-        uy, _, u_along, ok = self._label(uz, "labelling (initial)", source="uniform", along=True)
+        uy, _, u_along, ok = self.oracle(uz, "labelling (initial)", source="uniform", along=True)
         label_s = time.perf_counter() - t
         state = LearnerState(
             round=0, labels_used=n_rev + n_uni, label_budget=label_budget, z=np.zeros((0, dim)),
@@ -494,7 +415,7 @@ class ActiveLearner:
         """One round: adaptive reverse-time seeds, an acquired batch, a warm-started fit."""
         dim = self.system.dim
         state.round += 1
-        self._round_now = state.round
+        self.oracle.round = state.round
         rnd, used, model, seeds = state.round, state.labels_used, state.model, state.seeds
         state.history.final_fit = False
         rng = np.random.default_rng([self.seed, rnd])
@@ -521,8 +442,9 @@ class ActiveLearner:
             n_seed_runs = 0
         # acquisition over a fresh pool
         pool = sobol_points(self.lower, self.upper, self.pool_size, seed=int(rng.integers(2**31)))
-        if self.reverse_pool:
-            pool = np.vstack([pool, reverse_time_ends(self.system, self.ellipsoid, self.horizon, self.reverse_pool, rng)])
+        if self.reverse_pool:  # stable states from the whole stable set, near its boundary
+            ends = reverse_time_ends(self.system, self.ellipsoid, self.horizon, self.reverse_pool, rng)
+            pool = np.vstack([pool, ends])
         pool = np.vstack([pool, near_boundary(model, pool, self.pool_size // 2, rng)])
         score = acquisition_scores(model, pool, self.acquisition)
         top = np.argsort(-score)[: max(10 * n_fwd, 1)]
@@ -531,7 +453,7 @@ class ActiveLearner:
         radius = 0.5 / max(n_fwd, 1) ** (1.0 / max(dim - 1, 1))
         pick = top[select_diverse(zs, score[top], n_fwd, radius, avoid=avoid)]
         nz = pool[pick]
-        ny, _, n_along, ok = self._label(nz, f"labelling (round {rnd})", along=True)
+        ny, _, n_along, ok = self.oracle(nz, f"labelling (round {rnd})", along=True)
         label_s = time.perf_counter() - t
         n_before = len(state.z)
         state.add(rz, np.ones(len(rz), bool), "reverse")
@@ -563,8 +485,7 @@ class ActiveLearner:
     # ------------------------------------------------------------------ pieces
     def _record(self, state: LearnerState, label_s, train_s, n_rev) -> dict:
         ev = evaluate(state.model, state.validation)
-        undecided, self._undecided = self._undecided, 0
-        outcomes, self._outcomes = self._outcomes, Counter()
+        undecided, outcomes = self.oracle.take_counts()
         return {
             "round": state.round,
             "labels_used": int(state.labels_used),
@@ -585,7 +506,7 @@ class ActiveLearner:
         if need > 0:
             rng = np.random.default_rng([self.seed, state.round, 7])
             nz = uniform_points(self.lower, self.upper, need, rng)
-            ny, _, _, ok = self._label(nz, "labelling (baseline)", source="baseline")
+            ny, _, _, ok = self.oracle(nz, "labelling (baseline)", source="baseline")
             state.base_z, state.base_y = np.vstack([state.base_z, nz[ok]]), np.concatenate([state.base_y, ny[ok]])
         m = self.new_model()
         self._fit(m, state.base_z, state.base_y, warm=False)

@@ -149,8 +149,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
     from .store import LabelStore
 
     out = None if out is None else Path(out)
-    before = 0.0
-    guard = nullcontext()
+    before, guard = 0.0, nullcontext()
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         guard = _out_lock(out)  # one run per --out: a second would resume the first's checkpoints mid-run
@@ -175,14 +174,14 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
                 workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
                 progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
                 along=along, replay=replay, n_val_band=auto["n_val_band"], patience=auto["patience"],
-                band_crossings=auto["band_crossings"], reverse_pool=auto["reverse_pool"],
+                band_crossings=band_crossings(auto, budget), reverse_pool=min(auto["reverse_pool"], budget // 20),
             )
             model, history = learner.run(label_budget=budget, batch_size=batch_size)
             t_learn = time.perf_counter()
             cal, margin, screen_s = _calibrate(model, learner, max_false_stable, confidence, verify_max_error,
                                                auto["screen_fit"] if screen else 0, seed)
             rng = np.random.default_rng([seed, 10_000])
-            crossings = auto["band_crossings"]  # fresh reverse-time runs: no point or run of the training's
+            crossings = band_crossings(auto, budget)  # fresh reverse-time runs: no point or run of the training's
             tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
                               n_uniform=test_points, n_band=max(200, test_points // 10), crossings=crossings,
                               stable=reverse_time_ends(system, learner.ellipsoid, horizon, crossings, rng))
@@ -215,6 +214,13 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         if out is not None:
             atomic_write_json(out / "metrics.json", metrics)
         return TrainResult(model, history, metrics, system, ellipsoid, files)
+
+
+def band_crossings(auto: dict, budget: int) -> int:
+    """The crossings of a run's validation and test bands: :func:`defaults_for`'s, at most a twentieth of the
+    label budget (at least 50), so that a small run does not spend most of its time on its bands
+    (each crossing costs a dozen bisection labels; 1,000 at the default budget of 20,000)."""
+    return int(min(auto["band_crossings"], max(50, budget // 20)))
 
 
 def _calibrate(model, learner, max_false_stable, confidence, verify_max_error, screen_fit: int, seed: int):

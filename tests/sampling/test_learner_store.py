@@ -86,15 +86,15 @@ def test_stopped_mid_round_resumes_from_store(first, system, template, tmp_path,
     assert before.round.max() == 2
     monkeypatch.setattr(ActiveLearner, "_fit", real_fit)
     simulated = []
-    import sampling.learner as learner_mod
+    import sampling.oracle as oracle_mod
 
-    real_label = learner_mod.label_details
+    real_label = oracle_mod.label_details
 
     def counting(system_, z, *a, **k):
         simulated.append(len(z))
         return real_label(system_, z, *a, **k)
 
-    monkeypatch.setattr(learner_mod, "label_details", counting)
+    monkeypatch.setattr(oracle_mod, "label_details", counting)
     with _store(path, system) as st:
         learner, _ = _run(system, template, st, workdir=work)
         after = st.read()

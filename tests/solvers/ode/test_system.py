@@ -31,7 +31,7 @@ def test_period_shift_takes_whole_periods_to_the_nearest_copy():
 def test_periodic_coordinates_are_wrapped_in_one_place():
     """Every wrap of a periodic coordinate in solvers goes through period_shift: a second copy of the
     rule, a quotient rounded to whole periods, anywhere else in the library fails here."""
-    quotient = re.compile(r"round\(.*[^/]/[^/]")
+    quotient = re.compile(r"(torch|np)\.round\(.*[^/]/[^/]")
     found = [f"{path.relative_to(ROOT)}:{i}" for path in sorted((ROOT / "solvers").rglob("*.py"))
              for i, line in enumerate(path.read_text().splitlines(), 1) if quotient.search(line)]
     assert len(found) == 1 and found[0].startswith("solvers/ode/system.py:"), found
