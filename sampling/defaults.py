@@ -88,11 +88,13 @@ SCREEN_FIT = 4000
 HIGH_DIM_SCREEN_FIT = 10_000
 
 
-#: Fresh reverse-time runs per round whose stable states join the acquisition pool from
-#: :data:`HIGH_DIM` on (``ActiveLearner``'s ``reverse_pool``): at d = 12 the stable set is 0.4 % of
-#: the box, and a uniform pool of 20,000 points holds about 80 stable ones.  At most a twentieth of
-#: a run's label budget (``train_system``), as the bands' crossings.
-HIGH_DIM_REVERSE_POOL = 1000
+#: Fresh reverse-time runs per round whose stable states join the acquisition pool
+#: (``ActiveLearner``'s ``reverse_pool``), at every dimension: at d = 12 the stable set is 0.4 % of
+#: the box, and a uniform pool of 20,000 points holds about 80 stable ones; at d = 4 the
+#: post-fault plant's band accuracy on a band of 1,000 crossings went from 98.75 % to 99.60 % with
+#: them (benchmarks/README.md).  At most a twentieth of a run's label budget (``train_system``),
+#: as the bands' crossings.
+REVERSE_POOL = 1000
 
 
 def defaults_for(system) -> dict:
@@ -117,12 +119,12 @@ def defaults_for(system) -> dict:
     if system.dim < HIGH_DIM:
         return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": lookahead,
                 "n_val_band": VAL_BAND, "patience": PATIENCE, "screen_fit": SCREEN_FIT, "band_crossings": BAND_CROSSINGS,
-                "reverse_pool": 0}
+                "reverse_pool": REVERSE_POOL}
     along = one_stage and system.dim <= ALONG_MAX_DIM
     return {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS,
             "along": ALONG_TIMES if along else (), "lookahead": lookahead, "n_val_band": HIGH_DIM_VAL_BAND,
             "patience": None, "screen_fit": HIGH_DIM_SCREEN_FIT, "band_crossings": BAND_CROSSINGS,
-            "reverse_pool": HIGH_DIM_REVERSE_POOL}
+            "reverse_pool": REVERSE_POOL}
 
 
 def resolve_auto(value, default):

@@ -72,7 +72,7 @@ class ActiveLearner:
         Stable states from this many fresh reverse-time runs per round join the acquisition pool
         (:func:`sampling.evaluation.reverse_time_ends`), with their jittered copies where the model
         is unsure: where the stable set is a small share of the box, a uniform pool holds few
-        points near most of its boundary (``roa train`` from dimension 6).  Default 0: none.
+        points near most of its boundary (``roa train``: at every dimension).  Default 0: none.
     pool_size : int
         Sobol candidates per round.
     initial_fraction : float

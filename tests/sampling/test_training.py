@@ -35,19 +35,19 @@ def test_settings_that_depend_on_the_dimension():
 
     from sampling.evaluation import BAND_CROSSINGS
     from sampling.defaults import (
-        ALONG_TIMES, DEFAULT_BATCH, HIGH_DIM_REVERSE_POOL, FINAL_EPOCHS, HIGH_DIM_BATCH, HIGH_DIM_FINAL_EPOCHS, HIGH_DIM_SCREEN_FIT,
+        ALONG_TIMES, DEFAULT_BATCH, REVERSE_POOL, FINAL_EPOCHS, HIGH_DIM_BATCH, HIGH_DIM_FINAL_EPOCHS, HIGH_DIM_SCREEN_FIT,
         HIGH_DIM_VAL_BAND, LOOKAHEAD, PATIENCE, SCREEN_FIT, VAL_BAND, defaults_for,
     )
 
     seed = defaults_for(solvers.seed_system())
     assert seed == {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": LOOKAHEAD,
                     "n_val_band": VAL_BAND, "patience": PATIENCE, "screen_fit": SCREEN_FIT,
-                    "band_crossings": BAND_CROSSINGS, "reverse_pool": 0}
+                    "band_crossings": BAND_CROSSINGS, "reverse_pool": REVERSE_POOL}
     assert defaults_for(SimpleNamespace(dim=2, n_stages=3))["lookahead"] == LOOKAHEAD
     six = solvers.ODESystem(lambda t, x: -x, 6, [0.0] * 6, [-1.0] * 6, [1.0] * 6)
     high = {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS, "along": ALONG_TIMES,
             "lookahead": LOOKAHEAD, "n_val_band": HIGH_DIM_VAL_BAND, "patience": None, "screen_fit": HIGH_DIM_SCREEN_FIT,
-            "band_crossings": BAND_CROSSINGS, "reverse_pool": HIGH_DIM_REVERSE_POOL}
+            "band_crossings": BAND_CROSSINGS, "reverse_pool": REVERSE_POOL}
     assert defaults_for(six) == high
     eight = solvers.PlantSystem(solvers.resolve_case(str(ROOT / "cases" / "three_strings.toml")))
     assert eight.dim == 8 and defaults_for(eight)["along"] == ALONG_TIMES
