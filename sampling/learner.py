@@ -37,6 +37,9 @@ from .state import History, LearnerState
 
 __all__ = ["ActiveLearner", "History", "LearnerState"]
 
+#: What a checkpoint written before a setting was recorded did (no along labels, no reverse pool).
+_UNRECORDED = {"along": [], "reverse_pool": 0}
+
 
 class ActiveLearner:
     """Active learning of a system's stability region.
@@ -523,6 +526,7 @@ class ActiveLearner:
             out["batch_size"] = self._batch_size
         out["along"] = list(self.along)
         out["replay"] = self.replay
+        out["band_crossings"], out["reverse_pool"] = self.band_crossings, self.reverse_pool
         return out
 
     def _save(self, store, state: LearnerState) -> None:
@@ -533,7 +537,7 @@ class ActiveLearner:
         for key, mine in self._settings().items():
             if key in ("batch_size", "roa_horizon") and key not in meta:
                 continue  # a checkpoint written before these were recorded
-            if meta.get(key, [] if key == "along" else None) != mine:  # none of either before they were recorded
+            if meta.get(key, _UNRECORDED.get(key)) != mine:  # what a run did before the setting was recorded
                 raise ValueError(
                     f"checkpoint in {self.workdir} was made with {key} = {meta.get(key)!r}, this run has {mine!r}"
                 )

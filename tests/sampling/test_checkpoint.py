@@ -155,6 +155,8 @@ def small_checkpoint(system, template, tmp_path_factory):
     (dict(kind="tlroa"), "kind"),
     (dict(horizon=2.0), "horizon"),
     (dict(system="other"), "fingerprint"),
+    (dict(reverse_pool=50), "reverse_pool"),
+    (dict(band_crossings=30), "band_crossings"),
 ])
 def test_foreign_checkpoint_is_refused(system, template, small_checkpoint, change, field):
     kw = dict(system=system, seed=0, kind="roa", horizon=3.0, n_val=60, n_val_band=40, pool_size=128)
