@@ -17,7 +17,8 @@ import numpy as np
 
 from .pools import bisect_boundary, uniform_points
 
-__all__ = ["TestSet", "uniform_test_set", "band_test_set", "reverse_time_ends", "error_rates", "evaluate",
+__all__ = ["TestSet", "uniform_test_set", "band_test_set", "reverse_time_ends", "farthest_per_run", "error_rates",
+           "evaluate",
            "BAND_WIDTH", "BAND_CROSSINGS"]
 
 #: Half-width of the boundary band as a fraction of each domain width [-].
@@ -135,10 +136,14 @@ def reverse_time_ends(system, ellipsoid, horizon: float, n: int, rng: np.random.
     if not len(pts):
         return np.zeros((0, system.dim))
     inside = system.in_domain(torch.as_tensor(pts)).numpy()
-    pts, run, s = pts[inside], run[inside], s[inside]
+    return farthest_per_run(pts[inside], run[inside], s[inside])[1]
+
+
+def farthest_per_run(points: np.ndarray, run: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Of each reverse-time run, its row of largest reverse time ``s`` [s]: the runs that have rows, and those rows."""
     o = np.lexsort((s, run))  # by run, then by reverse time: each run's last row is its farthest
     last = np.r_[run[o][1:] != run[o][:-1], True] if len(o) else np.zeros(0, bool)
-    return pts[o][last]
+    return run[o][last], points[o][last]
 
 
 def _nearest(a: np.ndarray, b: np.ndarray, chunk: int = 1024) -> np.ndarray:

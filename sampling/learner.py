@@ -29,7 +29,7 @@ from surrogate import StabilitySurrogate
 
 from .acquisition import acquisition_scores, select_diverse
 from .checkpoint import RoundStore
-from .evaluation import band_test_set, evaluate, reverse_time_ends, uniform_test_set
+from .evaluation import band_test_set, evaluate, farthest_per_run, reverse_time_ends, uniform_test_set
 from .oracle import Oracle, progress_bar
 from .pools import near_boundary, sobol_points, uniform_points
 from .seeding import SurfaceSeeds
@@ -258,10 +258,8 @@ class ActiveLearner:
         end = np.full((len(s_dirs), dim), np.nan)
         end[res.boundary_index] = res.boundary
         rep = np.full((len(s_dirs), dim), np.nan)
-        run, s_rev = res.interior_index[inside], res.interior_time[inside]
-        o = np.lexsort((s_rev, run))  # by run, then by reverse time
-        last = np.r_[run[o][1:] != run[o][:-1], True] if len(o) else np.zeros(0, bool)
-        rep[run[o][last]] = pts[inside][o][last]
+        runs, far = farthest_per_run(pts[inside], res.interior_index[inside], res.interior_time[inside])
+        rep[runs] = far
         return pts[inside], end, rep
 
     def _seed_uncertainty(self, model, rep: np.ndarray) -> np.ndarray:
