@@ -160,17 +160,13 @@ class FusedPlantRHS:
     def _combinations(self, t, F, stage, i: int) -> torch.Tensor:
         """Product ``i``'s ``(p[i], batch)`` combinations at each sample's time and stage (``F``: its features)."""
         C0T, C1T, p = self.C0T[i], self.C1T[i], self.p[i]
-        if self.K == 1:
-            G = torch.mm(C0T, F)
-            if self.ramps:
-                G = G.addcmul_(t - self.t_ref[0], torch.mm(C1T, F))
-            return G
         Bn = F.shape[1]
-        k = int(stage[0]) if Bn else 0
-        if bool((stage == k).all()):  # every sample in one stage (a look ahead, most batches): its rows alone
-            G = torch.mm(C0T[k * p:(k + 1) * p], F)
+        k = 0 if self.K == 1 or not Bn else int(stage[0])
+        if self.K == 1 or bool((stage == k).all()):  # every sample in one stage (a look ahead, most batches)
+            rows = slice(k * p, (k + 1) * p)  # that stage's coefficients alone
+            G = torch.mm(C0T[rows], F)
             if self.ramps:
-                G = G.addcmul_(t - self.t_ref[k], torch.mm(C1T[k * p:(k + 1) * p], F))
+                G = G.addcmul_(t - self.t_ref[k], torch.mm(C1T[rows], F))
             return G
         G = torch.mm(C0T, F).view(self.K, p, Bn)
         if self.ramps:
