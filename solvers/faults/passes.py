@@ -15,12 +15,11 @@ refused, not mixed in.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import os
 import tempfile
 from pathlib import Path
-
-import itertools
 
 import numpy as np
 

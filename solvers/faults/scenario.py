@@ -255,11 +255,10 @@ def system_from_recipe(recipe: dict, case: PlantCase | None = None, *, engine: s
     if not isinstance(recipe, dict) or recipe.get("system") not in SYSTEMS or not isinstance(recipe.get("case"), dict):
         raise CaseError(f"a plant recipe must be {{'system': one of {SYSTEMS}, 'case': a case table}}, got {recipe!r}")
     recorded = PlantCase.from_dict(recipe["case"], source="the recipe's case")
+    plant_case = recorded if case is None else case
     if recipe["system"] == "pre-fault":
-        return PlantSystem(recorded if case is None else case, engine=engine)
-    if case is None:
-        return post_fault_system(recorded, engine=engine)
-    return post_fault_system(case, theta_halfwidth=recorded.theta_halfwidth, engine=engine)
+        return PlantSystem(plant_case, engine=engine)
+    return post_fault_system(plant_case, theta_halfwidth=recorded.theta_halfwidth, engine=engine)
 
 
 def settle_time(system: ODESystem) -> float:

@@ -560,7 +560,7 @@ class ODESystem:
             def f(tt, xx, st=st):
                 return self.rhs(tt, xx, st)
 
-            for i in range(m):
+            for _ in range(m):
                 x = rk_step(RK4, f, t, x, h, f(t, x))[0]
                 t = t + h
             t = torch.full_like(t, end)  # on the switch, not a sum of steps away from it
