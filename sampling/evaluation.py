@@ -146,13 +146,11 @@ def farthest_per_run(points: np.ndarray, run: np.ndarray, s: np.ndarray) -> tupl
     return run[o][last], points[o][last]
 
 
-def _nearest(a: np.ndarray, b: np.ndarray, chunk: int = 1024) -> np.ndarray:
-    """Index into ``b`` of each row of ``a``'s nearest row (Euclidean), ``chunk`` rows of ``a`` at a time."""
-    import torch
+def _nearest(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Index into ``b`` of each row of ``a``'s nearest row (Euclidean; a k-d tree, exact)."""
+    from scipy.spatial import cKDTree
 
-    bt = torch.as_tensor(b)
-    return np.concatenate([torch.cdist(torch.as_tensor(a[i:i + chunk]), bt).argmin(1).numpy()
-                           for i in range(0, len(a), chunk)])
+    return cKDTree(np.asarray(b, dtype=np.float64)).query(np.asarray(a, dtype=np.float64), k=1)[1]
 
 
 def error_rates(pred: np.ndarray, y: np.ndarray) -> dict:

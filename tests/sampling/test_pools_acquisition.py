@@ -318,6 +318,17 @@ def test_reverse_time_ends_are_stable_states_in_the_box_one_per_run(seed_system)
     assert not np.isin(ends, again).all(1).any()  # another stream: other runs
 
 
+def test_nearest_rows_are_those_of_a_brute_force_search():
+    """The band's unstable partners: each stable row's nearest unstable row, as every distance shows it."""
+    from sampling.evaluation import _nearest
+
+    rng = np.random.default_rng(3)
+    for dim in (2, 4, 12):
+        a, b = rng.uniform(size=(300, dim)), rng.uniform(size=(2000, dim))
+        brute = np.argmin(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1), axis=1)
+        np.testing.assert_array_equal(_nearest(a, b), brute)
+
+
 def test_band_test_set_needs_both_classes():
     with pytest.raises(ValueError, match="all of one class"):
         band_test_set(lambda z: np.ones(len(z), bool), BLO, BHI, 10, np.random.default_rng(0), n_seed=50)
