@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from solvers import resolve_case
+from solvers import lyapunov_ellipsoid, resolve_case
 from solvers.ode.status import numerical
 from solvers.region.labels import KINDS
 from solvers.region.labels import label_horizon as horizon_of
@@ -166,6 +166,7 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
         summary["validation"] = error_rates(model.predict(val.z, threshold=0.5, out_of_domain="ignore"), val.label)
         summary["validation_rows"] = len(val)
     if model.lookahead_ is not None:  # the first stage of its answers, as roa train gives its models
-        summary["screen"] = add_screen(model, train.z, seed, n_fit=defaults_for(system)["screen_fit"]).record
+        summary["screen"] = add_screen(model, train.z, seed, n_fit=defaults_for(system)["screen_fit"],
+                                       ellipsoid=lyapunov_ellipsoid(system), horizon=horizon).record
     model.metadata_["fit_from_store"] = summary
     return model, summary

@@ -5,8 +5,13 @@ wherever held-out points show it sure.  Both sets here are answered by the model
 simulation, and are drawn where queries come: uniform points of the box, and points within the
 band around the model's boundary, built as the test sets' band is (:func:`sampling.evaluation.band_test_set`,
 the model's decision in place of the solver's), around crossings found from uniform seeds and
-from the learner's training points, which crowd along the whole boundary.  The training set adds
-the training points themselves and jittered copies of them.
+from the learner's training points, which crowd along the whole boundary, and, given the initial
+region, from fresh reverse-time runs (:func:`sampling.evaluation.reverse_time_ends`: stable states
+from the whole stable set, as the test sets' band takes them).  Where the stable set is a small
+share of the box (0.4 % at d = 12) uniform seeds find few places of the boundary, and a screen
+calibrated without that third band answered 3 of 2,000 points of a band around 500 reverse-time
+ends otherwise than the model, which was sure of them (``roa train --case cases/five_strings.toml``).
+The training set adds the training points themselves and jittered copies of them.
 """
 
 from __future__ import annotations
@@ -17,19 +22,25 @@ from surrogate import StabilitySurrogate
 from surrogate.screen import Screen
 
 from .defaults import SCREEN_FIT
-from .evaluation import BAND_WIDTH, band_test_set
+from .evaluation import BAND_WIDTH, band_test_set, reverse_time_ends
 from .pools import uniform_points
 
-__all__ = ["add_screen", "screen_points", "SCREEN_POINTS"]
+__all__ = ["add_screen", "screen_points", "SCREEN_POINTS", "SCREEN_ENDS"]
 
 #: Held-out points that calibrate a screen, per kind (uniform, band from uniform seeds, band from
-#: training points): the screen answers nowhere a stable point of these lies beyond its edge.
+#: training points, band from reverse-time ends): the screen answers nowhere a stable point of these
+#: lies beyond its edge.
 SCREEN_POINTS = 10_000
+#: Most reverse-time runs whose ends a screen's band spreads around, per draw (1,000 take 1.6 s at
+#: d = 12 on one thread); a band of ``n`` points spreads around ``n // 4`` of them at most.
+SCREEN_ENDS = 2000
 
 
 def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random.Generator,
-                  n: int = SCREEN_POINTS, *, jitter: float = BAND_WIDTH) -> dict[str, np.ndarray]:
-    """Points of each kind, answered by ``model`` itself: ``{"uniform", "band", "band_train", "train"}``.
+                  n: int = SCREEN_POINTS, *, jitter: float = BAND_WIDTH, ellipsoid=None,
+                  horizon: float | None = None) -> dict[str, np.ndarray]:
+    """Points of each kind, answered by ``model`` itself: ``{"uniform", "band", "band_train", "band_reverse",
+    "train"}``.
 
     Parameters
     ----------
@@ -41,6 +52,10 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
     rng : numpy.random.Generator
     n : int
         Points of each kind.
+    ellipsoid : solvers.Ellipsoid, optional
+        The initial region of the model's labels; with ``horizon`` [s] (the TLRoA horizon) also
+        ``"band_reverse"``: a band whose stable ends are those of ``min(n // 4, SCREEN_ENDS)`` fresh
+        reverse-time runs of the model's system (:func:`sampling.evaluation.reverse_time_ends`).
     """
     lo, hi = model.lower_, model.upper_
     thr = model._threshold()
@@ -50,7 +65,12 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
 
     seeds = z_train[rng.choice(len(z_train), size=min(len(z_train), max(n, 2000)), replace=False)]
     out = {"uniform": uniform_points(lo, hi, n, rng)}
-    for name, kw in (("band", {"n_seed": max(2 * n, 4000)}), ("band_train", {"seeds": seeds})):
+    kinds = [("band", {"n_seed": max(2 * n, 4000)}), ("band_train", {"seeds": seeds})]
+    if ellipsoid is not None and horizon is not None:
+        ends = reverse_time_ends(model.system, ellipsoid, float(horizon), max(1, min(n // 4, SCREEN_ENDS)), rng)
+        if len(ends):
+            kinds.append(("band_reverse", {"n_seed": max(2 * n, 4000), "stable": ends, "crossings": len(ends)}))
+    for name, kw in kinds:
         try:
             out[name] = band_test_set(answer, lo, hi, n, rng, **kw).z
         except ValueError:  # the seeds are of one class: no boundary to build a band on
@@ -62,7 +82,7 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
 
 
 def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_fit: int = SCREEN_FIT,
-               n_cal: int = SCREEN_POINTS) -> Screen:
+               n_cal: int = SCREEN_POINTS, ellipsoid=None, horizon: float | None = None) -> Screen:
     """Fit ``model``'s screen on :func:`screen_points` (``n_fit`` of each kind, with the training points) and
     calibrate it on another draw (``n_cal`` of each kind but the jittered training points); see
     :meth:`surrogate.StabilitySurrogate.fit_screen`.
@@ -78,12 +98,17 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
     n_fit, n_cal : int
         Training points of each kind (with the jittered training points as a fourth kind, and the
         training points themselves; default ``sampling.defaults.SCREEN_FIT``) and held-out ones.
+    ellipsoid, horizon
+        The labels' initial region and TLRoA horizon [s]: both sets then also take a band around
+        the ends of fresh reverse-time runs (:func:`screen_points`), other runs for each.
     """
     z_train = np.asarray(z_train, dtype=np.float64)
-    fit = screen_points(model, z_train, np.random.default_rng([seed, 20_000]), n_fit)
-    cal = screen_points(model, z_train, np.random.default_rng([seed, 20_001]), n_cal, jitter=0.0)
+    reverse = {"ellipsoid": ellipsoid, "horizon": horizon}
+    fit = screen_points(model, z_train, np.random.default_rng([seed, 20_000]), n_fit, **reverse)
+    cal = screen_points(model, z_train, np.random.default_rng([seed, 20_001]), n_cal, jitter=0.0, **reverse)
     z_fit = np.vstack([z_train, *fit.values()])
     names = [k for k in cal if len(cal[k])]
     z_cal = np.vstack([cal[k] for k in names])
     kinds = np.repeat(names, [len(cal[k]) for k in names])
-    return model.fit_screen(z_fit, z_cal, groups={k: kinds == k for k in names}, seed=seed)
+    # nothing else runs while the screen trains: it takes the process's torch threads
+    return model.fit_screen(z_fit, z_cal, groups={k: kinds == k for k in names}, seed=seed, threads=None)

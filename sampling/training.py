@@ -237,7 +237,7 @@ def _calibrate(model, learner, max_false_stable, confidence, verify_max_error, s
     margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=verify_max_error)
     t = time.perf_counter()
     if screen_fit and model.lookahead_ is not None:  # the first stage of its answers, where a query pays a flow
-        add_screen(model, learner.data_["z"], seed, n_fit=screen_fit)
+        add_screen(model, learner.data_["z"], seed, n_fit=screen_fit, ellipsoid=learner.ellipsoid, horizon=learner.horizon)
     return cal, margin, time.perf_counter() - t
 
 

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 import solvers
-from sampling.evaluation import band_test_set
+from sampling.evaluation import band_test_set, reverse_time_ends
 from sampling.screening import add_screen
 from solvers import PlantSystem, seed_case
 from surrogate import StabilitySurrogate
@@ -31,21 +31,24 @@ def teacher(plant):
     yv = solvers.label(plant, zv, 2.25)
     model.calibrate(zv, yv, max_false_stable=0.02)
     model.calibrate_verification(zv, yv, max_error=0.002)
-    add_screen(model, z, seed=0, n_fit=3000, n_cal=6000)
+    add_screen(model, z, seed=0, n_fit=3000, n_cal=6000, ellipsoid=solvers.lyapunov_ellipsoid(plant), horizon=2.25)
     return model
 
 
 @pytest.fixture(scope="module")
 def hard_points(teacher, plant):
     """Fresh points of the kinds that could differ: uniform, and bands around the model's own boundary
-    (within 8 %, 2 % and 0.5 % of the domain), none of them seen by the screen."""
+    (within 8 %, 2 % and 0.5 % of the domain, and one around the ends of fresh reverse-time runs, the
+    whole boundary), none of them seen by the screen."""
     rng = np.random.default_rng(99)
     thr = teacher.threshold_
 
     def answer(z):
         return teacher.predict_proba(z, screen=False) >= thr
 
+    ends = reverse_time_ends(plant, solvers.lyapunov_ellipsoid(plant), 2.25, 1500, rng)
     return {"uniform": rng.uniform(plant.lower, plant.upper, (20000, 4)),
+            "whole band": band_test_set(answer, plant.lower, plant.upper, 6000, rng, stable=ends, crossings=1500).z,
             "wide band": band_test_set(answer, plant.lower, plant.upper, 6000, rng, width=0.08).z,
             "band": band_test_set(answer, plant.lower, plant.upper, 6000, rng).z,
             "thin band": band_test_set(answer, plant.lower, plant.upper, 6000, rng, width=0.005).z}
@@ -75,6 +78,8 @@ def test_the_cascade_answers_as_the_model_wherever_the_screen_answers(teacher, h
         # the model's own P where the screen is unsure (a batch of another size rounds the last float32 bit)
         np.testing.assert_allclose(p[~sure], p_model[~sure], rtol=1e-6, atol=0)
         np.testing.assert_array_equal(p >= thr, got)
+    # calibrated on the whole boundary too: a band around the ends of reverse-time runs of its own
+    assert teacher.screen_.record["n_calibration"] == 24000 and "answered_band_reverse" in teacher.screen_.record
     # the screen is no bystander: it answers most uniform points and many near the boundary
     shares = {name: teacher.screened(z).mean() for name, z in hard_points.items()}
     assert shares["uniform"] > 0.5 and shares["wide band"] > 0.1
