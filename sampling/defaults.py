@@ -80,12 +80,15 @@ HIGH_DIM_VAL_BAND = 4000
 
 
 #: Training points per kind of a model's screen (:func:`sampling.screening.add_screen`) below
-#: :data:`HIGH_DIM`: a bounded cost of the main job (about 6 s of the seed case's run).
-SCREEN_FIT = 4000
-#: The same from :data:`HIGH_DIM` on, where the runs take minutes: the screen then answers 94.8 %
-#: rather than 94.1 % of the uniform test points at d = 8 and 90.5 % rather than 88.1 % at d = 12
-#: (``roa train`` with each).
-HIGH_DIM_SCREEN_FIT = 10_000
+#: :data:`HIGH_DIM`: the more the screen learns from, the closer to the boundary it is sure, at a
+#: cost to the main job.  ``roa train --case seed``: with 20,000 the screen answers 92.3 % of the
+#: uniform test points and 17.6 % of the band's, distilled in 8 s of a 35 s run; with 4,000, 77.3 %
+#: and 1.2 %, in 2 s of 30 s.
+SCREEN_FIT = 20_000
+#: The same from :data:`HIGH_DIM` on, where the look ahead costs most and the runs take minutes:
+#: with 50,000 rather than 10,000, 97.1 % rather than 95.9 % of the uniform test points at d = 8
+#: and 99.0 % rather than 92.6 % at d = 12 (``roa train``, 139 s and 172 s against 115 s and 139 s).
+HIGH_DIM_SCREEN_FIT = 50_000
 
 
 #: Fresh reverse-time runs per round whose stable states join the acquisition pool
