@@ -130,6 +130,13 @@ def defaults_for(system) -> dict:
             "reverse_pool": REVERSE_POOL}
 
 
+def screen_fit_for(auto: dict, labels: int) -> int:
+    """Training points per kind of a run's screen: :func:`defaults_for`'s ``screen_fit``, at most five per
+    label of the run (at least 2,000), so that a small run does not spend most of its time on its
+    screen (the default budget of 20,000 labels takes the whole default)."""
+    return int(min(auto["screen_fit"], max(2000, 5 * int(labels))))
+
+
 def resolve_auto(value, default):
     """``default`` where ``value`` is the string ``"auto"`` (an option left to :func:`defaults_for`), else ``value``."""
     return default if isinstance(value, str) and value == "auto" else value

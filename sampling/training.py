@@ -22,7 +22,7 @@ from solvers.region.labels import DEFAULT_HORIZON
 
 from .defaults import (
     CONFIDENCE, DEFAULT_BUDGET, DEFAULT_KIND, MAX_FALSE_STABLE, ROUND_EPOCHS,
-    TRAIN_BATCH_SIZE, TRAIN_HIDDEN, defaults_for, resolve_auto,
+    TRAIN_BATCH_SIZE, TRAIN_HIDDEN, defaults_for, resolve_auto, screen_fit_for,
 )
 from .evaluation import reverse_time_ends
 from .report import summary_lines
@@ -179,7 +179,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             model, history = learner.run(label_budget=budget, batch_size=batch_size)
             t_learn = time.perf_counter()
             cal, margin, screen_s = _calibrate(model, learner, max_false_stable, confidence, verify_max_error,
-                                               auto["screen_fit"] if screen else 0, seed)
+                                               screen_fit_for(auto, budget) if screen else 0, seed)
             rng = np.random.default_rng([seed, 10_000])
             crossings = band_crossings(auto, budget)  # fresh reverse-time runs: no point or run of the training's
             tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,

@@ -57,3 +57,11 @@ def test_settings_that_depend_on_the_dimension():
     assert defaults_for(staged)["along"] == () and defaults_for(staged)["batch_size"] == HIGH_DIM_BATCH
     assert defaults_for(staged)["lookahead"] == LOOKAHEAD
     assert all(0 < a <= 0.15 and math.isfinite(a) for a in ALONG_TIMES)
+
+
+def test_a_screen_learns_from_the_default_points_at_the_default_budget_and_fewer_in_a_small_run():
+    from sampling.defaults import DEFAULT_BUDGET, HIGH_DIM_SCREEN_FIT, SCREEN_FIT, defaults_for, screen_fit_for
+
+    low, high = defaults_for(SimpleNamespace(dim=4, n_stages=1)), defaults_for(SimpleNamespace(dim=12, n_stages=1))
+    assert screen_fit_for(low, DEFAULT_BUDGET) == SCREEN_FIT and screen_fit_for(high, DEFAULT_BUDGET) == HIGH_DIM_SCREEN_FIT
+    assert screen_fit_for(low, 1000) == 5000 and screen_fit_for(high, 10) == 2000
