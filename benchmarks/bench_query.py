@@ -4,8 +4,9 @@ For each model given (default ``runs/seed``, ``runs/three_strings``, ``runs/five
 run on one thread:
 
 * answers/s of ``predict`` (the answer at the model's threshold) on uniform points of the box and
-  on band points (within +-2 % of the domain of the boundary, found by the solver as the test sets'
-  band is), with the screen (this commit's path: the screen where it is sure, the look-ahead model
+  on band points (within +-2 % of the domain of the boundary, found by the solver as ``roa train``'s
+  test band is: around ``--crossings`` distinct crossings whose stable ends come from uniform draws
+  and from fresh reverse-time runs, the whole boundary), with the screen (this commit's path: the screen where it is sure, the look-ahead model
   elsewhere) and without it (``screen=False``: the model alone, the path of the commits before the
   screen, on the same model file);
 * each stage's share of those points: the screen, the model, and with ``--verify`` the solver;
@@ -15,8 +16,10 @@ run on one thread:
 * ``roa query`` end to end on ``--points`` uniform points (a fresh process: start, load, answer,
   write the ``.npy``).
 
+Several models of one case (e.g. those of two commits) are rows side by side, each named by its path.
+
 Run: ``python benchmarks/bench_query.py [--models runs/seed runs/three_strings ...] [--points 1000000]
-[--band 2000] [--labels 3000] [--compiled 2000]``.
+[--band 2000] [--crossings 500] [--labels 3000] [--compiled 2000]``.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CHECK = 100_000
 sys.path.insert(0, str(ROOT))  # the checkout this script sits in
 
-from sampling.evaluation import band_test_set  # noqa: E402
+from sampling.evaluation import band_test_set, reverse_time_ends  # noqa: E402
 from sampling.systems import labeller_for_model, load_with_labeller  # noqa: E402
 
 
@@ -85,9 +88,11 @@ def bench(path: Path, args) -> dict:
     system = model.system
     rng = np.random.default_rng(args.seed)
     uni = rng.uniform(model.lower_, model.upper_, (args.points, model.n_features_in_))
-    band = band_test_set(model.label_fn_, model.lower_, model.upper_, args.band, rng)
+    ends = reverse_time_ends(system, model.label_fn_.options["ellipsoid"], system.case.horizon, args.crossings, rng)
+    band = band_test_set(model.label_fn_, model.lower_, model.upper_, args.band, rng, stable=ends,
+                         crossings=args.crossings)
     zb = np.tile(band.z, (max(1, args.points // 10 // len(band.z)), 1))  # enough band points to time
-    row = {"case": system.name, "dim": system.dim, "screen": model.screen_ is not None}
+    row = {"case": system.name, "dim": system.dim, "screen": model.screen_ is not None, "path": str(path)}
     for name, z in (("uniform", uni), ("band", zb)):
         row[f"{name}_screen"] = rate(model.predict, z)
         row[f"{name}_model"] = rate(lambda zz: model.predict_proba(zz, screen=False) >= model.threshold_,
@@ -112,6 +117,7 @@ def main() -> None:
                     help="roa train output directories (or model files)")
     ap.add_argument("--points", type=int, default=1_000_000, help="uniform query points (and a tenth as many band)")
     ap.add_argument("--band", type=int, default=2000, help="distinct band points, labelled by the solver")
+    ap.add_argument("--crossings", type=int, default=500, help="distinct crossings the band spreads around")
     ap.add_argument("--labels", type=int, default=3000, help="points labelled by the default engine")
     ap.add_argument("--compiled", type=int, default=0, help="points labelled by the compiled engine, warm (0: skip)")
     ap.add_argument("--verify", action="store_true", help="also the share of band points verified answers send")
@@ -124,8 +130,8 @@ def main() -> None:
         rows.append(bench(p / "model.pt" if p.is_dir() else p, args))
         print(rows[-1], flush=True)
     print(f"\ntorch {torch.__version__}, 1 thread, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}; "
-          f"{args.points:,} uniform points; band: {args.band} solver-found points, repeated")
-    cols = [r["case"] + f" (d = {r['dim']})" for r in rows]
+          f"{args.points:,} uniform points; band: {args.band} solver-found points around {args.crossings} crossings, repeated")
+    cols = [r["case"] + f" (d = {r['dim']}), `{r['path']}`" for r in rows]
     print("| | " + " | ".join(cols) + " |\n|---|" + "---:|" * len(rows))
 
     def line(label, fmt):
