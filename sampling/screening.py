@@ -9,8 +9,9 @@ from the learner's training points, which crowd along the whole boundary, and, g
 region, from fresh reverse-time runs (:func:`sampling.evaluation.reverse_time_ends`: stable states
 from the whole stable set, as the test sets' band takes them).  Where the stable set is a small
 share of the box (0.4 % at d = 12) uniform seeds find few places of the boundary, and a screen
-calibrated without that third band answered 3 of 2,000 points of a band around 500 reverse-time
-ends otherwise than the model, which was sure of them (``roa train --case cases/five_strings.toml``).
+calibrated without that third band answered 2 of 2,000 points of a band around 500 reverse-time
+ends otherwise than the model, which was sure of them (``roa train --case cases/five_strings.toml``,
+``benchmarks/bench_query.py``).
 The training set adds the training points themselves and jittered copies of them.
 """
 
