@@ -232,14 +232,15 @@ FAR_STATE = 1e300
 
 def look_ahead(system, t: torch.Tensor, lookahead: tuple[float, int], n_inputs: int, chunk: int) -> torch.Tensor:
     """The integration states ``system.lookahead_state`` gives after ``lookahead = (duration [s], steps)``
-    from the rows of ``t``, ``chunk`` rows at a time; a flow that overflowed comes back as
-    :data:`FAR_STATE` (far outside any box) instead of inf or NaN."""
+    from the rows of ``t``, ``chunk`` rows at a time (fewer where the system's ``lookahead_rows`` says
+    so: at d = 8 and 12 a smaller batch keeps a step's operations in cache); a flow that overflowed
+    comes back as :data:`FAR_STATE` (far outside any box) instead of inf or NaN."""
     if system is None:
         raise ValueError(f"this model reads the state after {lookahead[0]:g} s of its system's flow "
                          "(lookahead): give the system, StabilitySurrogate.load(path, system=...)")
     duration, steps = lookahead
     out = torch.empty((t.shape[0], n_inputs), dtype=torch.float64)
-    step = max(1, int(chunk))
+    step = max(1, min(int(chunk), int(getattr(system, "lookahead_rows", chunk))))
     for i in range(0, t.shape[0], step):
         out[i:i + step] = system.lookahead_state(t[i:i + step], duration, steps)
     return torch.nan_to_num(out, nan=FAR_STATE, posinf=FAR_STATE, neginf=-FAR_STATE)

@@ -29,6 +29,10 @@ from .status import Outcome
 from .tableaux import RK4, rk_step
 
 DTYPE = torch.float64
+#: Rows times the square of the state's dimension in one :meth:`ODESystem.lookahead_state` call
+#: (:attr:`ODESystem.lookahead_rows`): a step's working set, the rows of its operations, then stays
+#: in cache (``benchmarks/lookahead_rows.py``).
+LOOKAHEAD_CELLS = 2 ** 18
 
 __all__ = ["ODESystem", "Box", "as_batch", "hurwitz_eigenvalues", "period_vector", "period_shift", "DTYPE"]
 
@@ -410,6 +414,13 @@ class ODESystem:
     def state_dim(self) -> int:
         """Dimension of the integration state."""
         return self.dim
+
+    @property
+    def lookahead_rows(self) -> int:
+        """Rows per :meth:`lookahead_state` call whose working set stays in cache: a power of two near
+        :data:`LOOKAHEAD_CELLS` over the state's dimension squared, at least 1,024 (16,384 at
+        dimension 4, 2,048 at 12)."""
+        return max(1024, 1 << round(math.log2(LOOKAHEAD_CELLS / max(1, int(self.state_dim)) ** 2)))
 
     def to_state(self, z: torch.Tensor, t: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
         """Map analysis coordinates to the integration state (identity here)."""

@@ -48,6 +48,28 @@ def test_the_networks_read_the_scaled_state_after_the_lookahead(model, plant):
     assert model.lookahead_ == (0.3, 20)
 
 
+def test_the_look_ahead_is_taken_in_rows_the_system_chooses_with_the_same_states(plant):
+    """surrogate.domain.look_ahead calls the system on at most its ``lookahead_rows`` rows at a time (the
+    working set then stays in cache); each row's state is the one of a single call on all rows."""
+    from surrogate.domain import look_ahead
+
+    class Counted(PlantSystem):
+        lookahead_rows = 64
+        sizes: list = []
+
+        def lookahead_state(self, z, duration, steps):
+            self.sizes.append(len(z))
+            return super().lookahead_state(z, duration, steps)
+
+    counted = Counted(seed_case())
+    z = torch.as_tensor(plant.lower + (plant.upper - plant.lower) * np.random.default_rng(4).random((300, 4)))
+    got = look_ahead(counted, z, (0.3, 20), 4, chunk=16384)
+    assert counted.sizes == [64, 64, 64, 64, 44]
+    torch.testing.assert_close(got, plant.lookahead_state(z, 0.3, 20), rtol=1e-12, atol=1e-12)
+    assert [PlantSystem(seed_case()).lookahead_rows, solvers.ODESystem(lambda t, x: -x, 12, [0.0] * 12, [-1.0] * 12,
+                                                                     [1.0] * 12).lookahead_rows] == [16384, 2048]
+
+
 def test_a_flow_that_overflows_reads_as_far_away_not_nan(model, plant):
     z = torch.as_tensor(np.array([plant.z0, plant.z0]))
     z[1, 1] = 1e308  # not a state: the flow overflows
