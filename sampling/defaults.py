@@ -87,7 +87,8 @@ HIGH_DIM_VAL_BAND = 4000
 SCREEN_FIT = 20_000
 #: The same from :data:`HIGH_DIM` on, where the look ahead costs most and the runs take minutes:
 #: with 50,000 rather than 10,000, 97.1 % rather than 95.9 % of the uniform test points at d = 8
-#: and 99.0 % rather than 92.6 % at d = 12 (``roa train``, 139 s and 172 s against 115 s and 139 s).
+#: and 99.0 % rather than 92.6 % at d = 12 (``roa train`` with each; the screen then takes 31 s
+#: and 44 s of the runs).
 HIGH_DIM_SCREEN_FIT = 50_000
 
 

@@ -32,8 +32,8 @@ __all__ = ["add_screen", "screen_points", "SCREEN_POINTS", "SCREEN_ENDS"]
 #: training points, band from reverse-time ends): the screen answers nowhere a stable point of these
 #: lies beyond its edge.
 SCREEN_POINTS = 10_000
-#: Most reverse-time runs whose ends a screen's band spreads around, per draw (1,000 take 1.6 s at
-#: d = 12 on one thread); a band of ``n`` points spreads around ``n // 4`` of them at most.
+#: Most reverse-time runs (of the model's system, from its initial region) whose ends a screen's band
+#: spreads around, per draw; a band of ``n`` points spreads around ``n // 4`` of them at most.
 SCREEN_ENDS = 2000
 
 
@@ -97,7 +97,7 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
     seed : int
         Seed of the points drawn and of the screen's weights.
     n_fit, n_cal : int
-        Training points of each kind (with the jittered training points as a fourth kind, and the
+        Training points of each kind (with the jittered training points as one more kind, and the
         training points themselves; default ``sampling.defaults.SCREEN_FIT``) and held-out ones.
     ellipsoid, horizon
         The labels' initial region and TLRoA horizon [s]: both sets then also take a band around
