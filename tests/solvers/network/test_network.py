@@ -333,6 +333,22 @@ def test_three_strings_at_dimension_8_and_as_one_aggregate():
     assert y[:10].sum() >= 9 and y.shape == (40,)
 
 
+def test_eleven_strings_at_dimension_24_and_as_one_aggregate():
+    """The shipped d = 24 case: eleven strings of two turbines and the STATCOM on one collector network."""
+    from solvers import PlantSystem, lyapunov_ellipsoid, reverse_time_tlroa
+
+    for eq, dim in (("one", 4), (None, 24)):
+        case = load_network_case(CASES / "eleven_strings.toml", equivalents=eq)
+        s = PlantSystem(case)
+        assert s.dim == dim and np.all(s.eigenvalues.real < 0)
+    assert case.name == "eleven-strings" and len(case.converters) == 12
+    ell = lyapunov_ellipsoid(s, level=case.level)
+    res = reverse_time_tlroa(s, 2.25, 4, ellipsoid=ell, n_samples=5, rtol=1e-6, atol=1e-8)
+    assert res.boundary.shape[1] == 24 and len(res.interior)
+    y = label(s, res.interior[:10], horizon=2.25, kind="tlroa", ellipsoid=ell)
+    assert y.sum() >= 9
+
+
 @pytest.mark.parametrize("old, new, match", [
     ("units = 20 ", "units = true ", "string 'WT'.units must be a number, got True"),
     ("units = 20 ", 'units = "20" ', "string 'WT'.units must be a number, got '20'"),
