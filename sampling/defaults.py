@@ -96,8 +96,8 @@ HIGH_DIM_SCREEN_FIT = 50_000
 #: (``ActiveLearner``'s ``reverse_pool``), at every dimension: at d = 12 the stable set is 0.4 % of
 #: the box, and a uniform pool of 20,000 points holds about 80 stable ones; at d = 4 the
 #: post-fault plant's band accuracy on a band of 1,000 crossings went from 98.75 % to 99.60 % with
-#: them (benchmarks/README.md).  At most a twentieth of a run's label budget (``train_system``),
-#: as the bands' crossings.
+#: them (benchmarks/README.md).  At most a twentieth of a run's label budget
+#: (:func:`budget_settings`), as the bands' crossings.
 REVERSE_POOL = 1000
 
 
@@ -131,11 +131,20 @@ def defaults_for(system) -> dict:
             "reverse_pool": REVERSE_POOL}
 
 
-def screen_fit_for(auto: dict, labels: int) -> int:
-    """Training points per kind of a run's screen: :func:`defaults_for`'s ``screen_fit``, at most five per
-    label of the run (at least 2,000), so that a small run does not spend most of its time on its
-    screen (the default budget of 20,000 labels takes the whole default)."""
-    return int(min(auto["screen_fit"], max(2000, 5 * int(labels))))
+def budget_settings(auto: dict, labels: int) -> dict:
+    """The settings of :func:`defaults_for` that shrink with a small run, for a run of ``labels`` labels
+    (its label budget, or the rows a refit trains on), so that it does not spend most of its time on
+    them; the default budget of 20,000 labels takes every default whole.
+
+    * ``band_crossings``: the validation and test bands' crossings, at most a twentieth of the labels
+      (at least 50; each crossing costs a dozen bisection labels);
+    * ``reverse_pool``: reverse-time runs per round for the acquisition pool, at most a twentieth;
+    * ``screen_fit``: the screen's training points per kind, at most five per label (at least 2,000).
+    """
+    labels = int(labels)
+    return {"band_crossings": int(min(auto["band_crossings"], max(50, labels // 20))),
+            "reverse_pool": int(min(auto["reverse_pool"], labels // 20)),
+            "screen_fit": int(min(auto["screen_fit"], max(2000, 5 * labels)))}
 
 
 def resolve_auto(value, default):

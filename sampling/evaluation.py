@@ -25,7 +25,7 @@ __all__ = ["TestSet", "uniform_test_set", "band_test_set", "reverse_time_ends", 
 BAND_WIDTH = 0.02
 #: Distinct crossings ``roa train``'s validation and test bands spread around, each from a stable
 #: state of its own (uniform draws and :func:`reverse_time_ends`); at most a twentieth of a run's
-#: label budget (:func:`sampling.training.band_crossings`).
+#: label budget (:func:`sampling.defaults.budget_settings`).
 BAND_CROSSINGS = 1000
 
 

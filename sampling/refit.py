@@ -12,7 +12,7 @@ from solvers.region.labels import KINDS
 from solvers.region.labels import label_horizon as horizon_of
 from surrogate import StabilitySurrogate
 
-from .defaults import CONFIDENCE, MAX_FALSE_STABLE, defaults_for, resolve_auto, screen_fit_for
+from .defaults import CONFIDENCE, MAX_FALSE_STABLE, budget_settings, defaults_for, resolve_auto
 from .evaluation import error_rates
 from .screening import add_screen
 from .state import SOURCES
@@ -166,7 +166,7 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
         summary["validation"] = error_rates(model.predict(val.z, threshold=0.5, out_of_domain="ignore"), val.label)
         summary["validation_rows"] = len(val)
     if model.lookahead_ is not None:  # the first stage of its answers, as roa train gives its models
-        summary["screen"] = add_screen(model, train.z, seed, n_fit=screen_fit_for(defaults_for(system), len(train)),
+        summary["screen"] = add_screen(model, train.z, seed, n_fit=budget_settings(defaults_for(system), len(train))["screen_fit"],
                                        ellipsoid=lyapunov_ellipsoid(system), horizon=horizon).record
     model.metadata_["fit_from_store"] = summary
     return model, summary

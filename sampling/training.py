@@ -22,7 +22,7 @@ from solvers.region.labels import DEFAULT_HORIZON
 
 from .defaults import (
     CONFIDENCE, DEFAULT_BUDGET, DEFAULT_KIND, MAX_FALSE_STABLE, ROUND_EPOCHS,
-    TRAIN_BATCH_SIZE, TRAIN_HIDDEN, defaults_for, resolve_auto, screen_fit_for,
+    TRAIN_BATCH_SIZE, TRAIN_HIDDEN, budget_settings, defaults_for, resolve_auto,
 )
 from .evaluation import reverse_time_ends
 from .report import summary_lines
@@ -158,6 +158,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
     with guard:
         t0 = time.perf_counter()
         auto = defaults_for(system)
+        small = budget_settings(auto, budget)
         along, lookahead = resolve_auto(along, auto["along"]), resolve_auto(lookahead, auto["lookahead"])
         template = StabilitySurrogate(system, hidden=TRAIN_HIDDEN, batch_size=TRAIN_BATCH_SIZE, seed=seed,
                                       out_of_domain="ignore", lookahead=lookahead)
@@ -174,14 +175,13 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
                 workdir=None if out is None else out / "checkpoints", ellipsoid=ellipsoid, baseline=baseline,
                 progress=progress, final_epochs=final_epochs, round_epochs=round_epochs, executor=executor, store=st,
                 along=along, replay=replay, n_val_band=auto["n_val_band"], patience=auto["patience"],
-                band_crossings=band_crossings(auto, budget), reverse_pool=min(auto["reverse_pool"], budget // 20),
+                band_crossings=small["band_crossings"], reverse_pool=small["reverse_pool"],
             )
             model, history = learner.run(label_budget=budget, batch_size=batch_size)
             t_learn = time.perf_counter()
             cal, margin, screen_s = _calibrate(model, learner, max_false_stable, confidence, verify_max_error,
-                                               screen_fit_for(auto, budget) if screen else 0, seed)
-            rng = np.random.default_rng([seed, 10_000])
-            crossings = band_crossings(auto, budget)  # fresh reverse-time runs: no point or run of the training's
+                                               small["screen_fit"] if screen else 0, seed)
+            rng, crossings = np.random.default_rng([seed, 10_000]), small["band_crossings"]  # fresh runs: none of the training's
             tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
                               n_uniform=test_points, n_band=max(200, test_points // 10), crossings=crossings,
                               stable=reverse_time_ends(system, learner.ellipsoid, horizon, crossings, rng))
@@ -214,13 +214,6 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         if out is not None:
             atomic_write_json(out / "metrics.json", metrics)
         return TrainResult(model, history, metrics, system, ellipsoid, files)
-
-
-def band_crossings(auto: dict, budget: int) -> int:
-    """The crossings of a run's validation and test bands: :func:`defaults_for`'s, at most a twentieth of the
-    label budget (at least 50), so that a small run does not spend most of its time on its bands
-    (each crossing costs a dozen bisection labels; 1,000 at the default budget of 20,000)."""
-    return int(min(auto["band_crossings"], max(50, budget // 20)))
 
 
 def _calibrate(model, learner, max_false_stable, confidence, verify_max_error, screen_fit: int, seed: int):
