@@ -18,6 +18,7 @@ The training set adds the training points themselves and jittered copies of them
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from surrogate import StabilitySurrogate
 from surrogate.screen import Screen
@@ -112,4 +113,5 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
     z_cal = np.vstack([cal[k] for k in names])
     kinds = np.repeat(names, [len(cal[k]) for k in names])
     # nothing else runs while the screen trains: it takes the process's torch threads
-    return model.fit_screen(z_fit, z_cal, groups={k: kinds == k for k in names}, seed=seed, threads=None)
+    return model.fit_screen(z_fit, z_cal, groups={k: kinds == k for k in names}, seed=seed,
+                            threads=torch.get_num_threads())

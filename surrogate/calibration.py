@@ -90,7 +90,7 @@ class Calibration:
 
     def fit_screen(self, z_fit, z_cal, *, groups: dict | None = None, hidden: tuple[int, ...] = SCREEN_HIDDEN,
                    n_members: int = SCREEN_MEMBERS, epochs: int = SCREEN_EPOCHS, slack: float = SCREEN_SLACK,
-                   seed: int | None = None, threads: int | None | str = "model") -> Screen:
+                   seed: int | None = None, threads: int | None = None) -> Screen:
         """Distil a screen from this model on points it answers itself, no labels (:mod:`surrogate.screen`).
 
         Call it last: a new fit, threshold or verification margin drops the screen.
@@ -111,9 +111,8 @@ class Calibration:
             Widening of the interval the screen does not answer [log-odds] (:func:`surrogate.screen.sure_interval`).
         seed : int, optional
             Default this model's ``seed``.
-        threads : int, None or "model"
-            torch threads while the screen trains: ``"model"`` the model's ``train_threads``, None
-            torch's present setting.
+        threads : int, optional
+            torch threads while the screen trains (default the model's ``train_threads``).
 
         Returns
         -------
@@ -129,7 +128,7 @@ class Calibration:
         scr = train_screen(self._screen_inputs(t_fit), p_fit, self._screen_inputs(t_cal), self._model_proba(t_cal),
                            self._threshold(), margin, hidden=hidden, n_members=n_members, epochs=epochs, slack=slack,
                            seed=int(self.seed if seed is None else seed), chunk=int(self.chunk_size),
-                           threads=self.train_threads if threads == "model" else threads, cal_groups=groups)
+                           threads=self.train_threads if threads is None else int(threads), cal_groups=groups)
         self.screen_ = scr
         self.metadata_["screen"] = scr.to_dict()
         return scr
