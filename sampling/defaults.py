@@ -90,6 +90,10 @@ SCREEN_FIT = 20_000
 #: and 99.0 % rather than 92.6 % at d = 12 (``roa train`` with each; the screen then takes 31 s
 #: and 44 s of the runs).
 HIGH_DIM_SCREEN_FIT = 50_000
+#: Held-out points that calibrate a screen, per kind (uniform, band from uniform seeds, band from
+#: training points, band from reverse-time ends): the screen answers nowhere a stable point of these
+#: lies beyond its edge.  A small run takes fewer (:func:`budget_settings`).
+SCREEN_POINTS = 10_000
 
 
 #: Fresh reverse-time runs per round whose stable states join the acquisition pool
@@ -139,12 +143,14 @@ def budget_settings(auto: dict, labels: int) -> dict:
     * ``band_crossings``: the validation and test bands' crossings, at most a twentieth of the labels
       (at least 50; each crossing costs a dozen bisection labels);
     * ``reverse_pool``: reverse-time runs per round for the acquisition pool, at most a twentieth;
-    * ``screen_fit``: the screen's training points per kind, at most five per label (at least 2,000).
+    * ``screen_fit``: the screen's training points per kind, at most five per label (at least 2,000);
+    * ``screen_cal``: the screen's held-out points per kind (:data:`SCREEN_POINTS`), as many.
     """
     labels = int(labels)
     return {"band_crossings": int(min(auto["band_crossings"], max(50, labels // 20))),
             "reverse_pool": int(min(auto["reverse_pool"], labels // 20)),
-            "screen_fit": int(min(auto["screen_fit"], max(2000, 5 * labels)))}
+            "screen_fit": int(min(auto["screen_fit"], max(2000, 5 * labels))),
+            "screen_cal": int(min(SCREEN_POINTS, max(2000, 5 * labels)))}
 
 
 def resolve_auto(value, default):

@@ -166,7 +166,8 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
         summary["validation"] = error_rates(model.predict(val.z, threshold=0.5, out_of_domain="ignore"), val.label)
         summary["validation_rows"] = len(val)
     if model.lookahead_ is not None:  # the first stage of its answers, as roa train gives its models
-        summary["screen"] = add_screen(model, train.z, seed, n_fit=budget_settings(defaults_for(system), len(train))["screen_fit"],
+        sizes = budget_settings(defaults_for(system), len(train))
+        summary["screen"] = add_screen(model, train.z, seed, n_fit=sizes["screen_fit"], n_cal=sizes["screen_cal"],
                                        ellipsoid=lyapunov_ellipsoid(system), horizon=horizon).record
     model.metadata_["fit_from_store"] = summary
     return model, summary

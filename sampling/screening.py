@@ -23,16 +23,12 @@ import torch
 from surrogate import StabilitySurrogate
 from surrogate.screen import Screen
 
-from .defaults import SCREEN_FIT
+from .defaults import SCREEN_FIT, SCREEN_POINTS
 from .evaluation import BAND_WIDTH, band_test_set, reverse_time_ends
 from .pools import uniform_points
 
 __all__ = ["add_screen", "screen_points", "SCREEN_POINTS", "SCREEN_ENDS"]
 
-#: Held-out points that calibrate a screen, per kind (uniform, band from uniform seeds, band from
-#: training points, band from reverse-time ends): the screen answers nowhere a stable point of these
-#: lies beyond its edge.
-SCREEN_POINTS = 10_000
 #: Most reverse-time runs (of the model's system, from its initial region) whose ends a screen's band
 #: spreads around, per draw; a band of ``n`` points spreads around ``n // 4`` of them at most.
 SCREEN_ENDS = 2000

@@ -180,7 +180,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
             model, history = learner.run(label_budget=budget, batch_size=batch_size)
             t_learn = time.perf_counter()
             cal, margin, screen_s = _calibrate(model, learner, max_false_stable, confidence, verify_max_error,
-                                               small["screen_fit"] if screen else 0, seed)
+                                               small if screen else None, seed)
             rng, crossings = np.random.default_rng([seed, 10_000]), small["band_crossings"]  # fresh runs: none of the training's
             tm = test_metrics(model, learner.labeller_for("test"), system.lower, system.upper, rng,
                               n_uniform=test_points, n_band=max(200, test_points // 10), crossings=crossings,
@@ -216,9 +216,10 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
         return TrainResult(model, history, metrics, system, ellipsoid, files)
 
 
-def _calibrate(model, learner, max_false_stable, confidence, verify_max_error, screen_fit: int, seed: int):
+def _calibrate(model, learner, max_false_stable, confidence, verify_max_error, sizes: dict | None, seed: int):
     """The learned model's threshold and verification margin on the learner's validation points, then its
-    screen (``screen_fit`` training points per kind; 0: none) where it has a look ahead; returns
+    screen (of ``sizes["screen_fit"]`` training and ``sizes["screen_cal"]`` held-out points per kind,
+    :func:`~sampling.defaults.budget_settings`; None: none) where it has a look ahead; returns
     ``(ThresholdResult, margin, seconds of the screen)``."""
     from .screening import add_screen
 
@@ -229,8 +230,9 @@ def _calibrate(model, learner, max_false_stable, confidence, verify_max_error, s
     cal = model.calibrate(zv, yv, max_false_stable=max_false_stable, groups=groups, confidence=confidence or None)
     margin = model.calibrate_verification(val["band"].z, val["band"].y, max_error=verify_max_error)
     t = time.perf_counter()
-    if screen_fit and model.lookahead_ is not None:  # the first stage of its answers, where a query pays a flow
-        add_screen(model, learner.data_["z"], seed, n_fit=screen_fit, ellipsoid=learner.ellipsoid, horizon=learner.horizon)
+    if sizes and model.lookahead_ is not None:  # the first stage of its answers, where a query pays a flow
+        add_screen(model, learner.data_["z"], seed, n_fit=sizes["screen_fit"], n_cal=sizes["screen_cal"],
+                   ellipsoid=learner.ellipsoid, horizon=learner.horizon)
     return cal, margin, time.perf_counter() - t
 
 

@@ -164,7 +164,7 @@ def test_process_pool_and_reverse_runs(system, points, client):
 def test_study_on_a_local_cluster_gives_the_same_table(client, tmp_path):
     """A plant family (its coefficients, its per-member ellipsoids) travels to the workers and back."""
     p = tmp_path / "s.toml"
-    p.write_text('[clearing]\nt_max = 1.2\nresolution = 0.2\ntol = 1e-3\n[[vary]]\nfield = "converter.kp"\nvalues = [0.02, 0.03]\n')
+    p.write_text('[clearing]\nt_max = 1.2\nresolution = 0.2\ntol = 1e-3\nhorizon = 4.0\n[[vary]]\nfield = "converter.kp"\nvalues = [0.02, 0.03]\n')
     here = solvers.study(p)
     there = solvers.study(p, executor=client)
     for k, col in here.columns.items():

@@ -61,11 +61,12 @@ def test_settings_that_depend_on_the_dimension():
 
 def test_a_small_run_shrinks_its_bands_pool_and_screen_and_the_default_budget_takes_the_defaults():
     from sampling.defaults import (BAND_CROSSINGS, DEFAULT_BUDGET, HIGH_DIM_SCREEN_FIT, REVERSE_POOL, SCREEN_FIT,
-                                   budget_settings, defaults_for)
+                                   SCREEN_POINTS, budget_settings, defaults_for)
 
     low, high = defaults_for(SimpleNamespace(dim=4, n_stages=1)), defaults_for(SimpleNamespace(dim=12, n_stages=1))
     assert budget_settings(low, DEFAULT_BUDGET) == {"band_crossings": BAND_CROSSINGS, "reverse_pool": REVERSE_POOL,
-                                                    "screen_fit": SCREEN_FIT}
+                                                    "screen_fit": SCREEN_FIT, "screen_cal": SCREEN_POINTS}
     assert budget_settings(high, DEFAULT_BUDGET)["screen_fit"] == HIGH_DIM_SCREEN_FIT
-    assert budget_settings(low, 1000) == {"band_crossings": 50, "reverse_pool": 50, "screen_fit": 5000}
-    assert budget_settings(high, 10) == {"band_crossings": 50, "reverse_pool": 0, "screen_fit": 2000}
+    assert budget_settings(low, 1000) == {"band_crossings": 50, "reverse_pool": 50, "screen_fit": 5000,
+                                          "screen_cal": 5000}
+    assert budget_settings(high, 10) == {"band_crossings": 50, "reverse_pool": 0, "screen_fit": 2000, "screen_cal": 2000}

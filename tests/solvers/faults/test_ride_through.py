@@ -13,6 +13,10 @@ from solvers.ode.status import Status
 from solvers.plant.case import CaseError, seed_case
 
 
+#: Post-fault runs of 4 s (the seed plant settles well before): where two ways to one scan are compared.
+QUICK = {"tol": 1e-2, "horizon": 4.0}
+
+
 @pytest.fixture(scope="module")
 def seed():
     return seed_case()
@@ -36,9 +40,9 @@ def test_margin_of_a_bolted_dip_is_the_cct(seed):
 def test_recovery_and_shallower_dips_ride_further(seed):
     """A linear recovery after the dip is more fault time than the dip alone (a smaller margin of the dip's
     length), and a shallower dip rides through longer."""
-    alone = ride_through(seed, RideThroughProfile(0.0, 0.3), n_scales=4, tol=1e-2)
-    ramp = ride_through(seed, RideThroughProfile(0.0, 0.3, recovery=0.3, steps=10), n_scales=4, tol=1e-2)
-    shallow = ride_through(seed, RideThroughProfile(0.004, 0.3), n_scales=4, tol=1e-2)
+    alone = ride_through(seed, RideThroughProfile(0.0, 0.3), n_scales=4, **QUICK)
+    ramp = ride_through(seed, RideThroughProfile(0.0, 0.3, recovery=0.3, steps=10), n_scales=4, **QUICK)
+    shallow = ride_through(seed, RideThroughProfile(0.004, 0.3), n_scales=4, **QUICK)
     assert ramp.margin * 0.6 > alone.margin * 0.3 > ramp.margin * 0.3
     assert shallow.margin is None or shallow.margin > alone.margin
     assert np.all(np.diff(ramp.scales) > 0) and ramp.n_simulations == len(ramp.scales)
@@ -61,9 +65,9 @@ def test_bad_profiles(seed):
 def test_many_cases_equal_one_call_each(seed):
     other = seed.with_(converters=tuple(replace(c, kp=0.04, ki=2.0) for c in seed.converters))
     prof = RideThroughProfile(0.0, 0.3, recovery=0.2, steps=4)
-    many = ride_through_many([seed, other], prof, n_scales=3, tol=1e-2)
+    many = ride_through_many([seed, other], prof, n_scales=3, **QUICK)
     for case, got in zip((seed, other), many):
-        want = ride_through(case, prof, n_scales=3, tol=1e-2)
+        want = ride_through(case, prof, n_scales=3, **QUICK)
         assert got.margin == want.margin and got.rides_through == want.rides_through
         np.testing.assert_array_equal(got.scales, want.scales)
     assert many[0].margin != many[1].margin
@@ -76,7 +80,7 @@ def test_a_killed_scan_resumes_from_its_passes(seed, tmp_path, monkeypatch):
 
     prof = RideThroughProfile(0.0, 0.3)
     counted = []
-    want = ride_through(seed, prof, n_scales=4, tol=1e-2, progress=counted.append)
+    want = ride_through(seed, prof, n_scales=4, **QUICK, progress=counted.append)
     assert sum(counted) == want.n_simulations
     real, calls = rt._outcomes, []
 
@@ -88,13 +92,13 @@ def test_a_killed_scan_resumes_from_its_passes(seed, tmp_path, monkeypatch):
 
     monkeypatch.setattr(rt, "_outcomes", dies_in_pass_two)
     with pytest.raises(KeyboardInterrupt):
-        ride_through(seed, prof, n_scales=4, tol=1e-2, checkpoint=tmp_path / "passes")
+        ride_through(seed, prof, n_scales=4, **QUICK, checkpoint=tmp_path / "passes")
     assert sorted(p.name for p in (tmp_path / "passes").iterdir()) == ["family0000-pass000.npz"]
     calls.clear()
     monkeypatch.setattr(rt, "_outcomes", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
-    got = ride_through(seed, prof, n_scales=4, tol=1e-2, checkpoint=tmp_path / "passes")
+    got = ride_through(seed, prof, n_scales=4, **QUICK, checkpoint=tmp_path / "passes")
     assert len(calls) == len([p for p in (tmp_path / "passes").iterdir()]) - 1  # all but the grid simulated
     assert got.margin == want.margin and got.n_simulations == want.n_simulations
     np.testing.assert_array_equal(got.scales, want.scales)
     with pytest.raises(ValueError, match="holds the passes of another scan"):
-        ride_through(seed, RideThroughProfile(0.0, 0.31), n_scales=4, tol=1e-2, checkpoint=tmp_path / "passes")
+        ride_through(seed, RideThroughProfile(0.0, 0.31), n_scales=4, **QUICK, checkpoint=tmp_path / "passes")

@@ -49,15 +49,15 @@ def _oscillator(zeta):
 
 @pytest.mark.slow
 def test_a_lightly_damped_oscillator_is_labelled_as_scipy_labels_it():
-    """x'' + 2 zeta x' + x = 0, zeta = 1e-3, 6,300 s: at rtol = atol = 1e-5 the integrator's error cancels
-    the damping, and runs that enter the initial region after 5,600 s never do.  The audit finds the
-    tolerance deciding, labels them again tighter and says so."""
-    zeta, T = 1e-3, 6300.0
+    """x'' + 2 zeta x' + x = 0, zeta = 2e-3, 3,150 s: at rtol = atol = 1e-5 the integrator's error cancels
+    the damping, and runs that enter the initial region after 2,600 s never do (three of these five).
+    The audit finds the tolerance deciding, labels them again tighter and says so."""
+    zeta, T = 2e-3, 3150.0
     s = _oscillator(zeta)
     ell = lyapunov_ellipsoid(s)
     z = np.random.default_rng(5).uniform(-1, 1, (6, 2))
     want, te = _truth(lambda t, x: [x[1], -x[0] - 2 * zeta * x[1]], z, ell, T)
-    assert want.any() and not want.all() and (te[want] > 5000).all()  # late entries: the tolerance's cases
+    assert want.any() and not want.all() and (te[want] > 2600).all()  # late entries: the tolerance's cases
     with pytest.warns(ToleranceWarning, match="the integrator's tolerance decides labels here"):
         r = label_details(s, z, T, "roa", ellipsoid=ell)
     assert r.audit["changed"] > 0 and r.audit["rtol"] < 1e-5  # the defaults' labels were wrong: the audit's case

@@ -32,6 +32,8 @@ case = "seed"
 [clearing]
 t_max = 1.2
 resolution = 0.1
+tol = 1e-3
+horizon = 4.0
 [[vary]]
 field = "converter.kp"
 values = [0.02, 0.035]
@@ -60,7 +62,7 @@ def test_rows_equal_one_call_per_point(small):
         if table.columns["status"][i] != "ok":
             assert np.isnan(table.columns["cct"][i]) and table.results[i] is None
             continue
-        want = clearing_windows(fault_scenario(case), spec.t_max, spec.resolution)
+        want = clearing_windows(fault_scenario(case), spec.t_max, spec.resolution, tol=spec.tol, horizon=spec.horizon)
         assert table.columns["cct"][i] == pytest.approx(1e3 * want.cct, abs=1e-9)
         assert table.results[i].windows == want.windows
         assert case.converters[0].kp == case.converters[1].kp == spec.points()[i, 0]
