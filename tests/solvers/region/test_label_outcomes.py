@@ -7,6 +7,7 @@ that shadow a saddle orbit.
 
 import math
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -42,6 +43,38 @@ def _truth(rhs, z, ell, T):
     return np.array(y), np.array(te)
 
 
+def _oscillator_truth(zeta, z, ell, T, dt=0.01):
+    """Whether x'' + 2 zeta x' + x = 0 from each point (x, x') enters ``ell`` within ``T`` [s], and when:
+    its closed-form solution on a grid of ``dt`` [s], the first entry refined by brentq."""
+    from scipy.optimize import brentq
+
+    wd = math.sqrt(1.0 - zeta ** 2)
+
+    def state(t, x0, v0):
+        a, b = x0, (v0 + zeta * x0) / wd
+        c, s_ = np.cos(wd * t), np.sin(wd * t)
+        e = np.exp(-zeta * t)
+        x = e * (a * c + b * s_)
+        return np.stack([x, e * (wd * (b * c - a * s_)) - zeta * x], -1)
+
+    def excess(t, x0, v0):
+        d = state(t, x0, v0) - ell.center
+        return np.einsum("...i,ij,...j->...", d, ell.P, d) - ell.level
+
+    t = np.arange(0.0, T + dt, dt)
+    y, te = [], []
+    for x0, v0 in z:
+        g = excess(t, x0, v0)
+        k = np.flatnonzero(g <= 0)
+        if not len(k):
+            y.append(False), te.append(np.inf)
+        elif k[0] == 0:
+            y.append(True), te.append(0.0)
+        else:
+            y.append(True), te.append(brentq(excess, t[k[0] - 1], t[k[0]], args=(x0, v0), xtol=1e-12))
+    return np.array(y), np.array(te)
+
+
 def _oscillator(zeta):
     return ODESystem(lambda t, x: torch.stack([x[..., 1], -x[..., 0] - 2 * zeta * x[..., 1]], -1), 2, [0.0, 0.0],
                      [-1.0, -1.0], [1.0, 1.0], name=f"oscillator zeta={zeta:g}")
@@ -56,7 +89,7 @@ def test_a_lightly_damped_oscillator_is_labelled_as_scipy_labels_it():
     s = _oscillator(zeta)
     ell = lyapunov_ellipsoid(s)
     z = np.random.default_rng(5).uniform(-1, 1, (6, 2))
-    want, te = _truth(lambda t, x: [x[1], -x[0] - 2 * zeta * x[1]], z, ell, T)
+    want, te = _oscillator_truth(zeta, z, ell, T)
     assert want.any() and not want.all() and (te[want] > 2600).all()  # late entries: the tolerance's cases
     with pytest.warns(ToleranceWarning, match="the integrator's tolerance decides labels here"):
         r = label_details(s, z, T, "roa", ellipsoid=ell)
@@ -118,11 +151,19 @@ def _saddle(a):
         return torch.stack([g * x[..., 0] - 2 * math.pi * x[..., 1], g * x[..., 1] + 2 * math.pi * x[..., 0],
                             -x[..., 2]], -1)
 
-    def rhs(t, x):
-        g = -a * (x[0] ** 2 + x[1] ** 2 - 1) * (x[0] ** 2 + x[1] ** 2 - 4)
-        return [g * x[0] - 2 * math.pi * x[1], g * x[1] + 2 * math.pi * x[0], -x[2]]
+    def polar(t, y):  # (r, z): the rotation drops out
+        return [-a * (y[0] ** 2 - 1) * (y[0] ** 2 - 4) * y[0], -y[1]]
 
-    return ODESystem(f, 3, [0, 0, 0], [-2.5, -2.5, -1], [2.5, 2.5, 1], name=f"saddle orbit a={a:g}"), rhs
+    return ODESystem(f, 3, [0, 0, 0], [-2.5, -2.5, -1], [2.5, 2.5, 1], name=f"saddle orbit a={a:g}"), polar
+
+
+def _polar_truth(polar, z, ell, T):
+    """:func:`_truth` of the saddle system in (r, z): its initial region is round in (x, y) about 0, so
+    entering it depends on r and z alone, and scipy need not follow the hundreds of turns."""
+    P = ell.P
+    assert np.allclose(P[:2, :2], P[0, 0] * np.eye(2)) and not P[:2, 2].any() and not ell.center.any()
+    flat = SimpleNamespace(P=np.diag([P[0, 0], P[2, 2]]), center=np.zeros(2), level=ell.level)
+    return _truth(polar, np.c_[np.hypot(z[:, 0], z[:, 1]), z[:, 2]], flat, T)
 
 
 @pytest.mark.parametrize("a, T, n", [(0.01, 400.0, 12), pytest.param(0.002, 1500.0, 8, marks=pytest.mark.slow)])
@@ -130,13 +171,13 @@ def test_runs_that_leave_a_saddle_orbit_slowly_are_labelled_as_scipy_labels_them
     """Points just inside the saddle cycle spiral out of it for hundreds of turns, then settle.  The
     default labels (no orbit watch) are scipy's; the watch, asked for, stops most of them as on an
     orbit: why it is off by default."""
-    s, rhs = _saddle(a)
+    s, polar = _saddle(a)
     rng = np.random.default_rng(3)
     r = rng.uniform(0.99, 0.999, n)
     phi = rng.uniform(0, 2 * np.pi, n)
     z = np.c_[r * np.cos(phi), r * np.sin(phi), rng.uniform(-1, 1, n)]
     ell = lyapunov_ellipsoid(s)
-    want, te = _truth(rhs, z, ell, T)
+    want, te = _polar_truth(polar, z, ell, T)
     assert want.all() and (te > 0.4 * T).all()
     got = label_details(s, z, T, "roa", ellipsoid=ell)
     assert got.decided.all()
