@@ -1,4 +1,4 @@
-"""Labels that are right or say they are not decided, against scipy's DOP853 at rtol 1e-10, atol 1e-12.
+"""Labels that are right or say they are not decided, against closed forms and scipy's DOP853 at rtol 1e-10, atol 1e-12.
 
 The tolerance audit (runs that reach the horizon are run again tighter), the numerical ends that
 decide no label (the step limit above all), and the orbit watch, off by default since it stops runs
