@@ -1,10 +1,12 @@
-"""Studies: clearing times and stability across a plant's operating range, in one batched run.
+"""Studies: clearing times and stability across a plant's operating range; this module is their description.
 
 A study varies fields of a case over a design (a full grid, or a scrambled Sobol sequence of
 ``n`` points) and asks, of every point, what :func:`~solvers.faults.clearing.clearing_windows` asks
 of one: the stable clearing windows and the CCT (bracketed to ``tol``), with the post-fault
 equilibrium and its eigenvalues, or "no equilibrium" where the operating point has none.  All
-points are simulated together (:func:`~solvers.faults.batch.clearing_windows_many`).
+points are simulated together (:func:`~solvers.faults.batch.clearing_windows_many`).  This module reads
+and checks the description (:class:`Study`); :mod:`solvers.studies.run` runs it and
+:mod:`solvers.studies.table` holds its answer.
 
 A study file is TOML beside its case::
 
@@ -45,29 +47,25 @@ as any case is: a value the model does not allow is refused, naming the point an
 from __future__ import annotations
 
 import copy
-import csv
 import math
 import numbers
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..case_files import case_from_dict
-from ..faults.batch import clearing_windows_many
 from ..faults.clearing import check_resolution, check_seconds, clearing_grid
-from ..faults.scenario import fault_scenario, settle_time
 from ..network.reduction import read_case_dict
-from ..faults.ride_through import RideThroughProfile, ride_through_many
+from ..faults.ride_through import RideThroughProfile
 from ..ode.checks import positive_int, positive_number, read_text
 from ..region.labels import KINDS, ROA_HORIZON
 from ..plant.case import PlantCase, seed_case
-from ..plant.model import EquilibriumError, PlantSystem
-from .share import stable_shares
 from ..plant.parts import CaseError
 
-__all__ = ["Study", "Vary", "StudyTable", "load_study", "study", "MAX_STUDY_POINTS", "MAX_STUDY_BYTES"]
+__all__ = ["Study", "StudyError", "Vary", "load_study", "study_from_dict", "set_field", "MAX_STUDY_POINTS",
+           "MAX_STUDY_BYTES"]
 
 #: Most points of one study.
 MAX_STUDY_POINTS = 100_000
@@ -383,197 +381,3 @@ def study_from_dict(d: dict, base_dir=".", name: str = "study", *, path=None) ->
         if isinstance(exc, StudyError):
             raise
         raise StudyError(f"[clearing]: {exc}") from None
-
-
-@dataclass
-class StudyTable:
-    """The answer of a study: one row per operating point.
-
-    Attributes
-    ----------
-    columns : dict of str to ndarray
-        Column name to values: the varied fields, ``status`` ("ok" or "no equilibrium"), ``cct``
-        [ms] (NaN where none: no equilibrium, or stable up to t_max, see ``stable_up_to_t_max``),
-        ``windows`` [ms], ``n_windows``, ``n_simulations``, ``eig_max_real`` [1/s] (the post-fault
-        equilibrium's slowest eigenvalue), the post-fault equilibrium angles [rad] and, where the
-        study asks for it, ``stable_share`` and ``stable_share_se`` (the stable fraction of the
-        point's pre-fault domain box by Monte-Carlo labels, and its standard error), and
-        ``rides_through`` and ``ride_through_margin`` [-] (inf: beyond ``max_scale``) of a
-        ``[ride_through]`` profile.
-    units : dict of str to str
-    results : list of ClearingResult or None
-        Each point's full result (None without an equilibrium).
-    messages : list of str
-        Why a point has no equilibrium ("" otherwise).
-    """
-
-    study: Study
-    columns: dict[str, np.ndarray]
-    units: dict[str, str]
-    results: list = field(repr=False)
-    messages: list = field(repr=False)
-    seconds: float = 0.0
-
-    def __len__(self) -> int:
-        return len(self.results)
-
-    def header(self) -> list[str]:
-        """Column names with units, ``"cct [ms]"``, as the CSV writes them."""
-        return [f"{k} [{self.units[k]}]" if self.units.get(k) else k for k in self.columns]
-
-    def to_csv(self, path) -> Path:
-        """Write the table as CSV (pandas: ``read_csv``; polars: ``read_csv``); returns the path.
-
-        A NaN (no CCT, a point without an equilibrium) is an empty cell, an infinite
-        ``ride_through_margin`` (beyond ``max_scale``) is ``inf``, a float column's whole numbers
-        ``902.0`` (so that it reads back as floats), a boolean ``True``/``False``.
-        """
-        p = Path(path)
-        with p.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(self.header())
-            for i in range(len(self)):
-                w.writerow([_cell(self.columns[k][i]) for k in self.columns])
-        return p
-
-    def to_parquet(self, path) -> Path:
-        """Write the table as Parquet, columns named as in the CSV (needs pyarrow: ``pip install wpp-roa[parquet]``).
-
-        Raises
-        ------
-        ImportError
-            Where pyarrow is not installed (the message says how to install it).
-        """
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError:
-            raise ImportError("writing Parquet needs pyarrow: pip install pyarrow (or wpp-roa[parquet])") from None
-        cols = {h: (_objects(self.columns[k]) if self.columns[k].dtype == object else self.columns[k])
-                for h, k in zip(self.header(), self.columns)}
-        p = Path(path)
-        pq.write_table(pa.table(cols), p)
-        return p
-
-    def to_pandas(self):
-        """The table as a pandas DataFrame (pandas is not a dependency of the project: install it to use this)."""
-        import pandas as pd
-
-        return pd.DataFrame({h: self.columns[k] for h, k in zip(self.header(), self.columns)})
-
-
-def _objects(col) -> list:
-    """An object column for Parquet: booleans with gaps stay booleans (nulls), anything else text."""
-    vals = list(col)
-    if all(x is None or isinstance(x, (bool, np.bool_)) for x in vals):
-        return [None if x is None else bool(x) for x in vals]
-    return [None if x is None else str(x) for x in vals]
-
-
-def _cell(x):
-    """A CSV cell: NaN (no value) empty, an infinite number ``inf`` or ``-inf``, a whole float ``902.0`` (a float
-    column reads back as floats, as pandas and polars infer them, whatever its values)."""
-    if isinstance(x, (float, np.floating)):
-        if np.isnan(x):
-            return ""
-        text = format(float(x), ".12g")  # 'inf', '-inf', '1e+20'
-        return text + ".0" if text.lstrip("-").isdigit() else text
-    return x.item() if isinstance(x, np.generic) else x
-
-
-def study(spec, *, executor=None, progress=None, checkpoint=None) -> StudyTable:
-    """Run a study: every point's clearing windows and CCT, batched across points.
-
-    Parameters
-    ----------
-    spec : Study or path
-        A :class:`Study`, or a study file (:func:`load_study`).
-    executor : object, optional
-        Where the post-fault labelling batches run (:func:`~solvers.label_details`; ``None``: here).
-    progress : callable, optional
-        ``progress(n)`` as post-fault runs finish.
-    checkpoint : path, optional
-        A directory for every finished pass of the clearing-time scan
-        (:class:`~solvers.faults.passes.PassStore`), and of the ride-through scan in its
-        ``ride-through`` folder: a study killed and started again over it resumes both scans and
-        gives the same table (stable shares, where asked, are drawn again: deterministic, and no
-        scan).
-
-    Returns
-    -------
-    StudyTable
-    """
-    import time
-
-    s = spec if isinstance(spec, Study) else load_study(spec)
-    t0 = time.perf_counter()
-    pts = s.points()
-    cases = s.cases(pts)
-    s.check_memory(2 * cases[0].n)  # the early check counts a case file's top-level converters only
-    scenarios, messages = [], []
-    for i, c in enumerate(cases):
-        try:
-            sc = fault_scenario(c)
-        except EquilibriumError as exc:  # an outcome of the operating point, not bad input
-            scenarios.append(None)
-            messages.append(str(exc))
-            continue
-        except ValueError as exc:
-            raise StudyError(f"study {s.name!r}, point {i} ({s.where(pts[i])}): {exc}") from None
-        settle = settle_time(sc.post_fault)
-        if settle >= s.horizon:
-            raise StudyError(f"study {s.name!r}, point {i} ({s.where(pts[i])}): its post-fault inputs become constant "
-                             f"{settle:.6g} s after clearing, not before the horizon of "
-                             f"{s.horizon:g} s: shorten the ramp or lengthen [clearing] horizon")
-        scenarios.append(sc)
-        messages.append("")
-    run = [sc for sc in scenarios if sc is not None]
-    got = iter(clearing_windows_many(run, s.t_max, s.resolution, tol=s.tol, horizon=s.horizon, executor=executor,
-                                     progress=progress, checkpoint=checkpoint) if run else [])
-    results = [None if sc is None else next(got) for sc in scenarios]
-    table = _table(s, pts, scenarios, results, messages, 0.0)
-    if s.share_n:
-        ok = [k for k, sc in enumerate(scenarios) if sc is not None]
-        share, se = np.full(len(cases), np.nan), np.full(len(cases), np.nan)
-        share[ok], se[ok] = stable_shares([PlantSystem(cases[k]) for k in ok], s.share_n, kind=s.share_kind,
-                                          seed=s.share_seed, executor=executor, progress=progress)
-        table.columns["stable_share"], table.columns["stable_share_se"] = share, se
-    if s.profile is not None:
-        ok = [k for k, sc in enumerate(scenarios) if sc is not None]
-        rides, margin = np.full(len(cases), None, dtype=object), np.full(len(cases), np.nan)  # None: not simulated
-        passes = None if checkpoint is None else Path(checkpoint) / "ride-through"
-        for k, r in zip(ok, ride_through_many([cases[k] for k in ok], s.profile, max_scale=s.max_scale,
-                                              horizon=s.horizon, executor=executor, progress=progress,
-                                              checkpoint=passes)):
-            rides[k], margin[k] = r.rides_through, np.inf if r.margin is None else r.margin
-        table.columns["rides_through"], table.columns["ride_through_margin"] = rides, margin
-        table.units["ride_through_margin"] = "-"
-    table.seconds = time.perf_counter() - t0
-    return table
-
-
-def _table(s: Study, pts, scenarios, results, messages, seconds: float) -> StudyTable:
-    cols: dict[str, np.ndarray] = {}
-    units: dict[str, str] = {}
-    for k, v in enumerate(s.vary):
-        cols[v.field], units[v.field] = pts[:, k], v.unit
-    ok = [r is not None for r in results]
-    cols["status"] = np.array(["ok" if o else "no equilibrium" for o in ok], dtype=object)
-    cols["cct"] = np.array([np.nan if r is None or r.cct is None else 1e3 * r.cct for r in results])
-    units["cct"] = "ms"
-    cols["stable_up_to_t_max"] = np.array([bool(r is not None and r.cct is None) for r in results])
-    cols["windows"] = np.array([" ".join(f"{1e3 * a:.6g}-{1e3 * b:.6g}" for a, b in r.windows) if r else ""
-                                for r in results], dtype=object)
-    units["windows"] = "ms"
-    cols["n_windows"] = np.array([len(r.windows) if r else 0 for r in results])
-    cols["n_simulations"] = np.array([r.n_simulations if r else 0 for r in results])
-    cols["eig_max_real"] = np.array([float(np.max(sc.post_fault.eigenvalues.real)) if sc is not None else np.nan
-                                     for sc in scenarios])
-    units["eig_max_real"] = "1/s"
-    first = next((sc for sc in scenarios if sc is not None), None)
-    if first is not None:
-        for k, cv in enumerate(first.post_fault.case.converters):
-            key = f"theta_{cv.name}"
-            cols[key] = np.array([sc.post_fault.z0[2 * k] if sc is not None else np.nan for sc in scenarios])
-            units[key] = "rad"
-    return StudyTable(s, cols, units, list(results), list(messages), seconds)
