@@ -3,7 +3,8 @@
 :class:`ExclusiveLock` takes it without waiting and writes the holder's pid into the file, so a
 second writer is refused in one line that names the holder.  The label store
 (:class:`sampling.store.LabelStore`) and a training run's output directory
-(:func:`sampling.training.train_system`) hold one each.
+(:func:`sampling.training.train_system`) and a study's (``roa study``) hold one each: the same
+file, ``OUT/.lock`` (:func:`output_lock`).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import fcntl
 import os
 from pathlib import Path
 
-__all__ = ["ExclusiveLock"]
+__all__ = ["ExclusiveLock", "output_lock"]
 
 
 class ExclusiveLock:
@@ -51,3 +52,20 @@ class ExclusiveLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def output_lock(out, error: type[Exception] = ValueError) -> ExclusiveLock:
+    """The lock of a run's output directory, ``OUT/.lock``, shared by ``roa train`` and ``roa study``:
+    a second run into the same ``out`` would resume or mix the first's checkpoints, passes and tables.
+
+    Parameters
+    ----------
+    out : path
+        The output directory (it exists).
+    error : exception class
+        What a busy directory raises (the command line's own error class where a command takes it).
+    """
+    out = Path(out)
+    return ExclusiveLock(out / ".lock", lambda holder: error(
+        f"--out {out} is in use by another training run or study ({holder}); wait for it to finish or choose "
+        "another --out"))

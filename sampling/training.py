@@ -25,6 +25,7 @@ from .defaults import (
     TRAIN_BATCH_SIZE, TRAIN_HIDDEN, budget_settings, defaults_for, resolve_auto,
 )
 from .evaluation import reverse_time_ends
+from .locks import output_lock
 from .report import summary_lines
 
 __all__ = ["TrainResult", "train_system", "train_case", "VERIFY_MAX_ERROR", "TEST_POINTS"]
@@ -152,7 +153,7 @@ def train_system(system, ellipsoid, *, out=None, kind: str = "tlroa", horizon: f
     before, guard = 0.0, nullcontext()
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        guard = _out_lock(out)  # one run per --out: a second would resume the first's checkpoints mid-run
+        guard = output_lock(out)  # one run per --out: a second would resume the first's checkpoints mid-run
         remove_orphans(out)  # temporary files of a killed run
         before = RoundStore(out / "checkpoints").seconds_done()
     with guard:
@@ -247,15 +248,6 @@ def _phases(rounds, t0, t_learn, t_test, t_end) -> dict:
             "labelling_in_rounds": round(sum(r["label_seconds"] for r in rounds), 1),
             "training_in_rounds": round(sum(r["train_seconds"] for r in rounds), 1),
             "calibration_and_test_sets": round(t_test - t_learn, 1), "save_and_figures": round(t_end - t_test, 1)}
-
-
-def _out_lock(out: Path):
-    """The lock of a training run's output directory, ``OUT/.lock`` (:class:`sampling.locks.ExclusiveLock`)."""
-    from .locks import ExclusiveLock
-
-    return ExclusiveLock(out / ".lock", lambda holder: ValueError(
-        f"--out {out} is in use by another training run or study ({holder}); wait for it to finish or choose "
-        "another --out"))
 
 
 def train_case(case, system: str = "pre-fault", *, kind: str | None = None, horizon: float | None = None,

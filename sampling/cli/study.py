@@ -64,16 +64,10 @@ def run(args) -> int:
 
     spec = load_study(args.study)
     out = output_dir(args.out)
-    with _out_lock(out):  # one run per --out: a second would mix its passes and tables with the first's
+    from ..locks import output_lock
+
+    with output_lock(out, CLIError):  # one run per --out: a second would mix its passes and tables with the first's
         return _run(args, spec, out)
-
-
-def _out_lock(out):
-    """The lock of ``--out``, ``OUT/.lock``: the file ``roa train`` locks too (:class:`sampling.locks.ExclusiveLock`)."""
-    from ..locks import ExclusiveLock
-
-    return ExclusiveLock(out / ".lock", lambda holder: CLIError(
-        f"--out {out} is in use by another run ({holder}); wait for it to finish or choose another --out"))
 
 
 def _run(args, spec, out) -> int:

@@ -236,5 +236,5 @@ def test_roa_study_refuses_an_out_in_use(tmp_path):
     (tmp_path / "out").mkdir()
     with ExclusiveLock(tmp_path / "out" / ".lock", ValueError):
         rc, _, err = run_main(["study", p, "--out", tmp_path / "out"])
-    assert_one_line_error(rc, err, f"--out {tmp_path / 'out'} is in use by another run (pid ", "choose another --out")
+    assert_one_line_error(rc, err, f"--out {tmp_path / 'out'} is in use by another training run or study (pid ", "choose another --out")
     assert not (tmp_path / "out" / "passes").exists()
