@@ -64,7 +64,7 @@ def main() -> None:
     if args.margin is not None:
         model.verify_margin_ = as_margin(args.margin)
     system, label_fn = model.system, model.label_fn_
-    thr = model._threshold()
+    thr = model.decision_threshold
     rng = np.random.default_rng(args.seed)
     sets = {"uniform": uniform_test_set(label_fn, system.lower, system.upper, args.uniform, rng),
             "band": band_test_set(label_fn, system.lower, system.upper, args.band, rng)}

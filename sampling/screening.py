@@ -56,7 +56,7 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
         reverse-time runs of the model's system (:func:`sampling.evaluation.reverse_time_ends`).
     """
     lo, hi = model.lower_, model.upper_
-    thr = model._threshold()
+    thr = model.decision_threshold
 
     def answer(z):
         return model.predict_proba(z, screen=False, out_of_domain="ignore") >= thr

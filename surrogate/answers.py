@@ -97,7 +97,7 @@ class Answers:
         if kind not in UNCERTAINTY_KINDS:
             raise ValueError(f"kind must be one of {UNCERTAINTY_KINDS}, got {kind!r}")
         self._check_fitted()
-        thr = self._threshold()
+        thr = self.decision_threshold
         label_fn = resolve_verifier(verify, getattr(self, "label_fn_", None))
         m = (0.0, 0.0) if label_fn is None else self._verify_margin(margin)
         t = self._points(z, "z", out_of_domain)

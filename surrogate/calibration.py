@@ -83,7 +83,7 @@ class Calibration:
             the model).
         """
         p = self.predict_proba(z_val, screen=False)
-        self.verify_margin_ = verification_margin(p, y_val, self._threshold(), max_error, slack)
+        self.verify_margin_ = verification_margin(p, y_val, self.decision_threshold, max_error, slack)
         self.metadata_["verify_margin"] = list(self.verify_margin_)
         self._drop_screen()  # chosen for the old margin
         return self.verify_margin_
@@ -126,7 +126,7 @@ class Calibration:
         margin = getattr(self, "verify_margin_", None) or (0.0, 0.0)  # (0, 0) is always calibrated too
         p_fit = torch.from_numpy(self._model_proba(t_fit).astype(np.float32))
         scr = train_screen(self._screen_inputs(t_fit), p_fit, self._screen_inputs(t_cal), self._model_proba(t_cal),
-                           self._threshold(), margin, hidden=hidden, n_members=n_members, epochs=epochs, slack=slack,
+                           self.decision_threshold, margin, hidden=hidden, n_members=n_members, epochs=epochs, slack=slack,
                            seed=int(self.seed if seed is None else seed), chunk=int(self.chunk_size),
                            threads=self.train_threads if threads is None else int(threads), cal_groups=groups)
         self.screen_ = scr

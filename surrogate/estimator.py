@@ -271,8 +271,10 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
             p[~sure] = self._model_proba(t[torch.from_numpy(~sure)])
         return p, sure
 
-    def _threshold(self) -> float:
-        """The decision threshold of answers that name none: ``threshold_``, else 0.5."""
+    @property
+    def decision_threshold(self) -> float:
+        """The P(stable) at or above which an answer that names no threshold is stable [-]:
+        ``threshold_`` (set by :meth:`calibrate`), else 0.5."""
         thr = getattr(self, "threshold_", None)
         return 0.5 if thr is None else float(thr)
 
@@ -289,7 +291,7 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
         scr = getattr(self, "screen_", None)
         if scr is None:
             return None
-        interval = scr.interval(self._threshold() if threshold is None else float(threshold), as_margin(margin))
+        interval = scr.interval(self.decision_threshold if threshold is None else float(threshold), as_margin(margin))
         return None if interval is None else (scr, interval)
 
     # ------------------------------------------------------------------ training
@@ -479,7 +481,7 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
         numpy.ndarray, shape (batch,), bool
             Or ``(labels, verified)``, two such arrays, with ``return_verified=True``.
         """
-        threshold = self._threshold() if threshold is None else check_threshold(threshold)
+        threshold = self.decision_threshold if threshold is None else check_threshold(threshold)
         label_fn = resolve_verifier(verify, getattr(self, "label_fn_", None))
         self._check_fitted()
         if label_fn is None:
