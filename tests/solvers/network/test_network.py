@@ -333,6 +333,25 @@ def test_three_strings_at_dimension_8_and_as_one_aggregate():
     assert y[:10].sum() >= 9 and y.shape == (40,)
 
 
+def test_the_three_string_fault_is_the_seed_fault_per_string():
+    """Its [fault]: each string's iq at 1 pu of its turbines, its id ramping back at 2 pu/s, the STATCOM at 1 pu
+    reactive throughout, summed per equivalent; cleared at 0.1 s the plant settles, at 0.4 s it does not
+    (ground-truth CCT 233.6 ms, benchmarks/README.md)."""
+    from solvers import fault_scenario
+    from solvers.faults.clearing import clearing_outcomes
+
+    for eq in ("one", None):
+        case = load_network_case(CASES / "three_strings.toml", equivalents=eq)
+        f, wt = case.fault, case.converters[:-1]
+        np.testing.assert_allclose(f.iq, [c.imax for c in case.converters], rtol=1e-12)
+        np.testing.assert_allclose(f.iq_post, [0.0] * len(wt) + [case.converters[-1].imax], rtol=1e-12)
+        np.testing.assert_allclose(f.ramp_rate[:-1], [2 * c.imax for c in wt], rtol=1e-12)
+        assert f.ramp_rate[-1] == 0 and not f.id.any() and not f.network.E.any()
+    sc = fault_scenario(case)
+    assert sc.post_fault.dim == 8 and sc.post_fault.switch_times == (0.5,)  # the ramp of 1 pu at 2 pu/s
+    assert clearing_outcomes(sc, [0.1, 0.4]).stable.tolist() == [True, False]
+
+
 def test_eleven_strings_at_dimension_24_and_as_one_aggregate():
     """The shipped d = 24 case: eleven strings of two turbines and the STATCOM on one collector network."""
     from solvers import PlantSystem, lyapunov_ellipsoid, reverse_time_tlroa
