@@ -94,19 +94,77 @@ class CCTEstimate:
     __str__ = summary
 
 
+def _post_states(sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray) -> torch.Tensor:
+    """The post-fault states of clearing at ``tc`` [s]: the samples' own where they hold them, mapped across the
+    switch otherwise."""
+    if samples.z_post is not None and samples.dz_post is not None:
+        return samples.post_at(tc)
+    return sc.to_post_fault(samples.at(tc), torch.as_tensor(tc, dtype=DTYPE))
+
+
 def _classify(model, sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray, threshold: float,
               z_post: torch.Tensor | None = None):
-    if z_post is not None:
-        zp = z_post
-    elif samples.z_post is not None and samples.dz_post is not None:
-        zp = samples.post_at(tc)
-    else:
-        zp = sc.to_post_fault(samples.at(tc), torch.as_tensor(tc, dtype=DTYPE))
+    zp = _post_states(sc, samples, tc) if z_post is None else z_post
     p = np.zeros(len(tc))
     ok = (sc.post_fault.is_state(zp) & sc.post_fault.in_domain(zp)).numpy()
     if ok.any():
         p[ok] = model.predict_proba(zp[torch.as_tensor(ok)].numpy())
     return p, p >= threshold
+
+
+#: New clearing times per bracket and pass of an estimate's refinement (:func:`refine_edges`).
+REFINE_POINTS = 15
+#: Most clearing times of the first refinement pass classified with the grid's unsure points, ahead
+#: of knowing which brackets change class: beyond, they cost more than the model call they save
+#: (a look ahead of the seed's post-fault plant took 10 ms on 1 row, 13 ms on 300 and 37 ms on 3,000).
+PREFETCH_POINTS = 512
+
+
+def _classify_grid_and_brackets(model, sc: FaultScenario, samples: FaultOnSamples, t: np.ndarray,
+                                z_post: torch.Tensor, threshold: float, tol: float):
+    """The grid's P(stable) and classes, and the classes of the first refinement pass's clearing times in
+    every bracket whose class may change, in one call of ``model.predict_proba`` past its screen.
+
+    A model with a look ahead pays most of a call's cost once per call, whatever its rows (80 right-hand
+    sides at RK4's 20 steps).  Its screen (``model.screened``) answers most of the grid on its own;
+    a bracket of two grid points can change class only where one of them is not the screen's to answer
+    or the screen answers them differently, so those brackets' first-pass points (as
+    :func:`~solvers.faults.edges.refine_edges` places them) are classified with the grid's unsure
+    points, where there are at most :data:`PREFETCH_POINTS` of them.  Returns ``(proba, stable,
+    {clearing time: stable}, queries)``; the dict is empty for a model without a screen or with more
+    such points (its refinement then calls the model again).
+    """
+    n = len(t)
+    ok = (sc.post_fault.is_state(z_post) & sc.post_fault.in_domain(z_post)).numpy()
+    p = np.zeros(n)
+    if getattr(model, "screen_", None) is None or not hasattr(model, "screened") or not ok.any():
+        if ok.any():
+            p[ok] = model.predict_proba(z_post[torch.as_tensor(ok)].numpy())
+        return p, p >= threshold, {}, n
+    zg = z_post.numpy()
+    sure = ~ok
+    sure[ok] = model.screened(zg[ok])
+    answered = sure & ok
+    if answered.any():
+        p[answered] = model.predict_proba(zg[answered])  # the screen's own answers: no look ahead
+    y = p >= threshold
+    frac = np.arange(1, REFINE_POINTS + 1) / (REFINE_POINTS + 1)
+    may = (~sure[:-1] | ~sure[1:] | (y[:-1] != y[1:])) & (np.diff(t) > tol * (1 + 1e-9))
+    k = np.nonzero(may)[0]
+    rest = ~sure
+    if len(k) * REFINE_POINTS > PREFETCH_POINTS:  # many unsure brackets: refine only those that change class
+        if rest.any():
+            p[rest] = model.predict_proba(zg[rest])
+        return p, p >= threshold, {}, n
+    sub = (t[k, None] + (t[k + 1] - t[k])[:, None] * frac[None, :]).reshape(-1)  # as refine_edges places them
+    zs = _post_states(sc, samples, sub)
+    ok_sub = (sc.post_fault.is_state(zs) & sc.post_fault.in_domain(zs)).numpy()
+    z_call = np.vstack([zg[rest], zs.numpy()[ok_sub]])
+    got = model.predict_proba(z_call) if len(z_call) else np.zeros(0)
+    p[rest] = got[: int(rest.sum())]
+    p_sub = np.zeros(len(sub))
+    p_sub[ok_sub] = got[int(rest.sum()):]
+    return p, p >= threshold, dict(zip(sub.tolist(), (p_sub >= threshold).tolist())), n + len(sub)
 
 
 def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: float = 1e-4, threshold: float = 0.5,
@@ -135,16 +193,19 @@ def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: floa
     t0 = time.perf_counter()
     on_grid = samples.t <= t_max + 1e-12
     t = samples.t[on_grid]
-    proba, y = _classify(model, sc, samples, t, threshold,
-                         None if samples.z_post is None else samples.z_post[torch.as_tensor(on_grid)])
-    n_q = len(t)
+    zg = samples.z_post[torch.as_tensor(on_grid)] if samples.z_post is not None else _post_states(sc, samples, t)
+    proba, y, known, n_q = _classify_grid_and_brackets(model, sc, samples, t, zg, threshold, tol)
 
     def ev(tc):
         nonlocal n_q
-        n_q += len(tc)
-        return _classify(model, sc, samples, tc, threshold)[1]
+        out = np.array([known.get(x, False) for x in tc.tolist()], dtype=bool)
+        miss = np.array([x not in known for x in tc.tolist()], dtype=bool)
+        if miss.any():  # a later pass, or a model without a screen
+            n_q += int(miss.sum())
+            out[miss] = _classify(model, sc, samples, tc[miss], threshold)[1]
+        return out
 
-    tt, yy, _, _ = refine_edges(ev, t, y, tol, points_per_pass=15)
+    tt, yy, _, _ = refine_edges(ev, t, y, tol, points_per_pass=REFINE_POINTS)
     windows = windows_from(tt, yy)
     edges = [(float(0.5 * (tt[k] + tt[k + 1])), "exit" if yy[k] else "entry") for k in np.nonzero(yy[1:] != yy[:-1])[0]]
     return CCTEstimate(t, proba, y, windows, edges, critical_clearing_time(tt, yy), float(t_max), float(step),

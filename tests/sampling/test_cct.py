@@ -40,6 +40,45 @@ def test_estimate_windows_on_the_trajectory():
     assert "CCT: 166." in est.summary()
 
 
+class ScreenedDiscModel(DiscModel):
+    """A :class:`DiscModel` with a stand-in screen: sure of points farther than ``band`` from the circle;
+    counts the calls whose rows it is not sure of (a look ahead's calls, the cost an estimate saves)."""
+
+    screen_ = "stand-in"
+
+    def __init__(self, r=1.0, band=0.05):
+        super().__init__(r)
+        self.band, self.unsure_calls = band, []
+
+    def screened(self, z):
+        return np.abs(np.linalg.norm(np.asarray(z), axis=1) - self.r) > self.band
+
+    def predict_proba(self, z):
+        unsure = int((~self.screened(z)).sum())
+        if unsure:
+            self.unsure_calls.append(unsure)
+        return super().predict_proba(z)
+
+
+@pytest.mark.parametrize("band, saved", [(0.01, 1), (0.05, 0)])
+def test_an_estimate_with_a_screen_classifies_its_unsure_points_and_first_brackets_in_one_call(band, saved):
+    """Where the screen is sure of most of the trajectory, the grid's unsure points and the first refinement
+    pass of every bracket that may change class go to the model in one call, one call fewer; the estimate
+    is the one without a screen.  Where too many brackets may change class (PREFETCH_POINTS), the grid and
+    each pass call the model as before (a band of 0.05 about the circle holds 54 grid points, 57 brackets)."""
+    sc = disc_scenario()
+    plain_model = ScreenedDiscModel(band=band)
+    plain_model.screen_ = None  # no screen: every call is the model's
+    plain = estimate_cct(plain_model, sc, t_max=1.25, tol=1e-5)
+    model = ScreenedDiscModel(band=band)
+    got = estimate_cct(model, sc, t_max=1.25, tol=1e-5)
+    assert got.windows == plain.windows and got.cct == plain.cct and got.edges == plain.edges
+    np.testing.assert_array_equal(got.proba, plain.proba)
+    assert len(plain_model.unsure_calls) == 3  # the grid, then the passes to 62.5 us and to 3.9 us
+    assert len(model.unsure_calls) == len(plain_model.unsure_calls) - saved, model.unsure_calls
+    assert sum(model.unsure_calls) <= sum(plain_model.unsure_calls) + saved * 512
+
+
 def test_cct_is_zero_when_clearing_at_once_is_unstable():
     """The same rule as the ground truth: a first window that opens after tc = 0 gives CCT 0, not its end."""
     sc = disc_scenario()
