@@ -440,6 +440,21 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
         t = self._points(z, "z", out_of_domain)
         return self._proba(t, self._screen_for() if screen else None)[0]
 
+    def network_inputs(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
+        """The inputs the ensemble's networks read for points ``z``: the model's two steps before them.
+
+        First the look ahead, where the model has one (``lookahead_``: the integration state after
+        that much of the system's flow, :meth:`solvers.ODESystem.lookahead_state`; a flow that
+        overflowed reads as far away); then the box mapped to ``[-1, 1]``, periodic coordinates as
+        sine and cosine, with the Fourier features (:func:`surrogate.domain.network_inputs`).
+
+        Returns
+        -------
+        numpy.ndarray, shape (batch, n_inputs), float32
+        """
+        self._check_fitted()
+        return self._scale(self._points(z, "z", out_of_domain)).numpy()
+
     def screened(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
         """Bool ``(batch,)``: True where the screen answers :meth:`predict_proba` (all False without one)."""
         self._check_fitted()

@@ -35,7 +35,7 @@ from .threshold import ThresholdResult, check_threshold
 from .verify import as_margin
 
 __all__ = ["save_model", "load_model", "read_model_file", "ModelFile", "describe_model", "package_version", "SystemMismatch", "FILE_FORMAT",
-           "FILE_FORMAT_VERSION"]
+           "FILE_FORMAT_VERSION", "checksum"]
 
 #: Value of the ``"format"`` entry that marks a saved surrogate.
 FILE_FORMAT = "wpp-roa-surrogate"
@@ -85,7 +85,7 @@ def save_model(est, path: str | os.PathLike) -> Path:
         "format_version": FILE_FORMAT_VERSION,
         "metadata": meta_json,
         "history": history_json,
-        "checksum": _checksum(_all_tensors(tensors, screen_tensors), meta_json, history_json),
+        "checksum": checksum(_all_tensors(tensors, screen_tensors), meta_json, history_json),
         "tensors": tensors,
         "screen_tensors": screen_tensors,
     }
@@ -160,8 +160,8 @@ def read_model_file(path: str | os.PathLike) -> ModelFile:
                 raise TypeError(f"{name} must be a dict of tensors")
         meta = json.loads(meta_json)
         history = json.loads(history_json)
-        ok = blob.get("checksum") == (_checksum(_all_tensors(tensors, screen_tensors), meta_json, history_json)
-                                      if version >= 2 else _checksum(tensors, meta_json))
+        ok = blob.get("checksum") == (checksum(_all_tensors(tensors, screen_tensors), meta_json, history_json)
+                                      if version >= 2 else checksum(tensors, meta_json))
     except Exception as exc:
         raise ValueError(f"{bad} ({type(exc).__name__}: {exc})") from None
     if not ok:
@@ -333,7 +333,10 @@ def _screen(path, meta, tensors: dict, n_in: int) -> Screen | None:
     return screen
 
 
-def _checksum(tensors: dict[str, torch.Tensor], meta_json: str, history_json: str | None = None) -> str:
+def checksum(tensors: dict[str, torch.Tensor], meta_json: str, history_json: str | None = None) -> str:
+    """The SHA-256 a model file records of its contents (its metadata JSON, its history JSON where it has
+    one, and every tensor by name), which :func:`load_model` checks: a file changed by hand and given
+    this checksum again is read as the changed model."""
     h = hashlib.sha256(meta_json.encode())
     if history_json is not None:
         h.update(b"\0history\0" + history_json.encode())

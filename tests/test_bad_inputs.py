@@ -91,9 +91,9 @@ def _tampered(tmp, model_file, edit):
     edit(blob, meta)
     blob["metadata"] = json.dumps(meta, sort_keys=True)
     if isinstance(blob.get("format_version"), int) and blob["format_version"] >= 2:
-        blob["checksum"] = mf._checksum(blob["tensors"], blob["metadata"], blob["history"])
+        blob["checksum"] = mf.checksum(blob["tensors"], blob["metadata"], blob["history"])
     else:
-        blob["checksum"] = mf._checksum(blob["tensors"], blob["metadata"])
+        blob["checksum"] = mf.checksum(blob["tensors"], blob["metadata"])
     p = tmp / "tampered.pt"
     torch.save(blob, p)
     return p

@@ -280,7 +280,9 @@ class PlantFamily(PlantSystem):
         return self._unflatten(self._table.index_select(1, stage))
 
     # ------------------------------------------------------------------ the integrator's view
-    def _engine(self):
+    @property
+    def engine_rhs(self):
+        """The family's right-hand side: the fused form with each row's coefficients its member's."""
         if self._rhs_fn is None:
             self._rhs_fn = _FamilyRHS(self)
         return self._rhs_fn

@@ -313,11 +313,11 @@ class PlantSystem(ODESystem):
         ``"compiled"`` the fused form here too, with the integrator's loop body compiled
         (:meth:`rk_loop`, :meth:`rk_kernel`; eager steps, with one warning, where compilation fails).
         """
-        return self._engine()(t, x, stage)
+        return self.engine_rhs(t, x, stage)
 
     def rk_kernel(self, tab):
         """The compiled step of ``tab`` with the ``compiled`` engine (:mod:`solvers.plant.compiled`), else None."""
-        make = getattr(self._engine(), "rk_kernel", None)
+        make = getattr(self.engine_rhs, "rk_kernel", None)
         return None if make is None else make(tab)
 
     def rk_loop(self, tab):
@@ -325,8 +325,9 @@ class PlantSystem(ODESystem):
         kernel = self.rk_kernel(tab)
         return None if kernel is None else kernel.loop
 
-    def _engine(self):
-        """The right-hand side callable of the engine (:func:`solvers.plant.engines.select_rhs`), built on first use."""
+    @property
+    def engine_rhs(self):
+        """The right-hand side callable of :attr:`engine` (:func:`solvers.plant.engines.select_rhs`), built on first use."""
         if self._rhs_fn is None:
             self._rhs_fn = select_rhs(self, self.engine)
         return self._rhs_fn

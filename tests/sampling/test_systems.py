@@ -10,7 +10,7 @@ from solvers import seed_fault_case
 def test_system_for_case_passes_the_engine(which, monkeypatch):
     monkeypatch.delenv("WPP_ROA_RHS", raising=False)
     system, ell = system_for_case(seed_fault_case(), which, engine="elementwise")
-    assert system.engine == "elementwise" and system._engine() == system.rhs_elementwise
+    assert system.engine == "elementwise" and system.engine_rhs == system.rhs_elementwise
     default, _ = system_for_case(seed_fault_case(), which)
     assert default.engine == "fused" and default.fingerprint == system.fingerprint
     assert ell.level == seed_fault_case().level

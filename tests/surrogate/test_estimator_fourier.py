@@ -81,12 +81,12 @@ def test_the_octaves_are_those_of_the_fit_not_a_later_parameter(data, tmp_path):
     blob = _t.load(path, weights_only=True)
     import json
 
-    from surrogate.model_file import _checksum
+    from surrogate.model_file import checksum
 
     meta = json.loads(blob["metadata"])
     meta["params"]["fourier"] = 1
     blob["metadata"] = json.dumps(meta)
-    blob["checksum"] = _checksum(blob["tensors"], blob["metadata"], blob["history"])
+    blob["checksum"] = checksum(blob["tensors"], blob["metadata"], blob["history"])
     _t.save(blob, tmp_path / "bad.pt")
     with pytest.raises(ValueError, match="the networks take 10 inputs, but the domain, periodic coordinates and "
                                          r"Fourier octaves \(1\) make 6"):

@@ -44,7 +44,7 @@ def test_the_networks_read_the_scaled_state_after_the_lookahead(model, plant):
     st = torch.zeros(2, dtype=torch.long)
     box = plant.to_state(torch.as_tensor(np.stack([plant.lower, plant.upper])), torch.zeros(2), st)
     want = (x - (box[0] + box[1]) / 2) * 2 / (box[1] - box[0])
-    torch.testing.assert_close(model._scale(z).double(), want, rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(torch.as_tensor(model.network_inputs(z)).double(), want, rtol=1e-6, atol=1e-6)
     assert model.lookahead_ == (0.3, 20)
 
 
@@ -73,8 +73,8 @@ def test_the_look_ahead_is_taken_in_rows_the_system_chooses_with_the_same_states
 def test_a_flow_that_overflows_reads_as_far_away_not_nan(model, plant):
     z = torch.as_tensor(np.array([plant.z0, plant.z0]))
     z[1, 1] = 1e308  # not a state: the flow overflows
-    x = model._scale(z)
-    assert bool(torch.isfinite(x).all())
+    x = model.network_inputs(z, out_of_domain="ignore")
+    assert np.isfinite(x).all()
     assert np.all(np.isfinite(model.predict_proba(z.numpy(), out_of_domain="ignore")))
 
 

@@ -110,9 +110,10 @@ def test_another_threshold_or_a_wider_margin_asks_the_model(teacher, hard_points
     z = hard_points["band"]
     p_model = teacher.predict_proba(z, screen=False)
     np.testing.assert_array_equal(teacher.predict(z, threshold=0.3), p_model >= 0.3)
-    assert teacher._screen_for(0.3) is None
+    scr, thr = teacher.screen_, teacher.decision_threshold
+    assert scr.interval(0.3, (0.0, 0.0)) is None  # the screen has no answers for another threshold
     wide = tuple(m + 0.01 for m in teacher.verify_margin_)
-    assert teacher._screen_for(None, wide) is None and teacher._screen_for(None, (0.0, 0.0)) is not None
+    assert scr.interval(thr, wide) is None and scr.interval(thr, (0.0, 0.0)) is not None
 
 
 def test_answer_gives_every_figure_in_one_pass(teacher, hard_points):
@@ -245,7 +246,7 @@ def test_files_of_format_version_2_still_read(teacher, hard_points, tmp_path):
     blob["metadata"] = json.dumps(meta, sort_keys=True)
     blob["format_version"] = 2
     del blob["screen_tensors"]
-    blob["checksum"] = mf._checksum(blob["tensors"], blob["metadata"], blob["history"])
+    blob["checksum"] = mf.checksum(blob["tensors"], blob["metadata"], blob["history"])
     torch.save(blob, path)
     back = StabilitySurrogate.load(path, system=teacher.system)
     assert back.screen_ is None

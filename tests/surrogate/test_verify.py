@@ -195,7 +195,7 @@ def test_a_file_with_one_margin_number_reads_as_both_sides(model, tmp_path):
     assert meta["verify_margin"] == [0.2, 0.3]
     meta["verify_margin"] = 0.25  # what files written before the two sides hold
     blob["metadata"] = json.dumps(meta, sort_keys=True)
-    blob["checksum"] = mf._checksum(blob["tensors"], blob["metadata"], blob["history"])
+    blob["checksum"] = mf.checksum(blob["tensors"], blob["metadata"], blob["history"])
     torch.save(blob, tmp_path / "old.pt")
     assert StabilitySurrogate.load(tmp_path / "old.pt").verify_margin_ == (0.25, 0.25)
 

@@ -49,7 +49,7 @@ def test_rows_take_their_members_trajectories(members, monkeypatch, gathered):
     if gathered:
         monkeypatch.setattr(family_module._FamilyRHS, "MAX_RANK_SHARE", 0.0)
     fam = PlantFamily(members)
-    assert all((pr["alpha"] is None) == gathered for pr in fam._engine().products)
+    assert all((pr["alpha"] is None) == gathered for pr in fam.engine_rhs.products)
     z, v = _starts(members)
     te = np.linspace(0.0, 2.0, 9)
     sol = integrate(fam, fam.points(torch.as_tensor(z), torch.as_tensor(v)), 0.0, 2.0, rtol=1e-8, atol=1e-8,

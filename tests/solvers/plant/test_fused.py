@@ -169,8 +169,8 @@ def test_engine_is_a_parameter_of_the_plant(monkeypatch):
     explicit = PlantSystem(seed_case(), engine="fused")
     default = PlantSystem(seed_case())
     monkeypatch.setenv("WPP_ROA_RHS", "compiled")  # read as the plant is built, not later
-    assert isinstance(explicit._engine(), FusedPlantRHS)
-    assert default.engine == "elementwise" and default._engine() == default.rhs_elementwise
+    assert isinstance(explicit.engine_rhs, FusedPlantRHS)
+    assert default.engine == "elementwise" and default.engine_rhs == default.rhs_elementwise
     assert explicit.fingerprint == default.fingerprint
     ell = lyapunov_ellipsoid(explicit)
     z = np.random.default_rng(11).uniform(explicit.lower, explicit.upper, size=(2000, 4))
@@ -178,9 +178,9 @@ def test_engine_is_a_parameter_of_the_plant(monkeypatch):
     np.testing.assert_array_equal(a.labels, b.labels)
     np.testing.assert_array_equal(a.status, b.status)
     back = pickle.loads(pickle.dumps(explicit))
-    assert back.engine == "fused" and isinstance(back._engine(), FusedPlantRHS)
+    assert back.engine == "fused" and isinstance(back.engine_rhs, FusedPlantRHS)
     sent = pickle.loads(pickle.dumps(default))  # as a worker whose WPP_ROA_RHS says otherwise gets it
-    assert sent._engine() == sent.rhs_elementwise
+    assert sent.engine_rhs == sent.rhs_elementwise
     assert PlantSystem(seed_case(), engine="compiled").rk_loop(DOPRI5) is not None  # built, not yet compiled
     assert explicit.rk_loop(DOPRI5) is None
     with pytest.raises(ValueError, match=r"engine must be one of \('fused', 'elementwise', 'compiled'\) "
@@ -196,9 +196,9 @@ def test_a_fault_scenario_passes_its_engine_to_both_plants(monkeypatch):
     monkeypatch.setenv("WPP_ROA_RHS", "fused")
     sc = fault_scenario(seed_fault_case(), engine="elementwise")
     assert sc.fault_on.engine == sc.post_fault.engine == "elementwise"
-    assert sc.post_fault._engine() == sc.post_fault.rhs_elementwise
+    assert sc.post_fault.engine_rhs == sc.post_fault.rhs_elementwise
     default = fault_scenario(seed_fault_case())
-    assert default.fault_on.engine == "fused" and isinstance(default.post_fault._engine(), FusedPlantRHS)
+    assert default.fault_on.engine == "fused" and isinstance(default.post_fault.engine_rhs, FusedPlantRHS)
     tc = [SEED_CCT, SEED_CCT + 1e-4]  # either side of the seed CCT: the same edge with either engine
     assert clearing_outcomes(sc, tc).stable.tolist() == clearing_outcomes(default, tc).stable.tolist() == [True, False]
 
