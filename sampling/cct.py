@@ -116,7 +116,8 @@ def _classify(model, sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray,
 REFINE_POINTS = 15
 #: Most clearing times of the first refinement pass classified with the grid's unsure points, ahead
 #: of knowing which brackets change class: beyond, they cost more than the model call they save
-#: (a look ahead of the seed's post-fault plant took 10 ms on 1 row, 13 ms on 300 and 37 ms on 3,000).
+#: (a look ahead's cost per call and per row: benchmarks/README.md, "The clearing-time estimate in
+#: one call past the screen").
 PREFETCH_POINTS = 512
 
 
