@@ -212,3 +212,28 @@ def test_a_literal_horizon_would_be_found():
            "h = d.get('horizon', 2.25)\n")
     assert _literal_horizons(src) == ["horizon = 2.25", "roa_horizon = 10.0", "horizon = 2.25", "horizon = 2.25"]
     assert _literal_horizons("def f(horizon=DEFAULT_HORIZON, t_max=10.0):\n    pass\n") == []
+
+
+#: The modules that may take an :class:`~sampling.locks.ExclusiveLock` themselves: its home, whose
+#: ``output_lock`` is the one lock of an output directory, and the label store's own lock file.
+LOCK_HOMES = {"sampling.locks", "sampling.store"}
+
+
+def _lock_calls(source: str) -> int:
+    """Calls of ``ExclusiveLock(...)`` in ``source``."""
+    return sum(isinstance(n, ast.Call) and getattr(n.func, "id", getattr(n.func, "attr", None)) == "ExclusiveLock"
+               for n in ast.walk(ast.parse(source)))
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_an_output_directory_is_locked_through_output_lock(module):
+    if module in LOCK_HOMES:
+        return
+    assert not _lock_calls(MODULES[module].read_text()), (
+        f"{module} takes an ExclusiveLock of its own: lock an --out with sampling.locks.output_lock")
+
+
+def test_a_lock_of_its_own_would_be_found():
+    assert _lock_calls("from x import ExclusiveLock\nlock = ExclusiveLock(out / '.lock', ValueError)\n") == 1
+    assert _lock_calls("import sampling.locks as L\nL.ExclusiveLock(p, e)\n") == 1
+    assert _lock_calls("with output_lock(out):\n    pass\n") == 0
