@@ -43,7 +43,6 @@ def family_cost() -> None:
     """Labels/s of one plant against a 20-member family of it, low-rank and gathered, side by side."""
     from solvers.faults.clearing import fault_on_samples
     from solvers.faults.scenario import seed_fault_case
-    from solvers.plant import family as family_module
     from solvers.plant.family import PlantFamily
     from solvers.region.labels import label_details
 
@@ -55,16 +54,13 @@ def family_cost() -> None:
     t0 = time.perf_counter()
     alone = label_details(sc.post_fault, z, ellipsoid=sc.ellipsoid, **kw)
     times["one plant"] = time.perf_counter() - t0
-    for name, tol in (("family of 20, low-rank", None), ("family of 20, gathered (bmm)", -1.0)):
-        if tol is not None:
-            family_module._FamilyRHS.RANK_TOL = tol
-        fam = PlantFamily([sc.post_fault] * 20)
+    for name, low_rank in (("family of 20, low-rank", True), ("family of 20, gathered (bmm)", False)):
+        fam = PlantFamily([sc.post_fault] * 20, low_rank=low_rank)
         pts = fam.points(z, torch.arange(len(z)) % 20)
         t0 = time.perf_counter()
         got = label_details(fam, pts, ellipsoid=fam.ellipsoid([sc.ellipsoid] * 20), **kw)
         times[name] = time.perf_counter() - t0
         assert np.array_equal(got.labels, alone.labels)
-    family_module._FamilyRHS.RANK_TOL = 1e-14
     print(f"a row's cost ({len(z):,} post-fault states at 1e-8, the same labels in each):")
     for name, t in times.items():
         print(f"  {name:30s} {len(z) / t:7.0f} labels/s   {t / times['one plant']:.2f} x the plant's time")

@@ -237,3 +237,28 @@ def test_a_lock_of_its_own_would_be_found():
     assert _lock_calls("from x import ExclusiveLock\nlock = ExclusiveLock(out / '.lock', ValueError)\n") == 1
     assert _lock_calls("import sampling.locks as L\nL.ExclusiveLock(p, e)\n") == 1
     assert _lock_calls("with output_lock(out):\n    pass\n") == 0
+
+
+def _private_uses(source: str) -> list[str]:
+    """Private names of other modules that ``source`` uses: ``obj._name`` on anything but ``self`` and
+    ``cls``, and ``from module import _name``."""
+    out = []
+    for n in ast.walk(ast.parse(source)):
+        if isinstance(n, ast.Attribute) and n.attr.startswith("_") and not n.attr.startswith("__"):
+            if not (isinstance(n.value, ast.Name) and n.value.id in ("self", "cls")):
+                out.append(f".{n.attr}")
+        elif isinstance(n, ast.ImportFrom) and n.module != "__future__":
+            out += [a.name for a in n.names if a.name.startswith("_")]
+    return out
+
+
+@pytest.mark.parametrize("script", sorted((ROOT / "benchmarks").glob("*.py")), ids=lambda p: p.name)
+def test_benchmarks_use_public_names_only(script):
+    """A benchmark measures what a user can call: no private method, attribute or function of the project."""
+    found = [u for u in _private_uses(script.read_text()) if u not in (".__name__",)]
+    assert not found, f"{script.name} uses private names: {sorted(set(found))}"
+
+
+def test_a_private_use_would_be_found():
+    src = "from sampling.evaluation import _nearest\nthr = model._threshold()\nself._x = 1\nprint(f.__name__)\n"
+    assert _private_uses(src) == ["_nearest", "._threshold"]

@@ -75,6 +75,7 @@ class _FamilyRHS(FusedPlantRHS):
         parts = [FusedPlantRHS(m) for m in family.members]
         base = parts[0]
         self.__dict__.update(base.__dict__)
+        self.low_rank = family.low_rank
         self.ramps = any(q.ramps for q in parts)
         self.dominant = all(q.dominant for q in parts)
         self.t_refs = torch.cat([q.t_ref for q in parts])                         # (V K,)
@@ -96,7 +97,7 @@ class _FamilyRHS(FusedPlantRHS):
         U, S, Vt = np.linalg.svd(blocks / scale / rows[:, None], full_matrices=False)
         R = int((S > S[0] * self.RANK_TOL).sum()) if S.size and S[0] > 0 else 0
         out["rank"] = R
-        if 0 < R <= self.MAX_RANK_SHARE * m1:
+        if self.low_rank and 0 < R <= self.MAX_RANK_SHARE * m1:
             basis = (Vt[:R] * S[:R, None]) * scale                                 # (R, 2 p m1)
             out["alpha"] = torch.as_tensor((U[:, :R] * rows[:, None]).T.copy(), dtype=DTYPE)  # (R, V K)
             out["B0"] = torch.as_tensor(basis[:, : p * m1].reshape(R * p, m1), dtype=DTYPE)
@@ -154,6 +155,10 @@ class PlantFamily(PlantSystem):
     members : sequence of PlantSystem
         The plants, each built as usual (its own case, stages, equilibrium).  They must share the
         number of converters, the frequency, every converter's ``wmax`` and the switching instants.
+    low_rank : bool
+        Write the members' coefficients in their low-rank form where it is exact and cheaper
+        (``_FamilyRHS``); False gathers each row's block and multiplies it on its own, the form
+        ``benchmarks/bench_study.py`` compares it with.  The same trajectories either way.
 
     Attributes
     ----------
@@ -172,8 +177,11 @@ class PlantFamily(PlantSystem):
     watch_orbits = False
     n_parameters = 1
 
-    def __init__(self, members: Sequence[PlantSystem]) -> None:
+    def __init__(self, members: Sequence[PlantSystem], *, low_rank: bool = True) -> None:
         members = tuple(members)
+        if not isinstance(low_rank, bool):
+            raise TypeError(f"low_rank must be True or False, got {low_rank!r}")
+        self.low_rank = low_rank
         if not members:
             raise ValueError("a plant family needs at least one member")
         for k, m in enumerate(members):

@@ -8,7 +8,6 @@ import torch
 
 from solvers.faults.scenario import fault_scenario, post_fault_system, seed_fault_case
 from solvers.ode.integrator import integrate
-from solvers.plant import family as family_module
 from solvers.plant.case import seed_case
 from solvers.plant.family import PlantFamily
 from solvers.plant.model import PlantSystem
@@ -43,12 +42,10 @@ def _starts(members, seed=0):
 
 
 @pytest.mark.parametrize("gathered", [False, True])
-def test_rows_take_their_members_trajectories(members, monkeypatch, gathered):
+def test_rows_take_their_members_trajectories(members, gathered):
     """Against each member integrated alone: the same states through the switch at the ramp's end, the same steps,
     with the low-rank form of the coefficients and with each row's block gathered."""
-    if gathered:
-        monkeypatch.setattr(family_module._FamilyRHS, "MAX_RANK_SHARE", 0.0)
-    fam = PlantFamily(members)
+    fam = PlantFamily(members, low_rank=not gathered)
     assert all((pr["alpha"] is None) == gathered for pr in fam.engine_rhs.products)
     z, v = _starts(members)
     te = np.linspace(0.0, 2.0, 9)
@@ -97,6 +94,8 @@ def test_bad_members_and_points(members):
         PlantFamily([])
     with pytest.raises(TypeError, match="member 1: a family's members are PlantSystems"):
         PlantFamily([members[0], "plant"])
+    with pytest.raises(TypeError, match="low_rank must be True or False, got 'no'"):
+        PlantFamily(members, low_rank="no")
     pre = PlantSystem(seed_case())
     with pytest.raises(ValueError, match="member 1 switches at"):
         PlantFamily([members[0], pre])
