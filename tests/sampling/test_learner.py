@@ -231,13 +231,13 @@ def test_replay_fits_the_rounds_on_new_points_and_a_sample_of_the_old(system, te
     """With replay = 1 the warm fit of round k sees the round's new points and as many earlier ones
     (all of them while there are fewer); round 0 and the last fit see all; the same seed, the same run."""
     seen = []
-    real_fit = ActiveLearner._fit
+    real_fit = StabilitySurrogate.fit
 
-    def recording(self, model, z, y, warm, **options):
+    def recording(self, z, y, **options):
         seen.append(len(z))
-        return real_fit(self, model, z, y, warm, **options)
+        return real_fit(self, z, y, **options)
 
-    monkeypatch.setattr(ActiveLearner, "_fit", recording)
+    monkeypatch.setattr(StabilitySurrogate, "fit", recording)
     runs = []
     for _ in range(2):
         seen.clear()

@@ -11,6 +11,7 @@ import zarr  # noqa: E402,F401  a dependency: a broken install fails, not skips
 
 from sampling import ActiveLearner  # noqa: E402
 from sampling.store import STORE_SOURCES, LabelStore  # noqa: E402
+from surrogate import StabilitySurrogate  # noqa: E402
 
 KW = dict(horizon=3.0, n_val=200, n_val_band=60, pool_size=512, kind="roa", seed=4)
 BUDGET, BATCH = 200, 60
@@ -58,16 +59,16 @@ def test_same_seed_same_labels_and_model(first, system, template, tmp_path):
 def _die_in_round_2(monkeypatch):
     """Make the learner stop in round 2 once its batch is labelled (in the store), not yet checkpointed;
     returns the real fit to put back."""
-    real_fit = ActiveLearner._fit
+    real_fit = StabilitySurrogate.fit
     fits = []
 
-    def fit_then_die(self, model, z, y, warm, **options):
+    def fit_then_die(self, z, y, **options):
         fits.append(len(z))
         if len(fits) == 3:
             raise _Stop
-        return real_fit(self, model, z, y, warm, **options)
+        return real_fit(self, z, y, **options)
 
-    monkeypatch.setattr(ActiveLearner, "_fit", fit_then_die)
+    monkeypatch.setattr(StabilitySurrogate, "fit", fit_then_die)
     return real_fit
 
 
@@ -84,7 +85,7 @@ def test_stopped_mid_round_resumes_from_store(first, system, template, tmp_path,
     with LabelStore(path, "run", mode="r") as st:
         before = st.read()
     assert before.round.max() == 2
-    monkeypatch.setattr(ActiveLearner, "_fit", real_fit)
+    monkeypatch.setattr(StabilitySurrogate, "fit", real_fit)
     simulated = []
     import sampling.oracle as oracle_mod
 
@@ -143,7 +144,7 @@ def test_a_run_with_along_labels_resumes_to_the_same_data(system, template, tmp_
     real_fit = _die_in_round_2(monkeypatch)
     with _store(path, system) as st, pytest.raises(_Stop):
         _run_along(system, template, st, workdir=work)
-    monkeypatch.setattr(ActiveLearner, "_fit", real_fit)
+    monkeypatch.setattr(StabilitySurrogate, "fit", real_fit)
     with _store(path, system) as st:
         resumed = _run_along(system, template, st, workdir=work)
         rows = st.read()

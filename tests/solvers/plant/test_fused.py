@@ -40,25 +40,26 @@ def _one_port() -> PlantCase:
     return PlantCase(name="one", frequency=50.0, network=net, converters=base.converters[:1])
 
 
-def _staged_three(case: PlantCase) -> PlantSystem:
+def _staged_three(case: PlantCase, engine: str | None = None) -> PlantSystem:
     """A 3-port plant with a ramp stage (all three currents moving) and a final constant stage."""
     n = case.n
     idv = np.array([c.id for c in case.converters])
     iqv = np.array([c.iq for c in case.converters])
     ramp = Stage(case.network, 0.5 * idv, 0.3 * iqv, 0.5 * idv / 0.25, -0.3 * iqv, 0.25)
     last = Stage(case.network, idv, iqv, np.zeros(n), np.zeros(n))
-    return PlantSystem(case, [ramp, last])
+    return PlantSystem(case, [ramp, last], engine=engine)
 
 
-def _systems():
+def _systems(engine: str | None = None):
+    """The plants the engines are compared on, each built with ``engine`` (default: the default engine)."""
     seed = seed_case()
     three = _three_port()
     return {
-        "seed": PlantSystem(seed),
-        "seed post-fault (ramp stages)": post_fault_system(seed),
-        "three-port": PlantSystem(three),
-        "three-port staged": _staged_three(three),
-        "one-port": PlantSystem(_one_port()),
+        "seed": PlantSystem(seed, engine=engine),
+        "seed post-fault (ramp stages)": post_fault_system(seed, engine=engine),
+        "three-port": PlantSystem(three, engine=engine),
+        "three-port staged": _staged_three(three, engine),
+        "one-port": PlantSystem(_one_port(), engine=engine),
     }
 
 
@@ -134,13 +135,9 @@ def test_default_engine_is_fused_and_jacobian_is_unchanged():
     system = SYSTEMS["seed"]
     system.rhs(torch.zeros(1, dtype=F64), system.to_state(torch.as_tensor(system.z0).unsqueeze(0)),
                torch.zeros(1, dtype=torch.long))
-    assert isinstance(system._rhs_fn, FusedPlantRHS)
+    assert system.engine == "fused" and isinstance(system.engine_rhs, FusedPlantRHS)
     J = system.jacobian()
-    system._rhs_fn = system.rhs_elementwise
-    try:
-        J_ref = system.jacobian()
-    finally:
-        system._rhs_fn = None
+    J_ref = PlantSystem(seed_case(), engine="elementwise").jacobian()
     np.testing.assert_allclose(J, J_ref, rtol=1e-10, atol=1e-10 * np.abs(J_ref).max())
 
 
@@ -230,16 +227,12 @@ def test_compiled_engine_falls_back_once_when_compilation_fails(monkeypatch):
 
 @pytest.mark.parametrize("name,n_points", [("seed", 20_000), ("seed post-fault (ramp stages)", 2_000)])
 def test_labels_identical_with_either_engine(name, n_points):
-    system = SYSTEMS[name]
+    system, reference = _systems("fused")[name], _systems("elementwise")[name]
+    assert isinstance(system.engine_rhs, FusedPlantRHS) and reference.engine_rhs == reference.rhs_elementwise
     ell = lyapunov_ellipsoid(system)
     z = np.random.default_rng(7).uniform(system.lower, system.upper, size=(n_points, system.dim))
-    try:
-        system._rhs_fn = system.rhs_elementwise
-        ref = label_details(system, z, system.case.horizon, "tlroa", ellipsoid=ell)
-        system._rhs_fn = FusedPlantRHS(system)
-        got = label_details(system, z, system.case.horizon, "tlroa", ellipsoid=ell)
-    finally:
-        system._rhs_fn = None
+    ref = label_details(reference, z, system.case.horizon, "tlroa", ellipsoid=ell)
+    got = label_details(system, z, system.case.horizon, "tlroa", ellipsoid=ell)
     assert (got.labels == ref.labels).all(), f"{int((got.labels != ref.labels).sum())} labels differ"
     np.testing.assert_array_equal(got.status, ref.status)
     fin = np.isfinite(ref.time_to_region)
