@@ -136,15 +136,14 @@ def _classify_grid_and_brackets(model, sc: FaultScenario, samples: FaultOnSample
     such points (its refinement then calls the model again).
     """
     n = len(t)
+    if getattr(model, "screen_", None) is None or not hasattr(model, "screened"):
+        return (*_classify(model, sc, samples, t, threshold, z_post), {}, n)
     ok = (sc.post_fault.is_state(z_post) & sc.post_fault.in_domain(z_post)).numpy()
     p = np.zeros(n)
-    if getattr(model, "screen_", None) is None or not hasattr(model, "screened") or not ok.any():
-        if ok.any():
-            p[ok] = model.predict_proba(z_post[torch.as_tensor(ok)].numpy())
-        return p, p >= threshold, {}, n
     zg = z_post.numpy()
     sure = ~ok
-    sure[ok] = model.screened(zg[ok])
+    if ok.any():
+        sure[ok] = model.screened(zg[ok])
     answered = sure & ok
     if answered.any():
         p[answered] = model.predict_proba(zg[answered])  # the screen's own answers: no look ahead
@@ -153,7 +152,7 @@ def _classify_grid_and_brackets(model, sc: FaultScenario, samples: FaultOnSample
     may = (~sure[:-1] | ~sure[1:] | (y[:-1] != y[1:])) & (np.diff(t) > tol * (1 + 1e-9))
     k = np.nonzero(may)[0]
     rest = ~sure
-    if len(k) * REFINE_POINTS > PREFETCH_POINTS:  # many unsure brackets: refine only those that change class
+    if not len(k) or len(k) * REFINE_POINTS > PREFETCH_POINTS:  # none to refine, or too many: as they come
         if rest.any():
             p[rest] = model.predict_proba(zg[rest])
         return p, p >= threshold, {}, n
@@ -199,8 +198,9 @@ def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: floa
 
     def ev(tc):
         nonlocal n_q
-        out = np.array([known.get(x, False) for x in tc.tolist()], dtype=bool)
-        miss = np.array([x not in known for x in tc.tolist()], dtype=bool)
+        keys = tc.tolist()
+        out = np.array([known.get(x, False) for x in keys], dtype=bool)
+        miss = np.array([x not in known for x in keys], dtype=bool)
         if miss.any():  # a later pass, or a model without a screen
             n_q += int(miss.sum())
             out[miss] = _classify(model, sc, samples, tc[miss], threshold)[1]
