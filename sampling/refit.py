@@ -38,6 +38,8 @@ class StoreRun:
     system_name : str
         Which system of the case (:data:`solvers.SYSTEMS`).
     system : PlantSystem
+    ellipsoid : Ellipsoid
+        The initial region of its labels (the case's level, as ``roa train`` labels).
     kind : str
         The run's label kind (:data:`solvers.region.labels.KINDS`).
     horizon : float
@@ -49,6 +51,7 @@ class StoreRun:
     case: object
     system_name: str
     system: object
+    ellipsoid: object
     kind: str
     horizon: float
 
@@ -82,14 +85,14 @@ def open_store_run(path, run: str | None = None, case: str | None = None) -> Sto
     which = attrs.get("system", "pre-fault")
     if which not in SYSTEMS:
         raise ValueError(f"store run {run!r} records system {which!r}, not one of {SYSTEMS}")
-    system, _ = system_for_case(plant_case, which)
+    system, ellipsoid = system_for_case(plant_case, which)
     if system.fingerprint != attrs.get("fingerprint"):
         raise ValueError(f"case {plant_case.name!r} ({which}) has fingerprint {system.fingerprint}, the store's run "
                          f"{run!r} {attrs.get('fingerprint')}: pass the case it was labelled with (--case)")
     kind = attrs.get("kind", "tlroa")
     if kind not in KINDS:
         raise ValueError(f"store run {run!r} records label kind {kind!r}, not one of {KINDS}")
-    return StoreRun(st, run, plant_case, which, system, kind, float(attrs.get("horizon", plant_case.horizon)))
+    return StoreRun(st, run, plant_case, which, system, ellipsoid, kind, float(attrs.get("horizon", plant_case.horizon)))
 
 
 def label_rows(data: StoredLabels, kind: str, label_horizon: float) -> np.ndarray:
@@ -109,7 +112,8 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
                    seed: int = 0,
                    hidden: tuple[int, ...] = (48, 48, 48), epochs: int = 150,
                    max_false_stable: float = MAX_FALSE_STABLE,
-                   confidence: float | None = CONFIDENCE, lookahead="auto") -> tuple[StabilitySurrogate, dict]:
+                   confidence: float | None = CONFIDENCE, lookahead="auto",
+                   ellipsoid=None) -> tuple[StabilitySurrogate, dict]:
     """Train a surrogate on a run's training rows; calibrate and score it on its validation rows; give a
     look-ahead model its screen (:func:`sampling.screening.add_screen`).
 
@@ -140,6 +144,10 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
     lookahead : float, "auto" or None
         The model's look ahead [s] (``StabilitySurrogate``'s ``lookahead``); ``"auto"``: what
         ``roa train`` uses for the system (:func:`sampling.defaults.defaults_for`); None: none.
+    ellipsoid : Ellipsoid, optional
+        The initial region the rows were labelled with (:attr:`StoreRun.ellipsoid`; default
+        ``lyapunov_ellipsoid(system)``): a look-ahead model's screen takes a band around the ends
+        of fresh reverse-time runs from it.
 
     Returns
     -------
@@ -154,7 +162,8 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
     if len(train) < 10 or train.label.all() or not train.label.any():
         raise StoreError(f"the store holds {len(train)} training labels of kind {kind} at horizon {label_horizon:g} s "
                          f"({int(train.label.sum())} stable): too few, or of one class only, to fit a model")
-    lookahead = resolve_auto(lookahead, defaults_for(system)["lookahead"])
+    auto = defaults_for(system)
+    lookahead = resolve_auto(lookahead, auto["lookahead"])
     model = StabilitySurrogate(system, hidden=tuple(hidden), seed=seed, epochs=int(epochs),
                                horizon=float(label_horizon), kind=kind, out_of_domain="ignore", lookahead=lookahead)
     model.fit(train.z, train.label)
@@ -166,8 +175,9 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
         summary["validation"] = error_rates(model.predict(val.z, threshold=0.5, out_of_domain="ignore"), val.label)
         summary["validation_rows"] = len(val)
     if model.lookahead_ is not None:  # the first stage of its answers, as roa train gives its models
-        sizes = budget_settings(defaults_for(system), len(train))
+        sizes = budget_settings(auto, len(train))
         summary["screen"] = add_screen(model, train.z, seed, n_fit=sizes["screen_fit"], n_cal=sizes["screen_cal"],
-                                       ellipsoid=lyapunov_ellipsoid(system), horizon=horizon).record
+                                       ellipsoid=lyapunov_ellipsoid(system) if ellipsoid is None else ellipsoid,
+                                       horizon=horizon).record
     model.metadata_["fit_from_store"] = summary
     return model, summary

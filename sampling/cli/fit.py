@@ -30,7 +30,7 @@ def run(args) -> int:
     lookahead_within(lookahead, t, f"the label horizon ({t:g} s, the run's {kind} labels)")
     out = output_dir(args.out)
     model, summary = fit_from_store(r.store.read(), r.system, kind=kind, horizon=horizon, seed=args.seed,
-                                    epochs=epochs, lookahead=lookahead)
+                                    epochs=epochs, lookahead=lookahead, ellipsoid=r.ellipsoid)
     model.save(out / "model.pt")
     atomic_write_json(out / "metrics.json", {"store": str(args.store), "run": r.name, "case": r.case.name,
                                               "system": r.system_name, "fingerprint": r.system.fingerprint,

@@ -1,5 +1,7 @@
 """``fit_from_store``: the horizon a refitted model records, and rows that decide no label."""
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from sampling.refit import fit_from_store, label_rows
@@ -40,3 +42,28 @@ def test_rows_whose_runs_ended_numerically_answer_nothing(tmp_path):
     assert not rows[data.status == int(Status.MAX_STEPS)].any() and rows[data.status == int(Status.EVENT)].all()
     _, summary = fit_from_store(data, s, kind="roa", horizon=2.25, epochs=2, hidden=(8,), lookahead=None)
     assert summary["training_rows"] == 150 and summary["validation_rows"] == 75
+
+
+def test_a_stored_run_brings_the_initial_region_its_labels_used(tmp_path, monkeypatch):
+    """open_store_run gives the run's initial region at its case's level, and fit_from_store hands it to the
+    screen's reverse-time band (not a region rebuilt at the default level)."""
+    import sampling.refit as refit
+    from sampling.refit import open_store_run
+    from solvers import PlantSystem, save_case, seed_case
+
+    case = seed_case().with_(level=2e-3, name="wider")
+    path = tmp_path / "wider.toml"
+    save_case(case, path)
+    system = PlantSystem(case)
+    with LabelStore(tmp_path / "s.zarr", "run", fingerprint=system.fingerprint, dim=4,
+                    attrs={"case": str(path), "system": "pre-fault", "kind": "tlroa", "horizon": 2.25}) as st:
+        rng = np.random.default_rng(0)
+        z = rng.uniform(system.lower, system.upper, (300, 4))
+        st.append(z, np.arange(300) % 3 == 0, kind="tlroa", horizon=2.25, source="uniform", round=0)
+    r = open_store_run(tmp_path / "s.zarr")
+    assert r.ellipsoid.level == 2e-3 and r.system.fingerprint == system.fingerprint
+    seen = []
+    monkeypatch.setattr(refit, "add_screen", lambda *a, **k: seen.append(k["ellipsoid"]) or SimpleNamespace(record={}))
+    fit_from_store(r.store.read(), r.system, kind="tlroa", horizon=2.25, epochs=1, hidden=(4,), lookahead=0.1,
+                   ellipsoid=r.ellipsoid)
+    assert seen == [r.ellipsoid]
