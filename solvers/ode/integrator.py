@@ -198,7 +198,7 @@ class _DenseOutput:
     it stopped, stay NaN.
     """
 
-    def __init__(self, t_eval, d: float, t0: torch.Tensor, t1: torch.Tensor, dim: int) -> None:
+    def __init__(self, t_eval, d: float, t0: torch.Tensor, t1: torch.Tensor, dim: int, rows=None) -> None:
         te_t = torch.as_tensor(np.asarray(t_eval, dtype=np.float64)).reshape(-1)
         tau_e = d * te_t
         if te_t.numel() == 0 or not bool((tau_e[1:] >= tau_e[:-1]).all()):
@@ -208,6 +208,9 @@ class _DenseOutput:
             raise ValueError("t_eval must lie inside [t0, t1]")
         self.te, self.d = tau_e, d
         self.M = tau_e.numel()
+        self.rows = None if rows is None else torch.as_tensor(np.asarray(rows, dtype=bool).reshape(-1))
+        if self.rows is not None and self.rows.shape != t0.shape:
+            raise ValueError(f"t_eval_rows must have one entry per sample ({t0.shape[0]}), got {tuple(self.rows.shape)}")
         self.z = torch.full((t0.shape[0], self.M, dim), float("nan"), dtype=DTYPE)
 
     def start(self, batch: _WorkingBatch, z0: torch.Tensor) -> None:
@@ -221,20 +224,24 @@ class _DenseOutput:
                 break
             self.z[idx[m], j[m]] = z0[m]
             j[m] += 1
+        if self.rows is not None:  # rows that record nothing have done their outputs
+            j = torch.where(self.rows[idx], j, M)
         batch.j = j
 
     def record(self, batch: _WorkingBatch, accept, tau_new, h_try, x_new, f_new, to_z) -> None:
-        """Fill the output times inside the accepted steps from ``batch.tau`` to ``tau_new``."""
-        te, M, j = self.te, self.M, batch.j
-        while True:
-            jc = j.clamp_max(M - 1)
-            m = accept & (j < M) & (te[jc] <= tau_new)
-            if not bool(m.any()):
-                break
-            s = ((te[jc] - batch.tau) / h_try)[m].clamp(0.0, 1.0)
-            xi = hermite(batch.x[m], batch.k1[m], x_new[m], f_new[m], h_try[m], s)
-            self.z[batch.idx[m], j[m]] = to_z(xi, te[jc][m] * self.d, batch.stage[m])
-            j[m] += 1
+        """Fill the output times inside the accepted steps from ``batch.tau`` to ``tau_new``, all of them at once
+        (each row's outputs ``j .. j + c - 1``, flattened)."""
+        te, j = self.te, batch.j
+        c = torch.where(accept, (torch.searchsorted(te, tau_new, right=True) - j).clamp_min(0), 0)
+        n = int(c.sum())
+        if n == 0:
+            return
+        rows = torch.repeat_interleave(torch.arange(len(c)), c)
+        jj = torch.repeat_interleave(j, c) + torch.arange(n) - torch.repeat_interleave(torch.cumsum(c, 0) - c, c)
+        s = ((te[jj] - batch.tau[rows]) / h_try[rows]).clamp(0.0, 1.0)
+        xi = hermite(batch.x[rows], batch.k1[rows], x_new[rows], f_new[rows], h_try[rows], s)
+        self.z[batch.idx[rows], jj] = to_z(xi, te[jj] * self.d, batch.stage[rows])
+        batch.j = j + c
 
 
 def integrate(
@@ -250,6 +257,7 @@ def integrate(
     h_max: float | None = None,
     max_steps: int = 100_000,
     t_eval: Sequence[float] | None = None,
+    t_eval_rows=None,
     events: Sequence[Event] = (),
     escape: bool = True,
     switch_times=None,
@@ -276,6 +284,9 @@ def integrate(
         Attempted steps per sample before it stops with ``MAX_STEPS``.
     t_eval : sequence of float, optional
         Output times [s], monotone in the direction of integration, inside ``[t0, t1]``.
+    t_eval_rows : array_like of bool, shape (batch,), optional
+        The samples whose states at ``t_eval`` are recorded (default all); the others' stay NaN, at
+        no cost of interpolation.
     events : sequence of Event
         Terminal per-sample events.
     escape : bool
@@ -313,7 +324,7 @@ def integrate(
     else:
         raise ValueError("all samples must integrate in the same direction (t1 >= t0 for all, or t1 <= t0 for all)")
     stages = _Stages(system, switch_times, t0, d)
-    dense = None if t_eval is None else _DenseOutput(t_eval, d, t0, t1, dim)
+    dense = None if t_eval is None else _DenseOutput(t_eval, d, t0, t1, dim, t_eval_rows)
 
     def F(tau, x, st):
         dx = system.rhs(tau * d, x, st)
