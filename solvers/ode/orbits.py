@@ -66,8 +66,8 @@ ORBIT_GAP = 1e-2
 def autonomous(system: ODESystem, times=(0.0, 0.37, 1.9, 11.3)) -> bool:
     """Whether ``system``'s right-hand side in its last stage is the same at a few times (on the
     equilibrium, the box's centre and six points drawn in the box)."""
-    pts = np.vstack([system.equilibrium, 0.5 * (system.lower + system.upper),
-                     np.random.default_rng(0).uniform(system.lower, system.upper, (6, system.dim))])
+    pts = np.vstack([p for p in (system.equilibrium, 0.5 * (system.lower + system.upper)) if p is not None]
+                    + [np.random.default_rng(0).uniform(system.lower, system.upper, (6, system.dim))])
     z = torch.as_tensor(pts, dtype=DTYPE)
     with torch.no_grad():
         f = [system.vector_field(z, t) for t in times]
@@ -121,7 +121,9 @@ class OrbitWatch:
         self.wrap = self.per > 0
         self.one = torch.ones(d, dtype=DTYPE)  # row sums as products with it: over a few columns, a
         # reduction along dim 1 costs several times a matrix-vector product
-        self.z0 = torch.as_tensor(system.equilibrium, dtype=DTYPE) / self.width
+        # a system without an equilibrium: returns that converge converge onto an orbit
+        eq = system.equilibrium
+        self.z0 = None if eq is None else torch.as_tensor(eq, dtype=DTYPE) / self.width
         self.gap, self.t_end, self.reach = float(gap), positive_number("t_end [s]", t_end), float(reach)
         self.tol, self.floor, self.radius, self.returns = float(tol), float(floor), float(radius), int(returns)
         vec, mat = (lambda v: torch.full((batch,), v, dtype=DTYPE)), (lambda: torch.zeros((batch, d), dtype=DTYPE))
@@ -224,13 +226,15 @@ class OrbitWatch:
         # where the returns converge: not onto the equilibrium (a spiral into it), which is no orbit
         limit = point + (point - m["c_last"][c]) * torch.where(contracting, q / torch.where(contracting, 1 - q, 1.0),
                                                                 0.0).unsqueeze(1)
-        off = self._wrapped(limit + m["anchor"][c] - self.z0).norm(dim=1) > self.gap
+        off = (torch.ones_like(contracting) if self.z0 is None
+               else self._wrapped(limit + m["anchor"][c] - self.z0).norm(dim=1) > self.gap)
         # and only where even the return's own move (``floor`` where the returns merely agree to it), kept
         # up at every turn to the end of the run, could not bring the run to the initial region: a spiral
         # into the equilibrium slower than the crossings' noise gives chance ratios q < 1, no orbit
         t_cross = m["t_last"][c] + x.squeeze(1) * h.squeeze(1)
         turns = (self.t_end - t_cross) / (t_cross - m["t_return"][c])  # NaN without a return before: no
-        away = self._wrapped(point + m["anchor"][c] - self.z0).norm(dim=1) - self.reach
+        away = (torch.full_like(delta, float("inf")) if self.z0 is None
+                else self._wrapped(point + m["anchor"][c] - self.z0).norm(dim=1) - self.reach)
         converged = contracting & (est <= self.tol) & (away > delta * turns)
         still = (delta <= self.floor) & (away > self.floor * turns)
         ok = ~first & off & (delta <= self.tol) & (converged | still)

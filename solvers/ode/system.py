@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch.autograd import forward_ad
 
+from .box import Box, _vector
 from .checks import positive_int, positive_number
 from .events import Event
 from .status import Outcome
@@ -116,15 +117,6 @@ def as_batch(z, dim: int, name: str = "z") -> torch.Tensor:
     return t
 
 
-def _vector(v, dim: int | None, name: str) -> np.ndarray:
-    a = np.asarray(v, dtype=np.float64).reshape(-1)
-    if dim is not None and a.shape != (dim,):
-        raise ValueError(f"{name} must have {dim} entries, got {a.size}")
-    if a.size == 0 or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be a non-empty finite vector, got {a.tolist()}")
-    return a
-
-
 def hurwitz_eigenvalues(A, error: type[Exception] = ValueError) -> np.ndarray:
     """The eigenvalues of the Jacobian ``A`` when all lie in the open left half-plane.
 
@@ -146,90 +138,6 @@ def hurwitz_eigenvalues(A, error: type[Exception] = ValueError) -> np.ndarray:
     return ev
 
 
-class Box:
-    """A domain box ``[lower, upper]`` of analysis coordinates, with names and units.
-
-    The one value type for a domain: the system's (:attr:`ODESystem.box`), the candidate pools'
-    of the learning loop, and what the surrogate scales its inputs from (it reads ``.lower`` and
-    ``.upper``, duck-typed, since the surrogate imports no solver).
-
-    Parameters
-    ----------
-    lower, upper : array_like, shape (dim,)
-        Bounds [coordinate units]; finite, ``upper > lower`` in every coordinate.
-    names : sequence of str, optional
-        Coordinate names (default ``x1 .. xn``).
-    units : sequence of str, optional
-        Coordinate units (default ``"-"``).
-    dim : int, optional
-        Expected dimension (checked).
-
-    Raises
-    ------
-    ValueError
-        Naming the bad field: a wrong length, a non-finite bound, ``upper <= lower``.
-    """
-
-    __slots__ = ("lower", "upper", "names", "units")
-
-    def __init__(self, lower, upper, names: Sequence[str] | None = None, units: Sequence[str] | None = None,
-                 *, dim: int | None = None) -> None:
-        lo = _vector(lower, dim, "lower")
-        hi = _vector(upper, lo.size, "upper")
-        if np.any(hi <= lo):
-            k = int(np.argmax(hi <= lo))
-            if hi[k] == lo[k]:
-                raise ValueError(
-                    f"the box is flat in coordinate {k} (lower = upper = {lo[k]:g}; a box needs upper > lower): "
-                    f"a region of attraction needs a box of full dimension; to study the plane x{k + 1} = "
-                    f"{lo[k]:g}, give the box a width there and cut it with a slice "
-                    "(surrogate.find_islands_through, surrogate.find_islands), or fix that coordinate inside f "
-                    "and pose a system of one dimension less")
-            raise ValueError(f"upper[{k}] = {hi[k]} must exceed lower[{k}] = {lo[k]} (a box needs upper > lower)")
-        n = lo.size
-        names = tuple(map(str, names)) if names is not None else tuple(f"x{i + 1}" for i in range(n))
-        units = tuple(map(str, units)) if units is not None else ("-",) * n
-        if len(names) != n or len(units) != n:
-            raise ValueError(f"names and units must have {n} entries each")
-        self.lower, self.upper, self.names, self.units = lo, hi, names, units
-
-    @property
-    def dim(self) -> int:
-        return self.lower.size
-
-    @property
-    def width(self) -> np.ndarray:
-        """``upper - lower`` [coordinate units]."""
-        return self.upper - self.lower
-
-    def contains(self, z: torch.Tensor) -> torch.Tensor:
-        """Boolean ``(batch,)``: which rows of ``z`` (a ``(batch, dim)`` tensor) lie in the box."""
-        lo = torch.as_tensor(self.lower, dtype=z.dtype)
-        hi = torch.as_tensor(self.upper, dtype=z.dtype)
-        return ((z >= lo) & (z <= hi)).all(dim=1)
-
-    def check(self, z: torch.Tensor, name: str = "z") -> None:
-        """Raise ``ValueError`` naming the first row of ``z`` outside the box."""
-        inside = self.contains(z)
-        if not bool(inside.all()):
-            i = int(torch.nonzero(~inside)[0])
-            raise ValueError(
-                f"{name}[{i}] = {z[i].tolist()} lies outside the domain box "
-                f"[{self.lower.tolist()}, {self.upper.tolist()}]"
-            )
-
-    def to_unit(self, z):
-        """The affine map of the box onto ``[-1, 1]`` (numpy arrays or tensors)."""
-        return (z - (self.upper + self.lower) / 2) * (2.0 / self.width)
-
-    def from_unit(self, u):
-        """The inverse of :meth:`to_unit`: ``[-1, 1]`` back to coordinates."""
-        return u * (self.width / 2) + (self.upper + self.lower) / 2
-
-    def __repr__(self) -> str:
-        return f"Box(lower={self.lower.tolist()}, upper={self.upper.tolist()}, names={list(self.names)})"
-
-
 class ODESystem:
     """Batched dynamics ``dx/dt = f(t, x)`` with an equilibrium and a domain box.
 
@@ -241,8 +149,10 @@ class ODESystem:
         mix samples.
     dim : int
         State dimension.
-    equilibrium : array_like, shape (dim,)
-        The equilibrium whose region of attraction is studied.
+    equilibrium : array_like, shape (dim,), or None
+        The equilibrium whose region of attraction is studied.  ``None`` for a system studied only
+        for its attractors (:func:`solvers.attractor_labels`), which may have no equilibrium at all
+        (a forced oscillator); the initial region, TLRoA and settle labels then refuse it.
     lower, upper : array_like, shape (dim,)
         Domain box for sampling, slices and the surrogate's input scaling.
     names : sequence of str, optional
@@ -262,14 +172,21 @@ class ODESystem:
         count a settle at the equilibrium modulo the period as settled
         (``label_details(..., modulo_period=True)``); by default they stay strict.  The default
         escape box does not bound them (an angle may wind any number of periods).
+    forcing_period : float, optional
+        The period [s] of ``f`` in ``t`` where ``f`` is forced periodically (``A cos(omega t)``:
+        ``2 pi / omega``), checked on a few points of the box.  Attractor labels then sample the
+        runs stroboscopically, at fixed phases of the forcing (:func:`solvers.attractor_labels`).
 
     Raises
     ------
     ValueError
         Naming the problem: ``f`` not callable, a bad ``dim``, box or equilibrium, a box that is
-        flat in a coordinate, ``f`` returning another shape or dtype, or ``f(equilibrium)`` not 0.
+        flat in a coordinate, ``f`` returning another shape or dtype, ``f(equilibrium)`` not 0, or
+        a ``forcing_period`` that is not a period of ``f``.
     """
 
+    #: The declared period [s] of ``f`` in ``t`` (``forcing_period``), or None: not forced periodically.
+    forcing_period: float | None = None
     #: Periodic coordinates and their periods (``{index: period}``); none unless declared.
     periodic: dict = {}
     #: Whether labels stop a run that has converged onto a periodic orbit, as not settling, by
@@ -294,6 +211,7 @@ class ODESystem:
         name: str = "system",
         fixed_point: bool = True,
         periodic=None,
+        forcing_period: float | None = None,
     ) -> None:
         if not callable(f):
             raise ValueError("f must be callable as f(t, x)")
@@ -306,8 +224,35 @@ class ODESystem:
         if escape is None:  # an angle may wind any number of periods: no escape bound on it
             for k in self.periodic:
                 self.escape_lower[k], self.escape_upper[k] = -np.inf, np.inf
-        if fixed_point:
+        if forcing_period is not None:
+            self.forcing_period = positive_number("forcing_period [s]", forcing_period)
+            self._check_forcing_period()
+        if fixed_point and self.z0 is not None:
             self._check_fixed_point()
+
+    def _sample_points(self) -> torch.Tensor:
+        """The equilibrium (where there is one), up to 256 corners of the box and its centre."""
+        idx = np.arange(2 ** min(self.dim, 8))  # corners by the bits of their index, never all 2^d of them
+        corners = np.where((idx[:, None] >> np.arange(self.dim)) & 1, self.upper, self.lower)
+        pts = [corners, 0.5 * (self.lower + self.upper)[None]]
+        return torch.as_tensor(np.vstack(pts if self.z0 is None else [self.z0[None], *pts]), dtype=DTYPE)
+
+    def _check_forcing_period(self, rtol: float = 1e-9) -> None:
+        """``f(t + forcing_period, x) = f(t, x)`` at the box's corners and centre, at a few ``t``."""
+        x = self._sample_points()
+        stage = torch.zeros(len(x), dtype=torch.long)
+        T = self.forcing_period
+        with torch.no_grad():
+            for t in (0.0, 0.3 * T, 0.71 * T):
+                tt = torch.full((len(x),), t, dtype=DTYPE)
+                a, b = self.rhs(tt, x, stage), self.rhs(tt + T, x, stage)
+                scale = float(torch.nan_to_num(a.abs(), posinf=0.0).max()) + 1e-300
+                gap = float(torch.nan_to_num((a - b).abs(), nan=float("inf")).max())
+                if gap > rtol * scale:
+                    raise ValueError(
+                        f"system {self.name!r}: forcing_period = {T:g} s is not a period of f in t (f(t + T, x) "
+                        f"differs from f(t, x) by {gap:.3g} at t = {t:g} s, against {scale:.3g}): give the forcing's "
+                        "period, e.g. 2 * math.pi / omega for cos(omega * t)")
 
     def _check_fixed_point(self, rtol: float = 1e-8) -> None:
         """``f(0, equilibrium)`` must vanish: relative to ``f``'s size on the box, at most ``rtol``.
@@ -316,10 +261,7 @@ class ODESystem:
         satisfies dV/dt < 0.  The scale is the largest ``|f_i|`` over the box's corners and
         centre (2^d + 1 points, at most 257).
         """
-        idx = np.arange(2 ** min(self.dim, 8))  # corners by the bits of their index, never all 2^d of them
-        corners = np.where((idx[:, None] >> np.arange(self.dim)) & 1, self.upper, self.lower)
-        pts = np.vstack([self.z0[None], corners, 0.5 * (self.lower + self.upper)[None]])
-        x = torch.as_tensor(pts, dtype=DTYPE)
+        x = self._sample_points()
         with torch.no_grad():
             fx = self.rhs(torch.zeros(len(x), dtype=DTYPE), x, torch.zeros(len(x), dtype=torch.long))
         f0 = fx[0].abs()
@@ -335,11 +277,11 @@ class ODESystem:
     # ------------------------------------------------------------------ geometry
     def _set_geometry(self, dim, equilibrium, lower, upper, names, units, escape) -> None:
         self.dim = dim
-        self.z0 = _vector(equilibrium, dim, "equilibrium")
+        self.z0 = None if equilibrium is None else _vector(equilibrium, dim, "equilibrium")
         self.box = Box(lower, upper, names, units, dim=dim)
         self.lower, self.upper = self.box.lower, self.box.upper
         self.names, self.units = self.box.names, self.box.units
-        if np.any(self.z0 < self.lower) or np.any(self.z0 > self.upper):
+        if self.z0 is not None and (np.any(self.z0 < self.lower) or np.any(self.z0 > self.upper)):
             raise ValueError(f"equilibrium {self.z0.tolist()} lies outside the domain box")
         if escape is None:
             width = self.upper - self.lower
@@ -353,9 +295,16 @@ class ODESystem:
                 raise ValueError("the escape box must contain the domain box")
 
     @property
-    def equilibrium(self) -> np.ndarray:
-        """The equilibrium in analysis coordinates, shape ``(dim,)``."""
-        return self.z0.copy()
+    def equilibrium(self) -> np.ndarray | None:
+        """The equilibrium in analysis coordinates, shape ``(dim,)``; None where the system has none."""
+        return None if self.z0 is None else self.z0.copy()
+
+    def require_equilibrium(self, what: str) -> np.ndarray:
+        """The equilibrium, or ValueError naming ``what`` needs one (a system built with ``equilibrium=None``)."""
+        if self.z0 is None:
+            raise ValueError(f"system {self.name!r} has no equilibrium (equilibrium=None): {what} needs one; "
+                             "its attractors are labelled by solvers.attractor_labels")
+        return self.z0
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -372,7 +321,8 @@ class ODESystem:
             "f": f"{getattr(f, '__module__', '?')}.{getattr(f, '__qualname__', type(f).__name__)}",
             "code": hashlib.sha256(code.co_code).hexdigest() if code is not None else None,
             "dim": self.dim,
-            "equilibrium": self.z0.tolist(),
+            "equilibrium": None if self.z0 is None else self.z0.tolist(),
+            **({} if self.forcing_period is None else {"forcing_period": self.forcing_period}),
             "lower": self.lower.tolist(),
             "upper": self.upper.tolist(),
             "names": list(self.names),
@@ -582,7 +532,8 @@ class ODESystem:
 
     def jacobian(self, z=None) -> np.ndarray:
         """Jacobian d(dz/dt)/dz at ``z`` (default: the equilibrium), by automatic differentiation."""
-        zz = torch.as_tensor(self.z0 if z is None else np.asarray(z, dtype=np.float64), dtype=DTYPE)
+        zz = torch.as_tensor(self.require_equilibrium("the Jacobian at the equilibrium") if z is None
+                             else np.asarray(z, dtype=np.float64), dtype=DTYPE)
         return torch.autograd.functional.jacobian(lambda v: self.vector_field(v.unsqueeze(0))[0], zz).numpy()
 
     def __repr__(self) -> str:

@@ -166,7 +166,7 @@ def lyapunov_ellipsoid(
         raise ValueError(f"Q must be {dim} x {dim}, got {Qm.shape}")
     if not np.allclose(Qm, Qm.T) or np.linalg.eigvalsh((Qm + Qm.T) / 2).min() <= 0:
         raise ValueError("Q must be symmetric positive definite")
-    z0 = torch.as_tensor(system.z0, dtype=DTYPE)
+    z0 = torch.as_tensor(system.require_equilibrium("the Lyapunov initial region"), dtype=DTYPE)
     A = system.jacobian()
     bad = np.argwhere(~np.isfinite(A))
     if len(bad):
