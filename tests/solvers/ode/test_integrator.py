@@ -466,6 +466,22 @@ def test_t_eval_before_a_samples_own_t0_is_nan():
     assert torch.isnan(sol.z_eval[1, :2]).all()  # the trajectory of sample 1 starts at t = 0.5
 
 
+def test_many_output_times_within_one_step_and_t_eval_rows():
+    """A loose tolerance takes steps that each hold dozens of output times: each is the step's cubic Hermite
+    interpolant (exp(-t) to the loose tolerance); ``t_eval_rows`` records only the rows it names."""
+    system = ODESystem(lambda t, x: -x, 1, [0], [-2], [2])
+    te = np.linspace(0.0, 4.0, 2001)
+    z0 = [[1.0], [0.5], [-1.0]]
+    sol = integrate(system, z0, 0.0, 4.0, rtol=1e-4, atol=1e-8, t_eval=te)
+    assert int(sol.n_steps.max()) < 100  # so 20+ outputs a step
+    np.testing.assert_allclose(sol.z_eval[:, :, 0].numpy(), np.array(z0) * np.exp(-te), rtol=0, atol=1e-3)
+    some = integrate(system, z0, 0.0, 4.0, rtol=1e-4, atol=1e-8, t_eval=te, t_eval_rows=[True, False, True])
+    assert torch.equal(some.z_eval[[0, 2]], sol.z_eval[[0, 2]]) and torch.isnan(some.z_eval[1]).all()
+    assert torch.equal(some.z, sol.z)
+    with pytest.raises(ValueError, match="t_eval_rows must have one entry per sample"):
+        integrate(system, z0, 0.0, 4.0, rtol=1e-4, atol=1e-8, t_eval=te, t_eval_rows=[True])
+
+
 # ----------------------------------------------------------------------------- stages
 class _Staged(ODESystem):
     """x' = +x before the switch, x' = -x after; the switch doubles x (and reverse halves it)."""
