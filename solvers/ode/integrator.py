@@ -214,18 +214,19 @@ class _DenseOutput:
         self.z = torch.full((t0.shape[0], self.M, dim), float("nan"), dtype=DTYPE)
 
     def start(self, batch: _WorkingBatch, z0: torch.Tensor) -> None:
-        """Output times at a sample's start get its initial point; set ``batch.j``."""
+        """Output times at a sample's start get its initial point; set ``batch.j`` (rows that record nothing
+        have done their outputs)."""
         te, M, tau, idx = self.te, self.M, batch.tau, batch.idx
         eps_t = 1e-15 * tau.abs().clamp_min(1.0)
         j = (te.unsqueeze(0) < (tau - eps_t).unsqueeze(1)).sum(1)
+        if self.rows is not None:
+            j = torch.where(self.rows[idx], j, M)
         while True:
             m = (j < M) & (te[j.clamp_max(M - 1)] <= tau + eps_t)
             if not bool(m.any()):
                 break
             self.z[idx[m], j[m]] = z0[m]
             j[m] += 1
-        if self.rows is not None:  # rows that record nothing have done their outputs
-            j = torch.where(self.rows[idx], j, M)
         batch.j = j
 
     def record(self, batch: _WorkingBatch, accept, tau_new, h_try, x_new, f_new, to_z) -> None:
