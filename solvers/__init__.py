@@ -14,6 +14,7 @@ from .faults.scenario import (
 from .region.reverse_time import TLRoAResult, reverse_time_tlroa
 from .region.attractors import Attractor, AttractorLabels, attractor_labels
 from .region.basins import BasinStability, BasinStudy, basin_stability, basin_stability_study
+from .region.problems import BasinProblem, load_problem
 from .faults.clearing import ClearingResult, clearing_windows
 from .faults.batch import clearing_windows_many
 from .faults.ride_through import RideThroughProfile, RideThroughResult, ride_through
@@ -29,7 +30,7 @@ __all__ = [
     "Ellipsoid", "lyapunov_ellipsoid", "TLRoAResult", "reverse_time_tlroa",
     "LabelResult", "Labeller", "label", "label_details", "labeller", "seed_system",
     "Attractor", "AttractorLabels", "attractor_labels", "BasinStability", "BasinStudy", "basin_stability",
-    "basin_stability_study",
+    "basin_stability_study", "BasinProblem", "load_problem",
     "FaultOnSystem", "FaultScenario", "fault_on_system", "fault_scenario", "seed_fault_case", "with_partial_fault",
     "SYSTEMS", "system_from_recipe",
     "ClearingResult", "clearing_windows", "clearing_windows_many", "PlantFamily",

@@ -66,6 +66,13 @@ UNBOUNDED = "unbounded"
 PERIOD_TOL = 1e-3
 #: Returns to its section that must agree before an autonomous run's tail counts as a periodic orbit.
 MIN_RETURNS = 3
+#: A run has arrived at a template's equilibrium or periodic orbit (and stops early) where this share of
+#: the cells it visits over a whole window lies in that template's cells (an autonomous orbit's path,
+#: sampled at other points of it, may graze a neighbouring cell).
+ARRIVED = 0.95
+#: Returns to a section at which the flow's speed falls, extrapolated, below this share of its speed at
+#: the first of them spiral into an equilibrium (they are not an orbit's).
+SPIRAL = 0.1
 #: Stroboscopic periods tried for a periodic orbit of a forced system (``k T``, k = 1 .. this).
 MAX_SUBHARMONIC = 16
 #: Rows per integration batch.
@@ -188,10 +195,9 @@ class _TailRuns:
     templates end alike, and a few more rows cost a batched integrator next to nothing).  With
     ``early_stop`` the rows are watched before their tail too, on windows of the tail's length
     shifted back by whole ``shift`` [s] (whole forcing periods: the same phases): a template whose
-    window's second half rests or repeats (an equilibrium, a periodic orbit) has shown its cells (those
-    of that half) and stops; a run
-    whose every sample of a window lies in the cells of such a template has arrived there and stops,
-    that window its tail.
+    window's second half rests or repeats (an equilibrium, a periodic orbit) shows its cells (those of
+    that half, joined over the windows; it stops at the first window that adds none); a run with :data:`ARRIVED` of the cells it visits over a window in such a
+    template's has arrived there and stops, that window its tail.
     """
 
     system: ODESystem
@@ -205,6 +211,7 @@ class _TailRuns:
     max_steps: int
     templates: np.ndarray
     early_stop: bool = True
+    match: float = 0.5
 
     def tails(self, z: np.ndarray, horizon: float | None = None, times=None, t0=0.0, sampled=None):
         """The runs' statuses and tail samples ``(n, m, dim)`` (NaN after a run stopped, and for the rows that
@@ -231,13 +238,13 @@ class _TailRuns:
         status = np.full(n, int(Status.FINISHED), dtype=np.int8)
         keys = [None] * n
         tails = np.full((k, m, self.system.dim), np.nan)
-        stop, t, done = [], 0.0, np.zeros(n, dtype=bool)
+        stop, t, done = {}, 0.0, np.zeros(n, dtype=bool)  # stop: a template's cells, by its row
         windows = int(self.times[0] // self.shift) if self.early_stop and self.shift > 0 else 0
         fin = int(Status.FINISHED)
         with torch.no_grad():
             for j in range(windows + 1, 0, -1):
-                # every row runs on; the templates are sampled on this window, and the runs once a template
-                # has shown cells they may arrive at
+                # every row runs on (a template to the end); the templates are sampled on this window, and
+                # the runs once a template has shown cells they may arrive at
                 live = np.nonzero(~done)[0]
                 w = self.times - (j - 1) * self.shift
                 sampled = (live < k) | bool(stop) | (j == 1)
@@ -247,21 +254,36 @@ class _TailRuns:
                 if j > 1:
                     half = m // 2
                     for i in np.nonzero((live < k) & (st == fin))[0]:
-                        if _kind(self.system, tail[i], self.phase, w, grid)[0] in ("equilibrium", "periodic orbit"):
+                        if _kind(self.system, tail[i], self.phase, w, grid)[3]:
                             # its cells: those of the window's second half, on the attractor (the first
-                            # half may still be arriving)
-                            over[i] = True
-                            got[i] = grid.visited(tail[i:i + 1, half:], self.phase[half:], path)[0]
-                            stop.append(cells_of(got[i]))
+                            # half may still be arriving), joined to those of its later windows
+                            # until a window adds none: then it has shown them all, and stops
+                            c = cells_of(grid.visited(tail[i:i + 1, half:], self.phase[half:], path))
+                            if live[i] in stop and np.isin(c, stop[live[i]]).all():
+                                over[i] = True
+                                got[i] = pad(stop[live[i]][None], len(stop[live[i]]))[0]
+                            else:
+                                stop[live[i]] = np.union1d(stop.get(live[i], c), c)
                     cand = np.nonzero((live >= k) & (st == fin) & sampled)[0]
-                    if len(cand):
-                        kc = grid.visited(tail[cand], self.phase, path)
-                        arrived = (shares(kc, stop) == 1.0).any(1)
+                    if len(cand) and stop:
+                        kc = grid.visited(tail[cand], self.phase, False)
+                        arrived = (shares(kc, list(stop.values())) >= ARRIVED).any(1)
                         over[cand[arrived]] = True
                         got.update(zip(cand[arrived], kc[arrived]))
                 rest = np.array([i for i in np.nonzero(over & (st == fin))[0] if i not in got], dtype=np.int64)
-                if len(rest):
-                    got.update(zip(rest, grid.visited(tail[rest], self.phase, path)))
+                for i in rest[rest < k]:  # the templates: their tails' paths, and their cells of earlier windows
+                    got[i] = grid.visited(tail[i:i + 1], self.phase, path)[0]
+                    stop[live[i]] = np.union1d(stop.get(live[i], cells_of(got[i])), cells_of(got[i]))
+                    got[i] = pad(stop[live[i]][None], len(stop[live[i]]))[0]
+                runs = rest[rest >= k]
+                if len(runs):  # a run's samples, or its path where they reach no template (it may seed one)
+                    kr = grid.visited(tail[runs], self.phase, False)
+                    own = ((shares(kr, list(stop.values())) >= self.match).any(1) if stop
+                           else np.zeros(len(runs), dtype=bool))
+                    got.update(zip(runs, kr))
+                    if path and (~own).any():
+                        kr = grid.visited(tail[runs[~own]], self.phase, True)
+                        got.update(zip(runs[~own], kr))
                 rows = live[over]
                 status[rows], done[rows] = st[over], True
                 for i in np.nonzero(over)[0]:
@@ -278,9 +300,10 @@ class _TailRuns:
 
 # ---------------------------------------------------------------------------------------------------- kinds
 def _kind(system: ODESystem, tail: np.ndarray, phase: np.ndarray, times: np.ndarray, grid: Grid):
-    """(kind, period [s], point) of the attractor whose samples ``tail`` ``(m, dim)`` are: an equilibrium or a
-    forced orbit read off their last half, an autonomous orbit off its last returns to a section (the
-    first samples may still be arriving)."""
+    """(kind, period [s], point, arrived) of the attractor whose samples ``tail`` ``(m, dim)`` are: an
+    equilibrium or a forced orbit read off their last half, an autonomous orbit off its last returns to a
+    section (the first samples may still be arriving).  ``arrived``: the tail rests or repeats (not
+    where it still spirals into an equilibrium, whose returns contract to a point the flow rests at)."""
     half = len(tail) // 2
     whole, whole_times = tail, times
     tail, phase, times = tail[half:], phase[half:], times[half:]
@@ -292,15 +315,15 @@ def _kind(system: ODESystem, tail: np.ndarray, phase: np.ndarray, times: np.ndar
         return d - period_shift(torch.as_tensor(d), torch.as_tensor(per_u)).numpy()
 
     if np.abs(offsets(u, u[-1:])).max() <= PERIOD_TOL:
-        return "equilibrium", float("nan"), tail[-1]
+        return "equilibrium", float("nan"), tail[-1], True
     T = system.forcing_period
     if T is not None:
         s = u[phase == 0]
         for k in range(1, min(MAX_SUBHARMONIC, len(s) // 2) + 1):
             if np.abs(offsets(s[k:], s[:-k])).max() <= PERIOD_TOL:
                 pts = tail[phase == 0][-k:]
-                return "periodic orbit", k * T, pts[np.lexsort(pts.T[::-1])[0]]
-        return "bounded aperiodic", float("nan"), tail[-1]
+                return "periodic orbit", k * T, pts[np.lexsort(pts.T[::-1])[0]], True
+        return "bounded aperiodic", float("nan"), tail[-1], False
     # an autonomous run: its returns to the section through its last sample, normal to the flow there,
     # placed by cubic Hermite interpolation of the samples (the flow's slopes at both ends)
     with torch.no_grad():
@@ -322,14 +345,23 @@ def _kind(system: ODESystem, tail: np.ndarray, phase: np.ndarray, times: np.ndar
     near = np.linalg.norm(pts, axis=1) < 0.1
     up, x, pts = up[near][-MIN_RETURNS:], x[near][-MIN_RETURNS:], pts[near][-MIN_RETURNS:]
     if len(up) == MIN_RETURNS and np.abs(pts[1:] - pts[:-1]).max() <= PERIOD_TOL:
+        # returns where the flow's speed falls towards 0 (geometrically: s_k = S + c q^k, S extrapolated
+        # from three) spiral into an equilibrium, however close they come to each other
+        speed = np.linalg.norm(f[up] + x[:, None] * (f[up + 1] - f[up]), axis=1)
+        d1, d2 = speed[1] - speed[0], speed[2] - speed[1]
+        if d1 < 0 and d2 < 0 and d2 > d1:
+            q = d2 / d1
+            if speed[2] + d2 * q / (1 - q) < SPIRAL * speed[0]:
+                return "equilibrium", float("nan"), tail[-1], False
         t_cross = times[up] + x * (times[up + 1] - times[up])
-        return "periodic orbit", float(np.mean(np.diff(t_cross))), tail[-1]
-    return "bounded aperiodic", float("nan"), tail[-1]
+        return "periodic orbit", float(np.mean(np.diff(t_cross))), tail[-1], True
+    return "bounded aperiodic", float("nan"), tail[-1], False
 
 
 def _attractor(name, system, tail, phase, times, grid, keys, found) -> Attractor:
-    kind, period, point = _kind(system, tail, phase, times, grid)
-    return Attractor(name=name, kind=kind, period=period, point=np.asarray(point, dtype=np.float64),
+    kind, period, point = _kind(system, tail, phase, times, grid)[:3]
+    point = grid.lower + grid.units(np.asarray(point, dtype=np.float64)) * grid.width  # periodic ones wrapped
+    return Attractor(name=name, kind=kind, period=period, point=point,
                      lower=tail.min(0), upper=tail.max(0), cells=cells_of(keys), found=found)
 
 
@@ -404,9 +436,9 @@ def attractor_labels(
     max_steps : int
         Steps per run before it stops undecided.
     early_stop : bool
-        Stop a run before its tail where every sample of an earlier window of the tail's length (at
-        the same phases of the forcing) lies in the cells of one template's equilibrium or periodic
-        orbit: it has arrived there (default).
+        Stop a run before its tail where :data:`ARRIVED` of the cells it visits over an earlier window
+        of the tail's length (at the same phases of the forcing) lie in the cells of one template's
+        equilibrium or periodic orbit: it has arrived there (default).
         Off: every run goes to ``horizon`` (as pybasin and bSTAB run them).
     executor : optional
         Runs the batches (:mod:`sampling.executors`); None: here, in order.
@@ -447,7 +479,7 @@ def attractor_labels(
     times, phase = _tail_times(system, transient, horizon, samples, phases)
     runs = _TailRuns(system, horizon, times, phase, phases, resolution, positive_number("rtol", rtol),
                      positive_number("atol", atol), positive_int("max_steps", max_steps),
-                     np.asarray(starts, dtype=np.float64).reshape(-1, system.dim), bool(early_stop))
+                     np.asarray(starts, dtype=np.float64).reshape(-1, system.dim), bool(early_stop), float(match))
     grid = Grid(system, resolution)
 
     n = len(zz)

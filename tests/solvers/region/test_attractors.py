@@ -204,33 +204,26 @@ def test_the_tables_write_csv_that_reads_back(wells, tmp_path):
     assert len(rows) == 1 + len(lab.attractors)
 
 
-def duffing() -> solvers.ODESystem:
-    def f(t, z):
-        return torch.stack([z[:, 1], -0.08 * z[:, 1] - z[:, 0] ** 3 + 0.2 * torch.cos(t)], 1)
-
-    return solvers.ODESystem(f, 2, None, [-1.0, -0.5], [1.0, 1.0], name="duffing", forcing_period=2 * math.pi)
-
-
-DUFFING_TEMPLATES = {"y1": [-0.21, 0.02], "y2": [1.05, 0.77], "y3": [-0.67, 0.02], "y4": [-0.46, 0.30],
-                     "y5": [-0.43, 0.12]}
+CASES = Path(__file__).parents[3] / "cases" / "basins"
 
 
 def test_duffing_labels_equal_an_independent_reference():
     ref = json.loads(REFERENCES.read_text())["duffing"]
     z = np.array(ref["z"])
-    lab = solvers.attractor_labels(duffing(), z, horizon=1000.0, transient=900.0, known=DUFFING_TEMPLATES)
+    problem = solvers.load_problem(CASES / "duffing.py")
+    lab = problem.labels(z)
     assert list(lab.names) == ref["labels"]
     periods = {a.name: round(a.period / (2 * math.pi)) for a in lab.attractors}
     assert periods == {"y1": 1, "y2": 1, "y3": 2, "y4": 2, "y5": 3}
     # the early stop changes no label: every run to the horizon gives the same
-    full = solvers.attractor_labels(duffing(), z[:20], horizon=1000.0, transient=900.0, known=DUFFING_TEMPLATES,
-                                    early_stop=False)
+    full = problem.labels(z[:20], early_stop=False)
     assert list(full.names) == ref["labels"][:20]
 
 
 def test_duffing_attractors_are_found_without_templates():
     ref = json.loads(REFERENCES.read_text())["duffing"]
-    lab = solvers.attractor_labels(duffing(), np.array(ref["z"]), horizon=400.0, transient=300.0)
+    problem = solvers.load_problem(CASES / "duffing.py")
+    lab = problem.labels(np.array(ref["z"]), known={}, horizon=400.0, transient=300.0)
     truth = np.array(ref["labels"])
     assert len(lab.attractors) == len(set(ref["labels"]))
     for k in range(len(lab.attractors)):  # each found attractor is one reference class, wholly
@@ -239,16 +232,6 @@ def test_duffing_attractors_are_found_without_templates():
 
 def test_lorenz_labels_equal_an_independent_reference():
     ref = json.loads(REFERENCES.read_text())["lorenz"]
-    sigma, b = 0.12, -0.6
-
-    def f(t, z):
-        x, y, w = z.unbind(1)
-        return torch.stack([sigma * (y - x), -x * w - y, x * y - b * w], 1)
-
-    system = solvers.ODESystem(f, 3, None, [-10.0, -20.0, -20.0], [10.0, 20.0, 20.0], name="lorenz",
-                               escape=([-200.0] * 3, [200.0] * 3))
-    known = {"chaotic attractor 1": [0.8, -3.0, 0.0], "chaotic attractor 2": [-0.8, 3.0, 0.0],
-             "unbounded": [10.0, 50.0, 0.0]}
-    lab = solvers.attractor_labels(system, np.array(ref["z"]), horizon=1000.0, transient=900.0, known=known)
+    lab = solvers.load_problem(CASES / "lorenz.py").labels(np.array(ref["z"]))
     assert list(lab.names) == ref["labels"]
     assert [a.kind for a in lab.attractors] == ["bounded aperiodic", "bounded aperiodic", "unbounded"]
