@@ -1,7 +1,20 @@
-"""Generic ODEs as their users pose them: a driven pendulum (strict and wrapped labels, learned), a friction oscillator.
+"""Generic ODEs as their users pose them: a driven pendulum (strict and wrapped labels, learned), a friction
+oscillator; and attractor labels on pybasin's four cases, side by side with it.
 
     python benchmarks/bench_generic.py [--points 4000] [--budget 5000] [--test 5000] [--uniform 20000]
-        [--horizon 1000] [--friction-points 4000] [--skip-learn] [--json out.json]
+        [--horizon 1000] [--friction-points 4000] [--skip-learn] [--skip-settle] [--json out.json]
+        [--peer-truths PYBASIN/tests/integration [--peer-python PY --peer-src PYBASIN] [--repeats 3]]
+
+With ``--peer-truths`` (the integration tests of pybasin's repository: its ground truths and
+reference shares), each of its four cases (``cases/basins/{pendulum,friction,duffing,lorenz}.py``,
+its parameters, horizons, tails, templates and points) is labelled by
+``solvers.attractor_labels`` at its tolerances (1e-8 / 1e-6), one core, and scored: labels equal
+to its ground truths, the Matthews correlation, each basin share against its reference share in
+its standard errors, points/s.  With ``--peer-python`` (an interpreter with pybasin 0.2.0 and JAX;
+it needs Python >= 3.12) and ``--peer-src`` (its repository, for ``case_studies/``), pybasin runs
+the same case on the same points in a subprocess (``benchmarks/peer_pybasin.py``), interleaved
+with the project's runs, ``--repeats`` times each: its ``run()`` seconds, cold (JAX compiles) and
+warm (a second run in the same process).
 
 The basin-stability literature's damped driven pendulum (damping 0.1, torque 0.5, K = 1; box
 theta in theta* +- pi, omega in [-10, 10] rad/s; horizon 1000 s), declared with a periodic angle
@@ -36,8 +49,12 @@ horizon (basin share 0.152, bSTAB 0.152): the rows with the watch off.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
+import os
+import subprocess
+import tempfile
 import time
 from pathlib import Path
 
@@ -156,6 +173,82 @@ def _learned(pend, a, zt, yt) -> list:
     return rows
 
 
+#: pybasin's four cases: the project's problem file, its ground truth and its reference shares (under its
+#: tests/integration).
+PEER_CASES = {
+    "pendulum": ("pendulum/ground_truths/case1/main_pendulum_case1.csv", "pendulum/main_pendulum_case1.json"),
+    "friction": ("friction/ground_truths/main/main_friction.csv", "friction/main_friction_case1.json"),
+    "duffing": ("duffing/ground_truths/main/main_duffing.csv", "duffing/main_duffing_supervised.json"),
+    "lorenz": ("lorenz/ground_truths/main/main_lorenz.csv", "lorenz/main_lorenz.json"),
+}
+CASES = Path(__file__).resolve().parents[1] / "cases" / "basins"
+
+
+def _peer_run(a, case: str, n: int) -> dict:
+    """pybasin on ``case`` in a subprocess of the peer's interpreter, one thread: its JSON."""
+    env = {**os.environ, "PYTHONPATH": str(a.peer_src), "OMP_NUM_THREADS": "1",
+           "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "peer.json"
+        subprocess.run([a.peer_python, str(Path(__file__).with_name("peer_pybasin.py")), case, str(n), str(out)],
+                       check=True, env=env, cwd=a.peer_src, capture_output=True)
+        return json.loads(out.read_text())
+
+
+def _attractor_cases(a) -> list:
+    """Attractor labels on pybasin's four cases against its ground truths, shares and (optionally) its speed."""
+    from sklearn.metrics import matthews_corrcoef
+
+    rows = []
+    for case, (truth_csv, ref_json) in PEER_CASES.items():
+        with open(Path(a.peer_truths) / truth_csv, newline="") as fh:
+            table = list(csv.DictReader(fh))
+        cols = [k for k in table[0] if k.startswith("x")]
+        z = np.array([[float(r[c]) for c in cols] for r in table])
+        truth = np.array([r["label"] for r in table])
+        ref = json.loads((Path(a.peer_truths) / ref_json).read_text())
+        rename = ref.get("label_map", {})
+        problem = solvers.load_problem(CASES / f"{case}.py")
+        ours, peer = [], []
+        for _ in range(a.repeats):
+            t = time.perf_counter()
+            lab = problem.labels(z)
+            ours.append(time.perf_counter() - t)
+            if a.peer_python:
+                peer.append(_peer_run(a, case, len(z)))
+        names = np.array([rename.get(x, x) for x in lab.names])
+        table_bs = solvers.basin_stability(lab)
+        shares = []
+        for d in ref["data"]:
+            if d["label"] == "NaN" and d["absNumMembers"] == 0:
+                continue
+            name = rename.get(d["label"], d["label"])
+            mine = next((table_bs.share(k) for k in table_bs.columns["attractor"] if rename.get(k, k) == name), 0.0)
+            shares.append({"attractor": name, "share": mine, "reference": d["basinStability"],
+                           "reference_se": d["standardError"],
+                           "in_se": abs(mine - d["basinStability"]) / max(d["standardError"], 1e-12)})
+        row = {"case": case, "points": len(z), "agreement": float((names == truth).mean()),
+               "mcc": float(matthews_corrcoef(truth, names)), "points_per_s": len(z) / float(np.median(ours)),
+               "seconds": [round(x, 2) for x in ours], "shares": shares,
+               "attractors": [{"name": x.name, "kind": x.kind, "period": x.period} for x in lab.attractors]}
+        if peer:
+            row["peer_points_per_s"] = len(z) / float(np.median([p["seconds"] for p in peer]))
+            row["peer_warm_points_per_s"] = len(z) / float(np.median([p["seconds_warm"] for p in peer]))
+            row["peer_agreement"] = float((np.array(peer[0]["labels"]) == truth).mean())
+        rows.append(row)
+        worst = max(sh["in_se"] for sh in shares)
+        line = (f"{case:9} {len(z):6d} points: labels equal to the peer's ground truth {row['agreement']:.4%}, "
+                f"MCC {row['mcc']:.4f}, shares within {worst:.2f} SE, {row['points_per_s']:.0f} points/s")
+        if peer:
+            line += (f"; pybasin {row['peer_points_per_s']:.0f} cold / {row['peer_warm_points_per_s']:.0f} warm "
+                     f"points/s: {row['points_per_s'] / row['peer_points_per_s']:.2f}x / "
+                     f"{row['points_per_s'] / row['peer_warm_points_per_s']:.2f}x")
+        print(line)
+        for x in lab.attractors:
+            print(f"    {x.name:20} {x.describe()}")
+    return rows
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=4000)
@@ -165,9 +258,21 @@ def main(argv=None) -> dict:
     ap.add_argument("--horizon", type=float, default=1000.0)
     ap.add_argument("--friction-points", type=int, default=4000)
     ap.add_argument("--skip-learn", action="store_true")
+    ap.add_argument("--skip-settle", action="store_true", help="only the attractor cases")
+    ap.add_argument("--peer-truths", default=None, help="pybasin's tests/integration folder")
+    ap.add_argument("--peer-python", default=None)
+    ap.add_argument("--peer-src", default=None)
+    ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
+    out = {}
+    if a.peer_truths:
+        out["attractors"] = _attractor_cases(a)
+    if a.skip_settle:
+        if a.json:
+            Path(a.json).write_text(json.dumps(out, indent=1))
+        return out
     tolerances = ((solvers.region.labels.LABEL_RTOL, solvers.region.labels.LABEL_ATOL), (1e-8, 1e-6))
     pend = pendulum()
     z = np.random.default_rng(0).uniform(pend.lower, pend.upper, (a.points, 2))
@@ -178,8 +283,8 @@ def main(argv=None) -> dict:
     fr = friction_oscillator()
     zf = np.random.default_rng(42).uniform([0.5, -2.0], [2.5, 0.0], (a.friction_points, 2))
     rows += _rates(fr, zf, 500.0, "strict", tolerances=tolerances)["rows"]
-    out = {"horizon_s": a.horizon, "points": a.points, "friction_points": a.friction_points, "labelling": rows,
-           "peer_friction_points_per_s": PEER_FRICTION_RATE}
+    out.update({"horizon_s": a.horizon, "points": a.points, "friction_points": a.friction_points,
+                "labelling": rows, "peer_friction_points_per_s": PEER_FRICTION_RATE})
     print(f"{'case':24} {'labels':8} {'rtol':>7} {'atol':>7} {'watch':>5} {'points/s':>9} {'settled':>8}  "
           "changed by the watch (of them, tolerance-decided)")
     for r in rows:

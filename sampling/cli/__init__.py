@@ -8,6 +8,7 @@
     roa cct --case seed|CASE.toml --model MODEL [--verify] [--t-max S] [--executor SPEC] [--out DIR]
     roa study STUDY.toml --out DIR [--executor SPEC]
     roa network CASE.toml [--scan SCAN.csv] [--equivalents each|one|K] --out DIR
+    roa basins PROBLEM.py [--points N] [--seed S] [--from POINTS] [--study] [--executor SPEC] --out DIR
 
 ``roa --version`` prints the installed package version (``pyproject.toml``'s).  Bad paths, files and options end with a one-line ``roa: error: ...`` and exit status 2, never a
 traceback.  A new command is a module here with ``add_parser(subparsers)`` (which registers the
@@ -26,7 +27,7 @@ from .common import CLIError, OneLineParser
 __all__ = ["main", "build_parser", "CLIError", "COMMANDS"]
 
 #: The sub-commands, each a module of this package, in the order ``roa --help`` lists them.
-COMMANDS = ("tlroa", "train", "fit", "query", "slice", "cct", "study", "network")
+COMMANDS = ("tlroa", "train", "fit", "query", "slice", "cct", "study", "network", "basins")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -4,11 +4,12 @@ of the project's tables (a study's, a basin stability's)."""
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ColumnTable"]
+__all__ = ["ColumnTable", "Table"]
 
 
 class ColumnTable:
@@ -64,6 +65,14 @@ class ColumnTable:
         import pandas as pd
 
         return pd.DataFrame({h: self.columns[k] for h, k in zip(self.header(), self.columns)})
+
+
+@dataclass
+class Table(ColumnTable):
+    """A plain table: ``columns`` (name to ndarray) and their ``units``."""
+
+    columns: dict
+    units: dict = field(default_factory=dict)
 
 
 def _objects(col) -> list:

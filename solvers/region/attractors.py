@@ -41,8 +41,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -51,77 +52,22 @@ from ..ode.checks import positive_int, positive_number
 from ..ode.integrator import integrate
 from ..ode.parallel import DEFAULT_RETRIES, check_executor, run_batches
 from ..ode.status import Status, numerical
-from ..ode.system import DTYPE, ODESystem, period_shift
+from ..ode.system import ODESystem
+from ..ode.tables import Table
 from .cells import PAD, Grid, assign, cells_of, discover, pad, shares
+from .kinds import KINDS, PERIOD_TOL, Attractor, attractor_from, kind_of, same_equilibrium, unbounded_attractor
 
-__all__ = ["Attractor", "AttractorLabels", "attractor_labels", "KINDS", "UNBOUNDED", "PERIOD_TOL",
-           "MIN_RETURNS"]
+__all__ = ["Attractor", "AttractorLabels", "attractor_labels", "TemplateWarning", "KINDS", "UNBOUNDED", "PERIOD_TOL",
+           "ARRIVED"]
 
-#: The kinds of attractor a run may end on.
-KINDS = ("equilibrium", "periodic orbit", "bounded aperiodic", "unbounded")
 #: The name of the class of runs that leave the escape box (unless a template that escapes names it).
 UNBOUNDED = "unbounded"
-#: A tail that moves less than this (box widths) rests at an equilibrium; stroboscopic points or
-#: section returns that agree to it repeat (a periodic orbit).
-PERIOD_TOL = 1e-3
-#: Returns to its section that must agree before an autonomous run's tail counts as a periodic orbit.
-MIN_RETURNS = 3
 #: A run has arrived at a template's equilibrium or periodic orbit (and stops early) where this share of
 #: the cells it visits over a whole window lies in that template's cells (an autonomous orbit's path,
 #: sampled at other points of it, may graze a neighbouring cell).
 ARRIVED = 0.95
-#: Returns to a section at which the flow's speed falls, extrapolated, below this share of its speed at
-#: the first of them spiral into an equilibrium (they are not an orbit's).
-SPIRAL = 0.1
-#: Stroboscopic periods tried for a periodic orbit of a forced system (``k T``, k = 1 .. this).
-MAX_SUBHARMONIC = 16
 #: Rows per integration batch.
 BATCH_ROWS = 4096
-
-@dataclass(frozen=True)
-class Attractor:
-    """One attractor of a system, as the runs met it.
-
-    Attributes
-    ----------
-    name : str
-        The template's name, :data:`UNBOUNDED`, or ``"attractor k"`` for one found among the runs.
-    kind : str
-        One of :data:`KINDS`.
-    period : float
-        A periodic orbit's period [s] (``k`` times the forcing period for a forced system); NaN for
-        the other kinds.
-    point : ndarray, shape (dim,)
-        A state on it: the equilibrium; for an orbit of a forced system its stroboscopic point at
-        phase 0 that is first in lexicographic order (of an autonomous one, where its section
-        cuts it); for an aperiodic set the last sample of the run it was read off; NaN for
-        ``unbounded``.
-    lower, upper : ndarray, shape (dim,)
-        The extent of that run's tail [coordinate units] (NaN for ``unbounded``).
-    cells : ndarray of int64
-        The sorted hash keys of the cells its samples occupy (empty for ``unbounded``).
-    found : bool
-        Found among the runs, not given as a template.
-    """
-
-    name: str
-    kind: str
-    period: float
-    point: np.ndarray = field(repr=False)
-    lower: np.ndarray = field(repr=False)
-    upper: np.ndarray = field(repr=False)
-    cells: np.ndarray = field(repr=False)
-    found: bool = False
-
-    def describe(self) -> str:
-        """The attractor in words: ``"periodic orbit, period 18.85 s"``."""
-        text = self.kind
-        if math.isfinite(self.period):
-            text += f", period {self.period:.6g} s"
-        if self.kind != "unbounded":
-            text += f", at {np.round(self.point, 4).tolist()}"
-        return text
-
 
 @dataclass
 class AttractorLabels:
@@ -162,6 +108,29 @@ class AttractorLabels:
         names = np.array([a.name for a in self.attractors] + ["undecided"], dtype=object)
         return names[np.where(self.attractor >= 0, self.attractor, len(self.attractors))]
 
+    def table(self) -> Table:
+        """One row per point: its coordinates (by the system's names), attractor, the run's status and
+        its share in the attractor's cells; ``.to_csv(path)``, ``.to_pandas()``."""
+        names = self.settings.get("names") or [f"x{i + 1}" for i in range(self.z.shape[1])]
+        units = self.settings.get("units") or ["-"] * len(names)
+        cols = {n: self.z[:, i] for i, n in enumerate(names)}
+        cols.update({"attractor": self.names, "status": np.array([Status(int(c)).name.lower() for c in self.status],
+                                                                  dtype=object), "share": self.share})
+        return Table(cols, {n: u for n, u in zip(names, units) if u != "-"})
+
+    def attractor_table(self) -> Table:
+        """One row per attractor: name, kind, period [s], found, the runs that reach it, its point."""
+        names = self.settings.get("names") or [f"x{i + 1}" for i in range(self.z.shape[1])]
+        counts = self.counts()
+        cols = {"attractor": np.array([a.name for a in self.attractors], dtype=object),
+                "kind": np.array([a.kind for a in self.attractors], dtype=object),
+                "period": np.array([a.period for a in self.attractors], dtype=np.float64),
+                "found": np.array([a.found for a in self.attractors], dtype=bool),
+                "runs": np.array([counts.get(a.name, 0) for a in self.attractors], dtype=np.int64)}
+        for i, n in enumerate(names):
+            cols[f"point {n}"] = np.array([a.point[i] for a in self.attractors], dtype=np.float64)
+        return Table(cols, {"period": "s"})
+
     def counts(self) -> dict[str, int]:
         """Runs per attractor name (and ``"undecided"``), in the order of :attr:`attractors`."""
         n = np.bincount(np.where(self.attractor >= 0, self.attractor, len(self.attractors)),
@@ -170,6 +139,10 @@ class AttractorLabels:
         if n[-1]:
             out["undecided"] = int(n[-1])
         return out
+
+
+class TemplateWarning(RuntimeWarning):
+    """Two templates reach one attractor: the later one's entry has no runs of its own (``Attractor.same_as``)."""
 
 
 # ---------------------------------------------------------------------------------------------------- sampling
@@ -254,7 +227,7 @@ class _TailRuns:
                 if j > 1:
                     half = m // 2
                     for i in np.nonzero((live < k) & (st == fin))[0]:
-                        if _kind(self.system, tail[i], self.phase, w, grid)[3]:
+                        if kind_of(self.system, tail[i], self.phase, w, grid)[3]:
                             # its cells: those of the window's second half, on the attractor (the first
                             # half may still be arriving), joined to those of its later windows
                             # until a window adds none: then it has shown them all, and stops
@@ -296,95 +269,6 @@ class _TailRuns:
         width = max(int((kr != PAD).sum()) for kr in keys)
         keys = np.stack([pad(kr[None], width)[0] for kr in keys])
         return status[k:], keys[k:], (status[:k], tails, keys[:k])
-
-
-# ---------------------------------------------------------------------------------------------------- kinds
-def _kind(system: ODESystem, tail: np.ndarray, phase: np.ndarray, times: np.ndarray, grid: Grid):
-    """(kind, period [s], point, arrived) of the attractor whose samples ``tail`` ``(m, dim)`` are: an
-    equilibrium or a forced orbit read off their last half, an autonomous orbit off its last returns to a
-    section (the first samples may still be arriving).  ``arrived``: the tail rests or repeats (not
-    where it still spirals into an equilibrium, whose returns contract to a point the flow rests at)."""
-    half = len(tail) // 2
-    whole, whole_times = tail, times
-    tail, phase, times = tail[half:], phase[half:], times[half:]
-    u = grid.units(tail.copy())
-    per_u = grid.per / grid.width
-
-    def offsets(a, b):
-        d = a - b
-        return d - period_shift(torch.as_tensor(d), torch.as_tensor(per_u)).numpy()
-
-    if np.abs(offsets(u, u[-1:])).max() <= PERIOD_TOL:
-        return "equilibrium", float("nan"), tail[-1], True
-    T = system.forcing_period
-    if T is not None:
-        s = u[phase == 0]
-        for k in range(1, min(MAX_SUBHARMONIC, len(s) // 2) + 1):
-            if np.abs(offsets(s[k:], s[:-k])).max() <= PERIOD_TOL:
-                pts = tail[phase == 0][-k:]
-                return "periodic orbit", k * T, pts[np.lexsort(pts.T[::-1])[0]], True
-        return "bounded aperiodic", float("nan"), tail[-1], False
-    # an autonomous run: its returns to the section through its last sample, normal to the flow there,
-    # placed by cubic Hermite interpolation of the samples (the flow's slopes at both ends)
-    with torch.no_grad():
-        f = system.vector_field(torch.as_tensor(whole, dtype=DTYPE)).numpy() / grid.width
-    n = f[-1] / max(np.linalg.norm(f[-1]), 1e-300)
-    u, times = grid.units(whole.copy()), whole_times
-    d = offsets(u, u[-1:])
-    side = d @ n
-    up = np.nonzero((side[:-1] < 0) & (side[1:] >= 0))[0]
-    h = (times[up + 1] - times[up])[:, None]
-    u0, step = d[up], offsets(u[up + 1], u[up])
-    a1, a2, a3 = h * f[up], 3 * step - 2 * h * f[up] - h * f[up + 1], -2 * step + h * f[up] + h * f[up + 1]
-    x = side[up] / (side[up] - side[up + 1])
-    for _ in range(4):  # Newton on the section's side along the cubic
-        g = ((((a3 * x[:, None] + a2) * x[:, None] + a1) * x[:, None] + u0) @ n)
-        dg = (((3 * a3 * x[:, None] + 2 * a2) * x[:, None] + a1) @ n)
-        x = np.clip(x - g / np.where(dg != 0, dg, 1.0), 0.0, 1.0)
-    pts = ((a3 * x[:, None] + a2) * x[:, None] + a1) * x[:, None] + u0
-    near = np.linalg.norm(pts, axis=1) < 0.1
-    up, x, pts = up[near][-MIN_RETURNS:], x[near][-MIN_RETURNS:], pts[near][-MIN_RETURNS:]
-    if len(up) == MIN_RETURNS and np.abs(pts[1:] - pts[:-1]).max() <= PERIOD_TOL:
-        # returns where the flow's speed falls towards 0 (geometrically: s_k = S + c q^k, S extrapolated
-        # from three) spiral into an equilibrium, however close they come to each other
-        speed = np.linalg.norm(f[up] + x[:, None] * (f[up + 1] - f[up]), axis=1)
-        d1, d2 = speed[1] - speed[0], speed[2] - speed[1]
-        if d1 < 0 and d2 < 0 and d2 > d1:
-            q = d2 / d1
-            if speed[2] + d2 * q / (1 - q) < SPIRAL * speed[0]:
-                return "equilibrium", float("nan"), tail[-1], False
-        t_cross = times[up] + x * (times[up + 1] - times[up])
-        return "periodic orbit", float(np.mean(np.diff(t_cross))), tail[-1], True
-    return "bounded aperiodic", float("nan"), tail[-1], False
-
-
-def _attractor(name, system, tail, phase, times, grid, keys, found) -> Attractor:
-    kind, period, point = _kind(system, tail, phase, times, grid)[:3]
-    point = grid.lower + grid.units(np.asarray(point, dtype=np.float64)) * grid.width  # periodic ones wrapped
-    return Attractor(name=name, kind=kind, period=period, point=point,
-                     lower=tail.min(0), upper=tail.max(0), cells=cells_of(keys), found=found)
-
-
-def _same_equilibrium(a: Attractor, attractors: list, grid: Grid) -> int:
-    """The index of a listed equilibrium within one cell of equilibrium ``a`` (box widths, periodic
-    coordinates wrapped), or -1: runs that come to rest at one point from both sides of a cell's
-    face fill cells that share no key."""
-    if a.kind != "equilibrium":
-        return -1
-    per = grid.per / grid.width
-    for i, b in enumerate(attractors):
-        if b.kind == "equilibrium":
-            d = (a.point - b.point) / grid.width
-            d -= period_shift(torch.as_tensor(d), torch.as_tensor(per)).numpy()
-            if np.abs(d).max() <= 1.0 / grid.resolution:
-                return i
-    return -1
-
-
-def _unbounded(name: str, dim: int) -> Attractor:
-    nan = np.full(dim, np.nan)
-    return Attractor(name=name, kind="unbounded", period=float("nan"), point=nan, lower=nan, upper=nan,
-                     cells=np.zeros(0, dtype=np.int64))
 
 
 def attractor_labels(
@@ -455,8 +339,12 @@ def attractor_labels(
     ------
     ValueError
         Naming the bad argument: a horizon, transient, count or share out of range, a template
-        of the wrong shape, two templates that reach one attractor, a tail that holds no whole
-        forcing period.
+        of the wrong shape, a tail that holds no whole forcing period.
+
+    Warns
+    -----
+    TemplateWarning
+        Where two templates reach one attractor.
     """
     if not isinstance(system, ODESystem):
         raise TypeError(f"system must be an ODESystem, got {type(system).__name__}")
@@ -497,7 +385,7 @@ def attractor_labels(
     escaped = status == int(Status.ESCAPED)
     undecided = numerical(status)
     if escaped.any() and not any(a.kind == "unbounded" for a in attractors):
-        attractors.append(_unbounded(UNBOUNDED, system.dim))
+        attractors.append(unbounded_attractor(UNBOUNDED, system.dim))
         cells.append(np.zeros(0, dtype=np.int64))
     label = np.full(n, -1, dtype=np.int64)
     share = np.zeros(n)
@@ -511,22 +399,9 @@ def attractor_labels(
         label[rows[ok]], share[rows[ok]] = got[ok], got_share[ok]
         attractors = [dataclasses.replace(a, cells=c) for a, c in zip(attractors, cells)]
         rows = rows[~ok]
-    groups = discover(keys, rows, match)
-    if groups:  # each found attractor's kind is read off its first run, all of them in one batch
-        with torch.no_grad():
-            tails = runs.tails(zz[[g[0] for g in groups]])[1]
-        for (first, members, c), tail in zip(groups, tails):
-            a = _attractor(f"attractor {sum(a.found for a in attractors) + 1}", system, tail, phase, times, grid,
-                           c, True)
-            same = _same_equilibrium(a, attractors, grid)
-            if same < 0:
-                attractors.append(a)
-                same = len(attractors) - 1
-            else:  # the rest point of one listed already, whose runs came to rest in a neighbouring cell
-                attractors[same] = dataclasses.replace(attractors[same], cells=np.union1d(attractors[same].cells, c))
-            label[members] = same
-            share[members] = shares(keys[members], [attractors[same].cells])[:, 0]
-    settings = {"system": system.fingerprint, "horizon": horizon, "transient": transient,
+    _found(runs, zz, keys, rows, match, attractors, grid, label, share)
+    settings = {"system": system.fingerprint, "names": list(system.names), "units": list(system.units),
+                "horizon": horizon, "transient": transient,
                 "samples": len(times), "phases": phases if system.forcing_period is not None else None,
                 "resolution": resolution, "match": float(match), "rtol": float(rtol), "atol": float(atol),
                 "early_stop": bool(early_stop),
@@ -535,26 +410,49 @@ def attractor_labels(
                            settings=settings)
 
 
+def _found(runs: _TailRuns, zz, keys, rows, match: float, attractors: list, grid: Grid, label, share) -> None:
+    """The attractors among the runs ``rows`` that reach none listed: appended to ``attractors`` (or merged into
+    a listed equilibrium they rest at), their runs' ``label`` and ``share`` set."""
+    groups = discover(keys, rows, match)
+    if not groups:
+        return
+    with torch.no_grad():  # each found attractor's kind is read off its first run, all of them in one batch
+        tails = runs.tails(zz[[g[0] for g in groups]])[1]
+    for (first, members, c), tail in zip(groups, tails):
+        a = attractor_from(f"attractor {sum(a.found for a in attractors) + 1}", runs.system, tail, runs.phase,
+                           runs.times, grid, c, True)
+        same = same_equilibrium(a, attractors, grid)
+        if same < 0:
+            attractors.append(a)
+            same = len(attractors) - 1
+        else:  # the rest point of one listed already, whose runs came to rest in a neighbouring cell
+            attractors[same] = dataclasses.replace(attractors[same], cells=np.union1d(attractors[same].cells, c))
+        label[members] = same
+        share[members] = shares(keys[members], [attractors[same].cells])[:, 0]
+
+
 def _templates(runs: _TailRuns, grid: Grid, names, got, match: float):
     """The templates' attractors and cells from their runs ``got = (status, tails, keys)``, each read off
     its tail (a bounded aperiodic set's cells then grow with the runs that reach it, :func:`~solvers.region.cells.assign`)."""
     out, cells = [], []
     for name, st, tail, k in zip(names, *got):
         if st == int(Status.ESCAPED):
-            a = _unbounded(name, runs.system.dim)
+            a = unbounded_attractor(name, runs.system.dim)
         elif numerical(st):
             raise ValueError(f"known[{name!r}]: the template's run ended for a numerical reason "
                              f"({Status(int(st)).message})")
         else:
             # (a template that stopped early shows an earlier window: the same phases, and periods do
             # not depend on where the times start)
-            a = _attractor(name, runs.system, tail, runs.phase, runs.times, grid, k, False)
+            a = attractor_from(name, runs.system, tail, runs.phase, runs.times, grid, k, False)
         for b, c in zip(out, cells):
-            same = (a.kind == b.kind == "unbounded") or (
-                len(c) and len(a.cells) and shares(k[None], [c])[0, 0] >= match)
+            same = b.same_as is None and ((a.kind == b.kind == "unbounded") or (
+                len(c) and len(a.cells) and shares(k[None], [c])[0, 0] >= match))
             if same:
-                raise ValueError(f"known: the templates {b.name!r} and {name!r} reach the same attractor "
-                                 f"({b.describe()})")
+                warnings.warn(f"known: the templates {b.name!r} and {name!r} reach the same attractor "
+                              f"({b.describe()}); its runs are {b.name!r}'s", TemplateWarning, stacklevel=3)
+                a = dataclasses.replace(a, cells=np.zeros(0, dtype=np.int64), same_as=b.name)
+                break
         out.append(a)
         cells.append(a.cells)
     return out, cells

@@ -86,11 +86,13 @@ def test_templates_name_the_attractors_and_give_the_same_labels(wells):
     assert (again.attractor == lab.attractor).all()
 
 
-def test_two_templates_that_reach_one_attractor_are_refused(wells):
+def test_two_templates_that_reach_one_attractor_are_one(wells):
     system, _ = wells
-    with pytest.raises(ValueError, match="'a' and 'b' reach the same attractor"):
-        solvers.attractor_labels(system, [[0.5, 0.1, 0.0]], horizon=40.0, transient=20.0, samples=200,
-                                 known={"a": [0.5, 0.1, 0.1], "b": [0.7, -0.2, 0.1]})
+    with pytest.warns(solvers.region.attractors.TemplateWarning, match="'a' and 'b' reach the same attractor"):
+        lab = solvers.attractor_labels(system, [[0.5, 0.1, 0.0], [0.4, 0.0, 0.2]], horizon=40.0, transient=20.0,
+                                       samples=200, known={"a": [0.5, 0.1, 0.1], "b": [0.7, -0.2, 0.1]})
+    assert [a.same_as for a in lab.attractors] == [None, "a"] and list(lab.names) == ["a", "a"]
+    assert lab.counts() == {"a": 2, "b": 0} and "no runs of its own" in lab.attractors[1].describe()
 
 
 def forced_oscillator(zeta=0.1, omega=1.3, amplitude=0.5) -> solvers.ODESystem:

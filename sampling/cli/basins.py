@@ -1,0 +1,85 @@
+"""``roa basins``: which attractor each state reaches, and each basin's share, for a problem file.
+
+    roa basins PROBLEM.py [--points N] [--seed S] [--from POINTS.npy|POINTS.csv] [--study]
+               [--executor SPEC] --out DIR
+
+``PROBLEM.py`` defines the system, its templates and horizon (:func:`solvers.load_problem`; the
+shipped ones are ``cases/basins/*.py``).  Writes ``basins.csv`` (each attractor's basin stability
+and standard error), ``attractors.csv`` (each attractor's kind, period and a state on it),
+``labels.csv`` (each point and its attractor), ``basins.png`` and ``basins.json`` (the settings and
+the figures); with ``--study``, the file's ``system_at``, ``parameter`` and ``values``:
+``study.csv`` and ``study.png``, the shares over the parameter.  All tables read with
+``pandas.read_csv``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from .common import CLIError, add_executor_option, executor_spec, output_dir, positive_int, seed
+
+__all__ = ["add_parser", "run"]
+
+
+def run(args) -> int:
+    """Run ``roa basins``; returns the exit status 0."""
+    from solvers import basin_stability, load_problem
+    from solvers.region.basin_plots import plot_basin_study, plot_basins
+
+    from ..executors import open_executor
+    from .query import read_points
+
+    positive_int("--points", args.points)
+    seed(args.seed)
+    problem = load_problem(args.problem)
+    out = output_dir(args.out)
+    if args.from_points is None:
+        z = problem.sample(args.points, args.seed)
+    else:
+        z = read_points(Path(args.from_points), problem.system.names)
+        if z.shape[1] != problem.system.dim:
+            raise CLIError(f"--from {args.from_points}: points of {z.shape[1]} coordinates, the system has "
+                           f"{problem.system.dim}")
+    if args.study and problem.system_at is None:
+        raise CLIError(f"--study: {args.problem} defines no system_at, parameter and values")
+    t0 = time.perf_counter()
+    with open_executor(executor_spec(args)) as ex:
+        labels = problem.labels(z, executor=ex)
+        study = problem.study(z, executor=ex) if args.study else None
+    seconds = time.perf_counter() - t0
+    table = basin_stability(labels)
+    table.to_csv(out / "basins.csv")
+    labels.attractor_table().to_csv(out / "attractors.csv")
+    labels.table().to_csv(out / "labels.csv")
+    plot_basins(labels, title=f"{problem.system.name}: {len(z)} points").savefig(out / "basins.png", dpi=110)
+    summary = {"problem": str(args.problem), "system": problem.system.name, "points": len(z), "seed": args.seed,
+               "seconds": round(seconds, 2), "settings": labels.settings,
+               "basins": {str(k): {"share": float(s), "standard_error": float(e)} for k, s, e in
+                          zip(table.columns["attractor"], table.columns["share"], table.columns["standard_error"])}}
+    written = ["basins.csv", "attractors.csv", "labels.csv", "basins.png"]
+    if study is not None:
+        study.to_csv(out / "study.csv")
+        plot_basin_study(study, title=f"{problem.system.name}: basin stability over {problem.parameter}").savefig(
+            out / "study.png", dpi=110)
+        written += ["study.csv", "study.png"]
+    (out / "basins.json").write_text(json.dumps(summary, indent=2, default=str))
+    print(table)
+    for a in labels.attractors:
+        print(f"  {a.name}: {a.describe()}")
+    print(f"{len(z)} points in {seconds:.1f} s; wrote {', '.join(str(out / w) for w in written + ['basins.json'])}")
+    return 0
+
+
+def add_parser(subparsers):
+    """Register ``basins`` on the ``roa`` sub-command set."""
+    b = subparsers.add_parser("basins", help="which attractor each state reaches; basin stability of a problem file")
+    b.add_argument("problem", help="a Python file defining the system, its templates and horizon")
+    b.add_argument("--points", type=int, default=2000, help="points drawn from the problem's sample box")
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--from", dest="from_points", default=None, help="label these points instead (.npy or .csv)")
+    b.add_argument("--study", action="store_true", help="basin stability at each of the file's parameter values")
+    add_executor_option(b)
+    b.add_argument("--out", required=True)
+    b.set_defaults(func=run)

@@ -1,0 +1,92 @@
+"""``roa basins``: a problem file's attractors, basin stability and study, written as tables and pictures."""
+
+import csv
+
+import numpy as np
+import pytest
+from roa_cli import assert_one_line_error, run_main
+
+BISTABLE = """
+import torch
+
+def f(t, z):
+    x, y = z[:, 0], z[:, 1]
+    return torch.stack([x - x ** 3, -y], 1)
+
+lower, upper = [-2.0, -1.0], [2.0, 1.0]
+names = ["x", "y"]
+horizon, transient = 20.0, 10.0
+known = {"left": [-0.5, 0.0], "right": [0.5, 0.0]}
+"""
+
+STUDY = BISTABLE + """
+from solvers import ODESystem
+
+def system_at(a):
+    def g(t, z):
+        x, y = z[:, 0], z[:, 1]
+        return torch.stack([(x - a) - (x - a) ** 3, -y], 1)
+    return ODESystem(g, 2, None, lower, upper, names=names, name=f"shifted by {a}")
+
+parameter, values = "a", [-0.5, 0.0, 0.5]
+known = {"left": [-1.9, 0.0], "right": [1.9, 0.0]}   # inside the basins at every a
+"""
+
+
+def _rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture
+def problem(tmp_path):
+    p = tmp_path / "bistable.py"
+    p.write_text(BISTABLE)
+    return p
+
+
+def test_roa_basins_writes_the_shares_the_attractors_and_the_labels(problem, tmp_path):
+    out = tmp_path / "out"
+    rc, stdout, err = run_main(["basins", problem, "--points", 200, "--seed", 1, "--out", out])
+    assert rc == 0, err
+    basins = {r["attractor"]: r for r in _rows(out / "basins.csv")}
+    labels = _rows(out / "labels.csv")
+    assert set(basins) == {"left", "right"} and len(labels) == 200
+    x = np.array([float(r["x"]) for r in labels])
+    assert [r["attractor"] for r in labels] == ["right" if v > 0 else "left" for v in x]
+    p = (x < 0).mean()
+    assert float(basins["left"]["share"]) == pytest.approx(p)
+    assert float(basins["left"]["standard_error"]) == pytest.approx(np.sqrt(p * (1 - p) / 200))
+    kinds = {r["attractor"]: r["kind"] for r in _rows(out / "attractors.csv")}
+    assert kinds == {"left": "equilibrium", "right": "equilibrium"}
+    assert (out / "basins.png").stat().st_size > 0 and (out / "basins.json").exists()
+    assert "left" in stdout and "equilibrium" in stdout
+
+
+def test_roa_basins_labels_given_points_and_runs_a_study(tmp_path):
+    prob = tmp_path / "study.py"
+    prob.write_text(STUDY)
+    pts = tmp_path / "pts.npy"
+    np.save(pts, np.array([[-1.5, 0.2], [-0.3, 0.0], [0.2, -0.5], [1.9, 0.9]]))
+    out = tmp_path / "out"
+    rc, _, err = run_main(["basins", prob, "--from", pts, "--study", "--out", out])
+    assert rc == 0, err
+    assert [r["attractor"] for r in _rows(out / "labels.csv")] == ["left", "left", "right", "right"]
+    study = _rows(out / "study.csv")
+    assert [float(r["a"]) for r in study] == [-0.5, 0.0, 0.5]
+    # the basins' border moves with a: x = a
+    assert [float(r["share left"]) for r in study] == [0.25, 0.5, 0.75]
+    assert (out / "study.png").stat().st_size > 0
+
+
+def test_roa_basins_bad_input_is_one_line(problem, tmp_path):
+    rc, _, err = run_main(["basins", tmp_path / "absent.py", "--out", tmp_path / "o"])
+    assert_one_line_error(rc, err, "no such problem file")
+    rc, _, err = run_main(["basins", problem, "--points", 0, "--out", tmp_path / "o"])
+    assert_one_line_error(rc, err, "--points")
+    rc, _, err = run_main(["basins", problem, "--study", "--points", 5, "--out", tmp_path / "o"])
+    assert_one_line_error(rc, err, "--study", "system_at")
+    pts = tmp_path / "p.npy"
+    np.save(pts, np.zeros((3, 3)))
+    rc, _, err = run_main(["basins", problem, "--from", pts, "--out", tmp_path / "o"])
+    assert_one_line_error(rc, err, "3 coordinates", "has 2")
