@@ -3,7 +3,8 @@ oscillator; and attractor labels on pybasin's four cases, side by side with it.
 
     python benchmarks/bench_generic.py [--points 4000] [--budget 5000] [--test 5000] [--uniform 20000]
         [--horizon 1000] [--friction-points 4000] [--skip-learn] [--skip-settle] [--json out.json]
-        [--peer-truths PYBASIN/tests/integration [--peer-python PY --peer-src PYBASIN] [--repeats 3]]
+        [--peer-truths PYBASIN/tests/integration [--peer-python PY --peer-src PYBASIN] [--repeats 3]
+         [--peer-study]]
 
 With ``--peer-truths`` (the integration tests of pybasin's repository: its ground truths and
 reference shares), each of its four cases (``cases/basins/{pendulum,friction,duffing,lorenz}.py``,
@@ -249,6 +250,44 @@ def _attractor_cases(a) -> list:
     return rows
 
 
+def _lorenz_study(a) -> list:
+    """pybasin's Lorenz sigma study (25 values of sigma, 2,000 points each): the project's study on its points,
+    each value against its ground truth and reference shares."""
+    from sklearn.metrics import matthews_corrcoef
+
+    root = Path(a.peer_truths) / "lorenz"
+    index = list(csv.DictReader(open(root / "ground_truths" / "sigmaStudy" / "parameter_index.csv", newline="")))
+    ref = json.loads((root / "main_lorenz_sigma_study.json").read_text())
+    rename = {f"bs_{k}": v for k, v in ref["label_map"].items()} | {"bs_unbounded": "unbounded"}
+    problem = solvers.load_problem(CASES / "lorenz.py")
+    tables = []
+    for row in index:
+        with open(root / "ground_truths" / "sigmaStudy" / row["filename"], newline="") as fh:
+            tables.append(list(csv.DictReader(fh)))
+    z = np.array([[float(r[c]) for c in ("x1", "x2", "x3")] for r in tables[0]])
+    values = [float(r["parameter_value"]) for r in index]
+    t = time.perf_counter()
+    study = problem.study(z, values=values)
+    seconds = time.perf_counter() - t
+    rows = []
+    for k, (sigma, table, lab) in enumerate(zip(values, tables, study.labels)):
+        zk = np.array([[float(r[c]) for c in ("x1", "x2", "x3")] for r in table])
+        truth = np.array([r["label"] for r in table])
+        same = bool(np.abs(zk - z).max() < 1e-6)
+        d = next(x for x in ref["data"] if abs(x["parameter"] - sigma) < 1e-9)
+        off = {name: abs(study.columns[f"share {name}"][k] - d[key]) / max(d["err" + key[2:]], 1e-12)
+               for key, name in rename.items() if f"share {name}" in study.columns}
+        rows.append({"sigma": sigma, "same_points": same, "agreement": float((lab.names == truth).mean()),
+                     "mcc": float(matthews_corrcoef(truth, lab.names)), "worst_share_in_se": max(off.values()),
+                     "shares": {n: float(study.columns[f"share {n}"][k]) for n in rename.values()
+                                if f"share {n}" in study.columns}})
+        print(f"sigma {sigma:.4f}: labels equal {rows[-1]['agreement']:.2%}, MCC {rows[-1]['mcc']:.4f}, shares within "
+              f"{rows[-1]['worst_share_in_se']:.2f} SE" + ("" if same else " (points differ from the first value's)"))
+    print(f"Lorenz sigma study: {len(values)} values x {len(z)} points in {seconds:.0f} s "
+          f"({len(values) * len(z) / seconds:.0f} points/s)")
+    return rows
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=4000)
@@ -263,12 +302,15 @@ def main(argv=None) -> dict:
     ap.add_argument("--peer-python", default=None)
     ap.add_argument("--peer-src", default=None)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--peer-study", action="store_true", help="also pybasin's Lorenz sigma study (with --peer-truths)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     out = {}
     if a.peer_truths:
         out["attractors"] = _attractor_cases(a)
+        if a.peer_study:
+            out["lorenz_sigma_study"] = _lorenz_study(a)
     if a.skip_settle:
         if a.json:
             Path(a.json).write_text(json.dumps(out, indent=1))

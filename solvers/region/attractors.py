@@ -11,16 +11,17 @@ How a run's end is named, one mechanism for every kind of attractor:
   ``samples`` equal intervals, or, where the system declares a ``forcing_period``, at ``phases``
   fixed phases of every period of the forcing (its stroboscopic maps).
 * Every tail sample falls in a *cell* of a grid over the domain box, ``resolution`` cells per
-  coordinate, the forcing's phase a further coordinate; a periodic coordinate wraps.  An
-  attractor is stored as the set of cells its samples occupy (the recurrence grid of
-  Attractors.jl's mapping, kept as a sparse set).
-* A run reaches attractor A where at least ``match`` of its tail samples lie in A's cells.
-  Known attractors come from *templates*: a name and an initial point whose run reaches it (a
-  state on it, the equilibrium itself, or any state of its basin, as pybasin and bSTAB pose
+  coordinate, the forcing's phase a further coordinate; a periodic coordinate wraps
+  (:mod:`solvers.region.cells`).  An attractor is stored as a set of cells (the recurrence grid of
+  Attractors.jl's mapping, kept as a sparse set): those of its template's *path*, the segments
+  between samples cut into pieces shorter than a cell, and of the runs that reach it.
+* A run reaches attractor A where at least ``match`` of the distinct cells its samples fall in
+  are A's.  Known attractors come from *templates*: a name and an initial point whose run reaches
+  it (a state on it, the equilibrium itself, or any state of its basin, as pybasin and bSTAB pose
   them).  A run that joins an attractor adds its cells to it, and the runs are matched again until
   none joins, so that a chaotic set's cells, which one tail covers only in part, fill in.  Runs
-  that reach no known attractor are grouped alike: the first one's cells seed a found attractor,
-  grown by the same rule; then the next.
+  that reach no known attractor are grouped alike: the first one's path cells seed a found
+  attractor, grown by the same rule; then the next.
 * A run that leaves the escape box is ``unbounded``; one that ends for a numerical reason (the step
   limit, a step below its floor, a non-finite state) is undecided (index -1).
 
@@ -30,8 +31,11 @@ orbit* where the stroboscopic points repeat after ``k`` forcing periods (period 
 an autonomous run's returns to a section through its last point agree (period: their mean
 spacing); otherwise a *bounded aperiodic* set (chaotic or quasi-periodic).
 
+Runs that have arrived at a template's equilibrium or periodic orbit stop before their tail
+(``early_stop``; :class:`_TailRuns`).  docs/attractors.md tells the whole of it.
+
 What it assumes: the tail has reached the attractor (``transient`` long enough), the attractors are
-farther apart than a cell, and a template's tail covers its attractor's cells.  A run still
+farther apart than a cell, and a template's path covers its attractor's cells.  A run still
 converging at ``transient`` matches only with its samples that have arrived; one that matches no
 attractor by ``match`` seeds a found attractor of its own, so ``AttractorLabels.attractors``
 then lists more than the system holds.
@@ -69,6 +73,7 @@ ARRIVED = 0.95
 #: Rows per integration batch.
 BATCH_ROWS = 4096
 
+
 @dataclass
 class AttractorLabels:
     """Which attractor each point's run ends on (:func:`attractor_labels`).
@@ -85,8 +90,7 @@ class AttractorLabels:
     status : ndarray of int8, shape (n,)
         The integrator's :class:`~solvers.ode.status.Status` of each run.
     share : ndarray, shape (n,)
-        The share of each run's tail samples in its attractor's cells (0 for ``unbounded`` and
-        undecided runs).
+        The share of each run's cells in its attractor's (0 for ``unbounded`` and undecided runs).
     settings : dict
         What produced the labels: the system's fingerprint, horizon, transient, sampling,
         resolution, match, tolerances.
@@ -169,8 +173,9 @@ class _TailRuns:
     ``early_stop`` the rows are watched before their tail too, on windows of the tail's length
     shifted back by whole ``shift`` [s] (whole forcing periods: the same phases): a template whose
     window's second half rests or repeats (an equilibrium, a periodic orbit) shows its cells (those of
-    that half, joined over the windows; it stops at the first window that adds none); a run with :data:`ARRIVED` of the cells it visits over a window in such a
-    template's has arrived there and stops, that window its tail.
+    that half, joined over the windows; it stops at the first window that adds none); a run with
+    :data:`ARRIVED` of the cells it visits over a window in such a template's has arrived there and
+    stops, that window its tail.
     """
 
     system: ODESystem
