@@ -58,7 +58,9 @@ class Box:
                     f"a region of attraction needs a box of full dimension; to study the plane x{k + 1} = "
                     f"{lo[k]:g}, give the box a width there and cut it with a slice "
                     "(surrogate.find_islands_through, surrogate.find_islands), or fix that coordinate inside f "
-                    "and pose a system of one dimension less")
+                    "and pose a system of one dimension less; for basin stability on a plane, give the box a "
+                    "width there and draw the points from a flat box (a problem file's sample_lower and "
+                    "sample_upper, solvers.load_problem)")
             raise ValueError(f"upper[{k}] = {hi[k]} must exceed lower[{k}] = {lo[k]} (a box needs upper > lower)")
         n = lo.size
         names = tuple(map(str, names)) if names is not None else tuple(f"x{i + 1}" for i in range(n))

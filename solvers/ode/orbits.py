@@ -121,7 +121,7 @@ class OrbitWatch:
         self.wrap = self.per > 0
         self.one = torch.ones(d, dtype=DTYPE)  # row sums as products with it: over a few columns, a
         # reduction along dim 1 costs several times a matrix-vector product
-        # a system without an equilibrium: returns that converge converge onto an orbit
+        # a system without an equilibrium: returns that converge do so onto an orbit
         eq = system.equilibrium
         self.z0 = None if eq is None else torch.as_tensor(eq, dtype=DTYPE) / self.width
         self.gap, self.t_end, self.reach = float(gap), positive_number("t_end [s]", t_end), float(reach)

@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..ode.checks import positive_int, positive_number
+from ..ode.checks import number, positive_int, positive_number
 from ..ode.integrator import integrate
 from ..ode.parallel import DEFAULT_RETRIES, check_executor, run_batches
 from ..ode.status import Status, numerical
@@ -359,7 +359,7 @@ def attractor_labels(
         raise ValueError(f"transient must lie in [0, horizon = {horizon:g}) s, got {transient!r}")
     samples, phases = positive_int("samples", samples), positive_int("phases", phases)
     resolution = positive_int("resolution", resolution)
-    if isinstance(match, bool) or not isinstance(match, (int, float)) or not 0.0 < match <= 1.0:
+    if not 0.0 < number("match", match) <= 1.0:
         raise ValueError(f"match must be a share in (0, 1], got {match!r}")
     check_executor(executor)
     zz = system.check_z(z).numpy()
@@ -389,12 +389,17 @@ def attractor_labels(
     attractors, cells = _templates(runs, grid, names, template_runs[0], match)
     escaped = status == int(Status.ESCAPED)
     undecided = numerical(status)
-    if escaped.any() and not any(a.kind == "unbounded" for a in attractors):
-        attractors.append(unbounded_attractor(UNBOUNDED, system.dim))
-        cells.append(np.zeros(0, dtype=np.int64))
+    if escaped.any() and not any(a.kind == "unbounded" and a.same_as is None for a in attractors):
+        # a template named for the unbounded class whose own run stays bounded (here) keeps the name
+        taken = [i for i, a in enumerate(attractors) if a.name == UNBOUNDED]
+        if taken and attractors[taken[0]].same_as is not None:
+            attractors[taken[0]] = unbounded_attractor(UNBOUNDED, system.dim)
+        else:
+            attractors.append(unbounded_attractor(UNBOUNDED if not taken else f"{UNBOUNDED} (escaped)", system.dim))
+            cells.append(np.zeros(0, dtype=np.int64))
     label = np.full(n, -1, dtype=np.int64)
     share = np.zeros(n)
-    unb = next((i for i, a in enumerate(attractors) if a.kind == "unbounded"), -1)
+    unb = next((i for i, a in enumerate(attractors) if a.kind == "unbounded" and a.same_as is None), -1)
     label[escaped] = unb
     bounded = ~escaped & ~undecided
     rows = np.nonzero(bounded)[0]

@@ -14,7 +14,7 @@ import torch
 from ..ode.system import DTYPE, ODESystem, period_shift
 from .cells import Grid, cells_of
 
-__all__ = ["Attractor", "KINDS", "PERIOD_TOL", "MIN_RETURNS", "SPIRAL", "MAX_SUBHARMONIC", "kind_of",
+__all__ = ["Attractor", "KINDS", "PERIOD_TOL", "MIN_RETURNS", "SPIRAL", "MAX_SUBHARMONIC", "MAX_LOOPS", "kind_of",
            "attractor_from", "same_equilibrium", "unbounded_attractor"]
 
 #: The kinds of attractor a run may end on.
@@ -27,6 +27,8 @@ MIN_RETURNS = 3
 #: Returns to a section at which the flow's speed falls, extrapolated, below this share of its speed at
 #: the first of them spiral into an equilibrium (they are not an orbit's).
 SPIRAL = 0.1
+#: Loops an autonomous orbit may make before it closes (its returns near its point, every k-th one).
+MAX_LOOPS = 8
 #: Stroboscopic periods tried for a periodic orbit of a forced system (``k T``, k = 1 .. this).
 MAX_SUBHARMONIC = 16
 
@@ -126,18 +128,26 @@ def kind_of(system: ODESystem, tail: np.ndarray, phase: np.ndarray, times: np.nd
         x = np.clip(x - g / np.where(dg != 0, dg, 1.0), 0.0, 1.0)
     pts = ((a3 * x[:, None] + a2) * x[:, None] + a1) * x[:, None] + u0
     near = np.linalg.norm(pts, axis=1) < 0.1
-    up, x, pts = up[near][-MIN_RETURNS:], x[near][-MIN_RETURNS:], pts[near][-MIN_RETURNS:]
-    if len(up) == MIN_RETURNS and np.abs(pts[1:] - pts[:-1]).max() <= PERIOD_TOL:
+    up, x, pts = up[near], x[near], pts[near]
+    t_cross = times[up] + x * (times[up + 1] - times[up])
+    # an orbit that loops k times before it closes returns near its own point every k-th time: the
+    # last returns agree with those k before them (the speed test below reads the loop's own returns)
+    for k in range(1, MAX_LOOPS + 1):
+        if len(up) < (MIN_RETURNS - 1) * k + 1:
+            break
+        last = np.arange(len(up) - 1 - (MIN_RETURNS - 1) * k, len(up), k)  # MIN_RETURNS returns k apart
+        if np.abs(pts[last[1:]] - pts[last[:-1]]).max() > PERIOD_TOL:
+            continue
         # returns where the flow's speed falls towards 0 (geometrically: s_k = S + c q^k, S extrapolated
         # from three) spiral into an equilibrium, however close they come to each other
-        speed = np.linalg.norm(f[up] + x[:, None] * (f[up + 1] - f[up]), axis=1)
+        sel = last[-3:]
+        speed = np.linalg.norm(f[up[sel]] + x[sel, None] * (f[up[sel] + 1] - f[up[sel]]), axis=1)
         d1, d2 = speed[1] - speed[0], speed[2] - speed[1]
         if d1 < 0 and d2 < 0 and d2 > d1:
             q = d2 / d1
             if speed[2] + d2 * q / (1 - q) < SPIRAL * speed[0]:
                 return "equilibrium", float("nan"), tail[-1], False
-        t_cross = times[up] + x * (times[up + 1] - times[up])
-        return "periodic orbit", float(np.mean(np.diff(t_cross))), tail[-1], True
+        return "periodic orbit", float(np.mean(np.diff(t_cross[last]))), tail[-1], True
     return "bounded aperiodic", float("nan"), tail[-1], False
 
 

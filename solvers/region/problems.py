@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..ode.checks import number, positive_int
 from ..ode.system import ODESystem
 from .attractors import AttractorLabels, attractor_labels
 from .basins import BasinStudy, basin_stability_study
@@ -86,10 +87,9 @@ class BasinProblem:
 
     def sample(self, n: int, seed: int = 0) -> np.ndarray:
         """``n`` points drawn uniformly from the sample box (seeded), shape ``(n, dim)``."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"the number of points must be a positive integer, got {n!r}")
+        n = positive_int("the number of points", n)
         rng = np.random.default_rng(seed)
-        return self.sample_lower + rng.random((int(n), self.system.dim)) * (self.sample_upper - self.sample_lower)
+        return self.sample_lower + rng.random((n, self.system.dim)) * (self.sample_upper - self.sample_lower)
 
     def labels(self, z, **overrides) -> AttractorLabels:
         """:func:`~solvers.region.attractors.attractor_labels` of ``z`` with this problem's settings (and
@@ -116,10 +116,7 @@ def _vector(v, dim, what: str, source: str) -> np.ndarray:
 
 
 def _number(ns: Mapping, key: str, source: str) -> float:
-    v = ns.get(key)
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
-        raise ValueError(f"{source}: {key} must be a number [s], got {v!r}")
-    return float(v)
+    return number(f"{source}: {key} [s]", ns.get(key))
 
 
 def _import(p: Path) -> types.ModuleType:

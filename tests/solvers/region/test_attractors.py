@@ -140,7 +140,7 @@ def test_a_system_without_an_equilibrium_refuses_settle_labels_by_name():
 @pytest.mark.parametrize("bad, match", [
     ({"transient": 50.0}, "transient must lie in"),
     ({"match": 0.0}, "match must be a share"),
-    ({"match": True}, "match must be a share"),
+    ({"match": True}, "match must be a number"),
     ({"samples": 0}, "samples"),
     ({"known": {"a": [0.1]}}, r"known\['a'\]"),
 ])
@@ -237,3 +237,17 @@ def test_lorenz_labels_equal_an_independent_reference():
     lab = solvers.load_problem(CASES / "lorenz.py").labels(np.array(ref["z"]))
     assert list(lab.names) == ref["labels"]
     assert [a.kind for a in lab.attractors] == ["bounded aperiodic", "bounded aperiodic", "unbounded"]
+
+
+def test_a_template_named_unbounded_that_stays_bounded_keeps_the_name_for_the_runs_that_escape():
+    def f(t, z):
+        return -z + z ** 3
+
+    system = solvers.ODESystem(f, 1, None, [-3.0], [3.0], name="cubic")
+    with pytest.warns(solvers.region.attractors.TemplateWarning, match="'rest' and 'unbounded'"):
+        lab = solvers.attractor_labels(system, [[0.2], [-0.4], [2.0], [-1.5]], horizon=20.0, transient=10.0,
+                                       known={"rest": [0.1], "unbounded": [0.5]})
+    assert [a.name for a in lab.attractors] == ["rest", "unbounded"]
+    assert [a.kind for a in lab.attractors] == ["equilibrium", "unbounded"]
+    assert list(lab.names) == ["rest", "rest", "unbounded", "unbounded"]
+    assert lab.counts() == {"rest": 2, "unbounded": 2}

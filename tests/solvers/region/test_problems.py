@@ -43,7 +43,7 @@ def _write(tmp_path, text):
 @pytest.mark.parametrize("text, match", [
     ("horizon, transient = 10.0, 5.0\n", "define system .*or f\\(t, z\\) with lower and upper"),
     ("import torch\ndef f(t, z):\n    return -z\nlower, upper = [0.0], [1.0]\ntransient = 1.0\n",
-     "horizon must be a number"),
+     r"horizon \[s\] must be a number"),
     ("import torch\ndef f(t, z):\n    return -z\nlower, upper = [0.0], [1.0]\nhorizon, transient = 2.0, 1.0\n"
      "known = {'a': [0.1, 0.2]}\n", r"known\['a'\] must be 1 finite numbers"),
     ("import torch\ndef f(t, z):\n    return -z\nlower, upper = [0.0], [1.0]\nhorizon, transient = 2.0, 1.0\n"
