@@ -62,6 +62,8 @@ STEPS = (
           (f"{RUNS}/cct/clearing_traces.png", "clearing_traces.png"))),
     Step(("study", "cases/study_pll_gains.toml", "--out", f"{RUNS}/study"),
          ((f"{RUNS}/study/cct.png", "study_cct.png"),)),
+    Step(("basins", "cases/basins/duffing.py", "--points", "4000", "--out", f"{RUNS}/duffing"),
+         ((f"{RUNS}/duffing/basins.png", "duffing_basins.png"),)),
 )
 
 

@@ -45,8 +45,9 @@ def plot_basins(labels: AttractorLabels, axes: tuple[int, int] | None = None, ti
     for k, a in enumerate(labels.attractors):
         on = labels.attractor == k
         if on.any():
+            period = f", period {a.period:.3g} s" if np.isfinite(a.period) else ""
             ax.scatter(z[on, i], z[on, j], s=4, color=colours(k % 10),
-                       label=f"{a.name}: {a.kind} ({shares[a.name] / len(labels):.1%})")
+                       label=f"{a.name}: {a.kind}{period} ({shares[a.name] / len(labels):.1%})")
     off = labels.attractor < 0
     if off.any():
         ax.scatter(z[off, i], z[off, j], s=6, color="black", marker="x", label=f"undecided ({off.mean():.1%})")

@@ -119,7 +119,7 @@ def cells_of(keys: np.ndarray) -> np.ndarray:
 
 def assign(keys: np.ndarray, rows: np.ndarray, cells: list, match: float):
     """Assign ``rows`` to the attractors whose sorted cells ``cells`` lists, growing them: a run with ``match``
-    of its samples in one's cells joins it (the best one) and adds its cells, until no run joins.
+    of its cells in one's joins it (the best one) and adds its cells, until no run joins.
 
     Returns each row's attractor (-1: none) and its share in that attractor's final cells; ``cells``
     is updated in place.
