@@ -90,3 +90,14 @@ def test_roa_basins_bad_input_is_one_line(problem, tmp_path):
     np.save(pts, np.zeros((3, 3)))
     rc, _, err = run_main(["basins", problem, "--from", pts, "--out", tmp_path / "o"])
     assert_one_line_error(rc, err, "3 coordinates", "has 2")
+
+
+def test_roa_basins_on_a_process_pool_gives_the_same_labels(problem, tmp_path):
+    """The problem file's functions reach the worker processes (pickled by value) and label alike."""
+    outs = []
+    for spec in ("local", "processes=2"):
+        out = tmp_path / spec.replace("=", "")
+        rc, _, err = run_main(["basins", problem, "--points", 60, "--executor", spec, "--out", out])
+        assert rc == 0, err
+        outs.append([r["attractor"] for r in _rows(out / "labels.csv")])
+    assert outs[0] == outs[1]
