@@ -319,7 +319,8 @@ def attractor_labels(
     resolution : int
         Cells per box width and coordinate.
     match : float
-        The share of a run's tail samples that must lie in an attractor's cells, in (0, 1].
+        The share of the distinct cells a run's tail samples fall in that must be an attractor's, in
+        (0, 1].
     rtol, atol : float
         The integrator's tolerances (pybasin's and bSTAB's 1e-8 / 1e-6 by default).
     max_steps : int

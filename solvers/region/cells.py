@@ -71,17 +71,7 @@ class Grid:
         for lo in range(0, len(tails), rows):
             u = self.units(np.nan_to_num(tails[lo:lo + rows]))
             if path and u.shape[1] > 1:
-                per = self.per / self.width
-                du = np.diff(u, axis=1)
-                du -= period_shift(torch.as_tensor(du), torch.as_tensor(per)).numpy()
-                pieces = int(np.clip(np.ceil(np.abs(du).max(initial=0.0) * self.resolution), 1, MAX_PIECES))
-                frac = np.arange(pieces) / pieces
-                pts = u[:, :-1, None, :] + frac[None, None, :, None] * du[:, :, None, :]
-                pts = np.concatenate([pts.reshape(len(u), -1, u.shape[2]), u[:, -1:]], axis=1)
-                on = per > 0
-                if on.any():
-                    pts[..., on] = np.mod(pts[..., on], per[on])
-                h = self.keys(pts, 0)
+                h = self._path_keys(u)
             else:
                 h = self.keys(u, phase)
             h.sort(axis=1)
@@ -90,6 +80,30 @@ class Grid:
             out.append(h)
         width = max(int((h != PAD).sum(1).max(initial=1)) for h in out)
         return np.concatenate([pad(h, width) for h in out])
+
+    def _path_keys(self, u: np.ndarray) -> np.ndarray:
+        """The keys of each row's path through its points ``u`` ``(n, m, dim)`` [box widths], each row cut
+        into as many pieces a segment as its own largest step needs (so that a row's cells do not
+        depend on the rows beside it), padded with :data:`PAD`."""
+        per = self.per / self.width
+        du = np.diff(u, axis=1)
+        du -= period_shift(torch.as_tensor(du), torch.as_tensor(per)).numpy()
+        need = np.clip(np.ceil(np.abs(du).max(axis=(1, 2), initial=0.0) * self.resolution), 1, MAX_PIECES)
+        on = per > 0
+        groups = []
+        for pieces in np.unique(need).astype(int):
+            sel = np.nonzero(need == pieces)[0]
+            frac = np.arange(pieces) / pieces
+            pts = u[sel, :-1, None, :] + frac[None, None, :, None] * du[sel, :, None, :]
+            pts = np.concatenate([pts.reshape(len(sel), -1, u.shape[2]), u[sel, -1:]], axis=1)
+            if on.any():
+                pts[..., on] = np.mod(pts[..., on], per[on])
+            groups.append((sel, self.keys(pts, 0)))
+        width = max(h.shape[1] for _, h in groups)
+        out = np.full((len(u), width), PAD, dtype=np.int64)
+        for sel, h in groups:
+            out[sel, :h.shape[1]] = h
+        return out
 
 
 def pad(keys: np.ndarray, width: int) -> np.ndarray:
