@@ -251,3 +251,23 @@ def test_a_template_named_unbounded_that_stays_bounded_keeps_the_name_for_the_ru
     assert [a.kind for a in lab.attractors] == ["equilibrium", "unbounded"]
     assert list(lab.names) == ["rest", "rest", "unbounded", "unbounded"]
     assert lab.counts() == {"rest": 2, "unbounded": 2}
+
+
+def test_pendulum_attractors_equal_the_settle_labels_modulo_the_period():
+    """Two mechanisms, one answer: a state reaches the resting attractor exactly where its run settles at the
+    equilibrium modulo 2 pi (the Lyapunov region and its periodic copies), the rotating orbit elsewhere."""
+    problem = solvers.load_problem(CASES / "pendulum.py")
+    z = problem.sample(60, seed=11)
+    lab = problem.labels(z)
+    assert [a.kind for a in lab.attractors] == ["equilibrium", "periodic orbit"]
+    theta = math.asin(0.5)
+
+    def f(t, x):  # the file's pendulum, posed around its rest point
+        return torch.stack([x[:, 1], -0.1 * x[:, 1] + 0.5 - torch.sin(x[:, 0])], 1)
+
+    settle = solvers.ODESystem(f, 2, [theta, 0.0], problem.system.lower, problem.system.upper,
+                               periodic={0: 2 * math.pi})
+    settled = solvers.label(settle, z, kind="roa", horizon=problem.horizon, modulo_period=True, orbit_exit=True,
+                            rtol=1e-8, atol=1e-6)
+    assert 0 < settled.sum() < len(z)
+    assert list(lab.names) == ["FP" if s else "LC" for s in settled]
