@@ -109,7 +109,10 @@ class BasinProblem:
 
 
 def _vector(v, dim, what: str, source: str) -> np.ndarray:
-    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    try:
+        a = np.asarray(v, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{source}: {what} must be {dim} finite numbers, got {v!r}") from None
     if a.shape != (dim,) or not np.all(np.isfinite(a)):
         raise ValueError(f"{source}: {what} must be {dim} finite numbers, got {v!r}")
     return a

@@ -51,6 +51,8 @@ def _write(tmp_path, text):
     ("import torch\ndef f(t, z):\n    return -z\nlower, upper = [0.0], [1.0]\nhorizon, transient = 2.0, 1.0\n"
      "def system_at(v):\n    return None\n", "a study needs system_at"),
     ("system = 3\nhorizon, transient = 2.0, 1.0\n", "system must be an ODESystem"),
+    ("import torch\ndef f(t, z):\n    return -z\nlower, upper = [0.0], [1.0]\nhorizon, transient = 2.0, 1.0\n"
+     "known = {'a': 'left'}\n", r"known\['a'\] must be 1 finite numbers"),
 ])
 def test_a_bad_problem_file_is_named(tmp_path, text, match):
     with pytest.raises(ValueError, match=match):
