@@ -32,6 +32,7 @@ MAX_LOOPS = 8
 #: Stroboscopic periods tried for a periodic orbit of a forced system (``k T``, k = 1 .. this).
 MAX_SUBHARMONIC = 16
 
+
 @dataclass(frozen=True)
 class Attractor:
     """One attractor of a system, as the runs met it.
@@ -39,7 +40,8 @@ class Attractor:
     Attributes
     ----------
     name : str
-        The template's name, :data:`UNBOUNDED`, or ``"attractor k"`` for one found among the runs.
+        The template's name, ``"unbounded"`` (:data:`solvers.region.attractors.UNBOUNDED`), or
+        ``"attractor k"`` for one found among the runs.
     kind : str
         One of :data:`KINDS`.
     period : float
@@ -53,7 +55,8 @@ class Attractor:
     lower, upper : ndarray, shape (dim,)
         The extent of that run's tail [coordinate units] (NaN for ``unbounded``).
     cells : ndarray of int64
-        The sorted hash keys of the cells its samples occupy (empty for ``unbounded``).
+        The sorted hash keys of its cells (:mod:`solvers.region.cells`): those its template's or first
+        run's path visits and those of the runs that reach it (empty for ``unbounded``).
     found : bool
         Found among the runs, not given as a template.
     same_as : str or None
