@@ -112,11 +112,16 @@ class AttractorLabels:
         names = np.array([a.name for a in self.attractors] + ["undecided"], dtype=object)
         return names[np.where(self.attractor >= 0, self.attractor, len(self.attractors))]
 
+    @property
+    def coordinates(self) -> tuple[list[str], list[str]]:
+        """The coordinates' names and units, the system's (``x1 ..`` and ``-`` where the settings lack them)."""
+        names = self.settings.get("names") or [f"x{i + 1}" for i in range(self.z.shape[1])]
+        return list(names), list(self.settings.get("units") or ["-"] * len(names))
+
     def table(self) -> Table:
         """One row per point: its coordinates (by the system's names), attractor, the run's status and
         its share in the attractor's cells; ``.to_csv(path)``, ``.to_pandas()``."""
-        names = self.settings.get("names") or [f"x{i + 1}" for i in range(self.z.shape[1])]
-        units = self.settings.get("units") or ["-"] * len(names)
+        names, units = self.coordinates
         cols = {n: self.z[:, i] for i, n in enumerate(names)}
         cols.update({"attractor": self.names, "status": np.array([Status(int(c)).name.lower() for c in self.status],
                                                                   dtype=object), "share": self.share})
@@ -124,7 +129,7 @@ class AttractorLabels:
 
     def attractor_table(self) -> Table:
         """One row per attractor: name, kind, period [s], found, the runs that reach it, its point."""
-        names = self.settings.get("names") or [f"x{i + 1}" for i in range(self.z.shape[1])]
+        names = self.coordinates[0]
         counts = self.counts()
         cols = {"attractor": np.array([a.name for a in self.attractors], dtype=object),
                 "kind": np.array([a.kind for a in self.attractors], dtype=object),
@@ -239,7 +244,7 @@ class _TailRuns:
                             c = cells_of(grid.visited(tail[i:i + 1, half:], self.phase[half:], path))
                             if live[i] in stop and np.isin(c, stop[live[i]]).all():
                                 over[i] = True
-                                got[i] = pad(stop[live[i]][None], len(stop[live[i]]))[0]
+                                got[i] = stop[live[i]]
                             else:
                                 stop[live[i]] = np.union1d(stop.get(live[i], c), c)
                     cand = np.nonzero((live >= k) & (st == fin) & sampled)[0]
@@ -252,7 +257,7 @@ class _TailRuns:
                 for i in rest[rest < k]:  # the templates: their tails' paths, and their cells of earlier windows
                     got[i] = grid.visited(tail[i:i + 1], self.phase, path)[0]
                     stop[live[i]] = np.union1d(stop.get(live[i], cells_of(got[i])), cells_of(got[i]))
-                    got[i] = pad(stop[live[i]][None], len(stop[live[i]]))[0]
+                    got[i] = stop[live[i]]
                 runs = rest[rest >= k]
                 if len(runs):  # a run's samples, or its path where they reach no template (it may seed one)
                     kr = grid.visited(tail[runs], self.phase, False)

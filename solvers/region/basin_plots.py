@@ -38,7 +38,7 @@ def plot_basins(labels: AttractorLabels, axes: tuple[int, int] | None = None, ti
 
     z = labels.z
     i, j = _axes_that_vary(z) if axes is None else axes
-    names = labels.settings.get("names") or [f"x{k + 1}" for k in range(z.shape[1])]
+    names = labels.coordinates[0]
     fig, ax = plt.subplots(figsize=(6.4, 5.2))
     colours = plt.get_cmap("tab10")
     shares = labels.counts()

@@ -40,13 +40,15 @@ class BasinStability(ColumnTable):
 
     def share(self, name: str) -> float:
         """The basin stability of the attractor ``name`` (0 for a name no run reached)."""
-        hit = self.columns["attractor"] == name
-        return float(self.columns["share"][hit][0]) if hit.any() else 0.0
+        return self._of(name, "share")
 
     def standard_error(self, name: str) -> float:
         """Its standard error (0 for a name no run reached)."""
+        return self._of(name, "standard_error")
+
+    def _of(self, name: str, column: str) -> float:
         hit = self.columns["attractor"] == name
-        return float(self.columns["standard_error"][hit][0]) if hit.any() else 0.0
+        return float(self.columns[column][hit][0]) if hit.any() else 0.0
 
     def __str__(self) -> str:
         lines = [f"{'attractor':16} {'kind':18} {'period [s]':>10} {'count':>7} {'share':>8} {'std. error':>10}"]

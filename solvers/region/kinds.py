@@ -93,9 +93,8 @@ def kind_of(system: ODESystem, tail: np.ndarray, phase: np.ndarray, times: np.nd
     section (the first samples may still be arriving).  ``arrived``: the tail rests or repeats (not
     where it still spirals into an equilibrium, whose returns contract to a point the flow rests at)."""
     half = len(tail) // 2
-    whole, whole_times = tail, times
-    tail, phase, times = tail[half:], phase[half:], times[half:]
-    u = grid.units(tail.copy())
+    whole, whole_times, u_whole = tail, times, grid.units(tail)
+    tail, phase, times, u = tail[half:], phase[half:], times[half:], u_whole[half:]
     per_u = grid.per / grid.width
 
     def offsets(a, b):
@@ -117,7 +116,7 @@ def kind_of(system: ODESystem, tail: np.ndarray, phase: np.ndarray, times: np.nd
     with torch.no_grad():
         f = system.vector_field(torch.as_tensor(whole, dtype=DTYPE)).numpy() / grid.width
     n = f[-1] / max(np.linalg.norm(f[-1]), 1e-300)
-    u, times = grid.units(whole.copy()), whole_times
+    u, times = u_whole, whole_times
     d = offsets(u, u[-1:])
     side = d @ n
     up = np.nonzero((side[:-1] < 0) & (side[1:] >= 0))[0]

@@ -94,18 +94,20 @@ class BasinProblem:
     def labels(self, z, **overrides) -> AttractorLabels:
         """:func:`~solvers.region.attractors.attractor_labels` of ``z`` with this problem's settings (and
         ``overrides``)."""
-        opts = {"horizon": self.horizon, "transient": self.transient, "known": self.known, **self.options,
-                **overrides}
-        return attractor_labels(self.system, z, **opts)
+        return attractor_labels(self.system, z, **self._options(overrides))
 
     def study(self, z, values=None, **overrides) -> BasinStudy:
         """Basin stability of ``z`` at each of ``values`` (default the file's) of the problem's parameter."""
         if self.system_at is None:
             raise ValueError(f"{self.source}: a study needs system_at(value) and parameter in the file")
         vals = self.values if values is None else values
-        opts = {"horizon": self.horizon, "transient": self.transient, "known": self.known, **self.options,
+        return basin_stability_study(self.system_at, vals, z, parameter=self.parameter or "parameter",
+                                     **self._options(overrides))
+
+    def _options(self, overrides: dict) -> dict:
+        """The problem's :func:`~solvers.region.attractors.attractor_labels` options, ``overrides`` on top."""
+        return {"horizon": self.horizon, "transient": self.transient, "known": self.known, **self.options,
                 **overrides}
-        return basin_stability_study(self.system_at, vals, z, parameter=self.parameter or "parameter", **opts)
 
 
 def _vector(v, dim, what: str, source: str) -> np.ndarray:
