@@ -28,6 +28,7 @@ from solvers.faults.clearing import (
     ClearingResult, FaultOnSamples, cct_lines, check_resolution, check_seconds, clearing_windows,
     critical_clearing_time, fault_on_samples, refine_edges, windows_from,
 )
+from solvers.faults.edges import pass_points, wider_than
 from solvers.faults.scenario import FaultScenario, fault_scenario
 from solvers.faults.guided import GuidedResult, confirm_edges
 from solvers.ode.system import DTYPE
@@ -102,11 +103,16 @@ def _post_states(sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray) -> 
     return sc.to_post_fault(samples.at(tc), torch.as_tensor(tc, dtype=DTYPE))
 
 
+def _post_valid(sc: FaultScenario, z: torch.Tensor) -> np.ndarray:
+    """Which post-fault states are valid states inside the post-fault domain (the ones a model answers)."""
+    return (sc.post_fault.is_state(z) & sc.post_fault.in_domain(z)).numpy()
+
+
 def _classify(model, sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray, threshold: float,
               z_post: torch.Tensor | None = None):
     zp = _post_states(sc, samples, tc) if z_post is None else z_post
     p = np.zeros(len(tc))
-    ok = (sc.post_fault.is_state(zp) & sc.post_fault.in_domain(zp)).numpy()
+    ok = _post_valid(sc, zp)
     if ok.any():
         p[ok] = model.predict_proba(zp[torch.as_tensor(ok)].numpy())
     return p, p >= threshold
@@ -138,7 +144,7 @@ def _classify_grid_and_brackets(model, sc: FaultScenario, samples: FaultOnSample
     n = len(t)
     if getattr(model, "screen_", None) is None or not hasattr(model, "screened"):
         return (*_classify(model, sc, samples, t, threshold, z_post), {}, n)
-    ok = (sc.post_fault.is_state(z_post) & sc.post_fault.in_domain(z_post)).numpy()
+    ok = _post_valid(sc, z_post)
     p = np.zeros(n)
     zg = z_post.numpy()
     sure = ~ok
@@ -148,17 +154,16 @@ def _classify_grid_and_brackets(model, sc: FaultScenario, samples: FaultOnSample
     if answered.any():
         p[answered] = model.predict_proba(zg[answered])  # the screen's own answers: no look ahead
     y = p >= threshold
-    frac = np.arange(1, REFINE_POINTS + 1) / (REFINE_POINTS + 1)
-    may = (~sure[:-1] | ~sure[1:] | (y[:-1] != y[1:])) & (np.diff(t) > tol * (1 + 1e-9))
+    may = (~sure[:-1] | ~sure[1:] | (y[:-1] != y[1:])) & wider_than(t, tol)
     k = np.nonzero(may)[0]
     rest = ~sure
     if not len(k) or len(k) * REFINE_POINTS > PREFETCH_POINTS:  # none to refine, or too many: as they come
         if rest.any():
             p[rest] = model.predict_proba(zg[rest])
         return p, p >= threshold, {}, n
-    sub = (t[k, None] + (t[k + 1] - t[k])[:, None] * frac[None, :]).reshape(-1)  # as refine_edges places them
+    sub = pass_points(t, k, REFINE_POINTS)  # as refine_edges places them
     zs = _post_states(sc, samples, sub)
-    ok_sub = (sc.post_fault.is_state(zs) & sc.post_fault.in_domain(zs)).numpy()
+    ok_sub = _post_valid(sc, zs)
     z_call = np.vstack([zg[rest], zs.numpy()[ok_sub]])
     got = model.predict_proba(z_call) if len(z_call) else np.zeros(0)
     p[rest] = got[: int(rest.sum())]

@@ -11,7 +11,20 @@ import numpy as np
 
 from ..ode.checks import positive_int
 
-__all__ = ["refine_edges", "refine_edges_many"]
+__all__ = ["refine_edges", "refine_edges_many", "pass_points", "wider_than"]
+
+
+def pass_points(t: np.ndarray, brackets: np.ndarray, points_per_pass: int) -> np.ndarray:
+    """The times a refinement pass puts inside the brackets ``(t[k], t[k + 1])``, ``k`` in ``brackets``:
+    ``points_per_pass`` equally spaced in each, bracket by bracket (the one rule; an estimate that
+    classifies a pass ahead of it places them alike, :func:`sampling.cct.estimate_cct`)."""
+    frac = np.arange(1, points_per_pass + 1) / (points_per_pass + 1)
+    return (t[brackets, None] + (t[brackets + 1] - t[brackets])[:, None] * frac[None, :]).reshape(-1)
+
+
+def wider_than(t: np.ndarray, tol: float) -> np.ndarray:
+    """Which brackets of the sorted times ``t`` are still wider than ``tol`` (bool, ``len(t) - 1``)."""
+    return np.diff(t) > tol * (1 + 1e-9)
 
 
 def refine_edges(evaluate, t: np.ndarray, y: np.ndarray, tol: float, points_per_pass: int = 9,
@@ -63,13 +76,12 @@ def refine_edges_many(evaluate, ts, ys, tol: float, points_per_pass: int = 9,
     """
     points_per_pass = positive_int("points_per_pass", points_per_pass)
     seqs = [[np.asarray(t, float), np.asarray(y, bool), 0] for t, y in zip(ts, ys)]
-    frac = np.arange(1, points_per_pass + 1) / (points_per_pass + 1)
     n_passes = 0
     for _ in range(max_passes):
         news = []
         for t, y, _n in seqs:
-            change = np.nonzero((y[1:] != y[:-1]) & (np.diff(t) > tol * (1 + 1e-9)))[0]
-            news.append((t[change, None] + (t[change + 1] - t[change])[:, None] * frac[None, :]).reshape(-1))
+            change = np.nonzero((y[1:] != y[:-1]) & wider_than(t, tol))[0]
+            news.append(pass_points(t, change, points_per_pass))
         if not any(len(new) for new in news):
             break
         got = evaluate(news)
