@@ -6,8 +6,10 @@ updates all members at once (the loss is the sum of the members' losses, so thei
 and Adam's element-wise updates stay independent); inference runs in float32 under
 ``torch.inference_mode()`` in chunks that bound memory.
 
-Inputs here are already scaled to ``[-1, 1]`` (see :mod:`surrogate.estimator`); outputs are
-logits of P(stable).
+Inputs here are already scaled to ``[-1, 1]`` (see :mod:`surrogate.estimator`).  With one output
+(``n_out = 1``, the stability classifier) the outputs are logits of P(stable) and the loss is binary
+cross-entropy; with ``n_out = K >= 2`` (one class per attractor, :mod:`surrogate.basin_model`) they
+are the K logits of a softmax and the loss is cross-entropy.
 
 How the members differ
 ----------------------
@@ -72,6 +74,8 @@ class MLPEnsemble(torch.nn.Module):
         Seed of the initial weights (see the module docstring); ignored if ``init=False``.
     init : bool
         Draw initial weights (``False`` leaves zeros, for :meth:`from_tensors`).
+    n_out : int
+        Outputs per member: 1, the logit of P(stable); ``K >= 2``, the logits of K classes.
 
     Attributes
     ----------
@@ -90,19 +94,21 @@ class MLPEnsemble(torch.nn.Module):
         *,
         seed: int = 0,
         init: bool = True,
+        n_out: int = 1,
     ) -> None:
         super().__init__()
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
         hidden = tuple(int(h) for h in hidden)
-        if int(n_in) < 1 or int(n_members) < 1 or any(h < 1 for h in hidden):
+        if int(n_in) < 1 or int(n_members) < 1 or int(n_out) < 1 or any(h < 1 for h in hidden):
             raise ValueError(
-                f"n_in, n_members and hidden widths must be positive, got n_in={n_in}, "
-                f"n_members={n_members}, hidden={hidden}"
+                f"n_in, n_members, n_out and hidden widths must be positive, got n_in={n_in}, "
+                f"n_members={n_members}, n_out={n_out}, hidden={hidden}"
             )
         self.n_in, self.hidden, self.n_members = int(n_in), hidden, int(n_members)
+        self.n_out = int(n_out)
         self.activation = activation
-        sizes = (self.n_in, *hidden, 1)
+        sizes = (self.n_in, *hidden, self.n_out)
         self.weights = torch.nn.ParameterList(
             torch.nn.Parameter(torch.zeros(self.n_members, a, b)) for a, b in zip(sizes[:-1], sizes[1:])
         )
@@ -151,9 +157,10 @@ class MLPEnsemble(torch.nn.Module):
         n_layers = sum(1 for k in tensors if k.startswith("W"))
         Ws = [tensors[f"W{i}"] for i in range(n_layers)]
         bs = [tensors[f"b{i}"] for i in range(n_layers)]
-        if n_layers < 1 or Ws[-1].shape[2] != 1:
-            raise ValueError("weight tensors do not describe an ensemble with one output")
-        ens = cls(Ws[0].shape[1], [W.shape[2] for W in Ws[:-1]], Ws[0].shape[0], activation, init=False)
+        if n_layers < 1 or any(W.ndim != 3 for W in Ws):
+            raise ValueError("weight tensors do not describe an ensemble")
+        ens = cls(Ws[0].shape[1], [W.shape[2] for W in Ws[:-1]], Ws[0].shape[0], activation, init=False,
+                  n_out=Ws[-1].shape[2])
         with torch.no_grad():
             for P, T in zip([*ens.weights, *ens.biases], [*Ws, *bs]):
                 if P.shape != T.shape:
@@ -180,8 +187,9 @@ class MLPEnsemble(torch.nn.Module):
 
     # ------------------------------------------------------------------ evaluation
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Logits ``(n_members, batch)`` for ``x`` of shape ``(batch, n_in)`` (shared by all
-        members) or ``(n_members, batch, n_in)`` (one batch per member, as in training)."""
+        """Logits ``(n_members, batch)`` (``(n_members, batch, n_out)`` with several outputs) for ``x`` of
+        shape ``(batch, n_in)`` (shared by all members) or ``(n_members, batch, n_in)`` (one batch per
+        member, as in training)."""
         if x.ndim == 2:
             x = x.expand(self.n_members, *x.shape)
         h = x
@@ -190,7 +198,7 @@ class MLPEnsemble(torch.nn.Module):
             h = torch.baddbmm(b, h, W)
             if i < last:
                 h = _act_out(self.activation, h)
-        return h.squeeze(-1)
+        return h.squeeze(-1) if self.n_out == 1 else h
 
     def _layers(self) -> tuple:
         if self._frozen is None:
@@ -198,7 +206,7 @@ class MLPEnsemble(torch.nn.Module):
         return self._frozen
 
     def _chunk_logits(self, x: torch.Tensor) -> torch.Tensor:
-        """Logits ``(n_members, batch)`` of one float32 chunk, in place, no autograd."""
+        """Logits ``(n_members, batch[, n_out])`` of one float32 chunk, in place, no autograd."""
         layers = self._layers()
         act = self._act
         W, b = layers[0]
@@ -206,28 +214,38 @@ class MLPEnsemble(torch.nn.Module):
         for W, b in layers[1:]:
             act(h)
             h = torch.baddbmm(b, h, W)
-        return h.squeeze(-1)
+        return h.squeeze(-1) if self.n_out == 1 else h
+
+    def _chunk_proba(self, x: torch.Tensor) -> torch.Tensor:
+        """Members' probabilities of one chunk: the sigmoid of one logit, the softmax of several."""
+        h = self._chunk_logits(x)
+        return torch.sigmoid_(h) if self.n_out == 1 else torch.softmax(h, -1)
+
+    def _classes(self) -> tuple:
+        return () if self.n_out == 1 else (self.n_out,)
 
     def mean_proba(self, x: torch.Tensor, chunk_size: int = DEFAULT_CHUNK) -> torch.Tensor:
-        """Ensemble-mean probability ``(batch,)`` float32 for scaled float32 ``x (batch, n_in)``."""
+        """Ensemble-mean probability float32 for scaled float32 ``x (batch, n_in)``: ``(batch,)``, or
+        ``(batch, n_out)`` with several outputs (each row sums to 1)."""
         n = x.shape[0]
         with torch.inference_mode():
             if n <= chunk_size:
-                return torch.sigmoid_(self._chunk_logits(x)).mean(0)
-            out = torch.empty(n, dtype=torch.float32)
+                return self._chunk_proba(x).mean(0)
+            out = torch.empty(n, *self._classes(), dtype=torch.float32)
             for s in range(0, n, chunk_size):
-                torch.mean(torch.sigmoid_(self._chunk_logits(x[s : s + chunk_size])), 0, out=out[s : s + chunk_size])
+                torch.mean(self._chunk_proba(x[s : s + chunk_size]), 0, out=out[s : s + chunk_size])
             return out
 
     def member_proba(self, x: torch.Tensor, chunk_size: int = DEFAULT_CHUNK) -> torch.Tensor:
-        """Per-member probabilities ``(n_members, batch)`` float32 for scaled float32 ``x``."""
+        """Per-member probabilities float32 for scaled float32 ``x``: ``(n_members, batch)``, or
+        ``(n_members, batch, n_out)`` with several outputs."""
         n = x.shape[0]
         with torch.inference_mode():
             if n <= chunk_size:
-                return torch.sigmoid_(self._chunk_logits(x))
-            out = torch.empty(self.n_members, n, dtype=torch.float32)
+                return self._chunk_proba(x)
+            out = torch.empty(self.n_members, n, *self._classes(), dtype=torch.float32)
             for s in range(0, n, chunk_size):
-                torch.sigmoid(self._chunk_logits(x[s : s + chunk_size]), out=out[:, s : s + chunk_size])
+                out[:, s : s + chunk_size] = self._chunk_proba(x[s : s + chunk_size])
             return out
 
 
@@ -240,29 +258,38 @@ def _act_out(name: str, h: torch.Tensor) -> torch.Tensor:
 
 
 # ---------------------------------------------------------------------- uncertainty
-def _binary_entropy(p: torch.Tensor) -> torch.Tensor:
+def _entropy(p: torch.Tensor, classes: bool) -> torch.Tensor:
+    """Entropy [nat] of P(stable) ``p``, or of class probabilities along the last axis (``classes``)."""
+    if classes:
+        return -torch.special.xlogy(p, p).sum(-1)
     p = p.clamp(1e-7, 1 - 1e-7)
     return -(p * torch.log(p) + (1 - p) * torch.log1p(-p))
 
 
 def entropy(member_p: torch.Tensor) -> torch.Tensor:
-    """Predictive (total) entropy ``H(mean_m p_m)`` [nat] of ``member_p (members, batch)``."""
-    return _binary_entropy(member_p.double().mean(0))
+    """Predictive (total) entropy ``H(mean_m p_m)`` [nat] of ``member_p``: ``(members, batch)`` P(stable), or
+    ``(members, batch, classes)`` class probabilities; shape ``(batch,)``."""
+    return _entropy(member_p.double().mean(0), member_p.ndim == 3)
 
 
 def mutual_information(member_p: torch.Tensor) -> torch.Tensor:
-    """Epistemic uncertainty ``H(mean_m p_m) - mean_m H(p_m)`` [nat] (BALD), ``>= 0``.
+    """Epistemic uncertainty ``H(mean_m p_m) - mean_m H(p_m)`` [nat] (BALD), ``>= 0``, of ``member_p`` as
+    :func:`entropy` takes it.
 
     Zero when all members agree, whatever their confidence; largest where confident members
     disagree -- where a new label teaches the ensemble most.
     """
-    p = member_p.double()
-    return (_binary_entropy(p.mean(0)) - _binary_entropy(p).mean(0)).clamp_min(0.0)
+    p, classes = member_p.double(), member_p.ndim == 3
+    return (_entropy(p.mean(0), classes) - _entropy(p, classes).mean(0)).clamp_min(0.0)
 
 
 # ---------------------------------------------------------------------- training
 def _loss_per_member(logits: torch.Tensor, y: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-    """Weighted mean BCE per member; ``logits, y, w`` of shape ``(members, batch)``."""
+    """Weighted mean loss per member; ``y, w`` of shape ``(members, batch)``: BCE of ``logits (members, batch)``
+    with float labels, or cross-entropy of ``logits (members, batch, classes)`` with class indices."""
+    if logits.ndim == 3:
+        ce = F.cross_entropy(logits.flatten(0, 1), y.flatten(), reduction="none").view_as(w)
+        return (ce * w).mean(1)
     return (F.binary_cross_entropy_with_logits(logits, y, reduction="none") * w).mean(1)
 
 
@@ -284,7 +311,8 @@ def train_ensemble(
     seed: int = 0,
     threads: int | None = 1,
 ) -> dict:
-    """Train all members at once with Adam on BCE-with-logits; return the history.
+    """Train all members at once with Adam on BCE-with-logits (cross-entropy with several outputs); return
+    the history.
 
     Parameters
     ----------
@@ -293,8 +321,9 @@ def train_ensemble(
         trained ensemble is a warm start).
     x : torch.Tensor, shape (n, n_in), float32
         Scaled training inputs.
-    y : torch.Tensor, shape (n,), float32
-        Labels, 1 = stable, 0 = unstable.
+    y : torch.Tensor, shape (n,)
+        Labels: float32, 1 = stable, 0 = unstable; with several outputs, int64 class indices in
+        ``0 .. n_out - 1``.
     sample_weight : torch.Tensor, shape (n,), optional
         Non-negative weights of the training points (normalised to mean 1).
     x_val, y_val : torch.Tensor, optional
@@ -326,9 +355,12 @@ def train_ensemble(
     -------
     dict
         ``train_loss`` and (with validation data) ``val_loss``: per-epoch ensemble-averaged
-        BCE [nat]; ``epochs`` run; ``best_epoch`` (per member, with validation data);
+        BCE or cross-entropy [nat]; ``epochs`` run; ``best_epoch`` (per member, with validation data);
         ``seconds`` of training.
     """
+    y = _as_targets(ensemble, y, "y")
+    if y_val is not None:
+        y_val = _as_targets(ensemble, y_val, "y_val")
     previous = torch.get_num_threads()
     if threads is not None and threads != previous:
         torch.set_num_threads(int(threads))
@@ -340,6 +372,16 @@ def train_ensemble(
     finally:
         if torch.get_num_threads() != previous:
             torch.set_num_threads(previous)
+
+
+def _as_targets(ensemble: MLPEnsemble, y: torch.Tensor, name: str) -> torch.Tensor:
+    """``y`` as the loss takes it: float32 P(stable) labels, or int64 class indices of the ensemble's outputs."""
+    if ensemble.n_out == 1:
+        return y.to(torch.float32)
+    y = y.to(torch.int64)
+    if y.numel() and not bool(((y >= 0) & (y < ensemble.n_out)).all()):
+        raise ValueError(f"{name}: class indices must lie in 0..{ensemble.n_out - 1}")
+    return y
 
 
 def _train(ensemble, x, y, sample_weight, x_val, y_val, epochs, lr, weight_decay, batch_size,
@@ -367,7 +409,7 @@ def _train(ensemble, x, y, sample_weight, x_val, y_val, epochs, lr, weight_decay
         best = torch.full((M,), math.inf)
         best_epoch = torch.full((M,), -1, dtype=torch.long)
         best_params = [p.detach().clone() for p in params]
-        y_val_m = y_val.to(torch.float32).expand(M, -1)
+        y_val_m = (y_val.to(torch.int64) if ensemble.n_out > 1 else y_val.to(torch.float32)).expand(M, -1)
         w_val = torch.ones_like(y_val_m)
     ensemble.train()
     for epoch in range(int(epochs)):

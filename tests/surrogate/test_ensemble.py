@@ -1,5 +1,7 @@
 """The stacked MLP ensemble: shapes, equivalence with plain members, training, uncertainty."""
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -131,3 +133,55 @@ def test_mutual_information_and_entropy():
     disagree = torch.tensor([[0.99], [0.01], [0.99], [0.01]])
     assert mutual_information(disagree)[0] > 0.5
     assert (mutual_information(torch.rand(5, 100)) >= 0).all()
+
+
+# ---------------------------------------------------------------------- several classes
+def _three_classes(n, seed):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.rand(n, 2, generator=g) * 2 - 1
+    y = torch.where(x.norm(dim=1) < 0.5, 2, (x[:, 0] > 0).long())
+    return x, y
+
+
+def test_several_outputs_give_class_probabilities_that_sum_to_one():
+    ens = MLPEnsemble(2, (8, 8), 3, n_out=4, seed=1)
+    x = torch.rand(50, 2)
+    assert ens(x).shape == (3, 50, 4)
+    mp = ens.member_proba(x, chunk_size=16)  # chunked and whole agree
+    assert mp.shape == (3, 50, 4)
+    torch.testing.assert_close(mp, ens.member_proba(x))
+    torch.testing.assert_close(ens.mean_proba(x, chunk_size=7), mp.mean(0))
+    torch.testing.assert_close(mp.sum(-1), torch.ones(3, 50))
+    back = MLPEnsemble.from_tensors(ens.tensors(), "relu")
+    assert back.n_out == 4
+    torch.testing.assert_close(back.mean_proba(x), ens.mean_proba(x))
+
+
+def test_cross_entropy_training_learns_three_classes():
+    x, y = _three_classes(2000, 0)
+    xv, yv = _three_classes(500, 1)
+    ens = MLPEnsemble(2, (32, 32), 3, "silu", n_out=3, seed=0)
+    hist = train_ensemble(ens, x, y, x_val=xv, y_val=yv, epochs=80, seed=0)
+    assert hist["val_loss"][-1] < hist["val_loss"][0]
+    xt, yt = _three_classes(4000, 2)
+    assert (ens.mean_proba(xt).argmax(1) == yt).float().mean() > 0.97
+
+
+def test_class_indices_outside_the_outputs_are_refused():
+    ens = MLPEnsemble(2, (4,), 2, n_out=3)
+    with pytest.raises(ValueError, match="class indices must lie in 0..2"):
+        train_ensemble(ens, torch.rand(10, 2), torch.full((10,), 3), epochs=1)
+
+
+def test_class_entropy_and_mutual_information():
+    k = 4
+    uniform = torch.full((3, 5, k), 1.0 / k)
+    torch.testing.assert_close(entropy(uniform), torch.full((5,), math.log(k), dtype=torch.float64))
+    assert float(mutual_information(uniform).abs().max()) < 1e-12  # members agree: no disagreement
+    sure = torch.eye(k)[:3].unsqueeze(1).expand(3, 5, k)  # three members, each sure of another class
+    torch.testing.assert_close(mutual_information(sure), torch.full((5,), math.log(3), dtype=torch.float64))
+    # two classes as a column pair equal the binary figures of P(stable)
+    p = torch.rand(4, 6)
+    pair = torch.stack([1 - p, p], -1)
+    torch.testing.assert_close(entropy(pair), entropy(p), atol=1e-6, rtol=0)
+    torch.testing.assert_close(mutual_information(pair), mutual_information(p), atol=1e-6, rtol=0)
