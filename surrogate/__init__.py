@@ -4,6 +4,8 @@ Imports nothing from ``solvers`` or ``sampling`` (docs/architecture.md): finding
 simulation take a labelling callable ``label_fn(z) -> bool array``.
 """
 
+from .basin_model import BasinSurrogate
+from .basin_slices import BasinSlice, basin_slice
 from .ensemble import MLPEnsemble, entropy, mutual_information, train_ensemble
 from .estimator import NotFittedError, OutOfDomainWarning, StabilitySurrogate
 from .threshold import ThresholdResult, clopper_pearson_upper, conservative_threshold
@@ -17,7 +19,8 @@ __all__ = [
     "MLPEnsemble", "entropy", "mutual_information", "train_ensemble",
     "NotFittedError", "OutOfDomainWarning", "StabilitySurrogate", "ThresholdResult", "conservative_threshold",
     "clopper_pearson_upper", "Component", "SliceReport", "find_islands", "find_islands_2d", "find_islands_through",
-    "ModelFile", "read_model_file", "SliceGrid", "hyperplane_basis", "plane_grid", "plane_grid_2d", "slice_grid", *_PLOTS,
+    "ModelFile", "read_model_file", "SliceGrid", "hyperplane_basis", "plane_grid", "plane_grid_2d", "slice_grid",
+    "BasinSurrogate", "BasinSlice", "basin_slice", *_PLOTS,
 ]
 
 

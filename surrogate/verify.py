@@ -186,7 +186,7 @@ def resolve_verifier(verify, label_fn=None):
         return None
     if verify is True:
         if label_fn is None:
-            raise ValueError("verify=True needs the label_fn given to StabilitySurrogate.load(path, label_fn=...); "
+            raise ValueError("verify=True needs the label_fn given to the model's load(path, label_fn=...); "
                              "or pass verify=<labelling callable>")
         return label_fn
     if not callable(verify):
