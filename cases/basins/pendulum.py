@@ -22,3 +22,6 @@ names, units = ["theta", "omega"], ["rad", "rad/s"]
 periodic = {0: 2 * math.pi}
 horizon, transient = 1000.0, 950.0
 known = {"FP": [0.4, 0.0], "LC": [2.7, 0.0]}
+# the basin surrogate reads each input also at 5 octaves of Fourier features: the rotating orbit's basin is
+# striped in omega (stripes about 0.25 rad/s wide), which a plain network smooths over
+surrogate = {"fourier": 5, "hidden": (48, 48, 48)}

@@ -60,17 +60,38 @@ class BasinStability(ColumnTable):
         return "\n".join(lines)
 
 
-def basin_stability(labels: AttractorLabels) -> BasinStability:
-    """The share of each attractor's basin among ``labels``' points, with binomial standard errors."""
-    counts = labels.counts()
-    n = len(labels)
+def basin_stability(labels, attractors=None) -> BasinStability:
+    """The share of each attractor's basin among labelled points, with binomial standard errors.
+
+    Parameters
+    ----------
+    labels : AttractorLabels or array_like of str
+        The solver's labels, or each point's attractor by name (``"undecided"`` where none), as a
+        basin surrogate's verified answers give them.
+    attractors : mapping of str to (str, float), optional
+        With names: each attractor's ``(kind, period [s])``, in the order of the rows (attractors
+        no point reached keep a row with count 0; names not listed follow, of kind ``"-"``).
+    """
+    if isinstance(labels, AttractorLabels):
+        counts, n = labels.counts(), len(labels)
+        kinds = {a.name: (a.kind, a.period) for a in labels.attractors}
+    else:
+        names = np.asarray(labels, dtype=object).reshape(-1)
+        kinds = {str(k): (str(v[0]), float(v[1])) for k, v in dict(attractors or {}).items()}
+        seen, first = np.unique(names.astype(str), return_index=True)
+        order = [k for k in kinds if k != "undecided"] + [str(v) for v in seen[np.argsort(first)]
+                                                           if v not in kinds and v != "undecided"]
+        counts = {k: int(np.sum(names == k)) for k in order}
+        if np.any(names == "undecided"):
+            counts["undecided"] = int(np.sum(names == "undecided"))
+        n = names.size
     if n == 0:
         raise ValueError("basin stability needs at least one labelled point")
-    kinds = {a.name: (a.kind, a.period) for a in labels.attractors}
     names = list(counts)
     p = np.array([counts[k] / n for k in names])
     columns = {"attractor": np.array(names, dtype=object),
-               "kind": np.array([kinds.get(k, ("undecided",))[0] for k in names], dtype=object),
+               "kind": np.array([kinds.get(k, ("undecided" if k == "undecided" else "-",))[0] for k in names],
+                                dtype=object),
                "period": np.array([kinds.get(k, (None, float("nan")))[1] for k in names], dtype=np.float64),
                "count": np.array([counts[k] for k in names], dtype=np.int64),
                "share": p, "standard_error": np.sqrt(p * (1 - p) / n)}

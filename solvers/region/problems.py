@@ -24,7 +24,9 @@ A file gives either ``f`` with ``lower`` and ``upper`` (and optionally ``names``
 points are drawn from where it is not the system's (it may be flat in a coordinate: pybasin's
 Lorenz box has z = 0); ``options``, more :func:`~solvers.region.attractors.attractor_labels`
 options (``resolution``, ``phases``, ``rtol`` ...); and for a study over a parameter,
-``system_at(value) -> ODESystem`` with ``parameter`` (its name) and ``values``.
+``system_at(value) -> ODESystem`` with ``parameter`` (its name) and ``values``; ``surrogate``, parameters
+of the basin surrogate that learns it (:class:`surrogate.basin_model.BasinSurrogate`, e.g. ``{"fourier": 5}``
+for a striped basin).
 """
 
 from __future__ import annotations
@@ -71,6 +73,8 @@ class BasinProblem:
         ``system_at(value) -> ODESystem`` for a study over ``parameter``.
     parameter : str or None
     values : tuple of float
+    surrogate : dict
+        Parameters of the :class:`~surrogate.basin_model.BasinSurrogate` of this problem (may be empty).
     """
 
     system: ODESystem
@@ -84,6 +88,7 @@ class BasinProblem:
     system_at: Callable | None = field(default=None, repr=False)
     parameter: str | None = None
     values: tuple = ()
+    surrogate: dict = field(default_factory=dict)
 
     def sample(self, n: int, seed: int = 0) -> np.ndarray:
         """``n`` points drawn uniformly from the sample box (seeded), shape ``(n, dim)``."""
@@ -181,6 +186,9 @@ def load_problem(path) -> BasinProblem:
     options = ns.get("options") or {}
     if not isinstance(options, Mapping):
         raise ValueError(f"{source}: options must be a dict of attractor_labels options")
+    surrogate = ns.get("surrogate") or {}
+    if not isinstance(surrogate, Mapping) or not all(isinstance(k, str) for k in surrogate):
+        raise ValueError(f"{source}: surrogate must be a dict of BasinSurrogate parameters")
     system_at = ns.get("system_at")
     values = tuple(float(v) for v in np.ravel(ns.get("values", ())))
     if system_at is not None and (not callable(system_at) or not isinstance(ns.get("parameter"), str) or not values):
@@ -188,4 +196,4 @@ def load_problem(path) -> BasinProblem:
     return BasinProblem(system=system, known=known, horizon=_number(ns, "horizon", source),
                         transient=_number(ns, "transient", source), sample_lower=lo, sample_upper=hi,
                         options=dict(options), source=source, system_at=system_at,
-                        parameter=ns.get("parameter"), values=values)
+                        parameter=ns.get("parameter"), values=values, surrogate=dict(surrogate))

@@ -271,3 +271,19 @@ def test_pendulum_attractors_equal_the_settle_labels_modulo_the_period():
                             rtol=1e-8, atol=1e-6)
     assert 0 < settled.sum() < len(z)
     assert list(lab.names) == ["FP" if s else "LC" for s in settled]
+
+
+def test_basin_stability_of_names_equals_that_of_the_labels(wells):
+    system, z = wells
+    lab = solvers.attractor_labels(system, z, horizon=40.0, transient=20.0, samples=200)
+    kinds = {a.name: (a.kind, a.period) for a in lab.attractors}
+    names = lab.names.copy()
+    names[:3] = "undecided"
+    a = solvers.basin_stability(names, kinds)
+    lab.attractor[:3] = -1
+    b = solvers.basin_stability(lab)
+    for col in a.columns:
+        assert np.array_equal(a.columns[col], b.columns[col], equal_nan=col == "period"), col
+    c = solvers.basin_stability(np.array(["x", "y", "x", "undecided"]))  # names alone: kinds unknown
+    assert list(c.columns["attractor"]) == ["x", "y", "undecided"] and list(c.columns["kind"]) == ["-", "-", "undecided"]
+    assert c.share("x") == 0.5
