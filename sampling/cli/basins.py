@@ -1,6 +1,6 @@
 """``roa basins``: which attractor each state reaches, and each basin's share, for a problem file.
 
-    roa basins PROBLEM.py [--points N] [--seed S] [--from POINTS.npy|POINTS.csv] [--study]
+    roa basins PROBLEM.py [--points N] [--seed S] [--from POINTS.npy|POINTS.csv] [--study | --learn BUDGET]
                [--executor SPEC] --out DIR
 
 ``PROBLEM.py`` defines the system, its templates and horizon (:func:`solvers.load_problem`; the
@@ -8,7 +8,11 @@ shipped ones are ``cases/basins/*.py``).  Writes ``basins.csv`` (each attractor'
 and standard error), ``attractors.csv`` (each attractor's kind, period and a state on it),
 ``labels.csv`` (each point and its attractor), ``basins.png`` and ``basins.json`` (the settings and
 the figures); with ``--study``, the file's ``system_at``, ``parameter`` and ``values``:
-``study.csv`` and ``study.png``, the shares over the parameter.  All tables read with
+``study.csv`` and ``study.png``, the shares over the parameter.  With ``--learn BUDGET``, a basin
+surrogate is trained by active learning on ``BUDGET`` labels (:func:`sampling.basin_learning.learn_basins`)
+and answers for the points, the solver where it is unsure: ``model.pt``, ``learning.json`` (its
+rounds and test scores), ``slice.png`` (its basins on the plane of the first two coordinates the
+points vary in), and ``basins.csv`` / ``labels.csv`` from its verified answers.  All tables read with
 ``pandas.read_csv``.
 """
 
@@ -44,6 +48,11 @@ def run(args) -> int:
                            f"{problem.system.dim}")
     if args.study and problem.system_at is None:
         raise CLIError(f"--study: {args.problem} defines no system_at, parameter and values")
+    if args.learn is not None:
+        if args.study:
+            raise CLIError("--learn and --study: choose one")
+        positive_int("--learn", args.learn)
+        return _learn(args, problem, z, out)
     t0 = time.perf_counter()
     with open_executor(executor_spec(args)) as ex:
         labels = problem.labels(z, executor=ex)
@@ -72,6 +81,51 @@ def run(args) -> int:
     return 0
 
 
+def _learn(args, problem, z, out) -> int:
+    """``--learn``: train a basin surrogate, answer for ``z`` with it (verified), write its files."""
+    import numpy as np
+
+    from solvers import basin_stability
+    from solvers.ode.tables import Table
+    from surrogate.basin_slices import basin_slice, plot_basin_slice
+
+    from ..basin_learning import learn_basins
+    from ..executors import open_executor
+
+    t0 = time.perf_counter()
+    with open_executor(executor_spec(args)) as ex:
+        try:
+            learning = learn_basins(problem, budget=args.learn, seed=args.seed, executor=ex, progress=print)
+        except ValueError as exc:
+            raise CLIError(f"--learn: {exc}") from None
+        model = learning.model
+        ans = model.answer(z, verify=learning.labeller, out_of_domain="ignore")
+    seconds = time.perf_counter() - t0
+    model.save(out / "model.pt")
+    table = basin_stability(ans.label, learning.labeller.attractors)
+    table.to_csv(out / "basins.csv")
+    cols = {n: z[:, i] for i, n in enumerate(problem.system.names)}
+    cols.update(attractor=ans.label, top_probability=ans.proba.max(1), verified=ans.verified)
+    Table(cols, {n: u for n, u in zip(problem.system.names, problem.system.units) if u != "-"}).to_csv(
+        out / "labels.csv")
+    vary = [i for i in range(z.shape[1]) if problem.sample_upper[i] > problem.sample_lower[i]] + [0, 1]
+    centre = (problem.sample_lower + problem.sample_upper) / 2
+    sl = basin_slice(model, centre, vary[0], vary[1] if vary[1] != vary[0] else vary[2])
+    plot_basin_slice(sl, title=f"{problem.system.name}: surrogate of {len(model.classes_)} attractors, "
+                               f"{len(learning.z)} labels").savefig(out / "slice.png", dpi=110)
+    summary = {"problem": str(args.problem), "system": problem.system.name, "points": len(z), "seed": args.seed,
+               "seconds": round(seconds, 2), **learning.summary(),
+               "answers": {"sent_to_solver": float(ans.verified.mean()), "shares": ans.shares()}}
+    (out / "learning.json").write_text(json.dumps(summary, indent=2, default=float))
+    print(table)
+    t = learning.test
+    print(f"test: accuracy {t['accuracy']:.4f}, verified {t['verified_accuracy']:.4f} with {t['sent']:.1%} sent; "
+          f"{len(z)} points answered ({np.mean(ans.verified):.1%} by the solver) in {seconds:.1f} s in all")
+    print("wrote " + ", ".join(str(out / w) for w in ("model.pt", "learning.json", "slice.png", "basins.csv",
+                                                      "labels.csv")))
+    return 0
+
+
 def add_parser(subparsers):
     """Register ``basins`` on the ``roa`` sub-command set."""
     b = subparsers.add_parser("basins", help="which attractor each state reaches; basin stability of a problem file")
@@ -80,6 +134,8 @@ def add_parser(subparsers):
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--from", dest="from_points", default=None, help="label these points instead (.npy or .csv)")
     b.add_argument("--study", action="store_true", help="basin stability at each of the file's parameter values")
+    b.add_argument("--learn", type=int, default=None, metavar="BUDGET",
+                   help="train a basin surrogate on BUDGET labels by active learning; it answers for the points")
     add_executor_option(b)
     b.add_argument("--out", required=True)
     b.set_defaults(func=run)

@@ -101,3 +101,36 @@ def test_roa_basins_on_a_process_pool_gives_the_same_labels(problem, tmp_path):
         assert rc == 0, err
         outs.append([r["attractor"] for r in _rows(out / "labels.csv")])
     assert outs[0] == outs[1]
+
+
+def test_roa_basins_learn_trains_a_surrogate_that_answers_for_the_points(problem, tmp_path):
+    import json
+
+    from surrogate.basin_model import BasinSurrogate
+
+    out = tmp_path / "learned"
+    rc, stdout, err = run_main(["basins", problem, "--learn", 80, "--points", 300, "--seed", 2, "--out", out])
+    assert rc == 0, err
+    for name in ("model.pt", "learning.json", "slice.png", "basins.csv", "labels.csv"):
+        assert (out / name).is_file(), name
+    labels = _rows(out / "labels.csv")
+    x = np.array([float(r["x"]) for r in labels])
+    assert len(labels) == 300 and [r["attractor"] for r in labels] == ["right" if v > 0 else "left" for v in x]
+    verified = np.array([r["verified"] == "True" for r in labels])
+    top = np.array([float(r["top_probability"]) for r in labels])
+    summary = json.loads((out / "learning.json").read_text())
+    assert np.array_equal(verified, top < summary["verify_confidence"])
+    assert summary["labels_used"] == 80 and summary["classes"] == ["left", "right"]
+    assert summary["test"]["verified_accuracy"] == 1.0
+    basins = {r["attractor"]: float(r["share"]) for r in _rows(out / "basins.csv")}
+    assert basins["left"] == pytest.approx((x < 0).mean())
+    model = BasinSurrogate.load(out / "model.pt")
+    assert model.classes_ == ("left", "right")
+    assert "test: accuracy" in stdout
+
+
+def test_roa_basins_learn_and_study_are_one_or_the_other(tmp_path):
+    p = tmp_path / "study.py"
+    p.write_text(STUDY)
+    rc, _, err = run_main(["basins", p, "--learn", 50, "--study", "--out", tmp_path / "o"])
+    assert_one_line_error(rc, err, "--learn and --study: choose one")

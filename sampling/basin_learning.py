@@ -1,0 +1,236 @@
+"""Active learning of basins: a surrogate of several classes, taught where it is unsure.
+
+:func:`learn_basins` trains a :class:`~surrogate.basin_model.BasinSurrogate` for a basin problem
+(:func:`solvers.load_problem`) from labels made by simulation (:func:`solvers.attractor_labels`):
+
+1. a validation set and a test set, each drawn uniformly from the problem's sample box and
+   labelled once (fresh draws: they share no point with the training labels);
+2. ``initial`` uniform points, labelled, and a first fit;
+3. rounds: a fresh pool of uniform candidates, scored by the ensemble's entropy (highest where the
+   classes meet), of which ``batch`` are picked spread out (:func:`sampling.acquisition.select_diverse`),
+   labelled and added; the ensemble is refitted (warm, unless a new attractor appeared), until
+   ``budget`` training labels are spent;
+4. the verification confidence is calibrated on the validation set, and the test set scores the
+   model: accuracy, and verified answers (right, and the share sent to the solver).
+
+Names stay the same from batch to batch (:class:`BasinLabeller`): an attractor found among the runs
+of one batch becomes a template for the next (the first initial point that reached it), so that
+every later batch names it alike.  Undecided runs (a numerical end) are no class: left out of
+training and of the scores, and counted.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from solvers.region.attractors import TemplateWarning
+from surrogate.basin_model import BasinSurrogate
+
+from .acquisition import select_diverse
+
+__all__ = ["BasinLabeller", "BasinLearning", "learn_basins", "UNDECIDED"]
+
+#: The label of a run that ended for a numerical reason.
+UNDECIDED = "undecided"
+
+
+class BasinLabeller:
+    """Attractor names of points, the same names in every call: ``labeller(z) -> ndarray of str``.
+
+    Parameters
+    ----------
+    problem : BasinProblem
+        The system, its templates and settings.
+    executor : optional
+        Runs the integration batches (:mod:`sampling.executors`).
+
+    Attributes
+    ----------
+    known : dict of str to ndarray
+        The templates: the problem's, then one per attractor found so far.
+    classes : list of str
+        Every attractor named so far, in order of appearance (the problem's templates first).
+    attractors : dict of str to (str, float)
+        Each named attractor's kind and period [s] (:class:`solvers.region.kinds.Attractor`).
+    calls, runs, seconds : int, int, float
+        Calls made, points labelled, time spent [s].
+    """
+
+    def __init__(self, problem, executor=None) -> None:
+        self.problem, self.executor = problem, executor
+        self.known = dict(problem.known)
+        self.classes: list[str] = []
+        self.attractors: dict[str, tuple[str, float]] = {}
+        self.calls, self.runs, self.seconds = 0, 0, 0.0
+
+    def __call__(self, z) -> np.ndarray:
+        t0 = time.perf_counter()
+        z = np.atleast_2d(np.asarray(z, dtype=np.float64))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TemplateWarning)  # a found attractor's template may reach a listed one
+            lab = self.problem.labels(z, known=self.known, executor=self.executor)
+        names = []
+        for k, a in enumerate(lab.attractors):
+            name = a.name
+            if a.found:  # name it for good and make its first run a template of the calls to come
+                name = self._fresh()
+                self.known[name] = z[int(np.flatnonzero(lab.attractor == k)[0])]
+            names.append(name)
+            if (lab.attractor == k).any() and name not in self.classes:
+                self.classes.append(name)
+                self.attractors[name] = (a.kind, float(a.period))
+        out = np.asarray([names[i] if i >= 0 else UNDECIDED for i in lab.attractor], dtype=object)
+        self.calls, self.runs = self.calls + 1, self.runs + len(z)
+        self.seconds += time.perf_counter() - t0
+        return out
+
+    def _fresh(self) -> str:
+        k = 1
+        while f"attractor {k}" in self.known or f"attractor {k}" in self.classes:
+            k += 1
+        return f"attractor {k}"
+
+
+@dataclass
+class BasinLearning:
+    """What :func:`learn_basins` made.
+
+    Attributes
+    ----------
+    model : BasinSurrogate
+        Fitted and calibrated.
+    z, labels : ndarray
+        The training points and their labels (undecided ones included, as labelled).
+    rounds : list of dict
+        Per round: labels used, validation accuracy, labelling and training seconds.
+    test : dict
+        The model on the test set: ``accuracy``, ``verified_accuracy``, ``sent`` (share verified),
+        ``n`` and ``undecided``.
+    labeller : BasinLabeller
+    seconds : float
+    """
+
+    model: BasinSurrogate
+    z: np.ndarray = field(repr=False)
+    labels: np.ndarray = field(repr=False)
+    rounds: list
+    test: dict
+    labeller: BasinLabeller = field(repr=False)
+    seconds: float = 0.0
+
+    def summary(self) -> dict:
+        """JSON-able figures: classes, labels used, rounds, test scores, verification confidence."""
+        return {"classes": list(self.model.classes_), "labels_used": int(len(self.z)),
+                "solver_runs": int(self.labeller.runs), "rounds": self.rounds, "test": self.test,
+                "verify_confidence": self.model.verify_confidence_, "seconds": round(self.seconds, 2)}
+
+
+def learn_basins(problem, *, budget: int = 2000, initial: int | None = None, batch: int | None = None,
+                 pool: int = 20, validation: int = 1000, test: int = 1000, max_error: float = 0.0005,
+                 seed: int = 0, executor=None, model_params: dict | None = None,
+                 progress=None) -> BasinLearning:
+    """Train a basin surrogate for ``problem`` by active learning (module docstring).
+
+    Parameters
+    ----------
+    problem : BasinProblem
+    budget : int
+        Training labels in all, ``>= 20``.
+    initial : int, optional
+        Uniform labels of the first fit (default a quarter of the budget, at least 10).
+    batch : int, optional
+        Labels per round (default an eighth of the rest, at least 1).
+    pool : int
+        Candidates per label of a round.
+    validation, test : int
+        Sizes of the validation set (early stopping, calibration) and of the test set.
+    max_error : float
+        Verified answers' allowed error share on the validation set (:func:`surrogate.basin_model.class_confidence`).
+    seed : int
+        Seeds every draw and the model.
+    executor : optional
+        Runs the labelling batches.
+    model_params : dict, optional
+        :class:`BasinSurrogate` parameters on top of the problem's own ``surrogate`` ones.
+    progress : callable, optional
+        ``progress(message)`` after each round.
+
+    Returns
+    -------
+    BasinLearning
+    """
+    for name, v, least in (("budget", budget, 20), ("pool", pool, 1), ("validation", validation, 10),
+                           ("test", test, 1)):
+        if isinstance(v, bool) or int(v) != v or v < least:
+            raise ValueError(f"{name} must be a whole number >= {least}, got {v!r}")
+    initial = max(int(budget) // 4, 10) if initial is None else int(initial)
+    if not 2 <= initial <= budget:
+        raise ValueError(f"initial must lie in 2..budget = {budget}, got {initial}")
+    batch = max((int(budget) - initial) // 8, 1) if batch is None else int(batch)
+    if batch < 1:
+        raise ValueError(f"batch must be a positive whole number, got {batch}")
+    t0 = time.perf_counter()
+    labeller = BasinLabeller(problem, executor)
+    ss = np.random.SeedSequence(int(seed))
+    draws = [int(s.generate_state(1)[0]) for s in ss.spawn(3)]
+    z_val, z_test = problem.sample(int(validation), draws[0]), problem.sample(int(test), draws[1])
+    z = problem.sample(initial, draws[2])
+    y_all = labeller(np.vstack([z, z_val, z_test]))
+    y, y_val, y_test = np.split(y_all, [initial, initial + int(validation)])
+    params = {**getattr(problem, "surrogate", {}), **(model_params or {}), "seed": int(seed)}
+    model = BasinSurrogate(problem.system, **params)
+    rng = np.random.default_rng([int(seed), 7])
+    rounds = []
+    classes = None
+    scale = problem.system.upper - problem.system.lower
+    dim_varied = max(int(np.sum(problem.sample_upper > problem.sample_lower)), 1)
+    while True:
+        t_fit = time.perf_counter()
+        warm = classes == tuple(labeller.classes)
+        classes = tuple(labeller.classes)
+        model.set_params(classes=classes)
+        ok, ok_val = y != UNDECIDED, y_val != UNDECIDED
+        model.fit(z[ok], y[ok].astype(str), warm_start=warm, z_val=z_val[ok_val], y_val=y_val[ok_val].astype(str))
+        rec = {"labels": int(len(z)), "classes": len(classes), "warm": bool(warm),
+               "val_accuracy": model.metadata_["training"]["val_accuracy"],
+               "train_seconds": round(time.perf_counter() - t_fit, 3)}
+        rounds.append(rec)
+        if progress is not None:
+            progress(f"round {len(rounds)}: {len(z)} labels, {len(classes)} classes, "
+                     f"validation accuracy {rec['val_accuracy']:.4f}")
+        k = min(batch, int(budget) - len(z))
+        if k <= 0:
+            break
+        cand = problem.sample(int(pool) * k, int(rng.integers(2**31)))
+        score = model.uncertainty(cand, kind="entropy", out_of_domain="ignore")
+        top = np.argsort(-score)[: 10 * k]
+        scaled = (cand[top] - problem.system.lower) / scale * 2 - 1
+        avoid = (z - problem.system.lower) / scale * 2 - 1
+        radius = 0.5 / k ** (1.0 / max(dim_varied - 1, 1))
+        pick = cand[top[select_diverse(scaled, score[top], k, radius, avoid=avoid)]]
+        t_lab = time.perf_counter()
+        y = np.concatenate([y, labeller(pick)])
+        z = np.vstack([z, pick])
+        rec["label_seconds"] = round(time.perf_counter() - t_lab, 3)
+    ok_val = y_val != UNDECIDED
+    model.calibrate_verification(z_val[ok_val], y_val[ok_val].astype(str), max_error=max_error)
+    scores = _test_scores(model, z_test, y_test, labeller)
+    model.metadata_["test"] = scores
+    return BasinLearning(model=model, z=z, labels=y, rounds=rounds, test=scores, labeller=labeller,
+                         seconds=time.perf_counter() - t0)
+
+
+def _test_scores(model: BasinSurrogate, z: np.ndarray, y: np.ndarray, labeller: BasinLabeller) -> dict:
+    """Accuracy and verified answers of ``model`` on labelled test points (the undecided left out)."""
+    ok = np.isin(y, model.classes_)
+    z, y = z[ok], y[ok].astype(str)
+    plain = model.predict(z, out_of_domain="ignore")
+    runs = labeller.runs
+    ans = model.answer(z, verify=labeller, out_of_domain="ignore")
+    return {"n": int(ok.sum()), "undecided": int((~ok).sum()), "accuracy": float(np.mean(plain == y)),
+            "verified_accuracy": float(np.mean(ans.label == y)), "sent": float(ans.verified.mean()),
+            "solver_runs": int(labeller.runs - runs)}
