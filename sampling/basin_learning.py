@@ -47,6 +47,9 @@ class BasinLabeller:
         The system, its templates and settings.
     executor : optional
         Runs the integration batches (:mod:`sampling.executors`).
+    known : mapping of str to array_like, optional
+        More templates, after the problem's: those a trained model records
+        (``model.metadata_["templates"]``), so that a new labeller names its attractors alike.
 
     Attributes
     ----------
@@ -60,9 +63,9 @@ class BasinLabeller:
         Calls made, points labelled, time spent [s].
     """
 
-    def __init__(self, problem, executor=None) -> None:
+    def __init__(self, problem, executor=None, known=None) -> None:
         self.problem, self.executor = problem, executor
-        self.known = dict(problem.known)
+        self.known = {**problem.known, **{str(k): np.asarray(v, dtype=np.float64) for k, v in (known or {}).items()}}
         self.classes: list[str] = []
         self.attractors: dict[str, tuple[str, float]] = {}
         self.calls, self.runs, self.seconds = 0, 0, 0.0
@@ -219,7 +222,8 @@ def learn_basins(problem, *, budget: int = 2000, initial: int | None = None, bat
     ok_val = y_val != UNDECIDED
     model.calibrate_verification(z_val[ok_val], y_val[ok_val].astype(str), max_error=max_error)
     scores = _test_scores(model, z_test, y_test, labeller)
-    model.metadata_["test"] = scores
+    model.metadata_.update(test=scores, templates={k: [float(x) for x in v] for k, v in labeller.known.items()},
+                           attractors={k: list(v) for k, v in labeller.attractors.items()})
     return BasinLearning(model=model, z=z, labels=y, rounds=rounds, test=scores, labeller=labeller,
                          seconds=time.perf_counter() - t0)
 

@@ -25,7 +25,7 @@ from .ensemble import MLPEnsemble
 from .files import atomic_write
 from .model_file import SystemMismatch, checksum, package_version
 
-__all__ = ["save_basin_model", "load_basin_model", "BASIN_FORMAT"]
+__all__ = ["save_basin_model", "load_basin_model", "is_basin_file", "BASIN_FORMAT"]
 
 #: The header of a basin model file.
 BASIN_FORMAT = "wpp-roa-basin-surrogate"
@@ -68,6 +68,17 @@ def save_basin_model(est, path: str | os.PathLike) -> Path:
     data = buf.getvalue()
     atomic_write(path, lambda fh: fh.write(data), make_parents=False)
     return path
+
+
+def is_basin_file(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a file with a basin model's header (its contents unchecked)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            blob = torch.load(Path(path), map_location="cpu", weights_only=True)
+    except Exception:
+        return False
+    return isinstance(blob, dict) and blob.get("format") == BASIN_FORMAT
 
 
 def load_basin_model(cls, path: str | os.PathLike, system=None, out_of_domain: str = "warn"):

@@ -1,7 +1,7 @@
 """``roa basins``: which attractor each state reaches, and each basin's share, for a problem file.
 
-    roa basins PROBLEM.py [--points N] [--seed S] [--from POINTS.npy|POINTS.csv] [--study | --learn BUDGET]
-               [--executor SPEC] --out DIR
+    roa basins PROBLEM.py [--points N] [--seed S] [--from POINTS.npy|POINTS.csv]
+               [--study | --learn BUDGET | --model MODEL.pt] [--executor SPEC] --out DIR
 
 ``PROBLEM.py`` defines the system, its templates and horizon (:func:`solvers.load_problem`; the
 shipped ones are ``cases/basins/*.py``).  Writes ``basins.csv`` (each attractor's basin stability
@@ -12,8 +12,10 @@ the figures); with ``--study``, the file's ``system_at``, ``parameter`` and ``va
 surrogate is trained by active learning on ``BUDGET`` labels (:func:`sampling.basin_learning.learn_basins`)
 and answers for the points, the solver where it is unsure: ``model.pt``, ``learning.json`` (its
 rounds and test scores), ``slice.png`` (its basins on the plane of the first two coordinates the
-points vary in), and ``basins.csv`` / ``labels.csv`` from its verified answers.  All tables read with
-``pandas.read_csv``.
+points vary in), and ``basins.csv`` / ``labels.csv`` from its verified answers.  With ``--model``, a
+surrogate trained so answers (the solver where it is unsure, its attractors named by the templates
+the model records): ``answers.json``, ``slice.png``, ``basins.csv`` and ``labels.csv``.  All tables
+read with ``pandas.read_csv``.
 """
 
 from __future__ import annotations
@@ -48,11 +50,14 @@ def run(args) -> int:
                            f"{problem.system.dim}")
     if args.study and problem.system_at is None:
         raise CLIError(f"--study: {args.problem} defines no system_at, parameter and values")
-    if args.learn is not None:
-        if args.study:
-            raise CLIError("--learn and --study: choose one")
-        positive_int("--learn", args.learn)
-        return _learn(args, problem, z, out)
+    chosen = [o for o, v in (("--study", args.study), ("--learn", args.learn is not None),
+                                ("--model", args.model is not None)) if v]
+    if len(chosen) > 1:
+        raise CLIError(f"{' and '.join(chosen)}: choose one")
+    if args.learn is not None or args.model is not None:
+        if args.learn is not None:
+            positive_int("--learn", args.learn)
+        return _surrogate(args, problem, z, out)
     t0 = time.perf_counter()
     with open_executor(executor_spec(args)) as ex:
         labels = problem.labels(z, executor=ex)
@@ -81,28 +86,40 @@ def run(args) -> int:
     return 0
 
 
-def _learn(args, problem, z, out) -> int:
-    """``--learn``: train a basin surrogate, answer for ``z`` with it (verified), write its files."""
+def _surrogate(args, problem, z, out) -> int:
+    """``--learn`` (train a basin surrogate) or ``--model`` (load one): its verified answers for ``z``, written."""
     import numpy as np
 
     from solvers import basin_stability
     from solvers.ode.tables import Table
+    from surrogate.basin_model import BasinSurrogate
     from surrogate.basin_slices import basin_slice, plot_basin_slice
+    from surrogate.model_file import SystemMismatch
 
-    from ..basin_learning import learn_basins
+    from ..basin_learning import BasinLabeller, learn_basins
     from ..executors import open_executor
 
     t0 = time.perf_counter()
+    learning = None
     with open_executor(executor_spec(args)) as ex:
-        try:
-            learning = learn_basins(problem, budget=args.learn, seed=args.seed, executor=ex, progress=print)
-        except ValueError as exc:
-            raise CLIError(f"--learn: {exc}") from None
-        model = learning.model
-        ans = model.answer(z, verify=learning.labeller, out_of_domain="ignore")
+        if args.learn is not None:
+            try:
+                learning = learn_basins(problem, budget=args.learn, seed=args.seed, executor=ex, progress=print)
+            except ValueError as exc:
+                raise CLIError(f"--learn: {exc}") from None
+            model, labeller = learning.model, learning.labeller
+        else:
+            try:
+                model = BasinSurrogate.load(args.model, problem.system)
+            except SystemMismatch as exc:
+                raise CLIError(f"--model: {exc}") from None
+            except (OSError, ValueError) as exc:
+                raise CLIError(f"--model {args.model}: {exc}") from None
+            labeller = BasinLabeller(problem, ex, known=model.metadata_.get("templates"))
+        ans = model.answer(z, verify=labeller, out_of_domain="ignore")
     seconds = time.perf_counter() - t0
-    model.save(out / "model.pt")
-    table = basin_stability(ans.label, learning.labeller.attractors)
+    kinds = {**model.metadata_.get("attractors", {}), **labeller.attractors}
+    table = basin_stability(ans.label, kinds)
     table.to_csv(out / "basins.csv")
     cols = {n: z[:, i] for i, n in enumerate(problem.system.names)}
     cols.update(attractor=ans.label, top_probability=ans.proba.max(1), verified=ans.verified)
@@ -111,18 +128,23 @@ def _learn(args, problem, z, out) -> int:
     vary = [i for i in range(z.shape[1]) if problem.sample_upper[i] > problem.sample_lower[i]] + [0, 1]
     centre = (problem.sample_lower + problem.sample_upper) / 2
     sl = basin_slice(model, centre, vary[0], vary[1] if vary[1] != vary[0] else vary[2])
+    n_labels = model.metadata_["training"]["n_train"]
     plot_basin_slice(sl, title=f"{problem.system.name}: surrogate of {len(model.classes_)} attractors, "
-                               f"{len(learning.z)} labels").savefig(out / "slice.png", dpi=110)
+                               f"{n_labels} labels").savefig(out / "slice.png", dpi=110)
     summary = {"problem": str(args.problem), "system": problem.system.name, "points": len(z), "seed": args.seed,
-               "seconds": round(seconds, 2), **learning.summary(),
+               "seconds": round(seconds, 2), **(learning.summary() if learning else {"model": str(args.model)}),
                "answers": {"sent_to_solver": float(ans.verified.mean()), "shares": ans.shares()}}
-    (out / "learning.json").write_text(json.dumps(summary, indent=2, default=float))
+    written = ["learning.json" if learning else "answers.json", "slice.png", "basins.csv", "labels.csv"]
+    (out / written[0]).write_text(json.dumps(summary, indent=2, default=float))
+    if learning:
+        model.save(out / "model.pt")
+        written.insert(0, "model.pt")
     print(table)
-    t = learning.test
-    print(f"test: accuracy {t['accuracy']:.4f}, verified {t['verified_accuracy']:.4f} with {t['sent']:.1%} sent; "
-          f"{len(z)} points answered ({np.mean(ans.verified):.1%} by the solver) in {seconds:.1f} s in all")
-    print("wrote " + ", ".join(str(out / w) for w in ("model.pt", "learning.json", "slice.png", "basins.csv",
-                                                      "labels.csv")))
+    if learning:
+        t = learning.test
+        print(f"test: accuracy {t['accuracy']:.4f}, verified {t['verified_accuracy']:.4f} with {t['sent']:.1%} sent")
+    print(f"{len(z)} points answered ({np.mean(ans.verified):.1%} by the solver) in {seconds:.1f} s in all")
+    print("wrote " + ", ".join(str(out / w) for w in written))
     return 0
 
 
@@ -136,6 +158,7 @@ def add_parser(subparsers):
     b.add_argument("--study", action="store_true", help="basin stability at each of the file's parameter values")
     b.add_argument("--learn", type=int, default=None, metavar="BUDGET",
                    help="train a basin surrogate on BUDGET labels by active learning; it answers for the points")
+    b.add_argument("--model", default=None, help="a basin surrogate (model.pt of --learn) answers for the points")
     add_executor_option(b)
     b.add_argument("--out", required=True)
     b.set_defaults(func=run)

@@ -120,7 +120,15 @@ def run(args) -> int:
         except ValueError:
             raise CLIError(f"--margin takes one or two numbers >= 0 (below and above the threshold), "
                            f"got {' '.join(map(str, args.margin))}") from None
-    file = read_model_file(mp)  # read once: its metadata say which system it needs
+    try:
+        file = read_model_file(mp)  # read once: its metadata say which system it needs
+    except ValueError:
+        from surrogate.basin_file import is_basin_file
+
+        if is_basin_file(mp):
+            raise CLIError(f"model {args.model!r} is a basin surrogate (several attractors): answer with "
+                           f"roa basins PROBLEM.py --model {args.model} --from {args.points}") from None
+        raise
     if args.verify:
         model = load_with_labeller(file, args.case)
         if args.margin is None and model.verify_margin_ is None:

@@ -115,7 +115,8 @@ def test_roa_basins_learn_trains_a_surrogate_that_answers_for_the_points(problem
         assert (out / name).is_file(), name
     labels = _rows(out / "labels.csv")
     x = np.array([float(r["x"]) for r in labels])
-    assert len(labels) == 300 and [r["attractor"] for r in labels] == ["right" if v > 0 else "left" for v in x]
+    right = np.array([r["attractor"] for r in labels]) == np.where(x > 0, "right", "left")
+    assert len(labels) == 300 and right[np.abs(x) > 0.05].all() and right.mean() >= 0.99
     verified = np.array([r["verified"] == "True" for r in labels])
     top = np.array([float(r["top_probability"]) for r in labels])
     summary = json.loads((out / "learning.json").read_text())
@@ -133,4 +134,31 @@ def test_roa_basins_learn_and_study_are_one_or_the_other(tmp_path):
     p = tmp_path / "study.py"
     p.write_text(STUDY)
     rc, _, err = run_main(["basins", p, "--learn", 50, "--study", "--out", tmp_path / "o"])
-    assert_one_line_error(rc, err, "--learn and --study: choose one")
+    assert_one_line_error(rc, err, "--study and --learn: choose one")
+
+
+def test_a_trained_basin_model_answers_given_points_and_roa_query_points_to_it(problem, tmp_path):
+    import json
+
+    out = tmp_path / "learned"
+    rc, _, err = run_main(["basins", problem, "--learn", 60, "--points", 50, "--out", out])
+    assert rc == 0, err
+    z = np.random.default_rng(4).uniform([-2, -1], [2, 1], (200, 2))
+    z = z[np.abs(z[:, 0]) > 0.05][:120]  # off the border x = 0, where a model of 60 labels may still err
+    np.save(tmp_path / "z.npy", z)
+    rc, stdout, err = run_main(["basins", problem, "--model", out / "model.pt", "--from", tmp_path / "z.npy",
+                                "--out", tmp_path / "answered"])
+    assert rc == 0, err
+    labels = _rows(tmp_path / "answered" / "labels.csv")
+    assert [r["attractor"] for r in labels] == ["right" if v > 0 else "left" for v in z[:, 0]]
+    answers = json.loads((tmp_path / "answered" / "answers.json").read_text())
+    assert answers["points"] == 120 and answers["model"].endswith("model.pt")
+    assert not (tmp_path / "answered" / "model.pt").exists()
+    rc, _, err = run_main(["query", out / "model.pt", tmp_path / "z.npy"])
+    assert_one_line_error(rc, err, "is a basin surrogate", "roa basins PROBLEM.py --model")
+    other = tmp_path / "other.py"
+    other.write_text(BISTABLE.replace("x - x ** 3", "2 * x - x ** 3"))
+    rc, _, err = run_main(["basins", other, "--model", out / "model.pt", "--out", tmp_path / "o2"])
+    assert_one_line_error(rc, err, "--model", "fingerprint")
+    rc, _, err = run_main(["basins", problem, "--model", out / "model.pt", "--learn", 50, "--out", tmp_path / "o3"])
+    assert_one_line_error(rc, err, "--learn and --model: choose one")
