@@ -9,9 +9,20 @@ import torch
 __all__ = ["StepController", "error_norm", "initial_step"]
 
 
-def error_norm(err: torch.Tensor, x0: torch.Tensor, x1: torch.Tensor, rtol: float, atol: float) -> torch.Tensor:
-    """RMS of the local error scaled by ``atol + rtol * max(|x0|, |x1|)``, per sample, shape (batch,)."""
+def error_norm(err, x0: torch.Tensor, x1: torch.Tensor, rtol: float, atol: float) -> torch.Tensor:
+    """RMS of the local error scaled by ``atol + rtol * max(|x0|, |x1|)``, per sample, shape (batch,).
+
+    ``err`` may be DOP853's pair ``(err5, err3)`` of fifth- and third-order estimates: then, as in
+    Hairer's code, ``e5 / sqrt(n (e5 + 0.01 e3))`` with ``e5``, ``e3`` the sums of the squared scaled
+    estimates (``|h|`` is in them), which behaves like the fifth-order error where the two agree and
+    keeps the controller from trusting a fifth-order estimate that vanishes by accident.
+    """
     scale = torch.maximum(x0.abs(), x1.abs()).mul_(rtol).add_(atol)
+    if isinstance(err, tuple):
+        e5 = (err[0] / scale).square_().sum(dim=1)
+        e3 = (err[1] / scale).square_().sum(dim=1)
+        denom = (e5 + 0.01 * e3).mul_(x0.shape[1])
+        return torch.where(denom > 0, e5 / denom.sqrt().clamp_min(1e-300), torch.zeros_like(e5))
     return (err / scale).square_().mean(dim=1).sqrt_()
 
 

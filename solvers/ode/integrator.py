@@ -273,8 +273,9 @@ def integrate(
         Initial points in analysis coordinates.
     t0, t1 : float or array_like (batch,)
         Start and final times [s]; per sample allowed, but all samples run in the same direction.
-    method : {"dopri5", "tsit5", "rk4"}
-        Embedded 5(4) pairs with error control, or classical fixed-step RK4.
+    method : {"dopri5", "tsit5", "dop853", "rk4"}
+        Embedded 5(4) pairs with error control, Hairer's 8(5,3) pair (fewer steps at tight
+        tolerances; no compiled engine: it steps eagerly), or classical fixed-step RK4.
     rtol, atol : float
         Tolerances on the integration state (required for the adaptive methods).
     dt : float
@@ -487,8 +488,9 @@ class _EagerStep:
         else:
             x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage), w.tau, w.x, h_try, w.k1)
             if tab.adaptive:
-                nd = err.shape[1] - self.system.n_parameters
-                en = error_norm(err[:, :nd], w.x[:, :nd], x_new[:, :nd], ctrl.rtol, ctrl.atol)
+                nd = w.x.shape[1] - self.system.n_parameters
+                err = tuple(e[:, :nd] for e in err) if isinstance(err, tuple) else err[:, :nd]
+                en = error_norm(err, w.x[:, :nd], x_new[:, :nd], ctrl.rtol, ctrl.atol)
         if tab.adaptive:
             accept, h_next, w.eprev, nonfinite = control(ctrl, w.h, h_try, lands, en, w.eprev, self.h_cap)
         else:

@@ -182,8 +182,8 @@ class CompiledStep:
     """
 
     def __init__(self, rhs: RowsPlantRHS, tab: Tableau) -> None:
-        if not (tab.adaptive and tab.fsal):
-            raise ValueError(f"the compiled step needs an embedded FSAL pair, got {tab.name}")
+        if not (tab.adaptive and tab.fsal) or tab.b_err3 is not None:
+            raise ValueError(f"the compiled step needs an embedded FSAL pair of one error estimate, got {tab.name}")
         self.tab = tab
         self._fn = torch.compile(_step_rows(rhs, tab), dynamic=True)  # compiles on the first call
         self._propose, self._settle = (torch.compile(f, dynamic=True) for f in _loop_body(rhs, tab))

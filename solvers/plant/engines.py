@@ -35,7 +35,7 @@ class _Compiled(FusedPlantRHS):
 
     def rk_kernel(self, tab):
         """The compiled step of ``tab`` (built once per tableau), or None where there is none."""
-        if self.K != 1 or self.ramps or not (tab.adaptive and tab.fsal):
+        if self.K != 1 or self.ramps or not (tab.adaptive and tab.fsal) or tab.b_err3 is not None:
             return None
         if tab.name not in self._kernels:
             self._kernels[tab.name] = CompiledStep(RowsPlantRHS(self), tab)

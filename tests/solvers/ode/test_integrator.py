@@ -703,3 +703,39 @@ def test_tolerance_is_met():
         err = np.abs(sol.z.numpy() - ref).max()
         assert err < 20 * rtol, (rtol, err)
         assert int(sol.n_rejected.sum()) < int(sol.n_steps.sum())
+
+
+# ----------------------------------------------------------------------------- DOP853
+def test_dop853_error_norm_is_hairers():
+    """The pair (err5, err3) combines as scipy's DOP853 (Hairer's dop853.f) combines it."""
+    from solvers.ode.controller import error_norm
+
+    rng = np.random.default_rng(0)
+    h = 0.3
+    e5, e3 = rng.normal(size=(2, 4, 3)) * 1e-6
+    x0, x1 = rng.normal(size=(2, 4, 3))
+    rtol, atol = 1e-6, 1e-8
+    got = error_norm((torch.tensor(h * e5), torch.tensor(h * e3)), torch.tensor(x0), torch.tensor(x1), rtol, atol)
+    scale = atol + rtol * np.maximum(abs(x0), abs(x1))
+    n5, n3 = ((e5 / scale) ** 2).sum(1), ((e3 / scale) ** 2).sum(1)
+    want = h * n5 / np.sqrt((n5 + 0.01 * n3) * 3)  # scipy.integrate DOP853._estimate_error_norm
+    np.testing.assert_allclose(got.numpy(), want, rtol=1e-13)
+    zero = error_norm((torch.zeros(2, 3, dtype=F64),) * 2, torch.ones(2, 3, dtype=F64), torch.ones(2, 3, dtype=F64),
+                      rtol, atol)
+    assert zero.tolist() == [0.0, 0.0]
+
+
+def test_dop853_matches_scipy_and_takes_fewer_steps_than_dopri5():
+    """Van der Pol at rtol 1e-8: the end state agrees with scipy's DOP853 at 1e-12, the accepted steps with
+    scipy's DOP853 count to a few per cent, and DOPRI5 needs at least twice as many."""
+    s = ODESystem(_vdp, 2, [0.0, 0.0], [-3.0, -6.0], [3.0, 6.0], escape=None)
+    z0 = torch.tensor([[2.0, 0.0], [0.5, -1.0]], dtype=F64)
+    ours = integrate(s, z0, 0.0, 20.0, method="dop853", rtol=1e-8, atol=1e-8)
+    five = integrate(s, z0, 0.0, 20.0, method="dopri5", rtol=1e-8, atol=1e-8)
+    for i in range(2):
+        ref = solve_ivp(_vdp_np, (0.0, 20.0), z0[i].numpy(), method="DOP853", rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ours.z[i].numpy(), ref.y[:, -1], rtol=0, atol=2e-6)
+        same = solve_ivp(_vdp_np, (0.0, 20.0), z0[i].numpy(), method="DOP853", rtol=1e-8, atol=1e-8)
+        assert abs(int(ours.n_steps[i]) - (len(same.t) - 1)) <= 0.1 * (len(same.t) - 1)
+        assert int(five.n_steps[i]) >= 2 * int(ours.n_steps[i])
+    assert (ours.status == int(Status.FINISHED)).all()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from solvers.ode.tableaux import DOPRI5, METHODS, RK4, TSIT5, rk_step
+from solvers.ode.tableaux import DOP853, DOPRI5, METHODS, RK4, TSIT5, rk_step
 
 ALL = [DOPRI5, TSIT5, RK4]
 ADAPTIVE = [DOPRI5, TSIT5]
@@ -90,10 +90,41 @@ def test_tableau_consistency(tab):
 
 
 def test_methods_registry():
-    assert set(METHODS) == {"dopri5", "tsit5", "rk4"}
+    assert set(METHODS) == {"dopri5", "tsit5", "dop853", "rk4"}
     assert METHODS["dopri5"] is DOPRI5 and METHODS["tsit5"] is TSIT5 and METHODS["rk4"] is RK4
-    assert DOPRI5.adaptive and TSIT5.adaptive and not RK4.adaptive
-    assert (DOPRI5.stages, TSIT5.stages, RK4.stages) == (7, 7, 4)
+    assert METHODS["dop853"] is DOP853
+    assert DOPRI5.adaptive and TSIT5.adaptive and DOP853.adaptive and not RK4.adaptive
+    assert (DOPRI5.stages, TSIT5.stages, DOP853.stages, RK4.stages) == (7, 7, 13, 4)
+
+
+def test_dop853_is_eighth_order_with_fifth_and_third_order_estimates():
+    """b meets the order conditions to 8 (not 9); b - b_err to 5 and b - b_err3 to 3, the two embedded
+    methods of Hairer's error estimate (checked on every rooted tree, as above)."""
+    tab = DOP853
+    A, b = _A(tab), np.array(tab.b)
+    np.testing.assert_allclose(A.sum(1), tab.c, rtol=0, atol=1e-14)
+    assert tab.fsal and tuple(tab.a[-1]) + (0.0,) == tuple(tab.b) and tab.c[-1] == 1.0
+    for weights, order in ((b, 8), (b - np.array(tab.b_err), 5), (b - np.array(tab.b_err3), 3)):
+        for n in range(1, order + 1):
+            assert _max_residual(weights, A, n) < 1e-13
+        assert _max_residual(weights, A, order + 1) > 1e-5
+
+
+def test_dop853_one_step_local_orders():
+    """One step's error ~ h^9; the fifth- and third-order estimates ~ h^6 and h^4."""
+    x0 = torch.tensor([[1.0, 0.3]], dtype=torch.float64)
+    t = torch.zeros(1, dtype=torch.float64)
+    hs = np.array([0.8, 0.4, 0.2, 0.1])
+    loc, e5, e3 = [], [], []
+    for h in hs:
+        xn, (err5, err3), fn = rk_step(DOP853, _osc, t, x0, torch.tensor([h], dtype=torch.float64), _osc(t, x0))
+        loc.append(np.linalg.norm(xn[0].numpy() - _exact(x0[0].numpy(), h)))
+        e5.append(float(err5.norm()))
+        e3.append(float(err3.norm()))
+        assert torch.equal(fn, _osc(t + h, xn))
+    assert 8.5 <= _slope(hs, loc) <= 9.5
+    assert 5.6 <= _slope(hs, e5) <= 6.4
+    assert 3.6 <= _slope(hs, e3) <= 4.4
 
 
 @pytest.mark.parametrize("tab", ALL, ids=lambda t: t.name)
