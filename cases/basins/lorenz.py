@@ -30,3 +30,6 @@ known = {"chaotic attractor 1": [0.8, -3.0, 0.0], "chaotic attractor 2": [-0.8, 
          "unbounded": [10.0, 50.0, 0.0]}
 parameter = "sigma"
 values = np.arange(0.12, 0.1825, 0.0025)
+# DOP853 at pybasin's tolerances: 2.3-3.1 times fewer steps than DOPRI5, the same labels on pybasin's points
+# (docs/attractors.md, "The integrator")
+options = {"method": "dop853"}

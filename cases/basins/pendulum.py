@@ -25,3 +25,6 @@ known = {"FP": [0.4, 0.0], "LC": [2.7, 0.0]}
 # the basin surrogate reads each input also at 5 octaves of Fourier features: the rotating orbit's basin is
 # striped in omega (stripes about 0.25 rad/s wide), which a plain network smooths over
 surrogate = {"fourier": 5, "hidden": (48, 48, 48)}
+# DOP853 at pybasin's tolerances: 2.3-3.1 times fewer steps than DOPRI5, the same labels on pybasin's points
+# (docs/attractors.md, "The integrator")
+options = {"method": "dop853"}

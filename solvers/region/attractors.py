@@ -57,6 +57,7 @@ from ..ode.integrator import integrate
 from ..ode.parallel import DEFAULT_RETRIES, check_executor, run_batches
 from ..ode.status import Status, numerical
 from ..ode.system import ODESystem
+from ..ode.tableaux import METHODS
 from ..ode.tables import Table
 from .cells import PAD, Grid, assign, cells_of, discover, pad, shares
 from .kinds import KINDS, PERIOD_TOL, Attractor, attractor_from, kind_of, same_equilibrium, unbounded_attractor
@@ -195,12 +196,13 @@ class _TailRuns:
     templates: np.ndarray
     early_stop: bool = True
     match: float = 0.5
+    method: str = "dopri5"
 
     def tails(self, z: np.ndarray, horizon: float | None = None, times=None, t0=0.0, sampled=None):
         """The runs' statuses and tail samples ``(n, m, dim)`` (NaN after a run stopped, and for the rows that
         ``sampled`` leaves out), their end states; ``t0`` [s] per run or for all."""
-        sol = integrate(self.system, z, t0, self.horizon if horizon is None else horizon, rtol=self.rtol,
-                        atol=self.atol, max_steps=self.max_steps, t_eval=self.times if times is None else times,
+        sol = integrate(self.system, z, t0, self.horizon if horizon is None else horizon, method=self.method,
+                        rtol=self.rtol, atol=self.atol, max_steps=self.max_steps, t_eval=self.times if times is None else times,
                         t_eval_rows=sampled)
         return sol.status.numpy().astype(np.int8), sol.z_eval.numpy(), sol.z.numpy()
 
@@ -294,6 +296,7 @@ def attractor_labels(
     match: float = 0.5,
     rtol: float = 1e-8,
     atol: float = 1e-6,
+    method: str = "dopri5",
     max_steps: int = 1_000_000,
     early_stop: bool = True,
     executor=None,
@@ -328,6 +331,9 @@ def attractor_labels(
         (0, 1].
     rtol, atol : float
         The integrator's tolerances (pybasin's and bSTAB's 1e-8 / 1e-6 by default).
+    method : {"dopri5", "tsit5", "dop853"}
+        The integrator's embedded pair: DOPRI5 (pybasin's and bSTAB's), or DOP853, which at these
+        tolerances takes 2.3-3.1 times fewer steps (docs/attractors.md).
     max_steps : int
         Steps per run before it stops undecided.
     early_stop : bool
@@ -368,6 +374,9 @@ def attractor_labels(
     if not 0.0 < number("match", match) <= 1.0:
         raise ValueError(f"match must be a share in (0, 1], got {match!r}")
     check_executor(executor)
+    if method not in METHODS or not METHODS[method].adaptive:
+        raise ValueError(f"method must be an embedded pair, one of {sorted(m for m in METHODS if METHODS[m].adaptive)}, "
+                         f"got {method!r}")
     zz = system.check_z(z).numpy()
     names, starts = [], []
     for name, p in (known or {}).items():
@@ -378,7 +387,8 @@ def attractor_labels(
     times, phase = _tail_times(system, transient, horizon, samples, phases)
     runs = _TailRuns(system, horizon, times, phase, phases, resolution, positive_number("rtol", rtol),
                      positive_number("atol", atol), positive_int("max_steps", max_steps),
-                     np.asarray(starts, dtype=np.float64).reshape(-1, system.dim), bool(early_stop), float(match))
+                     np.asarray(starts, dtype=np.float64).reshape(-1, system.dim), bool(early_stop), float(match),
+                     method)
     grid = Grid(system, resolution)
 
     n = len(zz)
@@ -420,6 +430,7 @@ def attractor_labels(
                 "horizon": horizon, "transient": transient,
                 "samples": len(times), "phases": phases if system.forcing_period is not None else None,
                 "resolution": resolution, "match": float(match), "rtol": float(rtol), "atol": float(atol),
+                "method": method,
                 "early_stop": bool(early_stop),
                 "known": dict(zip(names, (s.tolist() for s in starts)))}
     return AttractorLabels(z=zz, attractor=label, attractors=tuple(attractors), status=status, share=share,

@@ -143,6 +143,7 @@ def test_a_system_without_an_equilibrium_refuses_settle_labels_by_name():
     ({"match": True}, "match must be a number"),
     ({"samples": 0}, "samples"),
     ({"known": {"a": [0.1]}}, r"known\['a'\]"),
+    ({"method": "rk4"}, "method must be an embedded pair"),
 ])
 def test_bad_arguments_are_named(bad, match):
     options = {"horizon": 50.0, "transient": 20.0, **bad}
@@ -287,3 +288,12 @@ def test_basin_stability_of_names_equals_that_of_the_labels(wells):
     c = solvers.basin_stability(np.array(["x", "y", "x", "undecided"]))  # names alone: kinds unknown
     assert list(c.columns["attractor"]) == ["x", "y", "undecided"] and list(c.columns["kind"]) == ["-", "-", "undecided"]
     assert c.share("x") == 0.5
+
+
+def test_dop853_gives_the_closed_form_basins_too(wells):
+    system, z = wells
+    lab = solvers.attractor_labels(system, z, horizon=40.0, transient=20.0, samples=200, method="dop853")
+    five = solvers.attractor_labels(system, z, horizon=40.0, transient=20.0, samples=200)
+    assert lab.settings["method"] == "dop853" and five.settings["method"] == "dopri5"
+    assert np.array_equal(lab.names, five.names)
+    assert sorted(a.kind for a in lab.attractors) == ["equilibrium", "equilibrium", "periodic orbit", "periodic orbit"]
