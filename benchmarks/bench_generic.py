@@ -4,7 +4,7 @@ oscillator; and attractor labels on pybasin's four cases, side by side with it.
     python benchmarks/bench_generic.py [--points 4000] [--budget 5000] [--test 5000] [--uniform 20000]
         [--horizon 1000] [--friction-points 4000] [--skip-learn] [--skip-settle] [--json out.json]
         [--peer-truths PYBASIN/tests/integration [--peer-python PY --peer-src PYBASIN] [--repeats 3]
-         [--peer-study]]
+         [--peer-study] [--cases pendulum,friction,duffing,lorenz] [--method dopri5|dop853]]
 
 With ``--peer-truths`` (the integration tests of pybasin's repository: its ground truths and
 reference shares), each of its four cases (``cases/basins/{pendulum,friction,duffing,lorenz}.py``,
@@ -15,7 +15,8 @@ its standard errors, points/s.  With ``--peer-python`` (an interpreter with pyba
 it needs Python >= 3.12) and ``--peer-src`` (its repository, for ``case_studies/``), pybasin runs
 the same case on the same points in a subprocess (``benchmarks/peer_pybasin.py``), interleaved
 with the project's runs, ``--repeats`` times each: its ``run()`` seconds, cold (JAX compiles) and
-warm (a second run in the same process).
+warm (a second run in the same process).  ``--method`` labels every case with that integrator pair
+instead of each problem file's own (``options``).
 
 The basin-stability literature's damped driven pendulum (damping 0.1, torque 0.5, K = 1; box
 theta in theta* +- pi, omega in [-10, 10] rad/s; horizon 1000 s), declared with a periodic angle
@@ -201,7 +202,10 @@ def _attractor_cases(a) -> list:
     from sklearn.metrics import matthews_corrcoef
 
     rows = []
+    over = {"method": a.method} if a.method else {}
     for case, (truth_csv, ref_json) in PEER_CASES.items():
+        if a.cases and case not in a.cases.split(","):
+            continue
         with open(Path(a.peer_truths) / truth_csv, newline="") as fh:
             table = list(csv.DictReader(fh))
         cols = [k for k in table[0] if k.startswith("x")]
@@ -213,7 +217,7 @@ def _attractor_cases(a) -> list:
         ours, peer = [], []
         for _ in range(a.repeats):
             t = time.perf_counter()
-            lab = problem.labels(z)
+            lab = problem.labels(z, **over)
             ours.append(time.perf_counter() - t)
             if a.peer_python:
                 peer.append(_peer_run(a, case, len(z)))
@@ -267,7 +271,7 @@ def _lorenz_study(a) -> list:
     z = np.array([[float(r[c]) for c in ("x1", "x2", "x3")] for r in tables[0]])
     values = [float(r["parameter_value"]) for r in index]
     t = time.perf_counter()
-    study = problem.study(z, values=values)
+    study = problem.study(z, values=values, **({"method": a.method} if a.method else {}))
     seconds = time.perf_counter() - t
     rows = []
     for k, (sigma, table, lab) in enumerate(zip(values, tables, study.labels)):
@@ -303,6 +307,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--peer-src", default=None)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--peer-study", action="store_true", help="also pybasin's Lorenz sigma study (with --peer-truths)")
+    ap.add_argument("--cases", default=None, help="with --peer-truths: some of " + ",".join(PEER_CASES))
+    ap.add_argument("--method", default=None,
+                    help="with --peer-truths: the integrator's pair for every case (default: each problem file's)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
