@@ -35,17 +35,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import solvers  # noqa: E402
+from bench_generic import CASES, PEER_CASES  # noqa: E402  (pybasin's cases and their files)
 from sampling.basin_learning import learn_basins  # noqa: E402
-
-#: Each case's ground truth and reference shares under pybasin's tests/integration.
-PEER_CASES = {
-    "pendulum": ("pendulum/ground_truths/case1/main_pendulum_case1.csv", "pendulum/main_pendulum_case1.json"),
-    "friction": ("friction/ground_truths/main/main_friction.csv", "friction/main_friction_case1.json"),
-    "duffing": ("duffing/ground_truths/main/main_duffing.csv", "duffing/main_duffing_supervised.json"),
-    "lorenz": ("lorenz/ground_truths/main/main_lorenz.csv", "lorenz/main_lorenz.json"),
-}
-CASES = Path(__file__).resolve().parents[1] / "cases" / "basins"
-
 
 def _truth(root: Path, case: str):
     truth_csv, ref_json = PEER_CASES[case]

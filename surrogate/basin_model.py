@@ -33,9 +33,9 @@ import torch
 from scipy.special import expit, logit
 from sklearn.base import BaseEstimator
 
-from .domain import OUT_OF_DOMAIN, as_periodic, domain_of, n_network_inputs, network_inputs, points_in_box
+from .domain import BoxPoints, as_periodic, domain_of, n_network_inputs, network_inputs
 from .ensemble import DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
-from .estimator import NotFittedError, OutOfDomainWarning
+from .estimator import NotFittedError
 from .params import as_weights, check_params
 from .verify import resolve_verifier
 
@@ -126,7 +126,7 @@ def class_confidence(proba, y, max_error: float = 0.0005, slack: float = VERIFY_
     return min(c, 1.0)
 
 
-class BasinSurrogate(BaseEstimator):
+class BasinSurrogate(BoxPoints, BaseEstimator):
     """Deep-ensemble classifier of the attractor each state reaches, over a domain box.
 
     Parameters
@@ -231,12 +231,6 @@ class BasinSurrogate(BaseEstimator):
     def _check_fitted(self) -> None:
         if not hasattr(self, "members_"):
             raise NotFittedError("This BasinSurrogate is not fitted yet: call fit(z, y) or BasinSurrogate.load(path)")
-
-    def _points(self, z, name: str, out_of_domain: str | None) -> torch.Tensor:
-        if out_of_domain is not None and out_of_domain not in OUT_OF_DOMAIN:
-            raise ValueError(f"out_of_domain must be one of {OUT_OF_DOMAIN}, got {out_of_domain!r}")
-        mode = self.out_of_domain if out_of_domain is None else out_of_domain
-        return points_in_box(z, name, self._lo_t, self._hi_t, mode, OutOfDomainWarning, stacklevel=4)
 
     def _scale(self, t: torch.Tensor) -> torch.Tensor:
         return network_inputs(t, self._center_t, self._inv_half_t, self._per_idx, self._per_freq, self.fourier_)

@@ -16,7 +16,8 @@ import numpy as np
 import torch
 
 __all__ = ["as_vector", "as_box", "domain_of", "as_periodic", "points_in_box", "to_unit_box", "network_inputs",
-           "n_network_inputs", "look_ahead", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR", "FAR_STATE"]
+           "n_network_inputs", "look_ahead", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR", "FAR_STATE", "BoxPoints",
+           "OutOfDomainWarning"]
 
 #: The most octaves of Fourier features (:func:`network_inputs`): 2^16 pi x keeps 7 bits of a float32 x.
 MAX_OCTAVES = 16
@@ -133,6 +134,22 @@ def points_in_box(z, name: str, lower: torch.Tensor, upper: torch.Tensor, mode: 
 
 #: Largest scaled coordinate the ensemble sees [box half-widths] (:func:`to_unit_box`).
 FAR = 1e6
+
+
+class OutOfDomainWarning(UserWarning):
+    """Query points outside the domain box: the surrogate extrapolates there."""
+
+
+class BoxPoints:
+    """:meth:`_points` of a model whose box is ``_lo_t``, ``_hi_t`` and whose policy is ``out_of_domain``
+    (the stability and the basin surrogates)."""
+
+    def _points(self, z, name: str, out_of_domain: str | None) -> torch.Tensor:
+        """Validate ``z``; return it as a ``(batch, dim)`` float64 tensor (no copy if possible)."""
+        if out_of_domain is not None and out_of_domain not in OUT_OF_DOMAIN:
+            raise ValueError(f"out_of_domain must be one of {OUT_OF_DOMAIN}, got {out_of_domain!r}")
+        mode = self.out_of_domain if out_of_domain is None else out_of_domain
+        return points_in_box(z, name, self._lo_t, self._hi_t, mode, OutOfDomainWarning, stacklevel=4)
 
 
 def to_unit_box(t, center, inv_half):

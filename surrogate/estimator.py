@@ -28,7 +28,7 @@ import sklearn.exceptions
 import torch
 from sklearn.base import BaseEstimator
 
-from .domain import OUT_OF_DOMAIN, as_periodic, domain_of, look_ahead, n_network_inputs, network_inputs, points_in_box
+from .domain import BoxPoints, OutOfDomainWarning, as_periodic, domain_of, look_ahead, n_network_inputs, network_inputs
 from .ensemble import DEFAULT_CHUNK, MLPEnsemble, train_ensemble
 from .model_file import FILE_FORMAT, ModelFile, describe_model, load_model, save_model
 from .params import as_weights, check_params, check_warm_compatible, lookahead_of
@@ -47,11 +47,7 @@ class NotFittedError(sklearn.exceptions.NotFittedError):
     """A query on a surrogate that has not been fitted (a ``ValueError``, as in scikit-learn)."""
 
 
-class OutOfDomainWarning(UserWarning):
-    """Query points outside the domain box: the surrogate extrapolates there."""
-
-
-class StabilitySurrogate(Answers, Calibration, BaseEstimator):
+class StabilitySurrogate(BoxPoints, Answers, Calibration, BaseEstimator):
     """Deep-ensemble classifier of stability over a domain box, with a conservative threshold.
 
     Parameters
@@ -235,13 +231,6 @@ class StabilitySurrogate(Answers, Calibration, BaseEstimator):
             )
 
     # ------------------------------------------------------------------ points
-    def _points(self, z, name: str, out_of_domain: str | None) -> torch.Tensor:
-        """Validate ``z``; return it as a ``(batch, dim)`` float64 tensor (no copy if possible)."""
-        if out_of_domain is not None and out_of_domain not in OUT_OF_DOMAIN:
-            raise ValueError(f"out_of_domain must be one of {OUT_OF_DOMAIN}, got {out_of_domain!r}")
-        mode = self.out_of_domain if out_of_domain is None else out_of_domain
-        return points_in_box(z, name, self._lo_t, self._hi_t, mode, OutOfDomainWarning, stacklevel=4)
-
     def _scale(self, t: torch.Tensor) -> torch.Tensor:
         """The networks' float32 inputs (:func:`surrogate.domain.network_inputs`), of the state after the
         look ahead where the model has one."""

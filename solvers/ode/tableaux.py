@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
-__all__ = ["Tableau", "DOPRI5", "TSIT5", "DOP853", "RK4", "METHODS", "rk_step"]
+__all__ = ["Tableau", "DOPRI5", "TSIT5", "DOP853", "RK4", "METHODS", "embedded_pair", "rk_step"]
 
 
 @dataclass(frozen=True)
@@ -156,6 +156,15 @@ DOP853 = Tableau(
 
 
 METHODS = {m.name: m for m in (DOPRI5, TSIT5, DOP853, RK4)}
+
+
+def embedded_pair(method: str) -> Tableau:
+    """The embedded pair ``method`` names (``"dopri5"``, ``"tsit5"``, ``"dop853"``); ValueError for another name."""
+    tab = METHODS.get(method)
+    if tab is None or not tab.adaptive:
+        pairs = sorted(m for m, t in METHODS.items() if t.adaptive)
+        raise ValueError(f"method must be an embedded pair, one of {pairs}, got {method!r}")
+    return tab
 
 
 def _combine(coeffs, ks) -> torch.Tensor | None:

@@ -57,7 +57,7 @@ from ..ode.integrator import integrate
 from ..ode.parallel import DEFAULT_RETRIES, check_executor, run_batches
 from ..ode.status import Status, numerical
 from ..ode.system import ODESystem
-from ..ode.tableaux import METHODS
+from ..ode.tableaux import embedded_pair
 from ..ode.tables import Table
 from .cells import PAD, Grid, assign, cells_of, discover, pad, shares
 from .kinds import KINDS, PERIOD_TOL, Attractor, attractor_from, kind_of, same_equilibrium, unbounded_attractor
@@ -374,9 +374,7 @@ def attractor_labels(
     if not 0.0 < number("match", match) <= 1.0:
         raise ValueError(f"match must be a share in (0, 1], got {match!r}")
     check_executor(executor)
-    if method not in METHODS or not METHODS[method].adaptive:
-        raise ValueError(f"method must be an embedded pair, one of {sorted(m for m in METHODS if METHODS[m].adaptive)}, "
-                         f"got {method!r}")
+    embedded_pair(method)
     zz = system.check_z(z).numpy()
     names, starts = [], []
     for name, p in (known or {}).items():
