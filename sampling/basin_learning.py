@@ -29,6 +29,7 @@ import numpy as np
 
 from solvers.region.attractors import TemplateWarning
 from surrogate.basin_model import BasinSurrogate
+from surrogate.params import check_params
 
 from .acquisition import select_diverse
 
@@ -176,6 +177,12 @@ def learn_basins(problem, *, budget: int = 2000, initial: int | None = None, bat
     batch = max((int(budget) - initial) // 8, 1) if batch is None else int(batch)
     if batch < 1:
         raise ValueError(f"batch must be a positive whole number, got {batch}")
+    params = {**getattr(problem, "surrogate", {}), **(model_params or {}), "seed": int(seed)}
+    unknown = sorted(set(params) - set(BasinSurrogate._get_param_names()) | {"system", "classes"} & set(params))
+    if unknown:
+        raise ValueError(f"surrogate parameters {unknown} are not BasinSurrogate's (or are set by learn_basins)")
+    model = BasinSurrogate(problem.system, **params)
+    check_params(model)  # a bad value is named before any label is made
     t0 = time.perf_counter()
     labeller = BasinLabeller(problem, executor)
     ss = np.random.SeedSequence(int(seed))
@@ -184,8 +191,6 @@ def learn_basins(problem, *, budget: int = 2000, initial: int | None = None, bat
     z = problem.sample(initial, draws[2])
     y_all = labeller(np.vstack([z, z_val, z_test]))
     y, y_val, y_test = np.split(y_all, [initial, initial + int(validation)])
-    params = {**getattr(problem, "surrogate", {}), **(model_params or {}), "seed": int(seed)}
-    model = BasinSurrogate(problem.system, **params)
     rng = np.random.default_rng([int(seed), 7])
     rounds = []
     classes = None

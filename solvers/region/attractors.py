@@ -202,8 +202,8 @@ class _TailRuns:
         """The runs' statuses and tail samples ``(n, m, dim)`` (NaN after a run stopped, and for the rows that
         ``sampled`` leaves out), their end states; ``t0`` [s] per run or for all."""
         sol = integrate(self.system, z, t0, self.horizon if horizon is None else horizon, method=self.method,
-                        rtol=self.rtol, atol=self.atol, max_steps=self.max_steps, t_eval=self.times if times is None else times,
-                        t_eval_rows=sampled)
+                        rtol=self.rtol, atol=self.atol, max_steps=self.max_steps,
+                        t_eval=self.times if times is None else times, t_eval_rows=sampled)
         return sol.status.numpy().astype(np.int8), sol.z_eval.numpy(), sol.z.numpy()
 
     @property

@@ -75,3 +75,10 @@ def test_bad_budgets_are_named(problem):
         learn_basins(problem, budget=5)
     with pytest.raises(ValueError, match="initial must lie in 2..budget"):
         learn_basins(problem, budget=50, initial=60)
+
+
+def test_surrogate_parameters_that_are_not_the_models_are_named(problem):
+    with pytest.raises(ValueError, match=r"surrogate parameters \['widths'\] are not BasinSurrogate's"):
+        learn_basins(problem, budget=40, model_params={"widths": 3})
+    with pytest.raises(ValueError, match=r"\['classes'\]"):
+        learn_basins(problem, budget=40, model_params={"classes": ["a", "b"]})
