@@ -35,7 +35,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import solvers  # noqa: E402
-from bench_generic import CASES, PEER_CASES  # noqa: E402  (pybasin's cases and their files)
+from bench_generic import CASES, PEER_CASES, peer_shares  # noqa: E402  (pybasin's cases, their files, shares)
 from sampling.basin_learning import learn_basins  # noqa: E402
 
 def _truth(root: Path, case: str):
@@ -76,15 +76,7 @@ def run_case(case: str, a) -> dict:
     sent_uniform = model.answer(zv, verify=labeller, out_of_domain="ignore").verified.mean()
     verified_s = time.perf_counter() - t
     verified = peer_names(ans.label)
-    table = solvers.basin_stability(ans.label, labeller.attractors)
-    shares = []
-    for d in ref["data"]:
-        if d["label"] == "NaN" and d["absNumMembers"] == 0:
-            continue
-        name = rename.get(d["label"], d["label"])
-        mine = next((table.share(k) for k in table.columns["attractor"] if rename.get(k, k) == name), 0.0)
-        shares.append({"attractor": name, "share": mine, "reference": d["basinStability"],
-                       "in_se": abs(mine - d["basinStability"]) / max(d["standardError"], 1e-12)})
+    shares = peer_shares(solvers.basin_stability(ans.label, labeller.attractors), ref)
     row = {"case": case, "points": len(z), "labels_used": int(len(learning.z)), "classes": list(model.classes_),
            "learn_seconds": round(learning.seconds, 1), "accuracy": float((plain == truth).mean()),
            "verified_accuracy": float((verified == truth).mean()), "sent": float(ans.verified.mean()),

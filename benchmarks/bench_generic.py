@@ -186,6 +186,22 @@ PEER_CASES = {
 CASES = Path(__file__).resolve().parents[1] / "cases" / "basins"
 
 
+def peer_shares(table, ref: dict) -> list:
+    """Each attractor's share in ``table`` (a ``BasinStability``) beside pybasin's reference share ``ref``
+    (its JSON: ``data`` and the ``label_map`` of its names), in its standard errors."""
+    rename = ref.get("label_map", {})
+    shares = []
+    for d in ref["data"]:
+        if d["label"] == "NaN" and d["absNumMembers"] == 0:
+            continue
+        name = rename.get(d["label"], d["label"])
+        mine = next((table.share(k) for k in table.columns["attractor"] if rename.get(k, k) == name), 0.0)
+        shares.append({"attractor": name, "share": mine, "reference": d["basinStability"],
+                       "reference_se": d["standardError"],
+                       "in_se": abs(mine - d["basinStability"]) / max(d["standardError"], 1e-12)})
+    return shares
+
+
 def _peer_run(a, case: str, n: int) -> dict:
     """pybasin on ``case`` in a subprocess of the peer's interpreter, one thread: its JSON."""
     env = {**os.environ, "PYTHONPATH": str(a.peer_src), "OMP_NUM_THREADS": "1",
@@ -222,16 +238,7 @@ def _attractor_cases(a) -> list:
             if a.peer_python:
                 peer.append(_peer_run(a, case, len(z)))
         names = np.array([rename.get(x, x) for x in lab.names])
-        table_bs = solvers.basin_stability(lab)
-        shares = []
-        for d in ref["data"]:
-            if d["label"] == "NaN" and d["absNumMembers"] == 0:
-                continue
-            name = rename.get(d["label"], d["label"])
-            mine = next((table_bs.share(k) for k in table_bs.columns["attractor"] if rename.get(k, k) == name), 0.0)
-            shares.append({"attractor": name, "share": mine, "reference": d["basinStability"],
-                           "reference_se": d["standardError"],
-                           "in_se": abs(mine - d["basinStability"]) / max(d["standardError"], 1e-12)})
+        shares = peer_shares(solvers.basin_stability(lab), ref)
         row = {"case": case, "points": len(z), "agreement": float((names == truth).mean()),
                "mcc": float(matthews_corrcoef(truth, names)), "points_per_s": len(z) / float(np.median(ours)),
                "seconds": [round(x, 2) for x in ours], "shares": shares,
