@@ -125,16 +125,18 @@ def _surrogate(args, problem, z, out) -> int:
     cols.update(attractor=ans.label, top_probability=ans.proba.max(1), verified=ans.verified)
     Table(cols, {n: u for n, u in zip(problem.system.names, problem.system.units) if u != "-"}).to_csv(
         out / "labels.csv")
-    vary = [i for i in range(z.shape[1]) if problem.sample_upper[i] > problem.sample_lower[i]] + [0, 1]
-    centre = (problem.sample_lower + problem.sample_upper) / 2
-    sl = basin_slice(model, centre, vary[0], vary[1] if vary[1] != vary[0] else vary[2])
-    n_labels = model.metadata_["training"]["n_train"]
-    plot_basin_slice(sl, title=f"{problem.system.name}: surrogate of {len(model.classes_)} attractors, "
-                               f"{n_labels} labels").savefig(out / "slice.png", dpi=110)
+    written = ["learning.json" if learning else "answers.json", "basins.csv", "labels.csv"]
+    if problem.system.dim >= 2:  # the plane of the first two coordinates the points vary in
+        vary = [i for i in range(z.shape[1]) if problem.sample_upper[i] > problem.sample_lower[i]]
+        vary += [i for i in range(z.shape[1]) if i not in vary]
+        centre = (problem.sample_lower + problem.sample_upper) / 2
+        sl = basin_slice(model, centre, vary[0], vary[1])
+        plot_basin_slice(sl, title=f"{problem.system.name}: surrogate of {len(model.classes_)} attractors, "
+                                   f"{model.metadata_['training']['n_train']} labels").savefig(out / "slice.png", dpi=110)
+        written.append("slice.png")
     summary = {"problem": str(args.problem), "system": problem.system.name, "points": len(z), "seed": args.seed,
                "seconds": round(seconds, 2), **(learning.summary() if learning else {"model": str(args.model)}),
                "answers": {"sent_to_solver": float(ans.verified.mean()), "shares": ans.shares()}}
-    written = ["learning.json" if learning else "answers.json", "slice.png", "basins.csv", "labels.csv"]
     (out / written[0]).write_text(json.dumps(summary, indent=2, default=float))
     if learning:
         model.save(out / "model.pt")
