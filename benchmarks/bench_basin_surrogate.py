@@ -58,10 +58,9 @@ def run_case(case: str, a) -> dict:
     def peer_names(names):
         return np.array([rename.get(str(x), str(x)) for x in names])
 
-    plain = peer_names(model.predict(z, out_of_domain="ignore"))
     runs = labeller.runs
-    t = time.perf_counter()
     ans = model.answer(z, verify=labeller, out_of_domain="ignore")
+    plain = peer_names(np.asarray(model.classes_)[ans.proba.argmax(1)])  # the model alone
     sent_runs = labeller.runs - runs
     t = time.perf_counter()
     problem.labels(z)

@@ -237,9 +237,9 @@ def _test_scores(model: BasinSurrogate, z: np.ndarray, y: np.ndarray, labeller: 
     """Accuracy and verified answers of ``model`` on labelled test points (the undecided left out)."""
     ok = np.isin(y, model.classes_)
     z, y = z[ok], y[ok].astype(str)
-    plain = model.predict(z, out_of_domain="ignore")
     runs = labeller.runs
     ans = model.answer(z, verify=labeller, out_of_domain="ignore")
+    plain = np.asarray(model.classes_, dtype=object)[ans.proba.argmax(1)]  # the model's own answers
     return {"n": int(ok.sum()), "undecided": int((~ok).sum()), "accuracy": float(np.mean(plain == y)),
             "verified_accuracy": float(np.mean(ans.label == y)), "sent": float(ans.verified.mean()),
             "solver_runs": int(labeller.runs - runs)}

@@ -33,7 +33,7 @@ import torch
 from scipy.special import expit, logit
 from sklearn.base import BaseEstimator
 
-from .domain import BoxPoints, as_periodic, domain_of, n_network_inputs, network_inputs
+from .domain import BoxPoints, as_periodic, domain_of, n_network_inputs, network_inputs, periodic_phases
 from .ensemble import DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
 from .estimator import NotFittedError
 from .params import as_weights, check_params
@@ -201,10 +201,6 @@ class BasinSurrogate(BoxPoints, BaseEstimator):
         self.periodic, self.fourier = periodic, fourier
         self.out_of_domain, self.chunk_size, self.train_threads = out_of_domain, chunk_size, train_threads
 
-    # the stability surrogate's parameter checks read these two
-    lookahead = None
-    lookahead_steps = 1
-
     # ------------------------------------------------------------------ set-up
     def _resolve_domain(self) -> None:
         lower, upper, names, units = domain_of(self.system, self.lower, self.upper, self.names, self.units)
@@ -218,9 +214,7 @@ class BasinSurrogate(BoxPoints, BaseEstimator):
         hi = torch.as_tensor(upper, dtype=torch.float64)
         self._lo_t, self._hi_t = lo, hi
         self._center_t, self._inv_half_t = (hi + lo) / 2, 2.0 / (hi - lo)
-        keys = sorted(self.periodic_)
-        self._per_idx = torch.tensor(keys, dtype=torch.long)
-        self._per_freq = torch.tensor([2 * math.pi / self.periodic_[k] for k in keys], dtype=torch.float64)
+        self._per_idx, self._per_freq = periodic_phases(self.periodic_)
 
     def _check_params(self) -> None:
         check_params(self)

@@ -17,7 +17,7 @@ import torch
 
 __all__ = ["as_vector", "as_box", "domain_of", "as_periodic", "points_in_box", "to_unit_box", "network_inputs",
            "n_network_inputs", "look_ahead", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR", "FAR_STATE", "BoxPoints",
-           "OutOfDomainWarning"]
+           "OutOfDomainWarning", "periodic_phases"]
 
 #: The most octaves of Fourier features (:func:`network_inputs`): 2^16 pi x keeps 7 bits of a float32 x.
 MAX_OCTAVES = 16
@@ -224,6 +224,14 @@ def as_periodic(periodic, dim: int) -> dict[int, float]:
             raise ValueError(f"periodic: the period of coordinate {i} must be a positive number, got {v!r}")
         out[i] = p
     return out
+
+
+def periodic_phases(periodic: dict[int, float]) -> tuple[torch.Tensor, torch.Tensor]:
+    """The periodic coordinates' indices (sorted) and the frequencies [rad per coordinate unit] that turn
+    each into its phase, ``2 pi / period``, as :func:`network_inputs` takes them."""
+    keys = sorted(periodic)
+    return (torch.tensor(keys, dtype=torch.long),
+            torch.tensor([2 * math.pi / periodic[k] for k in keys], dtype=torch.float64))
 
 
 def network_inputs(t: torch.Tensor, center: torch.Tensor, inv_half: torch.Tensor, periodic_index: torch.Tensor,

@@ -18,7 +18,6 @@ pickled.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,7 +27,8 @@ import sklearn.exceptions
 import torch
 from sklearn.base import BaseEstimator
 
-from .domain import BoxPoints, OutOfDomainWarning, as_periodic, domain_of, look_ahead, n_network_inputs, network_inputs
+from .domain import (BoxPoints, OutOfDomainWarning, as_periodic, domain_of, look_ahead, n_network_inputs,
+                     network_inputs, periodic_phases)
 from .ensemble import DEFAULT_CHUNK, MLPEnsemble, train_ensemble
 from .model_file import FILE_FORMAT, ModelFile, describe_model, load_model, save_model
 from .params import as_weights, check_params, check_warm_compatible, lookahead_of
@@ -214,9 +214,7 @@ class StabilitySurrogate(BoxPoints, Answers, Calibration, BaseEstimator):
             lo, hi = corners.min(0).values, corners.max(0).values
         self._center_t = (hi + lo) / 2
         self._inv_half_t = 2.0 / (hi - lo)
-        per = self.periodic_
-        self._per_idx = torch.tensor(sorted(per), dtype=torch.long)
-        self._per_freq = torch.tensor([2 * math.pi / per[k] for k in sorted(per)], dtype=torch.float64)
+        self._per_idx, self._per_freq = periodic_phases(self.periodic_)
 
     def _check_params(self) -> None:
         check_params(self)

@@ -29,8 +29,9 @@ def check_params(est, *, fit: bool = False) -> None:
     if isinstance(est.fourier, bool) or not isinstance(est.fourier, (int, np.integer)) or not (
             0 <= est.fourier <= MAX_OCTAVES):  # beyond, 2^k pi x has no float32 digits left
         raise ValueError(f"fourier must be a whole number of octaves in 0..{MAX_OCTAVES}, got {est.fourier!r}")
-    check_lookahead(est.lookahead, est.lookahead_steps, est.system)
-    if fit and est.lookahead is not None and est.system is None:
+    lookahead = getattr(est, "lookahead", None)  # the basin surrogate has no look ahead
+    check_lookahead(lookahead, getattr(est, "lookahead_steps", 1), est.system)
+    if fit and lookahead is not None and est.system is None:
         raise ValueError("lookahead needs the system whose flow it follows: StabilitySurrogate(system, lookahead=...)")
     hidden = tuple(est.hidden)
     if not hidden or any(int(h) != h or h < 1 for h in hidden):
