@@ -194,7 +194,6 @@ def learn_basins(problem, *, budget: int = 2000, initial: int | None = None, bat
     rng = np.random.default_rng([int(seed), 7])
     rounds = []
     classes = None
-    scale = problem.system.upper - problem.system.lower
     dim_varied = max(int(np.sum(problem.sample_upper > problem.sample_lower)), 1)
     while True:
         t_fit = time.perf_counter()
@@ -216,10 +215,9 @@ def learn_basins(problem, *, budget: int = 2000, initial: int | None = None, bat
         cand = problem.sample(int(pool) * k, int(rng.integers(2**31)))
         score = model.uncertainty(cand, kind="entropy", out_of_domain="ignore")
         top = np.argsort(-score)[: 10 * k]
-        scaled = (cand[top] - problem.system.lower) / scale * 2 - 1
-        avoid = (z - problem.system.lower) / scale * 2 - 1
+        unit = problem.system.box.to_unit  # the box onto [-1, 1]
         radius = 0.5 / k ** (1.0 / max(dim_varied - 1, 1))
-        pick = cand[top[select_diverse(scaled, score[top], k, radius, avoid=avoid)]]
+        pick = cand[top[select_diverse(unit(cand[top]), score[top], k, radius, avoid=unit(z))]]
         t_lab = time.perf_counter()
         y = np.concatenate([y, labeller(pick)])
         z = np.vstack([z, pick])
