@@ -21,6 +21,7 @@ training and of the scores, and counted.
 
 from __future__ import annotations
 
+import json
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -32,6 +33,7 @@ from surrogate.basin_model import BasinSurrogate
 from surrogate.params import check_params
 
 from .acquisition import select_diverse
+from .checkpoint import RoundStore
 
 __all__ = ["BasinLabeller", "BasinLearning", "learn_basins", "UNDECIDED"]
 
@@ -92,6 +94,19 @@ class BasinLabeller:
         self.seconds += time.perf_counter() - t0
         return out
 
+    def state(self) -> dict:
+        """What the labeller has named so far, JSON-able (:meth:`restore` sets it back)."""
+        return {"known": {k: [float(x) for x in v] for k, v in self.known.items()}, "classes": list(self.classes),
+                "attractors": {k: [kind, float(period)] for k, (kind, period) in self.attractors.items()},
+                "calls": self.calls, "runs": self.runs, "seconds": self.seconds}
+
+    def restore(self, state: dict) -> None:
+        """Name as a labeller whose :meth:`state` was ``state`` does."""
+        self.known = {k: np.asarray(v, dtype=np.float64) for k, v in state["known"].items()}
+        self.classes = list(state["classes"])
+        self.attractors = {k: (str(kind), float(period)) for k, (kind, period) in state["attractors"].items()}
+        self.calls, self.runs, self.seconds = int(state["calls"]), int(state["runs"]), float(state["seconds"])
+
     def _fresh(self) -> str:
         k = 1
         while f"attractor {k}" in self.known or f"attractor {k}" in self.classes:
@@ -136,7 +151,7 @@ class BasinLearning:
 def learn_basins(problem, *, budget: int = 2000, initial: int | None = None, batch: int | None = None,
                  pool: int = 20, validation: int = 1000, test: int = 1000, max_error: float = 0.0005,
                  seed: int = 0, executor=None, model_params: dict | None = None,
-                 progress=None) -> BasinLearning:
+                 checkpoints=None, progress=None) -> BasinLearning:
     """Train a basin surrogate for ``problem`` by active learning (module docstring).
 
     Parameters
@@ -160,12 +175,23 @@ def learn_basins(problem, *, budget: int = 2000, initial: int | None = None, bat
         Runs the labelling batches.
     model_params : dict, optional
         :class:`BasinSurrogate` parameters on top of the problem's own ``surrogate`` ones.
+    checkpoints : path, optional
+        A directory for round checkpoints (:class:`sampling.checkpoint.RoundStore`): every fit writes
+        the labels so far, the model, the labeller's templates and the draws' state, and a run
+        started again with the same problem and settings resumes after the last one, to the same
+        model and labels as a run that was never stopped.  Other settings there are refused.
     progress : callable, optional
         ``progress(message)`` after each round.
 
     Returns
     -------
     BasinLearning
+
+    Raises
+    ------
+    ValueError
+        Naming a bad setting (before any label is made), or the settings in which ``checkpoints``
+        differs from this run's.
     """
     for name, v, least in (("budget", budget, 20), ("pool", pool, 1), ("validation", validation, 10),
                            ("test", test, 1)):
@@ -183,52 +209,118 @@ def learn_basins(problem, *, budget: int = 2000, initial: int | None = None, bat
         raise ValueError(f"surrogate parameters {unknown} are not BasinSurrogate's (or are set by learn_basins)")
     model = BasinSurrogate(problem.system, **params)
     check_params(model)  # a bad value is named before any label is made
+    settings = _settings(problem, budget=int(budget), initial=initial, batch=batch, pool=int(pool),
+                         validation=int(validation), test=int(test), max_error=float(max_error), seed=int(seed),
+                         model_params={k: v for k, v in params.items() if k != "seed"})
     t0 = time.perf_counter()
+    store = None if checkpoints is None else RoundStore(checkpoints)
     labeller = BasinLabeller(problem, executor)
-    ss = np.random.SeedSequence(int(seed))
-    draws = [int(s.generate_state(1)[0]) for s in ss.spawn(3)]
-    z_val, z_test = problem.sample(int(validation), draws[0]), problem.sample(int(test), draws[1])
-    z = problem.sample(initial, draws[2])
-    y_all = labeller(np.vstack([z, z_val, z_test]))
-    y, y_val, y_test = np.split(y_all, [initial, initial + int(validation)])
-    rng = np.random.default_rng([int(seed), 7])
-    rounds = []
-    classes = None
+    run = None if store is None or not store.exists() else _resume(store, problem, settings, labeller)
+    if run is None:
+        ss = np.random.SeedSequence(int(seed))
+        draws = [int(s.generate_state(1)[0]) for s in ss.spawn(3)]
+        z_val, z_test = problem.sample(int(validation), draws[0]), problem.sample(int(test), draws[1])
+        z = problem.sample(initial, draws[2])
+        y_all = labeller(np.vstack([z, z_val, z_test]))
+        y, y_val, y_test = np.split(y_all, [initial, initial + int(validation)])
+        run = _Run(model, z, y, z_val, y_val, z_test, y_test, np.random.default_rng([int(seed), 7]), [], None)
+        run.fit(labeller, progress)
+        run.save(store, labeller, settings)
+    elif progress is not None:
+        progress(f"resumed after round {len(run.rounds)}: {len(run.z)} labels ({checkpoints})")
     dim_varied = max(int(np.sum(problem.sample_upper > problem.sample_lower)), 1)
-    while True:
-        t_fit = time.perf_counter()
-        warm = classes == tuple(labeller.classes)
-        classes = tuple(labeller.classes)
-        model.set_params(classes=classes)
-        ok, ok_val = y != UNDECIDED, y_val != UNDECIDED
-        model.fit(z[ok], y[ok].astype(str), warm_start=warm, z_val=z_val[ok_val], y_val=y_val[ok_val].astype(str))
-        rec = {"labels": int(len(z)), "classes": len(classes), "warm": bool(warm),
-               "val_accuracy": model.metadata_["training"]["val_accuracy"],
-               "train_seconds": round(time.perf_counter() - t_fit, 3)}
-        rounds.append(rec)
-        if progress is not None:
-            progress(f"round {len(rounds)}: {len(z)} labels, {len(classes)} classes, "
-                     f"validation accuracy {rec['val_accuracy']:.4f}")
-        k = min(batch, int(budget) - len(z))
-        if k <= 0:
-            break
-        cand = problem.sample(int(pool) * k, int(rng.integers(2**31)))
-        score = model.uncertainty(cand, kind="entropy", out_of_domain="ignore")
+    unit = problem.system.box.to_unit  # the box onto [-1, 1]
+    while (k := min(batch, int(budget) - len(run.z))) > 0:
+        cand = problem.sample(int(pool) * k, int(run.rng.integers(2**31)))
+        score = run.model.uncertainty(cand, kind="entropy", out_of_domain="ignore")
         top = np.argsort(-score)[: 10 * k]
-        unit = problem.system.box.to_unit  # the box onto [-1, 1]
         radius = 0.5 / k ** (1.0 / max(dim_varied - 1, 1))
-        pick = cand[top[select_diverse(unit(cand[top]), score[top], k, radius, avoid=unit(z))]]
+        pick = cand[top[select_diverse(unit(cand[top]), score[top], k, radius, avoid=unit(run.z))]]
         t_lab = time.perf_counter()
-        y = np.concatenate([y, labeller(pick)])
-        z = np.vstack([z, pick])
-        rec["label_seconds"] = round(time.perf_counter() - t_lab, 3)
-    ok_val = y_val != UNDECIDED
-    model.calibrate_verification(z_val[ok_val], y_val[ok_val].astype(str), max_error=max_error)
-    scores = _test_scores(model, z_test, y_test, labeller)
+        run.y = np.concatenate([run.y, labeller(pick)])
+        run.z = np.vstack([run.z, pick])
+        run.rounds[-1]["label_seconds"] = round(time.perf_counter() - t_lab, 3)
+        run.fit(labeller, progress)
+        run.save(store, labeller, settings)
+    model = run.model
+    ok_val = run.y_val != UNDECIDED
+    model.calibrate_verification(run.z_val[ok_val], run.y_val[ok_val].astype(str), max_error=max_error)
+    scores = _test_scores(model, run.z_test, run.y_test, labeller)
     model.metadata_.update(test=scores, templates={k: [float(x) for x in v] for k, v in labeller.known.items()},
                            attractors={k: list(v) for k, v in labeller.attractors.items()})
-    return BasinLearning(model=model, z=z, labels=y, rounds=rounds, test=scores, labeller=labeller,
+    return BasinLearning(model=model, z=run.z, labels=run.y, rounds=run.rounds, test=scores, labeller=labeller,
                          seconds=time.perf_counter() - t0)
+
+
+@dataclass
+class _Run:
+    """A learning run between rounds: the model, the labels so far, the sets, the draws' state."""
+
+    model: BasinSurrogate
+    z: np.ndarray
+    y: np.ndarray
+    z_val: np.ndarray
+    y_val: np.ndarray
+    z_test: np.ndarray
+    y_test: np.ndarray
+    rng: np.random.Generator
+    rounds: list
+    classes: tuple | None
+
+    def fit(self, labeller: BasinLabeller, progress) -> None:
+        """Refit on the labels so far (warm while the classes stay those of the last fit); one round recorded."""
+        t_fit = time.perf_counter()
+        warm = self.classes == tuple(labeller.classes)
+        self.classes = tuple(labeller.classes)
+        self.model.set_params(classes=self.classes)
+        ok, ok_val = self.y != UNDECIDED, self.y_val != UNDECIDED
+        self.model.fit(self.z[ok], self.y[ok].astype(str), warm_start=warm, z_val=self.z_val[ok_val],
+                       y_val=self.y_val[ok_val].astype(str))
+        rec = {"labels": int(len(self.z)), "classes": len(self.classes), "warm": bool(warm),
+               "val_accuracy": self.model.metadata_["training"]["val_accuracy"],
+               "train_seconds": round(time.perf_counter() - t_fit, 3)}
+        self.rounds.append(rec)
+        if progress is not None:
+            progress(f"round {len(self.rounds)}: {len(self.z)} labels, {len(self.classes)} classes, "
+                     f"validation accuracy {rec['val_accuracy']:.4f}")
+
+    def save(self, store: RoundStore | None, labeller: BasinLabeller, settings: dict) -> None:
+        """Checkpoint this round (nothing without a store)."""
+        if store is None:
+            return
+        state = {"round": len(self.rounds), "rounds": self.rounds, "classes": list(self.classes),
+                 "rng": self.rng.bit_generator.state, "settings": settings, "labeller": labeller.state()}
+        data = {k: getattr(self, k) for k in ("z", "z_val", "z_test")}
+        data.update({k: np.asarray(getattr(self, k), dtype=str) for k in ("y", "y_val", "y_test")})
+        store.save(state, data, self.model)
+
+
+def _settings(problem, **run) -> dict:
+    """What a checkpoint must share with a run to resume it: the problem's system and labels, and ``run``'s settings
+    (in their JSON form, as the checkpoint holds them)."""
+    labels = {"system": problem.system.fingerprint, "horizon": problem.horizon, "transient": problem.transient,
+              "known": {k: [float(x) for x in v] for k, v in problem.known.items()}, "options": problem.options,
+              "sample": [problem.sample_lower.tolist(), problem.sample_upper.tolist()]}
+    return json.loads(json.dumps({"labels": labels, **run}, default=str))
+
+
+def _resume(store: RoundStore, problem, settings: dict, labeller: BasinLabeller) -> _Run:
+    """The run checkpointed in ``store``, the labeller set as it was; a run of other settings is refused."""
+    state, data, model_path = store.load()
+    saved = state.get("settings", {})
+    differ = sorted(k for k in set(saved) | set(settings) if saved.get(k) != settings.get(k))
+    if differ:
+        said = [k if isinstance(settings.get(k), dict) else f"{k} ({saved.get(k)!r} there, {settings.get(k)!r} here)"
+                for k in differ]
+        raise ValueError(f"the checkpoints in {store.dir} are of a run with other {', '.join(said)}: "
+                         "give the same problem and settings to resume it, or another directory")
+    model = BasinSurrogate.load(model_path, problem.system)
+    labeller.restore(state["labeller"])
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state["rng"]
+    obj = lambda a: np.asarray(a, dtype=object)  # noqa: E731 - the labels as the labeller gives them
+    return _Run(model, data["z"], obj(data["y"]), data["z_val"], obj(data["y_val"]), data["z_test"],
+                obj(data["y_test"]), rng, list(state["rounds"]), tuple(state["classes"]))
 
 
 def _test_scores(model: BasinSurrogate, z: np.ndarray, y: np.ndarray, labeller: BasinLabeller) -> dict:

@@ -55,7 +55,7 @@ class ExclusiveLock:
 
 
 def output_lock(out, error: type[Exception] = ValueError) -> ExclusiveLock:
-    """The lock of a run's output directory, ``OUT/.lock``, shared by ``roa train`` and ``roa study``:
+    """The lock of a run's output directory, ``OUT/.lock``, shared by ``roa train``, ``roa study`` and ``roa basins --learn``:
     a second run into the same ``out`` would resume or mix the first's checkpoints, passes and tables.
 
     Parameters

@@ -11,8 +11,9 @@ the figures); with ``--study``, the file's ``system_at``, ``parameter`` and ``va
 ``study.csv`` and ``study.png``, the shares over the parameter.  With ``--learn BUDGET``, a basin
 surrogate is trained by active learning on ``BUDGET`` labels (:func:`sampling.basin_learning.learn_basins`)
 and answers for the points, the solver where it is unsure: ``model.pt``, ``learning.json`` (its
-rounds and test scores), ``slice.png`` (its basins on the plane of the first two coordinates the
-points vary in), and ``basins.csv`` / ``labels.csv`` from its verified answers.  With ``--model``, a
+rounds and test scores), ``checkpoints/`` (each round's labels and model: a killed run started
+again with the same command resumes after its last finished round), ``slice.png`` (its basins on
+the plane of the first two coordinates the points vary in), and ``basins.csv`` / ``labels.csv`` from its verified answers.  With ``--model``, a
 surrogate trained so answers (the solver where it is unsure, its attractors named by the templates
 the model records): ``answers.json``, ``slice.png``, ``basins.csv`` and ``labels.csv``.  All tables
 read with ``pandas.read_csv``.
@@ -98,15 +99,19 @@ def _surrogate(args, problem, z, out) -> int:
 
     from ..basin_learning import BasinLabeller, learn_basins
     from ..executors import open_executor
+    from ..locks import output_lock
 
     t0 = time.perf_counter()
     learning = None
     with open_executor(executor_spec(args)) as ex:
         if args.learn is not None:
-            try:
-                learning = learn_basins(problem, budget=args.learn, seed=args.seed, executor=ex, progress=print)
-            except ValueError as exc:
-                raise CLIError(f"--learn: {exc}") from None
+            # one run per --out: a second would resume the first's checkpoints mid-run
+            with output_lock(out, CLIError):
+                try:
+                    learning = learn_basins(problem, budget=args.learn, seed=args.seed, executor=ex,
+                                            checkpoints=out / "checkpoints", progress=print)
+                except ValueError as exc:
+                    raise CLIError(f"--learn: {exc}") from None
             model, labeller = learning.model, learning.labeller
         else:
             try:

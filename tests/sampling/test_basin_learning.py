@@ -82,3 +82,48 @@ def test_surrogate_parameters_that_are_not_the_models_are_named(problem):
         learn_basins(problem, budget=40, model_params={"widths": 3})
     with pytest.raises(ValueError, match=r"\['classes'\]"):
         learn_basins(problem, budget=40, model_params={"classes": ["a", "b"]})
+
+
+class _Killed(Exception):
+    pass
+
+
+def test_a_killed_run_resumes_from_its_checkpoints_to_the_same_model_and_labels(problem, tmp_path):
+    """The run is stopped in its second round, before that round's checkpoint, and started again: it reads the
+    first round's checkpoint instead of labelling anew, makes the second round's labels again, and ends where the
+    run never stopped ends (labels, names, weights, test scores)."""
+    kw = dict(budget=100, initial=40, batch=20, validation=60, test=80, seed=3, model_params={"epochs": 60})
+    whole = learn_basins(problem, **kw)
+
+    def kill(message):
+        if message.startswith("round 2:"):
+            raise _Killed
+
+    with pytest.raises(_Killed):
+        learn_basins(problem, checkpoints=tmp_path, progress=kill, **kw)
+    said = []
+    resumed = learn_basins(problem, checkpoints=tmp_path, progress=said.append, **kw)
+    assert said[0].startswith("resumed after round 1: 40 labels")
+    assert len(said) == 1 + 3  # the three rounds left, not the first again
+    assert np.array_equal(resumed.z, whole.z) and list(resumed.labels) == list(whole.labels)
+    assert resumed.model.classes_ == whole.model.classes_
+    for a, b in zip(resumed.model.members_.parameters(), whole.model.members_.parameters()):
+        assert torch.equal(a, b)
+    assert resumed.test == whole.test
+    assert resumed.model.verify_confidence_ == whole.model.verify_confidence_
+    assert [r["labels"] for r in resumed.rounds] == [r["labels"] for r in whole.rounds] == [40, 60, 80, 100]
+    # the labeller counts the runs checkpointed and its own: the killed round's 20 are not counted twice
+    assert resumed.labeller.runs == whole.labeller.runs
+    assert resumed.model.metadata_["templates"] == whole.model.metadata_["templates"]
+
+
+def test_checkpoints_of_other_settings_are_refused(problem, tmp_path):
+    kw = dict(budget=60, initial=40, batch=20, validation=60, test=20, model_params={"epochs": 20})
+    learn_basins(problem, checkpoints=tmp_path, seed=1, **kw)
+    with pytest.raises(ValueError, match=r"checkpoints in .* are of a run with other seed \(1 there, 2 here\)"):
+        learn_basins(problem, checkpoints=tmp_path, seed=2, **kw)
+    other = BasinProblem(system=problem.system, known={}, horizon=30.0, transient=20.0,
+                         sample_lower=problem.sample_lower, sample_upper=problem.sample_upper,
+                         options=problem.options)
+    with pytest.raises(ValueError, match=r"other labels"):
+        learn_basins(other, checkpoints=tmp_path, seed=1, **kw)

@@ -130,6 +130,21 @@ def test_roa_basins_learn_trains_a_surrogate_that_answers_for_the_points(problem
     assert "test: accuracy" in stdout
 
 
+def test_roa_basins_learn_started_again_resumes_from_its_checkpoints(problem, tmp_path):
+    out = tmp_path / "learned"
+    args = ["basins", problem, "--learn", 60, "--points", 100, "--seed", 5, "--out", out]
+    rc, first, err = run_main(args)
+    assert rc == 0, err
+    assert (out / "checkpoints" / "state.json").is_file()
+    labels = (out / "labels.csv").read_text()
+    rc, again, err = run_main(args)  # every round is checkpointed: nothing is labelled for training again
+    assert rc == 0, err
+    assert "resumed after round" in again and "round 1:" not in again
+    assert (out / "labels.csv").read_text() == labels
+    rc, _, err = run_main(["basins", problem, "--learn", 80, "--points", 100, "--seed", 5, "--out", out])
+    assert_one_line_error(rc, err, "--learn: the checkpoints in", "budget (60 there, 80 here)")
+
+
 def test_roa_basins_learn_and_study_are_one_or_the_other(tmp_path):
     p = tmp_path / "study.py"
     p.write_text(STUDY)
