@@ -297,3 +297,11 @@ def test_dop853_gives_the_closed_form_basins_too(wells):
     assert lab.settings["method"] == "dop853" and five.settings["method"] == "dopri5"
     assert np.array_equal(lab.names, five.names)
     assert sorted(a.kind for a in lab.attractors) == ["equilibrium", "equilibrium", "periodic orbit", "periodic orbit"]
+
+
+def test_a_plant_is_refused_by_name_not_crashed_on_or_misread():
+    """A plant's windows would restart from w at wmax (not a state) and name each runaway converter's rest at
+    wmax a bounded set of its own: attractor_labels refuses it up front and names the labels that answer."""
+    plant = solvers.PlantSystem(solvers.resolve_case("seed"))
+    with pytest.raises(ValueError, match=r"'seed' maps its integration state .*solvers.label_details"):
+        solvers.attractor_labels(plant, plant.lower[None], horizon=10.0, transient=8.0)
