@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import qmc
 
 from solvers import Box
 
@@ -20,6 +19,8 @@ def sobol_points(lower, upper, n: int, seed: int | np.random.Generator = 0) -> n
     lo, hi = _box(lower, upper)
     if n < 1:
         return np.zeros((0, lo.size))
+    from scipy.stats import qmc  # here, not at import: scipy.stats costs a command's start half a second
+
     eng = qmc.Sobol(d=lo.size, scramble=True, seed=seed)
     m = int(np.ceil(np.log2(n)))
     u = eng.random_base2(m)[:n]

@@ -13,9 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.stats
 import torch
-from scipy.stats import qmc
 
 from ..ode.checks import positive_int, positive_number
 from ..ode.system import DTYPE, ODESystem, hurwitz_eigenvalues
@@ -34,10 +32,12 @@ def sphere_points(n: int, dim: int, seed: int = 0) -> np.ndarray:
     if dim == 2:
         phi = (np.arange(n) + np.random.default_rng(seed).random()) * (2 * np.pi / n)
         return np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    from scipy.stats import norm, qmc  # here, not at import: scipy.stats costs a command's start half a second
+
     sob = qmc.Sobol(d=dim, scramble=True, seed=seed)
     m = int(np.ceil(np.log2(max(n, 2))))
     u = sob.random_base2(m)[:n]
-    g = scipy.stats.norm.ppf(np.clip(u, 1e-12, 1 - 1e-12))
+    g = norm.ppf(np.clip(u, 1e-12, 1 - 1e-12))
     return g / np.linalg.norm(g, axis=1, keepdims=True)
 
 
