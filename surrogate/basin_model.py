@@ -31,11 +31,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from scipy.special import expit, logit
-from sklearn.base import BaseEstimator
 
 from .domain import BoxPoints, as_periodic, domain_of, n_network_inputs, network_inputs, periodic_phases
 from .ensemble import DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
-from .estimator import NotFittedError
+from .base import Estimator, NotFittedError
 from .params import as_weights, check_params
 from .verify import resolve_verifier
 
@@ -126,7 +125,7 @@ def class_confidence(proba, y, max_error: float = 0.0005, slack: float = VERIFY_
     return min(c, 1.0)
 
 
-class BasinSurrogate(BoxPoints, BaseEstimator):
+class BasinSurrogate(BoxPoints, Estimator):
     """Deep-ensemble classifier of the attractor each state reaches, over a domain box.
 
     Parameters

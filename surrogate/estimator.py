@@ -23,10 +23,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import sklearn.exceptions
 import torch
-from sklearn.base import BaseEstimator
 
+from .base import Estimator, NotFittedError
 from .domain import (BoxPoints, OutOfDomainWarning, as_periodic, domain_of, look_ahead, n_network_inputs,
                      network_inputs, periodic_phases)
 from .ensemble import DEFAULT_CHUNK, MLPEnsemble, train_ensemble
@@ -43,11 +42,7 @@ __all__ = ["StabilitySurrogate", "NotFittedError", "OutOfDomainWarning", "FILE_F
 _FITTED = ("members_", "history_", "metadata_", "threshold_", "calibration_", "verify_margin_", "n_fits_", "screen_")
 
 
-class NotFittedError(sklearn.exceptions.NotFittedError):
-    """A query on a surrogate that has not been fitted (a ``ValueError``, as in scikit-learn)."""
-
-
-class StabilitySurrogate(BoxPoints, Answers, Calibration, BaseEstimator):
+class StabilitySurrogate(BoxPoints, Answers, Calibration, Estimator):
     """Deep-ensemble classifier of stability over a domain box, with a conservative threshold.
 
     Parameters
