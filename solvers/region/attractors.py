@@ -363,16 +363,7 @@ def attractor_labels(
     TemplateWarning
         Where two templates reach one attractor.
     """
-    if not isinstance(system, ODESystem):
-        raise TypeError(f"system must be an ODESystem, got {type(system).__name__}")
-    if type(system).to_state is not ODESystem.to_state or system.n_stages > 1:
-        # a run is watched on windows that restart from its analysis coordinates, and its end state is
-        # named by them: a plant's PLL frequency is a saturating map of its integrator's state (a
-        # runaway converter rests at w = wmax while that state grows), which neither survives
-        raise ValueError(f"attractor_labels integrates a system in its own coordinates; {system.name!r} maps "
-                         "its integration state to them (or has stages): label a plant with "
-                         "solvers.label_details, whose outcomes say how each run ends (LabelResult.outcome_counts: "
-                         "settled, pole slip: at the operating point a turn away, unreachable within the horizon, ...)")
+    _check_system(system)
     horizon = positive_number("horizon [s]", horizon)
     transient = float(transient)
     if not (0.0 <= transient < horizon):
@@ -441,6 +432,20 @@ def attractor_labels(
                 "known": dict(zip(names, (s.tolist() for s in starts)))}
     return AttractorLabels(z=zz, attractor=label, attractors=tuple(attractors), status=status, share=share,
                            settings=settings)
+
+
+def _check_system(system) -> None:
+    """An ``ODESystem`` integrated in its own coordinates, else an error naming what answers instead."""
+    if not isinstance(system, ODESystem):
+        raise TypeError(f"system must be an ODESystem, got {type(system).__name__}")
+    if type(system).to_state is not ODESystem.to_state or system.n_stages > 1:
+        # a run is watched on windows that restart from its analysis coordinates, and its end state is
+        # named by them: a plant's PLL frequency is a saturating map of its integrator's state (a
+        # runaway converter rests at w = wmax while that state grows), which neither survives
+        raise ValueError(f"attractor_labels integrates a system in its own coordinates; {system.name!r} maps "
+                         "its integration state to them (or has stages): label a plant with "
+                         "solvers.label_details, whose outcomes say how each run ends (LabelResult.outcome_counts: "
+                         "settled, pole slip: at the operating point a turn away, unreachable within the horizon, ...)")
 
 
 def _found(runs: _TailRuns, zz, keys, rows, match: float, attractors: list, grid: Grid, label, share) -> None:
