@@ -13,6 +13,10 @@
 4. the verification confidence is calibrated on the validation set, and the test set scores the
    model: accuracy, and verified answers (right, and the share sent to the solver).
 
+With ``checkpoints``, every fit writes a round checkpoint (:class:`sampling.checkpoint.RoundStore`),
+and a killed run started again with the same problem and settings resumes after the last one, to
+the same labels and weights as a run never stopped.
+
 Names stay the same from batch to batch (:class:`BasinLabeller`): an attractor found among the runs
 of one batch becomes a template for the next (the first initial point that reached it), so that
 every later batch names it alike.  Undecided runs (a numerical end) are no class: left out of
@@ -318,9 +322,9 @@ def _resume(store: RoundStore, problem, settings: dict, labeller: BasinLabeller)
     labeller.restore(state["labeller"])
     rng = np.random.default_rng()
     rng.bit_generator.state = state["rng"]
-    obj = lambda a: np.asarray(a, dtype=object)  # noqa: E731 - the labels as the labeller gives them
-    return _Run(model, data["z"], obj(data["y"]), data["z_val"], obj(data["y_val"]), data["z_test"],
-                obj(data["y_test"]), rng, list(state["rounds"]), tuple(state["classes"]))
+    names = {k: np.asarray(data[k], dtype=object) for k in ("y", "y_val", "y_test")}  # as the labeller gives them
+    return _Run(model, data["z"], names["y"], data["z_val"], names["y_val"], data["z_test"], names["y_test"], rng,
+                list(state["rounds"]), tuple(state["classes"]))
 
 
 def _test_scores(model: BasinSurrogate, z: np.ndarray, y: np.ndarray, labeller: BasinLabeller) -> dict:
