@@ -13,10 +13,10 @@ surrogate is trained by active learning on ``BUDGET`` labels (:func:`sampling.ba
 and answers for the points, the solver where it is unsure: ``model.pt``, ``learning.json`` (its
 rounds and test scores), ``checkpoints/`` (each round's labels and model: a killed run started
 again with the same command resumes after its last finished round), ``slice.png`` (its basins on
-the plane of the first two coordinates the points vary in), and ``basins.csv`` / ``labels.csv`` from its verified answers.  With ``--model``, a
-surrogate trained so answers (the solver where it is unsure, its attractors named by the templates
-the model records): ``answers.json``, ``slice.png``, ``basins.csv`` and ``labels.csv``.  All tables
-read with ``pandas.read_csv``.
+the plane of the first two coordinates the points vary in), and ``basins.csv`` / ``labels.csv``
+from its verified answers.  With ``--model``, a surrogate trained so answers (the solver where it
+is unsure, its attractors named by the templates the model records): ``answers.json``,
+``slice.png``, ``basins.csv`` and ``labels.csv``.  All tables read with ``pandas.read_csv``.
 """
 
 from __future__ import annotations

@@ -356,7 +356,8 @@ def attractor_labels(
     ------
     ValueError
         Naming the bad argument: a horizon, transient, count or share out of range, a template
-        of the wrong shape, a tail that holds no whole forcing period.
+        of the wrong shape, a tail that holds no whole forcing period; or a system whose integration
+        state is not its coordinates, or that has stages (a plant: its own labels answer).
 
     Warns
     -----
