@@ -2,8 +2,12 @@
 
 import os
 
-import pytest
-import torch
+# One OpenMP thread per test process (and per process a test starts), before numpy's BLAS and torch
+# read it: two spinning threads per worker on a 2-core machine slowed the suite by half.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import pytest  # noqa: E402
+import torch  # noqa: E402
 
 # Figures are written to files only; the library leaves the backend to its caller.
 os.environ.setdefault("MPLBACKEND", "Agg")
