@@ -3,7 +3,8 @@
 import os
 
 # One OpenMP thread per test process (and per process a test starts), before numpy's BLAS and torch
-# read it: two spinning threads per worker on a 2-core machine slowed the suite by half.
+# read it: on the 2-core machine a fresh clone's `.ci/run` ran the suite in 12.9 minutes without
+# it and in 7.5 with it (2026-12-25), two spinning threads per worker against each other.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import pytest  # noqa: E402
