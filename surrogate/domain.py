@@ -266,7 +266,7 @@ def look_ahead(system, t: torch.Tensor, lookahead: tuple[float, int], n_inputs: 
     duration, steps = lookahead
     out = torch.empty((t.shape[0], n_inputs), dtype=torch.float64)
     step = max(1, min(int(chunk), int(getattr(system, "lookahead_rows", chunk))))
-    with torch.inference_mode():  # no autograd records: a fifth less of a small call's per-operation cost
+    with torch.inference_mode():  # no autograd records: less of a small call's per-operation cost
         for i in range(0, t.shape[0], step):
             out[i:i + step] = system.lookahead_state(t[i:i + step], duration, steps)
     return torch.nan_to_num(out, nan=FAR_STATE, posinf=FAR_STATE, neginf=-FAR_STATE)  # a normal tensor: trainable
