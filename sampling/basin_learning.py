@@ -45,6 +45,11 @@ __all__ = ["BasinLabeller", "BasinLearning", "learn_basins", "UNDECIDED"]
 UNDECIDED = "undecided"
 
 
+def _point_lists(points: dict) -> dict:
+    """``{name: point}`` with each point as a list of floats (JSON: templates, in checkpoints and model files)."""
+    return {str(k): [float(x) for x in np.asarray(v).reshape(-1)] for k, v in points.items()}
+
+
 class BasinLabeller:
     """Attractor names of points, the same names in every call: ``labeller(z) -> ndarray of str``.
 
@@ -100,7 +105,7 @@ class BasinLabeller:
 
     def state(self) -> dict:
         """What the labeller has named so far, JSON-able (:meth:`restore` sets it back)."""
-        return {"known": {k: [float(x) for x in v] for k, v in self.known.items()}, "classes": list(self.classes),
+        return {"known": _point_lists(self.known), "classes": list(self.classes),
                 "attractors": {k: [kind, float(period)] for k, (kind, period) in self.attractors.items()},
                 "calls": self.calls, "runs": self.runs, "seconds": self.seconds}
 
@@ -250,8 +255,8 @@ def learn_basins(problem, *, budget: int = 2000, initial: int | None = None, bat
     ok_val = run.y_val != UNDECIDED
     model.calibrate_verification(run.z_val[ok_val], run.y_val[ok_val].astype(str), max_error=max_error)
     scores = _test_scores(model, run.z_test, run.y_test, labeller)
-    model.metadata_.update(test=scores, templates={k: [float(x) for x in v] for k, v in labeller.known.items()},
-                           attractors={k: list(v) for k, v in labeller.attractors.items()})
+    named = labeller.state()  # the templates and the attractors' kinds, as the checkpoints hold them
+    model.metadata_.update(test=scores, templates=named["known"], attractors=named["attractors"])
     return BasinLearning(model=model, z=run.z, labels=run.y, rounds=run.rounds, test=scores, labeller=labeller,
                          seconds=time.perf_counter() - t0)
 
@@ -303,7 +308,7 @@ def _settings(problem, **run) -> dict:
     """What a checkpoint must share with a run to resume it: the problem's system and labels, and ``run``'s settings
     (in their JSON form, as the checkpoint holds them)."""
     labels = {"system": problem.system.fingerprint, "horizon": problem.horizon, "transient": problem.transient,
-              "known": {k: [float(x) for x in v] for k, v in problem.known.items()}, "options": problem.options,
+              "known": _point_lists(problem.known), "options": problem.options,
               "sample": [problem.sample_lower.tolist(), problem.sample_upper.tolist()]}
     return json.loads(json.dumps({"labels": labels, **run}, default=str))
 
