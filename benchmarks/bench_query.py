@@ -9,7 +9,8 @@ run on one thread:
   and from fresh reverse-time runs, the whole boundary), with the screen (this commit's path: the screen where it is sure, the look-ahead model
   elsewhere) and without it (``screen=False``: the model alone, the path of the commits before the
   screen, on the same model file);
-* each stage's share of those points: the screen, the model, and with ``--verify`` the solver;
+* each stage's share of those points: the screens, the model, and with ``--verify`` the solver; and
+  how many of the look ahead's RK4 steps the network that answered read (0: the plain screen);
 * whether the two paths give the same answers, and the accuracy of each on the band's solver labels;
 * the solver's labels/s on ``--labels`` uniform points with the default engine and, warm, the
   compiled one (``--compiled``);
@@ -97,8 +98,10 @@ def bench(path: Path, args) -> dict:
         row[f"{name}_screen"] = rate(model.predict, z)
         row[f"{name}_model"] = rate(lambda zz: model.predict_proba(zz, screen=False) >= model.threshold_,
                                     z[: max(2000, len(z) // 10)])
-        got = model.answer(z[:200_000]).counts()
-        row[f"{name}_stages"] = {k: v / min(len(z), 200_000) for k, v in got.items()}
+        ans = model.answer(z[:200_000])
+        row[f"{name}_stages"] = {k: v / len(ans.stage) for k, v in ans.counts().items()}
+        steps, count = np.unique(ans.steps, return_counts=True)  # the look-ahead steps each answer read
+        row[f"{name}_steps"] = {int(k): c / len(ans.stage) for k, c in zip(steps, count)}
         zc = uni[:CHECK] if name == "uniform" else band.z
         row[f"{name}_same"] = int((model.predict(zc) != (model.predict_proba(zc, screen=False) >= model.threshold_)).sum())
     v = model.answer(band.z, verify=True) if args.verify else None
@@ -141,8 +144,11 @@ def main() -> None:
     line("uniform answers/s, model alone (before)", lambda r: f"{r['uniform_model']:,.0f}")
     line("band answers/s, screen then model", lambda r: f"{r['band_screen']:,.0f}")
     line("band answers/s, model alone (before)", lambda r: f"{r['band_model']:,.0f}")
-    line("uniform: answered by the screen", lambda r: f"{100 * r['uniform_stages']['screen']:.2f} %")
-    line("band: answered by the screen", lambda r: f"{100 * r['band_stages']['screen']:.2f} %")
+    line("uniform: answered by the screens", lambda r: f"{100 * r['uniform_stages']['screen']:.2f} %")
+    line("band: answered by the screens", lambda r: f"{100 * r['band_stages']['screen']:.2f} %")
+    for name in ("uniform", "band"):
+        line(f"{name}: answered after 0 / ... look-ahead steps",
+             lambda r: " / ".join(f"{k}: {100 * v:.1f} %" for k, v in sorted(r[f"{name}_steps"].items())))
     if args.verify:
         line("band: sent to the solver (verified)", lambda r: f"{100 * r['band_verified_sent']:.2f} %")
     line(f"answers unlike the model's, of {CHECK:,} uniform / {args.band:,} band",

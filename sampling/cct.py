@@ -133,26 +133,25 @@ def _classify_grid_and_brackets(model, sc: FaultScenario, samples: FaultOnSample
     every bracket whose class may change, in one call of ``model.predict_proba`` past its screen.
 
     A model with a look ahead pays most of a call's cost once per call, whatever its rows (80 right-hand
-    sides at RK4's 20 steps).  Its screen (``model.screened``) answers most of the grid on its own;
-    a bracket of two grid points can change class only where one of them is not the screen's to answer
-    or the screen answers them differently, so those brackets' first-pass points (as
+    sides at RK4's 20 steps).  Its screens (``model.screen_proba``) answer most of the grid on their own;
+    a bracket of two grid points can change class only where one of them is not the screens' to answer
+    or they answer them differently, so those brackets' first-pass points (as
     :func:`~solvers.faults.edges.refine_edges` places them) are classified with the grid's unsure
     points, where there are at most :data:`PREFETCH_POINTS` of them.  Returns ``(proba, stable,
     {clearing time: stable}, queries)``; the dict is empty for a model without a screen or with more
     such points (its refinement then calls the model again).
     """
     n = len(t)
-    if getattr(model, "screen_", None) is None or not hasattr(model, "screened"):
+    if getattr(model, "screen_", None) is None or not hasattr(model, "screen_proba"):
         return (*_classify(model, sc, samples, t, threshold, z_post), {}, n)
     ok = _post_valid(sc, z_post)
     p = np.zeros(n)
     zg = z_post.numpy()
     sure = ~ok
     if ok.any():
-        sure[ok] = model.screened(zg[ok])
-    answered = sure & ok
-    if answered.any():
-        p[answered] = model.predict_proba(zg[answered])  # the screen's own answers: no look ahead
+        ps = model.screen_proba(zg[ok])  # the screens' answers, in one pass: no call of the model
+        sure[ok] = ~np.isnan(ps)
+        p[ok] = np.nan_to_num(ps)
     y = p >= threshold
     may = (~sure[:-1] | ~sure[1:] | (y[:-1] != y[1:])) & wider_than(t, tol)
     k = np.nonzero(may)[0]

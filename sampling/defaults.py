@@ -90,6 +90,18 @@ SCREEN_FIT = 20_000
 #: and 99.0 % rather than 92.6 % at d = 12 (``roa train`` with each; the screen then takes 31 s
 #: and 44 s of the runs).
 HIGH_DIM_SCREEN_FIT = 50_000
+#: Where along the look ahead a model's screens read its points below :data:`HIGH_DIM`, as shares of
+#: its RK4 steps (:func:`sampling.screening.add_screen`): the plain point alone.  At d = 4 the look
+#: ahead is cheap (band queries answer at about 145,000/s with the plain screen) and each screen
+#: would add its training to the main job.
+SCREEN_AT = (0.0,)
+#: The same from :data:`HIGH_DIM` on, where a band query pays 20 RK4 steps of a 4- or 6-port plant:
+#: screens on the plain point and after 5, 10 and 15 of the 20 steps (:mod:`surrogate.cascade`).
+#: On a solver-found band at d = 8 a screen after 2, 5 and 10 steps is sure of 24, 44 and 80 % of the
+#: points, at d = 12 after 5, 10 and 15 steps of 26, 58 and 88 %, none of them otherwise than the
+#: model (one 64 x 64 network each, 60 epochs on 100,000 points of each kind of
+#: :func:`sampling.screening.screen_points`; the plain screen: 1.5 % and 0.1 %).
+HIGH_DIM_SCREEN_AT = (0.0, 0.25, 0.5, 0.75)
 #: Held-out points that calibrate a screen, per kind (uniform, band from uniform seeds, band from
 #: training points, band from reverse-time ends): the screen answers nowhere a stable point of these
 #: lies beyond its edge.  A small run takes fewer (:func:`budget_settings`).
@@ -107,10 +119,13 @@ REVERSE_POOL = 1000
 
 def defaults_for(system) -> dict:
     """``roa train``'s settings that depend on the system: ``batch_size``, ``final_epochs``, ``along``,
-    ``lookahead``, ``n_val_band``, ``patience``, ``screen_fit``, ``band_crossings``.
+    ``lookahead``, ``n_val_band``, ``patience``, ``screen_fit``, ``band_crossings``, ``reverse_pool``,
+    ``screen_at``.
 
     :data:`~sampling.evaluation.BAND_CROSSINGS` crossings in the validation and test bands at
     every dimension.
+
+    :data:`SCREEN_AT` below :data:`HIGH_DIM` and :data:`HIGH_DIM_SCREEN_AT` from it on.
 
     :data:`LOOKAHEAD` for every system (a staged one's look ahead crosses its switches as the
     integrator does: :meth:`solvers.ODESystem.lookahead_state`).
@@ -127,12 +142,12 @@ def defaults_for(system) -> dict:
     if system.dim < HIGH_DIM:
         return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": lookahead,
                 "n_val_band": VAL_BAND, "patience": PATIENCE, "screen_fit": SCREEN_FIT, "band_crossings": BAND_CROSSINGS,
-                "reverse_pool": REVERSE_POOL}
+                "reverse_pool": REVERSE_POOL, "screen_at": SCREEN_AT}
     along = one_stage and system.dim <= ALONG_MAX_DIM
     return {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS,
             "along": ALONG_TIMES if along else (), "lookahead": lookahead, "n_val_band": HIGH_DIM_VAL_BAND,
             "patience": None, "screen_fit": HIGH_DIM_SCREEN_FIT, "band_crossings": BAND_CROSSINGS,
-            "reverse_pool": REVERSE_POOL}
+            "reverse_pool": REVERSE_POOL, "screen_at": HIGH_DIM_SCREEN_AT}
 
 
 def budget_settings(auto: dict, labels: int) -> dict:
@@ -144,13 +159,14 @@ def budget_settings(auto: dict, labels: int) -> dict:
       (at least 50; each crossing costs a dozen bisection labels);
     * ``reverse_pool``: reverse-time runs per round for the acquisition pool, at most a twentieth;
     * ``screen_fit``: the screen's training points per kind, at most five per label (at least 2,000);
-    * ``screen_cal``: the screen's held-out points per kind (:data:`SCREEN_POINTS`), as many.
+    * ``screen_cal``: the screen's held-out points per kind (:data:`SCREEN_POINTS`), as many;
+    * ``screen_at``: where the screens read the look ahead, as given (it does not shrink).
     """
     labels = int(labels)
     return {"band_crossings": int(min(auto["band_crossings"], max(50, labels // 20))),
             "reverse_pool": int(min(auto["reverse_pool"], labels // 20)),
             "screen_fit": int(min(auto["screen_fit"], max(2000, 5 * labels))),
-            "screen_cal": int(min(SCREEN_POINTS, max(2000, 5 * labels)))}
+            "screen_cal": int(min(SCREEN_POINTS, max(2000, 5 * labels))), "screen_at": tuple(auto["screen_at"])}
 
 
 def resolve_auto(value, default):

@@ -43,9 +43,12 @@ def summary_lines(metrics: dict, history, files=()) -> list[str]:
                      f"{100 * bv['fraction_verified']:.1f} % sent to the solver, uniform {100 * uv['accuracy']:.2f} % "
                      f"with {100 * uv['fraction_verified']:.2f} %")
     if "screened" in tm["uniform"]:
-        lines.append(f"screen (a network on the point itself, {metrics['phase_seconds']['screen']:.0f} s): answers "
-                     f"for the model on {100 * tm['uniform']['screened']:.1f} % of uniform and "
-                     f"{100 * tm['band']['screened']:.1f} % of band test points")
+        steps = (metrics.get("screen") or {}).get("stages") or [{"steps": 0}]
+        where = "the point itself" + "".join(f", after {d['steps']}" for d in steps if d.get("steps"))
+        lines.append(f"screens (networks on {where}{' look-ahead steps' if len(steps) > 1 else ''}, "
+                     f"{metrics['phase_seconds']['screen']:.0f} s): answer for the model on "
+                     f"{100 * tm['uniform']['screened']:.1f} % of uniform and {100 * tm['band']['screened']:.1f} % of "
+                     "band test points")
     if history.baseline:
         bl = history.baseline[-1]
         lines.append(f"uniform baseline at {bl['labels_used']} labels: validation band accuracy "

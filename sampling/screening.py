@@ -21,13 +21,13 @@ import numpy as np
 import torch
 
 from surrogate import StabilitySurrogate
-from surrogate.screen import Screen
+from surrogate.cascade import Cascade
 
-from .defaults import SCREEN_FIT, SCREEN_POINTS
+from .defaults import SCREEN_AT, SCREEN_FIT, SCREEN_POINTS
 from .evaluation import BAND_WIDTH, band_test_set, reverse_time_ends
 from .pools import uniform_points
 
-__all__ = ["add_screen", "screen_points", "SCREEN_POINTS", "SCREEN_ENDS"]
+__all__ = ["add_screen", "screen_points", "screen_steps", "SCREEN_POINTS", "SCREEN_ENDS"]
 
 #: Most reverse-time runs (of the model's system, from its initial region) whose ends a screen's band
 #: spreads around, per draw; a band of ``n`` points spreads around ``n // 4`` of them at most.
@@ -80,9 +80,10 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
 
 
 def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_fit: int = SCREEN_FIT,
-               n_cal: int = SCREEN_POINTS, ellipsoid=None, horizon: float | None = None) -> Screen:
-    """Fit ``model``'s screen on :func:`screen_points` (``n_fit`` of each kind, with the training points) and
-    calibrate it on another draw (``n_cal`` of each kind but the jittered training points); see
+               n_cal: int = SCREEN_POINTS, ellipsoid=None, horizon: float | None = None,
+               at=SCREEN_AT) -> Cascade:
+    """Fit ``model``'s screens on :func:`screen_points` (``n_fit`` of each kind, with the training points) and
+    calibrate them on another draw (``n_cal`` of each kind but the jittered training points); see
     :meth:`surrogate.StabilitySurrogate.fit_screen`.
 
     Parameters
@@ -99,6 +100,9 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
     ellipsoid, horizon
         The labels' initial region and TLRoA horizon [s]: both sets then also take a band around
         the ends of fresh reverse-time runs (:func:`screen_points`), other runs for each.
+    at : sequence of float
+        Where along the model's look ahead its screens read the points, as shares of its RK4 steps in
+        ``[0, 1)`` (:func:`screen_steps`; default :data:`sampling.defaults.SCREEN_AT`).
     """
     z_train = np.asarray(z_train, dtype=np.float64)
     reverse = {"ellipsoid": ellipsoid, "horizon": horizon}
@@ -109,5 +113,17 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
     z_cal = np.vstack([cal[k] for k in names])
     kinds = np.repeat(names, [len(cal[k]) for k in names])
     # nothing else runs while the screen trains: it takes the process's torch threads
-    return model.fit_screen(z_fit, z_cal, groups={k: kinds == k for k in names}, seed=seed,
-                            threads=torch.get_num_threads())
+    return model.fit_screen(z_fit, z_cal, steps=screen_steps(model, at), groups={k: kinds == k for k in names},
+                            seed=seed, threads=torch.get_num_threads())
+
+
+def screen_steps(model: StabilitySurrogate, at) -> list[int]:
+    """The look-ahead steps of screens at the shares ``at`` of ``model``'s look ahead (each in ``[0, 1)``),
+    distinct, those that round to its end left out; ``[0]`` for a model without a look ahead."""
+    at = [float(a) for a in at]
+    if not at or not all(0.0 <= a < 1.0 for a in at):
+        raise ValueError(f"screen shares of the look ahead must lie in [0, 1), got {at!r}")
+    if model.lookahead_ is None:
+        return [0]
+    total = int(model.system.lookahead_total_steps(*model.lookahead_))
+    return sorted({s for s in (round(a * total) for a in at) if s < total})

@@ -1,6 +1,6 @@
 """`StabilitySurrogate.answer`: every figure of a query in one pass, and which stage gave it.
 
-A query goes through up to three stages: the screen where it is sure (:mod:`surrogate.screen`),
+A query goes through up to three stages: the screens where one is sure (:mod:`surrogate.cascade`),
 the model itself elsewhere, and with verification the solver where the model is unsure
 (:mod:`surrogate.verify`).  :meth:`Answers.answer` runs each point through them once and returns
 P(stable), the uncertainty, the answer and the stage together (what ``roa query`` writes), where
@@ -16,7 +16,6 @@ import numpy as np
 import torch
 
 from .ensemble import entropy, mutual_information
-from .screen import split
 from .verify import resolve_verifier, verified_labels
 
 __all__ = ["Answers", "QueryAnswers", "STAGES", "UNCERTAINTY_KINDS", "uncertainty_of"]
@@ -50,13 +49,18 @@ class QueryAnswers:
     stable : numpy.ndarray, bool
         The answer (True = stable), the solver's where verified.
     stage : numpy.ndarray, int8
-        Who answered: 0 the screen, 1 the model, 2 the solver (:data:`STAGES`).
+        Who answered: 0 a screen (of the cascade), 1 the model, 2 the solver (:data:`STAGES`).
+    steps : numpy.ndarray, int16, optional
+        The look-ahead RK4 steps the network that answered read its point through: a screen's
+        (0: the point itself), the model's all of them (where the solver answered too: it was
+        asked after the model).
     """
 
     p_stable: np.ndarray
     uncertainty: np.ndarray
     stable: np.ndarray
     stage: np.ndarray
+    steps: np.ndarray | None = None
 
     @property
     def verified(self) -> np.ndarray:
@@ -102,24 +106,19 @@ class Answers:
         m = (0.0, 0.0) if label_fn is None else self._verify_margin(margin)
         t = self._points(z, "z", out_of_domain)
         chunk = int(self.chunk_size)
-        screen, interval = self._screen_for(thr, m) or (None, None)
-        sure, s = split(screen, interval, t, self._screen_inputs, chunk)
-        n = t.shape[0]
-        sure = np.zeros(n, bool) if sure is None else sure
-        p, u = np.empty(n, dtype=np.float64), np.zeros(n, dtype=np.float64)
-        if sure.any():
-            p[sure] = interval.proba(s, thr)
-            if screen.members.n_members > 1:
-                u[sure] = uncertainty_of(screen.member_proba(self._screen_inputs(t[torch.from_numpy(sure)]), chunk),
-                                         kind)
-        if not sure.all():
-            rest = ~sure
-            mp = self.members_.member_proba(self._scale(t[torch.from_numpy(rest)]), chunk)
+        out = self._passage(t, self._screen_for(thr, m), lambda mp: uncertainty_of(mp, kind))
+        p, u, rest = out.p, out.uncertainty, out.rest
+        sure = ~rest
+        if rest.any():
+            mp = self.members_.member_proba(out.inputs, chunk)
             p[rest] = mp.mean(0).numpy().astype(np.float64)  # mean_proba's figure, from the same members
             u[rest] = uncertainty_of(mp, kind)
         stage = np.where(sure, 0, 1).astype(np.int8)
+        total = self._inputs().total
+        screen_steps = np.array([*(self.screen_.steps if sure.any() else ()), total], dtype=np.int16)
+        steps = screen_steps[out.screen]  # -1, no screen: the last entry, the model's
         if label_fn is None:
-            return QueryAnswers(p, u, p >= thr, stage)
+            return QueryAnswers(p, u, p >= thr, stage, steps)
         stable, verified = verified_labels(p, t.numpy(), thr, m, label_fn)
         stage[verified] = 2
-        return QueryAnswers(p, u, stable, stage)
+        return QueryAnswers(p, u, stable, stage, steps)

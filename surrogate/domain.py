@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 __all__ = ["as_vector", "as_box", "domain_of", "as_periodic", "points_in_box", "to_unit_box", "network_inputs",
-           "n_network_inputs", "look_ahead", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR", "FAR_STATE", "BoxPoints",
+           "n_network_inputs", "look_ahead", "look_ahead_begin", "look_ahead_advance", "far_state", "Inputs", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR", "FAR_STATE", "BoxPoints",
            "OutOfDomainWarning", "periodic_phases"]
 
 #: The most octaves of Fourier features (:func:`network_inputs`): 2^16 pi x keeps 7 bits of a float32 x.
@@ -255,21 +256,105 @@ def network_inputs(t: torch.Tensor, center: torch.Tensor, inv_half: torch.Tensor
 FAR_STATE = 1e300
 
 
-def look_ahead(system, t: torch.Tensor, lookahead: tuple[float, int], n_inputs: int, chunk: int) -> torch.Tensor:
-    """The integration states ``system.lookahead_state`` gives after ``lookahead = (duration [s], steps)``
-    from the rows of ``t``, ``chunk`` rows at a time (fewer where the system's ``lookahead_rows`` says
-    so: at d = 8 and 12 a smaller batch keeps a step's operations in cache); a flow that overflowed
-    comes back as :data:`FAR_STATE` (far outside any box) instead of inf or NaN."""
+def _require_system(system, lookahead) -> None:
     if system is None:
         raise ValueError(f"this model reads the state after {lookahead[0]:g} s of its system's flow "
                          "(lookahead): give the system, StabilitySurrogate.load(path, system=...)")
-    duration, steps = lookahead
-    out = torch.empty((t.shape[0], n_inputs), dtype=torch.float64)
+
+
+def look_ahead_begin(system, t: torch.Tensor, lookahead: tuple[float, int]):
+    """The rows of points ``t`` at the start of the look ahead ``(duration [s], steps)``: the system's
+    ``lookahead_begin``, a state :func:`look_ahead_advance` takes on."""
+    _require_system(system, lookahead)
+    with torch.inference_mode():
+        return system.lookahead_begin(t)
+
+
+def look_ahead_advance(system, state, lookahead: tuple[float, int], to_step: int, chunk: int):
+    """``state`` taken on to ``to_step`` of the look ahead's RK4 steps by the system's ``lookahead_advance``,
+    ``chunk`` rows a call (fewer where the system's ``lookahead_rows`` says so: at d = 8 and 12 a smaller
+    batch keeps a step's operations in cache); each row's state is that of one call on all rows."""
+    _require_system(system, lookahead)
     step = max(1, min(int(chunk), int(getattr(system, "lookahead_rows", chunk))))
+    n = state.x.shape[0]
     with torch.inference_mode():  # no autograd records: less of a small call's per-operation cost
-        for i in range(0, t.shape[0], step):
-            out[i:i + step] = system.lookahead_state(t[i:i + step], duration, steps)
-    return torch.nan_to_num(out, nan=FAR_STATE, posinf=FAR_STATE, neginf=-FAR_STATE)  # a normal tensor: trainable
+        if n <= step:
+            return system.lookahead_advance(state, *lookahead, to_step)
+        return type(state).cat([system.lookahead_advance(state.take(slice(i, i + step)), *lookahead, to_step)
+                                for i in range(0, n, step)])
+
+
+def far_state(x: torch.Tensor) -> torch.Tensor:
+    """Look-ahead states with a flow that overflowed put at :data:`FAR_STATE` (far outside any box)
+    instead of inf or NaN; a normal tensor (trainable), not an inference-mode one."""
+    return torch.nan_to_num(x, nan=FAR_STATE, posinf=FAR_STATE, neginf=-FAR_STATE)
+
+
+def look_ahead(system, t: torch.Tensor, lookahead: tuple[float, int], chunk: int) -> torch.Tensor:
+    """The integration states ``system.lookahead_state`` gives after ``lookahead = (duration [s], steps)``
+    from the rows of ``t`` (:func:`look_ahead_advance`, to the end), through :func:`far_state`."""
+    state = look_ahead_begin(system, t, lookahead)
+    return far_state(look_ahead_advance(system, state, lookahead, system.lookahead_total_steps(*lookahead), chunk).x)
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What a model's networks read of its points, whole or part way along its look ahead.
+
+    The plain point (a screen of 0 steps, :meth:`plain`); the integration state after some of the
+    look ahead's RK4 steps (the other screens, :meth:`begin`, :meth:`advance`, :meth:`at`); the state
+    after all of them (the model, :meth:`at` with the model's octaves, or :meth:`model`).
+
+    Attributes
+    ----------
+    system : ODESystem or None
+        The flow of the look ahead (None: a model without one).
+    lookahead : (float, int) or None
+        ``(duration [s], steps)``.
+    chunk : int
+        Rows per look-ahead call at most (:func:`look_ahead_advance`).
+    point, state : (torch.Tensor, torch.Tensor)
+        ``(centre, 2 / width)`` of the point box and of the integration states' box (the same
+        without a look ahead), float64.
+    periodic : (torch.Tensor, torch.Tensor)
+        :func:`periodic_phases` of the periodic coordinates.
+    octaves : int
+        The model's Fourier octaves.
+    """
+
+    system: object
+    lookahead: tuple | None
+    chunk: int
+    point: tuple
+    state: tuple
+    periodic: tuple
+    octaves: int
+
+    @property
+    def total(self) -> int:
+        """RK4 steps of the whole look ahead (0 without one)."""
+        return 0 if self.lookahead is None else int(self.system.lookahead_total_steps(*self.lookahead))
+
+    def plain(self, t: torch.Tensor) -> torch.Tensor:
+        """float32 inputs of the plain points ``t``: the box onto ``[-1, 1]``, no Fourier features."""
+        return network_inputs(t, *self.point, *self.periodic, 0)
+
+    def begin(self, t: torch.Tensor):
+        return look_ahead_begin(self.system, t, self.lookahead)
+
+    def advance(self, state, to_step: int):
+        return look_ahead_advance(self.system, state, self.lookahead, int(to_step), self.chunk)
+
+    def at(self, x: torch.Tensor, octaves: int = 0) -> torch.Tensor:
+        """float32 inputs of look-ahead states ``x`` (:func:`far_state`, the states' box onto ``[-1, 1]``)."""
+        return network_inputs(far_state(x), *self.state, *self.periodic, octaves)
+
+    def model(self, t: torch.Tensor) -> torch.Tensor:
+        """The model's float32 inputs of the points ``t``: of the state after the whole look ahead where
+        it has one, of the point itself otherwise, with its octaves."""
+        if self.lookahead is None:
+            return network_inputs(t, *self.state, *self.periodic, self.octaves)
+        return self.at(look_ahead(self.system, t, self.lookahead, self.chunk), self.octaves)
 
 
 def n_network_inputs(dim: int, n_periodic: int, octaves: int = 0) -> int:

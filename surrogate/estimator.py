@@ -26,14 +26,13 @@ import numpy as np
 import torch
 
 from .base import Estimator, NotFittedError
-from .domain import (BoxPoints, OutOfDomainWarning, as_periodic, domain_of, look_ahead, n_network_inputs,
-                     network_inputs, periodic_phases)
+from .domain import BoxPoints, Inputs, OutOfDomainWarning, as_periodic, domain_of, n_network_inputs, periodic_phases
 from .ensemble import DEFAULT_CHUNK, MLPEnsemble, train_ensemble
 from .model_file import FILE_FORMAT, ModelFile, describe_model, load_model, save_model
 from .params import as_weights, check_params, check_warm_compatible, lookahead_of
 from .answers import UNCERTAINTY_KINDS, Answers, uncertainty_of
 from .calibration import Calibration
-from .screen import split
+from .cascade import Passage, through
 from .threshold import as_labels, check_threshold
 from .verify import as_margin, resolve_verifier, verified_labels
 
@@ -130,10 +129,11 @@ class StabilitySurrogate(BoxPoints, Answers, Calibration, Estimator):
     verify_margin_ : (float, float) or None
         Unsure interval ``(below, above)`` the threshold of verified queries [-], set by
         :meth:`calibrate_verification` (:mod:`surrogate.verify`).
-    screen_ : Screen or None
-        The first stage of the answers, set by :meth:`fit_screen` (:mod:`surrogate.screen`): a small
-        network on the plain point that answers for the model wherever held-out points show it sure,
-        so that a query pays for the look ahead only near the boundary.
+    screen_ : Cascade or None
+        The first stages of the answers, set by :meth:`fit_screen` (:mod:`surrogate.cascade`): small
+        networks on the plain point and part way along the look ahead that answer for the model
+        wherever held-out points show them sure, so that a query pays for the whole look ahead only
+        nearest the boundary.
     label_fn_ : callable or None
         The labelling ``verify=True`` uses, as given to :meth:`load` (or set by the caller).
     history_ : dict
@@ -224,34 +224,41 @@ class StabilitySurrogate(BoxPoints, Answers, Calibration, Estimator):
             )
 
     # ------------------------------------------------------------------ points
+    def _inputs(self) -> Inputs:
+        """What the networks read of validated points: plain, along and after the look ahead."""
+        return Inputs(self.system, self.lookahead_, int(self.chunk_size), (self._point_center_t, self._point_inv_half_t),
+                      (self._center_t, self._inv_half_t), (self._per_idx, self._per_freq), self.fourier_)
+
     def _scale(self, t: torch.Tensor) -> torch.Tensor:
         """The networks' float32 inputs (:func:`surrogate.domain.network_inputs`), of the state after the
         look ahead where the model has one."""
-        if self.lookahead_ is not None:
-            t = look_ahead(self.system, t, self.lookahead_, self.n_inputs_, int(self.chunk_size))
-        return network_inputs(t, self._center_t, self._inv_half_t, self._per_idx, self._per_freq, self.fourier_)
+        return self._inputs().model(t)
 
     def _screen_inputs(self, t: torch.Tensor) -> torch.Tensor:
-        """The screen's float32 inputs: the plain point, its box mapped to ``[-1, 1]`` (periodic coordinates
-        as sine and cosine), no look ahead and no Fourier features."""
-        return network_inputs(t, self._point_center_t, self._point_inv_half_t, self._per_idx, self._per_freq, 0)
+        """The first screen's float32 inputs: the plain point, its box mapped to ``[-1, 1]`` (periodic
+        coordinates as sine and cosine), no look ahead and no Fourier features."""
+        return self._inputs().plain(t)
 
     def _model_proba(self, t: torch.Tensor) -> np.ndarray:
         """The model's own P(stable), float64, of validated points ``t`` (no screen)."""
         return self.members_.mean_proba(self._scale(t), int(self.chunk_size)).numpy().astype(np.float64)
 
+    def _passage(self, t: torch.Tensor, view, uncertainty=None, model: bool = True) -> Passage:
+        """Where the points ``t`` leave the cascade ``view = (cascade, intervals)`` (None: no screen answers);
+        ``model=False``: without the model's inputs of the rest."""
+        cascade, intervals = view or (None, None)
+        return through(cascade, intervals, t, self._inputs(), int(self.chunk_size), uncertainty, model)
+
     def _proba(self, t: torch.Tensor, view) -> tuple[np.ndarray, np.ndarray | None]:
-        """P(stable) of validated points ``t``: the screen's where ``view = (screen, interval)`` is sure, the
-        model's elsewhere; and the screen's mask (None without a view)."""
-        screen, interval = view or (None, None)
-        sure, s = split(screen, interval, t, self._screen_inputs, int(self.chunk_size))
-        if sure is None:
+        """P(stable) of validated points ``t``: a screen's where one of the cascade ``view = (cascade,
+        intervals)`` is sure, the model's elsewhere; and the mask of the screens' answers (None without a view)."""
+        if view is None:
             return self._model_proba(t), None
-        p = np.empty(t.shape[0], dtype=np.float64)
-        p[sure] = interval.proba(s, screen.threshold)
-        if not sure.all():
-            p[~sure] = self._model_proba(t[torch.from_numpy(~sure)])
-        return p, sure
+        out = self._passage(t, view)
+        p, rest = out.p, out.rest
+        if rest.any():
+            p[rest] = self.members_.mean_proba(out.inputs, int(self.chunk_size)).numpy().astype(np.float64)
+        return p, ~rest
 
     @property
     def decision_threshold(self) -> float:
@@ -268,13 +275,13 @@ class StabilitySurrogate(BoxPoints, Answers, Calibration, Estimator):
         return as_margin(margin)
 
     def _screen_for(self, threshold: float | None = None, margin=(0.0, 0.0)):
-        """``(screen, interval)`` where the screen's answers are the model's at ``threshold`` (default the
-        model's) with the verification ``margin``; None where it has no interval for them."""
+        """``(cascade, intervals)`` where the screens' answers are the model's at ``threshold`` (default the
+        model's) with the verification ``margin``; None where they have no intervals for them."""
         scr = getattr(self, "screen_", None)
         if scr is None:
             return None
-        interval = scr.interval(self.decision_threshold if threshold is None else float(threshold), as_margin(margin))
-        return None if interval is None else (scr, interval)
+        ivs = scr.intervals(self.decision_threshold if threshold is None else float(threshold), as_margin(margin))
+        return None if ivs is None else (scr, ivs)
 
     # ------------------------------------------------------------------ training
     def fit(
@@ -438,11 +445,16 @@ class StabilitySurrogate(BoxPoints, Answers, Calibration, Estimator):
         return self._scale(self._points(z, "z", out_of_domain)).numpy()
 
     def screened(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
-        """Bool ``(batch,)``: True where the screen answers :meth:`predict_proba` (all False without one)."""
+        """Bool ``(batch,)``: True where a screen of the cascade answers :meth:`predict_proba` (all False
+        without one)."""
+        return ~np.isnan(self.screen_proba(z, out_of_domain=out_of_domain))
+
+    def screen_proba(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
+        """The P(stable) :meth:`predict_proba` gives where a screen of the cascade answers, NaN where none
+        does (the model's to answer), float64 ``(batch,)``; no call of the model."""
         self._check_fitted()
         t = self._points(z, "z", out_of_domain)
-        sure, _ = split(*(self._screen_for() or (None, None)), t, self._screen_inputs, int(self.chunk_size))
-        return np.zeros(t.shape[0], bool) if sure is None else sure
+        return self._passage(t, self._screen_for(), model=False).p
 
     def member_proba(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
         """Each member's P(stable), shape ``(n_members, batch)`` float64."""

@@ -30,7 +30,7 @@ import torch
 from .domain import n_network_inputs
 from .ensemble import MLPEnsemble
 from .files import atomic_write
-from .screen import Screen
+from .cascade import Cascade
 from .threshold import ThresholdResult, check_threshold
 from .verify import as_margin
 
@@ -39,9 +39,9 @@ __all__ = ["save_model", "load_model", "read_model_file", "ModelFile", "describe
 
 #: Value of the ``"format"`` entry that marks a saved surrogate.
 FILE_FORMAT = "wpp-roa-surrogate"
-#: Version 2 puts the training history inside the checksum, version 3 adds the screen (inside it too);
-#: files of versions 1 and 2 are still read.
-FILE_FORMAT_VERSION = 3
+#: Version 2 puts the training history inside the checksum, version 3 adds the screen (inside it too),
+#: version 4 makes it a cascade of screens (:mod:`surrogate.cascade`); files of versions 1 to 3 are still read.
+FILE_FORMAT_VERSION = 4
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
@@ -226,8 +226,7 @@ def load_model(cls, source: str | os.PathLike | ModelFile, system=None, out_of_d
         est.verify_margin_ = None if margin is None else as_margin(margin)
         cal = meta.get("calibration")
         est.calibration_ = ThresholdResult(**cal) if cal else None
-        est.screen_ = _screen(path, meta.get("screen"), screen_tensors, n_network_inputs(est.n_features_in_,
-                                                                                          len(est.periodic_)))
+        est.screen_ = _screen(path, meta.get("screen"), screen_tensors, est)
     except (KeyError, TypeError) as exc:  # a field of the right checksum but the wrong shape
         raise ValueError(f"{path}: a model field is missing or malformed ({type(exc).__name__}: {exc})") from None
     return est
@@ -318,19 +317,31 @@ def _all_tensors(tensors: dict, screen_tensors: dict) -> dict:
     return {**tensors, **{f"screen.{k}": v for k, v in screen_tensors.items()}}
 
 
-def _screen(path, meta, tensors: dict, n_in: int) -> Screen | None:
-    """The saved screen, None where the file has none; its inputs must be the plain point's ``n_in``."""
+def _screen(path, meta, tensors: dict, est) -> Cascade | None:
+    """The saved cascade of screens, None where the file has none (a lone screen of a version-3 file is a
+    cascade of it); a screen of 0 steps must take the plain point's inputs, a later one the model's
+    look-ahead state, short of the whole look ahead (checked where the system is given)."""
     if meta is None:
         if tensors:
             raise ValueError(f"{path}: screen weights without a screen description")
         return None
     try:
-        screen = Screen.from_parts(meta, tensors)
+        cascade = Cascade.from_parts(meta, tensors)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: the screen is malformed ({type(exc).__name__}: {exc})") from None
-    if screen.members.n_in != n_in:
-        raise ValueError(f"{path}: the screen takes {screen.members.n_in} inputs, but the points give {n_in}")
-    return screen
+    plain = n_network_inputs(est.n_features_in_, len(est.periodic_))
+    for scr in cascade.screens:
+        if scr.steps and est.lookahead_ is None:
+            raise ValueError(f"{path}: a screen reads the state after {scr.steps} look-ahead steps, but the model "
+                             "has no look ahead")
+        n_in = plain if not scr.steps else est.n_inputs_
+        if scr.members.n_in != n_in:
+            raise ValueError(f"{path}: the screen of {scr.steps} look-ahead steps takes {scr.members.n_in} inputs, "
+                             f"but its inputs give {n_in}")
+        if scr.steps and est.system is not None and scr.steps >= est._inputs().total:
+            raise ValueError(f"{path}: a screen reads the state after {scr.steps} look-ahead steps, not short of the "
+                             f"model's {est._inputs().total}")
+    return cascade
 
 
 def checksum(tensors: dict[str, torch.Tensor], meta_json: str, history_json: str | None = None) -> str:

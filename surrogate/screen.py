@@ -1,10 +1,12 @@
-"""The screen: a small network on the point itself that answers for a model wherever it is sure.
+"""A screen: a small network on the point itself (or part way along the model's look ahead) that answers
+for a model wherever it is sure.
 
 A model that reads each point through a look ahead (its system's flow, tens of RK4 steps per
 query) is right near the boundary and slow everywhere.  Most of a domain box lies far from the
 boundary, where a network on the plain point already knows the answer.  The screen is such a
-network, the first stage of a cascade: a small ensemble distilled from the model (its *teacher*)
-on points the teacher answers, without a simulation.  Where the screen is sure it answers; the
+network, the first stage of a cascade (:mod:`surrogate.cascade`; later screens read the state after
+some of the look ahead's steps): a small ensemble distilled from the model (its *teacher*) on
+points the teacher answers, without a simulation.  Where the screen is sure it answers; the
 model answers the rest; with verification the solver answers where the model is unsure.
 
 How the screen's answers stay the model's
@@ -42,7 +44,7 @@ import torch
 
 from .ensemble import MLPEnsemble, train_ensemble
 
-__all__ = ["Screen", "Interval", "sure_interval", "train_screen", "split", "SCREEN_HIDDEN", "SCREEN_MEMBERS",
+__all__ = ["Screen", "Interval", "sure_interval", "train_screen", "SCREEN_HIDDEN", "SCREEN_MEMBERS",
            "SCREEN_EPOCHS", "SCREEN_SLACK", "SCREEN_MAX_DISAGREE"]
 
 #: Hidden widths of the screen's members (``benchmarks/bench_query.py``).
@@ -118,12 +120,20 @@ class Screen:
         One per verification margin, ``(0, 0)`` (answers without verification) among them.
     record : dict
         JSON-able account of its training and calibration (saved with the model).
+    steps : int
+        The model's look-ahead RK4 steps its inputs have taken: 0, the plain point (the box mapped to
+        ``[-1, 1]``); else the integration state after that many of them, scaled as the model scales
+        its own (:mod:`surrogate.cascade`).
     """
 
-    def __init__(self, members: MLPEnsemble, threshold: float, intervals, record: dict | None = None) -> None:
+    def __init__(self, members: MLPEnsemble, threshold: float, intervals, record: dict | None = None,
+                 steps: int = 0) -> None:
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+            raise ValueError(f"a screen's look-ahead steps must be an integer >= 0, got {steps!r}")
         self.members, self.threshold = members, float(threshold)
         self.intervals = tuple(sorted(intervals, key=lambda iv: iv.margin))
         self.record = dict(record or {})
+        self.steps = int(steps)
 
     def interval(self, threshold: float, margin: tuple[float, float]) -> Interval | None:
         """The interval whose answers are the model's at ``threshold`` with verification ``margin``
@@ -154,7 +164,7 @@ class Screen:
         """The JSON-able description (the weights go separately: :meth:`tensors`)."""
         ens = self.members
         return {"hidden": list(ens.hidden), "n_members": ens.n_members, "activation": ens.activation,
-                "n_in": ens.n_in, "threshold": self.threshold,
+                "n_in": ens.n_in, "threshold": self.threshold, "steps": self.steps,
                 "intervals": [iv.to_dict() for iv in self.intervals], "record": self.record}
 
     def tensors(self) -> dict[str, torch.Tensor]:
@@ -170,13 +180,14 @@ class Screen:
                               float(d.get("answered", 0.0))) for d in meta["intervals"]]
         if not intervals:
             raise ValueError("a screen needs at least one interval")
-        return cls(members, float(meta["threshold"]), intervals, meta.get("record"))
+        return cls(members, float(meta["threshold"]), intervals, meta.get("record"), int(meta.get("steps", 0)))
 
     def __repr__(self) -> str:
         ens = self.members
         ivs = ", ".join(f"margin {iv.margin[0]:.3g}/{iv.margin[1]:.3g}: s < {iv.lo:.3g} or s > {iv.hi:.3g}"
                         for iv in self.intervals)
-        return f"Screen({ens.n_members} x {ens.hidden} {ens.activation}, threshold {self.threshold:g}; {ivs})"
+        on = "the point" if not self.steps else f"the state after {self.steps} look-ahead steps"
+        return f"Screen({ens.n_members} x {ens.hidden} {ens.activation} on {on}, threshold {self.threshold:g}; {ivs})"
 
 
 def _json_float(v: float):
@@ -269,7 +280,7 @@ def train_screen(x_fit: torch.Tensor, p_fit: torch.Tensor, x_cal: torch.Tensor, 
                  n_members: int = SCREEN_MEMBERS, activation: str = "silu", epochs: int = SCREEN_EPOCHS,
                  lr: float = 1e-2, batch_size: int = 1024, slack: float = SCREEN_SLACK, seed: int = 0,
                  max_disagree: float = SCREEN_MAX_DISAGREE, chunk: int = 16384, threads: int | None = 1,
-                 cal_groups: dict | None = None) -> Screen:
+                 cal_groups: dict | None = None, steps: int = 0) -> Screen:
     """Distil a :class:`Screen` from a teacher's P(stable) and choose its interval.
 
     Parameters
@@ -295,6 +306,8 @@ def train_screen(x_fit: torch.Tensor, p_fit: torch.Tensor, x_cal: torch.Tensor, 
     cal_groups : dict of str to bool array, optional
         Named subsets of the held-out points (e.g. ``"band"``, ``"uniform"``) whose share the
         screen answers goes into the record.
+    steps : int
+        The look-ahead steps its inputs have taken (:attr:`Screen.steps`; 0: the plain point).
 
     Returns
     -------
@@ -316,35 +329,4 @@ def train_screen(x_fit: torch.Tensor, p_fit: torch.Tensor, x_cal: torch.Tensor, 
         mask = np.asarray(mask, dtype=bool)
         if mask.any():
             record[f"answered_{name}"] = float(plain[mask].mean())  # without verification
-    return Screen(members, threshold, intervals, record)
-
-
-def split(screen: Screen | None, interval: Interval | None, t: torch.Tensor, inputs,
-          chunk: int) -> tuple[np.ndarray | None, torch.Tensor | None]:
-    """Which rows of the points ``t`` the screen answers with ``interval``, and their scores.
-
-    Parameters
-    ----------
-    screen : Screen or None
-        None (or no ``interval``): the model answers every row.
-    interval : Interval or None
-        :meth:`Screen.interval` of the answers asked for.
-    t : torch.Tensor, shape (batch, dim), float64
-        Query points [coordinate units].
-    inputs : callable
-        ``inputs(t) -> float32 screen inputs`` (the estimator's scaling of the plain point).
-    chunk : int
-        Points per inference chunk.
-
-    Returns
-    -------
-    (sure, s)
-        A bool array ``(batch,)`` and the scores ``(2, n_sure)`` of the rows it marks, or
-        ``(None, None)`` without a screen.
-    """
-    if screen is None or interval is None:
-        return None, None
-    s = screen.scores(inputs(t), chunk)
-    sure = interval.sure(s)
-    return sure.numpy(), s[:, sure]
-
+    return Screen(members, threshold, intervals, record, steps)

@@ -27,7 +27,7 @@ from .box import Box, _vector
 from .checks import positive_int, positive_number
 from .events import Event
 from .status import Outcome
-from .tableaux import RK4, rk_step
+from .lookahead import LookAheadState, advance, begin, total_steps
 
 DTYPE = torch.float64
 #: Rows times the square of the state's dimension in one :meth:`ODESystem.lookahead_state` call
@@ -487,7 +487,7 @@ class ODESystem:
         staged system's switch instants before ``duration`` cut the look ahead into segments: the
         steps land on each switch, and the state crosses it through :meth:`jump`, as the
         integrator's does (one at ``duration`` itself too).  A row whose flow overflows comes back
-        non-finite.
+        non-finite.  :mod:`solvers.ode.lookahead` takes the same map in parts.
 
         Parameters
         ----------
@@ -503,32 +503,22 @@ class ODESystem:
         -------
         torch.Tensor, shape (batch, state_dim), float64
         """
-        duration = positive_number("lookahead duration [s]", duration)
-        steps = positive_int("lookahead steps", steps)
-        z = torch.as_tensor(z, dtype=DTYPE)
-        ends = [float(s) for s in self.switch_times if s < duration] + [duration]
-        st = torch.zeros(z.shape[0], dtype=torch.long)
-        t = torch.zeros(z.shape[0], dtype=DTYPE)
-        x = self.to_state(z, t, st)
-        start = 0.0
-        for k, end in enumerate(ends):
-            if k:
-                new = torch.full_like(st, k)
-                x, st = self.jump(x, t, st, new), new
-            m = max(1, round(steps * (end - start) / duration))
-            h = torch.full_like(t, (end - start) / m)
+        return self.lookahead_advance(self.lookahead_begin(z), duration, steps,
+                                      self.lookahead_total_steps(duration, steps)).x
 
-            def f(tt, xx, st=st):
-                return self.rhs(tt, xx, st)
+    def lookahead_begin(self, z: torch.Tensor) -> LookAheadState:
+        """The rows of points ``z`` (analysis coordinates) at the start of a look ahead, for
+        :meth:`lookahead_advance`."""
+        return begin(self, z)
 
-            for _ in range(m):
-                x = rk_step(RK4, f, t, x, h, f(t, x))[0]
-                t = t + h
-            t = torch.full_like(t, end)  # on the switch, not a sum of steps away from it
-            start = end
-        if duration in self.switch_times:  # ends on a switch: the state after it, as the integrator's
-            x = self.jump(x, t, st, st + 1)
-        return x
+    def lookahead_advance(self, state: LookAheadState, duration: float, steps: int, to_step: int) -> LookAheadState:
+        """``state`` taken on to ``to_step`` of the RK4 steps of :meth:`lookahead_state` ``(duration [s], steps)``:
+        by parts, the same arithmetic as one call (:func:`solvers.ode.lookahead.advance`)."""
+        return advance(self, state, duration, steps, to_step)
+
+    def lookahead_total_steps(self, duration: float, steps: int) -> int:
+        """RK4 steps a look ahead of ``(duration [s], steps)`` takes: ``steps`` in a system of one stage."""
+        return total_steps(self, duration, steps)
 
     def jacobian(self, z=None) -> np.ndarray:
         """Jacobian d(dz/dt)/dz at ``z`` (default: the equilibrium), by automatic differentiation."""

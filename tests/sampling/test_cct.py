@@ -53,6 +53,9 @@ class ScreenedDiscModel(DiscModel):
     def screened(self, z):
         return np.abs(np.linalg.norm(np.asarray(z), axis=1) - self.r) > self.band
 
+    def screen_proba(self, z):  # the screens' answers alone: no call counted
+        return np.where(self.screened(z), super().predict_proba(z), np.nan)
+
     def predict_proba(self, z):
         unsure = int((~self.screened(z)).sum())
         if unsure:

@@ -88,10 +88,11 @@ def test_train_writes_model_metrics_and_figures(trained, seed_system):
     assert set(m["phase_seconds"]) >= {"active_learning", "training_in_rounds", "calibration_and_test_sets"}
     assert m["history"]["baseline"] == []  # the baseline is trained only with --baseline
     # the look-ahead model comes with its screen, saved, with its intervals and the test points it answered
-    assert model.screen_ is not None and m["screen"]["intervals"] == model.screen_.to_dict()["intervals"]
-    assert {tuple(iv["margin"]) for iv in m["screen"]["intervals"]} >= {(0.0, 0.0)}
+    assert model.screen_ is not None and m["screen"]["stages"] == model.screen_.to_dict()["stages"]
+    assert model.screen_.steps == (0,)  # at d = 4 the plain screen alone
+    assert {tuple(iv["margin"]) for iv in m["screen"]["stages"][0]["intervals"]} >= {(0.0, 0.0)}
     assert all(0 <= m["test"][name]["screened"] <= 1 for name in ("uniform", "band"))
-    assert "screen (a network on the point itself" in stdout and m["phase_seconds"]["screen"] >= 0
+    assert "screens (networks on the point itself," in stdout and m["phase_seconds"]["screen"] >= 0
 
 
 @pytest.mark.parametrize("flag, want", [([], True), (["--no-screen"], False)])

@@ -57,13 +57,13 @@ def test_the_look_ahead_is_taken_in_rows_the_system_chooses_with_the_same_states
         lookahead_rows = 64
         sizes: list = []
 
-        def lookahead_state(self, z, duration, steps):
-            self.sizes.append(len(z))
-            return super().lookahead_state(z, duration, steps)
+        def lookahead_advance(self, state, duration, steps, to_step):
+            self.sizes.append(len(state.x))
+            return super().lookahead_advance(state, duration, steps, to_step)
 
     counted = Counted(seed_case())
     z = torch.as_tensor(plant.lower + (plant.upper - plant.lower) * np.random.default_rng(4).random((300, 4)))
-    got = look_ahead(counted, z, (0.3, 20), 4, chunk=16384)
+    got = look_ahead(counted, z, (0.3, 20), chunk=16384)
     assert counted.sizes == [64, 64, 64, 64, 44]
     torch.testing.assert_close(got, plant.lookahead_state(z, 0.3, 20), rtol=1e-12, atol=1e-12)
     assert [PlantSystem(seed_case()).lookahead_rows, solvers.ODESystem(lambda t, x: -x, 12, [0.0] * 12, [-1.0] * 12,

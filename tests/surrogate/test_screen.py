@@ -1,4 +1,5 @@
-"""The screen (surrogate/screen.py): where it answers, the cascade answers as the look-ahead model does."""
+"""The screens (surrogate/screen.py, surrogate/cascade.py): where one answers, the cascade answers as the
+look-ahead model does."""
 
 import math
 
@@ -21,7 +22,8 @@ def plant():
 
 @pytest.fixture(scope="module")
 def teacher(plant):
-    """A look-ahead model of the seed plant, calibrated, with its verification margin and a screen."""
+    """A look-ahead model of the seed plant, calibrated, with its verification margin and a cascade of
+    screens: on the point, and after 5, 10 and 15 of the look ahead's 20 steps."""
     rng = np.random.default_rng(0)
     z = rng.uniform(plant.lower, plant.upper, (2000, 4))
     y = solvers.label(plant, z, 2.25)
@@ -31,7 +33,8 @@ def teacher(plant):
     yv = solvers.label(plant, zv, 2.25)
     model.calibrate(zv, yv, max_false_stable=0.02)
     model.calibrate_verification(zv, yv, max_error=0.002)
-    add_screen(model, z, seed=0, n_fit=3000, n_cal=6000, ellipsoid=solvers.lyapunov_ellipsoid(plant), horizon=2.25)
+    add_screen(model, z, seed=0, n_fit=3000, n_cal=6000, ellipsoid=solvers.lyapunov_ellipsoid(plant), horizon=2.25,
+               at=(0.0, 0.25, 0.5, 0.75))
     return model
 
 
@@ -73,16 +76,37 @@ def test_the_cascade_answers_as_the_model_wherever_the_screen_answers(teacher, h
         np.testing.assert_array_equal(got[~model_unsure], (p_model >= thr)[~model_unsure], err_msg=name)
         assert not got[differ].any() and np.all(sure[differ]), name  # the screen's cautious answers
         assert differ.mean() <= CAUTIOUS, (name, int(differ.sum()))
-        assert np.all(p_model[sure & got] >= thr + above), name  # its stable answers: the model's sure ones
+        assert np.all(p_model[sure & got] >= thr), name  # its stable answers: the model's (sure ones: verified)
         p = teacher.predict_proba(z)
         # the model's own P where the screen is unsure (a batch of another size rounds the last float32 bit)
         np.testing.assert_allclose(p[~sure], p_model[~sure], rtol=1e-6, atol=0)
         np.testing.assert_array_equal(p >= thr, got)
     # calibrated on the whole boundary too: a band around the ends of reverse-time runs of its own
-    assert teacher.screen_.record["n_calibration"] == 24000 and "answered_band_reverse" in teacher.screen_.record
-    # the screen is no bystander: it answers most uniform points and many near the boundary
+    first = teacher.screen_.screens[0]
+    assert first.record["n_calibration"] == 24000 and "answered_band_reverse" in teacher.screen_.record
+    # the screens are no bystanders: they answer most uniform points and many near the boundary
     shares = {name: teacher.screened(z).mean() for name, z in hard_points.items()}
     assert shares["uniform"] > 0.5 and shares["wide band"] > 0.1
+
+
+def test_the_screens_along_the_look_ahead_answer_where_the_plain_one_is_unsure(teacher, hard_points):
+    """Each later screen reads the state after more of the look ahead and answers band points no earlier one
+    did; what each answers is recorded, and each answer says how many steps its network read."""
+    import copy
+
+    assert teacher.screen_.steps == (0, 5, 10, 15)
+    plain = copy.deepcopy(teacher)
+    plain.screen_ = type(teacher.screen_)(teacher.screen_.screens[:1])
+    z = hard_points["band"]
+    got = teacher.answer(z)
+    assert got.stage.tolist() == np.where(teacher.screened(z), 0, 1).tolist()
+    by_steps = {s: float((got.steps == s).mean()) for s in (0, 5, 10, 15, 20)}
+    assert sum(by_steps.values()) == pytest.approx(1.0)
+    assert by_steps[5] > 0 and by_steps[10] > 0 and by_steps[15] > 0, by_steps
+    assert teacher.screened(z).mean() > plain.screened(z).mean() + 0.1
+    np.testing.assert_array_equal(got.steps[got.stage == 1], 20)
+    rec = teacher.screen_.record
+    assert rec["answered_band"] == pytest.approx(sum(rec["by_steps"][k]["answered_band"] for k in ("0", "5", "10", "15")))
 
 
 def test_verified_answers_are_those_of_the_model_with_the_screen(teacher, hard_points):
@@ -111,9 +135,9 @@ def test_another_threshold_or_a_wider_margin_asks_the_model(teacher, hard_points
     p_model = teacher.predict_proba(z, screen=False)
     np.testing.assert_array_equal(teacher.predict(z, threshold=0.3), p_model >= 0.3)
     scr, thr = teacher.screen_, teacher.decision_threshold
-    assert scr.interval(0.3, (0.0, 0.0)) is None  # the screen has no answers for another threshold
+    assert scr.intervals(0.3, (0.0, 0.0)) is None  # the screens have no answers for another threshold
     wide = tuple(m + 0.01 for m in teacher.verify_margin_)
-    assert scr.interval(thr, wide) is None and scr.interval(thr, (0.0, 0.0)) is not None
+    assert scr.intervals(thr, wide) is None and len(scr.intervals(thr, (0.0, 0.0))) == 4
 
 
 def test_answer_gives_every_figure_in_one_pass(teacher, hard_points):
@@ -139,7 +163,35 @@ def test_the_screen_survives_save_and_load(teacher, hard_points, plant, tmp_path
     z = hard_points["band"]
     np.testing.assert_array_equal(back.screened(z), teacher.screened(z))
     np.testing.assert_array_equal(back.predict_proba(z), teacher.predict_proba(z))
-    assert back.metadata_["screen"]["intervals"] == teacher.screen_.to_dict()["intervals"]
+    assert back.metadata_["screen"]["stages"] == teacher.screen_.to_dict()["stages"]
+    assert back.screen_.steps == (0, 5, 10, 15)
+
+
+def test_files_of_format_version_3_read_their_screen_as_a_cascade_of_one(teacher, hard_points, plant, tmp_path):
+    """A file written before cascades (version 3: one screen's description and unprefixed tensors) loads
+    with that screen alone."""
+    import copy
+    import json
+
+    from surrogate import model_file as mf
+
+    m = copy.deepcopy(teacher)
+    m.screen_ = type(teacher.screen_)(teacher.screen_.screens[:1])
+    want = m.predict_proba(hard_points["band"])
+    path = m.save(tmp_path / "m.pt")
+    blob = torch.load(path, weights_only=True)
+    meta = json.loads(blob["metadata"])
+    meta["screen"] = meta["screen"]["stages"][0]
+    meta["screen"].pop("steps")
+    blob["metadata"] = json.dumps(meta, sort_keys=True)
+    blob["format_version"] = 3
+    blob["screen_tensors"] = {k.split(".", 1)[1]: v for k, v in blob["screen_tensors"].items()}
+    blob["checksum"] = mf.checksum(mf._all_tensors(blob["tensors"], blob["screen_tensors"]), blob["metadata"],
+                                   blob["history"])
+    torch.save(blob, path)
+    back = StabilitySurrogate.load(path, system=plant)
+    assert back.screen_.steps == (0,)
+    np.testing.assert_array_equal(back.predict_proba(hard_points["band"]), want)
 
 
 def test_a_new_calibration_or_fit_drops_the_screen(teacher, plant):
@@ -213,8 +265,9 @@ def test_interval_returns_p_on_its_side_of_the_unsure_interval():
 def test_a_tampered_screen_is_refused(teacher, tmp_path):
     path = teacher.save(tmp_path / "m.pt")
     blob = torch.load(path, weights_only=True)
-    assert blob["format_version"] == 3 and set(blob["screen_tensors"]) == {"W0", "b0", "W1", "b1", "W2", "b2"}
-    blob["screen_tensors"]["W0"] = blob["screen_tensors"]["W0"] + 1.0
+    assert blob["format_version"] == 4
+    assert set(blob["screen_tensors"]) == {f"{k}.{n}" for k in range(4) for n in ("W0", "b0", "W1", "b1", "W2", "b2")}
+    blob["screen_tensors"]["2.W0"] = blob["screen_tensors"]["2.W0"] + 1.0
     torch.save(blob, path)
     with pytest.raises(ValueError, match="checksum mismatch"):
         StabilitySurrogate.load(path)

@@ -1,0 +1,40 @@
+"""Where a model's screens read its look ahead (sampling/screening.py: screen_steps) and what fit_screen refuses."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import solvers
+from sampling.screening import screen_steps
+from surrogate import StabilitySurrogate
+
+
+def _model(steps=20, duration=0.3, system=None):
+    system = system or solvers.seed_system()
+    return SimpleNamespace(lookahead_=(duration, steps), system=system)
+
+
+def test_shares_of_the_look_ahead_become_its_steps():
+    assert screen_steps(_model(), (0.0, 0.25, 0.5, 0.75)) == [0, 5, 10, 15]
+    assert screen_steps(_model(steps=8), (0.0, 0.25, 0.5, 0.75)) == [0, 2, 4, 6]
+    assert screen_steps(_model(steps=2), (0.0, 0.25, 0.5, 0.75, 0.9)) == [0, 1]  # 0.75 and 0.9 of 2 round to its end
+    assert screen_steps(SimpleNamespace(lookahead_=None, system=None), (0.0, 0.5)) == [0]
+    for bad in ((), (1.0,), (-0.1,)):
+        with pytest.raises(ValueError, match=r"must lie in \[0, 1\)"):
+            screen_steps(_model(), bad)
+
+
+def test_fit_screen_refuses_steps_it_cannot_read():
+    plant = solvers.seed_system()
+    rng = np.random.default_rng(0)
+    z = rng.uniform(plant.lower, plant.upper, (300, 4))
+    y = np.linalg.norm((z - plant.z0) / (plant.upper - plant.lower), axis=1) < 0.2
+    model = StabilitySurrogate(plant, lookahead=0.3, hidden=(8,), n_members=1, epochs=2, out_of_domain="ignore").fit(z, y)
+    for bad, message in (((0, 20), "up to, not including, the look ahead's 20 steps"), ((0, -1), "from 0"),
+                         ((0, 0), "distinct"), ((0, 2.5), "integers"), ([], "non-empty"), (5, "non-empty list")):
+        with pytest.raises(ValueError, match=message):
+            model.fit_screen(z, z, steps=bad)
+    plain = StabilitySurrogate(plant, hidden=(8,), n_members=1, epochs=2, out_of_domain="ignore").fit(z, y)
+    with pytest.raises(ValueError, match=r"only 0 without a look ahead"):
+        plain.fit_screen(z, z, steps=(0, 1))
