@@ -32,13 +32,19 @@ __all__ = ["add_screen", "screen_points", "screen_steps", "SCREEN_POINTS", "SCRE
 #: Most reverse-time runs (of the model's system, from its initial region) whose ends a screen's band
 #: spreads around, per draw; a band of ``n`` points spreads around ``n // 4`` of them at most.
 SCREEN_ENDS = 2000
+#: Half-width of the ``"edge"`` kind's band [fraction of each domain width]: points all but on the
+#: model's boundary, where queries that bisect towards it (a clearing time's refinement) land.  A
+#: screen after 15 of the 20 look-ahead steps, calibrated without them, answered 13 of the 43,000
+#: solver-labelled test points of ``roa train --case cases/three_strings.toml`` otherwise than the
+#: model, most of them the test band's bisection points, within 2^-12 of a crossing.
+EDGE_WIDTH = BAND_WIDTH / 100
 
 
 def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random.Generator,
                   n: int = SCREEN_POINTS, *, jitter: float = BAND_WIDTH, ellipsoid=None,
                   horizon: float | None = None) -> dict[str, np.ndarray]:
     """Points of each kind, answered by ``model`` itself: ``{"uniform", "band", "band_train", "band_reverse",
-    "train"}``.
+    "edge", "train"}``.
 
     Parameters
     ----------
@@ -53,7 +59,9 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
     ellipsoid : solvers.Ellipsoid, optional
         The initial region of the model's labels; with ``horizon`` [s] (the TLRoA horizon) also
         ``"band_reverse"``: a band whose stable ends are those of ``min(n // 4, SCREEN_ENDS)`` fresh
-        reverse-time runs of the model's system (:func:`sampling.evaluation.reverse_time_ends`).
+        reverse-time runs of the model's system (:func:`sampling.evaluation.reverse_time_ends`); the
+        ``"edge"`` band, within :data:`EDGE_WIDTH` of the model's boundary, spreads around the same
+        ends (else around crossings from uniform seeds).
     """
     lo, hi = model.lower_, model.upper_
     thr = model.decision_threshold
@@ -64,10 +72,13 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
     seeds = z_train[rng.choice(len(z_train), size=min(len(z_train), max(n, 2000)), replace=False)]
     out = {"uniform": uniform_points(lo, hi, n, rng)}
     kinds = [("band", {"n_seed": max(2 * n, 4000)}), ("band_train", {"seeds": seeds})]
+    edge = {"n_seed": max(2 * n, 4000), "width": EDGE_WIDTH}
     if ellipsoid is not None and horizon is not None:
         ends = reverse_time_ends(model.system, ellipsoid, float(horizon), max(1, min(n // 4, SCREEN_ENDS)), rng)
         if len(ends):
             kinds.append(("band_reverse", {"n_seed": max(2 * n, 4000), "stable": ends, "crossings": len(ends)}))
+            edge.update(stable=ends, crossings=len(ends))
+    kinds.append(("edge", edge))
     for name, kw in kinds:
         try:
             out[name] = band_test_set(answer, lo, hi, n, rng, **kw).z

@@ -3,7 +3,7 @@
     roa query MODEL POINTS.csv|POINTS.npy [--out FILE.csv|FILE.npy] [--verify [--margin M [M]] [--case CASE]]
 
 Columns: the point, ``p_stable``, ``uncertainty``, ``stable`` and ``stage`` (who answered: 0 the
-model's screen, 1 the model, 2 the solver; :meth:`surrogate.StabilitySurrogate.answer`), one pass.
+model's screens, 1 the model, 2 the solver; :meth:`surrogate.StabilitySurrogate.answer`), one pass.
 
 With ``--verify`` the points where the ensemble is unsure (P(stable) within the model's
 verification margin below or above its threshold, :mod:`surrogate.verify`) are labelled by the solver, with

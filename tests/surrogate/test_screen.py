@@ -81,9 +81,11 @@ def test_the_cascade_answers_as_the_model_wherever_the_screen_answers(teacher, h
         # the model's own P where the screen is unsure (a batch of another size rounds the last float32 bit)
         np.testing.assert_allclose(p[~sure], p_model[~sure], rtol=1e-6, atol=0)
         np.testing.assert_array_equal(p >= thr, got)
-    # calibrated on the whole boundary too: a band around the ends of reverse-time runs of its own
+    # calibrated on the whole boundary too (a band around the ends of reverse-time runs of its own) and on
+    # points all but on it (the edge)
     first = teacher.screen_.screens[0]
-    assert first.record["n_calibration"] == 24000 and "answered_band_reverse" in teacher.screen_.record
+    assert first.record["n_calibration"] == 30000
+    assert {"answered_band_reverse", "answered_edge"} <= set(teacher.screen_.record)
     # the screens are no bystanders: they answer most uniform points and many near the boundary
     shares = {name: teacher.screened(z).mean() for name, z in hard_points.items()}
     assert shares["uniform"] > 0.5 and shares["wide band"] > 0.1
