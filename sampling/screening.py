@@ -36,15 +36,18 @@ SCREEN_ENDS = 2000
 #: model's boundary, where queries that bisect towards it (a clearing time's refinement) land.  A
 #: screen after 15 of the 20 look-ahead steps, calibrated without them, answered 13 of the 43,000
 #: solver-labelled test points of ``roa train --case cases/three_strings.toml`` otherwise than the
-#: model, most of them the test band's bisection points, within 2^-12 of a crossing.
+#: model, most of them the test band's bisection points, within 2^-12 of a crossing; with it 7.
+#: Only a cascade with such screens takes it: the seed plant's plain screen, calibrated on it too,
+#: answered 86.9 % rather than 92.3 % of the uniform test points and 8.6 % rather than 17.6 % of the
+#: band's, in 32 s rather than 19 s of the main job.
 EDGE_WIDTH = BAND_WIDTH / 100
 
 
 def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random.Generator,
                   n: int = SCREEN_POINTS, *, jitter: float = BAND_WIDTH, ellipsoid=None,
-                  horizon: float | None = None) -> dict[str, np.ndarray]:
+                  horizon: float | None = None, edge: bool = False) -> dict[str, np.ndarray]:
     """Points of each kind, answered by ``model`` itself: ``{"uniform", "band", "band_train", "band_reverse",
-    "edge", "train"}``.
+    "train"}``, and with ``edge`` also ``"edge"``.
 
     Parameters
     ----------
@@ -59,9 +62,11 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
     ellipsoid : solvers.Ellipsoid, optional
         The initial region of the model's labels; with ``horizon`` [s] (the TLRoA horizon) also
         ``"band_reverse"``: a band whose stable ends are those of ``min(n // 4, SCREEN_ENDS)`` fresh
-        reverse-time runs of the model's system (:func:`sampling.evaluation.reverse_time_ends`); the
-        ``"edge"`` band, within :data:`EDGE_WIDTH` of the model's boundary, spreads around the same
-        ends (else around crossings from uniform seeds).
+        reverse-time runs of the model's system (:func:`sampling.evaluation.reverse_time_ends`).
+    edge : bool
+        Also ``"edge"``: a band within :data:`EDGE_WIDTH` of the model's boundary, around the same
+        reverse-time ends (else around crossings from uniform seeds), for screens along the look
+        ahead (:func:`add_screen`).
     """
     lo, hi = model.lower_, model.upper_
     thr = model.decision_threshold
@@ -72,13 +77,14 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
     seeds = z_train[rng.choice(len(z_train), size=min(len(z_train), max(n, 2000)), replace=False)]
     out = {"uniform": uniform_points(lo, hi, n, rng)}
     kinds = [("band", {"n_seed": max(2 * n, 4000)}), ("band_train", {"seeds": seeds})]
-    edge = {"n_seed": max(2 * n, 4000), "width": EDGE_WIDTH}
+    edge_kw = {"n_seed": max(2 * n, 4000), "width": EDGE_WIDTH}
     if ellipsoid is not None and horizon is not None:
         ends = reverse_time_ends(model.system, ellipsoid, float(horizon), max(1, min(n // 4, SCREEN_ENDS)), rng)
         if len(ends):
             kinds.append(("band_reverse", {"n_seed": max(2 * n, 4000), "stable": ends, "crossings": len(ends)}))
-            edge.update(stable=ends, crossings=len(ends))
-    kinds.append(("edge", edge))
+            edge_kw.update(stable=ends, crossings=len(ends))
+    if edge:
+        kinds.append(("edge", edge_kw))
     for name, kw in kinds:
         try:
             out[name] = band_test_set(answer, lo, hi, n, rng, **kw).z
@@ -113,10 +119,12 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
         the ends of fresh reverse-time runs (:func:`screen_points`), other runs for each.
     at : sequence of float
         Where along the model's look ahead its screens read the points, as shares of its RK4 steps in
-        ``[0, 1)`` (:func:`screen_steps`; default :data:`sampling.defaults.SCREEN_AT`).
+        ``[0, 1)`` (:func:`screen_steps`; default :data:`sampling.defaults.SCREEN_AT`); where one of
+        them reads past the point itself, both sets also take the ``"edge"`` kind.
     """
     z_train = np.asarray(z_train, dtype=np.float64)
-    reverse = {"ellipsoid": ellipsoid, "horizon": horizon}
+    steps = screen_steps(model, at)
+    reverse = {"ellipsoid": ellipsoid, "horizon": horizon, "edge": steps[-1] > 0}  # the edge for later screens
     fit = screen_points(model, z_train, np.random.default_rng([seed, 20_000]), n_fit, **reverse)
     cal = screen_points(model, z_train, np.random.default_rng([seed, 20_001]), n_cal, jitter=0.0, **reverse)
     z_fit = np.vstack([z_train, *fit.values()])
@@ -124,7 +132,7 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
     z_cal = np.vstack([cal[k] for k in names])
     kinds = np.repeat(names, [len(cal[k]) for k in names])
     # nothing else runs while the screen trains: it takes the process's torch threads
-    return model.fit_screen(z_fit, z_cal, steps=screen_steps(model, at), groups={k: kinds == k for k in names},
+    return model.fit_screen(z_fit, z_cal, steps=steps, groups={k: kinds == k for k in names},
                             seed=seed, threads=torch.get_num_threads())
 
 

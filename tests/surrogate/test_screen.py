@@ -107,6 +107,9 @@ def test_the_screens_along_the_look_ahead_answer_where_the_plain_one_is_unsure(t
     assert by_steps[5] > 0 and by_steps[10] > 0 and by_steps[15] > 0, by_steps
     assert teacher.screened(z).mean() > plain.screened(z).mean() + 0.1
     np.testing.assert_array_equal(got.steps[got.stage == 1], 20)
+    ps = teacher.screen_proba(z)  # the screens' answers alone, NaN where the model answers
+    np.testing.assert_array_equal(np.isnan(ps), got.stage == 1)
+    np.testing.assert_array_equal(ps[got.stage == 0], got.p_stable[got.stage == 0])
     rec = teacher.screen_.record
     assert rec["answered_band"] == pytest.approx(sum(rec["by_steps"][k]["answered_band"] for k in ("0", "5", "10", "15")))
 
