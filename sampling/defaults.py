@@ -92,8 +92,8 @@ SCREEN_FIT = 20_000
 HIGH_DIM_SCREEN_FIT = 50_000
 #: Where along the look ahead a model's screens read its points below :data:`HIGH_DIM`, as shares of
 #: its RK4 steps (:func:`sampling.screening.add_screen`): the plain point alone.  At d = 4 the look
-#: ahead is cheap (band queries answer at about 145,000/s with the plain screen) and each screen
-#: would add its training to the main job.
+#: ahead is cheap (band queries answered 127,000-145,000/s with the plain screen,
+#: ``benchmarks/bench_query.py``) and each screen would add its training to the main job.
 SCREEN_AT = (0.0,)
 #: The same from :data:`HIGH_DIM` on, where a band query pays 20 RK4 steps of a 4- or 6-port plant:
 #: screens on the plain point and after 5, 10 and 15 of the 20 steps (:mod:`surrogate.cascade`).

@@ -114,7 +114,7 @@ class Passage:
     screen : numpy.ndarray, int8, shape (n,)
         The index of the screen that answered, -1 where none did (the model answers).
     uncertainty : numpy.ndarray, float64, shape (n,), or None
-        With ``kind``: the answering screen's members' uncertainty (0 for a one-member screen and
+        With ``uncertainty`` given: the answering screen's members' uncertainty (0 for a one-member screen and
         where no screen answered).
     inputs : torch.Tensor, float32, shape (n_rest, n_in)
         The model's inputs of the rows no screen answered, in their order (the state after the

@@ -17,7 +17,8 @@ import numpy as np
 import torch
 
 __all__ = ["as_vector", "as_box", "domain_of", "as_periodic", "points_in_box", "to_unit_box", "network_inputs",
-           "n_network_inputs", "look_ahead", "look_ahead_begin", "look_ahead_advance", "far_state", "Inputs", "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR", "FAR_STATE", "BoxPoints",
+           "n_network_inputs", "look_ahead", "look_ahead_begin", "look_ahead_advance", "far_state", "Inputs",
+           "MAX_OCTAVES", "OUT_OF_DOMAIN", "FAR", "FAR_STATE", "BoxPoints",
            "OutOfDomainWarning", "periodic_phases"]
 
 #: The most octaves of Fourier features (:func:`network_inputs`): 2^16 pi x keeps 7 bits of a float32 x.
@@ -340,9 +341,11 @@ class Inputs:
         return network_inputs(t, *self.point, *self.periodic, 0)
 
     def begin(self, t: torch.Tensor):
+        """The points ``t`` at the look ahead's start (:func:`look_ahead_begin`)."""
         return look_ahead_begin(self.system, t, self.lookahead)
 
     def advance(self, state, to_step: int):
+        """``state`` taken on to ``to_step`` of the look ahead's steps (:func:`look_ahead_advance`)."""
         return look_ahead_advance(self.system, state, self.lookahead, int(to_step), self.chunk)
 
     def at(self, x: torch.Tensor, octaves: int = 0) -> torch.Tensor:
