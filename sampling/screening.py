@@ -124,9 +124,9 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
     """
     z_train = np.asarray(z_train, dtype=np.float64)
     steps = screen_steps(model, at)
-    reverse = {"ellipsoid": ellipsoid, "horizon": horizon, "edge": steps[-1] > 0}  # the edge for later screens
-    fit = screen_points(model, z_train, np.random.default_rng([seed, 20_000]), n_fit, **reverse)
-    cal = screen_points(model, z_train, np.random.default_rng([seed, 20_001]), n_cal, jitter=0.0, **reverse)
+    kinds_kw = {"ellipsoid": ellipsoid, "horizon": horizon, "edge": steps[-1] > 0}  # the edge for later screens
+    fit = screen_points(model, z_train, np.random.default_rng([seed, 20_000]), n_fit, **kinds_kw)
+    cal = screen_points(model, z_train, np.random.default_rng([seed, 20_001]), n_cal, jitter=0.0, **kinds_kw)
     z_fit = np.vstack([z_train, *fit.values()])
     names = [k for k in cal if len(cal[k])]
     z_cal = np.vstack([cal[k] for k in names])

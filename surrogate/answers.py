@@ -106,7 +106,8 @@ class Answers:
         m = (0.0, 0.0) if label_fn is None else self._verify_margin(margin)
         t = self._points(z, "z", out_of_domain)
         chunk = int(self.chunk_size)
-        out = self._passage(t, self._screen_for(thr, m), lambda mp: uncertainty_of(mp, kind))
+        view = self._screen_for(thr, m)
+        out = self._passage(t, view, lambda mp: uncertainty_of(mp, kind))
         p, u, rest = out.p, out.uncertainty, out.rest
         sure = ~rest
         if rest.any():
@@ -114,8 +115,7 @@ class Answers:
             p[rest] = mp.mean(0).numpy().astype(np.float64)  # mean_proba's figure, from the same members
             u[rest] = uncertainty_of(mp, kind)
         stage = np.where(sure, 0, 1).astype(np.int8)
-        total = self._inputs().total
-        screen_steps = np.array([*(self.screen_.steps if sure.any() else ()), total], dtype=np.int16)
+        screen_steps = np.array([*(view[0].steps if view else ()), self._inputs().total], dtype=np.int16)
         steps = screen_steps[out.screen]  # -1, no screen: the last entry, the model's
         if label_fn is None:
             return QueryAnswers(p, u, p >= thr, stage, steps)

@@ -134,7 +134,8 @@ class Calibration:
         x_fit, p_fit = self._along(t_fit, steps)
         x_cal, p_cal = self._along(t_cal, steps)
         seed = int(self.seed if seed is None else seed)
-        screens = [train_screen(x_fit[s], torch.from_numpy(p_fit.astype(np.float32)), x_cal[s], p_cal,
+        p_fit = torch.from_numpy(p_fit.astype(np.float32))  # every screen's soft targets
+        screens = [train_screen(x_fit[s], p_fit, x_cal[s], p_cal,
                                 self.decision_threshold, margin, hidden=hidden, n_members=n_members, epochs=epochs,
                                 slack=slack, seed=seed + k, chunk=int(self.chunk_size),
                                 threads=self.train_threads if threads is None else int(threads), cal_groups=groups,

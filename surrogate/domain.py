@@ -357,7 +357,8 @@ class Inputs:
         it has one, of the point itself otherwise, with its octaves."""
         if self.lookahead is None:
             return network_inputs(t, *self.state, *self.periodic, self.octaves)
-        return self.at(look_ahead(self.system, t, self.lookahead, self.chunk), self.octaves)
+        return network_inputs(look_ahead(self.system, t, self.lookahead, self.chunk), *self.state, *self.periodic,
+                              self.octaves)
 
 
 def n_network_inputs(dim: int, n_periodic: int, octaves: int = 0) -> int:

@@ -234,11 +234,6 @@ class StabilitySurrogate(BoxPoints, Answers, Calibration, Estimator):
         look ahead where the model has one."""
         return self._inputs().model(t)
 
-    def _screen_inputs(self, t: torch.Tensor) -> torch.Tensor:
-        """The first screen's float32 inputs: the plain point, its box mapped to ``[-1, 1]`` (periodic
-        coordinates as sine and cosine), no look ahead and no Fourier features."""
-        return self._inputs().plain(t)
-
     def _model_proba(self, t: torch.Tensor) -> np.ndarray:
         """The model's own P(stable), float64, of validated points ``t`` (no screen)."""
         return self.members_.mean_proba(self._scale(t), int(self.chunk_size)).numpy().astype(np.float64)

@@ -330,6 +330,7 @@ def _screen(path, meta, tensors: dict, est) -> Cascade | None:
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: the screen is malformed ({type(exc).__name__}: {exc})") from None
     plain = n_network_inputs(est.n_features_in_, len(est.periodic_))
+    total = est._inputs().total if est.lookahead_ is not None and est.system is not None else None
     for scr in cascade.screens:
         if scr.steps and est.lookahead_ is None:
             raise ValueError(f"{path}: a screen reads the state after {scr.steps} look-ahead steps, but the model "
@@ -338,9 +339,9 @@ def _screen(path, meta, tensors: dict, est) -> Cascade | None:
         if scr.members.n_in != n_in:
             raise ValueError(f"{path}: the screen of {scr.steps} look-ahead steps takes {scr.members.n_in} inputs, "
                              f"but its inputs give {n_in}")
-        if scr.steps and est.system is not None and scr.steps >= est._inputs().total:
+        if scr.steps and total is not None and scr.steps >= total:
             raise ValueError(f"{path}: a screen reads the state after {scr.steps} look-ahead steps, not short of the "
-                             f"model's {est._inputs().total}")
+                             f"model's {total}")
     return cascade
 
 
