@@ -30,7 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from scipy.special import expit, logit
 
 from .domain import BoxPoints, as_periodic, domain_of, n_network_inputs, network_inputs, periodic_phases
 from .ensemble import DEFAULT_CHUNK, MLPEnsemble, entropy, mutual_information, train_ensemble
@@ -121,6 +120,8 @@ def class_confidence(proba, y, max_error: float = 0.0005, slack: float = VERIFY_
     c = float(np.nextafter(wrong[allowed], np.inf)) if wrong.size > allowed else floor
     c = max(c, floor)
     if slack > 0 and c < 1.0:
+        from scipy.special import expit, logit  # here: scipy's import stays off every command's start
+
         c = float(expit(logit(c) + float(slack)))
     return min(c, 1.0)
 

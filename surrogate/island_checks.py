@@ -34,7 +34,6 @@ simulator or a measurement.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 __all__ = ["verify_components", "SEPARATIONS"]
 
@@ -45,6 +44,7 @@ _REL_TOL = 1e-9  # of the box width, as in surrogate.slices
 
 def _interior_cells(labels: np.ndarray, wanted: list, n_verify: int, spacing: np.ndarray) -> dict:
     """For each wanted label, the flat indices of up to ``n_verify`` nodes farthest from its edge."""
+    from scipy import ndimage  # here: scipy's import stays off every command's start
     members = np.isin(labels, wanted)
     pad = np.pad(members, 1, constant_values=False)
     dist = ndimage.distance_transform_edt(pad, sampling=spacing)[tuple(slice(1, -1) for _ in labels.shape)]
@@ -170,6 +170,7 @@ def _fine_nodes(grid, lo, hi, r: int):
 
 def _deep(flat, grid, lo, hi, r: int, shape, depth: int) -> np.ndarray:
     """Fine nodes of the box inside cells whose corners all lie ``depth`` nodes deep in the set ``flat``."""
+    from scipy import ndimage  # here: scipy's import stays off every command's start
     k = grid.ndim
     m = np.zeros(grid.shape, dtype=bool)
     m.reshape(-1)[flat] = True
@@ -185,6 +186,7 @@ def _deep(flat, grid, lo, hi, r: int, shape, depth: int) -> np.ndarray:
 
 def _decide(c, mine, rivals, grid, lo, hi, r, shape, inside, border, skip, y) -> str:
     """One level's verdict for one component: "joined", "separated" or "open" (reaches the box border)."""
+    from scipy import ndimage  # here: scipy's import stays off every command's start
     k = grid.ndim
     lab = np.zeros(shape, dtype=bool)
     lab[inside & ~skip] = y

@@ -38,7 +38,6 @@ through the same diagonal, and the counts would contradict each other.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from .island_checks import verify_components
 from .slice_report import Component, SliceReport
@@ -112,6 +111,7 @@ def _check_inputs(model, connectivity, n_verify, verify, label_fn) -> None:
 # ---------------------------------------------------------------------- the analysis
 def _stats(labels: np.ndarray, n: int, z_grid: np.ndarray, unc: np.ndarray):
     """Per-component counts, centroids, boxes and mean uncertainty (labels 1..n)."""
+    from scipy import ndimage  # here: scipy's import stays off every command's start
     flat = labels.ravel()
     sel = flat > 0
     lab = flat[sel]
@@ -132,6 +132,7 @@ def _stats(labels: np.ndarray, n: int, z_grid: np.ndarray, unc: np.ndarray):
 
 def _touching(labels: np.ndarray, outside: np.ndarray, structure: np.ndarray) -> set:
     """Labels of the components adjacent (under ``structure``) to ``outside`` nodes or the border."""
+    from scipy import ndimage  # here: scipy's import stays off every command's start
     pad = np.pad(outside, 1, constant_values=True)
     near = ndimage.binary_dilation(pad, structure=structure)[tuple(slice(1, -1) for _ in outside.shape)]
     return set(np.unique(labels[near & (labels > 0)]).tolist())
@@ -139,6 +140,7 @@ def _touching(labels: np.ndarray, outside: np.ndarray, structure: np.ndarray) ->
 
 def _analyse(model, grid: SliceGrid, *, verify, label_fn, connectivity, n_verify, threshold, equilibrium,
              refine=(2, 4), max_refine_points=100_000) -> SliceReport:
+    from scipy import ndimage  # here: scipy's import stays off every command's start
     k = grid.ndim
     dim = grid.dim
     if len(model.lower_) != dim:

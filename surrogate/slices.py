@@ -23,7 +23,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
 
 from .domain import as_box, as_vector
 
@@ -257,6 +256,7 @@ def _resolution(resolution, k: int) -> tuple[int, ...]:
 
 def _extent(basis: np.ndarray, point: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bounding box, in plane coordinates, of ``{s : lo <= point + s @ basis <= hi}`` (LPs)."""
+    from scipy.optimize import linprog  # here: scipy's import stays off every command's start
     k = basis.shape[0]
     A = np.vstack([basis.T, -basis.T])
     b = np.concatenate([hi - point, point - lo])

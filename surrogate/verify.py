@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import expit, logit
 
 from .threshold import as_labels
 
@@ -135,6 +134,7 @@ def _widen(thr: float, below: float, above: float, slack: float) -> tuple[float,
 
     An edge at or beyond 0 or 1 stays where it is (log-odds cannot move it); a side never shrinks.
     """
+    from scipy.special import expit, logit  # here: scipy's import stays off every command's start
     if slack == 0.0:
         return below, above
     lo, hi = thr - below, thr + above
