@@ -81,14 +81,14 @@ def main() -> None:
     base_labels = history.baseline[-1]["labels_used"]
 
     z = np.random.default_rng(1).uniform(system.lower, system.upper, size=(1_000_000, system.dim))
-    model.predict_proba(z[:1000])
+    model.stable_proba(z[:1000])
     t = time.perf_counter()
-    model.predict_proba(z)
+    model.stable_proba(z)
     qps = len(z) / (time.perf_counter() - t)
     lat = []
     for i in range(200):
         t = time.perf_counter()
-        model.predict_proba(z[i])
+        model.stable_proba(z[i])
         lat.append(time.perf_counter() - t)
 
     print(f"seed case, tlroa, T = 2.25 s, budget {args.budget}, batch {args.batch_size}, seed {args.seed}")

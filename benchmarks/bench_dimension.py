@@ -11,7 +11,7 @@ once per dimension: the seed case (d = 4), ``cases/three_strings.toml`` as two e
 and as it is (d = 8), ``cases/five_strings.toml`` (d = 12), and reads each run's ``metrics.json``
 (its own test sets): band and uniform accuracy, stable points recognised as stable (band and
 uniform), verified queries sent to the solver (band and uniform), threshold, the false-stable
-bound, wall time, simulations, training points and the saved model's query rate (``predict_proba`` of
+bound, wall time, simulations, training points and the saved model's query rate (``stable_proba`` of
 100,000 uniform points on one thread, the model loaded with its system).  ``--compare REV`` runs the same commands
 from a git worktree of commit ``REV``, one after the other on the same machine, and prints both
 side by side; ``--train-args`` adds ``roa train`` options to this tree's runs only.
@@ -207,8 +207,8 @@ def roa_train_run(tree: Path, dim: int, work: Path, extra: tuple[str, ...] = ())
     m = json.loads((out / "metrics.json").read_text())
     query = ("import sys, time, numpy as np, torch; torch.set_num_threads(1); "
              "from sampling.systems import load_with_labeller; m = load_with_labeller(sys.argv[1]); s = m.system; "
-             "z = np.random.default_rng(0).uniform(s.lower, s.upper, (100000, s.dim)); m.predict_proba(z[:1000]); "
-             "t = time.perf_counter(); m.predict_proba(z); print(len(z) / (time.perf_counter() - t))")
+             "z = np.random.default_rng(0).uniform(s.lower, s.upper, (100000, s.dim)); m.stable_proba(z[:1000]); "
+             "t = time.perf_counter(); m.stable_proba(z); print(len(z) / (time.perf_counter() - t))")
     q = subprocess.run([sys.executable, "-c", query, str(out / "model.pt")], cwd=tree, env=env, capture_output=True,
                        text=True, check=True)
     band, uni = m["test"]["band"], m["test"]["uniform"]
@@ -265,7 +265,7 @@ def roa_train_table(args) -> None:
             ("band false-stable bound at it (95 %)", "band_false_stable_bound", pct),
             ("wall time of roa train [s]", "wall_s", lambda v: f"{v:.0f}"),
             ("simulations (labels budget)", "simulations", str), ("training points", "training_points", str),
-            ("queries/s, one thread (predict_proba)", "queries_per_s", lambda v: f"{v:,.0f}")]
+            ("queries/s, one thread (stable_proba)", "queries_per_s", lambda v: f"{v:,.0f}")]
     cols = [(name, d) for d in dims for name, _ in trees]
     w = 40
     print(f"\nroa train --case CASE --out DIR (defaults), {', '.join(f'd = {d}: {TRAIN_CASES[d][0]}' for d in dims)}")

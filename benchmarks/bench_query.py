@@ -96,18 +96,18 @@ def bench(path: Path, args) -> dict:
     row = {"case": system.name, "dim": system.dim, "screen": model.screen_ is not None, "path": str(path)}
     for name, z in (("uniform", uni), ("band", zb)):
         row[f"{name}_screen"] = rate(model.predict, z)
-        row[f"{name}_model"] = rate(lambda zz: model.predict_proba(zz, screen=False) >= model.threshold_,
+        row[f"{name}_model"] = rate(lambda zz: model.stable_proba(zz, screen=False) >= model.threshold_,
                                     z[: max(2000, len(z) // 10)])
         ans = model.answer(z[:200_000])
         row[f"{name}_stages"] = {k: v / len(ans.stage) for k, v in ans.counts().items()}
         steps, count = np.unique(ans.steps, return_counts=True)  # the look-ahead steps each answer read
         row[f"{name}_steps"] = {int(k): c / len(ans.stage) for k, c in zip(steps, count)}
         zc = uni[:CHECK] if name == "uniform" else band.z
-        row[f"{name}_same"] = int((model.predict(zc) != (model.predict_proba(zc, screen=False) >= model.threshold_)).sum())
+        row[f"{name}_same"] = int((model.predict(zc) != (model.stable_proba(zc, screen=False) >= model.threshold_)).sum())
     v = model.answer(band.z, verify=True) if args.verify else None
     row["band_verified_sent"] = None if v is None else v.counts()["solver"] / len(band.z)
     row["band_acc_screen"] = float((model.predict(band.z) == band.y).mean())
-    row["band_acc_model"] = float(((model.predict_proba(band.z, screen=False) >= model.threshold_) == band.y).mean())
+    row["band_acc_model"] = float(((model.stable_proba(band.z, screen=False) >= model.threshold_) == band.y).mean())
     row["labels_default"] = solver_rate(model, system, uni[: args.labels], None)
     row["labels_compiled"] = solver_rate(model, system, uni[: args.compiled], "compiled") if args.compiled else None
     row["query_s"] = query_end_to_end(path, uni)

@@ -121,8 +121,8 @@ def _slack_sweep(model, sets, thr: float, n_val: int, max_error: float) -> None:
     band, uni = sets["band"], sets["uniform"]
     if not 0 < n_val < len(band.y):
         raise SystemExit(f"--slack-sweep takes 0 < N < --band ({len(band.y)}), got {n_val}")
-    pb = model.predict_proba(band.z, out_of_domain="ignore")
-    pu = model.predict_proba(uni.z, out_of_domain="ignore")
+    pb = model.stable_proba(band.z, out_of_domain="ignore")
+    pu = model.stable_proba(uni.z, out_of_domain="ignore")
     pv, yv, pt, yt = pb[:n_val], band.y[:n_val], pb[n_val:], band.y[n_val:]
     raw = verification_margin(pv, yv, thr, max_error)
     print(f"threshold {thr:.4g}; the ensemble alone is right on {100 * ((pb >= thr) == band.y).mean():.2f} % of "

@@ -33,7 +33,7 @@ def differences(run: Path) -> None:
     test = LabelStore(store, LabelStore.runs(store)[0], mode="r").read().select("test")
     alone = copy.deepcopy(model)
     alone.screen_ = None
-    p_model = alone.predict_proba(test.z, out_of_domain="ignore")
+    p_model = alone.stable_proba(test.z, out_of_domain="ignore")
     print(f"{run}: {len(test):,} test points; screens at steps {model.screen_.steps if model.screen_ else ()}")
     for verify in (False, True):
         got = model.answer(test.z, verify=verify, out_of_domain="ignore")

@@ -50,7 +50,7 @@ def main() -> None:
     own = StabilitySurrogate.load(args.run / "model.pt", system=system)
     if own.lookahead_ is None:
         raise SystemExit(f"the model in {args.run} has no look ahead")
-    p_own = own.predict_proba(test.z, screen=False)
+    p_own = own.stable_proba(test.z, screen=False)
     unsure = (p_own > 1e-3) & (p_own < 1 - 1e-3)
     print(f"{args.run}: {len(train)} training, {len(val)} validation, {len(test)} test rows "
           f"({int(test.label.sum())} stable, {int(unsure.sum())} where the run's model is unsure); "
@@ -65,7 +65,7 @@ def main() -> None:
         model.fit(train.z, train.label)
         seconds = time.perf_counter() - t
         model.calibrate(val.z, val.label)
-        p = model.predict_proba(test.z, screen=False)
+        p = model.stable_proba(test.z, screen=False)
         right = (p >= 0.5) == test.label
         print(f"| {steps} | {seconds:.0f} | {100 * right.mean():.3f} % | {100 * right[unsure].mean():.2f} % |",
               flush=True)

@@ -3,7 +3,7 @@
 The fault-on trajectory is one solver run (:func:`fault_on_samples`, every 1 ms, with its
 time derivative, so that states between samples come from cubic Hermite interpolation).  Each
 sample is mapped across the clearing switch and classified by a stability surrogate of the
-post-fault system (anything with ``predict_proba(z)``, e.g. a trained
+post-fault system (anything with ``stable_proba(z)``, e.g. a trained
 :class:`surrogate.StabilitySurrogate`); each change of class along the trajectory is refined
 on the trajectory to ``tol`` with the surrogate alone (:func:`estimate_cct`).  The solver then
 confirms each edge with a handful of simulations placed by the estimate
@@ -114,7 +114,7 @@ def _classify(model, sc: FaultScenario, samples: FaultOnSamples, tc: np.ndarray,
     p = np.zeros(len(tc))
     ok = _post_valid(sc, zp)
     if ok.any():
-        p[ok] = model.predict_proba(zp[torch.as_tensor(ok)].numpy())
+        p[ok] = model.stable_proba(zp[torch.as_tensor(ok)].numpy())
     return p, p >= threshold
 
 
@@ -130,7 +130,7 @@ PREFETCH_POINTS = 512
 def _classify_grid_and_brackets(model, sc: FaultScenario, samples: FaultOnSamples, t: np.ndarray,
                                 z_post: torch.Tensor, threshold: float, tol: float):
     """The grid's P(stable) and classes, and the classes of the first refinement pass's clearing times in
-    every bracket whose class may change, in one call of ``model.predict_proba`` past its screen.
+    every bracket whose class may change, in one call of ``model.stable_proba`` past its screen.
 
     A model with a look ahead pays most of a call's cost once per call, whatever its rows (80 right-hand
     sides at RK4's 20 steps).  Its screens (``model.screen_proba``) answer most of the grid on their own;
@@ -158,13 +158,13 @@ def _classify_grid_and_brackets(model, sc: FaultScenario, samples: FaultOnSample
     rest = ~sure
     if not len(k) or len(k) * REFINE_POINTS > PREFETCH_POINTS:  # none to refine, or too many: as they come
         if rest.any():
-            p[rest] = model.predict_proba(zg[rest])
+            p[rest] = model.stable_proba(zg[rest])
         return p, p >= threshold, {}, n
     sub = pass_points(t, k, REFINE_POINTS)  # as refine_edges places them
     zs = _post_states(sc, samples, sub)
     ok_sub = _post_valid(sc, zs)
     z_call = np.vstack([zg[rest], zs.numpy()[ok_sub]])
-    got = model.predict_proba(z_call) if len(z_call) else np.zeros(0)
+    got = model.stable_proba(z_call) if len(z_call) else np.zeros(0)
     p[rest] = got[: int(rest.sum())]
     p_sub = np.zeros(len(sub))
     p_sub[ok_sub] = got[int(rest.sum()):]
@@ -177,7 +177,7 @@ def estimate_cct(model, scenario, t_max: float, *, step: float = 1e-3, tol: floa
 
     Parameters
     ----------
-    model : StabilitySurrogate or object with ``predict_proba(z) -> (batch,)``
+    model : StabilitySurrogate or object with ``stable_proba(z) -> (batch,)``
         Classifier of the post-fault system (t = 0 at clearing), in its analysis coordinates.
     scenario : FaultScenario or PlantCase
     t_max : float

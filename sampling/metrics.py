@@ -34,7 +34,7 @@ def test_metrics(model, label_fn, lower, upper, rng: np.random.Generator, *, n_u
     }
     out = {"band_width": band_width}
     for name, ts in sets.items():
-        p = model.predict_proba(ts.z, out_of_domain="ignore", screen=False)  # the model's own P everywhere
+        p = model.stable_proba(ts.z, out_of_domain="ignore", screen=False)  # the model's own P everywhere
         out[name] = {"at_0.5": false_stable_bound(p >= 0.5, ts.y), "labels_used": ts.labels_used,
                      "crossings": ts.crossings}
         got = model.answer(ts.z, out_of_domain="ignore")  # the answers a query gets (the screen's where sure)

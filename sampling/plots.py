@@ -145,7 +145,7 @@ def plot_fault_trajectory(scenario, samples, estimate, model=None, resolution: i
             G = np.tile(post.z0, (resolution * resolution, 1))
             A, Bm = np.meshgrid(gi, gj)
             G[:, i], G[:, j] = A.ravel(), Bm.ravel()
-            p = model.predict_proba(G).reshape(resolution, resolution)
+            p = model.stable_proba(G).reshape(resolution, resolution)
             ax.contourf(A, Bm, p, levels=np.linspace(0, 1, 11), cmap="RdYlGn", alpha=0.5)
             ax.contour(A, Bm, p, levels=[0.5], colors="k", linewidths=1)
         st = estimate.stable

@@ -53,7 +53,7 @@ def near_boundary(model, pool: np.ndarray, n: int, rng: np.random.Generator, *, 
         return np.zeros((0, pool.shape[1]))
     lo = np.asarray(model.lower_ if lower is None else lower)
     hi = np.asarray(model.upper_ if upper is None else upper)
-    p = model.predict_proba(pool, out_of_domain="ignore")
+    p = model.stable_proba(pool, out_of_domain="ignore")
     closeness = -np.abs(p - 0.5)
     k = min(len(pool), max(n // 4, 1))
     centres = pool[np.argpartition(-closeness, k - 1)[:k]]

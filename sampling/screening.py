@@ -72,7 +72,7 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
     thr = model.decision_threshold
 
     def answer(z):
-        return model.predict_proba(z, screen=False, out_of_domain="ignore") >= thr
+        return model.stable_proba(z, screen=False, out_of_domain="ignore") >= thr
 
     seeds = z_train[rng.choice(len(z_train), size=min(len(z_train), max(n, 2000)), replace=False)]
     out = {"uniform": uniform_points(lo, hi, n, rng)}

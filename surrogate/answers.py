@@ -4,7 +4,7 @@ A query goes through up to three stages: the screens where one is sure (:mod:`su
 the model itself elsewhere, and with verification the solver where the model is unsure
 (:mod:`surrogate.verify`).  :meth:`Answers.answer` runs each point through them once and returns
 P(stable), the uncertainty, the answer and the stage together (what ``roa query`` writes), where
-calling :meth:`~surrogate.StabilitySurrogate.predict_proba`, ``uncertainty`` and ``predict`` in turn
+calling :meth:`~surrogate.StabilitySurrogate.stable_proba`, ``uncertainty`` and ``predict`` in turn
 would run the stages three times.  A mixin of :class:`surrogate.StabilitySurrogate`.
 """
 
@@ -96,7 +96,7 @@ class Answers:
         -------
         QueryAnswers
             The answers are those of :meth:`predict` at the model's threshold (with ``verify``,
-            verified), P(stable) that of :meth:`predict_proba` where no verification is asked.
+            verified), P(stable) that of :meth:`stable_proba` where no verification is asked.
         """
         if kind not in UNCERTAINTY_KINDS:
             raise ValueError(f"kind must be one of {UNCERTAINTY_KINDS}, got {kind!r}")

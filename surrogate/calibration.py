@@ -45,7 +45,7 @@ class Calibration:
         ThresholdResult
             Also stored as ``calibration_`` and in ``metadata_["calibration"]``.
         """
-        p = self.predict_proba(z_val, screen=False)
+        p = self.stable_proba(z_val, screen=False)
         result = conservative_threshold(p, y_val, max_false_stable, groups=groups, confidence=confidence)
         self.threshold_ = result.threshold
         self.calibration_ = result
@@ -83,7 +83,7 @@ class Calibration:
             The margin ``(below, above)`` [-], also in ``metadata_["verify_margin"]`` (saved with
             the model).
         """
-        p = self.predict_proba(z_val, screen=False)
+        p = self.stable_proba(z_val, screen=False)
         self.verify_margin_ = verification_margin(p, y_val, self.decision_threshold, max_error, slack)
         self.metadata_["verify_margin"] = list(self.verify_margin_)
         self._drop_screen()  # chosen for the old margin
@@ -123,7 +123,7 @@ class Calibration:
         Returns
         -------
         Cascade
-            Also ``screen_``, used by :meth:`predict_proba`, :meth:`predict`, :meth:`screened` and
+            Also ``screen_``, used by :meth:`stable_proba`, :meth:`predict`, :meth:`screened` and
             :meth:`answer`, and saved with the model.
         """
         self._check_fitted()

@@ -7,9 +7,10 @@ affinely from the domain box ``[lower, upper]`` to ``[-1, 1]`` before they reach
 (:mod:`surrogate.ensemble`).  Queries accept numpy arrays and torch tensors, one point ``(dim,)``
 or a batch ``(batch, dim)``, and return numpy arrays ``(batch,)``.
 
-Note that :meth:`StabilitySurrogate.predict_proba` returns P(stable) as a ``(batch,)`` vector,
-not scikit-learn's ``(batch, 2)`` matrix of both classes: the project only ever needs the
-probability of stability, and a vector is what thresholds, slices and acquisition functions use.
+:meth:`StabilitySurrogate.predict_proba` is shaped as scikit-learn shapes it: ``(batch, 2)``, a
+column per class of :attr:`~StabilitySurrogate.classes_` (``[False, True]``: unstable, stable).
+:meth:`StabilitySurrogate.stable_proba` is its second column alone, P(stable) as a ``(batch,)``
+vector: what thresholds, slices, clearing times and acquisition functions read.
 
 Saved models (:meth:`StabilitySurrogate.save`) are one file: a dict of tensors and JSON strings
 written with ``torch.save`` and read with ``torch.load(..., weights_only=True)``; nothing is
@@ -399,7 +400,23 @@ class StabilitySurrogate(BoxPoints, Answers, Calibration, Estimator):
         return describe_model(self)
 
     # ------------------------------------------------------------------ queries
+    @property
+    def classes_(self) -> np.ndarray:
+        """:meth:`predict_proba`'s columns: ``[False, True]`` (unstable, stable), as :meth:`predict` answers."""
+        self._check_fitted()
+        return np.array([False, True])
+
     def predict_proba(self, z, *, out_of_domain: str | None = None, screen: bool = True) -> np.ndarray:
+        """Both classes' probabilities, as scikit-learn's classifiers give them: ``(batch, 2)`` float64,
+        the columns in the order of :attr:`classes_`, P(unstable) then P(stable) (:meth:`stable_proba`).
+
+        The parameters are :meth:`stable_proba`'s.  :meth:`predict` cuts P(stable) at the model's
+        calibrated threshold (``threshold_``), not at the larger column.
+        """
+        p = self.stable_proba(z, out_of_domain=out_of_domain, screen=screen)
+        return np.stack([1.0 - p, p], axis=1)
+
+    def stable_proba(self, z, *, out_of_domain: str | None = None, screen: bool = True) -> np.ndarray:
         """P(stable), the ensemble mean of the members' probabilities; the screen's where it answers.
 
         Parameters
@@ -417,8 +434,7 @@ class StabilitySurrogate(BoxPoints, Answers, Calibration, Estimator):
         Returns
         -------
         numpy.ndarray, shape (batch,), float64
-            P(stable) in ``[0, 1]`` (shape ``(1,)`` for one point).  Unlike scikit-learn's ``(batch, 2)``, one column: the
-            probability of the positive class "stable".
+            P(stable) in ``[0, 1]`` (shape ``(1,)`` for one point): :meth:`predict_proba`'s second column.
         """
         self._check_fitted()
         t = self._points(z, "z", out_of_domain)
@@ -440,12 +456,12 @@ class StabilitySurrogate(BoxPoints, Answers, Calibration, Estimator):
         return self._scale(self._points(z, "z", out_of_domain)).numpy()
 
     def screened(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
-        """Bool ``(batch,)``: True where a screen of the cascade answers :meth:`predict_proba` (all False
+        """Bool ``(batch,)``: True where a screen of the cascade answers :meth:`stable_proba` (all False
         without one)."""
         return ~np.isnan(self.screen_proba(z, out_of_domain=out_of_domain))
 
     def screen_proba(self, z, *, out_of_domain: str | None = None) -> np.ndarray:
-        """The P(stable) :meth:`predict_proba` gives where a screen of the cascade answers, NaN where none
+        """The P(stable) :meth:`stable_proba` gives where a screen of the cascade answers, NaN where none
         does (the model's to answer), float64 ``(batch,)``; no call of the model."""
         self._check_fitted()
         t = self._points(z, "z", out_of_domain)
@@ -459,7 +475,7 @@ class StabilitySurrogate(BoxPoints, Answers, Calibration, Estimator):
 
     def predict(self, z, threshold: float | None = None, *, out_of_domain: str | None = None,
                 verify=None, margin: float | None = None, return_verified: bool = False):
-        """Stable (True) where ``predict_proba(z) >= threshold``; optionally verified where unsure.
+        """Stable (True) where ``stable_proba(z) >= threshold``; optionally verified where unsure.
 
         Parameters
         ----------

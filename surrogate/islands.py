@@ -151,8 +151,8 @@ def _analyse(model, grid: SliceGrid, *, verify, label_fn, connectivity, n_verify
     pred = np.asarray(pred, dtype=bool).reshape(-1)
     proba = np.full(grid.shape, np.nan)
     unc = np.full(grid.shape, np.nan)
-    if hasattr(model, "predict_proba"):
-        proba[mask] = np.asarray(model.predict_proba(zin), dtype=np.float64).reshape(-1)
+    if hasattr(model, "stable_proba"):
+        proba[mask] = np.asarray(model.stable_proba(zin), dtype=np.float64).reshape(-1)
     if hasattr(model, "uncertainty"):
         unc[mask] = np.asarray(model.uncertainty(zin), dtype=np.float64).reshape(-1)
     stable = np.zeros(grid.shape, dtype=bool)
@@ -247,7 +247,7 @@ def find_islands(
     Parameters
     ----------
     model : StabilitySurrogate or alike
-        A fitted model with ``predict`` (and optionally ``predict_proba``, ``uncertainty``),
+        A fitted model with ``predict`` (and optionally ``stable_proba``, ``uncertainty``),
         ``lower_``, ``upper_``, ``names_``, ``units_``; its domain box bounds the slice.
     normal : array_like, shape (d,)
         Normal of the hyperplane; any non-zero length.

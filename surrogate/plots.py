@@ -380,7 +380,7 @@ def plot_slice_proba(
     Parameters
     ----------
     model : StabilitySurrogate or alike
-        Needs ``predict_proba``, ``lower_``, ``upper_``, ``names_``, ``units_``.
+        Needs ``stable_proba``, ``lower_``, ``upper_``, ``names_``, ``units_``.
     point : array_like, shape (d,), optional
         A point of the plane [coordinate units] (default the system's equilibrium).
     dir1, dir2 : int or array_like, shape (d,)
@@ -415,7 +415,7 @@ def plot_slice_proba(
         point = sys_.z0
     g = plane_grid_2d(point, dir1, dir2, model.lower_, model.upper_, resolution, bounds)
     p = np.full(g.shape, np.nan)
-    p[g.mask] = np.asarray(model.predict_proba(g.z_in_domain), dtype=np.float64).reshape(-1)
+    p[g.mask] = np.asarray(model.stable_proba(g.z_in_domain), dtype=np.float64).reshape(-1)
     t0, t1 = (ax_ + off for ax_, off in zip(g.axes, g.offsets))
     fig = None
     if ax is None:

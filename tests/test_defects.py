@@ -102,7 +102,7 @@ def test_loaded_model_warns_out_of_domain(model):  # item 5
     m = StabilitySurrogate.load(model[1])
     assert m.out_of_domain == "warn"
     with pytest.warns(UserWarning):
-        m.predict_proba([[5.0, 5.0]])
+        m.stable_proba([[5.0, 5.0]])
     assert StabilitySurrogate.load(model[1], out_of_domain="ignore").out_of_domain == "ignore"
 
 

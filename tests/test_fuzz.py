@@ -122,7 +122,7 @@ def test_fuzzed_queries(model, rows, cols, extra, dtype, data):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            p = model.predict_proba(z)
+            p = model.stable_proba(z)
         except (ValueError, TypeError) as exc:
             _one_line(exc)
             return
@@ -254,4 +254,4 @@ def test_fuzzed_cli_queries(model, model_path, tmp_path_factory, rows, header, s
     z = np.array([[float(v) for v in ln.split(",")[:4]] for ln in body])
     p = np.array([float(ln.split(",")[4]) for ln in body])
     assert np.all(np.isfinite(z)) and np.all((p >= 0) & (p <= 1))
-    np.testing.assert_allclose(p, model.predict_proba(z), atol=1e-6)
+    np.testing.assert_allclose(p, model.stable_proba(z), atol=1e-6)

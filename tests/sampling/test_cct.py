@@ -27,7 +27,7 @@ class DiscModel:
     def __init__(self, r=1.0):
         self.r = r
 
-    def predict_proba(self, z):
+    def stable_proba(self, z):
         return (np.linalg.norm(np.asarray(z), axis=1) < self.r).astype(float)
 
 
@@ -54,13 +54,13 @@ class ScreenedDiscModel(DiscModel):
         return np.abs(np.linalg.norm(np.asarray(z), axis=1) - self.r) > self.band
 
     def screen_proba(self, z):  # the screens' answers alone: no call counted
-        return np.where(self.screened(z), super().predict_proba(z), np.nan)
+        return np.where(self.screened(z), super().stable_proba(z), np.nan)
 
-    def predict_proba(self, z):
+    def stable_proba(self, z):
         unsure = int((~self.screened(z)).sum())
         if unsure:
             self.unsure_calls.append(unsure)
-        return super().predict_proba(z)
+        return super().stable_proba(z)
 
 
 @pytest.mark.parametrize("band, saved", [(0.01, 1), (0.05, 0)])

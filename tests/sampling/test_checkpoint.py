@@ -87,7 +87,7 @@ def test_resume_after_finished_run_does_nothing_new(system, template, tmp_path):
     m2, h2 = again.run(150, BATCH)
     assert h2.rounds == h1.rounds and np.array_equal(again.data_["z"], first.data_["z"])
     z = np.random.default_rng(0).uniform(-1.5, 1.5, (200, 2))
-    np.testing.assert_allclose(m2.predict_proba(z), m1.predict_proba(z), atol=1e-6)
+    np.testing.assert_allclose(m2.stable_proba(z), m1.stable_proba(z), atol=1e-6)
 
 
 def test_resumed_model_keeps_horizon_and_kind(system, template, tmp_path):

@@ -155,8 +155,8 @@ def test_query_csv_prints_header_and_rows(trained, points, tmp_path, seed_system
     assert table.shape == (len(points), len(header))
     p = table[:, -4]
     assert np.all((p >= 0) & (p <= 1))
-    np.testing.assert_allclose(p, model.predict_proba(points), atol=1e-5)
-    np.testing.assert_array_equal(table[:, -2], (model.predict_proba(points) >= model.threshold_).astype(float))
+    np.testing.assert_allclose(p, model.stable_proba(points), atol=1e-5)
+    np.testing.assert_array_equal(table[:, -2], (model.stable_proba(points) >= model.threshold_).astype(float))
     np.testing.assert_array_equal(table[:, -1], np.where(model.screened(points), 0.0, 1.0))
     assert table[0, -2] == 1.0  # the equilibrium is stable
     # without a header line too
@@ -235,7 +235,7 @@ def test_query_a_lookahead_model_rebuilds_its_system(seed_system, tmp_path):
     rc, stdout, err = run_main(["query", path, csv])
     assert rc == 0, err
     _, table = parse_table(stdout)
-    np.testing.assert_allclose(table[:, -4], m.predict_proba(z[:5]), atol=1e-5)
+    np.testing.assert_allclose(table[:, -4], m.stable_proba(z[:5]), atol=1e-5)
 
 
 def test_query_missing_model(tmp_path, good_points):

@@ -53,7 +53,7 @@ def test_fit_from_store_simulates_nothing(store, tmp_path, capsys, monkeypatch):
     from surrogate import StabilitySurrogate
 
     model = StabilitySurrogate.load(tmp_path / "m" / "model.pt", system=solvers.seed_system())
-    assert model.predict_proba(np.zeros((1, 4)) + solvers.seed_system().z0).shape == (1,)
+    assert model.stable_proba(np.zeros((1, 4)) + solvers.seed_system().z0).shape == (1,)
 
 
 def test_fit_errors(store, tmp_path, capsys):

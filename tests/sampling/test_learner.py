@@ -264,4 +264,4 @@ def test_a_look_ahead_surrogate_learns_the_region_even_where_flows_blow_up(syste
     assert accuracy(model, tlroa_r2(HORIZON)) > 0.97
     again, _ = ActiveLearner(system, template, seed=0, workdir=tmp_path / "look", **KW).run(
         label_budget=BUDGET, batch_size=BATCH)  # resumed from its checkpoint, the look ahead with it
-    np.testing.assert_array_equal(again.predict_proba(fresh_points(200)), model.predict_proba(fresh_points(200)))
+    np.testing.assert_array_equal(again.stable_proba(fresh_points(200)), model.stable_proba(fresh_points(200)))

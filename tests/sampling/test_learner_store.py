@@ -53,7 +53,7 @@ def test_same_seed_same_labels_and_model(first, system, template, tmp_path):
         np.testing.assert_array_equal(getattr(data, k), getattr(data2, k))
     z = np.random.default_rng(9).uniform(-1.5, 1.5, (2000, 2))
     # one torch thread, same seeds: the fits agree to float32 rounding
-    assert np.max(np.abs(model.predict_proba(z) - model2.predict_proba(z))) <= 1e-5
+    assert np.max(np.abs(model.stable_proba(z) - model2.stable_proba(z))) <= 1e-5
 
 
 def _die_in_round_2(monkeypatch):

@@ -68,7 +68,7 @@ class CircleModel:
     R = 0.5
     lower_, upper_ = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
 
-    def predict_proba(self, z, out_of_domain=None):
+    def stable_proba(self, z, out_of_domain=None):
         return 1 / (1 + np.exp(-(self.R - np.linalg.norm(z, axis=1)) / 0.05))
 
 

@@ -53,9 +53,9 @@ def small(system):
 def test_learns_the_disc(model):
     z = uniform(20_000, 99)
     assert model.score(z, disc(z)) >= 0.97
-    p = model.predict_proba(z)
+    p = model.stable_proba(z)
     assert p.shape == (20_000,) and p.dtype == np.float64 and p.min() >= 0 and p.max() <= 1
-    assert model.predict_proba([0.0, 0.0])[0] > 0.95 and model.predict_proba([0.95, 0.95])[0] < 0.05
+    assert model.stable_proba([0.0, 0.0])[0] > 0.95 and model.stable_proba([0.95, 0.95])[0] < 0.05
 
 
 def test_fitted_attributes(model, system):
@@ -89,25 +89,45 @@ def test_uncertainty_higher_near_the_boundary(model):
 
 def test_one_point_batch_and_input_types_agree(model):
     z = uniform(64, 5)
-    p = model.predict_proba(z)
-    np.testing.assert_allclose(model.predict_proba(z[7]), p[7:8], rtol=0, atol=1e-6)
-    assert model.predict_proba(z[7]).shape == (1,)
-    np.testing.assert_array_equal(model.predict_proba(torch.as_tensor(z)), p)
-    np.testing.assert_array_equal(model.predict_proba(z.tolist()), p)
-    np.testing.assert_allclose(model.predict_proba(torch.as_tensor(z, dtype=torch.float32)), p, atol=1e-5)
-    np.testing.assert_allclose(model.predict_proba(np.asfortranarray(z)), p, atol=1e-6)
+    p = model.stable_proba(z)
+    np.testing.assert_allclose(model.stable_proba(z[7]), p[7:8], rtol=0, atol=1e-6)
+    assert model.stable_proba(z[7]).shape == (1,)
+    np.testing.assert_array_equal(model.stable_proba(torch.as_tensor(z)), p)
+    np.testing.assert_array_equal(model.stable_proba(z.tolist()), p)
+    np.testing.assert_allclose(model.stable_proba(torch.as_tensor(z, dtype=torch.float32)), p, atol=1e-5)
+    np.testing.assert_allclose(model.stable_proba(np.asfortranarray(z)), p, atol=1e-6)
     assert model.member_proba(z).shape == (5, 64)
     np.testing.assert_allclose(model.member_proba(z).mean(0), p, atol=1e-6)
 
 
 def test_predict_threshold(model):
     z = uniform(500, 6)
-    p = model.predict_proba(z)
+    p = model.stable_proba(z)
     assert model.predict(z).dtype == bool
     np.testing.assert_array_equal(model.predict(z), p >= 0.5)
     np.testing.assert_array_equal(model.predict(z, threshold=0.9), p >= 0.9)
     with pytest.raises(ValueError, match="threshold"):
         model.predict(z, threshold=float("nan"))
+
+
+def test_predict_proba_is_shaped_as_scikit_learn_shapes_it(model):
+    """Two columns in the order of ``classes_`` (unstable, stable), rows summing to one; the second is
+    ``stable_proba``; scikit-learn's metrics read it as they read any classifier's."""
+    from sklearn.metrics import log_loss, roc_auc_score
+
+    z = uniform(2000, 7)
+    both, p = model.predict_proba(z), model.stable_proba(z)
+    assert both.shape == (2000, 2) and both.dtype == np.float64
+    np.testing.assert_array_equal(model.classes_, [False, True])
+    np.testing.assert_array_equal(both[:, 1], p)
+    np.testing.assert_allclose(both.sum(1), 1.0, rtol=0, atol=1e-15)
+    y = disc(z)
+    np.testing.assert_array_equal(model.classes_[both.argmax(1)], model.predict(z, threshold=0.5))  # no tie at 0.5 here
+    assert roc_auc_score(y, both[:, 1]) > 0.99
+    assert log_loss(y, both, labels=model.classes_) < 0.2
+    assert model.predict_proba([0.0, 0.0]).shape == (1, 2)
+    with pytest.raises(NotFittedError):
+        StabilitySurrogate(lower=[0, 0], upper=[1, 1]).classes_
 
 
 def test_same_seed_same_model_different_seed_different(system):
@@ -118,7 +138,7 @@ def test_same_seed_same_model_different_seed_different(system):
     ta, tb, tc = a.members_.tensors(), b.members_.tensors(), c.members_.tensors()
     assert all(torch.equal(ta[k], tb[k]) for k in ta)
     assert not torch.equal(ta["W0"], tc["W0"])
-    np.testing.assert_array_equal(a.predict_proba(z), b.predict_proba(z))
+    np.testing.assert_array_equal(a.stable_proba(z), b.stable_proba(z))
 
 
 def test_box_without_system_and_sklearn_api():
@@ -180,7 +200,7 @@ def test_sample_weight(system):
 def test_unfitted_refused(system, tmp_path):
     m = StabilitySurrogate(system)
     for call in (
-        lambda: m.predict_proba([0, 0]),
+        lambda: m.stable_proba([0, 0]),
         lambda: m.predict([0, 0]),
         lambda: m.uncertainty([0, 0]),
         lambda: m.member_proba([0, 0]),
@@ -204,7 +224,7 @@ def test_unfitted_refused(system, tmp_path):
     ],
 )
 def test_bad_queries_refused(small, z, match):
-    for call in (small.predict_proba, small.predict, small.uncertainty):
+    for call in (small.stable_proba, small.predict, small.uncertainty):
         with pytest.raises(ValueError, match=match):
             call(z)
 
@@ -234,15 +254,15 @@ def test_bad_training_data_refused(system):
 def test_out_of_domain_warn_raise_ignore(system, small):
     z = np.array([[0.0, 0.0], [1.5, 0.0], [0.0, -3.0]])
     with pytest.warns(OutOfDomainWarning, match="2 of 3 points"):
-        small.predict_proba(z)
+        small.stable_proba(z)
     with pytest.raises(ValueError, match=r"2 of 3 points .* outside the domain box"):
-        small.predict_proba(z, out_of_domain="raise")
+        small.stable_proba(z, out_of_domain="raise")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert small.predict_proba(z, out_of_domain="ignore").shape == (3,)
-        small.predict_proba([1.0, -1.0])  # the box is closed
+        assert small.stable_proba(z, out_of_domain="ignore").shape == (3,)
+        small.stable_proba([1.0, -1.0])  # the box is closed
     with pytest.raises(ValueError, match="out_of_domain must be one of"):
-        small.predict_proba([0.0, 0.0], out_of_domain="clip")
+        small.stable_proba([0.0, 0.0], out_of_domain="clip")
     strict = StabilitySurrogate(system, out_of_domain="raise", **SMALL).fit(uniform(100, 9), disc(uniform(100, 9)))
     with pytest.raises(ValueError, match="outside"):
         strict.uncertainty(z)
@@ -275,7 +295,7 @@ def test_save_load_round_trip(model, system, tmp_path):
     assert os.listdir(tmp_path) == ["model.pt"]  # no temporary file left behind
     back = StabilitySurrogate.load(path, system=system)
     z = uniform(5000, 14)
-    np.testing.assert_array_equal(back.predict_proba(z), m.predict_proba(z))
+    np.testing.assert_array_equal(back.stable_proba(z), m.stable_proba(z))
     np.testing.assert_array_equal(back.uncertainty(z), m.uncertainty(z))
     np.testing.assert_array_equal(back.predict(z), m.predict(z))
     assert back.threshold_ == m.threshold_ and back.calibration_ == m.calibration_
@@ -291,7 +311,7 @@ def test_save_load_round_trip(model, system, tmp_path):
     # without a system: the box, names and units come from the file
     alone = StabilitySurrogate.load(path)
     assert alone.names_ == ("a", "b") and alone.fingerprint_ == system.fingerprint
-    np.testing.assert_array_equal(alone.predict_proba(z), m.predict_proba(z))
+    np.testing.assert_array_equal(alone.stable_proba(z), m.stable_proba(z))
     # and the loaded model can keep training
     alone.fit(z[:300], disc(z[:300]), warm_start=True)
     assert alone.n_fits_ == 2 and alone.metadata_["system"]["fingerprint"] == system.fingerprint
@@ -356,6 +376,6 @@ def test_a_model_that_calls_nothing_stable_saves_and_loads(small, system, tmp_pa
 
 def test_huge_finite_points_get_a_probability_not_nan(small):
     z = np.array([[3.5e38, 0.0], [-1e300, 1e300], [0.1, 0.1]])
-    p = small.predict_proba(z, out_of_domain="ignore")
+    p = small.stable_proba(z, out_of_domain="ignore")
     assert np.all(np.isfinite(p)) and np.all((p >= 0) & (p <= 1))
-    np.testing.assert_allclose(p[2], small.predict_proba(z[2:])[0])
+    np.testing.assert_allclose(p[2], small.stable_proba(z[2:])[0])

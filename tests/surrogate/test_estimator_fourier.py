@@ -57,7 +57,7 @@ def test_save_and_load_keep_the_features(data, tmp_path):
     m = _fit(3, z[:500], y[:500], periodic={0: 2.0})
     back = StabilitySurrogate.load(m.save(tmp_path / "m.pt"), out_of_domain="ignore")
     assert back.fourier == 3
-    np.testing.assert_array_equal(back.predict_proba(zt[:100]), m.predict_proba(zt[:100]))
+    np.testing.assert_array_equal(back.stable_proba(zt[:100]), m.stable_proba(zt[:100]))
     assert "Fourier features, 3 octaves" in back.metadata_["architecture"]["input_scaling"]
 
 
@@ -73,9 +73,9 @@ def test_the_octaves_are_those_of_the_fit_not_a_later_parameter(data, tmp_path):
     import torch as _t
 
     m = _fit(2, data[0][:300], data[1][:300])
-    p = m.predict_proba(data[2][:50])
+    p = m.stable_proba(data[2][:50])
     m.set_params(fourier=np.int64(3))
-    np.testing.assert_array_equal(m.predict_proba(data[2][:50]), p)
+    np.testing.assert_array_equal(m.stable_proba(data[2][:50]), p)
     path = m.save(tmp_path / "m.pt")
     assert StabilitySurrogate.load(path, out_of_domain="ignore").fourier == 2
     blob = _t.load(path, weights_only=True)

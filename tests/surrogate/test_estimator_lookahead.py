@@ -75,18 +75,18 @@ def test_a_flow_that_overflows_reads_as_far_away_not_nan(model, plant):
     z[1, 1] = 1e308  # not a state: the flow overflows
     x = model.network_inputs(z, out_of_domain="ignore")
     assert np.isfinite(x).all()
-    assert np.all(np.isfinite(model.predict_proba(z.numpy(), out_of_domain="ignore")))
+    assert np.all(np.isfinite(model.stable_proba(z.numpy(), out_of_domain="ignore")))
 
 
 def test_lookahead_survives_save_and_load_with_its_system(model, plant, data, tmp_path):
     path = model.save(tmp_path / "m.pt")
     back = StabilitySurrogate.load(path, system=plant, out_of_domain="ignore")
     assert back.lookahead_ == (0.3, 20)
-    np.testing.assert_array_equal(back.predict_proba(data[0][:100]), model.predict_proba(data[0][:100]))
+    np.testing.assert_array_equal(back.stable_proba(data[0][:100]), model.stable_proba(data[0][:100]))
     assert "0.3 s look ahead (20 RK4 steps)" in back.metadata_["architecture"]["input_scaling"]
     bare = StabilitySurrogate.load(path)  # the metadata read without the system; queries need it
     with pytest.raises(ValueError, match=r"reads the state after 0\.3 s of its system's flow .*system=\.\.\."):
-        bare.predict_proba(data[0][:3])
+        bare.stable_proba(data[0][:3])
 
 
 def test_a_warm_start_with_another_lookahead_is_refused(model, data):
@@ -134,7 +134,7 @@ def test_a_staged_system_reads_its_points_through_its_switch(tmp_path):
     y = solvers.label(post, z, kind="roa")
     m = StabilitySurrogate(post, kind="roa", lookahead=0.8, hidden=(8,), n_members=2, epochs=3,
                            out_of_domain="ignore").fit(z, y)
-    assert m.lookahead_ == (0.8, m.lookahead_steps) and np.isfinite(m.predict_proba(z)).all()
+    assert m.lookahead_ == (0.8, m.lookahead_steps) and np.isfinite(m.stable_proba(z)).all()
     m.save(tmp_path / "m.pt")
     back = StabilitySurrogate.load(tmp_path / "m.pt", system=post)
-    np.testing.assert_array_equal(back.predict_proba(z), m.predict_proba(z))
+    np.testing.assert_array_equal(back.stable_proba(z), m.stable_proba(z))

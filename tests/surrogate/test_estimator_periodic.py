@@ -31,20 +31,20 @@ def periodic_model(data):
 
 def test_a_periodic_coordinate_makes_the_model_periodic_in_it(periodic_model, data):
     z = data[0][:200]
-    p = periodic_model.predict_proba(z)
+    p = periodic_model.stable_proba(z)
     for m in (-1, 1, 3):
         shifted = z + [m * TWO_PI, 0.0]
-        assert np.abs(periodic_model.predict_proba(shifted) - p).max() < 1e-5
+        assert np.abs(periodic_model.stable_proba(shifted) - p).max() < 1e-5
     w = np.linspace(-2, 2, 41)  # the two edges of the box are the same phase
-    left = periodic_model.predict_proba(np.c_[np.full_like(w, -math.pi), w])
-    right = periodic_model.predict_proba(np.c_[np.full_like(w, math.pi), w])
+    left = periodic_model.stable_proba(np.c_[np.full_like(w, -math.pi), w])
+    right = periodic_model.stable_proba(np.c_[np.full_like(w, math.pi), w])
     assert np.abs(left - right).max() < 1e-5
 
 
 def test_without_periodic_the_edges_are_not_tied(data):
     plain = StabilitySurrogate(**BOX, hidden=(16, 16), n_members=2, epochs=20, out_of_domain="ignore").fit(*data)
     z = data[0][:200]
-    assert np.abs(plain.predict_proba(z + [TWO_PI, 0.0]) - plain.predict_proba(z)).max() > 0.1
+    assert np.abs(plain.stable_proba(z + [TWO_PI, 0.0]) - plain.stable_proba(z)).max() > 0.1
     assert plain.periodic_ == {} and plain.members_.n_in == 2
 
 
@@ -59,7 +59,7 @@ def test_periodic_survives_save_and_load(periodic_model, tmp_path):
     back = StabilitySurrogate.load(path, out_of_domain="ignore")
     assert back.periodic_ == {0: TWO_PI}
     z = np.random.default_rng(2).uniform(BOX["lower"], BOX["upper"], (300, 2))
-    np.testing.assert_array_equal(back.predict_proba(z), periodic_model.predict_proba(z))
+    np.testing.assert_array_equal(back.stable_proba(z), periodic_model.stable_proba(z))
     assert "periodic coordinates [0]" in back.metadata_["architecture"]["input_scaling"]
 
 

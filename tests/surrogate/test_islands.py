@@ -55,7 +55,7 @@ class ExactModel:
             self.metadata_["system"] = {"fingerprint": system.fingerprint, "describe": system.describe()}
         self.fake_stable, self.fake_unstable = fake_stable, fake_unstable
 
-    def predict_proba(self, z):
+    def stable_proba(self, z):
         z = np.atleast_2d(z)
         y = exact(z, self.sign)
         for (c, r), value in ((self.fake_stable or (None, 0), True), (self.fake_unstable or (None, 0), False)):
@@ -66,7 +66,7 @@ class ExactModel:
         return y.astype(float)
 
     def predict(self, z):
-        return self.predict_proba(z) >= 0.5
+        return self.stable_proba(z) >= 0.5
 
     def uncertainty(self, z):
         return np.full(len(np.atleast_2d(z)), 0.01)

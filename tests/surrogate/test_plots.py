@@ -21,13 +21,13 @@ class CupModel:
     lower_, upper_, names_, units_ = LO, HI, NAMES, UNITS
     threshold_ = None
 
-    def predict_proba(self, z):
+    def stable_proba(self, z):
         z = np.atleast_2d(z)
         u3 = z[:, 2] - 2.0 * (z[:, 0] ** 2 + z[:, 1] ** 2)
         return 1 / (1 + np.exp(np.minimum(20 * (z[:, 0] ** 2 + z[:, 1] ** 2 + u3**2 - 1), 50)))
 
     def predict(self, z):
-        return self.predict_proba(z) >= 0.5
+        return self.stable_proba(z) >= 0.5
 
 
 @pytest.fixture(scope="module")

@@ -47,7 +47,7 @@ def hard_points(teacher, plant):
     thr = teacher.threshold_
 
     def answer(z):
-        return teacher.predict_proba(z, screen=False) >= thr
+        return teacher.stable_proba(z, screen=False) >= thr
 
     ends = reverse_time_ends(plant, solvers.lyapunov_ellipsoid(plant), 2.25, 1500, rng)
     return {"uniform": rng.uniform(plant.lower, plant.upper, (20000, 4)),
@@ -69,7 +69,7 @@ def test_the_cascade_answers_as_the_model_wherever_the_screen_answers(teacher, h
     below, above = teacher.verify_margin_
     for name, z in hard_points.items():
         sure = teacher.screened(z)
-        p_model = teacher.predict_proba(z, screen=False)
+        p_model = teacher.stable_proba(z, screen=False)
         got = teacher.predict(z)
         model_unsure = (p_model > thr - below) & (p_model < thr + above)
         differ = got != (p_model >= thr)
@@ -77,7 +77,7 @@ def test_the_cascade_answers_as_the_model_wherever_the_screen_answers(teacher, h
         assert not got[differ].any() and np.all(sure[differ]), name  # the screen's cautious answers
         assert differ.mean() <= CAUTIOUS, (name, int(differ.sum()))
         assert np.all(p_model[sure & got] >= thr), name  # its stable answers: the model's (sure ones: verified)
-        p = teacher.predict_proba(z)
+        p = teacher.stable_proba(z)
         # the model's own P where the screen is unsure (a batch of another size rounds the last float32 bit)
         np.testing.assert_allclose(p[~sure], p_model[~sure], rtol=1e-6, atol=0)
         np.testing.assert_array_equal(p >= thr, got)
@@ -121,11 +121,11 @@ def test_verified_answers_are_those_of_the_model_with_the_screen(teacher, hard_p
     below, above = teacher.verify_margin_
 
     def contrary(z):
-        return ~(teacher.predict_proba(z, screen=False) >= thr)
+        return ~(teacher.stable_proba(z, screen=False) >= thr)
 
     for name, z in hard_points.items():
         got, sent = teacher.predict(z, verify=contrary, return_verified=True)
-        p_model = teacher.predict_proba(z, screen=False)
+        p_model = teacher.stable_proba(z, screen=False)
         unsure = (p_model > thr - below) & (p_model < thr + above)
         want = p_model >= thr
         want[unsure] = ~want[unsure]
@@ -137,7 +137,7 @@ def test_verified_answers_are_those_of_the_model_with_the_screen(teacher, hard_p
 
 def test_another_threshold_or_a_wider_margin_asks_the_model(teacher, hard_points):
     z = hard_points["band"]
-    p_model = teacher.predict_proba(z, screen=False)
+    p_model = teacher.stable_proba(z, screen=False)
     np.testing.assert_array_equal(teacher.predict(z, threshold=0.3), p_model >= 0.3)
     scr, thr = teacher.screen_, teacher.decision_threshold
     assert scr.intervals(0.3, (0.0, 0.0)) is None  # the screens have no answers for another threshold
@@ -150,13 +150,13 @@ def test_answer_gives_every_figure_in_one_pass(teacher, hard_points):
     got = teacher.answer(z)
     np.testing.assert_array_equal(got.stage == 0, teacher.screened(z))
     np.testing.assert_array_equal(got.stable, teacher.predict(z))
-    np.testing.assert_allclose(got.p_stable, teacher.predict_proba(z), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(got.p_stable, teacher.stable_proba(z), rtol=0, atol=1e-7)
     rest = got.stage == 1
     np.testing.assert_allclose(got.uncertainty[rest], teacher.uncertainty(z)[rest], rtol=1e-6, atol=1e-9)
     assert got.counts()["screen"] + got.counts()["model"] == len(z) and got.counts()["solver"] == 0
     v = teacher.answer(z, verify=lambda zz: np.ones(len(zz), bool))
     assert np.all(v.stable[v.stage == 2]) and v.counts()["solver"] > 0
-    p_model = teacher.predict_proba(z, screen=False)
+    p_model = teacher.stable_proba(z, screen=False)
     below, above = teacher.verify_margin_
     unsure = (p_model > teacher.threshold_ - below) & (p_model < teacher.threshold_ + above)
     assert not (v.verified & ~unsure).any() and (unsure & ~v.verified).mean() <= CAUTIOUS
@@ -167,7 +167,7 @@ def test_the_screen_survives_save_and_load(teacher, hard_points, plant, tmp_path
     back = StabilitySurrogate.load(path, system=plant)
     z = hard_points["band"]
     np.testing.assert_array_equal(back.screened(z), teacher.screened(z))
-    np.testing.assert_array_equal(back.predict_proba(z), teacher.predict_proba(z))
+    np.testing.assert_array_equal(back.stable_proba(z), teacher.stable_proba(z))
     assert back.metadata_["screen"]["stages"] == teacher.screen_.to_dict()["stages"]
     assert back.screen_.steps == (0, 5, 10, 15)
 
@@ -182,7 +182,7 @@ def test_files_of_format_version_3_read_their_screen_as_a_cascade_of_one(teacher
 
     m = copy.deepcopy(teacher)
     m.screen_ = type(teacher.screen_)(teacher.screen_.screens[:1])
-    want = m.predict_proba(hard_points["band"])
+    want = m.stable_proba(hard_points["band"])
     path = m.save(tmp_path / "m.pt")
     blob = torch.load(path, weights_only=True)
     meta = json.loads(blob["metadata"])
@@ -196,14 +196,14 @@ def test_files_of_format_version_3_read_their_screen_as_a_cascade_of_one(teacher
     torch.save(blob, path)
     back = StabilitySurrogate.load(path, system=plant)
     assert back.screen_.steps == (0,)
-    np.testing.assert_array_equal(back.predict_proba(hard_points["band"]), want)
+    np.testing.assert_array_equal(back.stable_proba(hard_points["band"]), want)
 
 
 def test_a_new_calibration_or_fit_drops_the_screen(teacher, plant):
     import copy
 
     zv = np.random.default_rng(5).uniform(plant.lower, plant.upper, (300, 4))
-    yv = teacher.predict_proba(zv, screen=False) > 0.5
+    yv = teacher.stable_proba(zv, screen=False) > 0.5
     for step in (lambda m: m.calibrate(zv, yv), lambda m: m.calibrate_verification(zv, yv),
                  lambda m: m.fit(zv, yv, warm_start=True)):
         m = copy.deepcopy(teacher)
@@ -284,7 +284,7 @@ def test_a_model_without_a_screen_answers_as_before(teacher, hard_points):
     m = copy.deepcopy(teacher)
     m.screen_ = None
     z = hard_points["band"]
-    np.testing.assert_array_equal(m.predict_proba(z), teacher.predict_proba(z, screen=False))
+    np.testing.assert_array_equal(m.stable_proba(z), teacher.stable_proba(z, screen=False))
     assert not m.screened(z).any() and m.answer(z).counts()["screen"] == 0
 
 
@@ -309,4 +309,4 @@ def test_files_of_format_version_2_still_read(teacher, hard_points, tmp_path):
     back = StabilitySurrogate.load(path, system=teacher.system)
     assert back.screen_ is None
     z = hard_points["band"][:500]
-    np.testing.assert_array_equal(back.predict_proba(z), teacher.predict_proba(z, screen=False))
+    np.testing.assert_array_equal(back.stable_proba(z), teacher.stable_proba(z, screen=False))
