@@ -91,9 +91,12 @@ SCREEN_FIT = 20_000
 #: and 44 s of the runs).
 HIGH_DIM_SCREEN_FIT = 50_000
 #: Where along the look ahead a model's screens read its points below :data:`HIGH_DIM`, as shares of
-#: its RK4 steps (:func:`sampling.screening.add_screen`): the plain point alone.  At d = 4 the look
-#: ahead is cheap (band queries answered 127,000-145,000/s with the plain screen,
-#: ``benchmarks/bench_query.py``) and each screen would add its training to the main job.
+#: its RK4 steps (:func:`sampling.screening.add_screen`): the plain point alone.  On the seed plant's
+#: run, :data:`HIGH_DIM_SCREEN_AT` answered 1.64 M rather than 1.04 M uniform queries/s and 248,000
+#: rather than 165,000 band queries/s, with the same answers, but its screens took 45 s rather than
+#: 15 s of the main job (``benchmarks/screen_cascade.py``, then ``bench_query.py``: benchmarks/README.md),
+#: and the post-fault plant's clearing-time estimate, which pays a look ahead's fixed cost per call,
+#: would call it once more.
 SCREEN_AT = (0.0,)
 #: The same from :data:`HIGH_DIM` on, where a band query pays 20 RK4 steps of a 4- or 6-port plant:
 #: screens on the plain point and after 5, 10 and 15 of the 20 steps (:mod:`surrogate.cascade`).

@@ -22,6 +22,7 @@ import torch
 
 from surrogate import StabilitySurrogate
 from surrogate.cascade import Cascade
+from surrogate.screen import SCREEN_EPOCHS
 
 from .defaults import SCREEN_AT, SCREEN_FIT, SCREEN_POINTS
 from .evaluation import BAND_WIDTH, band_test_set, reverse_time_ends
@@ -98,7 +99,7 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
 
 def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_fit: int = SCREEN_FIT,
                n_cal: int = SCREEN_POINTS, ellipsoid=None, horizon: float | None = None,
-               at=SCREEN_AT) -> Cascade:
+               at=SCREEN_AT, epochs: int = SCREEN_EPOCHS) -> Cascade:
     """Fit ``model``'s screens on :func:`screen_points` (``n_fit`` of each kind, with the training points) and
     calibrate them on another draw (``n_cal`` of each kind but the jittered training points); see
     :meth:`surrogate.StabilitySurrogate.fit_screen`.
@@ -121,6 +122,8 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
         Where along the model's look ahead its screens read the points, as shares of its RK4 steps in
         ``[0, 1)`` (:func:`screen_steps`; default :data:`sampling.defaults.SCREEN_AT`); where one of
         them reads past the point itself, both sets also take the ``"edge"`` kind.
+    epochs : int
+        Each screen's training epochs (``surrogate.screen.SCREEN_EPOCHS``).
     """
     z_train = np.asarray(z_train, dtype=np.float64)
     steps = screen_steps(model, at)
@@ -133,7 +136,7 @@ def add_screen(model: StabilitySurrogate, z_train: np.ndarray, seed: int, *, n_f
     kinds = np.repeat(names, [len(cal[k]) for k in names])
     # nothing else runs while the screen trains: it takes the process's torch threads
     return model.fit_screen(z_fit, z_cal, steps=steps, groups={k: kinds == k for k in names},
-                            seed=seed, threads=torch.get_num_threads())
+                            seed=seed, threads=torch.get_num_threads(), epochs=int(epochs))
 
 
 def screen_steps(model: StabilitySurrogate, at) -> list[int]:

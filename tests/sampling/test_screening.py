@@ -38,3 +38,18 @@ def test_fit_screen_refuses_steps_it_cannot_read():
     plain = StabilitySurrogate(plant, hidden=(8,), n_members=1, epochs=2, out_of_domain="ignore").fit(z, y)
     with pytest.raises(ValueError, match=r"only 0 without a look ahead"):
         plain.fit_screen(z, z, steps=(0, 1))
+
+
+def test_add_screen_trains_each_screen_for_the_epochs_asked():
+    """``add_screen(epochs=...)`` reaches every screen of the cascade (``benchmarks/screen_cascade.py`` weighs
+    epochs against the share the screens answer)."""
+    from sampling.screening import add_screen
+
+    plant = solvers.seed_system()
+    rng = np.random.default_rng(1)
+    z = rng.uniform(plant.lower, plant.upper, (300, 4))
+    y = np.linalg.norm((z - plant.z0) / (plant.upper - plant.lower), axis=1) < 0.2
+    model = StabilitySurrogate(plant, lookahead=0.3, hidden=(8,), n_members=1, epochs=2, out_of_domain="ignore").fit(z, y)
+    cascade = add_screen(model, z, 0, n_fit=300, n_cal=300, at=(0.0, 0.5), epochs=3)
+    assert cascade.steps == (0, 10)
+    assert [s.record["epochs"] for s in cascade.screens] == [3, 3]
