@@ -12,7 +12,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 import torch
 
 from ..ode.checks import positive_int, positive_number
@@ -116,6 +115,8 @@ class Ellipsoid:
 
     def from_sphere(self, s: np.ndarray) -> np.ndarray:
         """Map unit vectors ``s`` (batch, dim) to the surface."""
+        import scipy.linalg  # here: scipy's import stays off every command's start
+
         L = np.linalg.cholesky(self.P)
         y = scipy.linalg.solve_triangular(L.T, np.asarray(s, dtype=np.float64).T, lower=False).T
         return self.center + np.sqrt(self.level) * y
@@ -175,6 +176,8 @@ def lyapunov_ellipsoid(
         raise ValueError(f"{system.name}: the Jacobian of f at the equilibrium is not finite ({where}): f is not "
                          "differentiable there (e.g. sqrt(x^2 + y^2) at 0), so no Lyapunov initial region follows")
     hurwitz_eigenvalues(A)
+    import scipy.linalg  # here: scipy's import stays off every command's start
+
     # scipy solves A X + X A^H = Q; with A -> A^T and Q -> -Q this is P A + A^T P + Q = 0
     P = scipy.linalg.solve_continuous_lyapunov(A.T, -Qm)
     P = (P + P.T) / 2

@@ -39,8 +39,10 @@ def test_fitted_or_not_as_check_is_fitted_reads_it():
 def test_a_command_starts_without_scikit_learn_or_the_heavy_parts_of_scipy():
     """The command line (every command's module, as ``roa`` builds its parser) and the surrogates import
     none of these: scikit-learn brings scipy.stats, a second of start-up, and scipy.special, .optimize
-    and .ndimage took half a second of ``roa query``'s 5 s at d = 12; each is imported where it is used."""
-    heavy = ("sklearn", "scipy.stats", "scipy.special", "scipy.optimize", "scipy.ndimage", "scipy.integrate")
+    and .ndimage took half a second of ``roa query``'s 5 s at d = 12, scipy.linalg 0.2 s more; each is imported
+    where it is used."""
+    heavy = ("sklearn", "scipy.stats", "scipy.special", "scipy.optimize", "scipy.ndimage", "scipy.integrate",
+             "scipy.linalg")
     code = (f"import sys, sampling.cli, surrogate; sampling.cli.build_parser(); "
             f"print(sorted(m for m in {heavy!r} if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
