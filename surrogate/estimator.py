@@ -5,7 +5,7 @@ validates, sets the fitted attributes (trailing underscore) and returns ``self``
 checks that the model is fitted.  Inputs are analysis coordinates ``z`` [system units], scaled
 affinely from the domain box ``[lower, upper]`` to ``[-1, 1]`` before they reach the networks
 (:mod:`surrogate.ensemble`).  Queries accept numpy arrays and torch tensors, one point ``(dim,)``
-or a batch ``(batch, dim)``, and return numpy arrays ``(batch,)``.
+or a batch ``(batch, dim)``, and return numpy arrays ``(batch,)`` (``(batch, 2)`` from :meth:`predict_proba`).
 
 :meth:`StabilitySurrogate.predict_proba` is shaped as scikit-learn shapes it: ``(batch, 2)``, a
 column per class of :attr:`~StabilitySurrogate.classes_` (``[False, True]``: unstable, stable).
