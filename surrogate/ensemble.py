@@ -79,10 +79,15 @@ class MLPEnsemble(torch.nn.Module):
 
     Attributes
     ----------
-    weights : torch.nn.ParameterList
-        ``weights[l]`` has shape ``(n_members, in_l, out_l)``, float32.
-    biases : torch.nn.ParameterList
-        ``biases[l]`` has shape ``(n_members, 1, out_l)``, float32.
+    flat : torch.nn.Parameter, shape (n_members, n_weights), float32
+        Every weight and bias of each member in one row (layer by layer, each weight matrix then
+        its bias): the ensemble's one parameter, so that Adam updates one tensor a step rather than
+        two a layer, the same arithmetic element for element (a fifth to a third of a training
+        step's time at the sizes ``roa train`` uses).
+    weights : list of torch.Tensor
+        Views of ``flat``: ``weights[l]`` has shape ``(n_members, in_l, out_l)``, float32.
+    biases : list of torch.Tensor
+        Views of ``flat``: ``biases[l]`` has shape ``(n_members, 1, out_l)``, float32.
     """
 
     def __init__(
@@ -109,18 +114,27 @@ class MLPEnsemble(torch.nn.Module):
         self.n_out = int(n_out)
         self.activation = activation
         sizes = (self.n_in, *hidden, self.n_out)
-        self.weights = torch.nn.ParameterList(
-            torch.nn.Parameter(torch.zeros(self.n_members, a, b)) for a, b in zip(sizes[:-1], sizes[1:])
-        )
-        self.biases = torch.nn.ParameterList(
-            torch.nn.Parameter(torch.zeros(self.n_members, 1, b)) for b in sizes[1:]
-        )
+        self._layout, at = [], 0  # per layer: (where its weights start in a row of flat, in, out)
+        for a, b in zip(sizes[:-1], sizes[1:]):
+            self._layout.append((at, a, b))
+            at += a * b + b
+        self.flat = torch.nn.Parameter(torch.zeros(self.n_members, at))
         self._act = ACTIVATIONS[activation][0]
         self._frozen: tuple | None = None
         if init:
             self.reset(seed)
 
     # ------------------------------------------------------------------ weights
+    @property
+    def weights(self) -> list[torch.Tensor]:
+        """``weights[l]``, shape ``(n_members, in_l, out_l)``: views of :attr:`flat`."""
+        return [self.flat[:, o:o + a * b].unflatten(1, (a, b)) for o, a, b in self._layout]
+
+    @property
+    def biases(self) -> list[torch.Tensor]:
+        """``biases[l]``, shape ``(n_members, 1, out_l)``: views of :attr:`flat`."""
+        return [self.flat[:, o + a * b:o + a * b + b].unsqueeze(1) for o, a, b in self._layout]
+
     @torch.no_grad()
     def reset(self, seed: int) -> None:
         """Draw fresh initial weights, member ``m`` from its own seeded generator.

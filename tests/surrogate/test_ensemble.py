@@ -185,3 +185,18 @@ def test_class_entropy_and_mutual_information():
     pair = torch.stack([1 - p, p], -1)
     torch.testing.assert_close(entropy(pair), entropy(p), atol=1e-6, rtol=0)
     torch.testing.assert_close(mutual_information(pair), mutual_information(p), atol=1e-6, rtol=0)
+
+
+def test_weights_and_biases_are_views_of_one_parameter():
+    """One parameter per ensemble (Adam's step then costs a few operations, not a few per layer); the weights
+    and biases are its views, so that what training and ``from_tensors`` write, every layer reads."""
+    ens = MLPEnsemble(3, (5, 4), 2, seed=0)
+    assert [p is ens.flat for p in ens.parameters()] == [True]
+    assert ens.flat.shape == (2, 3 * 5 + 5 + 5 * 4 + 4 + 4 * 1 + 1)
+    assert [tuple(W.shape) for W in ens.weights] == [(2, 3, 5), (2, 5, 4), (2, 4, 1)]
+    assert [tuple(b.shape) for b in ens.biases] == [(2, 1, 5), (2, 1, 4), (2, 1, 1)]
+    with torch.no_grad():
+        ens.flat.zero_()
+    assert all(float(t.abs().sum()) == 0 for t in [*ens.weights, *ens.biases])
+    back = MLPEnsemble.from_tensors(MLPEnsemble(3, (5, 4), 2, seed=1).tensors(), "relu")
+    assert torch.equal(back.flat, MLPEnsemble(3, (5, 4), 2, seed=1).flat)
