@@ -82,8 +82,7 @@ class MLPEnsemble(torch.nn.Module):
     flat : torch.nn.Parameter, shape (n_members, n_weights), float32
         Every weight and bias of each member in one row (layer by layer, each weight matrix then
         its bias): the ensemble's one parameter, so that Adam updates one tensor a step rather than
-        two a layer, the same arithmetic element for element (a fifth to a third of a training
-        step's time at the sizes ``roa train`` uses).
+        two a layer, the same arithmetic element for element.
     weights : list of torch.Tensor
         Views of ``flat``: ``weights[l]`` has shape ``(n_members, in_l, out_l)``, float32.
     biases : list of torch.Tensor

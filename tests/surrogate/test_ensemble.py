@@ -197,6 +197,6 @@ def test_weights_and_biases_are_views_of_one_parameter():
     assert [tuple(b.shape) for b in ens.biases] == [(2, 1, 5), (2, 1, 4), (2, 1, 1)]
     with torch.no_grad():
         ens.flat.zero_()
-    assert all(float(t.abs().sum()) == 0 for t in [*ens.weights, *ens.biases])
+    assert all(float(t.detach().abs().sum()) == 0 for t in [*ens.weights, *ens.biases])
     back = MLPEnsemble.from_tensors(MLPEnsemble(3, (5, 4), 2, seed=1).tensors(), "relu")
     assert torch.equal(back.flat, MLPEnsemble(3, (5, 4), 2, seed=1).flat)
