@@ -4,12 +4,13 @@ For a directory ``roa train`` wrote (its ``model.pt`` and ``labels.zarr``), the 
 screens is distilled again (:func:`sampling.screening.add_screen`, the run's own training points,
 initial region and horizon, the sizes ``roa train`` gives the run) once for each ``--at`` (shares of
 the look ahead's RK4 steps at which screens read the state, ``0`` the plain point) and each
-``--epochs``, one torch thread.  For each it prints the seconds the screens took (the share of
-``roa train`` they add), each screen's training points and seconds, and the share of each kind of
-held-out point the cascade answers; each model is saved under ``--out`` for
-``benchmarks/bench_query.py --models OUT/*.pt``, which gives the query rates and differences.
+``--epochs`` (default: those ``roa train`` gives the run), one torch thread.  For each it prints
+the seconds the screens took (the share of ``roa train`` they add), each screen's training points
+and seconds, and the share of each kind of held-out point the cascade answers; each model is
+saved under ``--out`` for ``benchmarks/bench_query.py --models OUT/*.pt``, which gives the query
+rates and differences.
 
-Run: ``python benchmarks/screen_cascade.py RUN_DIR --at 0 0,0.5 0,0.25,0.5,0.75 [--epochs 60] [--case CASE] --out DIR``.
+Run: ``python benchmarks/screen_cascade.py RUN_DIR --at 0 0,0.5 0,0.25,0.5,0.75 [--epochs 30 60] [--case CASE] --out DIR``.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", help="a directory roa train wrote (model.pt, labels.zarr)")
     ap.add_argument("--at", nargs="+", default=["0", "0,0.25,0.5,0.75"], help="screens' shares of the look ahead, comma-separated")
-    ap.add_argument("--epochs", nargs="+", type=int, default=[60])
+    ap.add_argument("--epochs", nargs="+", type=int, default=None, help="the screens' epochs (default: the run's)")
     ap.add_argument("--case", default=None, help="'seed' or a case TOML (default: the run's)")
     ap.add_argument("--out", required=True, help="directory for the refitted models")
     args = ap.parse_args()
@@ -47,7 +48,7 @@ def main() -> None:
     print(f"| {run} | screens' seconds | training points per screen | seconds per screen | answered: "
           "uniform / band / band_train / band_reverse / edge |")
     print("|---|---:|---|---|---|")
-    for epochs in args.epochs:
+    for epochs in args.epochs or [sizes["screen_epochs"]]:
         for at in args.at:
             shares = tuple(float(a) for a in at.split(","))
             model = load_with_labeller(run / "model.pt", args.case)

@@ -2,11 +2,13 @@
 
 from solvers.faults.scenario import SYSTEMS as _SYSTEMS
 
+from surrogate.screen import SCREEN_EPOCHS
+
 from .evaluation import BAND_CROSSINGS
 
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_BATCH", "TRAIN_HIDDEN", "TRAIN_BATCH_SIZE", "ROUND_EPOCHS", "FINAL_EPOCHS",
            "SYSTEMS", "DEFAULT_KIND", "MAX_FALSE_STABLE", "CONFIDENCE", "ALONG_TIMES", "HIGH_DIM", "ALONG_MAX_DIM",
-           "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "LOOKAHEAD", "PATIENCE", "VAL_BAND", "HIGH_DIM_VAL_BAND", "defaults_for", "resolve_auto"]
+           "HIGH_DIM_BATCH", "HIGH_DIM_FINAL_EPOCHS", "HIGH_DIM_SCREEN_EPOCHS", "LOOKAHEAD", "PATIENCE", "VAL_BAND", "HIGH_DIM_VAL_BAND", "defaults_for", "resolve_auto"]
 
 #: Training labels of ``roa train`` (forward runs + reverse runs).
 DEFAULT_BUDGET = 20000
@@ -105,6 +107,13 @@ SCREEN_AT = (0.0,)
 #: model (one 64 x 64 network each, 60 epochs on 100,000 points of each kind of
 #: :func:`sampling.screening.screen_points`; the plain screen: 1.5 % and 0.1 %).
 HIGH_DIM_SCREEN_AT = (0.0, 0.25, 0.5, 0.75)
+#: Each screen's training epochs from :data:`HIGH_DIM` on (below it ``surrogate.screen.SCREEN_EPOCHS``,
+#: 60), where each of the four screens learns from 320,000-350,000 points: with 30 rather than 60 a
+#: screen trains in 15-18 s rather than 33-36 s (about 65 s less of ``roa train`` at d = 8 and at
+#: d = 12), and band queries answer 76,000 rather than 85,000/s at d = 8 and 29,500 rather than
+#: 30,800/s at d = 12, with the same answers (``benchmarks/screen_cascade.py``, then
+#: ``bench_query.py``: benchmarks/README.md).
+HIGH_DIM_SCREEN_EPOCHS = 30
 #: Held-out points that calibrate a screen, per kind (uniform, band from uniform seeds, band from
 #: training points, band from reverse-time ends): the screen answers nowhere a stable point of these
 #: lies beyond its edge.  A small run takes fewer (:func:`budget_settings`).
@@ -123,12 +132,13 @@ REVERSE_POOL = 1000
 def defaults_for(system) -> dict:
     """``roa train``'s settings that depend on the system: ``batch_size``, ``final_epochs``, ``along``,
     ``lookahead``, ``n_val_band``, ``patience``, ``screen_fit``, ``band_crossings``, ``reverse_pool``,
-    ``screen_at``.
+    ``screen_at``, ``screen_epochs``.
 
     :data:`~sampling.evaluation.BAND_CROSSINGS` crossings in the validation and test bands at
     every dimension.
 
-    :data:`SCREEN_AT` below :data:`HIGH_DIM` and :data:`HIGH_DIM_SCREEN_AT` from it on.
+    :data:`SCREEN_AT` and ``surrogate.screen.SCREEN_EPOCHS`` below :data:`HIGH_DIM`, :data:`HIGH_DIM_SCREEN_AT`
+    and :data:`HIGH_DIM_SCREEN_EPOCHS` from it on.
 
     :data:`LOOKAHEAD` for every system (a staged one's look ahead crosses its switches as the
     integrator does: :meth:`solvers.ODESystem.lookahead_state`).
@@ -145,12 +155,13 @@ def defaults_for(system) -> dict:
     if system.dim < HIGH_DIM:
         return {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": lookahead,
                 "n_val_band": VAL_BAND, "patience": PATIENCE, "screen_fit": SCREEN_FIT, "band_crossings": BAND_CROSSINGS,
-                "reverse_pool": REVERSE_POOL, "screen_at": SCREEN_AT}
+                "reverse_pool": REVERSE_POOL, "screen_at": SCREEN_AT, "screen_epochs": SCREEN_EPOCHS}
     along = one_stage and system.dim <= ALONG_MAX_DIM
     return {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS,
             "along": ALONG_TIMES if along else (), "lookahead": lookahead, "n_val_band": HIGH_DIM_VAL_BAND,
             "patience": None, "screen_fit": HIGH_DIM_SCREEN_FIT, "band_crossings": BAND_CROSSINGS,
-            "reverse_pool": REVERSE_POOL, "screen_at": HIGH_DIM_SCREEN_AT}
+            "reverse_pool": REVERSE_POOL, "screen_at": HIGH_DIM_SCREEN_AT,
+            "screen_epochs": HIGH_DIM_SCREEN_EPOCHS}
 
 
 def budget_settings(auto: dict, labels: int) -> dict:
@@ -163,13 +174,15 @@ def budget_settings(auto: dict, labels: int) -> dict:
     * ``reverse_pool``: reverse-time runs per round for the acquisition pool, at most a twentieth;
     * ``screen_fit``: the screen's training points per kind, at most five per label (at least 2,000);
     * ``screen_cal``: the screen's held-out points per kind (:data:`SCREEN_POINTS`), as many;
-    * ``screen_at``: where the screens read the look ahead, as given (it does not shrink).
+    * ``screen_at``, ``screen_epochs``: where the screens read the look ahead and their epochs, as
+      given (they do not shrink).
     """
     labels = int(labels)
     return {"band_crossings": int(min(auto["band_crossings"], max(50, labels // 20))),
             "reverse_pool": int(min(auto["reverse_pool"], labels // 20)),
             "screen_fit": int(min(auto["screen_fit"], max(2000, 5 * labels))),
-            "screen_cal": int(min(SCREEN_POINTS, max(2000, 5 * labels))), "screen_at": tuple(auto["screen_at"])}
+            "screen_cal": int(min(SCREEN_POINTS, max(2000, 5 * labels))), "screen_at": tuple(auto["screen_at"]),
+            "screen_epochs": int(auto["screen_epochs"])}
 
 
 def resolve_auto(value, default):

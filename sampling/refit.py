@@ -177,7 +177,7 @@ def fit_from_store(data: StoredLabels, system, *, kind: str, horizon: float, lab
     if model.lookahead_ is not None:  # the first stage of its answers, as roa train gives its models
         sizes = budget_settings(auto, len(train))
         summary["screen"] = add_screen(model, train.z, seed, n_fit=sizes["screen_fit"], n_cal=sizes["screen_cal"],
-                                       at=sizes["screen_at"], horizon=horizon,
+                                       at=sizes["screen_at"], epochs=sizes["screen_epochs"], horizon=horizon,
                                        ellipsoid=lyapunov_ellipsoid(system) if ellipsoid is None else ellipsoid).record
     model.metadata_["fit_from_store"] = summary
     return model, summary

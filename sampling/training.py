@@ -233,7 +233,8 @@ def _calibrate(model, learner, max_false_stable, confidence, verify_max_error, s
     t = time.perf_counter()
     if sizes and model.lookahead_ is not None:  # the first stage of its answers, where a query pays a flow
         add_screen(model, learner.data_["z"], seed, n_fit=sizes["screen_fit"], n_cal=sizes["screen_cal"],
-                   at=sizes["screen_at"], ellipsoid=learner.ellipsoid, horizon=learner.horizon)
+                   at=sizes["screen_at"], epochs=sizes["screen_epochs"], ellipsoid=learner.ellipsoid,
+                   horizon=learner.horizon)
     return cal, margin, time.perf_counter() - t
 
 

@@ -37,19 +37,24 @@ def test_settings_that_depend_on_the_dimension():
     from sampling.evaluation import BAND_CROSSINGS
     from sampling.defaults import (
         ALONG_TIMES, DEFAULT_BATCH, REVERSE_POOL, FINAL_EPOCHS, HIGH_DIM_BATCH, HIGH_DIM_FINAL_EPOCHS, HIGH_DIM_SCREEN_AT,
-        HIGH_DIM_SCREEN_FIT, HIGH_DIM_VAL_BAND, LOOKAHEAD, PATIENCE, SCREEN_AT, SCREEN_FIT, VAL_BAND, defaults_for,
+        HIGH_DIM_SCREEN_EPOCHS, HIGH_DIM_SCREEN_FIT, HIGH_DIM_VAL_BAND, LOOKAHEAD, PATIENCE, SCREEN_AT, SCREEN_FIT,
+        VAL_BAND, defaults_for,
     )
+    from surrogate.screen import SCREEN_EPOCHS
 
     seed = defaults_for(solvers.seed_system())
     assert seed == {"batch_size": DEFAULT_BATCH, "final_epochs": FINAL_EPOCHS, "along": (), "lookahead": LOOKAHEAD,
                     "n_val_band": VAL_BAND, "patience": PATIENCE, "screen_fit": SCREEN_FIT,
-                    "band_crossings": BAND_CROSSINGS, "reverse_pool": REVERSE_POOL, "screen_at": SCREEN_AT}
+                    "band_crossings": BAND_CROSSINGS, "reverse_pool": REVERSE_POOL, "screen_at": SCREEN_AT,
+                    "screen_epochs": SCREEN_EPOCHS}
     assert defaults_for(SimpleNamespace(dim=2, n_stages=3))["lookahead"] == LOOKAHEAD
     six = solvers.ODESystem(lambda t, x: -x, 6, [0.0] * 6, [-1.0] * 6, [1.0] * 6)
     high = {"batch_size": HIGH_DIM_BATCH, "final_epochs": HIGH_DIM_FINAL_EPOCHS, "along": ALONG_TIMES,
             "lookahead": LOOKAHEAD, "n_val_band": HIGH_DIM_VAL_BAND, "patience": None, "screen_fit": HIGH_DIM_SCREEN_FIT,
-            "band_crossings": BAND_CROSSINGS, "reverse_pool": REVERSE_POOL, "screen_at": HIGH_DIM_SCREEN_AT}
+            "band_crossings": BAND_CROSSINGS, "reverse_pool": REVERSE_POOL, "screen_at": HIGH_DIM_SCREEN_AT,
+            "screen_epochs": HIGH_DIM_SCREEN_EPOCHS}
     assert defaults_for(six) == high
+    assert HIGH_DIM_SCREEN_EPOCHS < SCREEN_EPOCHS  # the screens learn from more points there
     assert SCREEN_AT == (0.0,) and HIGH_DIM_SCREEN_AT[0] == 0.0  # the plain screen first, at every dimension
     eight = solvers.PlantSystem(solvers.resolve_case(str(ROOT / "cases" / "three_strings.toml")))
     assert eight.dim == 8 and defaults_for(eight)["along"] == ALONG_TIMES
@@ -62,15 +67,31 @@ def test_settings_that_depend_on_the_dimension():
 
 
 def test_a_small_run_shrinks_its_bands_pool_and_screen_and_the_default_budget_takes_the_defaults():
-    from sampling.defaults import (BAND_CROSSINGS, DEFAULT_BUDGET, HIGH_DIM_SCREEN_AT, HIGH_DIM_SCREEN_FIT, REVERSE_POOL,
-                                   SCREEN_AT, SCREEN_FIT, SCREEN_POINTS, budget_settings, defaults_for)
+    from sampling.defaults import (BAND_CROSSINGS, DEFAULT_BUDGET, HIGH_DIM_SCREEN_AT, HIGH_DIM_SCREEN_EPOCHS,
+                                   HIGH_DIM_SCREEN_FIT, REVERSE_POOL, SCREEN_AT, SCREEN_FIT, SCREEN_POINTS, budget_settings,
+                                   defaults_for)
+    from surrogate.screen import SCREEN_EPOCHS
 
     low, high = defaults_for(SimpleNamespace(dim=4, n_stages=1)), defaults_for(SimpleNamespace(dim=12, n_stages=1))
     assert budget_settings(low, DEFAULT_BUDGET) == {"band_crossings": BAND_CROSSINGS, "reverse_pool": REVERSE_POOL,
                                                     "screen_fit": SCREEN_FIT, "screen_cal": SCREEN_POINTS,
-                                                    "screen_at": SCREEN_AT}
+                                                    "screen_at": SCREEN_AT, "screen_epochs": SCREEN_EPOCHS}
     assert budget_settings(high, DEFAULT_BUDGET)["screen_fit"] == HIGH_DIM_SCREEN_FIT
     assert budget_settings(low, 1000) == {"band_crossings": 50, "reverse_pool": 50, "screen_fit": 5000,
-                                          "screen_cal": 5000, "screen_at": SCREEN_AT}
+                                          "screen_cal": 5000, "screen_at": SCREEN_AT, "screen_epochs": SCREEN_EPOCHS}
     assert budget_settings(high, 10) == {"band_crossings": 50, "reverse_pool": 0, "screen_fit": 2000, "screen_cal": 2000,
-                                         "screen_at": HIGH_DIM_SCREEN_AT}  # where the screens read does not shrink
+                                         "screen_at": HIGH_DIM_SCREEN_AT,   # where the screens read does not shrink
+                                         "screen_epochs": HIGH_DIM_SCREEN_EPOCHS}
+
+
+def test_the_screens_train_for_the_epochs_the_settings_give(tmp_path, monkeypatch):
+    from sampling import training
+
+    real = training.defaults_for
+    monkeypatch.setattr(training, "defaults_for", lambda system: {**real(system), "screen_epochs": 3})
+    system = solvers.seed_system()
+    result = train_system(system, solvers.lyapunov_ellipsoid(system), out=tmp_path, budget=300, test_points=200,
+                          final_epochs=5, round_epochs=5)
+    screens = result.model.screen_.screens
+    assert screens and all(s.record["epochs"] == 3 for s in screens)
+    assert result.metrics["screen"]["stages"][0]["record"]["epochs"] == 3
