@@ -1,7 +1,6 @@
 """Training defaults shared by the ``roa train`` command and the benchmarks."""
 
 from solvers.faults.scenario import SYSTEMS as _SYSTEMS
-
 from surrogate.screen import SCREEN_EPOCHS
 
 from .evaluation import BAND_CROSSINGS
