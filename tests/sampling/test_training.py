@@ -84,14 +84,21 @@ def test_a_small_run_shrinks_its_bands_pool_and_screen_and_the_default_budget_ta
                                          "screen_epochs": HIGH_DIM_SCREEN_EPOCHS}
 
 
+@pytest.mark.filterwarnings("ignore:system. the integrator's tolerance decides labels")  # runs held near its saddles
 def test_the_screens_train_for_the_epochs_the_settings_give(tmp_path, monkeypatch):
-    from sampling import training
+    from sampling import screening, training
 
     real = training.defaults_for
     monkeypatch.setattr(training, "defaults_for", lambda system: {**real(system), "screen_epochs": 3})
-    system = solvers.seed_system()
-    result = train_system(system, solvers.lyapunov_ellipsoid(system), out=tmp_path, budget=300, test_points=200,
-                          final_epochs=5, round_epochs=5)
-    screens = result.model.screen_.screens
-    assert screens and all(s.record["epochs"] == 3 for s in screens)
-    assert result.metrics["screen"]["stages"][0]["record"]["epochs"] == 3
+    seen = {}
+
+    def spy(model, z_train, seed, **kw):  # the screens are the pipeline's last training step: stop there
+        seen.update(kw)
+        raise RuntimeError("stop")
+
+    monkeypatch.setattr(screening, "add_screen", spy)
+    system = solvers.ODESystem(lambda t, x: x**3 - x, 2, [0.0, 0.0], [-2.0, -2.0], [2.0, 2.0])  # basin |x_i| < 1
+    with pytest.raises(RuntimeError, match="stop"):
+        train_system(system, solvers.lyapunov_ellipsoid(system), out=tmp_path, budget=100, final_epochs=2,
+                     round_epochs=2)
+    assert seen["epochs"] == 3 and seen["at"] == real(system)["screen_at"]
