@@ -191,7 +191,7 @@ class MLPEnsemble(torch.nn.Module):
                 lin.weight.copy_(W[i].T)
                 lin.bias.copy_(b[i, 0])
             layers.append(lin)
-            if layer < len(self.weights) - 1:
+            if layer < len(self._layout) - 1:
                 layers.append(act_cls())
         return torch.nn.Sequential(*layers)
 
@@ -206,7 +206,7 @@ class MLPEnsemble(torch.nn.Module):
         if x.ndim == 2:
             x = x.expand(self.n_members, *x.shape)
         h = x
-        last = len(self.weights) - 1
+        last = len(self._layout) - 1  # the layer count, without building every weight's view for it
         for i, (W, b) in enumerate(zip(self.weights, self.biases)):
             h = torch.baddbmm(b, h, W)
             if i < last:
