@@ -47,7 +47,9 @@ def test_runs_onto_a_limit_cycle_stop_early_with_the_closed_form_labels(tol):
     assert float(sol.t[torch.as_tensor(on_cycle)].max()) < 0.3 * T      # found within a few tens of seconds
     got = solvers.label(s, z, horizon=T, kind="roa", rtol=tol, atol=tol, orbit_exit=True)
     np.testing.assert_array_equal(got, r < 1)
-    full = solvers.label_details(s, z, horizon=T, kind="roa", rtol=tol, atol=tol, orbit_exit=False)
+    # without the watch, every run on the cycle goes to the horizon (the tolerance audit of those runs is
+    # checked on its own, tests/solvers/region/test_label_outcomes.py)
+    full = solvers.label_details(s, z, horizon=T, kind="roa", rtol=tol, atol=tol, orbit_exit=False, audit=0)
     np.testing.assert_array_equal(full.labels, r < 1)
     assert (full.status[on_cycle] == int(Status.FINISHED)).all()        # without it: run to the horizon
 

@@ -80,20 +80,23 @@ def _oscillator(zeta):
                      [-1.0, -1.0], [1.0, 1.0], name=f"oscillator zeta={zeta:g}")
 
 
-@pytest.mark.slow
 def test_a_lightly_damped_oscillator_is_labelled_as_scipy_labels_it():
-    """x'' + 2 zeta x' + x = 0, zeta = 2e-3, 3,150 s: at rtol = atol = 1e-5 the integrator's error cancels
-    the damping, and runs that enter the initial region after 2,600 s never do (three of these five).
-    The audit finds the tolerance deciding, labels them again tighter and says so."""
-    zeta, T = 2e-3, 3150.0
+    """x'' + 2 zeta x' + x = 0, zeta = 1e-2, 530 s, labelled at rtol = atol = 1e-4: there the
+    integrator's error cancels the damping, and runs that enter the initial region after 450 s never do
+    (three of these six). The audit finds the tolerance deciding, labels them again tighter and says so.
+    (The same cancellation at the default 1e-5 needs zeta = 2e-3 and 3,150 s, ten times the steps; the
+    defaults' audit is checked on the random weakly damped systems below.)"""
+    zeta, T, tol = 1e-2, 530.0, 1e-4
     s = _oscillator(zeta)
     ell = lyapunov_ellipsoid(s)
     z = np.random.default_rng(5).uniform(-1, 1, (6, 2))
     want, te = _oscillator_truth(zeta, z, ell, T)
-    assert want.any() and not want.all() and (te[want] > 2600).all()  # late entries: the tolerance's cases
+    assert want.any() and not want.all() and (te[want] > 450).all()  # late entries: the tolerance's cases
+    unaudited = label_details(s, z, T, "roa", ellipsoid=ell, rtol=tol, atol=tol, audit=0)
+    assert (unaudited.labels != want).sum() >= 3  # without the audit, these labels are wrong
     with pytest.warns(ToleranceWarning, match="the integrator's tolerance decides labels here"):
-        r = label_details(s, z, T, "roa", ellipsoid=ell)
-    assert r.audit["changed"] > 0 and r.audit["rtol"] < 1e-5  # the defaults' labels were wrong: the audit's case
+        r = label_details(s, z, T, "roa", ellipsoid=ell, rtol=tol, atol=tol)
+    assert r.audit["changed"] > 0 and r.audit["rtol"] < tol  # the audit's case
     np.testing.assert_array_equal(r.labels[r.decided], want[r.decided])
     assert r.decided.mean() >= 0.9
 
