@@ -72,9 +72,8 @@ class _FamilyRHS(FusedPlantRHS):
     MAX_RANK_SHARE = 1.0
 
     def __init__(self, family: "PlantFamily") -> None:
-        parts = [FusedPlantRHS(m) for m in family.members]
-        base = parts[0]
-        self.__dict__.update(base.__dict__)
+        super().__init__(family.members[0])  # what the members share (sizes, wmax, the solve); member 0's blocks
+        parts = [self, *(FusedPlantRHS(m) for m in family.members[1:])]
         self.low_rank = family.low_rank
         self.ramps = any(q.ramps for q in parts)
         self.dominant = all(q.dominant for q in parts)
