@@ -13,7 +13,7 @@ their switching instants), and for each group
 
 Each member's samples, clearing times, switch map and labels are those a call of
 :func:`clearing_windows` on it alone makes, and its rows take the steps that call takes (the
-member column is left out of the step size control), so its result is the same up to round-off
+member column is a parameter, not integrated), so its result is the same up to round-off
 (tests/solvers/faults/test_batch.py: the same CCTs, windows and evaluated clearing times).
 """
 

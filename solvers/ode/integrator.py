@@ -116,7 +116,8 @@ class _WorkingBatch:
     ``rows`` is set, rows ``(dim, batch)``, one per coordinate, as the compiled loop takes them.
     """
 
-    FIELDS = ("idx", "tau", "tau_end", "x", "k1", "h", "stage", "z", "code", "ev", "steps", "accepted", "j", "eprev")
+    FIELDS = ("idx", "tau", "tau_end", "x", "k1", "h", "stage", "params", "z", "code", "ev", "steps", "accepted", "j",
+              "eprev")
     STATES = ("x", "k1", "z")  # (batch, dim), or (dim, batch) rows while ``rows`` is set
 
     def __init__(self, **arrays) -> None:
@@ -185,10 +186,16 @@ class _Stages:
             return
         x, tau, stage = batch.x, batch.tau, batch.stage
         new_stage = stage + switched.long() * int(self.d)
-        x[switched] = self.system.jump(x[switched], tau[switched] * self.d, stage[switched], new_stage[switched])
+        p = None if batch.params is None else batch.params[switched]
+        x[switched] = _jump(self.system, x[switched], tau[switched] * self.d, stage[switched], new_stage[switched], p)
         batch.stage = new_stage
-        batch.k1[switched] = F(tau[switched], x[switched], new_stage[switched])
+        batch.k1[switched] = F(tau[switched], x[switched], new_stage[switched], p)
         n_rhs[batch.idx[switched]] += 1
+
+
+def _jump(system: ODESystem, x, t, old, new, params):
+    """``system.jump`` of the rows ``x``, with their parameter columns where the system has them."""
+    return system.jump(x, t, old, new) if params is None else system.jump(x, t, old, new, params)
 
 
 class _DenseOutput:
@@ -241,7 +248,8 @@ class _DenseOutput:
         jj = torch.repeat_interleave(j, c) + torch.arange(n) - torch.repeat_interleave(torch.cumsum(c, 0) - c, c)
         s = ((te[jj] - batch.tau[rows]) / h_try[rows]).clamp(0.0, 1.0)
         xi = hermite(batch.x[rows], batch.k1[rows], x_new[rows], f_new[rows], h_try[rows], s)
-        self.z[batch.idx[rows], jj] = to_z(xi, te[jj] * self.d, batch.stage[rows])
+        zi = to_z(xi, te[jj] * self.d, batch.stage[rows])
+        self.z[batch.idx[rows], jj] = zi if batch.params is None else torch.cat([zi, batch.params[rows]], 1)
         batch.j = j + c
 
 
@@ -317,6 +325,8 @@ def integrate(
 
     z0 = system.check_z(z0, "z0")
     B, dim = z0.shape
+    P = int(system.n_parameters)  # a point's trailing parameter columns: passed to rhs and jump, not integrated
+    params = z0[:, dim - P:] if P else None
     t0 = _times(t0, B, "t0")
     t1 = _times(t1, B, "t1")
     if bool((t1 >= t0).all()):
@@ -328,34 +338,37 @@ def integrate(
     stages = _Stages(system, switch_times, t0, d)
     dense = None if t_eval is None else _DenseOutput(t_eval, d, t0, t1, dim, t_eval_rows)
 
-    def F(tau, x, st):
-        dx = system.rhs(tau * d, x, st)
+    def F(tau, x, st, p):
+        dx = system.rhs(tau * d, x, st) if p is None else system.rhs(tau * d, x, st, p)
         return dx if d > 0 else -dx
 
     esc_lo = torch.as_tensor(system.escape_lower, dtype=DTYPE)
     esc_hi = torch.as_tensor(system.escape_upper, dtype=DTYPE)
     check_escape = escape and bool(torch.isfinite(torch.cat([esc_lo, esc_hi])).any())
 
-    def check(tau, x, st, idx):
-        """Status codes from escape, events and non-finite states at the current points; and z."""
+    def check(tau, x, st, idx, p):
+        """Status codes from escape, events and non-finite states at the current points; and z (with the
+        parameter columns ``p``, as events see a point)."""
         t = tau * d
         z = system.to_z(x, t, st)
+        if p is not None:
+            z = torch.cat([z, p], 1)
         escaped = ((z < esc_lo) | (z > esc_hi)).any(1) if check_escape else None
         code, ev = point_status(escaped, [e.check(t, z, st, idx) for e in events], torch.isfinite(z).all(1))
         return code, ev, z
 
     out = _Outputs(B, dim)
 
-    w = _initial_batch(system, z0, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt, out.n_rhs)
+    w = _initial_batch(system, z0, params, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt, out.n_rhs)
     if dense is not None:
         dense.start(w, z0)
     h_cap = float("inf") if h_max is None else float(h_max)
-    kernel = system.rk_kernel(tab) if tab.adaptive else None
+    kernel = system.rk_kernel(tab) if tab.adaptive and not P else None
     eager = _EagerStep(tab, ctrl, kernel, F, d, stages, dense, system, check, h_cap, int(max_steps), out.n_rhs)
     # the compiled engine's whole loop body (step, control, checks, status) on rows, where every
     # piece has a form there; the working set's states are then kept as rows (dim, batch)
     loop = None
-    if tab.adaptive and dense is None and stages.K == 1 and all(e.rows is not None for e in events):
+    if tab.adaptive and dense is None and stages.K == 1 and not P and all(e.rows is not None for e in events):
         loop = system.rk_loop(tab)
     if loop is not None:
         w.to_rows(True)
@@ -397,18 +410,19 @@ def integrate(
     )
 
 
-def _initial_batch(system, z0, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt, n_rhs) -> _WorkingBatch:
+def _initial_batch(system, z0, params, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt, n_rhs) -> _WorkingBatch:
     """The working set at the start: states, first slopes, statuses (a sample may stop at once) and
-    first step sizes; ``n_rhs`` counts the right-hand sides this takes."""
+    first step sizes; ``n_rhs`` counts the right-hand sides this takes.  ``params``: the points'
+    parameter columns (``ODESystem.n_parameters``), or None."""
     B = z0.shape[0]
     tau = d * t0
     stage = stages.initial.clone()
-    x = system.to_state(z0, t0, stage)
-    k1 = F(tau, x, stage)
+    x = system.to_state(z0 if params is None else z0[:, : z0.shape[1] - params.shape[1]], t0, stage)
+    k1 = F(tau, x, stage, params)
     n_rhs += 1
-    w = _WorkingBatch(idx=torch.arange(B), tau=tau, tau_end=d * t1, x=x, k1=k1, stage=stage, z=z0.clone(),
-                      steps=torch.zeros(B, dtype=torch.long), accepted=torch.zeros(B, dtype=torch.long))
-    code, ev, _ = check(tau, x, stage, w.idx)
+    w = _WorkingBatch(idx=torch.arange(B), tau=tau, tau_end=d * t1, x=x, k1=k1, stage=stage, params=params,
+                      z=z0.clone(), steps=torch.zeros(B, dtype=torch.long), accepted=torch.zeros(B, dtype=torch.long))
+    code, ev, _ = check(tau, x, stage, w.idx, params)
     code[~torch.isfinite(k1).all(1) & (code == RUN)] = int(Status.NONFINITE)
     code[(tau >= w.tau_end) & (code == RUN)] = int(Status.FINISHED)
     w.code, w.ev = code, ev
@@ -416,14 +430,7 @@ def _initial_batch(system, z0, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt
         hm = (w.tau_end - tau).abs().clamp_min(1e-300)
         if h_max is not None:
             hm = hm.clamp_max(float(h_max))
-        nd = x.shape[1] - system.n_parameters  # constant parameter columns take no part in the step size
-        if nd == x.shape[1]:
-            def f(tt, xx):
-                return F(tt, xx, stage)
-        else:
-            def f(tt, xx):
-                return F(tt, torch.cat([xx, x[:, nd:]], 1), stage)[:, :nd]
-        w.h = initial_step(f, tau, x[:, :nd], k1[:, :nd], tab.order, ctrl.rtol, ctrl.atol, hm)
+        w.h = initial_step(lambda tt, xx: F(tt, xx, stage, params), tau, x, k1, tab.order, ctrl.rtol, ctrl.atol, hm)
         n_rhs += 1
     else:
         w.h = torch.full((B,), float(dt), dtype=DTYPE)
@@ -486,11 +493,10 @@ class _EagerStep:
         if fused is not None:
             x_new, en, f_new = fused
         else:
-            x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage), w.tau, w.x, h_try, w.k1)
+            p = w.params
+            x_new, err, f_new = rk_step(tab, lambda tt, xx: F(tt, xx, stage, p), w.tau, w.x, h_try, w.k1)
             if tab.adaptive:
-                nd = w.x.shape[1] - self.system.n_parameters
-                err = tuple(e[:, :nd] for e in err) if isinstance(err, tuple) else err[:, :nd]
-                en = error_norm(err, w.x[:, :nd], x_new[:, :nd], ctrl.rtol, ctrl.atol)
+                en = error_norm(err, w.x, x_new, ctrl.rtol, ctrl.atol)
         if tab.adaptive:
             accept, h_next, w.eprev, nonfinite = control(ctrl, w.h, h_try, lands, en, w.eprev, self.h_cap)
         else:
@@ -503,7 +509,7 @@ class _EagerStep:
 
         tau_new = torch.where(lands, bound, w.tau + h_try)
         if f_new is None:
-            f_new = F(tau_new, x_new, stage)
+            f_new = F(tau_new, x_new, stage, w.params)
         if self.dense is not None:
             self.dense.record(w, accept, tau_new, h_try, x_new, f_new, self.system.to_z)
 
@@ -521,7 +527,7 @@ class _EagerStep:
         # status: events / escape first, then the final time.  A rejected row still holds its
         # last accepted point, which was checked already and gives the same answer again, so all
         # rows are checked at once; frozen rows keep the status they stopped with.
-        code, ev, w.z = self.check(w.tau, w.x, w.stage, w.idx)
+        code, ev, w.z = self.check(w.tau, w.x, w.stage, w.idx, w.params)
         w.code, w.ev = step_status(code, ev, frozen, w.code, w.ev, reached_end, h_next, w.tau, nonfinite, w.steps,
                                    self.max_steps, tab.adaptive)
         w.h = h_next

@@ -245,7 +245,7 @@ class ODESystem:
         with torch.no_grad():
             for t in (0.0, 0.3 * T, 0.71 * T):
                 tt = torch.full((len(x),), t, dtype=DTYPE)
-                a, b = self.rhs(tt, x, stage), self.rhs(tt + T, x, stage)
+                a, b = self._rhs_of_points(tt, x, stage), self._rhs_of_points(tt + T, x, stage)
                 scale = float(torch.nan_to_num(a.abs(), posinf=0.0).max()) + 1e-300
                 gap = float(torch.nan_to_num((a - b).abs(), nan=float("inf")).max())
                 if gap > rtol * scale:
@@ -253,6 +253,14 @@ class ODESystem:
                         f"system {self.name!r}: forcing_period = {T:g} s is not a period of f in t (f(t + T, x) "
                         f"differs from f(t, x) by {gap:.3g} at t = {t:g} s, against {scale:.3g}): give the forcing's "
                         "period, e.g. 2 * math.pi / omega for cos(omega * t)")
+
+    def _rhs_of_points(self, t: torch.Tensor, z: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
+        """The right-hand side at points ``z`` of a system whose state is its coordinates, its parameter columns
+        (:attr:`n_parameters`) passed as the integrator passes them; their rates (0) left out."""
+        P = int(self.n_parameters)
+        if not P:
+            return self.rhs(t, z, stage)
+        return self.rhs(t, z[:, : z.shape[1] - P], stage, z[:, z.shape[1] - P:])
 
     def _check_fixed_point(self, rtol: float = 1e-8) -> None:
         """``f(0, equilibrium)`` must vanish: relative to ``f``'s size on the box, at most ``rtol``.
@@ -263,7 +271,7 @@ class ODESystem:
         """
         x = self._sample_points()
         with torch.no_grad():
-            fx = self.rhs(torch.zeros(len(x), dtype=DTYPE), x, torch.zeros(len(x), dtype=torch.long))
+            fx = self._rhs_of_points(torch.zeros(len(x), dtype=DTYPE), x, torch.zeros(len(x), dtype=torch.long))
         f0 = fx[0].abs()
         scale = float(fx[1:].abs().max()) if torch.isfinite(fx[1:]).all() else float("inf")
         if not bool(torch.isfinite(f0).all()) or float(f0.max()) > rtol * max(scale, 1e-300):
@@ -354,8 +362,11 @@ class ODESystem:
     # ------------------------------------------------------------------ integration interface
     # These four are the integrator's view; users work with z.
     n_stages: int = 1
-    #: Trailing columns of the integration state that are constants of each sample (a member index,
-    #: a parameter): their derivative is zero, and the step size control leaves them out.
+    #: Trailing columns of a point that are parameters of its sample, not coordinates (a family's member
+    #: index, :class:`~solvers.plant.family.PlantFamily`): the integrator does not integrate them; it
+    #: calls ``rhs(t, x, stage, params)`` and ``jump(x, t, old, new, params)`` with them (shape
+    #: ``(batch, n_parameters)``, the rows of ``x``), :meth:`to_state` and :meth:`to_z` map the other
+    #: columns, and events and every output point carry them again.
     n_parameters: int = 0
     _f_checked: bool = False  # set by the first call of rhs
     switch_times: tuple[float, ...] = ()
@@ -455,12 +466,18 @@ class ODESystem:
         Parameters
         ----------
         z : torch.Tensor, shape (batch, dim)
-            Points in analysis coordinates.
+            Points in analysis coordinates (their parameter columns, :attr:`n_parameters`, have rate 0).
         t : float
             Time [s] (only systems with explicit time dependence use it).
         """
         tt = torch.full((z.shape[0],), float(t), dtype=DTYPE)
         st = torch.full((z.shape[0],), self.n_stages - 1, dtype=torch.long)
+        P = int(self.n_parameters)
+        if P:
+            zc, p = z[:, : z.shape[1] - P], z[:, z.shape[1] - P:]
+            x = self.to_state(zc, tt, st)
+            dz = self.to_z_tangent(x, self.rhs(tt, x, st, p), tt, st)
+            return torch.cat([dz, torch.zeros_like(p)], 1)
         x = self.to_state(z, tt, st)
         dx = self.rhs(tt, x, st)
         if type(self).to_z is ODESystem.to_z:  # analysis coordinates are the state

@@ -7,13 +7,15 @@ coordinates, the index of the member they belong to::
 
     z = [theta_1, w_1, ..., theta_n, w_n, member]
 
-The member column is a constant of each run (its derivative is zero, and the step size control
-leaves it out: :attr:`~solvers.ode.system.ODESystem.n_parameters`), so the integrator's working
-set, its compaction, events and dense output carry every sample's parameters with it, and a
-sample of member ``v`` takes the steps a run of member ``v`` alone takes, up to round-off in its
-coefficients (tests/solvers/plant/test_family.py: the same step counts, states within 1e-10).
-Each right-hand side gathers its rows' coefficients of the fused form (:mod:`solvers.plant.fused`,
-built once per member); switches and the label events gather their per-member numbers the same way.
+The member column is a parameter of each sample, not a coordinate
+(:attr:`~solvers.ode.system.ODESystem.n_parameters`): the integrator integrates the plant's
+``2n`` states alone and passes each row's member to the right-hand side and the switch map; its
+working set and compaction carry it with the row, and events and every output point (dense output
+too) carry it again.  A sample of member ``v`` takes the steps a run of member ``v`` alone takes,
+up to round-off in its coefficients (tests/solvers/plant/test_family.py: the same step counts,
+states within 1e-10).  Each right-hand side gathers its rows' coefficients of the fused form
+(:mod:`solvers.plant.fused`, built once per member) by a code per row, member times the number of
+stages plus stage; switches and the label events gather their per-member numbers the same way.
 
 The members share what the integrator shares across a batch: the number of converters, the grid
 frequency, the PLL limits ``wmax``, and the stages' switching instants.
@@ -106,11 +108,6 @@ class _FamilyRHS(FusedPlantRHS):
             out["C0"] = torch.as_tensor(blocks[:, : p * m1].reshape(-1, p, m1), dtype=DTYPE)
             out["C1"] = torch.as_tensor(blocks[:, p * m1:].reshape(-1, p, m1), dtype=DTYPE)
         return out
-
-    def __call__(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
-        code = torch.round(x[:, -1].detach()).long() * self.K + stage
-        out = super().__call__(t, x[:, :-1], code)
-        return torch.cat([out, torch.zeros_like(x[:, -1:])], dim=1)
 
     def _combinations(self, t, F, code, i: int) -> torch.Tensor:
         pr, p = self.products[i], self.p[i]
@@ -255,21 +252,29 @@ class PlantFamily(PlantSystem):
 
     @property
     def state_dim(self) -> int:
-        return self.dim
+        """The integration state's dimension: the members' ``2n`` (the member column is a parameter)."""
+        return self.dim - 1
 
     def to_state(self, z: torch.Tensor, t=None, stage=None) -> torch.Tensor:
-        return torch.cat([self.members[0].to_state(z[:, :-1]), z[:, -1:]], dim=1)
+        """The integration state of the coordinates ``z`` ``(batch, 2n)`` (a point without its member column)."""
+        return self.members[0].to_state(z)
 
     def to_z(self, x: torch.Tensor, t=None, stage=None) -> torch.Tensor:
-        # dense output interpolates the member column too, to within round-off of its index: round it back
-        return torch.cat([self.members[0].to_z(x[:, :-1]), torch.round(x[:, -1:])], dim=1)
+        """The coordinates ``(batch, 2n)`` of the integration state ``x``."""
+        return self.members[0].to_z(x)
 
     def to_z_tangent(self, x: torch.Tensor, dx: torch.Tensor, t=None, stage=None) -> torch.Tensor:
-        return torch.cat([self.members[0].to_z_tangent(x[:, :-1], dx[:, :-1]), torch.zeros_like(dx[:, -1:])], dim=1)
+        return self.members[0].to_z_tangent(x, dx)
 
     def _code(self, z: torch.Tensor, stage) -> torch.Tensor:
-        """Column of the stacked table for each row: its member times the number of stages plus its stage."""
-        return self.member_of(z) * self.n_stages + torch.as_tensor(stage, dtype=torch.long).expand(z.shape[0])
+        """Column of the stacked table for each point of ``z`` (member column last) in ``stage``."""
+        return self._member_code(z[:, -1:], stage)
+
+    def _member_code(self, params: torch.Tensor, stage) -> torch.Tensor:
+        """Column of the stacked table for each row of member column ``params`` ``(batch, 1)`` in ``stage``: its
+        member times the number of stages plus its stage."""
+        v = torch.round(params[:, 0]).long()
+        return v * self.n_stages + torch.as_tensor(stage, dtype=torch.long).expand(params.shape[0])
 
     def _check_stage(self, stage):
         """A stage argument of the public maps, refused outside ``0 .. n_stages - 1`` (another member's inputs);
@@ -289,10 +294,16 @@ class PlantFamily(PlantSystem):
     # ------------------------------------------------------------------ the integrator's view
     @property
     def engine_rhs(self):
-        """The family's right-hand side: the fused form with each row's coefficients its member's."""
+        """The family's right-hand side ``f(t, x, code)``: the fused form with each row's coefficients those of
+        its table column ``code`` (:meth:`_member_code`)."""
         if self._rhs_fn is None:
             self._rhs_fn = _FamilyRHS(self)
         return self._rhs_fn
+
+    def rhs(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
+        """The members' right-hand sides on the integration states ``x`` ``(batch, 2n)``, each row with the
+        coefficients of its member ``params[:, 0]``."""
+        return self.engine_rhs(t, x, self._member_code(params, stage))
 
     def rk_kernel(self, tab):
         return None
@@ -300,17 +311,18 @@ class PlantFamily(PlantSystem):
     def rk_loop(self, tab):
         return None
 
-    def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
-        """Across a switch, each row with its member's inputs: theta and zeta = u - kp vq are continuous."""
-        inner = PlantSystem.jump(self, x[:, :-1], t, self._code(x, old), self._code(x, new))
-        return torch.cat([inner, x[:, -1:]], dim=1)
+    def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor,
+             params: torch.Tensor) -> torch.Tensor:
+        """Across a switch, each row with its member's (``params[:, 0]``) inputs: theta and zeta = u - kp vq are
+        continuous."""
+        return PlantSystem.jump(self, x, t, self._member_code(params, old), self._member_code(params, new))
 
     # ------------------------------------------------------------------ switch maps
     def zeta(self, z, t=0.0, stage=None) -> torch.Tensor:
         """Each point's PI integrator states with its member's inputs [rad/s], ``(batch, n)``."""
         zz = self.check_z(z)
         tt, st = self._stage_rows(zz.shape[0], t, self._check_stage(stage))
-        cols = self.to_state(zz)[:, :-1].T.contiguous()
+        cols = self.to_state(zz[:, :-1]).T.contiguous()
         n = self.n
         return torch.stack(self._zeta_cols(cols[:n], list(cols[n:]), tt, self._code(zz, st)), dim=1)
 

@@ -739,3 +739,49 @@ def test_dop853_matches_scipy_and_takes_fewer_steps_than_dopri5():
         assert abs(int(ours.n_steps[i]) - (len(same.t) - 1)) <= 0.1 * (len(same.t) - 1)
         assert int(five.n_steps[i]) >= 2 * int(ours.n_steps[i])
     assert (ours.status == int(Status.FINISHED)).all()
+
+
+class _Decay(ODESystem):
+    """x' = -a x with the rate ``a`` [1/s] a parameter column of each point: z = [x, a]."""
+
+    n_parameters = 1
+
+    def __init__(self):
+        self.seen = []  # the state's width at each call of rhs
+        super().__init__(lambda t, z: -z, 2, [0.0, 1.0], [-1.0, 0.5], [1.0, 2.0], name="decay")
+        self.seen.clear()
+
+    def rhs(self, t, x, stage, params):
+        self.seen.append(x.shape[1])
+        return -params * x
+
+
+def test_parameter_columns_are_passed_to_the_right_hand_side_not_integrated():
+    """A point's trailing parameter columns (ODESystem.n_parameters) reach rhs as ``params``, rows with their
+    states through the working set's compaction (rows stop at different times); they are not integrated
+    and come back unchanged in every output point, dense output and what events see."""
+    s = _Decay()
+    a = torch.tensor([0.5, 1.0, 2.0, 1.5], dtype=torch.float64)
+    z0 = torch.stack([torch.ones(4, dtype=torch.float64), a], 1)
+    seen_a = []
+
+    def small(t, z, stage):  # stops each row at its first step past x = 0.2 (at ln(5) / a)
+        seen_a.append(z[:, 1].clone())
+        return z[:, 0] < 0.2
+
+    sol = integrate(s, z0, 0.0, 10.0, rtol=1e-10, atol=1e-12, t_eval=[0.5, 1.0],
+                    events=[Event("small", small)])
+    assert set(s.seen) == {1}                                    # the state alone is integrated
+    assert (sol.status == int(Status.EVENT)).all() and (sol.t.numpy() >= np.log(5.0) / a.numpy()).all()
+    assert len(set(sol.t.tolist())) == 4                         # each row stopped at its own step
+    np.testing.assert_allclose(sol.z[:, 0].numpy(), np.exp(-a.numpy() * sol.t.numpy()), rtol=1e-8)
+    assert torch.equal(sol.z[:, 1], a)                           # the parameters come back as they went in
+    te = np.array([0.5, 1.0])
+    ran = te[None, :] <= sol.t.numpy()[:, None]                # outputs after a row stopped stay NaN
+    want = np.where(ran, np.exp(-np.outer(a.numpy(), te)), np.nan)
+    np.testing.assert_allclose(sol.z_eval[:, :, 0].numpy(), want, rtol=1e-8)
+    np.testing.assert_array_equal(sol.z_eval[:, :, 1].numpy(), np.where(ran, a.numpy()[:, None], np.nan))
+    assert not ran.all()
+    assert all(set(v.tolist()) <= set(a.tolist()) for v in seen_a)
+    np.testing.assert_allclose(s.vector_field(z0)[:, 0].numpy(), -a.numpy())
+    assert torch.equal(s.vector_field(z0)[:, 1], torch.zeros(4, dtype=torch.float64))
