@@ -309,19 +309,7 @@ def integrate(
     -------
     Solution
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
-    tab: Tableau = METHODS[method]
-    if tab.adaptive:
-        if rtol is None or atol is None:
-            raise ValueError(f"{method} needs explicit rtol and atol")
-        ctrl = StepController(rtol=float(rtol), atol=float(atol), order=tab.order, beta=PI_BETA)
-    else:
-        if dt is None or not (dt > 0):
-            raise ValueError(f"{method} needs a positive step dt [s], got {dt!r}")
-        ctrl = None  # fixed steps: no step control
-    if int(max_steps) < 1:
-        raise ValueError(f"max_steps must be positive, got {max_steps!r}")
+    tab, ctrl = _method(method, rtol, atol, dt, max_steps)
 
     z0 = system.check_z(z0, "z0")
     B, dim = z0.shape
@@ -408,6 +396,24 @@ def integrate(
         n_steps=out.n_steps, n_rejected=out.n_rej, n_rhs=out.n_rhs,
         method=method, rtol=rtol, atol=atol, dt=dt,
     )
+
+
+def _method(method: str, rtol, atol, dt, max_steps) -> tuple[Tableau, StepController | None]:
+    """The tableau of ``method`` and its step controller (None for fixed steps), the settings checked."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+    tab: Tableau = METHODS[method]
+    if tab.adaptive:
+        if rtol is None or atol is None:
+            raise ValueError(f"{method} needs explicit rtol and atol")
+        ctrl = StepController(rtol=float(rtol), atol=float(atol), order=tab.order, beta=PI_BETA)
+    else:
+        if dt is None or not (dt > 0):
+            raise ValueError(f"{method} needs a positive step dt [s], got {dt!r}")
+        ctrl = None  # fixed steps: no step control
+    if int(max_steps) < 1:
+        raise ValueError(f"max_steps must be positive, got {max_steps!r}")
+    return tab, ctrl
 
 
 def _initial_batch(system, z0, params, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt, n_rhs) -> _WorkingBatch:
