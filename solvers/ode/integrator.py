@@ -278,7 +278,9 @@ def integrate(
     system : ODESystem
         The dynamics.
     z0 : array_like or torch.Tensor, shape (batch, dim) or (dim,)
-        Initial points in analysis coordinates.
+        Initial points in analysis coordinates; a system's parameter columns last
+        (:attr:`~solvers.ode.system.ODESystem.n_parameters`: passed to its right-hand side and switch
+        map, not integrated, and in every output point as they came).
     t0, t1 : float or array_like (batch,)
         Start and final times [s]; per sample allowed, but all samples run in the same direction.
     method : {"dopri5", "tsit5", "dop853", "rk4"}
