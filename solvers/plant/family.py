@@ -31,8 +31,9 @@ import torch
 
 from ..ode.events import Event
 from ..ode.status import Outcome
-from ..ode.system import DTYPE, as_batch
+from ..ode.system import DTYPE, ODESystem, as_batch
 from ..region.ellipsoid import EllipsoidFamily
+from .equations import PlantEquations, stage_rows
 from .fused import FusedPlantRHS
 from .model import PlantSystem, _slipped_rows, _unreachable_rows
 
@@ -143,7 +144,7 @@ def _family_slipped(t, z, stage, th0_all, P_all, center_all, level_all, last):
     return _slipped_rows(t, zr, stage, th0_all.index_select(1, v), P, center, level, last)
 
 
-class PlantFamily(PlantSystem):
+class PlantFamily(ODESystem):
     """Plant systems of one structure as one :class:`~solvers.ode.system.ODESystem` (module docstring).
 
     Parameters
@@ -160,10 +161,15 @@ class PlantFamily(PlantSystem):
     ----------
     members : tuple of PlantSystem
     n_members : int
+    equations : PlantEquations
+        The members' equations with every member's stages as columns (member ``v``, stage ``k``:
+        column ``v K + k``).
 
     Notes
     -----
-    A family has no single equilibrium: :attr:`z0` is member 0's (with member index 0), and the
+    A family holds its members and is none of them: its coordinates, their checks and the
+    integration state are member 0's (the same for every member), its inputs every member's.
+    It has no single equilibrium: :attr:`z0` is member 0's (with member index 0), and the
     domain box spans every member's.  Its initial region is an
     :class:`~solvers.region.ellipsoid.EllipsoidFamily` (:meth:`ellipsoid`), which
     :func:`~solvers.region.labels.label_details` takes as it takes one ellipsoid.  It always runs
@@ -181,20 +187,17 @@ class PlantFamily(PlantSystem):
         if not members:
             raise ValueError("a plant family needs at least one member")
         for k, m in enumerate(members):
-            if not isinstance(m, PlantSystem) or isinstance(m, PlantFamily):
+            if not isinstance(m, PlantSystem):
                 raise TypeError(f"member {k}: a family's members are PlantSystems, got {type(m).__name__}")
         m0 = members[0]
         for k, m in enumerate(members[1:], 1):
             self._check_member(k, m, m0)
         V = len(members)
         self.members, self.n_members = members, V
-        self.engine, self.case, self.stages = None, None, None
-        self.n, self.w0, self.wmax, self._wmax_t = m0.n, m0.w0, list(m0.wmax), m0._wmax_t
-        self.kp = self.ki = None  # per member: rows of the table below
-        self.n_stages, self.switch_times, self._starts = m0.n_stages, m0.switch_times, m0._starts
-        self._ramps = any(m._ramps for m in members)
-        cols = [np.array([m._flatten(tb) for tb in m._tables]).T for m in members]
-        self._table = torch.tensor(np.concatenate(cols, axis=1), dtype=DTYPE)  # member v, stage k: column v K + k
+        self.n, self.w0, self.wmax = m0.n, m0.w0, list(m0.wmax)
+        self.n_stages, self.switch_times = m0.n_stages, m0.switch_times
+        self.equations = PlantEquations(m0.n, m0.w0, m0.wmax, [c for m in members for c in m.equations.columns],
+                                        per_row=True)
         # the member column's box: half an index either side, so that a family of one has a box of full dimension
         lower = np.append(np.min([m.lower for m in members], axis=0), -0.5)
         upper = np.append(np.max([m.upper for m in members], axis=0), V - 0.5)
@@ -202,8 +205,6 @@ class PlantFamily(PlantSystem):
                np.append(np.max([m.escape_upper for m in members], axis=0), np.inf))
         self.name = f"{V} members like {m0.name}"
         self.periodic = dict(m0.periodic)
-        self.eigenvalues = None
-        self._f = None
         self._rhs_fn = None
         self._describe = None
         self._set_geometry(2 * m0.n + 1, np.append(m0.z0, 0.0), lower, upper, m0.names + ("member",),
@@ -286,11 +287,6 @@ class PlantFamily(PlantSystem):
             raise ValueError(f"stage must lie in 0..{self.n_stages - 1}, got {stage!r}")
         return stage
 
-    def _params(self, stage: torch.Tensor | None) -> dict:
-        if stage is None:
-            raise ValueError("a plant family's inputs are per member: give each row's table column")
-        return self._unflatten(self._table.index_select(1, stage))
-
     # ------------------------------------------------------------------ the integrator's view
     @property
     def engine_rhs(self):
@@ -305,26 +301,20 @@ class PlantFamily(PlantSystem):
         coefficients of its member ``params[:, 0]``."""
         return self.engine_rhs(t, x, self._member_code(params, stage))
 
-    def rk_kernel(self, tab):
-        return None
-
-    def rk_loop(self, tab):
-        return None
-
     def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor,
              params: torch.Tensor) -> torch.Tensor:
         """Across a switch, each row with its member's (``params[:, 0]``) inputs: theta and zeta = u - kp vq are
         continuous."""
-        return PlantSystem.jump(self, x, t, self._member_code(params, old), self._member_code(params, new))
+        return self.equations.jump(x, t, self._member_code(params, old), self._member_code(params, new))
 
     # ------------------------------------------------------------------ switch maps
     def zeta(self, z, t=0.0, stage=None) -> torch.Tensor:
         """Each point's PI integrator states with its member's inputs [rad/s], ``(batch, n)``."""
         zz = self.check_z(z)
-        tt, st = self._stage_rows(zz.shape[0], t, self._check_stage(stage))
+        tt, st = stage_rows(zz.shape[0], t, self._check_stage(stage), self.n_stages)
         cols = self.to_state(zz[:, :-1]).T.contiguous()
         n = self.n
-        return torch.stack(self._zeta_cols(cols[:n], list(cols[n:]), tt, self._code(zz, st)), dim=1)
+        return torch.stack(self.equations.zeta(cols[:n], list(cols[n:]), tt, self._code(zz, st)), dim=1)
 
     def z_from_zeta(self, theta, zeta, t=0.0, stage=None, *, member=0) -> torch.Tensor:
         """Family points with angles ``theta`` [rad] and PI integrators ``zeta`` [rad/s] of members ``member``."""
@@ -332,19 +322,20 @@ class PlantFamily(PlantSystem):
         ze = torch.as_tensor(zeta, dtype=DTYPE).reshape(-1, self.n)
         if th.shape != ze.shape:
             raise ValueError(f"theta has shape {tuple(th.shape)}, zeta {tuple(ze.shape)}")
-        tt, st = self._stage_rows(th.shape[0], t, self._check_stage(stage))
+        tt, st = stage_rows(th.shape[0], t, self._check_stage(stage), self.n_stages)
         v = torch.as_tensor(member, dtype=torch.long).reshape(-1).expand(th.shape[0])
         if bool(((v < 0) | (v >= self.n_members)).any()):
             raise ValueError(f"member must lie in 0..{self.n_members - 1}, got {member!r}")
         thc = th.T.contiguous()
-        u = self._u_of_zeta(thc, list(ze.T.contiguous()), tt, v * self.n_stages + st)
+        u = self.equations.u_of_zeta(thc, list(ze.T.contiguous()), tt, v * self.n_stages + st)
         return self.points(self.members[0].to_z(torch.stack(list(thc) + u, dim=1)), v)
 
     def vq(self, z, t=0.0, stage: int | None = None) -> torch.Tensor:
         """Each point's q-axis voltages with its member's inputs [V peak], ``(batch, n)`` (stage default: the last)."""
         zz = self.check_z(z)
-        tt, st = self._stage_rows(zz.shape[0], t, self.n_stages - 1 if stage is None else self._check_stage(stage))
-        cols = self._vq_cols(zz[:, 0:-1:2].T.contiguous(), list(zz[:, 1:-1:2].T.contiguous()), tt, self._code(zz, st))
+        tt, st = stage_rows(zz.shape[0], t, self._check_stage(stage), self.n_stages)
+        th, w = zz[:, 0:-1:2].T.contiguous(), list(zz[:, 1:-1:2].T.contiguous())
+        cols = self.equations.vq(th, w, tt, self._code(zz, st))
         return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(tt, c) for c in cols], 1)
 
     # ------------------------------------------------------------------ labels
@@ -372,10 +363,10 @@ class PlantFamily(PlantSystem):
         T = torch.tensor(float(horizon), dtype=DTYPE)
         th0 = torch.as_tensor(np.stack([m.z0[0::2] for m in self.members], axis=1), dtype=DTYPE)  # (n, V)
         r = np.stack([np.sqrt(e.level * np.diag(np.linalg.inv(e.P)))[0::2] for e in ellipsoid.members], axis=1)
-        last = self.n_stages - 1
+        last, wmax = self.n_stages - 1, torch.tensor(self.wmax, dtype=DTYPE)
         return (
             Event("cannot reach the initial region within the horizon",
-                  rows=(_family_unreachable, (th0, torch.as_tensor(r, dtype=DTYPE), self._wmax_t, T)),
+                  rows=(_family_unreachable, (th0, torch.as_tensor(r, dtype=DTYPE), wmax, T)),
                   outcome=Outcome.UNREACHABLE),
             Event("settled at another pole (pole slip)",
                   rows=(_family_slipped, (th0, *ellipsoid.tensors(), last)), outcome=Outcome.POLE_SLIP),

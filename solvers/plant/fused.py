@@ -132,14 +132,14 @@ class FusedPlantRHS:
         n = system.n
         self.n = n
         self.K = system.n_stages
-        self.ramps = bool(system._ramps)
+        self.ramps = bool(system.equations.ramps)
         kp = np.asarray(system.kp, dtype=np.float64)
         ki = np.asarray(system.ki, dtype=np.float64)
         w0 = float(system.w0)
         durations = [s.duration for s in system.stages]
         blocks = {part: ([], []) for part in self.PRODUCTS}
         worst = 0.0
-        for tb, duration in zip(system._tables, durations):
+        for tb, duration in zip(system.equations.columns, durations):
             at0, rate = _coefficients(tb, kp, ki, w0, False), _coefficients(tb, kp, ki, w0, True)
             for i, part in enumerate(self.PRODUCTS):
                 blocks[part][0].append(at0[i])
@@ -149,7 +149,7 @@ class FusedPlantRHS:
         # each product (K p, m): the stages' blocks stacked
         self.C0T = [torch.tensor(np.concatenate(blocks[part][0]), dtype=DTYPE) for part in self.PRODUCTS]
         self.C1T = [torch.tensor(np.concatenate(blocks[part][1]), dtype=DTYPE) for part in self.PRODUCTS]
-        self.t_ref = torch.tensor([tb["t_ref"] for tb in system._tables], dtype=DTYPE)
+        self.t_ref = torch.tensor([tb["t_ref"] for tb in system.equations.columns], dtype=DTYPE)
         self.wmax = torch.tensor(system.wmax, dtype=DTYPE).unsqueeze(1)  # (n, 1)
         #: Whether the loop matrix is solved without pivoting (:data:`DOMINANCE`).
         self.dominant = worst <= DOMINANCE

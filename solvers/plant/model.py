@@ -14,10 +14,8 @@ into one small *linear* solve per right-hand side::
 where ``vq = a + B w`` and ``D`` is the time derivative of ``vq`` at frozen ``w``.  At a switching
 instant ``zeta`` is continuous (docs/model.md), so :meth:`PlantSystem.jump` maps ``u`` across the
 switch by solving the algebraic loop once with the new inputs.  ``to_z`` and ``to_state`` are
-closed-form.
-
-Every expression below works on per-sample ``(batch,)`` tensors or on Python floats (the
-parameters of a single-stage system), and terms whose parameter is exactly zero are skipped.
+closed-form.  The equations themselves, on per-sample columns, are
+:class:`~solvers.plant.equations.PlantEquations`, which the plant holds with its stages' inputs.
 """
 
 from __future__ import annotations
@@ -32,7 +30,7 @@ import torch
 from .case import Network, PlantCase
 from ..region.ellipsoid import quadratic_rows
 from .engines import resolve_engine, select_rhs
-from .algebra import _m, _s, _solve
+from .equations import PlantEquations, stage_inputs, stage_rows
 from ..ode.events import Event
 from ..ode.status import Outcome
 from ..ode.system import DTYPE, ODESystem, as_batch, hurwitz_eigenvalues, period_shift
@@ -75,9 +73,6 @@ class Stage:
             "diq": np.asarray(self.diq).tolist(),
             "duration": None if math.isinf(self.duration) else float(self.duration),
         }
-
-
-_KEYS = ("Er", "Ei", "R", "L", "Ir", "Ii", "dIr", "dIi", "kp", "ki")
 
 
 _TWO_PI = 2 * math.pi
@@ -149,12 +144,10 @@ class PlantSystem(ODESystem):
         self.n_stages = len(stages)
         starts = np.concatenate([[0.0], np.cumsum([s.duration for s in stages[:-1]])])
         self.switch_times = tuple(float(v) for v in starts[1:])
-        self._starts = starts
-        self._ramps = any(np.any(s.did != 0) or np.any(s.diq != 0) for s in stages)
-        self._tables = [self._stage_floats(s, st) for s, st in zip(stages, starts)]
-        if self.n_stages > 1:
-            flat = [self._flatten(tb) for tb in self._tables]
-            self._table = torch.tensor(np.array(flat).T, dtype=DTYPE)  # (n_params, K)
+        #: The equations with each stage's inputs (stage k: column k).
+        self.equations = PlantEquations(n, self.w0, self.wmax,
+                                        [stage_inputs(s, st, self.kp, self.ki) for s, st in zip(stages, starts)],
+                                        per_row=self.n_stages > 1)
         theta0 = self._solve_equilibrium()
         z0 = np.zeros(2 * n)
         z0[0::2] = theta0
@@ -204,107 +197,6 @@ class PlantSystem(ODESystem):
         if np.any(last.did != 0) or np.any(last.diq != 0):
             raise ValueError("the last stage must have constant currents (did = diq = 0)")
 
-    def _stage_floats(self, s: Stage, start: float) -> dict:
-        n = self.n
-        return {
-            "Er": [float(v) for v in s.network.E.real],
-            "Ei": [float(v) for v in s.network.E.imag],
-            "R": [[float(s.network.R[k, j]) for j in range(n)] for k in range(n)],
-            "L": [[float(s.network.L[k, j]) for j in range(n)] for k in range(n)],
-            "Ir": [float(v) for v in s.id],
-            "Ii": [float(v) for v in s.iq],
-            "dIr": [float(v) for v in s.did],
-            "dIi": [float(v) for v in s.diq],
-            "kp": [float(v) for v in self.kp],
-            "ki": [float(v) for v in self.ki],
-            "t_ref": float(start),
-        }
-
-    def _flatten(self, tb: dict) -> list[float]:
-        out = []
-        for key in _KEYS:
-            v = tb[key]
-            out.extend(x for row in v for x in (row if isinstance(row, list) else [row]))
-        out.append(tb["t_ref"])
-        return out
-
-    def _params(self, stage: torch.Tensor | None) -> dict:
-        """Stage inputs: Python floats for a single stage, else per-sample (batch,) rows."""
-        if self.n_stages == 1 or stage is None:
-            return self._tables[-1 if stage is None else 0]
-        return self._unflatten(self._table.index_select(1, stage))
-
-    def _unflatten(self, rows: torch.Tensor) -> dict:
-        """Columns of a table of flattened stage inputs (:meth:`_flatten`) as per-sample rows, ``(batch,)`` each."""
-        n = self.n
-        it = iter(range(rows.shape[0]))
-        out = {}
-        for key in _KEYS:
-            if key in ("R", "L"):
-                out[key] = [[rows[next(it)] for _ in range(n)] for _ in range(n)]
-            else:
-                out[key] = [rows[next(it)] for _ in range(n)]
-        out["t_ref"] = rows[next(it)]
-        return out
-
-    # ------------------------------------------------------------------ the physics
-    def _currents(self, t, p):
-        if not self._ramps:
-            return p["Ir"], p["Ii"]
-        dt = t - p["t_ref"]
-        Ir = [_s(p["Ir"][j], _m(p["dIr"][j], dt)) for j in range(self.n)]
-        Ii = [_s(p["Ii"][j], _m(p["dIi"][j], dt)) for j in range(self.n)]
-        return Ir, Ii
-
-    def _geometry(self, th):
-        n = self.n
-        c = [torch.cos(th[k]) for k in range(n)]
-        s = [torch.sin(th[k]) for k in range(n)]
-        cy = [[1.0] * n for _ in range(n)]
-        sy = [[0.0] * n for _ in range(n)]
-        for k in range(n):
-            for j in range(k + 1, n):
-                cj = c[j] * c[k] + s[j] * s[k]          # cos(theta_j - theta_k)
-                sj = s[j] * c[k] - c[j] * s[k]          # sin(theta_j - theta_k)
-                cy[k][j], sy[k][j] = cj, sj
-                cy[j][k], sy[j][k] = cj, -sj
-        return c, s, cy, sy
-
-    def _aB(self, c, s, cy, sy, p, Ir, Ii):
-        """a_k(theta, t) and B_kj(theta, t) of ``vq = a + B w`` (docs/model.md)."""
-        n, w0 = self.n, self.w0
-        R, L = p["R"], p["L"]
-        a, B, Cr, Ci = [], [], [], []
-        for k in range(n):
-            crk, cik = [], []
-            terms = [_m(c[k], p["Ei"][k]), -_m(s[k], p["Er"][k])]
-            Bk = []
-            for j in range(n):
-                cr = _s(_m(R[k][j], Ir[j]), -_m(w0, L[k][j], Ii[j]), _m(L[k][j], p["dIr"][j]))
-                ci = _s(_m(R[k][j], Ii[j]), _m(w0, L[k][j], Ir[j]), _m(L[k][j], p["dIi"][j]))
-                crk.append(cr)
-                cik.append(ci)
-                terms.append(_m(cr, sy[k][j]))
-                terms.append(_m(ci, cy[k][j]))
-                Bk.append(_m(L[k][j], _s(_m(Ir[j], cy[k][j]), -_m(Ii[j], sy[k][j]))))
-            a.append(_s(*terms))
-            B.append(Bk)
-            Cr.append(crk)
-            Ci.append(cik)
-        return a, B, Cr, Ci
-
-    def _vq(self, a, B, w):
-        return [_s(a[k], *[_m(B[k][j], w[j]) for j in range(self.n)]) for k in range(self.n)]
-
-    def _loop_matrix(self, B, w, kp):
-        """``I - kp B S`` with ``S = diag(1 - (w / wmax)^2)``: the Jacobian of the algebraic loop in u."""
-        n = self.n
-        S = [1.0 - (w[j] / self.wmax[j]) ** 2 for j in range(n)]
-        return [[_s(1.0 if k == j else 0.0, -_m(kp[k], B[k][j], S[j])) for j in range(n)] for k in range(n)]
-
-    def _w(self, u):
-        return [self.wmax[k] * torch.tanh(u[k] / self.wmax[k]) for k in range(self.n)]
-
     def rhs(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
         """du/dt and d theta/dt on the integration state, by the plant's ``engine``.
 
@@ -333,36 +225,9 @@ class PlantSystem(ODESystem):
         return self._rhs_fn
 
     def rhs_elementwise(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
-        """The right-hand side term by term on per-sample columns (docs/model.md, the reference form)."""
-        n, w0 = self.n, self.w0
-        cols = x.T.contiguous()
-        th, u = cols[:n], cols[n:]
-        p = self._params(stage)
-        Ir, Ii = self._currents(t, p)
-        c, s, cy, sy = self._geometry(th)
-        w = self._w(u)
-        a, B, Cr, Ci = self._aB(c, s, cy, sy, p, Ir, Ii)
-        vq = self._vq(a, B, w)
-        R, L = p["R"], p["L"]
-        rhs_u = []
-        for k in range(n):
-            terms = [-(w[k] * _s(_m(c[k], p["Er"][k]), _m(s[k], p["Ei"][k])))]
-            for j in range(n):
-                if j != k:
-                    gr = _s(Cr[k][j], -_m(L[k][j], Ii[j], w[j]))
-                    gi = _s(Ci[k][j], _m(L[k][j], Ir[j], w[j]))
-                    re_gy = _s(_m(gr, cy[k][j]), -_m(gi, sy[k][j]))
-                    terms.append(_m(w[j] - w[k], re_gy))
-                if self._ramps:
-                    wj = w0 + w[j]
-                    hr = _s(_m(R[k][j], p["dIr"][j]), -_m(L[k][j], wj, p["dIi"][j]))
-                    hi = _s(_m(R[k][j], p["dIi"][j]), _m(L[k][j], wj, p["dIr"][j]))
-                    terms.append(_m(hr, sy[k][j]))
-                    terms.append(_m(hi, cy[k][j]))
-            D = _s(*terms)
-            rhs_u.append(_s(_m(p["kp"][k], D), _m(p["ki"][k], vq[k])))
-        du = _solve(self._loop_matrix(B, w, p["kp"]), rhs_u)
-        return torch.stack(w + du, dim=1)
+        """The right-hand side term by term on per-sample columns (docs/model.md, the reference form:
+        :meth:`solvers.plant.equations.PlantEquations.rhs`)."""
+        return self.equations.rhs(t, x, stage)
 
     # ------------------------------------------------------------------ coordinates
     def check_z(self, z, name: str = "z") -> torch.Tensor:
@@ -416,55 +281,9 @@ class PlantSystem(ODESystem):
         zz = self.check_z(z)
         st = torch.full((zz.shape[0],), self.n_stages - 1 if stage is None else int(stage), dtype=torch.long)
         tt = torch.full((zz.shape[0],), float(t), dtype=DTYPE)
-        cols = self._vq_cols(zz[:, 0::2].T.contiguous(), list(zz[:, 1::2].T.contiguous()), tt, st)
+        cols = self.equations.vq(zz[:, 0::2].T.contiguous(), list(zz[:, 1::2].T.contiguous()), tt, st)
         # a port whose q-voltage does not depend on the state (decoupled, no id) comes back as a float
         return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(tt, c) for c in cols], 1)
-
-    def _vq_cols(self, th, w, t, stage):
-        return self._vq_of(th, w, t, self._params(stage))
-
-    def _vq_of(self, th, w, t, p):
-        """vq on per-sample columns with the stage inputs ``p`` (:meth:`_params`)."""
-        Ir, Ii = self._currents(t, p)
-        c, s, cy, sy = self._geometry(th)
-        a, B, _, _ = self._aB(c, s, cy, sy, p, Ir, Ii)
-        return self._vq(a, B, w)
-
-    def _zeta_cols(self, th, u, t, stage):
-        """zeta_k = u_k - kp_k vq_k on per-sample columns (docs/model.md: the PI integrator)."""
-        p = self._params(stage)
-        vq = self._vq_of(th, self._w(u), t, p)
-        return [u[k] - p["kp"][k] * vq[k] for k in range(self.n)]
-
-    def _u_of_zeta(self, th, zeta, t, stage, u=None):
-        """Newton on the algebraic loop ``u = kp (a + B w(u)) + zeta`` on per-sample columns.
-
-        Starts from ``u`` (default ``zeta``); stops when the largest step is below 1e-12 of the
-        largest |u| (a few iterations: kp B is about 1e-2), at most 30.
-        """
-        n = self.n
-        u = list(zeta) if u is None else list(u)
-        p = self._params(stage)
-        Ir, Ii = self._currents(t, p)
-        c, s, cy, sy = self._geometry(th)
-        a, B, _, _ = self._aB(c, s, cy, sy, p, Ir, Ii)
-        a = [ak if not isinstance(ak, float) else torch.full_like(u[0], ak) for ak in a]
-        for _ in range(30):
-            w = self._w(u)
-            vq = self._vq(a, B, w)
-            g = [u[k] - p["kp"][k] * vq[k] - zeta[k] for k in range(n)]
-            du = _solve(self._loop_matrix(B, w, p["kp"]), g)
-            u = [u[k] - du[k] for k in range(n)]
-            step = max(float(d.abs().max()) for d in du) if du[0].numel() else 0.0
-            if not step > 1e-12 * max(1.0, max(float(v.abs().max()) for v in u)):
-                break
-        return u
-
-    def _stage_rows(self, b: int, t, stage) -> tuple[torch.Tensor, torch.Tensor]:
-        tt = torch.as_tensor(t, dtype=DTYPE).reshape(-1).expand(b).contiguous()
-        k = self.n_stages - 1 if stage is None else stage
-        st = torch.as_tensor(k, dtype=torch.long).reshape(-1).expand(b).contiguous()
-        return tt, st
 
     def zeta(self, z, t=0.0, stage=None) -> torch.Tensor:
         """The PI integrator states ``zeta_k = u_k - kp_k vq_k`` at points ``z`` [rad/s], ``(batch, n)``.
@@ -479,11 +298,11 @@ class PlantSystem(ODESystem):
             Stage index (default: the last).
         """
         zz = self.check_z(z)
-        tt, st = self._stage_rows(zz.shape[0], t, stage)
+        tt, st = stage_rows(zz.shape[0], t, stage, self.n_stages)
         x = self.to_state(zz)
         n = self.n
         cols = x.T.contiguous()
-        return torch.stack(self._zeta_cols(cols[:n], list(cols[n:]), tt, st), dim=1)
+        return torch.stack(self.equations.zeta(cols[:n], list(cols[n:]), tt, st), dim=1)
 
     def z_from_zeta(self, theta, zeta, t=0.0, stage=None) -> torch.Tensor:
         """The point whose angles are ``theta`` [rad] and PI integrators ``zeta`` [rad/s].
@@ -508,30 +327,27 @@ class PlantSystem(ODESystem):
         ze = torch.as_tensor(zeta, dtype=DTYPE).reshape(-1, self.n)
         if th.shape != ze.shape:
             raise ValueError(f"theta has shape {tuple(th.shape)}, zeta {tuple(ze.shape)}")
-        tt, st = self._stage_rows(th.shape[0], t, stage)
+        tt, st = stage_rows(th.shape[0], t, stage, self.n_stages)
         thc = th.T.contiguous()
-        u = self._u_of_zeta(thc, list(ze.T.contiguous()), tt, st)
+        u = self.equations.u_of_zeta(thc, list(ze.T.contiguous()), tt, st)
         return self.to_z(torch.stack(list(thc) + u, dim=1))
 
     def jump(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
         """Map the state across a switch: theta and zeta = u - kp vq are continuous."""
-        n = self.n
-        cols = x.T.contiguous()
-        th, u = cols[:n], list(cols[n:])
-        zeta = self._zeta_cols(th, u, t, old)
-        return torch.stack(list(th) + self._u_of_zeta(th, zeta, t, new, u), dim=1)
+        return self.equations.jump(x, t, old, new)
 
     # ------------------------------------------------------------------ equilibrium
     def _a_of_theta(self, theta: torch.Tensor) -> torch.Tensor:
         th = theta.reshape(self.n, 1)
-        p = self._tables[-1]
-        c, s, cy, sy = self._geometry(th)
-        a, _, _, _ = self._aB(c, s, cy, sy, p, p["Ir"], p["Ii"])
+        eq = self.equations
+        p = eq.columns[-1]
+        c, s, cy, sy = eq.geometry(th)
+        a, _, _, _ = eq.aB(c, s, cy, sy, p, p["Ir"], p["Ii"])
         return torch.stack([ak.reshape(()) if not isinstance(ak, float) else torch.tensor(ak, dtype=DTYPE) for ak in a])
 
     def _solve_equilibrium(self, tol: float = 1e-10, max_iter: int = 50) -> np.ndarray:
         """Newton on a(theta) = 0 from the paper's eq. 13 guess [rad]."""
-        p = self._tables[-1]
+        p = self.equations.columns[-1]
         guess = []
         for k in range(self.n):
             E = complex(p["Er"][k], p["Ei"][k])

@@ -72,8 +72,11 @@ def test_labels_are_the_members_labels(members):
 
 
 def test_switch_maps_per_member(members):
-    """zeta, its inverse and vq with each row's own inputs, as each member computes them."""
+    """zeta, its inverse and vq with each row's own inputs, as each member computes them; the family holds its
+    members' inputs (every member's stages, member by member) and is none of them."""
     fam = PlantFamily(members)
+    assert not isinstance(fam, PlantSystem)
+    assert fam.equations.columns == tuple(c for m in members for c in m.equations.columns)
     z, v = _starts(members, seed=2)
     pts = fam.points(torch.as_tensor(z), torch.as_tensor(v))
     zeta = fam.zeta(pts, t=0.0, stage=0)
@@ -94,6 +97,8 @@ def test_bad_members_and_points(members):
         PlantFamily([])
     with pytest.raises(TypeError, match="member 1: a family's members are PlantSystems"):
         PlantFamily([members[0], "plant"])
+    with pytest.raises(TypeError, match="member 0: a family's members are PlantSystems, got PlantFamily"):
+        PlantFamily([PlantFamily(members)])
     with pytest.raises(TypeError, match="low_rank must be True or False, got 'no'"):
         PlantFamily(members, low_rank="no")
     pre = PlantSystem(seed_case())
