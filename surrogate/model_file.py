@@ -85,7 +85,7 @@ def save_model(est, path: str | os.PathLike) -> Path:
         "format_version": FILE_FORMAT_VERSION,
         "metadata": meta_json,
         "history": history_json,
-        "checksum": checksum(_all_tensors(tensors, screen_tensors), meta_json, history_json),
+        "checksum": checksum(tensors, meta_json, history_json, screen_tensors),
         "tensors": tensors,
         "screen_tensors": screen_tensors,
     }
@@ -160,7 +160,7 @@ def read_model_file(path: str | os.PathLike) -> ModelFile:
                 raise TypeError(f"{name} must be a dict of tensors")
         meta = json.loads(meta_json)
         history = json.loads(history_json)
-        ok = blob.get("checksum") == (checksum(_all_tensors(tensors, screen_tensors), meta_json, history_json)
+        ok = blob.get("checksum") == (checksum(tensors, meta_json, history_json, screen_tensors)
                                       if version >= 2 else checksum(tensors, meta_json))
     except Exception as exc:
         raise ValueError(f"{bad} ({type(exc).__name__}: {exc})") from None
@@ -345,10 +345,16 @@ def _screen(path, meta, tensors: dict, est) -> Cascade | None:
     return cascade
 
 
-def checksum(tensors: dict[str, torch.Tensor], meta_json: str, history_json: str | None = None) -> str:
+def checksum(tensors: dict[str, torch.Tensor], meta_json: str, history_json: str | None = None,
+             screen_tensors: dict[str, torch.Tensor] | None = None) -> str:
     """The SHA-256 a model file records of its contents (its metadata JSON, its history JSON where it has
     one, and every tensor by name), which :func:`load_model` checks: a file changed by hand and given
-    this checksum again is read as the changed model."""
+    this checksum again is read as the changed model.
+
+    ``screen_tensors`` are a file's screens' tensors (``blob["screen_tensors"]``), summed with the
+    ensemble's under their names in the cascade."""
+    if screen_tensors:
+        tensors = _all_tensors(tensors, screen_tensors)
     h = hashlib.sha256(meta_json.encode())
     if history_json is not None:
         h.update(b"\0history\0" + history_json.encode())
