@@ -262,3 +262,63 @@ def test_benchmarks_use_public_names_only(script):
 def test_a_private_use_would_be_found():
     src = "from sampling.evaluation import _nearest\nthr = model._threshold()\nself._x = 1\nprint(f.__name__)\n"
     assert _private_uses(src) == ["_nearest", "._threshold"]
+
+
+#: Names with a leading underscore that their library documents as public (``os._exit``: leave at once, as a
+#: killed worker does).
+PUBLIC_UNDERSCORED = {"_exit"}
+
+
+def _own_module(test: Path) -> str | None:
+    """The project module a test file mirrors: ``tests/a/b/test_c.py`` (or ``test_c_more.py``) tests ``a.b.c``;
+    None for a test of no single module."""
+    rel = test.relative_to(ROOT / "tests")
+    package, stem = ".".join(rel.parts[:-1]), rel.stem.removeprefix("test_")
+    leaves = [name.rpartition(".")[2] for name in MODULES if name.rpartition(".")[0] == package]
+    fits = [leaf for leaf in leaves if stem == leaf or stem.startswith(leaf + "_")]
+    return f"{package}.{max(fits, key=len)}" if fits else None
+
+
+def _private_names(source: str) -> set[str]:
+    """Every name with a leading underscore that ``source`` defines, assigns, imports or reads."""
+    out = set()
+    for n in ast.walk(ast.parse(source)):
+        for v in (getattr(n, "name", None), getattr(n, "id", None), getattr(n, "attr", None), getattr(n, "arg", None)):
+            if isinstance(v, str) and v.startswith("_") and not v.startswith("__"):
+                out.add(v)
+    return out
+
+
+def _foreign_private_uses(source: str, own: str | None) -> list[str]:
+    """Private names of project modules other than ``own`` that the test ``source`` uses: ``from module import
+    _name``, and ``obj._name`` on anything but ``self`` and ``cls`` where ``own`` has no such name."""
+    mine = _private_names(MODULES[own].read_text()) if own else set()
+    out = []
+    for n in ast.walk(ast.parse(source)):
+        if isinstance(n, ast.Attribute) and n.attr.startswith("_") and not n.attr.startswith("__"):
+            if not (isinstance(n.value, ast.Name) and n.value.id in ("self", "cls")) and (
+                    n.attr not in mine | PUBLIC_UNDERSCORED):
+                out.append(f"{ast.unparse(n)} (line {n.lineno})")
+        elif isinstance(n, ast.ImportFrom) and n.module in MODULES and n.module != own:
+            out += [f"from {n.module} import {a.name} (line {n.lineno})" for a in n.names if a.name.startswith("_")]
+    return out
+
+
+@pytest.mark.parametrize("test", sorted((ROOT / "tests").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT)))
+def test_tests_use_private_names_of_their_own_module_only(test):
+    """A test may reach into the module it mirrors (its unit's internals); of every other module of the project it
+    uses what a user can call."""
+    found = _foreign_private_uses(test.read_text(), _own_module(test))
+    assert not found, f"{test.relative_to(ROOT)} uses private names of other modules: {found}"
+
+
+def test_a_foreign_private_use_would_be_found():
+    assert _own_module(ROOT / "tests/solvers/plant/test_compiled.py") == "solvers.plant.compiled"
+    assert _own_module(ROOT / "tests/surrogate/test_estimator_lookahead.py") == "surrogate.estimator"
+    assert _own_module(ROOT / "tests/sampling/test_cli_cct.py") == "sampling.cli"
+    assert _own_module(ROOT / "tests/test_bad_inputs.py") is None
+    src = ("from solvers.plant.compiled import _step_rows\nfrom sampling.evaluation import _nearest\n"
+           "compiled._failed\nlearner._reverse(d)\nos._exit(1)\nself._x = 1\n")
+    assert _foreign_private_uses(src, "solvers.plant.compiled") == [
+        "from sampling.evaluation import _nearest (line 2)", "learner._reverse (line 4)"]
+    assert len(_foreign_private_uses(src, None)) == 4

@@ -265,3 +265,15 @@ def test_a_look_ahead_surrogate_learns_the_region_even_where_flows_blow_up(syste
     again, _ = ActiveLearner(system, template, seed=0, workdir=tmp_path / "look", **KW).run(
         label_budget=BUDGET, batch_size=BATCH)  # resumed from its checkpoint, the look ahead with it
     np.testing.assert_array_equal(again.stable_proba(fresh_points(200)), model.stable_proba(fresh_points(200)))
+
+
+def test_learner_reads_seed_uncertainty_at_each_runs_last_in_domain_sample(system, template):
+    learner = ActiveLearner(system, template, kind="roa", horizon=3.0, seed=0)
+    dirs = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+    pts, end, rep = learner._reverse(dirs, n_samples=8)
+    assert rep.shape == (3, 2) and np.isfinite(rep).all()
+    # the representative is the run's in-domain sample farthest from the origin (largest s)
+    for i in range(3):
+        perp = np.abs(pts @ np.array([[0, -1], [1, 0]]) @ dirs[i])
+        on_run = pts[(perp < 1e-9) & (pts @ dirs[i] > 0)]
+        assert np.allclose(np.linalg.norm(rep[i]), np.linalg.norm(on_run, axis=1).max())

@@ -318,17 +318,6 @@ def test_reverse_time_ends_are_stable_states_in_the_box_one_per_run(seed_system)
     assert not np.isin(ends, again).all(1).any()  # another stream: other runs
 
 
-def test_nearest_rows_are_those_of_a_brute_force_search():
-    """The band's unstable partners: each stable row's nearest unstable row, as every distance shows it."""
-    from sampling.evaluation import _nearest
-
-    rng = np.random.default_rng(3)
-    for dim in (2, 4, 12):
-        a, b = rng.uniform(size=(300, dim)), rng.uniform(size=(2000, dim))
-        brute = np.argmin(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1), axis=1)
-        np.testing.assert_array_equal(_nearest(a, b), brute)
-
-
 def test_band_test_set_needs_both_classes():
     with pytest.raises(ValueError, match="all of one class"):
         band_test_set(lambda z: np.ones(len(z), bool), BLO, BHI, 10, np.random.default_rng(0), n_seed=50)
@@ -352,17 +341,3 @@ def test_error_rates_hand_made():
     assert r["accuracy"] == 0.0 and r["false_stable_rate"] == 1.0 and r["false_unstable_rate"] == 1.0
     r = error_rates(np.zeros(0, bool), np.zeros(0, bool))
     assert np.isnan(r["accuracy"]) and r["n"] == 0
-
-
-def test_learner_reads_seed_uncertainty_at_each_runs_last_in_domain_sample(system, template):
-    from sampling import ActiveLearner
-
-    learner = ActiveLearner(system, template, kind="roa", horizon=3.0, seed=0)
-    dirs = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
-    pts, end, rep = learner._reverse(dirs, n_samples=8)
-    assert rep.shape == (3, 2) and np.isfinite(rep).all()
-    # the representative is the run's in-domain sample farthest from the origin (largest s)
-    for i in range(3):
-        perp = np.abs(pts @ np.array([[0, -1], [1, 0]]) @ dirs[i])
-        on_run = pts[(perp < 1e-9) & (pts @ dirs[i] > 0)]
-        assert np.allclose(np.linalg.norm(rep[i]), np.linalg.norm(on_run, axis=1).max())

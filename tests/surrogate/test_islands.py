@@ -347,7 +347,7 @@ def test_the_figure_leads_with_the_solvers_picture(cup):
     model = ExactModel(1.0, cup, fake_stable=(np.array([1.2, 1.2, 0.0]), 0.2))
     r = find_islands(model, [0, 0, 1], 0.0, resolution=61, label_fn=check(cup))
     fig = plot_slice(r)
-    title = fig._suptitle.get_text()
+    title = fig.get_suptitle()
     assert "solver confirms 1 stable component(s), 0 island(s) and 0 hole(s) apart; surrogate fragments: 1 rejected" in title
     legend = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
     assert any(t.startswith("main") for t in legend) and any(t.startswith("rejected (surrogate error)") for t in legend)

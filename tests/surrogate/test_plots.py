@@ -57,7 +57,7 @@ def test_slice_projections(ring_report, tmp_path):
     fig = plot_slice(ring_report, max_points=2000)
     labels = _axis_labels(fig)
     assert {"x1 [rad]", "x2 [rad]", "x3 [rad/s]"} <= set(labels)
-    assert "1 hole(s)" in fig._suptitle.get_text()
+    assert "1 hole(s)" in fig.get_suptitle()
     _save(fig, tmp_path, "slice.png")
 
 
@@ -76,7 +76,7 @@ def test_slice_projections_of_a_four_dimensional_model(tmp_path):
     assert len(flat) == 6 and len(solid) == 1          # six projections and the 3-D cross-section (Fig. 7)
     assert solid[0].get_zlabel().startswith("s3")
     assert "w2 [rad/s]" in _axis_labels(fig)
-    assert "not checked with the solver" in fig._suptitle.get_text()
+    assert "not checked with the solver" in fig.get_suptitle()
     assert fig.legends and not any(a.get_legend() for a in flat)   # the legend outside the panels
     _save(fig, tmp_path, "slice4.png")
 

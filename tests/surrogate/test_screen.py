@@ -191,8 +191,7 @@ def test_files_of_format_version_3_read_their_screen_as_a_cascade_of_one(teacher
     blob["metadata"] = json.dumps(meta, sort_keys=True)
     blob["format_version"] = 3
     blob["screen_tensors"] = {k.split(".", 1)[1]: v for k, v in blob["screen_tensors"].items()}
-    blob["checksum"] = mf.checksum(mf._all_tensors(blob["tensors"], blob["screen_tensors"]), blob["metadata"],
-                                   blob["history"])
+    blob["checksum"] = mf.checksum(blob["tensors"], blob["metadata"], blob["history"], blob["screen_tensors"])
     torch.save(blob, path)
     back = StabilitySurrogate.load(path, system=plant)
     assert back.screen_.steps == (0,)
