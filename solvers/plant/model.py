@@ -266,21 +266,20 @@ class PlantSystem(ODESystem):
         dw = torch.addcmul(torch.ones((), dtype=DTYPE), tw, tw, value=-1.0) * dx[:, n:]
         return torch.stack([dx[:, :n], dw], dim=2).reshape(x.shape[0], 2 * n)
 
-    def vq(self, z, t=0.0, stage: int | None = None) -> torch.Tensor:
+    def vq(self, z, t=0.0, stage=None) -> torch.Tensor:
         """q-axis voltage seen by each PLL [V peak], shape ``(batch, n)``.
 
         Parameters
         ----------
         z : array_like, shape (batch, 2n)
             Points in analysis coordinates.
-        t : float
+        t : float or array_like, shape (batch,)
             Time [s] (matters only while currents ramp).
-        stage : int, optional
+        stage : int or array_like of int, shape (batch,), optional
             Stage index (default: the last).
         """
         zz = self.check_z(z)
-        st = torch.full((zz.shape[0],), self.n_stages - 1 if stage is None else int(stage), dtype=torch.long)
-        tt = torch.full((zz.shape[0],), float(t), dtype=DTYPE)
+        tt, st = stage_rows(zz.shape[0], t, stage, self.n_stages)
         cols = self.equations.vq(zz[:, 0::2].T.contiguous(), list(zz[:, 1::2].T.contiguous()), tt, st)
         # a port whose q-voltage does not depend on the state (decoupled, no id) comes back as a float
         return torch.stack([c if isinstance(c, torch.Tensor) else torch.full_like(tt, c) for c in cols], 1)

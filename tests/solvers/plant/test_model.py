@@ -83,6 +83,11 @@ def test_vq_matches_reference(seed_system, seed_case, post_fault):
     got = post_fault.vq(z, t=0.2, stage=0).numpy()
     want = np.array([refpf.vq(p[0::2], p[1::2], 0.2, 0) for p in z])
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-9 * np.abs(want).max())
+    # per-row times and stages: each row as its own call gives it
+    ts, ks = np.linspace(0.0, 0.9, len(z)), np.arange(len(z)) % 2
+    rows = post_fault.vq(z, t=ts, stage=ks).numpy()
+    one = np.concatenate([post_fault.vq(z[i:i + 1], t=ts[i], stage=int(ks[i])).numpy() for i in range(len(z))])
+    np.testing.assert_allclose(rows, one, rtol=1e-13, atol=1e-12)
 
 
 def test_coordinates_round_trip(seed_system):
