@@ -187,15 +187,11 @@ class _Stages:
         x, tau, stage = batch.x, batch.tau, batch.stage
         new_stage = stage + switched.long() * int(self.d)
         p = None if batch.params is None else batch.params[switched]
-        x[switched] = _jump(self.system, x[switched], tau[switched] * self.d, stage[switched], new_stage[switched], p)
+        x[switched] = self.system.jump_with_parameters(x[switched], tau[switched] * self.d, stage[switched],
+                                                       new_stage[switched], p)
         batch.stage = new_stage
         batch.k1[switched] = F(tau[switched], x[switched], new_stage[switched], p)
         n_rhs[batch.idx[switched]] += 1
-
-
-def _jump(system: ODESystem, x, t, old, new, params):
-    """``system.jump`` of the rows ``x``, with their parameter columns where the system has them."""
-    return system.jump(x, t, old, new) if params is None else system.jump(x, t, old, new, params)
 
 
 class _DenseOutput:
@@ -315,8 +311,7 @@ def integrate(
 
     z0 = system.check_z(z0, "z0")
     B, dim = z0.shape
-    P = int(system.n_parameters)  # a point's trailing parameter columns: passed to rhs and jump, not integrated
-    params = z0[:, dim - P:] if P else None
+    coords, params = system.split_parameters(z0)  # parameter columns: passed to rhs and jump, not integrated
     t0 = _times(t0, B, "t0")
     t1 = _times(t1, B, "t1")
     if bool((t1 >= t0).all()):
@@ -329,7 +324,7 @@ def integrate(
     dense = None if t_eval is None else _DenseOutput(t_eval, d, t0, t1, dim, t_eval_rows)
 
     def F(tau, x, st, p):
-        dx = system.rhs(tau * d, x, st) if p is None else system.rhs(tau * d, x, st, p)
+        dx = system.rhs_with_parameters(tau * d, x, st, p)
         return dx if d > 0 else -dx
 
     esc_lo = torch.as_tensor(system.escape_lower, dtype=DTYPE)
@@ -349,16 +344,16 @@ def integrate(
 
     out = _Outputs(B, dim)
 
-    w = _initial_batch(system, z0, params, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt, out.n_rhs)
+    w = _initial_batch(system, z0, coords, params, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt, out.n_rhs)
     if dense is not None:
         dense.start(w, z0)
     h_cap = float("inf") if h_max is None else float(h_max)
-    kernel = system.rk_kernel(tab) if tab.adaptive and not P else None
+    kernel = system.rk_kernel(tab) if tab.adaptive and params is None else None
     eager = _EagerStep(tab, ctrl, kernel, F, d, stages, dense, system, check, h_cap, int(max_steps), out.n_rhs)
     # the compiled engine's whole loop body (step, control, checks, status) on rows, where every
     # piece has a form there; the working set's states are then kept as rows (dim, batch)
     loop = None
-    if tab.adaptive and dense is None and stages.K == 1 and not P and all(e.rows is not None for e in events):
+    if tab.adaptive and dense is None and stages.K == 1 and params is None and all(e.rows is not None for e in events):
         loop = system.rk_loop(tab)
     if loop is not None:
         w.to_rows(True)
@@ -418,14 +413,15 @@ def _method(method: str, rtol, atol, dt, max_steps) -> tuple[Tableau, StepContro
     return tab, ctrl
 
 
-def _initial_batch(system, z0, params, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt, n_rhs) -> _WorkingBatch:
+def _initial_batch(system, z0, coords, params, t0, t1, d, stages, F, check, tab, ctrl, h_max, dt,
+                   n_rhs) -> _WorkingBatch:
     """The working set at the start: states, first slopes, statuses (a sample may stop at once) and
-    first step sizes; ``n_rhs`` counts the right-hand sides this takes.  ``params``: the points'
-    parameter columns (``ODESystem.n_parameters``), or None."""
+    first step sizes; ``n_rhs`` counts the right-hand sides this takes.  ``coords`` and ``params``: the
+    points ``z0`` split by :meth:`~solvers.ode.system.ODESystem.split_parameters`."""
     B = z0.shape[0]
     tau = d * t0
     stage = stages.initial.clone()
-    x = system.to_state(z0 if params is None else z0[:, : z0.shape[1] - params.shape[1]], t0, stage)
+    x = system.to_state(coords, t0, stage)
     k1 = F(tau, x, stage, params)
     n_rhs += 1
     w = _WorkingBatch(idx=torch.arange(B), tau=tau, tau_end=d * t1, x=x, k1=k1, stage=stage, params=params,

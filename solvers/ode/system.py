@@ -257,10 +257,8 @@ class ODESystem:
     def _rhs_of_points(self, t: torch.Tensor, z: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
         """The right-hand side at points ``z`` of a system whose state is its coordinates, its parameter columns
         (:attr:`n_parameters`) passed as the integrator passes them; their rates (0) left out."""
-        P = int(self.n_parameters)
-        if not P:
-            return self.rhs(t, z, stage)
-        return self.rhs(t, z[:, : z.shape[1] - P], stage, z[:, z.shape[1] - P:])
+        zc, params = self.split_parameters(z)
+        return self.rhs_with_parameters(t, zc, stage, params)
 
     def _check_fixed_point(self, rtol: float = 1e-8) -> None:
         """``f(0, equilibrium)`` must vanish: relative to ``f``'s size on the box, at most ``rtol``.
@@ -369,6 +367,26 @@ class ODESystem:
     #: columns, and events and every output point carry them again.
     n_parameters: int = 0
     _f_checked: bool = False  # set by the first call of rhs
+
+    def split_parameters(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Points ``z`` ``(batch, dim)`` as their coordinates and their parameter columns (:attr:`n_parameters`,
+        the trailing ones; None where the system has none)."""
+        P = int(self.n_parameters)
+        if not P:
+            return z, None
+        return z[:, : z.shape[1] - P], z[:, z.shape[1] - P:]
+
+    def rhs_with_parameters(self, t: torch.Tensor, x: torch.Tensor, stage: torch.Tensor,
+                            params: torch.Tensor | None) -> torch.Tensor:
+        """:meth:`rhs` of the states ``x``, given their rows' parameter columns ``params`` where the system has
+        them (None: it has none)."""
+        return self.rhs(t, x, stage) if params is None else self.rhs(t, x, stage, params)
+
+    def jump_with_parameters(self, x: torch.Tensor, t: torch.Tensor, old: torch.Tensor, new: torch.Tensor,
+                             params: torch.Tensor | None) -> torch.Tensor:
+        """:meth:`jump` of the states ``x``, given their rows' parameter columns ``params`` where the system has
+        them (None: it has none)."""
+        return self.jump(x, t, old, new) if params is None else self.jump(x, t, old, new, params)
     switch_times: tuple[float, ...] = ()
 
     @property
@@ -472,17 +490,11 @@ class ODESystem:
         """
         tt = torch.full((z.shape[0],), float(t), dtype=DTYPE)
         st = torch.full((z.shape[0],), self.n_stages - 1, dtype=torch.long)
-        P = int(self.n_parameters)
-        if P:
-            zc, p = z[:, : z.shape[1] - P], z[:, z.shape[1] - P:]
-            x = self.to_state(zc, tt, st)
-            dz = self.to_z_tangent(x, self.rhs(tt, x, st, p), tt, st)
-            return torch.cat([dz, torch.zeros_like(p)], 1)
-        x = self.to_state(z, tt, st)
-        dx = self.rhs(tt, x, st)
-        if type(self).to_z is ODESystem.to_z:  # analysis coordinates are the state
-            return dx
-        return self.to_z_tangent(x, dx, tt, st)
+        zc, params = self.split_parameters(z)
+        x = self.to_state(zc, tt, st)
+        dx = self.rhs_with_parameters(tt, x, st, params)
+        dz = dx if type(self).to_z is ODESystem.to_z else self.to_z_tangent(x, dx, tt, st)  # the state is z, or not
+        return dz if params is None else torch.cat([dz, torch.zeros_like(params)], 1)
 
     def to_z_tangent(self, x: torch.Tensor, dx: torch.Tensor, t: torch.Tensor, stage: torch.Tensor) -> torch.Tensor:
         """The derivative of :meth:`to_z` at ``x`` along ``dx`` (the chain rule of :meth:`vector_field`).
