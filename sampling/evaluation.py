@@ -19,7 +19,7 @@ from .pools import bisect_boundary, uniform_points
 
 __all__ = ["TestSet", "uniform_test_set", "band_test_set", "reverse_time_ends", "farthest_per_run", "error_rates",
            "evaluate",
-           "BAND_WIDTH", "BAND_CROSSINGS"]
+           "BAND_WIDTH", "BAND_CROSSINGS", "CANDIDATE_RTOL"]
 
 #: Half-width of the boundary band as a fraction of each domain width [-].
 BAND_WIDTH = 0.02
@@ -27,6 +27,17 @@ BAND_WIDTH = 0.02
 #: state of its own (uniform draws and :func:`reverse_time_ends`); at most a twentieth of a run's
 #: label budget (:func:`sampling.defaults.budget_settings`).
 BAND_CROSSINGS = 1000
+#: Relative tolerance of the reverse-time runs whose ends only seed the bands a model's screens are
+#: distilled and calibrated on (:func:`sampling.screening.screen_points`): the model labels those
+#: points, so a state needs no more than a candidate's resolution.  Against 1e-8, 1,000 runs end
+#: less than 0.1 % of the box away, 2.0 times faster on the seed plant and at d = 12, 1.5 times on
+#: the seed's post-fault plant (``benchmarks/bench_reverse_ends.py``); ``roa train --case seed
+#: --system post-fault`` trains the same model and spends 31.5 s rather than 46.3 s on its screen.
+#: The runs of the validation and test bands and of the acquisition pool keep 1e-8: their ends are
+#: labelled by the solver and steer what the learner learns, and at 1e-6 the pool sent five runs of
+#: ``roa train`` along other paths (four of them stopped a round earlier) that could not be told
+#: from their run-to-run spread.
+CANDIDATE_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -113,7 +124,8 @@ def band_test_set(label_fn, lower, upper, n: int, rng: np.random.Generator, *, w
     return TestSet(z, y, "band", used, width, pairs)
 
 
-def reverse_time_ends(system, ellipsoid, horizon: float, n: int, rng: np.random.Generator) -> np.ndarray:
+def reverse_time_ends(system, ellipsoid, horizon: float, n: int, rng: np.random.Generator, *,
+                      rtol: float = 1e-8, atol: float = 1e-8) -> np.ndarray:
     """Stable states from ``n`` fresh reverse-time runs of ``system``: of each run, its state in the domain box
     farthest back in reverse time.
 
@@ -122,14 +134,15 @@ def reverse_time_ends(system, ellipsoid, horizon: float, n: int, rng: np.random.
     (:func:`solvers.reverse_time_tlroa`); every state it passes enters A_ini within the horizon, so
     the states come from the whole stable set, and the last one inside the box lies near its
     boundary (on it, where the run stays in the box).  At most ``n`` rows, one per run that has a
-    state in the box.
+    state in the box.  ``rtol`` and ``atol`` are the runs' tolerances (:data:`CANDIDATE_RTOL` for the
+    screens' bands).
     """
     import torch
 
     from solvers import reverse_time_tlroa
 
     res = reverse_time_tlroa(system, horizon, n_initial=int(n), ellipsoid=ellipsoid, n_samples=10,
-                             seed=int(rng.integers(2**31 - 1)), rtol=1e-8, atol=1e-8)
+                             seed=int(rng.integers(2**31 - 1)), rtol=rtol, atol=atol)
     pts = np.concatenate([res.interior, res.boundary])
     run = np.concatenate([res.interior_index, res.boundary_index])
     s = np.concatenate([res.interior_time, np.full(len(res.boundary), float(horizon))])

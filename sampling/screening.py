@@ -25,7 +25,7 @@ from surrogate.cascade import Cascade
 from surrogate.screen import SCREEN_EPOCHS
 
 from .defaults import SCREEN_AT, SCREEN_FIT, SCREEN_POINTS
-from .evaluation import BAND_WIDTH, band_test_set, reverse_time_ends
+from .evaluation import BAND_WIDTH, CANDIDATE_RTOL, band_test_set, reverse_time_ends
 from .pools import uniform_points
 
 __all__ = ["add_screen", "screen_points", "screen_steps", "SCREEN_POINTS", "SCREEN_ENDS"]
@@ -63,7 +63,8 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
     ellipsoid : solvers.Ellipsoid, optional
         The initial region of the model's labels; with ``horizon`` [s] (the TLRoA horizon) also
         ``"band_reverse"``: a band whose stable ends are those of ``min(n // 4, SCREEN_ENDS)`` fresh
-        reverse-time runs of the model's system (:func:`sampling.evaluation.reverse_time_ends`).
+        reverse-time runs of the model's system (:func:`sampling.evaluation.reverse_time_ends`, at
+        :data:`~sampling.evaluation.CANDIDATE_RTOL`).
     edge : bool
         Also ``"edge"``: a band within :data:`EDGE_WIDTH` of the model's boundary, around the same
         reverse-time ends (else around crossings from uniform seeds), for screens along the look
@@ -80,7 +81,8 @@ def screen_points(model: StabilitySurrogate, z_train: np.ndarray, rng: np.random
     kinds = [("band", {"n_seed": max(2 * n, 4000)}), ("band_train", {"seeds": seeds})]
     edge_kw = {"n_seed": max(2 * n, 4000), "width": EDGE_WIDTH}
     if ellipsoid is not None and horizon is not None:
-        ends = reverse_time_ends(model.system, ellipsoid, float(horizon), max(1, min(n // 4, SCREEN_ENDS)), rng)
+        ends = reverse_time_ends(model.system, ellipsoid, float(horizon), max(1, min(n // 4, SCREEN_ENDS)), rng,
+                                 rtol=CANDIDATE_RTOL)
         if len(ends):
             kinds.append(("band_reverse", {"n_seed": max(2 * n, 4000), "stable": ends, "crossings": len(ends)}))
             edge_kw.update(stable=ends, crossings=len(ends))

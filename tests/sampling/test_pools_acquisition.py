@@ -341,3 +341,21 @@ def test_error_rates_hand_made():
     assert r["accuracy"] == 0.0 and r["false_stable_rate"] == 1.0 and r["false_unstable_rate"] == 1.0
     r = error_rates(np.zeros(0, bool), np.zeros(0, bool))
     assert np.isnan(r["accuracy"]) and r["n"] == 0
+
+
+@pytest.mark.parametrize("which", ["seed_system", "post_fault"])
+def test_the_candidates_tolerance_moves_the_reverse_time_ends_by_far_less_than_the_box(which, request):
+    """Reverse runs at :data:`CANDIDATE_RTOL` (the screens' bands) end on as many runs as at 1e-8, their states
+    within a small share of the box (steady plant, and the staged post-fault plant, whose runs start at
+    each grid time); the default stays 1e-8."""
+    from solvers import lyapunov_ellipsoid
+
+    system = request.getfixturevalue(which)
+    ell = lyapunov_ellipsoid(system)
+    tight = evaluation.reverse_time_ends(system, ell, 2.25, 60, np.random.default_rng(4))
+    again = evaluation.reverse_time_ends(system, ell, 2.25, 60, np.random.default_rng(4), rtol=1e-8, atol=1e-8)
+    loose = evaluation.reverse_time_ends(system, ell, 2.25, 60, np.random.default_rng(4), rtol=evaluation.CANDIDATE_RTOL)
+    np.testing.assert_array_equal(tight, again)
+    assert evaluation.CANDIDATE_RTOL > 1e-8 and loose.shape == tight.shape and len(tight) >= 40
+    moved = np.abs(loose - tight) / (system.upper - system.lower)
+    assert 0 < moved.max() < 5e-3

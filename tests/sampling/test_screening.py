@@ -53,3 +53,27 @@ def test_add_screen_trains_each_screen_for_the_epochs_asked():
     cascade = add_screen(model, z, 0, n_fit=300, n_cal=300, at=(0.0, 0.5), epochs=3)
     assert cascade.steps == (0, 10)
     assert [s.record["epochs"] for s in cascade.screens] == [3, 3]
+
+
+def test_the_screens_bands_take_reverse_time_ends_at_the_candidates_tolerance(monkeypatch):
+    """The band a screen is distilled on around reverse-time ends (labelled by the model) runs them at
+    ``CANDIDATE_RTOL``, as many as its size allows."""
+    import sampling.screening as mod
+    from sampling.evaluation import CANDIDATE_RTOL
+    from solvers import lyapunov_ellipsoid
+
+    plant = solvers.seed_system()
+    rng = np.random.default_rng(0)
+    z = rng.uniform(plant.lower, plant.upper, (300, 4))
+    y = np.linalg.norm((z - plant.z0) / (plant.upper - plant.lower), axis=1) < 0.2
+    model = StabilitySurrogate(plant, hidden=(8,), n_members=1, epochs=2, out_of_domain="ignore").fit(z, y)
+    seen = []
+    real = mod.reverse_time_ends
+
+    def spy(*args, **kwargs):
+        seen.append((args[3], kwargs.get("rtol")))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(mod, "reverse_time_ends", spy)
+    got = mod.screen_points(model, z, np.random.default_rng(1), 200, ellipsoid=lyapunov_ellipsoid(plant), horizon=2.25)
+    assert seen == [(50, CANDIDATE_RTOL)] and len(got["band_reverse"]) == 200
