@@ -38,8 +38,9 @@ def summary_lines(metrics: dict, history, files=()) -> list[str]:
         lines += _threshold_lines(tm, thr)
     if "verified" in tm["band"]:
         uv, bv = tm["uniform"]["verified"], tm["band"]["verified"]
-        lines.append(f"verified queries (solver where {cal_threshold - margin[0]:.3g} < p < "
-                     f"{cal_threshold + margin[1]:.3g}): band accuracy {100 * bv['accuracy']:.2f} % with "
+        lo, hi = cal_threshold - margin[0], cal_threshold + margin[1]
+        where = "at every point: the margin covers (0, 1)" if lo <= 0.0 and hi >= 1.0 else f"where {lo:.3g} < p < {hi:.3g}"
+        lines.append(f"verified queries (solver {where}): band accuracy {100 * bv['accuracy']:.2f} % with "
                      f"{100 * bv['fraction_verified']:.1f} % sent to the solver, uniform {100 * uv['accuracy']:.2f} % "
                      f"with {100 * uv['fraction_verified']:.2f} %")
     if "screened" in tm["uniform"]:

@@ -23,6 +23,7 @@ same margin on both sides.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -100,6 +101,13 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
         ``(below, above)`` [-]; with no slack, ``(0.0, 0.0)`` when the ensemble already meets the
         target (a held-out set without errors does not show that fresh points have none: the
         slack then still verifies the points next to the threshold).
+
+    Warns
+    -----
+    UserWarning
+        When the margin covers the whole of ``(0, 1)``: held-out errors as sure as P = 0 and 1 (or
+        a threshold at an end) leave it no edge inside, and verified answers are the solver's at
+        every point.
     """
     p = np.asarray(p, dtype=np.float64).reshape(-1)
     if p.size == 0 or not np.all(np.isfinite(p)):
@@ -126,7 +134,17 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
         key = (int(unsure(p, thr, m).sum()), m[0] + m[1])
         if best is None or key < best[0]:
             best = (key, m)
-    return _widen(thr, *best[1], float(slack))
+    below, above = _widen(thr, *best[1], float(slack))
+    if thr - below <= 0.0 and thr + above >= 1.0:  # the whole of (0, 1): the solver answers every query
+        surest = [f"{what} P = {v:.3g}" for what, v, d in (("a stable point at", thr - low[0] if low.size else 0.0, low),
+                                                          ("an unstable one at", thr + high[0] if high.size else 0.0, high))
+                  if d.size]
+        warnings.warn(
+            f"the verification margin covers every P in (0, 1) at threshold {thr:g}: {low.size + high.size} of "
+            f"{p.size} held-out answers are wrong and at most {allowed} may stay so; the surest of them "
+            f"({', '.join(surest)}) leave it no edge inside (0, 1), so verified answers are the solver's at every "
+            f"point (more training, more held-out points or a larger max_error)", UserWarning, stacklevel=2)
+    return below, above
 
 
 def _widen(thr: float, below: float, above: float, slack: float) -> tuple[float, float]:

@@ -125,6 +125,29 @@ def test_the_slack_of_a_sharp_ensemble_stays_short_of_the_sides_ends():
     assert unsure(np.array([1.0]), 0.9, (below, above))[0] and 0.9 + above < 1 + 1e-9
 
 
+def test_a_margin_over_the_whole_of_0_1_says_that_the_solver_answers_everything():
+    """Sure held-out errors at both ends leave the margin no edge inside (0, 1): a warning names them; a margin with
+    an edge inside gives none."""
+    import warnings
+
+    rng = np.random.default_rng(5)
+    y = rng.random(1000) < 0.5
+    p = np.where(y, 1 - 1e-6, 1e-6)
+    p[0], y[0] = 1.0, False  # a false stable at P = 1
+    p[1], y[1] = 0.0, True  # a false unstable at P = 0
+    with pytest.warns(UserWarning, match=r"covers every P in \(0, 1\) at threshold 0.5: 2 of 1000 held-out answers "
+                                         r"are wrong and at most 0 may stay so; the surest of them \(a stable point at "
+                                         r"P = 0, an unstable one at P = 1\)"):
+        below, above = verification_margin(p, y, 0.5, 0.0005, slack=3.0)
+    assert unsure(np.array([1e-9, 0.5, 1 - 1e-9]), 0.5, (below, above)).all()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        p[1] = 0.3  # the false unstable less sure: the lower edge lies inside (0, 1)
+        below, above = verification_margin(p, y, 0.5, 0.0005, slack=3.0)
+        assert 0.0 < 0.5 - below
+        assert verification_margin(p, y, 0.5, 0.002, slack=3.0) == verification_margin(p[2:], y[2:], 0.5, 0.0, slack=3.0)
+
+
 @pytest.mark.parametrize("bad", [-0.1, float("nan"), True, "0.1", (0.1, 0.2, 0.3), (0.1, -1.0), ()])
 def test_margin_refuses_what_is_not_one_or_two_numbers(bad):
     with pytest.raises(ValueError, match="margin must be a number >= 0 or a pair"):
