@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from surrogate.verify import covers_everything
+
 __all__ = ["summary_lines"]
 
 
@@ -39,7 +41,8 @@ def summary_lines(metrics: dict, history, files=()) -> list[str]:
     if "verified" in tm["band"]:
         uv, bv = tm["uniform"]["verified"], tm["band"]["verified"]
         lo, hi = cal_threshold - margin[0], cal_threshold + margin[1]
-        where = "at every point: the margin covers (0, 1)" if lo <= 0.0 and hi >= 1.0 else f"where {lo:.3g} < p < {hi:.3g}"
+        where = ("at every point: the margin covers (0, 1)" if covers_everything(cal_threshold, margin)
+                 else f"where {lo:.3g} < p < {hi:.3g}")
         lines.append(f"verified queries (solver {where}): band accuracy {100 * bv['accuracy']:.2f} % with "
                      f"{100 * bv['fraction_verified']:.1f} % sent to the solver, uniform {100 * uv['accuracy']:.2f} % "
                      f"with {100 * uv['fraction_verified']:.2f} %")

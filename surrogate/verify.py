@@ -29,7 +29,7 @@ import numpy as np
 
 from .threshold import as_labels
 
-__all__ = ["as_margin", "verification_margin", "unsure", "verified_labels", "resolve_verifier"]
+__all__ = ["as_margin", "verification_margin", "unsure", "covers_everything", "verified_labels", "resolve_verifier"]
 
 
 def as_margin(margin, name: str = "margin") -> tuple[float, float]:
@@ -65,6 +65,13 @@ def unsure(p: np.ndarray, threshold: float, margin) -> np.ndarray:
     below, above = as_margin(margin)
     d = np.asarray(p, dtype=np.float64) - float(threshold)  # distances as verification_margin takes them
     return np.where(d < 0, -d < below, d < above)
+
+
+def covers_everything(threshold: float, margin) -> bool:
+    """Whether the unsure interval of ``margin`` around ``threshold`` [-] holds the whole of ``(0, 1)``: verified
+    answers are then the solver's at every point whose P is not exactly 0 or 1."""
+    below, above = as_margin(margin)
+    return float(threshold) - below <= 0.0 and float(threshold) + above >= 1.0
 
 
 def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
@@ -135,7 +142,7 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
         if best is None or key < best[0]:
             best = (key, m)
     below, above = _widen(thr, *best[1], float(slack))
-    if thr - below <= 0.0 and thr + above >= 1.0:  # the whole of (0, 1): the solver answers every query
+    if covers_everything(thr, (below, above)):  # the solver answers every query
         surest = [f"{what} P = {v:.3g}" for what, v, d in (("a stable point at", thr - low[0] if low.size else 0.0, low),
                                                           ("an unstable one at", thr + high[0] if high.size else 0.0, high))
                   if d.size]

@@ -9,7 +9,7 @@ from scipy.stats import binomtest
 
 from solvers.ode.system import ODESystem
 from surrogate import StabilitySurrogate, clopper_pearson_upper
-from surrogate.verify import as_margin, resolve_verifier, unsure, verification_margin, verified_labels
+from surrogate.verify import as_margin, covers_everything, resolve_verifier, unsure, verification_margin, verified_labels
 
 R2 = 0.5
 
@@ -140,6 +140,8 @@ def test_a_margin_over_the_whole_of_0_1_says_that_the_solver_answers_everything(
                                          r"P = 0, an unstable one at P = 1\)"):
         below, above = verification_margin(p, y, 0.5, 0.0005, slack=3.0)
     assert unsure(np.array([1e-9, 0.5, 1 - 1e-9]), 0.5, (below, above)).all()
+    assert covers_everything(0.5, (below, above)) and covers_everything(1.0, (0.0, 0.0)) is False
+    assert covers_everything(0.5, 0.5) and not covers_everything(0.5, (0.5, 0.49))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         p[1] = 0.3  # the false unstable less sure: the lower edge lies inside (0, 1)
