@@ -34,9 +34,9 @@ BAND_CROSSINGS = 1000
 #: the seed's post-fault plant (``benchmarks/bench_reverse_ends.py``); ``roa train --case seed
 #: --system post-fault`` trains the same model and spends 31.5 s rather than 46.3 s on its screen.
 #: The runs of the validation and test bands and of the acquisition pool keep 1e-8: their ends are
-#: labelled by the solver and steer what the learner learns, and at 1e-6 the pool sent five runs of
+#: labelled by the solver and steer what the learner learns, and at 1e-6 the pool sent six runs of
 #: ``roa train`` along other paths (four of them stopped a round earlier) that could not be told
-#: from their run-to-run spread.
+#: from their run-to-run spread (``benchmarks/README.md``).
 CANDIDATE_RTOL = 1e-6
 
 
