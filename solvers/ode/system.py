@@ -367,6 +367,7 @@ class ODESystem:
     #: columns, and events and every output point carry them again.
     n_parameters: int = 0
     _f_checked: bool = False  # set by the first call of rhs
+    switch_times: tuple[float, ...] = ()
 
     def split_parameters(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Points ``z`` ``(batch, dim)`` as their coordinates and their parameter columns (:attr:`n_parameters`,
@@ -387,7 +388,6 @@ class ODESystem:
         """:meth:`jump` of the states ``x``, given their rows' parameter columns ``params`` where the system has
         them (None: it has none)."""
         return self.jump(x, t, old, new) if params is None else self.jump(x, t, old, new, params)
-    switch_times: tuple[float, ...] = ()
 
     @property
     def state_dim(self) -> int:
