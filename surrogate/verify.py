@@ -143,9 +143,8 @@ def verification_margin(p, y, threshold: float = 0.5, max_error: float = 0.0005,
             best = (key, m)
     below, above = _widen(thr, *best[1], float(slack))
     if covers_everything(thr, (below, above)):  # the solver answers every query
-        surest = [f"{what} P = {v:.3g}" for what, v, d in (("a stable point at", thr - low[0] if low.size else 0.0, low),
-                                                          ("an unstable one at", thr + high[0] if high.size else 0.0, high))
-                  if d.size]
+        surest = ([f"a stable point at P = {thr - low[0]:.3g}"] if low.size else []) + (
+            [f"an unstable one at P = {thr + high[0]:.3g}"] if high.size else [])
         warnings.warn(
             f"the verification margin covers every P in (0, 1) at threshold {thr:g}: {low.size + high.size} of "
             f"{p.size} held-out answers are wrong and at most {allowed} may stay so; the surest of them "
